@@ -1,0 +1,47 @@
+//! The payloads that kestrel's processes exchange through iceoryx2 shared memory, the names
+//! of the services that carry them, and the one clock every stamp is read from.
+//!
+//! Every payload is `#[repr(C)]`, self-contained (no pointers, no heap) and carries an
+//! explicit, versioned iceoryx2 type name such as `kestrel.ImuSample.v1`. A C, C++ or Python
+//! process attaches by mirroring the struct field by field (the layout of each type is
+//! written out in its documentation, and its size and alignment are asserted at compile
+//! time) and by giving the same type name. A change of layout is a new version of the name.
+//!
+//! Conventions shared by all payloads:
+//! - stamps are nanoseconds of the host's `CLOCK_MONOTONIC` ([`clock::monotonic_ns`]);
+//! - every payload carries `seq`, counting up by one per publisher, so a reader can count
+//!   what it missed;
+//! - quaternions are Hamilton, scalar first (`[w, x, y, z]`), named by the frames they map
+//!   between: `world_from_body` turns a vector in the body frame into the world frame;
+//! - the world frame is z-up: gravity is `[0, 0, -g]` in it;
+//! - SI units, and the unit is in each field's name (`accel_m_s2`, `range_m`).
+//!
+//! This crate does no I/O and knows nothing of the bus; `kestrel-runtime` moves these types.
+
+pub mod clock;
+mod health;
+mod imu;
+mod lidar;
+mod motion;
+mod points;
+mod pose;
+mod stamped;
+mod topics;
+
+pub use health::{Health, HealthState, HEALTH_SOURCE_LEN};
+pub use imu::{ImuFlags, ImuSample};
+pub use lidar::{LidarScan, LIDAR_SCAN_CAPACITY};
+pub use motion::{MotionEvent, MotionEventKind, StandstillSource};
+pub use points::{Frame, PointChunkHeader, WorldPoint};
+pub use pose::{MotionState, Pose, PoseChunkHeader};
+pub use stamped::Stamped;
+pub use topics::{service_name, Topic, TopicKind, DEFAULT_PREFIX};
+
+/// Compile-time layout check: the size and alignment that foreign mirrors must reproduce.
+macro_rules! assert_layout {
+    ($t:ty, size = $size:expr, align = $align:expr) => {
+        const _: () = assert!(core::mem::size_of::<$t>() == $size);
+        const _: () = assert!(core::mem::align_of::<$t>() == $align);
+    };
+}
+pub(crate) use assert_layout;

@@ -1,0 +1,1 @@
+//! End-to-end tests: one target that starts the real binaries.
