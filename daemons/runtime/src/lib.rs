@@ -1,1 +1,30 @@
-pub fn x(){}
+//! What every kestrel daemon shares, so that all of them behave alike: the iceoryx2 node
+//! and typed ports ([`Bus`]) opened with one set of service settings ([`settings`]), the
+//! receive loop over several subscribers ([`receive`]), `seq`-gap counting ([`gaps`]),
+//! clean exit on SIGINT/SIGTERM ([`shutdown`]), systemd notify and watchdog
+//! ([`systemd`]), logging ([`logging`]) and configuration loading ([`config`]).
+//!
+//! Not for: the method (that is `kestrel-method`), payload definitions (`kestrel-types`),
+//! or anything a single daemon alone needs.
+
+pub mod bus;
+pub mod config;
+pub mod daemon;
+pub mod gaps;
+pub mod logging;
+pub mod receive;
+pub mod settings;
+pub mod shutdown;
+pub mod systemd;
+
+pub use bus::{Bus, BusError, ChunkPublisher, ChunkSubscriber, Delivery, Publisher, Subscriber, Wakeable};
+pub use config::{BusConfig, ConfigError, Invalid, Validate};
+pub use receive::{Exit, Flow, WaitMode, Wake};
+
+/// The command-line arguments every daemon binary takes.
+#[derive(Debug, Clone, clap::Args)]
+pub struct DaemonArgs {
+    /// Configuration file (TOML); without it every key takes its default.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<std::path::PathBuf>,
+}

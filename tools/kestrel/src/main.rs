@@ -1,1 +1,60 @@
-fn main(){}
+//! `kestrel`: the command line of the kestrel pipeline.
+//!
+//! Looks into a running vehicle (`list`, `echo`, `hz`, `pub`, like `ros2 topic`) and runs
+//! the offline tools. Each subcommand lives in its own module with an `Args` struct and a
+//! `run` function.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+mod bus_cli;
+mod echo;
+mod hz;
+mod list;
+mod publish;
+mod tap;
+
+/// kestrel: IMU + 2D-LiDAR pose estimation and mapping over shared memory.
+#[derive(Debug, Parser)]
+#[command(name = "kestrel", version, about, propagate_version = true)]
+struct Cli {
+    /// Configuration file whose `[bus]` section (service prefix, wait mode) the command
+    /// uses; without it the defaults apply.
+    #[arg(long, global = true, value_name = "FILE")]
+    config: Option<PathBuf>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// The kestrel services alive now, with publisher and subscriber counts.
+    List(list::Args),
+    /// Print the samples of a service, one line each (or one JSON object with --json).
+    Echo(echo::Args),
+    /// Rate, seq gaps and stamp-to-receive latency of a service.
+    Hz(hz::Args),
+    /// Publish a synthetic test signal on a service (IMU at rest, a rotating room scan).
+    Pub(publish::Args),
+}
+
+fn main() -> ExitCode {
+    kestrel_runtime::logging::init("warn");
+    let cli = Cli::parse();
+    let config = cli.config.as_deref();
+    let result = match cli.command {
+        Command::List(args) => list::run(args, config),
+        Command::Echo(args) => echo::run(args, config),
+        Command::Hz(args) => hz::run(args, config),
+        Command::Pub(args) => publish::run(args, config),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("kestrel: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,183 @@
+//! The one configuration loader: TOML, serde, every key defaulted, unknown keys and
+//! out-of-range values rejected with the key and the file named.
+//!
+//! A daemon's configuration is a struct with `#[serde(deny_unknown_fields, default)]` on
+//! it and on every section, implementing [`Validate`] for the ranges serde cannot express.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use serde::de::DeserializeOwned;
+
+use crate::receive::WaitMode;
+
+/// A configuration that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read configuration file {}: {source}", path.display())]
+    Read { path: PathBuf, source: std::io::Error },
+    /// The file is not valid TOML for this program, e.g. an unknown key or a wrong type.
+    #[error("configuration file {}: {message}", path.display())]
+    Parse { path: PathBuf, message: String },
+    /// A value is out of its range.
+    #[error("configuration file {}: `{key}` {message}", path.display())]
+    Invalid { path: PathBuf, key: String, message: String },
+}
+
+/// A value out of range: the dotted key (`estimator.filter.gain`) and what is wrong.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Invalid {
+    /// Dotted path of the key.
+    pub key: String,
+    /// What is wrong, e.g. "must be in 0..=1, got 3".
+    pub message: String,
+}
+
+impl Invalid {
+    /// An error for `key`.
+    pub fn new(key: impl Into<String>, message: impl Into<String>) -> Self {
+        Self { key: key.into(), message: message.into() }
+    }
+
+    /// The same error with `section.` put in front of the key.
+    pub fn within(mut self, section: &str) -> Self {
+        self.key = format!("{section}.{}", self.key);
+        self
+    }
+}
+
+/// Range checks serde cannot express.
+pub trait Validate {
+    /// `Ok` when every value is usable.
+    fn validate(&self) -> Result<(), Invalid>;
+}
+
+/// `Ok` when `lo <= value <= hi`.
+pub fn check_range<T: PartialOrd + std::fmt::Display>(key: &str, value: T, lo: T, hi: T) -> Result<(), Invalid> {
+    if value >= lo && value <= hi {
+        Ok(())
+    } else {
+        Err(Invalid::new(key, format!("must be in {lo}..={hi}, got {value}")))
+    }
+}
+
+/// Parses `text` (from `path`, for messages) and validates it.
+pub fn parse<T: DeserializeOwned + Validate>(text: &str, path: &Path) -> Result<T, ConfigError> {
+    let config: T =
+        toml::from_str(text).map_err(|e| ConfigError::Parse { path: path.to_path_buf(), message: e.to_string() })?;
+    config
+        .validate()
+        .map_err(|i| ConfigError::Invalid { path: path.to_path_buf(), key: i.key, message: i.message })?;
+    Ok(config)
+}
+
+/// Loads `path`, or the defaults when no file is given.
+pub fn load<T: DeserializeOwned + Default + Validate>(path: Option<&Path>) -> Result<T, ConfigError> {
+    match path {
+        None => {
+            let config = T::default();
+            config.validate().map_err(|i| ConfigError::Invalid {
+                path: PathBuf::from("(defaults)"),
+                key: i.key,
+                message: i.message,
+            })?;
+            Ok(config)
+        }
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
+            parse(&text, path)
+        }
+    }
+}
+
+/// The `[bus]` section every configuration file has.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BusConfig {
+    /// Service-name prefix: `kestrel` gives `kestrel/imu/raw`. Two pipelines on one host
+    /// need two prefixes.
+    pub prefix: String,
+    /// `waitset` (default) or `busy-poll`.
+    pub wait: WaitMode,
+    /// Housekeeping interval of the receive loop, ms (watchdog, health, status).
+    pub tick_ms: u64,
+}
+
+impl Default for BusConfig {
+    fn default() -> Self {
+        Self { prefix: kestrel_types::DEFAULT_PREFIX.to_string(), wait: WaitMode::Waitset, tick_ms: 100 }
+    }
+}
+
+impl Validate for BusConfig {
+    fn validate(&self) -> Result<(), Invalid> {
+        let ok = !self.prefix.is_empty()
+            && !self.prefix.starts_with('/')
+            && !self.prefix.ends_with('/')
+            && self.prefix.chars().all(|c| c.is_ascii_alphanumeric() || "_-./".contains(c));
+        if !ok {
+            return Err(Invalid::new(
+                "bus.prefix",
+                format!("must be letters, digits, `_-./`, not start or end with `/`, got {:?}", self.prefix),
+            ));
+        }
+        check_range("bus.tick_ms", self.tick_ms, 1, 10_000)
+    }
+}
+
+impl BusConfig {
+    /// The tick as a duration.
+    pub fn tick(&self) -> std::time::Duration {
+        std::time::Duration::from_millis(self.tick_ms)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, Default, Deserialize)]
+    #[serde(deny_unknown_fields, default)]
+    struct Sample {
+        bus: BusConfig,
+    }
+
+    impl Validate for Sample {
+        fn validate(&self) -> Result<(), Invalid> {
+            self.bus.validate()
+        }
+    }
+
+    fn parse_sample(text: &str) -> Result<Sample, ConfigError> {
+        parse(text, Path::new("test.toml"))
+    }
+
+    #[test]
+    fn empty_file_gives_defaults() {
+        let c = parse_sample("").expect("defaults");
+        assert_eq!(c.bus, BusConfig::default());
+    }
+
+    #[test]
+    fn unknown_key_is_named_with_the_file() {
+        let e = parse_sample("[bus]\nprefx = \"a\"\n").expect_err("unknown key").to_string();
+        assert!(e.contains("prefx"), "{e}");
+        assert!(e.contains("test.toml"), "{e}");
+    }
+
+    #[test]
+    fn out_of_range_value_is_named() {
+        let e = parse_sample("[bus]\ntick_ms = 0\n").expect_err("range").to_string();
+        assert!(e.contains("bus.tick_ms"), "{e}");
+        let e = parse_sample("[bus]\nprefix = \"/x\"\n").expect_err("prefix").to_string();
+        assert!(e.contains("bus.prefix"), "{e}");
+    }
+
+    #[test]
+    fn wrong_enum_value_is_named() {
+        let e = parse_sample("[bus]\nwait = \"sometimes\"\n").expect_err("enum").to_string();
+        assert!(e.contains("sometimes") && e.contains("test.toml"), "{e}");
+    }
+}

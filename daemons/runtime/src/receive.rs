@@ -1,0 +1,159 @@
+//! The receive loop over several subscribers: wait on a WaitSet, or busy-poll.
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::prelude::*;
+use serde::Deserialize;
+
+use crate::bus::{BusError, Ipc, Wakeable};
+use crate::shutdown;
+
+/// How the loop waits for samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WaitMode {
+    /// Sleep on a WaitSet until a publisher's notification wakes the process: no CPU while
+    /// idle, tens of µs of wake-up latency.
+    #[default]
+    Waitset,
+    /// Spin over the subscribers: lowest latency (about 1 µs), one core fully busy.
+    BusyPoll,
+}
+
+/// Why the callback is called.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wake {
+    /// Samples may be waiting: drain every subscriber.
+    Data,
+    /// The tick interval passed: housekeeping, watchdog, periodic output.
+    Tick,
+    /// The process of some publisher died; its samples stop.
+    PublisherDied,
+}
+
+/// What the callback wants next.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flow {
+    /// Keep going.
+    Continue,
+    /// Leave the loop.
+    Stop,
+}
+
+/// Why the loop ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Exit {
+    /// SIGINT/SIGTERM or [`shutdown::request`].
+    Shutdown,
+    /// The callback returned [`Flow::Stop`].
+    Stopped,
+}
+
+fn waitset_err(what: &'static str, e: impl core::fmt::Debug) -> BusError {
+    BusError::Port { what, service: "(wait set)".to_string(), detail: format!("{e:?}") }
+}
+
+/// Waits for samples on `sources` and calls `on_wake` until a shutdown request or
+/// [`Flow::Stop`]. `on_wake(Wake::Data)` is called once at the start, for samples that
+/// arrived before the loop, and `Wake::Tick` every `tick`.
+///
+/// The callback drains the subscribers itself (they take `&self`, so it can hold the same
+/// references as `sources`).
+pub fn run<E: From<BusError>>(
+    sources: &[&dyn Wakeable],
+    mode: WaitMode,
+    tick: Duration,
+    mut on_wake: impl FnMut(Wake) -> Result<Flow, E>,
+) -> Result<Exit, E> {
+    if on_wake(Wake::Data)? == Flow::Stop {
+        return Ok(Exit::Stopped);
+    }
+    match mode {
+        WaitMode::Waitset => run_waitset(sources, tick, on_wake),
+        WaitMode::BusyPoll => run_busy_poll(sources, tick, on_wake),
+    }
+}
+
+fn clear_all(sources: &[&dyn Wakeable]) -> bool {
+    let mut died = false;
+    for s in sources {
+        died |= s.clear_wakeups();
+    }
+    died
+}
+
+fn run_waitset<E: From<BusError>>(
+    sources: &[&dyn Wakeable],
+    tick: Duration,
+    mut on_wake: impl FnMut(Wake) -> Result<Flow, E>,
+) -> Result<Exit, E> {
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .map_err(|e| waitset_err("creating the wait set", e))?;
+    let mut guards = Vec::with_capacity(sources.len());
+    for s in sources {
+        guards.push(waitset.attach_notification(s.listener()).map_err(|e| waitset_err("attaching a listener", e))?);
+    }
+    let tick_guard = waitset.attach_interval(tick).map_err(|e| waitset_err("attaching the tick", e))?;
+    loop {
+        if shutdown::requested() {
+            return Ok(Exit::Shutdown);
+        }
+        let mut data = false;
+        let mut ticked = false;
+        waitset
+            .wait_and_process_once(|id| {
+                if id.has_event_from(&tick_guard) {
+                    ticked = true;
+                } else {
+                    data = true;
+                }
+                CallbackProgression::Continue
+            })
+            .map_err(|e| waitset_err("waiting", e))?;
+        if data {
+            if clear_all(sources) && on_wake(Wake::PublisherDied)? == Flow::Stop {
+                return Ok(Exit::Stopped);
+            }
+            if on_wake(Wake::Data)? == Flow::Stop {
+                return Ok(Exit::Stopped);
+            }
+        }
+        if ticked && on_wake(Wake::Tick)? == Flow::Stop {
+            return Ok(Exit::Stopped);
+        }
+    }
+}
+
+fn run_busy_poll<E: From<BusError>>(
+    sources: &[&dyn Wakeable],
+    tick: Duration,
+    mut on_wake: impl FnMut(Wake) -> Result<Flow, E>,
+) -> Result<Exit, E> {
+    let mut next_tick = Instant::now() + tick;
+    loop {
+        if shutdown::requested() {
+            return Ok(Exit::Shutdown);
+        }
+        let any = sources.iter().any(|s| s.has_samples());
+        if any && on_wake(Wake::Data)? == Flow::Stop {
+            return Ok(Exit::Stopped);
+        }
+        let now = Instant::now();
+        if now >= next_tick {
+            next_tick = now + tick;
+            // Wake-ups are not needed to poll, but consume them so the dead-publisher
+            // event is seen.
+            if clear_all(sources) && on_wake(Wake::PublisherDied)? == Flow::Stop {
+                return Ok(Exit::Stopped);
+            }
+            if on_wake(Wake::Tick)? == Flow::Stop {
+                return Ok(Exit::Stopped);
+            }
+        }
+        if !any {
+            core::hint::spin_loop();
+        }
+    }
+}
