@@ -1,0 +1,28 @@
+//! The method of kestrel (Kaltenthaler et al. 2021, sections 4–6, and what goes beyond it)
+//! as pure code: no files, no shared memory, no clocks, no threads.
+//!
+//! - [`calibration`]: Tedaldi et al. 2014 / imu_tk IMU calibration, and the [`Calibration`]
+//!   that turns raw IMU readings into calibrated ones (TOML in, TOML out as strings).
+//! - [`filter`]: the Valenti et al. 2015 complementary orientation filter, numerically the
+//!   ROS `imu_complementary_filter`.
+//! - [`standstill`]: when the device is at rest, from LiDAR scans (eq. 8–9), from the IMU, or
+//!   from both.
+//! - [`integrator`]: gravity-free double integration with retroactive drift removal at each
+//!   standstill (eq. 10–15), keeping the raw and the corrected trajectory.
+//! - [`projection`]: scan points into the world at each point's own time (eq. 16–17).
+//! - [`estimator`]: the one streaming [`Estimator`] that the live daemon and the offline
+//!   `kestrel process` both run, so their outputs are identical.
+//!
+//! What this crate is not for: reading files or devices, talking to the bus, timing. Those
+//! live at the edges (daemons, the CLI) and hand this crate typed values.
+
+pub mod calibration;
+// pub mod estimator;
+pub mod filter;
+// pub mod integrator;
+// pub mod projection;
+// mod quat;
+// pub mod standstill;
+
+pub use calibration::Calibration;
+// pub use estimator::{Estimator, EstimatorConfig, EstimatorError, EstimatorSink};

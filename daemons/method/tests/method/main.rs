@@ -1,0 +1,7 @@
+//! The method against real data (../shared/data) and against synthetic data with a known
+//! answer. One test target, so the crate links once.
+
+mod data;
+
+// mod calibration_synthetic;
+mod valenti_ros;
