@@ -1,1 +1,4 @@
-//! End-to-end tests: one target that starts the real binaries.
+//! End-to-end tests: one target that starts kestrel's real binaries against real iceoryx2
+//! shared memory. Each area is a module; each test uses its own service prefix.
+
+mod bus;

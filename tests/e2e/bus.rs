@@ -1,0 +1,153 @@
+//! The foundation: real processes exchanging samples through real iceoryx2 shared memory,
+//! crash recovery, configuration errors and clean shutdown.
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use kestrel_tests::*;
+use serde_json::Value;
+
+fn kestrel(config: &std::path::Path) -> Command {
+    let mut cmd = Command::new(bin("kestrel"));
+    cmd.arg("--config").arg(config);
+    cmd
+}
+
+fn parse_json_lines(lines: &[String]) -> Vec<Value> {
+    lines.iter().map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("not JSON: {l}: {e}"))).collect()
+}
+
+#[test]
+fn ten_thousand_imu_samples_and_a_hundred_full_scans_arrive_complete_and_in_order() {
+    let dir = scratch_dir("exchange");
+    let config = bus_config(&dir, &unique_prefix("exchange"), "");
+
+    let imu_sub = Proc::spawn("echo imu", kestrel(&config).args(["echo", "imu/raw", "--json", "-n", "10000"]));
+    let scan_sub = Proc::spawn("echo scans", kestrel(&config).args(["echo", "lidar/scan", "--json", "-n", "100"]));
+    // The IMU at its real rate with the default (lossy) delivery: the subscriber's buffer,
+    // not back-pressure, is what keeps every sample.
+    let mut imu_pub = Proc::spawn(
+        "pub imu",
+        kestrel(&config).args(["pub", "imu/raw", "-n", "10000", "--rate", "1000", "--wait-subscribers", "1"]),
+    );
+    let mut scan_pub = Proc::spawn(
+        "pub scans",
+        kestrel(&config).args(["pub", "lidar/scan", "-n", "100", "--rate", "20", "--points", "4096", "--wait-subscribers", "1"]),
+    );
+
+    let imu = parse_json_lines(&imu_sub.lines_until_eof(Duration::from_secs(60)));
+    let scans = parse_json_lines(&scan_sub.lines_until_eof(Duration::from_secs(60)));
+    assert!(imu_pub.wait_timeout(Duration::from_secs(10)).is_some_and(|s| s.success()), "{}", imu_pub.stderr());
+    assert!(scan_pub.wait_timeout(Duration::from_secs(10)).is_some_and(|s| s.success()), "{}", scan_pub.stderr());
+
+    assert_eq!(imu.len(), 10_000, "imu samples received; subscriber stderr: {}", imu_sub.stderr());
+    for (i, s) in imu.iter().enumerate() {
+        assert_eq!(s["seq"].as_u64(), Some(i as u64), "imu sample {i} out of order or missing");
+        assert_eq!(s["accel_m_s2"][2].as_f64(), Some(9.80665));
+    }
+    assert_eq!(scans.len(), 100, "scans received; subscriber stderr: {}", scan_sub.stderr());
+    for (i, s) in scans.iter().enumerate() {
+        assert_eq!(s["seq"].as_u64(), Some(i as u64), "scan {i} out of order or missing");
+        assert_eq!(s["points"].as_u64(), Some(4096), "scan {i} is not full");
+        assert_eq!(s["returns"].as_u64(), Some(4096));
+    }
+    assert!(!imu_sub.stderr().contains("missed"), "{}", imu_sub.stderr());
+    assert!(imu_pub.stderr().contains("0 not delivered"), "{}", imu_pub.stderr());
+}
+
+#[test]
+fn a_restarted_publisher_reaches_the_running_subscriber_after_kill_9() {
+    let dir = scratch_dir("restart");
+    let config = bus_config(&dir, &unique_prefix("restart"), "");
+    let sub = Proc::spawn("echo", kestrel(&config).args(["echo", "imu/raw", "--json"]));
+    let mut first = Proc::spawn("pub 1", kestrel(&config).args(["pub", "imu/raw", "--rate", "500"]));
+    // Run the first publisher well past seq 100, so that a seq below 100 can only come from
+    // the restarted one.
+    let past_200 = wait_for(Duration::from_secs(15), || {
+        let line = sub.line(Duration::from_millis(100))?;
+        let v: Value = serde_json::from_str(&line).ok()?;
+        (v["seq"].as_u64()? >= 200).then_some(())
+    });
+    assert!(past_200.is_some(), "first publisher: {}", first.stderr());
+    first.kill9();
+
+    let second = Proc::spawn("pub 2", kestrel(&config).args(["pub", "imu/raw", "--rate", "500"]));
+    // The new publisher counts from 0 again: wait until its samples arrive.
+    let reached = wait_for(Duration::from_secs(15), || {
+        let line = sub.line(Duration::from_millis(100))?;
+        let v: Value = serde_json::from_str(&line).ok()?;
+        (v["seq"].as_u64()? < 100).then_some(())
+    });
+    assert!(reached.is_some(), "no sample of the restarted publisher; pub 2 stderr: {}", second.stderr());
+    let err = second.stderr().to_lowercase();
+    assert!(!err.contains("stale") && !err.contains("error"), "restarted publisher complained: {err}");
+    // The subscriber kept running and saw no gap: the new publisher is a new sequence.
+    assert!(!sub.stderr().contains("missing"), "{}", sub.stderr());
+}
+
+#[test]
+fn a_config_with_an_unknown_key_or_a_bad_value_fails_naming_it() {
+    let dir = scratch_dir("badconfig");
+    let unknown = dir.join("unknown.toml");
+    std::fs::write(&unknown, "[bus]\nprefx = \"kestrel\"\n").expect("write");
+    let (status, _, err) = run(Command::new(bin("kestrel")).arg("--config").arg(&unknown).arg("list"));
+    assert!(!status.success());
+    assert!(err.contains("prefx"), "error does not name the key: {err}");
+    assert!(err.contains("unknown.toml"), "error does not name the file: {err}");
+
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "[bus]\ntick_ms = 0\n").expect("write");
+    let (status, _, err) = run(Command::new(bin("kestrel")).arg("--config").arg(&bad).arg("list"));
+    assert!(!status.success());
+    assert!(err.contains("bus.tick_ms") && err.contains("bad.toml"), "{err}");
+
+    let wrong_type = dir.join("type.toml");
+    std::fs::write(&wrong_type, "[bus]\nwait = \"sometimes\"\n").expect("write");
+    let (status, _, err) = run(Command::new(bin("kestrel")).arg("--config").arg(&wrong_type).arg("list"));
+    assert!(!status.success());
+    assert!(err.contains("sometimes") && err.contains("type.toml"), "{err}");
+}
+
+#[test]
+fn sigterm_ends_a_subscriber_and_a_publisher_cleanly_within_a_second() {
+    let dir = scratch_dir("sigterm");
+    let config = bus_config(&dir, &unique_prefix("sigterm"), "");
+    let mut publisher = Proc::spawn("pub", kestrel(&config).args(["pub", "imu/raw", "--rate", "200"]));
+    let mut subscriber = Proc::spawn("echo", kestrel(&config).args(["echo", "imu/raw"]));
+    assert!(subscriber.line(Duration::from_secs(10)).is_some(), "no sample: {}", subscriber.stderr());
+    for p in [&mut subscriber, &mut publisher] {
+        let t = Instant::now();
+        p.signal(libc::SIGTERM);
+        let status = p.wait_timeout(Duration::from_secs(1));
+        assert!(status.is_some(), "{} still running 1 s after SIGTERM", p.name);
+        assert!(status.is_some_and(|s| s.success()), "{} exit {:?}: {}", p.name, status, p.stderr());
+        assert!(t.elapsed() < Duration::from_secs(1));
+    }
+}
+
+#[test]
+fn list_and_hz_see_a_running_publisher() {
+    let dir = scratch_dir("listhz");
+    let prefix = unique_prefix("listhz");
+    let config = bus_config(&dir, &prefix, "");
+    let _publisher = Proc::spawn("pub", kestrel(&config).args(["pub", "imu/raw", "--rate", "400"]));
+    let listed = wait_for(Duration::from_secs(10), || {
+        let (_, out, _) = run(kestrel(&config).args(["list", "--json"]));
+        out.lines()
+            .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+            .find(|v| v["service"] == format!("{prefix}/imu/raw") && v["publishers"] == 1)
+    });
+    let listed = listed.expect("kestrel list shows the publisher");
+    assert_eq!(listed["type"], "kestrel.ImuSample.v1");
+
+    let (status, out, err) = run(kestrel(&config).args(["hz", "imu/raw", "--duration", "2.5", "--json"]));
+    assert!(status.success(), "{err}");
+    let reports: Vec<Value> = out.lines().filter_map(|l| serde_json::from_str(l).ok()).collect();
+    let rates: Vec<f64> = reports.iter().filter_map(|r| r["rate_hz"].as_f64()).collect();
+    assert!(!rates.is_empty(), "{out}");
+    // The first full window is at the publisher's rate (pacing by absolute deadlines).
+    assert!((rates[0] - 400.0).abs() < 40.0, "rate {rates:?}");
+    let summary = reports.last().expect("summary");
+    assert_eq!(summary["missed"], 0, "{out}");
+    assert!(summary["total"].as_u64().is_some_and(|n| n > 800), "{out}");
+}
