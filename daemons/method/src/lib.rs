@@ -17,12 +17,11 @@
 //! live at the edges (daemons, the CLI) and hand this crate typed values.
 
 pub mod calibration;
-// pub mod estimator;
+pub mod estimator;
 pub mod filter;
-// pub mod integrator;
-// pub mod projection;
-// mod quat;
-// pub mod standstill;
+pub mod integrator;
+pub mod projection;
+pub mod standstill;
 
 pub use calibration::Calibration;
-// pub use estimator::{Estimator, EstimatorConfig, EstimatorError, EstimatorSink};
+pub use estimator::{Estimator, EstimatorConfig, EstimatorError, EstimatorSink};

@@ -5,3 +5,4 @@ mod data;
 
 // mod calibration_synthetic;
 mod valenti_ros;
+mod xio_drift;

@@ -1,0 +1,364 @@
+//! The one streaming estimator: calibration → Valenti filter → standstill detection →
+//! drift-corrected integration → projection of the scans. The live daemon and the offline
+//! `kestrel process` both drive this type, so their outputs are the same.
+//!
+//! - [`Estimator::push_imu`] for every IMU sample returns the live pose (corrected up to the
+//!   last standstill, dead-reckoned since).
+//! - [`Estimator::push_scan`] for every LiDAR revolution.
+//! - Results that become final go to an [`EstimatorSink`]: standstill began/ended events,
+//!   corrected trajectory segments (every sample exactly once, in order), and the scans of
+//!   each corrected phase as world points.
+//!
+//! Nothing on these paths allocates after [`Estimator::new`]: the phase buffer, the scan
+//! buffer and the output scratch are preallocated (see [`EstimatorConfig`] for their sizes
+//! and [`crate::integrator`] for what happens when a phase outlasts the buffer).
+
+mod config;
+mod replay;
+mod scans;
+
+use kestrel_types::{ImuFlags, ImuSample, LidarScan, MotionEvent, MotionEventKind, MotionState, PointChunkHeader, Pose, WorldPoint};
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+
+pub use config::{ConfigError, EstimatorConfig, ScanBufferConfig};
+pub use replay::replay;
+
+use crate::calibration::{Calibration, CalibrationModel};
+use crate::filter::ValentiFilter;
+use crate::integrator::{Integrator, TrajectorySample};
+use crate::standstill::{StandstillDetector, StandstillMode, Transition};
+use scans::ScanBuffer;
+
+/// Corrected poses are handed to the sink in chunks of at most this many.
+pub const POSE_CHUNK: usize = 1024;
+
+/// Where the estimator's final results go. Every method has an empty default.
+pub trait EstimatorSink {
+    /// A standstill began (with the correction it caused) or ended.
+    fn motion(&mut self, _event: &MotionEvent) {}
+    /// A run of consecutive final poses of the corrected trajectory.
+    fn corrected(&mut self, _poses: &[Pose]) {}
+    /// The world points of (part of) one scan, placed with the corrected trajectory.
+    fn points(&mut self, _header: &PointChunkHeader, _points: &[WorldPoint]) {}
+}
+
+/// A sink that ignores everything.
+impl EstimatorSink for () {}
+
+/// What the estimator refuses.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EstimatorError {
+    /// The configuration is not usable.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// A sample without gyro or accelerometer, or with a value that is not finite.
+    #[error("IMU sample {seq}: gyro and accelerometer must be valid and finite")]
+    BadSample {
+        /// The sample's `seq`.
+        seq: u64,
+    },
+    /// A stamp before the previous one.
+    #[error("IMU sample {seq}: stamp {stamp_ns} ns is before the previous {previous_ns} ns")]
+    TimeWentBack {
+        /// The sample's `seq`.
+        seq: u64,
+        /// Its stamp.
+        stamp_ns: u64,
+        /// The previous stamp.
+        previous_ns: u64,
+    },
+}
+
+/// Counters for health reporting.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct EstimatorStats {
+    /// IMU samples integrated.
+    pub imu_samples: u64,
+    /// IMU samples ignored because they repeated the previous stamp.
+    pub duplicate_stamps: u64,
+    /// Scans received.
+    pub scans: u64,
+    /// Standstills detected.
+    pub standstills: u64,
+    /// Scans dropped because the scan buffer was full.
+    pub dropped_scans: u64,
+    /// Points that had no trajectory at their time.
+    pub dropped_points: u64,
+    /// Trajectory samples lost because the phase buffer overflowed unreleased.
+    pub dropped_samples: u64,
+}
+
+/// The streaming estimator. See the module documentation.
+#[derive(Debug)]
+pub struct Estimator {
+    config: EstimatorConfig,
+    calibration: CalibrationModel,
+    body_from_lidar: Isometry3<f64>,
+    filter: ValentiFilter,
+    detector: StandstillDetector,
+    integrator: Integrator,
+    scans: ScanBuffer,
+    last_stamp_ns: Option<u64>,
+    live: Pose,
+    raw: Pose,
+    pose_seq: u64,
+    event_seq: u64,
+    chunk_seq: u64,
+    epoch: u32,
+    seen_standstill: bool,
+    pose_scratch: Vec<Pose>,
+    stats: EstimatorStats,
+}
+
+fn blank_pose() -> Pose {
+    Pose {
+        stamp_ns: 0,
+        seq: 0,
+        imu_seq: 0,
+        world_from_body: [1.0, 0.0, 0.0, 0.0],
+        position_m: [0.0; 3],
+        velocity_m_s: [0.0; 3],
+        source_stamp_ns: 0,
+        motion_state: MotionState::Initialising as u32,
+        correction_epoch: 0,
+    }
+}
+
+fn wxyz(q: &UnitQuaternion<f64>) -> [f64; 4] {
+    [q.w, q.i, q.j, q.k]
+}
+
+impl Estimator {
+    /// Validates the configuration and allocates every buffer.
+    pub fn new(config: EstimatorConfig, calibration: &Calibration) -> Result<Self, EstimatorError> {
+        config.validate()?;
+        let body_from_lidar = config
+            .projection
+            .body_from_lidar()
+            .ok_or_else(|| ConfigError::Invalid { key: "projection.body_from_lidar_wxyz".into(), reason: "must be a finite, non-zero quaternion" })?;
+        Ok(Self {
+            calibration: calibration.model(),
+            body_from_lidar,
+            filter: ValentiFilter::new(config.filter.clone()),
+            detector: StandstillDetector::new(&config.standstill, config.gravity_m_s2),
+            integrator: Integrator::new(config.integrator.clone(), config.gravity_m_s2),
+            scans: ScanBuffer::new(&config.scans, &config.projection),
+            last_stamp_ns: None,
+            live: blank_pose(),
+            raw: blank_pose(),
+            pose_seq: 0,
+            event_seq: 0,
+            chunk_seq: 0,
+            epoch: 0,
+            seen_standstill: false,
+            pose_scratch: Vec::with_capacity(POSE_CHUNK),
+            stats: EstimatorStats::default(),
+            config,
+        })
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &EstimatorConfig {
+        &self.config
+    }
+
+    /// The latest live pose.
+    pub fn live_pose(&self) -> &Pose {
+        &self.live
+    }
+
+    /// The latest pose of the raw trajectory (no standstill correction, no zero-velocity
+    /// hold, no re-estimated accelerometer bias); same orientation as the live pose.
+    pub fn raw_pose(&self) -> &Pose {
+        &self.raw
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> EstimatorStats {
+        EstimatorStats {
+            dropped_scans: self.scans.dropped_scans(),
+            dropped_points: self.scans.dropped_points(),
+            dropped_samples: self.integrator.dropped(),
+            ..self.stats
+        }
+    }
+
+    /// The gyro bias the filter removes now, rad/s.
+    pub fn gyro_bias_rad_s(&self) -> Vector3<f64> {
+        self.filter.gyro_bias_rad_s()
+    }
+
+    fn motion_state(&self) -> MotionState {
+        if !self.seen_standstill {
+            MotionState::Initialising
+        } else if self.integrator.is_still() {
+            MotionState::Standstill
+        } else {
+            MotionState::Moving
+        }
+    }
+
+    /// One IMU sample: returns the live pose for it. A sample with the same stamp as the
+    /// previous one is ignored (the previous live pose is returned). Allocation-free.
+    pub fn push_imu(&mut self, sample: &ImuSample, sink: &mut impl EstimatorSink) -> Result<Pose, EstimatorError> {
+        let finite = sample.gyro_rad_s.iter().chain(&sample.accel_m_s2).all(|v| v.is_finite());
+        if !finite || !sample.has(ImuFlags::GYRO_VALID | ImuFlags::ACCEL_VALID) {
+            return Err(EstimatorError::BadSample { seq: sample.seq });
+        }
+        let t_ns = sample.stamp_ns;
+        let dt_s = match self.last_stamp_ns {
+            Some(prev) if t_ns < prev => return Err(EstimatorError::TimeWentBack { seq: sample.seq, stamp_ns: t_ns, previous_ns: prev }),
+            Some(prev) if t_ns == prev => {
+                self.stats.duplicate_stamps += 1;
+                return Ok(self.live);
+            }
+            Some(prev) => (t_ns - prev) as f64 * 1e-9,
+            None => 0.0,
+        };
+        self.last_stamp_ns = Some(t_ns);
+        self.stats.imu_samples += 1;
+
+        let accel = self.calibration.accel(&Vector3::from(sample.accel_m_s2));
+        let gyro = self.calibration.gyro(&Vector3::from(sample.gyro_rad_s));
+        let mag = sample.has(ImuFlags::MAG_VALID).then(|| Vector3::from(sample.mag_ut)).filter(|m| m.iter().all(|v| v.is_finite()));
+        let world_from_body = self.filter.update(&gyro, &accel, mag.as_ref(), dt_s);
+        let unbiased = gyro - self.filter.gyro_bias_rad_s();
+        let transition = self.detector.push_imu(t_ns, &accel, &unbiased);
+
+        if self.integrator.is_full() {
+            self.integrator.make_room();
+            self.emit_ready(sink);
+        }
+        let s = *self.integrator.push(t_ns, dt_s, world_from_body, &accel, &gyro);
+        if matches!(self.detector.mode(), StandstillMode::Imu | StandstillMode::Both) {
+            if let Some(tr) = transition {
+                self.apply(tr, t_ns, sink);
+            }
+        }
+        if self.integrator.ready().len() >= POSE_CHUNK {
+            self.emit_ready(sink);
+        }
+
+        self.pose_seq += 1;
+        let latest = self.integrator.latest().copied().unwrap_or(s);
+        self.live = Pose {
+            stamp_ns: t_ns,
+            seq: self.pose_seq,
+            imu_seq: sample.seq,
+            world_from_body: wxyz(&world_from_body),
+            position_m: latest.position_m.into(),
+            velocity_m_s: latest.velocity_m_s.into(),
+            source_stamp_ns: 0,
+            motion_state: self.motion_state() as u32,
+            correction_epoch: self.epoch,
+        };
+        let (raw_p, raw_v) = self.integrator.raw();
+        self.raw = Pose {
+            position_m: raw_p.into(),
+            velocity_m_s: raw_v.into(),
+            motion_state: MotionState::Moving as u32,
+            correction_epoch: 0,
+            ..self.live
+        };
+        Ok(self.live)
+    }
+
+    /// One LiDAR revolution: held for projection, and fed to the LiDAR detector (which in
+    /// `lidar` and `both` mode may begin or end a standstill). Allocation-free.
+    pub fn push_scan(&mut self, scan: &LidarScan, sink: &mut impl EstimatorSink) {
+        self.stats.scans += 1;
+        self.scans.push(scan);
+        let transition = self.detector.push_scan(scan);
+        if matches!(self.detector.mode(), StandstillMode::Lidar | StandstillMode::Both) {
+            if let Some(tr) = transition {
+                self.apply(tr, scan.stamp_ns + scan.duration_ns, sink);
+            }
+        }
+    }
+
+    /// End of data: everything held becomes final (the last motion phase uncorrected) and
+    /// goes to the sink.
+    pub fn finish(&mut self, sink: &mut impl EstimatorSink) {
+        self.integrator.finish();
+        self.emit_ready(sink);
+    }
+
+    fn apply(&mut self, transition: Transition, decided_ns: u64, sink: &mut impl EstimatorSink) {
+        let source = self.detector.mode().source() as u32;
+        match transition {
+            Transition::Began { at_ns } => {
+                let Some(c) = self.integrator.begin_standstill(at_ns) else { return };
+                self.epoch += 1;
+                self.seen_standstill = true;
+                self.stats.standstills += 1;
+                self.event_seq += 1;
+                sink.motion(&MotionEvent {
+                    stamp_ns: decided_ns,
+                    seq: self.event_seq,
+                    event_time_ns: c.stop_ns,
+                    phase_start_ns: c.phase_start_ns,
+                    velocity_removed_m_s: c.velocity_removed_m_s.into(),
+                    kind: MotionEventKind::StandstillBegan as u32,
+                    source,
+                    correction_epoch: self.epoch,
+                    phase_samples: c.samples.min(u32::MAX as usize) as u32,
+                    reserved: 0,
+                });
+            }
+            Transition::Ended { at_ns } => {
+                let Some(e) = self.integrator.end_standstill(at_ns) else { return };
+                if let Some(b) = e.gyro_bias_rad_s {
+                    self.filter.set_gyro_bias_rad_s(b);
+                }
+                self.event_seq += 1;
+                sink.motion(&MotionEvent {
+                    stamp_ns: decided_ns,
+                    seq: self.event_seq,
+                    event_time_ns: e.moved_ns,
+                    phase_start_ns: 0,
+                    velocity_removed_m_s: [0.0; 3],
+                    kind: MotionEventKind::StandstillEnded as u32,
+                    source,
+                    correction_epoch: self.epoch,
+                    phase_samples: 0,
+                    reserved: 0,
+                });
+            }
+        }
+        self.emit_ready(sink);
+    }
+
+    /// Hands the final samples to the sink, then the scan points up to their end.
+    fn emit_ready(&mut self, sink: &mut impl EstimatorSink) {
+        let ready = self.integrator.ready();
+        if ready.is_empty() {
+            return;
+        }
+        for chunk in ready.chunks(POSE_CHUNK) {
+            self.pose_scratch.clear();
+            for s in chunk {
+                self.pose_seq += 1;
+                self.pose_scratch.push(corrected_pose(s, self.pose_seq, self.epoch));
+            }
+            sink.corrected(&self.pose_scratch);
+        }
+        // The final samples, with the anchor before them, place the points.
+        let trajectory = self.integrator.final_held();
+        self.scans.project_until(trajectory, &self.body_from_lidar, self.epoch, &mut self.chunk_seq, |h, p| sink.points(h, p));
+        self.integrator.release();
+    }
+}
+
+fn corrected_pose(s: &TrajectorySample, seq: u64, epoch: u32) -> Pose {
+    Pose {
+        stamp_ns: s.t_ns,
+        seq,
+        imu_seq: 0,
+        world_from_body: wxyz(&s.world_from_body),
+        position_m: s.position_m.into(),
+        velocity_m_s: s.velocity_m_s.into(),
+        source_stamp_ns: 0,
+        motion_state: if s.still { MotionState::Standstill } else { MotionState::Moving } as u32,
+        correction_epoch: epoch,
+    }
+}

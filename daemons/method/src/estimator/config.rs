@@ -1,0 +1,151 @@
+//! The estimator's configuration: one TOML table with every key defaulted, unknown keys an
+//! error that names them, and [`EstimatorConfig::validate`] naming the first bad value.
+
+use serde::{Deserialize, Serialize};
+
+use crate::filter::FilterConfig;
+use crate::integrator::IntegratorConfig;
+use crate::projection::ProjectionConfig;
+use crate::standstill::StandstillConfig;
+
+/// Everything the [`crate::Estimator`] can be told.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EstimatorConfig {
+    /// Local gravity removed from the world acceleration, m/s².
+    pub gravity_m_s2: f64,
+    /// The orientation filter.
+    pub filter: FilterConfig,
+    /// Standstill detection.
+    pub standstill: StandstillConfig,
+    /// Integration and the phase buffer.
+    pub integrator: IntegratorConfig,
+    /// Where the LiDAR sits and which ranges count.
+    pub projection: ProjectionConfig,
+    /// Scan buffer of the current motion phase.
+    pub scans: ScanBufferConfig,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        Self {
+            gravity_m_s2: 9.80665,
+            filter: FilterConfig::default(),
+            standstill: StandstillConfig::default(),
+            integrator: IntegratorConfig::default(),
+            projection: ProjectionConfig::default(),
+            scans: ScanBufferConfig::default(),
+        }
+    }
+}
+
+/// Room for the scans of a motion phase, which can only be projected once the phase is
+/// corrected. When it is full the oldest scans are dropped (and counted).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ScanBufferConfig {
+    /// Most scans held.
+    pub max_scans: usize,
+    /// Most points (returns) held over all scans.
+    pub max_points: usize,
+}
+
+impl Default for ScanBufferConfig {
+    fn default() -> Self {
+        // Two minutes of a 10 Hz LiDAR with 700 returns per revolution.
+        Self { max_scans: 1_200, max_points: 840_000 }
+    }
+}
+
+/// A configuration that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// Not TOML, or a key this version does not know (the message names it).
+    #[error("estimator configuration: {0}")]
+    Toml(String),
+    /// A value out of range.
+    #[error("estimator configuration key `{key}`: {reason}")]
+    Invalid {
+        /// Dotted key, e.g. `filter.gain_acc`.
+        key: String,
+        /// What is wrong.
+        reason: &'static str,
+    },
+}
+
+impl EstimatorConfig {
+    /// Parses a TOML table (the whole document, or the contents of an `[estimator]`
+    /// section) and validates it.
+    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        let config: Self = toml::from_str(text).map_err(|e| ConfigError::Toml(e.to_string()))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// The configuration as TOML, every key written out.
+    pub fn to_toml(&self) -> Result<String, ConfigError> {
+        toml::to_string(self).map_err(|e| ConfigError::Toml(e.to_string()))
+    }
+
+    /// Checks every value; the error names the first bad key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let bad = |section: &str, (key, reason): (&str, &'static str)| ConfigError::Invalid {
+            key: if section.is_empty() { key.to_string() } else { format!("{section}.{key}") },
+            reason,
+        };
+        if !(self.gravity_m_s2.is_finite() && self.gravity_m_s2 > 0.0) {
+            return Err(bad("", ("gravity_m_s2", "must be a positive number")));
+        }
+        if let Some(k) = self.filter.invalid_key() {
+            return Err(bad("filter", k));
+        }
+        if let Some(k) = self.standstill.lidar.invalid_key() {
+            return Err(bad("standstill.lidar", k));
+        }
+        if let Some(k) = self.standstill.imu.invalid_key() {
+            return Err(bad("standstill.imu", k));
+        }
+        if let Some(k) = self.integrator.invalid_key() {
+            return Err(bad("integrator", k));
+        }
+        if let Some(k) = self.projection.invalid_key() {
+            return Err(bad("projection", k));
+        }
+        if !(1..=1_000_000).contains(&self.scans.max_scans) {
+            return Err(bad("scans", ("max_scans", "must be between 1 and 1000000")));
+        }
+        if !(kestrel_types::LIDAR_SCAN_CAPACITY..=1_000_000_000).contains(&self.scans.max_points) {
+            return Err(bad("scans", ("max_points", "must hold at least one full scan (4096 points)")));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_key_has_a_default_and_round_trips() {
+        let c = EstimatorConfig::from_toml("").expect("empty is all defaults");
+        assert_eq!(c, EstimatorConfig::default());
+        let text = c.to_toml().expect("serialises");
+        assert_eq!(EstimatorConfig::from_toml(&text).expect("parses"), c);
+    }
+
+    #[test]
+    fn unknown_keys_are_named() {
+        let err = EstimatorConfig::from_toml("[filter]\ngain_accc = 0.1\n").expect_err("unknown");
+        assert!(err.to_string().contains("gain_accc"), "{err}");
+    }
+
+    #[test]
+    fn bad_values_name_their_dotted_key() {
+        let err = EstimatorConfig::from_toml("[standstill.lidar]\nthreshold = 1.5\n").expect_err("range");
+        assert_eq!(err, ConfigError::Invalid { key: "standstill.lidar.threshold".into(), reason: "must be in [0, 1)" });
+        let err = EstimatorConfig::from_toml("gravity_m_s2 = -1.0\n").expect_err("range");
+        assert!(err.to_string().contains("`gravity_m_s2`"), "{err}");
+        let c = EstimatorConfig::from_toml("[standstill]\nmode = \"both\"\n[filter]\ngain_scaling = \"per_sample\"\n").expect("ok");
+        assert_eq!(c.standstill.mode, crate::standstill::StandstillMode::Both);
+    }
+}

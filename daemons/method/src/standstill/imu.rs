@@ -1,0 +1,193 @@
+//! Standstill from the IMU alone, for setups and data without a LiDAR (a foot-mounted IMU
+//! stands still at every step): over a sliding window of the last `window_s`, the device is
+//! still while the accelerometer's spread (square root of the summed per-axis variance) and
+//! the gyro's RMS rate stay below their thresholds and the mean specific force is about g.
+//!
+//! The gyro uses RMS rather than variance: a steady turn has no variance but is motion.
+//!
+//! Times: a standstill is decided when the window is full of still samples; the device
+//! stopped at the window's first sample, which is the reported stop time. Motion is
+//! reported `pre_motion_margin_s` before the first moving sample: the last instants before a
+//! foot lifts off already move, below what the window resolves.
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+/// Settings of the IMU detector.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ImuStandstillConfig {
+    /// Window length, s.
+    pub window_s: f64,
+    /// Most samples a window holds (preallocated); a faster IMU gets a shorter window.
+    pub window_capacity: usize,
+    /// Still while the accelerometer spread stays below this, m/s².
+    pub accel_std_m_s2: f64,
+    /// Still while the RMS angular rate stays below this, rad/s.
+    pub gyro_rms_rad_s: f64,
+    /// Still only while `| mean |a| − g |` stays below this, m/s².
+    pub gravity_tolerance_m_s2: f64,
+    /// Motion is reported this long before the first moving sample, s.
+    pub pre_motion_margin_s: f64,
+}
+
+impl Default for ImuStandstillConfig {
+    fn default() -> Self {
+        Self {
+            window_s: 0.1,
+            window_capacity: 256,
+            accel_std_m_s2: 0.5,
+            gyro_rms_rad_s: 0.5,
+            gravity_tolerance_m_s2: 1.0,
+            pre_motion_margin_s: 0.05,
+        }
+    }
+}
+
+impl ImuStandstillConfig {
+    /// The first key that is out of range, with the reason.
+    pub fn invalid_key(&self) -> Option<(&'static str, &'static str)> {
+        if !(self.window_s.is_finite() && self.window_s > 0.0) {
+            return Some(("window_s", "must be a positive number"));
+        }
+        if !(2..=1_000_000).contains(&self.window_capacity) {
+            return Some(("window_capacity", "must be between 2 and 1000000"));
+        }
+        for (key, v) in [
+            ("accel_std_m_s2", self.accel_std_m_s2),
+            ("gyro_rms_rad_s", self.gyro_rms_rad_s),
+            ("gravity_tolerance_m_s2", self.gravity_tolerance_m_s2),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Some((key, "must be a positive number"));
+            }
+        }
+        if !(self.pre_motion_margin_s.is_finite() && self.pre_motion_margin_s >= 0.0) {
+            return Some(("pre_motion_margin_s", "must be a non-negative number"));
+        }
+        None
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Entry {
+    t_ns: u64,
+    accel: Vector3<f64>,
+    gyro: Vector3<f64>,
+}
+
+/// What one sample showed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImuVerdict {
+    /// Standstill according to this sample.
+    pub still: bool,
+    /// When the device stopped (for a new standstill) or started to move (for a new
+    /// motion), ns; otherwise the sample's time.
+    pub since_ns: u64,
+}
+
+/// The windowed variance detector. Allocates its ring once, at construction.
+#[derive(Debug, Clone)]
+pub struct ImuStandstill {
+    config: ImuStandstillConfig,
+    gravity_m_s2: f64,
+    ring: Vec<Entry>,
+    head: usize,
+    len: usize,
+    still: bool,
+}
+
+impl ImuStandstill {
+    /// A detector with nothing seen yet.
+    pub fn new(config: ImuStandstillConfig, gravity_m_s2: f64) -> Self {
+        Self { ring: vec![Entry::default(); config.window_capacity], head: 0, len: 0, still: false, gravity_m_s2, config }
+    }
+
+    /// The current decision.
+    pub fn is_still(&self) -> bool {
+        self.still
+    }
+
+    fn entry(&self, i: usize) -> &Entry {
+        // i = 0 is the oldest.
+        let cap = self.ring.len();
+        &self.ring[(self.head + cap - self.len + i) % cap]
+    }
+
+    /// Feeds one calibrated sample (body frame, m/s² and rad/s). Allocation-free.
+    pub fn push(&mut self, t_ns: u64, accel_m_s2: &Vector3<f64>, gyro_rad_s: &Vector3<f64>) -> ImuVerdict {
+        let cap = self.ring.len();
+        self.ring[self.head] = Entry { t_ns, accel: *accel_m_s2, gyro: *gyro_rad_s };
+        self.head = (self.head + 1) % cap;
+        self.len = (self.len + 1).min(cap);
+        let window_ns = (self.config.window_s * 1e9) as u64;
+        // Drop samples older than the window, but keep the one that spans its start, so a
+        // full window really covers `window_s`.
+        while self.len > 2 && t_ns.saturating_sub(self.entry(1).t_ns) >= window_ns {
+            self.len -= 1;
+        }
+        let full = t_ns.saturating_sub(self.entry(0).t_ns) >= window_ns || self.len == cap;
+        let n = self.len as f64;
+        let (mut sum_a, mut sum_w2) = (Vector3::zeros(), 0.0);
+        for i in 0..self.len {
+            let e = self.entry(i);
+            sum_a += e.accel;
+            sum_w2 += e.gyro.norm_squared();
+        }
+        let mean_a = sum_a / n;
+        let mut var_a = 0.0;
+        for i in 0..self.len {
+            var_a += (self.entry(i).accel - mean_a).norm_squared();
+        }
+        let accel_std = (var_a / n).sqrt();
+        let gyro_rms = (sum_w2 / n).sqrt();
+        let sample_still = accel_std < self.config.accel_std_m_s2
+            && gyro_rms < self.config.gyro_rms_rad_s
+            && (mean_a.norm() - self.gravity_m_s2).abs() < self.config.gravity_tolerance_m_s2;
+        let still = full && sample_still;
+        let since_ns = if still && !self.still {
+            self.entry(0).t_ns
+        } else if !still && self.still {
+            let margin_ns = (self.config.pre_motion_margin_s * 1e9) as u64;
+            let previous = if self.len >= 2 { self.entry(self.len - 2).t_ns } else { t_ns };
+            previous.saturating_sub(margin_ns)
+        } else {
+            t_ns
+        };
+        self.still = still;
+        ImuVerdict { still, since_ns }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn still_once_a_full_window_is_quiet_and_moving_at_the_first_jolt() {
+        let mut d = ImuStandstill::new(ImuStandstillConfig { pre_motion_margin_s: 0.0, ..ImuStandstillConfig::default() }, 9.81);
+        let g = Vector3::new(0.0, 0.0, 9.81);
+        let dt = 2_500_000u64; // 400 Hz
+        let mut first_still = None;
+        for k in 0..200u64 {
+            let v = d.push(k * dt, &g, &Vector3::new(0.01, 0.0, 0.0));
+            if v.still && first_still.is_none() {
+                first_still = Some((k, v.since_ns));
+            }
+        }
+        let (k, since) = first_still.expect("becomes still");
+        assert_eq!(k, 40, "0.1 s at 400 Hz");
+        assert_eq!(since, 0);
+        let v = d.push(200 * dt, &(g + Vector3::new(8.0, 0.0, 0.0)), &Vector3::zeros());
+        assert!(!v.still);
+        assert_eq!(v.since_ns, 199 * dt);
+    }
+
+    #[test]
+    fn a_steady_turn_is_not_a_standstill() {
+        let mut d = ImuStandstill::new(ImuStandstillConfig::default(), 9.81);
+        let g = Vector3::new(0.0, 0.0, 9.81);
+        let v = (0..400u64).map(|k| d.push(k * 2_500_000, &g, &Vector3::new(0.0, 0.0, 1.0))).last();
+        assert!(!v.expect("pushed").still);
+    }
+}
