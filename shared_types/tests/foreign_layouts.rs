@@ -1,5 +1,6 @@
-//! The C header `include/kestrel_types.h` must describe exactly the Rust layout: compile a
-//! program that prints every size and offset with a real C compiler and compare.
+//! The foreign mirrors of the payloads must describe exactly the Rust layout: the C header
+//! `include/kestrel_types.h` (compiled by a real C compiler) and the Python ctypes module
+//! `tools/python/kestrel/types.py` (run by a real Python) print every size and offset.
 
 use std::mem::{align_of, offset_of, size_of};
 use std::path::Path;
@@ -69,4 +70,67 @@ fn c_header_matches_rust_layout() {
         })
         .collect();
     assert_eq!(c, expected);
+}
+
+#[test]
+fn python_ctypes_mirrors_match_rust_layout() {
+    let expected = rust_layout();
+    let python_dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/python");
+    let script = r#"
+import ctypes, sys
+sys.path.insert(0, sys.argv[1])
+import kestrel.types as t
+for key in sys.argv[2:]:
+    ty, field = key.split(".")
+    cls = getattr(t, ty.removeprefix("kestrel_"))
+    if field == "size":
+        v = ctypes.sizeof(cls)
+    elif field == "align":
+        v = ctypes.alignment(cls)
+    else:
+        v = getattr(cls, field).offset
+    print(key, v)
+"#;
+    let out = Command::new("python3")
+        .arg("-c")
+        .arg(script)
+        .arg(&python_dir)
+        .args(expected.iter().map(|(k, _)| k.as_str()))
+        .output()
+        .expect("python3 is needed to check the Python mirrors");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let printed = String::from_utf8_lossy(&out.stdout);
+    let py: Vec<(String, usize)> = printed
+        .lines()
+        .map(|l| {
+            let (k, v) = l.rsplit_once(' ').expect("key value");
+            (k.to_string(), v.parse().expect("number"))
+        })
+        .collect();
+    assert_eq!(py, expected);
+}
+
+#[test]
+fn python_type_names_match_rust() {
+    use iceoryx2::prelude::ZeroCopySend;
+    let python_dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/python");
+    let script = "import sys; sys.path.insert(0, sys.argv[1]); import kestrel.types as t\n\
+for n in ['ImuSample','LidarScan','Pose','PoseChunkHeader','MotionEvent','WorldPoint','PointChunkHeader','Health']: print(getattr(t, n).type_name())";
+    let out = Command::new("python3").arg("-c").arg(script).arg(&python_dir).output().expect("python3");
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // SAFETY: type_name only returns a static string.
+    let rust = unsafe {
+        [
+            ImuSample::type_name(),
+            LidarScan::type_name(),
+            Pose::type_name(),
+            PoseChunkHeader::type_name(),
+            MotionEvent::type_name(),
+            WorldPoint::type_name(),
+            PointChunkHeader::type_name(),
+            Health::type_name(),
+        ]
+    };
+    let printed = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(printed.lines().collect::<Vec<_>>(), rust);
 }
