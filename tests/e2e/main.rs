@@ -2,3 +2,4 @@
 //! shared memory. Each area is a module; each test uses its own service prefix.
 
 mod bus;
+mod python;

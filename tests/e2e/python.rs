@@ -1,0 +1,34 @@
+//! Python consumers: the PyPI `iceoryx2` package with kestrel's ctypes mirrors, attached to
+//! services published by the real Rust processes.
+
+use std::process::Command;
+use std::time::Duration;
+
+use kestrel_tests::*;
+
+#[test]
+fn the_python_example_receives_every_imu_sample_in_order() {
+    let dir = scratch_dir("python_imu");
+    let prefix = unique_prefix("python_imu");
+    let config = bus_config(&dir, &prefix, "");
+    let example = repo_root().join("tools/python/examples/print_pose.py");
+    let consumer = Proc::spawn(
+        "print_pose.py",
+        Command::new(python()).arg(&example).args(["--prefix", &prefix, "--topic", "imu/raw", "--count", "300"]),
+    );
+    // The consumer opens (never creates) services, so it waits for the publisher.
+    let mut publisher = Proc::spawn(
+        "pub",
+        Command::new(bin("kestrel"))
+            .arg("--config")
+            .arg(&config)
+            .args(["pub", "imu/raw", "-n", "300", "--rate", "300", "--wait-subscribers", "1"]),
+    );
+    let lines = consumer.lines_until_eof(Duration::from_secs(30));
+    assert!(publisher.wait_timeout(Duration::from_secs(10)).is_some_and(|s| s.success()), "{}", publisher.stderr());
+    let seqs: Vec<u64> = lines
+        .iter()
+        .map(|l| l.rsplit(' ').next().and_then(|s| s.parse().ok()).unwrap_or_else(|| panic!("bad line {l}")))
+        .collect();
+    assert_eq!(seqs, (0..300).collect::<Vec<u64>>(), "python stderr: {}", consumer.stderr());
+}
