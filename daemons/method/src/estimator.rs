@@ -221,6 +221,7 @@ impl Estimator {
         let accel = self.calibration.accel(&Vector3::from(sample.accel_m_s2));
         let gyro = self.calibration.gyro(&Vector3::from(sample.gyro_rad_s));
         let mag = sample.has(ImuFlags::MAG_VALID).then(|| Vector3::from(sample.mag_ut)).filter(|m| m.iter().all(|v| v.is_finite()));
+        self.filter.set_moving(!self.detector.is_still());
         let world_from_body = self.filter.update(&gyro, &accel, mag.as_ref(), dt_s);
         let unbiased = gyro - self.filter.gyro_bias_rad_s();
         let transition = self.detector.push_imu(t_ns, &accel, &unbiased);

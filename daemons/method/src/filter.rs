@@ -32,7 +32,13 @@ pub enum GainScaling {
     PerSample,
 }
 
-/// Settings of the Valenti filter. Defaults are ROS's, with gains at 100 Hz scaled by `dt`.
+/// Settings of the Valenti filter. Defaults are ROS's gains, at 100 Hz and scaled by `dt`,
+/// except where kestrel knows more than the filter: the estimator tells it when the device
+/// moves, and while it moves the accelerometer is not trusted (`moving_gain_factor` 0); the
+/// gyro bias is re-estimated at standstills by the integrator, so the filter's own
+/// steady-state bias estimation is off (at 400 Hz its per-sample thresholds call the slow
+/// roll of a foot in stance "steady" and take it for bias). [`FilterConfig::ros`] is the ROS
+/// filter exactly.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FilterConfig {
@@ -57,6 +63,11 @@ pub struct FilterConfig {
     pub slerp_threshold: f64,
     /// Gravity used for the adaptive gain and the steady-state test, m/s² (ROS: 9.81).
     pub gravity_m_s2: f64,
+    /// Factor on both correction gains while the device moves (see
+    /// [`ValentiFilter::set_moving`]); 1 is the ROS filter. Beyond Valenti: during strong
+    /// motion (a foot swinging) the accelerometer is no gravity reference even when its
+    /// magnitude happens to be g, which is all the adaptive gain can see.
+    pub moving_gain_factor: f64,
     /// Steady state: `| |a| − g |` at most this, m/s² (ROS: 0.1).
     pub steady_accel_tolerance_m_s2: f64,
     /// Steady state: change of each gyro axis since the last sample at most this, rad/s
@@ -75,10 +86,11 @@ impl Default for FilterConfig {
             reference_rate_hz: 100.0,
             gain_scaling: GainScaling::ReferenceRate,
             adaptive_gain: true,
-            bias_estimation: true,
+            bias_estimation: false,
             use_mag: false,
             slerp_threshold: 0.0,
             gravity_m_s2: 9.81,
+            moving_gain_factor: 0.0,
             steady_accel_tolerance_m_s2: 0.1,
             steady_gyro_delta_rad_s: 0.01,
             steady_gyro_rad_s: 0.2,
@@ -94,6 +106,7 @@ impl FilterConfig {
             bias_estimation,
             adaptive_gain,
             gain_scaling: GainScaling::PerSample,
+            moving_gain_factor: 1.0,
             ..Self::default()
         }
     }
@@ -112,6 +125,9 @@ impl FilterConfig {
         }
         if !(self.reference_rate_hz.is_finite() && self.reference_rate_hz > 0.0) {
             return Some(("reference_rate_hz", "must be a positive number"));
+        }
+        if !(0.0..=1.0).contains(&self.moving_gain_factor) {
+            return Some(("moving_gain_factor", "must be in [0, 1]"));
         }
         if !(-1.0..=1.0).contains(&self.slerp_threshold) {
             return Some(("slerp_threshold", "must be in [-1, 1]"));
@@ -243,6 +259,7 @@ pub struct ValentiFilter {
     steady_state: bool,
     gyro_prev_rad_s: [f64; 3],
     gyro_bias_rad_s: [f64; 3],
+    moving: bool,
 }
 
 impl ValentiFilter {
@@ -255,7 +272,18 @@ impl ValentiFilter {
             steady_state: false,
             gyro_prev_rad_s: [0.0; 3],
             gyro_bias_rad_s: [0.0; 3],
+            moving: false,
         }
+    }
+
+    /// Tells the filter whether the device moves now (from a standstill detector); while it
+    /// does, the correction gains are scaled by `moving_gain_factor`.
+    pub fn set_moving(&mut self, moving: bool) {
+        self.moving = moving;
+    }
+
+    fn gain_factor(&self) -> f64 {
+        if self.moving { self.config.moving_gain_factor } else { 1.0 }
     }
 
     /// The settings in use.
@@ -322,7 +350,7 @@ impl ValentiFilter {
         if !(dt_s > 0.0) {
             return self.world_from_body();
         }
-        if self.config.bias_estimation {
+        if self.config.bias_estimation && !(self.moving && self.config.moving_gain_factor < 1.0) {
             self.update_bias(a, w, dt_s);
         }
         let q_pred = self.predict(w, dt_s);
@@ -332,7 +360,7 @@ impl ValentiFilter {
         let g = q_pred.conjugate().rotate(a_unit);
         let dw = ((g[2] + 1.0) * 0.5).sqrt();
         let dq_acc = Q { w: dw, x: -g[1] / (2.0 * dw), y: g[0] / (2.0 * dw), z: 0.0 };
-        let mut gain = step_gain(&self.config, self.config.gain_acc, dt_s);
+        let mut gain = step_gain(&self.config, self.config.gain_acc, dt_s) * self.gain_factor();
         if self.config.adaptive_gain {
             gain *= self.adaptive_factor(a);
         }
@@ -341,7 +369,7 @@ impl ValentiFilter {
         if let Some(m) = mag {
             let l = q.conjugate().rotate(m);
             let dq_mag = heading_delta(l);
-            let gain_mag = step_gain(&self.config, self.config.gain_mag, dt_s);
+            let gain_mag = step_gain(&self.config, self.config.gain_mag, dt_s) * self.gain_factor();
             q = q.mul(scale_delta(gain_mag, dq_mag, self.config.slerp_threshold));
         }
         self.body_from_world = q.normalized();

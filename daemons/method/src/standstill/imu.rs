@@ -36,10 +36,10 @@ impl Default for ImuStandstillConfig {
         Self {
             window_s: 0.1,
             window_capacity: 256,
-            accel_std_m_s2: 0.5,
-            gyro_rms_rad_s: 0.5,
+            accel_std_m_s2: 0.4,
+            gyro_rms_rad_s: 1.0,
             gravity_tolerance_m_s2: 1.0,
-            pre_motion_margin_s: 0.05,
+            pre_motion_margin_s: 0.0,
         }
     }
 }
@@ -187,7 +187,7 @@ mod tests {
     fn a_steady_turn_is_not_a_standstill() {
         let mut d = ImuStandstill::new(ImuStandstillConfig::default(), 9.81);
         let g = Vector3::new(0.0, 0.0, 9.81);
-        let v = (0..400u64).map(|k| d.push(k * 2_500_000, &g, &Vector3::new(0.0, 0.0, 1.0))).last();
+        let v = (0..400u64).map(|k| d.push(k * 2_500_000, &g, &Vector3::new(0.0, 0.0, 1.5))).last();
         assert!(!v.expect("pushed").still);
     }
 }

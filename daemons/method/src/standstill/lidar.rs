@@ -2,15 +2,17 @@
 //!
 //! Each revolution is binned into fixed angular bins (the mean range of the returns in a
 //! bin), so sensors whose points are not evenly spaced, or differ in count per revolution
-//! (YDLIDAR X2), compare bin by bin. For each bin the range changes between consecutive
-//! revolutions are summed over the last `i` revolutions; a bin within `ε` counts into
-//! `j_ε`, a bin without two consecutive returns in the window is faulty. Then
-//! `m = j_ε / (j − j_faulty)` and the device stands still while `m > threshold`.
+//! (YDLIDAR X2), compare bin by bin. A bin is unchanged when its range stayed within `ε`
+//! over the last `i` revolutions (the `i + 1` newest); it counts into `j_ε`. A bin with fewer
+//! than two returns in the window is faulty. Then `m = j_ε / (j − j_faulty)`, and the device
+//! stands still while `m > threshold`.
 //!
-//! The paper's eq. 8 sums signed changes, which telescope to the change over the window;
-//! here absolute changes are summed, so a bin that went away and came back does not count
-//! as unchanged ("distances which have not changed or barely changed in the last i
-//! measurements").
+//! "Within ε" is the spread (largest minus smallest range) over the window: every change
+//! between any two revolutions of the window, which includes the paper's eq. 8 sums of
+//! consecutive changes (they telescope to the change between the window's ends). Unlike a
+//! sum of absolute changes it does not add up the sensor's noise, so slow motion (a few
+//! cm/s, as in the real demo scans) still leaves the window, while a bin that went away and
+//! came back does not count as unchanged.
 //!
 //! Times: a standstill is decided when the window is full of unchanged revolutions, but the
 //! device had stopped by the end of the oldest revolution in the window, and that is the
@@ -35,7 +37,7 @@ pub struct LidarStandstillConfig {
 
 impl Default for LidarStandstillConfig {
     fn default() -> Self {
-        Self { bins: 360, revolutions: 5, epsilon_m: 0.1, threshold: 0.8 }
+        Self { bins: 360, revolutions: 10, epsilon_m: 0.1, threshold: 0.8 }
     }
 }
 
@@ -148,18 +150,18 @@ impl LidarStandstill {
         let eps = self.config.epsilon_m as f32;
         let (mut unchanged, mut usable) = (0usize, 0usize);
         for b in 0..self.config.bins {
-            let mut change = 0.0f32;
-            let mut pairs = 0;
-            for age in 0..rows - 1 {
-                let (new, old) = (self.row(age)[b], self.row(age + 1)[b]);
-                if new > 0.0 && old > 0.0 {
-                    change += (new - old).abs();
-                    pairs += 1;
+            let (mut lo, mut hi, mut returns) = (f32::INFINITY, f32::NEG_INFINITY, 0);
+            for age in 0..rows {
+                let r = self.row(age)[b];
+                if r > 0.0 {
+                    lo = lo.min(r);
+                    hi = hi.max(r);
+                    returns += 1;
                 }
             }
-            if pairs > 0 {
+            if returns >= 2 {
                 usable += 1;
-                if change < eps {
+                if hi - lo < eps {
                     unchanged += 1;
                 }
             }
@@ -209,7 +211,7 @@ mod tests {
 
     #[test]
     fn still_after_the_window_fills_with_the_stop_time_at_its_start() {
-        let mut d = LidarStandstill::new(LidarStandstillConfig::default());
+        let mut d = LidarStandstill::new(LidarStandstillConfig { revolutions: 5, ..LidarStandstillConfig::default() });
         let period = 100_000_000;
         let mut verdicts = Vec::new();
         // Moving 15 cm per revolution, then still from revolution 10 on.

@@ -6,3 +6,4 @@ mod data;
 // mod calibration_synthetic;
 mod valenti_ros;
 mod xio_drift;
+mod scan_standstill;

@@ -84,5 +84,5 @@ fn foot_mounted_walk_ends_near_its_start_with_drift_removal() {
     assert!(o.standstills > 20, "a stance at nearly every step: {}", o.standstills);
     assert!((18.0..30.0).contains(&o.path_m), "about 24 m walked: {:.1}", o.path_m);
     assert!(o.corrected_end_m < 0.15, "end {:.3} m from start", o.corrected_end_m);
-    assert!(o.raw_end_m > 10.0, "without drift removal far off: {:.1} m", o.raw_end_m);
+    assert!(o.raw_end_m > 5.0, "without drift removal far off: {:.1} m", o.raw_end_m);
 }
