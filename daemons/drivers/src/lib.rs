@@ -1,0 +1,42 @@
+//! kestrel's sensor drivers: streaming parsers for the LiDARs and IMUs kestrel users own,
+//! test encoders for their byte streams, and the device I/O (serial ports, USB) that feeds
+//! the parsers in `kestrel-imu` and `kestrel-lidar`.
+//!
+//! The parsers are pure: bytes (and the host time they were read at) go in, revolutions
+//! ([`kestrel_types::LidarScan`]) or samples ([`kestrel_types::ImuSample`]) come out in SI
+//! units with factory scaling only — no calibration, so a recording can be reprocessed.
+//! They allocate their buffers once, at creation, and nothing per frame; they
+//! resynchronise after garbage and count what they skipped ([`ParseStats`]); no input can
+//! make them panic (each has a cargo-fuzz target under `fuzz/`). Stamps follow the model
+//! of [`arrival`].
+//!
+//! | protocol | parser | link |
+//! | --- | --- | --- |
+//! | YDLIDAR X2/X4 family, 2- and 3-byte samples | [`ydlidar::YdlidarDecoder`] | serial 115200 |
+//! | LDROBOT LD06/LD19 | [`ld06::Ld06Decoder`] | serial 230400 |
+//! | WitMotion WT901 family | [`witmotion::WitmotionDecoder`] | serial 9600/115200 |
+//! | MAVLink HIGHRES_IMU, SCALED_IMU(2,3), RAW_IMU | [`mavlink_imu::MavlinkImuDecoder`] | serial 57600–921600 |
+//! | Phidgets Spatial 1044 HID reports | [`phidgets::PhidgetsDecoder`] | USB |
+//!
+//! Device I/O ([`serial`], [`usb`], feature `devices`, on by default) opens, reads,
+//! reopens with backoff and tracks link health; it never decodes.
+//!
+//! Not for: publishing (the daemons do that), calibration (`kestrel-method`), or
+//! configuring sensors (the drivers only listen, except where a protocol needs a request
+//! to start streaming).
+
+pub mod arrival;
+pub mod deframe;
+pub mod encode;
+pub mod ld06;
+pub mod mavlink_imu;
+pub mod phidgets;
+pub mod revolution;
+mod stats;
+pub mod witmotion;
+pub mod ydlidar;
+
+
+pub use arrival::ArrivalClock;
+pub use revolution::Rotation;
+pub use stats::ParseStats;
