@@ -3,7 +3,8 @@
 
 mod data;
 
-// mod calibration_synthetic;
+mod calibration_synthetic;
 mod valenti_ros;
 mod xio_drift;
 mod scan_standstill;
+mod estimator_pipeline;

@@ -2,42 +2,7 @@
 //! scans 0–30 and 334–359, moving in between (CCNY scan_tools demo bag).
 
 use kestrel_method::standstill::{LidarStandstill, LidarStandstillConfig};
-use kestrel_types::LidarScan;
-
-use crate::data;
-
-/// The demo's scans as kestrel revolutions (angle per point from the header line, point
-/// times from the time increment; 0, inf and NaN are no return).
-pub fn demo_scans() -> Vec<Box<LidarScan>> {
-    let path = data::path("scan_tools_demo/scan.csv");
-    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let header = text.lines().next().expect("header line");
-    let values: Vec<f64> = header
-        .split('=')
-        .nth(1)
-        .expect("values after =")
-        .split(',')
-        .map(|v| v.trim().parse().expect("number"))
-        .collect();
-    let (angle_min, increment, time_increment) = (values[0], values[2], values[3]);
-    data::numeric_rows("scan_tools_demo/scan.csv")
-        .iter()
-        .enumerate()
-        .map(|(k, row)| {
-            let n = row[2] as usize;
-            let mut scan = LidarScan::boxed();
-            scan.stamp_ns = (row[0] * 1e9).round() as u64;
-            scan.seq = k as u64;
-            scan.duration_ns = ((n.saturating_sub(1)) as f64 * time_increment * 1e9) as u64;
-            for (i, &r) in row[3..3 + n].iter().enumerate() {
-                let range = if r.is_finite() && r > 0.0 { r as f32 } else { 0.0 };
-                let t = (i as f64 * time_increment * 1e9) as u32;
-                scan.push(t, (angle_min + i as f64 * increment) as f32, range, 0);
-            }
-            scan
-        })
-        .collect()
-}
+use crate::data::demo_scans;
 
 #[test]
 fn real_scans_are_still_at_both_ends_and_moving_between() {

@@ -1,0 +1,68 @@
+//! The whole estimator on real scans (and a synthetic IMU on the same clock) in LiDAR mode:
+//! standstills where the scans are at rest, every IMU sample once in the corrected
+//! trajectory, and every scan's points in the world.
+
+use kestrel_method::estimator::replay;
+use kestrel_method::{Calibration, Estimator, EstimatorConfig, EstimatorSink};
+use kestrel_types::{MotionEvent, MotionEventKind, PointChunkHeader, Pose, WorldPoint};
+
+use crate::data::lidar_scenario;
+
+#[derive(Default)]
+struct Collect {
+    events: Vec<MotionEvent>,
+    corrected: Vec<Pose>,
+    chunks: Vec<PointChunkHeader>,
+    points: Vec<WorldPoint>,
+}
+
+impl EstimatorSink for Collect {
+    fn motion(&mut self, e: &MotionEvent) {
+        self.events.push(*e);
+    }
+    fn corrected(&mut self, p: &[Pose]) {
+        self.corrected.extend_from_slice(p);
+    }
+    fn points(&mut self, h: &PointChunkHeader, p: &[WorldPoint]) {
+        self.chunks.push(*h);
+        self.points.extend_from_slice(p);
+    }
+}
+
+#[test]
+fn lidar_mode_corrects_between_real_standstills_and_places_every_scan() {
+    let (imu, scans) = lidar_scenario();
+    let total_returns: usize = scans.iter().map(|s| s.returns().count()).sum();
+    let n_imu = imu.len();
+    let stop_ns = scans[332].stamp_ns + scans[332].duration_ns;
+    let moved_from_ns = scans[31].stamp_ns;
+    let mut estimator = Estimator::new(EstimatorConfig::default(), &Calibration::identity()).expect("defaults are valid");
+    let mut sink = Collect::default();
+    let mut live = Vec::new();
+    replay(&mut estimator, imu, scans.iter(), &mut sink, |l, _| live.push(*l), |e| panic!("{e}"));
+
+    let kinds: Vec<_> = sink.events.iter().map(|e| (e.event_kind(), e.event_time_ns)).collect();
+    assert_eq!(sink.events.len(), 3, "{kinds:?}");
+    assert_eq!(sink.events[0].event_kind(), Some(MotionEventKind::StandstillBegan));
+    assert_eq!(sink.events[1].event_kind(), Some(MotionEventKind::StandstillEnded));
+    assert_eq!(sink.events[2].event_kind(), Some(MotionEventKind::StandstillBegan));
+    let end = &sink.events[1];
+    assert!(end.event_time_ns >= moved_from_ns - 200_000_000 && end.event_time_ns < moved_from_ns + 500_000_000, "{kinds:?}");
+    let stop = &sink.events[2];
+    assert!(stop.event_time_ns.abs_diff(stop_ns) < 300_000_000, "stopped at {} vs {}", stop.event_time_ns, stop_ns);
+    assert!(stop.stamp_ns > stop.event_time_ns + 900_000_000, "decided a window later");
+    assert!(stop.phase_samples > 10_000, "k = {}", stop.phase_samples);
+
+    // Corrected: every sample once, in order, at rest at the stop.
+    assert_eq!(sink.corrected.len(), n_imu);
+    assert!(sink.corrected.windows(2).all(|w| w[1].stamp_ns > w[0].stamp_ns));
+    let at_stop = sink.corrected.iter().find(|p| p.stamp_ns >= stop.event_time_ns).expect("stop pose");
+    assert!(at_stop.velocity_m_s.iter().all(|v| *v == 0.0));
+    assert_eq!(live.len(), n_imu);
+
+    // Every return placed once, in scan order.
+    assert_eq!(sink.points.len(), total_returns);
+    assert!(sink.chunks.windows(2).all(|w| w[1].seq == w[0].seq + 1));
+    assert_eq!(estimator.stats().dropped_points, 0);
+    assert_eq!(estimator.stats().dropped_scans, 0);
+}

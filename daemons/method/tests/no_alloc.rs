@@ -1,0 +1,121 @@
+//! The hot paths allocate nothing after start-up: a counting global allocator watches
+//! `push_imu` and `push_scan` through standstills, corrections, releases and projections.
+//! Its own test binary, since a global allocator is per binary.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use kestrel_method::{Calibration, Estimator, EstimatorConfig, EstimatorSink};
+use kestrel_types::{MotionEvent, PointChunkHeader, Pose, WorldPoint};
+
+#[path = "method/data.rs"]
+mod data;
+
+struct Counting;
+
+thread_local! {
+    static WATCHING: Cell<bool> = const { Cell::new(false) };
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+}
+
+fn count() {
+    let _ = WATCHING.try_with(|w| {
+        if w.get() {
+            let _ = ALLOCATIONS.try_with(|a| a.set(a.get() + 1));
+        }
+    });
+}
+
+// SAFETY: forwards every call to the system allocator unchanged; only counts.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        count();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        count();
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        count();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Counts what it is given without allocating.
+#[derive(Default)]
+struct Tally {
+    events: usize,
+    poses: usize,
+    points: usize,
+}
+
+impl EstimatorSink for Tally {
+    fn motion(&mut self, _: &MotionEvent) {
+        self.events += 1;
+    }
+    fn corrected(&mut self, p: &[Pose]) {
+        self.poses += p.len();
+    }
+    fn points(&mut self, _: &PointChunkHeader, p: &[WorldPoint]) {
+        self.points += p.len();
+    }
+}
+
+fn watched<R>(f: impl FnOnce() -> R) -> (R, u64) {
+    ALLOCATIONS.with(|a| a.set(0));
+    WATCHING.with(|w| w.set(true));
+    let r = f();
+    WATCHING.with(|w| w.set(false));
+    (r, ALLOCATIONS.with(|a| a.get()))
+}
+
+fn run_watched(config: EstimatorConfig) -> (Tally, u64) {
+    let (imu, scans) = data::lidar_scenario();
+    let mut estimator = Estimator::new(config, &Calibration::identity()).expect("valid");
+    let mut sink = Tally::default();
+    let ((), allocations) = watched(|| {
+        let mut next_scan = 0;
+        for sample in &imu {
+            while next_scan < scans.len() && scans[next_scan].stamp_ns + scans[next_scan].duration_ns <= sample.stamp_ns {
+                estimator.push_scan(&scans[next_scan], &mut sink);
+                next_scan += 1;
+            }
+            let _ = estimator.push_imu(sample, &mut sink);
+        }
+        estimator.finish(&mut sink);
+    });
+    (sink, allocations)
+}
+
+#[test]
+fn the_watcher_sees_allocations() {
+    let (v, n) = watched(|| vec![1u8; 10]);
+    assert_eq!(v.len(), 10);
+    assert!(n >= 1);
+}
+
+#[test]
+fn push_imu_and_push_scan_allocate_nothing_after_new() {
+    let (sink, allocations) = run_watched(EstimatorConfig::default());
+    assert!(sink.events >= 3 && sink.poses > 10_000 && sink.points > 100_000, "the run did the work: {} {} {}", sink.events, sink.poses, sink.points);
+    assert_eq!(allocations, 0);
+}
+
+#[test]
+fn overflowing_buffers_allocate_nothing_either() {
+    // A phase buffer of 2 s and a scan buffer of 20 scans: the 30 s motion overflows both.
+    let mut config = EstimatorConfig::default();
+    config.integrator.max_phase_samples = 800;
+    config.scans.max_scans = 20;
+    config.scans.max_points = 20 * 700;
+    let (sink, allocations) = run_watched(config);
+    assert!(sink.poses > 10_000);
+    assert_eq!(allocations, 0);
+}
