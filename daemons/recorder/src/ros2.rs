@@ -1,0 +1,379 @@
+//! The ROS 2 channels: kestrel samples as standard ROS 2 messages in CDR, with `ros2msg`
+//! schemas, so Foxglove, the Python `mcap-ros2-support` reader and ROS 2 tools open a
+//! recording without knowing kestrel.
+//!
+//! | kestrel topic | ROS 2 type | frame_id |
+//! | --- | --- | --- |
+//! | `imu/raw` | `sensor_msgs/msg/Imu` (no orientation: `orientation_covariance[0] = -1`) | `body` |
+//! | `lidar/scan` | `sensor_msgs/msg/PointCloud2`, one point per measurement | `lidar` |
+//! | `pose/live` | `geometry_msgs/msg/PoseStamped` | `world` |
+//! | `pose/corrected` | `geometry_msgs/msg/PoseStamped`, one message per pose of a chunk | `world` |
+//! | `points`, `map` | `sensor_msgs/msg/PointCloud2` (`x y z intensity`, float32) | `world` |
+//!
+//! Scans are `PointCloud2`, not `LaserScan`: `LaserScan` needs evenly spaced angles, and
+//! triangulation LiDARs such as the YDLIDAR X2 are not evenly spaced. Each scan point has
+//! the fields `x y z intensity range angle` (float32) and `t` (uint32, ns after the header
+//! stamp, the convention LiDAR-inertial tools read); a point without a return has
+//! `x = y = z = NaN` and `range = 0`, so indices still match the kestrel scan.
+//!
+//! Header stamps are the samples' `CLOCK_MONOTONIC` stamps (time since boot, not UTC).
+
+use kestrel_types::{ImuFlags, ImuSample, LidarScan, PointChunkHeader, Pose, WorldPoint};
+use serde::Serialize;
+
+/// MCAP message encoding of the ROS 2 channels.
+pub const MESSAGE_ENCODING: &str = "cdr";
+/// MCAP schema encoding of the ROS 2 channels.
+pub const SCHEMA_ENCODING: &str = "ros2msg";
+/// `frame_id` of IMU messages: the IMU's (accelerometer's) axes, which kestrel takes as body.
+pub const BODY_FRAME: &str = "body";
+/// `frame_id` of scans.
+pub const LIDAR_FRAME: &str = "lidar";
+/// `frame_id` of poses and world-frame points.
+pub const WORLD_FRAME: &str = "world";
+
+/// CDR encapsulation header: plain CDR, little-endian.
+const CDR_LE: [u8; 4] = [0x00, 0x01, 0x00, 0x00];
+
+const SEPARATOR: &str = "================================================================================\n";
+const TIME: &str = "MSG: builtin_interfaces/Time\nint32 sec\nuint32 nanosec\n";
+const HEADER: &str = "MSG: std_msgs/Header\nbuiltin_interfaces/Time stamp\nstring frame_id\n";
+const VECTOR3: &str = "MSG: geometry_msgs/Vector3\nfloat64 x\nfloat64 y\nfloat64 z\n";
+const QUATERNION: &str = "MSG: geometry_msgs/Quaternion\nfloat64 x\nfloat64 y\nfloat64 z\nfloat64 w\n";
+const POINT: &str = "MSG: geometry_msgs/Point\nfloat64 x\nfloat64 y\nfloat64 z\n";
+const POSE: &str = "MSG: geometry_msgs/Pose\nPoint position\nQuaternion orientation\n";
+const POINT_FIELD: &str = "MSG: sensor_msgs/PointField\nuint8 INT8=1\nuint8 UINT8=2\nuint8 INT16=3\nuint8 UINT16=4\n\
+uint8 INT32=5\nuint8 UINT32=6\nuint8 FLOAT32=7\nuint8 FLOAT64=8\nstring name\nuint32 offset\nuint8 datatype\nuint32 count\n";
+
+fn with_dependencies(main: &str, deps: &[&str]) -> String {
+    let mut text = main.to_string();
+    for dep in deps {
+        text.push_str(SEPARATOR);
+        text.push_str(dep);
+    }
+    text
+}
+
+/// A ROS 2 message type kestrel writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RosType {
+    /// `sensor_msgs/msg/Imu`.
+    Imu,
+    /// `sensor_msgs/msg/PointCloud2`.
+    PointCloud2,
+    /// `geometry_msgs/msg/PoseStamped`.
+    PoseStamped,
+}
+
+impl RosType {
+    /// The schema name, e.g. `sensor_msgs/msg/Imu`.
+    pub fn name(self) -> &'static str {
+        match self {
+            RosType::Imu => "sensor_msgs/msg/Imu",
+            RosType::PointCloud2 => "sensor_msgs/msg/PointCloud2",
+            RosType::PoseStamped => "geometry_msgs/msg/PoseStamped",
+        }
+    }
+
+    /// The `ros2msg` schema text with every dependency, as rosbag2 writes it.
+    pub fn schema(self) -> String {
+        match self {
+            RosType::Imu => with_dependencies(
+                "std_msgs/Header header\ngeometry_msgs/Quaternion orientation\nfloat64[9] orientation_covariance\n\
+geometry_msgs/Vector3 angular_velocity\nfloat64[9] angular_velocity_covariance\n\
+geometry_msgs/Vector3 linear_acceleration\nfloat64[9] linear_acceleration_covariance\n",
+                &[HEADER, TIME, QUATERNION, VECTOR3],
+            ),
+            RosType::PointCloud2 => with_dependencies(
+                "std_msgs/Header header\nuint32 height\nuint32 width\nPointField[] fields\nbool is_bigendian\n\
+uint32 point_step\nuint32 row_step\nuint8[] data\nbool is_dense\n",
+                &[HEADER, TIME, POINT_FIELD],
+            ),
+            RosType::PoseStamped => with_dependencies(
+                "std_msgs/Header header\ngeometry_msgs/Pose pose\n",
+                &[HEADER, TIME, POSE, POINT, QUATERNION],
+            ),
+        }
+    }
+}
+
+/// A ROS 2 message that cannot be serialised (only a failing writer can cause it; writing
+/// to a `Vec` does not fail).
+#[derive(Debug, thiserror::Error)]
+#[error("CDR serialisation failed: {0}")]
+pub struct EncodeError(String);
+
+#[derive(Serialize)]
+struct Time {
+    sec: i32,
+    nanosec: u32,
+}
+
+impl Time {
+    fn from_ns(ns: u64) -> Self {
+        // CLOCK_MONOTONIC seconds fit i32 for 68 years of uptime.
+        Self { sec: (ns / 1_000_000_000).min(i32::MAX as u64) as i32, nanosec: (ns % 1_000_000_000) as u32 }
+    }
+}
+
+#[derive(Serialize)]
+struct Header<'a> {
+    stamp: Time,
+    frame_id: &'a str,
+}
+
+#[derive(Serialize)]
+struct Vector3 {
+    x: f64,
+    y: f64,
+    z: f64,
+}
+
+#[derive(Serialize)]
+struct Quaternion {
+    x: f64,
+    y: f64,
+    z: f64,
+    w: f64,
+}
+
+#[derive(Serialize)]
+struct Imu<'a> {
+    header: Header<'a>,
+    orientation: Quaternion,
+    orientation_covariance: [f64; 9],
+    angular_velocity: Vector3,
+    angular_velocity_covariance: [f64; 9],
+    linear_acceleration: Vector3,
+    linear_acceleration_covariance: [f64; 9],
+}
+
+#[derive(Serialize)]
+struct RosPose {
+    position: Vector3,
+    orientation: Quaternion,
+}
+
+#[derive(Serialize)]
+struct PoseStamped<'a> {
+    header: Header<'a>,
+    pose: RosPose,
+}
+
+#[derive(Serialize)]
+struct PointField {
+    name: &'static str,
+    offset: u32,
+    datatype: u8,
+    count: u32,
+}
+
+const FLOAT32: u8 = 7;
+const UINT32: u8 = 6;
+
+#[derive(Serialize)]
+struct PointCloud2<'a> {
+    header: Header<'a>,
+    height: u32,
+    width: u32,
+    fields: &'a [PointField],
+    is_bigendian: bool,
+    point_step: u32,
+    row_step: u32,
+    #[serde(with = "serde_bytes")]
+    data: &'a [u8],
+    is_dense: bool,
+}
+
+const SCAN_FIELDS: [PointField; 7] = [
+    PointField { name: "x", offset: 0, datatype: FLOAT32, count: 1 },
+    PointField { name: "y", offset: 4, datatype: FLOAT32, count: 1 },
+    PointField { name: "z", offset: 8, datatype: FLOAT32, count: 1 },
+    PointField { name: "intensity", offset: 12, datatype: FLOAT32, count: 1 },
+    PointField { name: "range", offset: 16, datatype: FLOAT32, count: 1 },
+    PointField { name: "angle", offset: 20, datatype: FLOAT32, count: 1 },
+    PointField { name: "t", offset: 24, datatype: UINT32, count: 1 },
+];
+const SCAN_POINT_STEP: u32 = 28;
+
+// WorldPoint is exactly `x y z intensity` as float32, so its bytes are the cloud's data.
+const WORLD_FIELDS: [PointField; 4] = [
+    PointField { name: "x", offset: 0, datatype: FLOAT32, count: 1 },
+    PointField { name: "y", offset: 4, datatype: FLOAT32, count: 1 },
+    PointField { name: "z", offset: 8, datatype: FLOAT32, count: 1 },
+    PointField { name: "intensity", offset: 12, datatype: FLOAT32, count: 1 },
+];
+const _: () = assert!(core::mem::size_of::<WorldPoint>() == 16);
+
+/// Serialises kestrel samples as ROS 2 CDR messages into reused buffers: after the first
+/// few samples nothing is allocated.
+#[derive(Debug, Default)]
+pub struct RosEncoder {
+    cloud: Vec<u8>,
+}
+
+fn serialize<T: Serialize>(value: &T, out: &mut Vec<u8>) -> Result<(), EncodeError> {
+    out.clear();
+    out.extend_from_slice(&CDR_LE);
+    // Alignment in CDR counts from after the encapsulation header; the serializer counts
+    // from its own start, which is exactly there.
+    cdr_encoding::to_writer::<T, byteorder::LittleEndian, _>(&mut *out, value).map_err(|e| EncodeError(e.to_string()))
+}
+
+fn quaternion(world_from_body: [f64; 4]) -> Quaternion {
+    let [w, x, y, z] = world_from_body;
+    Quaternion { x, y, z, w }
+}
+
+impl RosEncoder {
+    /// An encoder with empty buffers.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// `sensor_msgs/msg/Imu` of a raw sample: no orientation (covariance[0] = -1), an
+    /// invalid gyro or accelerometer marked the same way, other covariances unknown (0).
+    pub fn imu(&mut self, s: &ImuSample, out: &mut Vec<u8>) -> Result<(), EncodeError> {
+        let unknown = [0.0; 9];
+        let mut absent = [0.0; 9];
+        absent[0] = -1.0;
+        let msg = Imu {
+            header: Header { stamp: Time::from_ns(s.stamp_ns), frame_id: BODY_FRAME },
+            orientation: Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 0.0 },
+            orientation_covariance: absent,
+            angular_velocity: Vector3 { x: s.gyro_rad_s[0], y: s.gyro_rad_s[1], z: s.gyro_rad_s[2] },
+            angular_velocity_covariance: if s.has(ImuFlags::GYRO_VALID) { unknown } else { absent },
+            linear_acceleration: Vector3 { x: s.accel_m_s2[0], y: s.accel_m_s2[1], z: s.accel_m_s2[2] },
+            linear_acceleration_covariance: if s.has(ImuFlags::ACCEL_VALID) { unknown } else { absent },
+        };
+        serialize(&msg, out)
+    }
+
+    /// `sensor_msgs/msg/PointCloud2` of a scan in the LiDAR frame (see the module doc).
+    pub fn scan(&mut self, scan: &LidarScan, out: &mut Vec<u8>) -> Result<(), EncodeError> {
+        let n = scan.len();
+        self.cloud.clear();
+        self.cloud.reserve(n * SCAN_POINT_STEP as usize);
+        let mut dense = true;
+        for i in 0..n {
+            let (angle, range) = (scan.angle_rad[i], scan.range_m[i]);
+            let (x, y) = if range > 0.0 {
+                let (s, c) = angle.sin_cos();
+                (range * c, range * s)
+            } else {
+                dense = false;
+                (f32::NAN, f32::NAN)
+            };
+            let z = if range > 0.0 { 0.0f32 } else { f32::NAN };
+            for v in [x, y, z, f32::from(scan.intensity[i]), range, angle] {
+                self.cloud.extend_from_slice(&v.to_le_bytes());
+            }
+            self.cloud.extend_from_slice(&scan.time_offset_ns[i].to_le_bytes());
+        }
+        let msg = PointCloud2 {
+            header: Header { stamp: Time::from_ns(scan.stamp_ns), frame_id: LIDAR_FRAME },
+            height: 1,
+            width: n as u32,
+            fields: &SCAN_FIELDS,
+            is_bigendian: false,
+            point_step: SCAN_POINT_STEP,
+            row_step: SCAN_POINT_STEP * n as u32,
+            data: &self.cloud,
+            is_dense: dense,
+        };
+        serialize(&msg, out)
+    }
+
+    /// `geometry_msgs/msg/PoseStamped` of a pose in the world frame.
+    pub fn pose(&mut self, p: &Pose, out: &mut Vec<u8>) -> Result<(), EncodeError> {
+        let msg = PoseStamped {
+            header: Header { stamp: Time::from_ns(p.stamp_ns), frame_id: WORLD_FRAME },
+            pose: RosPose {
+                position: Vector3 { x: p.position_m[0], y: p.position_m[1], z: p.position_m[2] },
+                orientation: quaternion(p.world_from_body),
+            },
+        };
+        serialize(&msg, out)
+    }
+
+    /// `sensor_msgs/msg/PointCloud2` of a chunk of world points, stamped with the chunk's
+    /// last stamp.
+    pub fn points(&mut self, header: &PointChunkHeader, points: &[WorldPoint], out: &mut Vec<u8>) -> Result<(), EncodeError> {
+        self.cloud.clear();
+        let mut dense = true;
+        for p in points {
+            dense &= p.position_m.iter().all(|v| v.is_finite());
+            for v in [p.position_m[0], p.position_m[1], p.position_m[2], p.intensity] {
+                self.cloud.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        let n = points.len() as u32;
+        let msg = PointCloud2 {
+            header: Header { stamp: Time::from_ns(header.last_stamp_ns), frame_id: WORLD_FRAME },
+            height: 1,
+            width: n,
+            fields: &WORLD_FIELDS,
+            is_bigendian: false,
+            point_step: 16,
+            row_step: 16 * n,
+            data: &self.cloud,
+            is_dense: dense,
+        };
+        serialize(&msg, out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn imu_is_cdr_with_the_ros_layout() {
+        let mut enc = RosEncoder::new();
+        let mut out = Vec::new();
+        let s = ImuSample::new(3_500_000_001, 1, [0.1, 0.2, 0.3], [0.0, 0.0, 9.81]);
+        enc.imu(&s, &mut out).expect("encodes");
+        assert_eq!(&out[..4], &CDR_LE);
+        // stamp: sec 3, nanosec 500000001
+        assert_eq!(&out[4..8], &3i32.to_le_bytes());
+        assert_eq!(&out[8..12], &500_000_001u32.to_le_bytes());
+        // frame_id "body": length 5 with the NUL.
+        assert_eq!(&out[12..16], &5u32.to_le_bytes());
+        assert_eq!(&out[16..21], b"body\0");
+        // Header 4+4+4+5 = 17 bytes of body; the quaternion aligns to 8: body offset 24.
+        let q_at = 4 + 24;
+        assert_eq!(&out[q_at..q_at + 8], &0f64.to_le_bytes());
+        // 4 quaternion + 9 cov + 3 gyro + 9 cov + 3 accel + 9 cov doubles follow.
+        assert_eq!(out.len(), q_at + 37 * 8);
+        let cov_at = q_at + 32;
+        assert_eq!(&out[cov_at..cov_at + 8], &(-1f64).to_le_bytes());
+        let gyro_at = cov_at + 72;
+        assert_eq!(&out[gyro_at..gyro_at + 8], &0.1f64.to_le_bytes());
+    }
+
+    #[test]
+    fn scan_cloud_has_a_point_per_measurement() {
+        let mut scan = LidarScan::boxed();
+        scan.push(0, 0.0, 2.0, 5);
+        scan.push(10, core::f32::consts::FRAC_PI_2, 0.0, 0);
+        let mut enc = RosEncoder::new();
+        let mut out = Vec::new();
+        enc.scan(&scan, &mut out).expect("encodes");
+        assert_eq!(enc.cloud.len(), 2 * SCAN_POINT_STEP as usize);
+        assert_eq!(&enc.cloud[0..4], &2.0f32.to_le_bytes());
+        assert!(f32::from_le_bytes([enc.cloud[28], enc.cloud[29], enc.cloud[30], enc.cloud[31]]).is_nan());
+        assert_eq!(&enc.cloud[52..56], &10u32.to_le_bytes());
+        // The data block is the message's tail, before the final is_dense byte.
+        let tail = &out[out.len() - 1 - enc.cloud.len()..out.len() - 1];
+        assert_eq!(tail, &enc.cloud[..]);
+        assert_eq!(out[out.len() - 1], 0, "not dense: a point has no return");
+    }
+
+    #[test]
+    fn schemas_carry_their_dependencies() {
+        let s = RosType::PoseStamped.schema();
+        assert!(s.starts_with("std_msgs/Header header\n"));
+        assert!(s.contains("MSG: geometry_msgs/Quaternion\n"));
+        assert!(RosType::PointCloud2.schema().contains("MSG: sensor_msgs/PointField\n"));
+    }
+}
