@@ -28,20 +28,36 @@ pub struct Context<C> {
     pub systemd: Systemd,
 }
 
-#[derive(Debug, Parser)]
-struct Cli {
+#[derive(Parser)]
+struct Cli<A: clap::Args> {
     #[command(flatten)]
     daemon: DaemonArgs,
+    #[command(flatten)]
+    extra: A,
 }
+
+/// The extra arguments of a daemon that takes none besides `--config`.
+#[derive(Debug, Clone, Copy, Default, clap::Args)]
+pub struct NoArgs {}
+
+/// What a daemon body returns.
+pub type BodyResult = Result<(), Box<dyn std::error::Error + Send + Sync>>;
 
 /// Runs a daemon: parses `--config`, sets up logging, loads and validates the
 /// configuration, creates the node `name`, calls `body`, and reports STOPPING. Errors are
 /// reported once, here, and give exit code 1; a configuration error gives exit code 2.
-pub fn main<C: DaemonConfig>(
+pub fn main<C: DaemonConfig>(name: &str, body: impl FnOnce(&mut Context<C>) -> BodyResult) -> ExitCode {
+    main_with_args::<C, NoArgs>(name, |ctx, _| body(ctx))
+}
+
+/// [`main`] for a daemon with command-line arguments of its own: `A` (a `clap::Args`) is
+/// parsed together with `--config` in one pass and handed to `body`, which applies it
+/// (e.g. `--port` overriding the configured port) before it opens anything.
+pub fn main_with_args<C: DaemonConfig, A: clap::Args>(
     name: &str,
-    body: impl FnOnce(&mut Context<C>) -> Result<(), Box<dyn std::error::Error + Send + Sync>>,
+    body: impl FnOnce(&mut Context<C>, A) -> BodyResult,
 ) -> ExitCode {
-    let cli = Cli::parse_from(std::env::args_os());
+    let cli = Cli::<A>::parse_from(std::env::args_os());
     crate::logging::init("info");
     shutdown::install();
     let config: C = match config::load(cli.daemon.config.as_deref()) {
@@ -61,7 +77,7 @@ pub fn main<C: DaemonConfig>(
     };
     let mut ctx = Context { config, bus, systemd: Systemd::from_env() };
     tracing::info!(daemon = name, prefix = %ctx.bus.prefix(), "starting");
-    let result = body(&mut ctx);
+    let result = body(&mut ctx, cli.extra);
     ctx.systemd.stopping();
     match result {
         Ok(()) => {
