@@ -1,0 +1,48 @@
+//! Ground truth for kestrel: a simulated 3D building, a person walking through it with the
+//! device on a backpack (or holding it still in many orientations for calibration), and
+//! models of the IMU (Phidgets 1044) and the 2D LiDAR (YDLIDAR X2) that are physically
+//! consistent with that motion.
+//!
+//! - [`Scenario`]: a [`World`] and a [`Motion`]; `corridor` (the paper's experiment),
+//!   `loop` (closed walk) and `static-poses` (for `kestrel calibrate`).
+//! - [`Simulation`]: a scenario with a simulated IMU device (`--device`, its systematic
+//!   errors) and a noise seed (`--seed`); its [`ImuStream`] and [`LidarStream`] give the
+//!   samples a driver would publish ([`kestrel_types::ImuSample`], [`kestrel_types::LidarScan`]),
+//!   one at a time, allocation-free, for offline runs and for live ones ([`live`]).
+//! - [`output`]: the files of `kestrel sim`: the recording, the true trajectory, the true
+//!   cloud and the true calibration (written with `kestrel-method`'s [`Calibration`] type, so
+//!   the format cannot drift from what `kestrel calibrate` writes).
+//!
+//! Physical consistency: the trajectory is built from closed-form functions of time whose
+//! derivatives are exact ([`jet`]), the accelerometer reads `Rᵀ (a − g)` and the gyro the
+//! body rate, and the IMU's systematic errors are the exact inverse of the calibration model
+//! `a = T_a K_a (raw − b_a)`. Deterministic: the same scenario, seed and device give the same
+//! bytes (seeded ChaCha streams, no hash-map order, no wall clock).
+//!
+//! Not for: estimation, evaluation (`kestrel-eval`), or the bus (the daemons publish what
+//! the streams give them).
+//!
+//! [`Calibration`]: kestrel_method::Calibration
+
+pub mod geometry;
+pub mod imu;
+pub mod jet;
+pub mod lidar;
+pub mod live;
+pub mod motion;
+pub mod output;
+pub mod path;
+pub mod poses;
+mod rng;
+pub mod scenario;
+pub mod simulation;
+pub mod walk;
+pub mod world;
+pub mod worlds;
+
+pub use imu::{DeviceErrorParams, ImuDevice, ImuParams, ImuStream, STANDARD_GRAVITY_M_S2};
+pub use lidar::{LidarParams, LidarStream};
+pub use motion::{BodyState, Motion};
+pub use scenario::{Scenario, ScenarioName, ScenarioOptions};
+pub use simulation::{DEFAULT_BASE_STAMP_NS, SimConfig, SimEvent, Simulation};
+pub use world::World;

@@ -1,0 +1,232 @@
+//! The 2D LiDAR model: a YDLIDAR X2 by default.
+//!
+//! A triangulation scanner: a sample every 1/3000 s while the head turns at about 6 Hz
+//! (≈ 500 points per revolution, the motor speed varying a little from one revolution to
+//! the next), 0.12–8 m. Each sample is a ray cast from where the body is at that sample's own
+//! time, so the device moving during a revolution distorts the scan as it does in reality.
+//! No return past the range, below the minimum range, on glass, at grazing incidence, or at
+//! random (dark spots, speckle). Range noise grows with the square of the range, as
+//! triangulation's does, and the range is quantised to the X2's 0.25 mm.
+//!
+//! The X2 reports each sample's angle before the distance-dependent parallax correction of
+//! its triangulation optics, `atan(21.8 (155.3 − d) / (155.3 d))` (d in mm, the YDLIDAR
+//! protocol), which its driver applies. The model leaves a fraction of that correction in the
+//! published angle (the unit's optics differ from the nominal ones), so angles carry a
+//! distance-dependent error and are unevenly spaced, as real X2 scans are.
+//!
+//! Published scans follow `kestrel_types::LidarScan`: counter-clockwise angles from +x in the
+//! LiDAR frame, per-point time offsets from the first point, range 0 for no return.
+
+use std::f64::consts::TAU;
+use std::sync::Arc;
+
+use kestrel_types::{LidarScan, clock};
+use nalgebra::{Isometry3, Point3, Vector3};
+
+use crate::geometry::Material;
+use crate::motion::Motion;
+use crate::rng::{Rand, Stream};
+use crate::world::World;
+
+/// The scanner's sampling, range and error figures.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LidarParams {
+    /// Samples per second.
+    pub sample_rate_hz: f64,
+    /// Head revolutions per second.
+    pub rotation_hz: f64,
+    /// Relative σ of each revolution's speed around `rotation_hz`.
+    pub rotation_jitter: f64,
+    /// Shortest range that returns, m.
+    pub range_min_m: f64,
+    /// Longest range that returns, m.
+    pub range_max_m: f64,
+    /// Range noise σ at zero range, m.
+    pub range_noise_m: f64,
+    /// Range noise σ growth with the square of the range, 1/m (σ = a + b r²).
+    pub range_noise_per_m2: f64,
+    /// Range quantisation, m (0: none).
+    pub range_resolution_m: f64,
+    /// Angle noise σ, rad.
+    pub angle_noise_rad: f64,
+    /// Fraction of the parallax correction left in the published angle.
+    pub parallax_residual: f64,
+    /// Beyond this angle between ray and surface normal nothing returns, rad.
+    pub max_incidence_rad: f64,
+    /// Probability that a sample returns nothing anyway.
+    pub dropout: f64,
+    /// Where the LiDAR sits on the body (identity: the paper's assumption that the LiDAR
+    /// frame is the body frame).
+    pub body_from_lidar: Isometry3<f64>,
+}
+
+impl LidarParams {
+    /// The YDLIDAR X2.
+    pub fn ydlidar_x2() -> Self {
+        Self {
+            sample_rate_hz: 3000.0,
+            rotation_hz: 6.0,
+            rotation_jitter: 0.01,
+            range_min_m: 0.12,
+            range_max_m: 8.0,
+            range_noise_m: 0.004,
+            range_noise_per_m2: 0.0008,
+            range_resolution_m: 0.00025,
+            angle_noise_rad: 0.05f64.to_radians(),
+            parallax_residual: 0.05,
+            max_incidence_rad: 82f64.to_radians(),
+            dropout: 0.01,
+            body_from_lidar: Isometry3::identity(),
+        }
+    }
+
+    /// A perfect scanner with the X2's timing and range limits: no noise, no angle error,
+    /// no dropouts, no motor jitter (for checking the ray casting itself).
+    pub fn ideal() -> Self {
+        Self {
+            rotation_jitter: 0.0,
+            range_noise_m: 0.0,
+            range_noise_per_m2: 0.0,
+            range_resolution_m: 0.0,
+            angle_noise_rad: 0.0,
+            parallax_residual: 0.0,
+            max_incidence_rad: std::f64::consts::FRAC_PI_2,
+            dropout: 0.0,
+            ..Self::ydlidar_x2()
+        }
+    }
+}
+
+impl Default for LidarParams {
+    fn default() -> Self {
+        Self::ydlidar_x2()
+    }
+}
+
+/// The X2's parallax correction for a range, rad.
+pub fn x2_parallax_correction_rad(range_m: f64) -> f64 {
+    let d_mm = range_m * 1000.0;
+    (21.8 * (155.3 - d_mm) / (155.3 * d_mm)).atan()
+}
+
+/// The scanner's revolutions, one at a time, in time order.
+#[derive(Debug, Clone)]
+pub struct LidarStream {
+    motion: Arc<Motion>,
+    world: Arc<World>,
+    params: LidarParams,
+    rand: Rand,
+    base_stamp_ns: u64,
+    sample: u64,
+    head_rad: f64,
+    rev_rate_hz: f64,
+    seq: u64,
+}
+
+impl LidarStream {
+    /// Scans of `world` from a body following `motion`, noise from `seed`, scenario time 0
+    /// stamped `base_stamp_ns`. The head starts at angle 0 at time 0.
+    pub fn new(motion: Arc<Motion>, world: Arc<World>, params: LidarParams, seed: u64, base_stamp_ns: u64) -> Self {
+        let mut rand = Rand::new(seed, Stream::LidarNoise);
+        let rev_rate_hz = params.rotation_hz * (1.0 + params.rotation_jitter * rand.normal());
+        Self { motion, world, params, rand, base_stamp_ns, sample: 0, head_rad: 0.0, rev_rate_hz, seq: 0 }
+    }
+
+    fn sample_time_s(&self, sample: u64) -> f64 {
+        sample as f64 / self.params.sample_rate_hz
+    }
+
+    /// Scenario time at which the scan being built now will be complete (its last point), s:
+    /// an estimate for pacing a live run.
+    pub fn next_scan_end_s(&self) -> f64 {
+        let left = (TAU - self.head_rad) / (TAU * self.rev_rate_hz);
+        self.sample_time_s(self.sample) + left
+    }
+
+    /// The range the scanner measures along the unit `dir_world` from `origin`, 0 for no
+    /// return, before noise.
+    fn true_range(&self, origin: &Point3<f64>, dir_world: &Vector3<f64>) -> f64 {
+        let p = &self.params;
+        match self.world.cast(origin, dir_world, p.range_max_m) {
+            Some(hit) if hit.material == Material::Opaque => {
+                let incidence = hit.normal.dot(dir_world).abs().clamp(0.0, 1.0).acos();
+                if hit.distance_m < p.range_min_m || incidence > p.max_incidence_rad { 0.0 } else { hit.distance_m }
+            }
+            _ => 0.0,
+        }
+    }
+
+    /// Fills `scan` with the next complete revolution; false when the scenario ends first
+    /// (the partial revolution is dropped). Allocates nothing.
+    pub fn next_scan(&mut self, scan: &mut LidarScan) -> bool {
+        scan.clear();
+        let duration = self.motion.duration_s();
+        let step_rad = TAU * self.rev_rate_hz / self.params.sample_rate_hz;
+        let first = self.sample;
+        let first_ns = clock::s_to_ns(self.sample_time_s(first));
+        loop {
+            let t = self.sample_time_s(self.sample);
+            if t > duration {
+                return false;
+            }
+            let state = self.motion.state(t);
+            let world_from_lidar = nalgebra::Isometry3::from_parts(state.position_m.into(), state.world_from_body)
+                * self.params.body_from_lidar;
+            let bearing = self.head_rad;
+            let dir = world_from_lidar.rotation * Vector3::new(bearing.cos(), bearing.sin(), 0.0);
+            let origin = Point3::from(world_from_lidar.translation.vector);
+            let range = self.true_range(&origin, &dir);
+            let (range_m, angle) = self.measure(range, bearing);
+            let offset_ns = clock::s_to_ns(t).saturating_sub(first_ns);
+            scan.push(u32::try_from(offset_ns).unwrap_or(u32::MAX), angle as f32, range_m as f32, 0);
+            self.sample += 1;
+            self.head_rad += step_rad;
+            if self.head_rad >= TAU {
+                self.head_rad -= TAU;
+                self.rev_rate_hz = self.params.rotation_hz * (1.0 + self.params.rotation_jitter * self.rand.normal());
+                break;
+            }
+        }
+        let n = scan.len();
+        scan.seq = self.seq;
+        scan.stamp_ns = self.base_stamp_ns + first_ns;
+        scan.duration_ns = if n > 0 { u64::from(scan.time_offset_ns[n - 1]) } else { 0 };
+        self.seq += 1;
+        true
+    }
+
+    /// Noise, quantisation, dropouts and the published angle for a true range and bearing.
+    fn measure(&mut self, range: f64, bearing: f64) -> (f64, f64) {
+        let p = &self.params;
+        // Draw every number for every sample, returned or not, so one change in the world
+        // does not shift the noise of all later samples.
+        let (n_range, n_angle, u_drop) = (self.rand.normal(), self.rand.normal(), self.rand.uniform());
+        let mut published = bearing + p.angle_noise_rad * n_angle;
+        if range <= 0.0 || u_drop < p.dropout {
+            return (0.0, published.rem_euclid(TAU));
+        }
+        let sigma = p.range_noise_m + p.range_noise_per_m2 * range * range;
+        let mut r = range + sigma * n_range;
+        if p.range_resolution_m > 0.0 {
+            r = (r / p.range_resolution_m).round() * p.range_resolution_m;
+        }
+        if !(p.range_min_m..=p.range_max_m).contains(&r) {
+            return (0.0, published.rem_euclid(TAU));
+        }
+        published += p.parallax_residual * x2_parallax_correction_rad(r);
+        (r, published.rem_euclid(TAU))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parallax_correction_matches_the_protocol_figures() {
+        // Zero at 155.3 mm, about −6.8° at 1 m, tending to atan(21.8/155.3) = 7.99° in size.
+        assert!(x2_parallax_correction_rad(0.1553).abs() < 1e-12);
+        assert!((x2_parallax_correction_rad(1.0).to_degrees() + 6.76).abs() < 0.01);
+        assert!(x2_parallax_correction_rad(1000.0).to_degrees() + 7.99 < 0.01);
+    }
+}

@@ -1,0 +1,109 @@
+//! The files of an offline run: `truth_trajectory.csv`, `truth_cloud.ply`,
+//! `truth_calibration.toml` and `recording.mcap`.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use ply_rs_bw::ply::{Addable, ElementDef, Encoding, Ply, PropertyAccess, PropertyDef, PropertyType, ScalarType};
+use ply_rs_bw::writer::Writer;
+
+use crate::simulation::Simulation;
+
+/// A file that could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    /// The OS refused.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// The recording could not be written.
+    #[error("{path}: {reason}")]
+    Recording {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        reason: String,
+    },
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
+    move |source| OutputError::Io { path: path.to_path_buf(), source }
+}
+
+/// Seconds with nine decimals from nanoseconds, exactly.
+fn seconds(ns: u64) -> String {
+    format!("{}.{:09}", ns / 1_000_000_000, ns % 1_000_000_000)
+}
+
+/// Writes the body's true pose at every IMU sample: `t_s,x,y,z,qw,qx,qy,qz`, `t_s` on the
+/// recording's clock (the IMU stamps), quaternion `world_from_body`, Hamilton.
+pub fn write_truth_trajectory(sim: &Simulation, path: &Path) -> Result<(), OutputError> {
+    let mut out = BufWriter::new(File::create(path).map_err(io(path))?);
+    writeln!(out, "t_s,x,y,z,qw,qx,qy,qz").map_err(io(path))?;
+    for (stamp_ns, s) in sim.truth() {
+        let p = s.position_m;
+        let q = s.world_from_body.quaternion();
+        writeln!(out, "{},{},{},{},{},{},{},{}", seconds(stamp_ns), p.x, p.y, p.z, q.w, q.i, q.j, q.k).map_err(io(path))?;
+    }
+    out.flush().map_err(io(path))
+}
+
+/// A vertex of the truth cloud as ply-rs-bw writes it.
+#[derive(Debug, Default, Clone, Copy)]
+struct Vertex([f32; 3]);
+
+impl PropertyAccess for Vertex {
+    fn new() -> Self {
+        Self::default()
+    }
+    fn get_float(&self, name: &str) -> Option<f32> {
+        match name {
+            "x" => Some(self.0[0]),
+            "y" => Some(self.0[1]),
+            "z" => Some(self.0[2]),
+            _ => None,
+        }
+    }
+}
+
+/// Writes a binary little-endian PLY of float32 `x y z` vertices.
+pub fn write_ply_xyz(points: &[[f32; 3]], comment: &str, path: &Path) -> Result<(), OutputError> {
+    let mut ply = Ply::<Vertex>::new();
+    ply.header.encoding = Encoding::BinaryLittleEndian;
+    ply.header.comments.push(comment.to_string());
+    let mut vertex = ElementDef::new("vertex".to_string());
+    for name in ["x", "y", "z"] {
+        vertex.properties.add(PropertyDef::new(name.to_string(), PropertyType::Scalar(ScalarType::Float)));
+    }
+    ply.header.elements.add(vertex);
+    ply.payload.insert("vertex".to_string(), points.iter().map(|p| Vertex(*p)).collect());
+    let mut out = BufWriter::new(File::create(path).map_err(io(path))?);
+    Writer::new()
+        .write_ply(&mut out, &mut ply)
+        .map_err(|e| OutputError::Io { path: path.to_path_buf(), source: std::io::Error::other(e.to_string()) })?;
+    out.flush().map_err(io(path))
+}
+
+/// Writes the world's surfaces sampled every `spacing_m`.
+pub fn write_truth_cloud(sim: &Simulation, spacing_m: f64, path: &Path) -> Result<usize, OutputError> {
+    let points = sim.scenario().world.truth_cloud(spacing_m);
+    let comment = format!("kestrel sim {}: ground truth, surfaces sampled every {spacing_m} m", sim.scenario().name);
+    write_ply_xyz(&points, &comment, path)?;
+    Ok(points.len())
+}
+
+/// Writes the calibration that undoes the device's errors, in the TOML of `kestrel
+/// calibrate`.
+pub fn write_truth_calibration(sim: &Simulation, path: &Path) -> Result<(), OutputError> {
+    let text = format!(
+        "# kestrel sim: the exact inverse of simulated IMU device {}'s systematic errors\n# (a = T_a K_a (raw - b_a), w = T_g K_g (raw - b_g)); the bias is its value at the start.\n{}",
+        sim.config().device,
+        sim.truth_calibration().to_toml()
+    );
+    std::fs::write(path, text).map_err(io(path))
+}

@@ -1,0 +1,199 @@
+//! The scenarios: a world and a motion through it.
+
+use std::fmt;
+use std::str::FromStr;
+use std::sync::Arc;
+
+use nalgebra::UnitQuaternion;
+
+use crate::motion::Motion;
+use crate::path::Path;
+use crate::poses::{HeldPose, PosesMotion, spread_orientations};
+use crate::walk::{Stop, WalkMotion, WalkParams};
+use crate::world::World;
+use crate::worlds;
+
+/// The scenarios `kestrel sim` knows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ScenarioName {
+    /// The paper's experiment: a backpack walk along an L-shaped corridor with a 90° turn
+    /// in the middle, stopping 4 times for a few seconds.
+    Corridor,
+    /// A closed walk round a ring corridor, identical start and end, stopping every 4 m.
+    Loop,
+    /// The sensor held still in 24 orientations (after a 40 s still start), for
+    /// `kestrel calibrate`.
+    StaticPoses,
+}
+
+impl ScenarioName {
+    /// Every scenario, in the order `--help` lists them.
+    pub const ALL: [ScenarioName; 3] = [ScenarioName::Corridor, ScenarioName::Loop, ScenarioName::StaticPoses];
+
+    /// The name on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ScenarioName::Corridor => "corridor",
+            ScenarioName::Loop => "loop",
+            ScenarioName::StaticPoses => "static-poses",
+        }
+    }
+}
+
+impl fmt::Display for ScenarioName {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// A scenario name that is not one of [`ScenarioName::ALL`].
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown scenario `{0}` (known: corridor, loop, static-poses)")]
+pub struct UnknownScenario(pub String);
+
+impl FromStr for ScenarioName {
+    type Err = UnknownScenario;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        ScenarioName::ALL.into_iter().find(|n| n.as_str() == s).ok_or_else(|| UnknownScenario(s.to_string()))
+    }
+}
+
+/// Knobs of the scenarios' shape.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioOptions {
+    /// How the walker walks (walk scenarios).
+    pub walk: WalkParams,
+    /// Height of the device above the floor while walking, m.
+    pub carry_height_m: f64,
+    /// Still time at the start of a walk, s.
+    pub initial_still_s: f64,
+    /// Length of each stop, s (the LiDAR standstill detector needs a few revolutions).
+    pub stop_s: f64,
+    /// Still time at the start of `static-poses`, s: at least `kestrel calibrate
+    /// --init-static` (30 s by default).
+    pub calibration_init_s: f64,
+    /// Orientations held in `static-poses`.
+    pub calibration_poses: usize,
+    /// How long each orientation is held, s.
+    pub calibration_hold_s: f64,
+    /// How long each turn between orientations takes, s.
+    pub calibration_turn_s: f64,
+}
+
+impl Default for ScenarioOptions {
+    fn default() -> Self {
+        Self {
+            walk: WalkParams::default(),
+            carry_height_m: 1.5,
+            initial_still_s: 5.0,
+            stop_s: 4.0,
+            calibration_init_s: 40.0,
+            calibration_poses: 24,
+            calibration_hold_s: 4.0,
+            calibration_turn_s: 2.5,
+        }
+    }
+}
+
+/// A world and the body's motion through it.
+#[derive(Debug, Clone)]
+pub struct Scenario {
+    /// Which scenario.
+    pub name: ScenarioName,
+    /// The building.
+    pub world: Arc<World>,
+    /// The body's trajectory.
+    pub motion: Arc<Motion>,
+}
+
+impl Scenario {
+    /// A scenario with the default options.
+    pub fn new(name: ScenarioName) -> Self {
+        Self::with_options(name, &ScenarioOptions::default())
+    }
+
+    /// A scenario shaped by `options`.
+    pub fn with_options(name: ScenarioName, o: &ScenarioOptions) -> Self {
+        let (world, motion) = match name {
+            ScenarioName::Corridor => {
+                let (world, waypoints) = worlds::corridor(o.carry_height_m);
+                let path = Path::rounded_polyline(&waypoints, 1.0);
+                let stops: Vec<Stop> =
+                    (1..=4).map(|k| Stop { at_m: path.length() * k as f64 / 5.0, duration_s: o.stop_s }).collect();
+                let walk = WalkMotion::new(path, o.walk.clone(), o.initial_still_s, &stops, o.initial_still_s);
+                (world, Motion::Walk(walk))
+            }
+            ScenarioName::Loop => {
+                let (world, waypoints) = worlds::ring(o.carry_height_m);
+                let path = Path::rounded_polyline(&waypoints, 1.0);
+                let spacing = 4.0;
+                let count = ((path.length() - 2.0) / spacing).floor() as usize;
+                let stops: Vec<Stop> =
+                    (1..=count).map(|k| Stop { at_m: spacing * k as f64, duration_s: o.stop_s * 0.75 }).collect();
+                let walk = WalkMotion::new(path, o.walk.clone(), o.initial_still_s, &stops, o.initial_still_s);
+                (world, Motion::Walk(walk))
+            }
+            ScenarioName::StaticPoses => {
+                let world = worlds::room(1.0);
+                let upright = UnitQuaternion::identity();
+                let mut poses = vec![HeldPose { world_from_body: upright, hold_s: o.calibration_init_s }];
+                poses.extend(
+                    spread_orientations(o.calibration_poses)
+                        .into_iter()
+                        .map(|q| HeldPose { world_from_body: q, hold_s: o.calibration_hold_s }),
+                );
+                poses.push(HeldPose { world_from_body: upright, hold_s: o.calibration_hold_s });
+                (world, Motion::Poses(PosesMotion::new(&poses, o.calibration_turn_s, 0.1)))
+            }
+        };
+        Scenario { name, world: Arc::new(world), motion: Arc::new(motion) }
+    }
+
+    /// Length of the scenario, s.
+    pub fn duration_s(&self) -> f64 {
+        self.motion.duration_s()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip() {
+        for n in ScenarioName::ALL {
+            assert_eq!(n.as_str().parse::<ScenarioName>(), Ok(n));
+        }
+        assert!("hallway".parse::<ScenarioName>().is_err());
+    }
+
+    #[test]
+    fn corridor_stops_four_times_and_turns_ninety_degrees() {
+        let s = Scenario::new(ScenarioName::Corridor);
+        // Start, four stops, end.
+        assert_eq!(s.motion.still_intervals().len(), 6);
+        let start = s.motion.state(0.0);
+        let end = s.motion.state(s.duration_s());
+        let yaw = |q: &UnitQuaternion<f64>| q.euler_angles().2;
+        assert!((yaw(&end.world_from_body) - yaw(&start.world_from_body) - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
+        assert!(start.position_m.norm() < 1e-12);
+        assert!(s.duration_s() > 50.0 && s.duration_s() < 90.0, "{}", s.duration_s());
+    }
+
+    #[test]
+    fn loop_ends_where_it_started() {
+        let s = Scenario::new(ScenarioName::Loop);
+        let (a, b) = (s.motion.state(0.0), s.motion.state(s.duration_s()));
+        assert!((a.position_m - b.position_m).norm() < 1e-9);
+        assert!(a.world_from_body.angle_to(&b.world_from_body) < 1e-9);
+        assert!(s.motion.still_intervals().len() >= 10);
+    }
+
+    #[test]
+    fn static_poses_start_still_long_enough_for_calibrate() {
+        let s = Scenario::new(ScenarioName::StaticPoses);
+        let stills = s.motion.still_intervals();
+        assert!(stills[0][1] - stills[0][0] >= 30.0);
+        assert!(stills.len() >= 21);
+    }
+}
