@@ -26,6 +26,7 @@
 //! to start streaming).
 
 pub mod arrival;
+mod decoder;
 pub mod deframe;
 pub mod encode;
 pub mod ld06;
@@ -38,5 +39,13 @@ pub mod ydlidar;
 
 
 pub use arrival::ArrivalClock;
+pub use decoder::StreamDecoder;
 pub use revolution::Rotation;
 pub use stats::ParseStats;
+
+#[cfg(feature = "devices")]
+pub mod link;
+#[cfg(feature = "devices")]
+pub mod serial;
+#[cfg(feature = "devices")]
+pub mod usb;

@@ -102,6 +102,11 @@ impl PhidgetsDecoder {
         Self { firmware, sample_period_ns, last_ms: None, epoch_ms: 0, stats: ParseStats::default() }
     }
 
+    /// The layout this decoder reads.
+    pub fn firmware(&self) -> Firmware {
+        self.firmware
+    }
+
     /// Report counters (`frames_ok` counts reports with data, `frames_other` empty ones).
     pub fn stats(&self) -> ParseStats {
         self.stats

@@ -201,6 +201,13 @@ impl YdlidarDecoder {
         });
     }
 
+    /// The link dropped: the partial packet is counted as skipped and the revolution in
+    /// progress is marked incomplete (it is handed out at the next start).
+    pub fn discard_partial(&mut self) {
+        self.deframer.finish();
+        self.revolution.mark_incomplete();
+    }
+
     /// The end of a capture: hands out the partial revolution and counts leftover bytes.
     pub fn finish(&mut self, out: &mut dyn FnMut(&LidarScan)) {
         self.deframer.finish();

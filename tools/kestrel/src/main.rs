@@ -10,9 +10,12 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod bus_cli;
+mod calibrate;
 mod echo;
 mod hz;
+mod imu_files;
 mod list;
+mod process;
 mod publish;
 mod tap;
 
@@ -38,6 +41,10 @@ enum Command {
     Hz(hz::Args),
     /// Publish a synthetic test signal on a service (IMU at rest, a rotating room scan).
     Pub(publish::Args),
+    /// Calibrate an IMU from a still-then-many-orientations recording (Tedaldi / imu_tk).
+    Calibrate(calibrate::Args),
+    /// Run the estimator offline over recorded data and write the trajectories.
+    Process(process::Args),
 }
 
 fn main() -> ExitCode {
@@ -49,6 +56,8 @@ fn main() -> ExitCode {
         Command::Echo(args) => echo::run(args, config),
         Command::Hz(args) => hz::run(args, config),
         Command::Pub(args) => publish::run(args, config),
+        Command::Calibrate(args) => calibrate::run(args, config),
+        Command::Process(args) => process::run(args, config),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,88 @@
+//! The one interface the acquisition loops drive every serial decoder through.
+
+use kestrel_types::{ImuSample, LidarScan};
+
+use crate::ld06::Ld06Decoder;
+use crate::mavlink_imu::MavlinkImuDecoder;
+use crate::stats::ParseStats;
+use crate::witmotion::WitmotionDecoder;
+use crate::ydlidar::YdlidarDecoder;
+
+/// A streaming decoder of one serial protocol.
+pub trait StreamDecoder {
+    /// What it hands out: a revolution or a sample.
+    type Item;
+    /// Feeds bytes read at host time `t_ns`.
+    fn push(&mut self, bytes: &[u8], t_ns: u64, out: &mut dyn FnMut(&Self::Item));
+    /// The counters.
+    fn stats(&self) -> ParseStats;
+    /// The link dropped: the partial frame is discarded (counted as skipped) and what was
+    /// in progress is marked or handed out as incomplete.
+    fn link_lost(&mut self, out: &mut dyn FnMut(&Self::Item));
+    /// The end of the input (a capture file): everything left is handed out or counted.
+    fn finish(&mut self, out: &mut dyn FnMut(&Self::Item));
+}
+
+impl StreamDecoder for YdlidarDecoder {
+    type Item = LidarScan;
+    fn push(&mut self, bytes: &[u8], t_ns: u64, out: &mut dyn FnMut(&LidarScan)) {
+        YdlidarDecoder::push(self, bytes, t_ns, out);
+    }
+    fn stats(&self) -> ParseStats {
+        YdlidarDecoder::stats(self)
+    }
+    fn link_lost(&mut self, _out: &mut dyn FnMut(&LidarScan)) {
+        self.discard_partial();
+    }
+    fn finish(&mut self, out: &mut dyn FnMut(&LidarScan)) {
+        YdlidarDecoder::finish(self, out);
+    }
+}
+
+impl StreamDecoder for Ld06Decoder {
+    type Item = LidarScan;
+    fn push(&mut self, bytes: &[u8], t_ns: u64, out: &mut dyn FnMut(&LidarScan)) {
+        Ld06Decoder::push(self, bytes, t_ns, out);
+    }
+    fn stats(&self) -> ParseStats {
+        Ld06Decoder::stats(self)
+    }
+    fn link_lost(&mut self, _out: &mut dyn FnMut(&LidarScan)) {
+        self.discard_partial();
+    }
+    fn finish(&mut self, out: &mut dyn FnMut(&LidarScan)) {
+        Ld06Decoder::finish(self, out);
+    }
+}
+
+impl StreamDecoder for WitmotionDecoder {
+    type Item = ImuSample;
+    fn push(&mut self, bytes: &[u8], t_ns: u64, out: &mut dyn FnMut(&ImuSample)) {
+        WitmotionDecoder::push(self, bytes, t_ns, out);
+    }
+    fn stats(&self) -> ParseStats {
+        WitmotionDecoder::stats(self)
+    }
+    fn link_lost(&mut self, out: &mut dyn FnMut(&ImuSample)) {
+        WitmotionDecoder::finish(self, out);
+    }
+    fn finish(&mut self, out: &mut dyn FnMut(&ImuSample)) {
+        WitmotionDecoder::finish(self, out);
+    }
+}
+
+impl StreamDecoder for MavlinkImuDecoder {
+    type Item = ImuSample;
+    fn push(&mut self, bytes: &[u8], t_ns: u64, out: &mut dyn FnMut(&ImuSample)) {
+        MavlinkImuDecoder::push(self, bytes, t_ns, out);
+    }
+    fn stats(&self) -> ParseStats {
+        MavlinkImuDecoder::stats(self)
+    }
+    fn link_lost(&mut self, _out: &mut dyn FnMut(&ImuSample)) {
+        MavlinkImuDecoder::finish(self);
+    }
+    fn finish(&mut self, _out: &mut dyn FnMut(&ImuSample)) {
+        MavlinkImuDecoder::finish(self);
+    }
+}

@@ -1,0 +1,135 @@
+//! `kestrel calibrate`: the IMU calibration of Tedaldi et al. (imu_tk) from a recording of
+//! the IMU held still for an initial period and then in many orientations. Writes the
+//! calibration TOML that `kestrel process` and the estimator apply, and prints its figures.
+//!
+//! Input: a kestrel IMU CSV (`--csv`) or imu_tk's two ASCII files (`--imu-tk ACC GYRO`, raw
+//! counts). Reading the IMU channel of a kestrel recording (`--recording FILE.mcap`) comes
+//! with the recording issue; until then, export the recording's IMU to CSV.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use kestrel_method::calibration::{calibrate, CalibrationInput, CalibrationReport, CalibrationSettings};
+use nalgebra::Vector3;
+
+use crate::imu_files;
+
+/// Calibrate an IMU (accelerometer and gyro misalignment, scale, bias).
+#[derive(Debug, clap::Args)]
+#[command(group(clap::ArgGroup::new("input").required(true).args(["csv", "imu_tk"])))]
+pub struct Args {
+    /// IMU CSV `t_s,gx,gy,gz,ax,ay,az` (any units: raw counts work; header optional).
+    #[arg(long, value_name = "FILE")]
+    csv: Option<PathBuf>,
+    /// imu_tk ASCII files, accelerometer then gyro, lines `t_s x y z` (raw counts).
+    #[arg(long = "imu-tk", value_names = ["ACC", "GYRO"], num_args = 2)]
+    imu_tk: Option<Vec<PathBuf>>,
+    /// Local gravity, m/s².
+    #[arg(long, default_value_t = 9.80665)]
+    gravity: f64,
+    /// Length of the initial still period, s.
+    #[arg(long = "init-static", value_name = "SECONDS", default_value_t = 30.0)]
+    init_static: f64,
+    /// Gyro scale guess, rad/s per input unit (for raw counts).
+    #[arg(long = "gyro-scale-guess", value_name = "S", default_value_t = 1.0)]
+    gyro_scale_guess: f64,
+    /// Also refine the gyro bias (else the mean of the initial still period).
+    #[arg(long = "optimise-gyro-bias")]
+    optimise_gyro_bias: bool,
+    /// Write the calibration TOML here (else it is printed).
+    #[arg(long, value_name = "FILE")]
+    out: Option<PathBuf>,
+}
+
+/// Accelerometer and gyro series as read from the input.
+struct Series {
+    accel_t: Vec<f64>,
+    accel: Vec<Vector3<f64>>,
+    gyro_t: Vec<f64>,
+    gyro: Vec<Vector3<f64>>,
+}
+
+fn read(args: &Args) -> Result<Series> {
+    if let Some(path) = &args.csv {
+        let csv = imu_files::read_imu_csv(path)?;
+        let t: Vec<f64> = csv.rows.iter().map(|r| r.t_s).collect();
+        return Ok(Series {
+            accel_t: t.clone(),
+            accel: csv.rows.iter().map(|r| Vector3::from(r.accel)).collect(),
+            gyro_t: t,
+            gyro: csv.rows.iter().map(|r| Vector3::from(r.gyro)).collect(),
+        });
+    }
+    let files = args.imu_tk.as_deref().unwrap_or_default();
+    let [acc_path, gyro_path] = files else {
+        anyhow::bail!("--imu-tk needs two files: ACC GYRO");
+    };
+    let (accel_t, accel) = imu_files::read_imu_tk(acc_path)?;
+    let (gyro_t, gyro) = imu_files::read_imu_tk(gyro_path)?;
+    Ok(Series {
+        accel_t,
+        accel: accel.into_iter().map(Vector3::from).collect(),
+        gyro_t,
+        gyro: gyro.into_iter().map(Vector3::from).collect(),
+    })
+}
+
+/// The figures, as printed after a calibration.
+pub fn figures(report: &CalibrationReport) -> String {
+    let c = &report.calibration;
+    let v = |x: &[f64]| x.iter().map(|x| format!("{x:.6e}")).collect::<Vec<_>>().join(", ");
+    format!(
+        "static intervals: {} ({} distinct orientations, threshold k = {})\n\
+         |a| before: {:.4} ± {:.4} (input units)\n\
+         |a| after:  {:.4} ± {:.4} m/s²\n\
+         accel misalignment [yz, zy, zx]: [{}]\n\
+         accel scale: [{}]\n\
+         accel bias:  [{}]\n\
+         gyro misalignment [yz, zy, zx, xz, xy, yx]: [{}]\n\
+         gyro scale: [{}]\n\
+         gyro bias:  [{}]\n\
+         residuals: accel {:.4} m/s² rms, gyro {:.2e} rms (gravity direction)\n",
+        report.static_intervals,
+        report.distinct_orientations,
+        report.threshold_multiplier,
+        report.accel_norm_before[0],
+        report.accel_norm_before[1],
+        report.accel_norm_after[0],
+        report.accel_norm_after[1],
+        v(&c.accel.misalignment),
+        v(&c.accel.scale),
+        v(&c.accel.bias),
+        v(&c.gyro.misalignment),
+        v(&c.gyro.scale),
+        v(&c.gyro.bias),
+        report.accel_rms_m_s2,
+        report.gyro_rms,
+    )
+}
+
+/// Runs `kestrel calibrate`.
+pub fn run(args: Args, _config: Option<&Path>) -> Result<()> {
+    let series = read(&args)?;
+    let settings = CalibrationSettings {
+        gravity_m_s2: args.gravity,
+        init_static_s: args.init_static,
+        gyro_scale_guess: args.gyro_scale_guess,
+        optimise_gyro_bias: args.optimise_gyro_bias,
+        ..CalibrationSettings::default()
+    };
+    let input = CalibrationInput { accel_t_s: &series.accel_t, accel: &series.accel, gyro_t_s: &series.gyro_t, gyro: &series.gyro };
+    let report = calibrate(input, &settings).context("calibration failed")?;
+    let toml = report.calibration.to_toml();
+    match &args.out {
+        Some(path) => {
+            std::fs::write(path, &toml).with_context(|| format!("writing {}", path.display()))?;
+            print!("{}", figures(&report));
+            println!("wrote {}", path.display());
+        }
+        None => {
+            print!("{toml}");
+            eprint!("{}", figures(&report));
+        }
+    }
+    Ok(())
+}
