@@ -133,3 +133,36 @@ pub fn run(args: Args, _config: Option<&Path>) -> Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_recording_without_enough_orientations_is_refused_with_advice() {
+        let dir = std::env::temp_dir().join(format!("kestrel-calibrate-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let csv = dir.join("still.csv");
+        // 40 s lying still, with a little noise: one orientation only.
+        let rows: String = (0..4000)
+            .map(|i| {
+                let n = ((i * 7919) % 13) as f64 * 1e-3;
+                format!("{},{n},{n},{n},{n},{},{}\n", i as f64 * 0.01, -n, 9.8 + n)
+            })
+            .collect();
+        std::fs::write(&csv, rows).expect("write");
+        let args = Args {
+            csv: Some(csv),
+            imu_tk: None,
+            gravity: 9.80665,
+            init_static: 30.0,
+            gyro_scale_guess: 1.0,
+            optimise_gyro_bias: false,
+            out: Some(dir.join("cal.toml")),
+        };
+        let err = format!("{:#}", run(args, None).expect_err("one orientation"));
+        assert!(err.contains("only 1 distinct static orientations"), "{err}");
+        assert!(!dir.join("cal.toml").exists());
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}

@@ -248,3 +248,52 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
     println!("wrote {} and {}", args.out.join("trajectory.csv").display(), args.out.join("trajectory_raw.csv").display());
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shared(rel: &str) -> PathBuf {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data").join(rel)
+    }
+
+    #[test]
+    fn processes_the_foot_mounted_walk_into_two_trajectories() {
+        let out = std::env::temp_dir().join(format!("kestrel-process-{}", std::process::id()));
+        let args = Args {
+            imu_csv: shared("xio_gait_short/short_walk.csv"),
+            standstill: Standstill::Imu,
+            out: out.clone(),
+            calibration: None,
+            gyro_unit: GyroUnit::Auto,
+            accel_unit: AccelUnit::Auto,
+            gain_acc: None,
+            per_sample_gain: false,
+            adaptive_gain: None,
+            bias_estimation: None,
+            moving_gain_factor: None,
+            imu_window: None,
+            accel_std: None,
+            gyro_rms: None,
+            lidar_epsilon: None,
+            lidar_threshold: None,
+            lidar_revolutions: None,
+        };
+        run(args, None).expect("processes");
+        for name in ["trajectory.csv", "trajectory_raw.csv"] {
+            let text = std::fs::read_to_string(out.join(name)).expect("written");
+            let mut lines = text.lines();
+            assert_eq!(lines.next(), Some("t_s,x,y,z,qw,qx,qy,qz"));
+            let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|v| v.parse().expect("number")).collect()).collect();
+            assert_eq!(rows.len(), 16_334, "{name}: every distinct stamp once");
+            let (first, last) = (&rows[0], &rows[rows.len() - 1]);
+            let end = ((last[1] - first[1]).powi(2) + (last[2] - first[2]).powi(2) + (last[3] - first[3]).powi(2)).sqrt();
+            if name == "trajectory.csv" {
+                assert!(end < 0.15, "corrected end {end}");
+            } else {
+                assert!(end > 5.0, "raw end {end}");
+            }
+        }
+        let _ = std::fs::remove_dir_all(out);
+    }
+}
