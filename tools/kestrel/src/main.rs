@@ -11,6 +11,7 @@ use clap::{Parser, Subcommand};
 
 mod bus_cli;
 mod calibrate;
+mod decode;
 mod echo;
 mod hz;
 mod imu_files;
@@ -43,6 +44,8 @@ enum Command {
     Pub(publish::Args),
     /// Calibrate an IMU from a still-then-many-orientations recording (Tedaldi / imu_tk).
     Calibrate(calibrate::Args),
+    /// Decode a raw byte capture of a sensor (YDLIDAR, LD06, WitMotion, MAVLink) to JSON lines.
+    Decode(decode::Args),
     /// Run the estimator offline over recorded data and write the trajectories.
     Process(process::Args),
 }
@@ -57,6 +60,7 @@ fn main() -> ExitCode {
         Command::Hz(args) => hz::run(args, config),
         Command::Pub(args) => publish::run(args, config),
         Command::Calibrate(args) => calibrate::run(args, config),
+        Command::Decode(args) => decode::run(args),
         Command::Process(args) => process::run(args, config),
     };
     match result {
