@@ -221,7 +221,9 @@ impl Estimator {
         let accel = self.calibration.accel(&Vector3::from(sample.accel_m_s2));
         let gyro = self.calibration.gyro(&Vector3::from(sample.gyro_rad_s));
         let mag = sample.has(ImuFlags::MAG_VALID).then(|| Vector3::from(sample.mag_ut)).filter(|m| m.iter().all(|v| v.is_finite()));
-        self.filter.set_moving(!self.detector.is_still());
+        // Until the first standstill nothing says the accelerometer is unreliable: correct
+        // with it as the ROS filter would.
+        self.filter.set_moving(self.seen_standstill && !self.detector.is_still());
         let world_from_body = self.filter.update(&gyro, &accel, mag.as_ref(), dt_s);
         let unbiased = gyro - self.filter.gyro_bias_rad_s();
         let transition = self.detector.push_imu(t_ns, &accel, &unbiased);
@@ -230,7 +232,7 @@ impl Estimator {
             self.integrator.make_room();
             self.emit_ready(sink);
         }
-        let s = *self.integrator.push(t_ns, dt_s, world_from_body, &accel, &gyro);
+        let s = *self.integrator.push(t_ns, sample.seq, dt_s, world_from_body, &accel, &gyro);
         if matches!(self.detector.mode(), StandstillMode::Imu | StandstillMode::Both) {
             if let Some(tr) = transition {
                 self.apply(tr, t_ns, sink);
@@ -354,7 +356,7 @@ fn corrected_pose(s: &TrajectorySample, seq: u64, epoch: u32) -> Pose {
     Pose {
         stamp_ns: s.t_ns,
         seq,
-        imu_seq: 0,
+        imu_seq: s.imu_seq,
         world_from_body: wxyz(&s.world_from_body),
         position_m: s.position_m.into(),
         velocity_m_s: s.velocity_m_s.into(),

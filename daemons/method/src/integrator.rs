@@ -74,6 +74,8 @@ impl IntegratorConfig {
 pub struct TrajectorySample {
     /// Time, ns.
     pub t_ns: u64,
+    /// `seq` of the IMU sample.
+    pub imu_seq: u64,
     /// Time since the previous sample, s.
     pub dt_s: f64,
     /// Orientation from the filter.
@@ -275,6 +277,7 @@ impl Integrator {
     pub fn push(
         &mut self,
         t_ns: u64,
+        imu_seq: u64,
         dt_s: f64,
         world_from_body: UnitQuaternion<f64>,
         accel_body_m_s2: &Vector3<f64>,
@@ -293,6 +296,7 @@ impl Integrator {
         self.raw_position_m += self.raw_velocity_m_s * dt_s;
         let mut s = TrajectorySample {
             t_ns,
+            imu_seq,
             dt_s,
             world_from_body,
             accel_world_m_s2,
@@ -423,7 +427,7 @@ mod tests {
     fn push_accel(i: &mut Integrator, k: u64, accel_world_rel: Vector3<f64>) {
         let a_body = accel_world_rel + Vector3::new(0.0, 0.0, G);
         let dt = if k == 0 { 0.0 } else { DT_NS as f64 * 1e-9 };
-        i.push(k * DT_NS, dt, UnitQuaternion::identity(), &a_body, &Vector3::zeros());
+        i.push(k * DT_NS, k, dt, UnitQuaternion::identity(), &a_body, &Vector3::zeros());
     }
 
     #[test]
