@@ -233,10 +233,8 @@ impl Estimator {
             self.emit_ready(sink);
         }
         let s = *self.integrator.push(t_ns, sample.seq, dt_s, world_from_body, &accel, &gyro);
-        if matches!(self.detector.mode(), StandstillMode::Imu | StandstillMode::Both) {
-            if let Some(tr) = transition {
-                self.apply(tr, t_ns, sink);
-            }
+        if let Some(tr) = transition.filter(|_| matches!(self.detector.mode(), StandstillMode::Imu | StandstillMode::Both)) {
+            self.apply(tr, t_ns, sink);
         }
         if self.integrator.ready().len() >= POSE_CHUNK {
             self.emit_ready(sink);
@@ -272,10 +270,8 @@ impl Estimator {
         self.stats.scans += 1;
         self.scans.push(scan);
         let transition = self.detector.push_scan(scan);
-        if matches!(self.detector.mode(), StandstillMode::Lidar | StandstillMode::Both) {
-            if let Some(tr) = transition {
-                self.apply(tr, scan.stamp_ns + scan.duration_ns, sink);
-            }
+        if let Some(tr) = transition.filter(|_| matches!(self.detector.mode(), StandstillMode::Lidar | StandstillMode::Both)) {
+            self.apply(tr, scan.stamp_ns + scan.duration_ns, sink);
         }
     }
 

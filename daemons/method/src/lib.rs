@@ -16,6 +16,11 @@
 //! What this crate is not for: reading files or devices, talking to the bus, timing. Those
 //! live at the edges (daemons, the CLI) and hand this crate typed values.
 
+// `!(x > 0.0)` is meant: it also rejects NaN, which `x <= 0.0` would let through.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+// Index loops over x, y, z read like the equations they implement.
+#![allow(clippy::needless_range_loop)]
+
 pub mod calibration;
 pub mod estimator;
 pub mod filter;

@@ -38,7 +38,7 @@ impl ProjectionConfig {
         let [w, x, y, z] = self.body_from_lidar_wxyz;
         let q = Quaternion::new(w, x, y, z);
         let n = q.norm();
-        if !(n.is_finite() && n > 0.0) || !self.lidar_in_body_m.iter().all(|v| v.is_finite()) {
+        if !(n.is_finite() && n > 0.0 && self.lidar_in_body_m.iter().all(|v| v.is_finite())) {
             return None;
         }
         let t = Translation3::from(Vector3::from(self.lidar_in_body_m));
