@@ -72,7 +72,7 @@ pub fn counts_truth() -> Truth {
 }
 
 /// Orientations spread over the sphere (deterministic).
-fn orientations(n: usize) -> Vec<UnitQuaternion<f64>> {
+pub fn orientations(n: usize) -> Vec<UnitQuaternion<f64>> {
     let mut noise = Noise(7);
     (0..n)
         .map(|i| {

@@ -66,3 +66,20 @@ fn lidar_mode_corrects_between_real_standstills_and_places_every_scan() {
     assert_eq!(estimator.stats().dropped_points, 0);
     assert_eq!(estimator.stats().dropped_scans, 0);
 }
+
+#[test]
+fn both_mode_stops_only_where_the_lidar_agrees() {
+    // The synthetic IMU's gentle sway (0.5 m/s², period 4 s) looks still to the IMU detector
+    // throughout; in `both` mode the scans veto the standstill while they change.
+    let (imu, scans) = lidar_scenario();
+    let mut config = EstimatorConfig::default();
+    config.standstill.mode = kestrel_method::standstill::StandstillMode::Both;
+    let mut estimator = Estimator::new(config, &Calibration::identity()).expect("valid");
+    let mut sink = Collect::default();
+    replay(&mut estimator, imu, scans.iter(), &mut sink, |_, _| {}, |e| panic!("{e}"));
+    let kinds: Vec<_> = sink.events.iter().filter_map(|e| e.event_kind()).collect();
+    assert_eq!(kinds, [MotionEventKind::StandstillBegan, MotionEventKind::StandstillEnded, MotionEventKind::StandstillBegan]);
+    assert!(sink.events.iter().all(|e| e.source == kestrel_types::StandstillSource::Both as u32));
+    let moved = sink.events[1].event_time_ns;
+    assert!(moved.abs_diff(scans[31].stamp_ns) < 500_000_000);
+}
