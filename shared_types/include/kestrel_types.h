@@ -153,6 +153,22 @@ typedef struct kestrel_Health {
     char source[KESTREL_HEALTH_SOURCE_LEN]; /* UTF-8, NUL-padded */
 } kestrel_Health;
 
+#define KESTREL_MAP_SAVE_PATH_LEN 512
+#define KESTREL_MAP_SAVE_MESSAGE_LEN 240
+
+/* "kestrel.MapSaveRequest.v1": request of <prefix>/map/save (request-response); 512 bytes. */
+typedef struct kestrel_MapSaveRequest {
+    char path[KESTREL_MAP_SAVE_PATH_LEN]; /* absolute, UTF-8, NUL-padded */
+} kestrel_MapSaveRequest;
+
+/* "kestrel.MapSaveResponse.v1": response of <prefix>/map/save; 256 bytes. */
+typedef struct kestrel_MapSaveResponse {
+    uint32_t ok;
+    uint32_t reserved;
+    uint64_t points;
+    char message[KESTREL_MAP_SAVE_MESSAGE_LEN];
+} kestrel_MapSaveResponse;
+
 #ifdef __cplusplus
 }
 #endif

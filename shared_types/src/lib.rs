@@ -25,6 +25,7 @@ mod lidar;
 mod motion;
 mod points;
 mod pose;
+mod requests;
 mod stamped;
 mod topics;
 
@@ -34,6 +35,7 @@ pub use lidar::{LidarScan, LIDAR_SCAN_CAPACITY};
 pub use motion::{MotionEvent, MotionEventKind, StandstillSource};
 pub use points::{Frame, PointChunkHeader, WorldPoint};
 pub use pose::{MotionState, Pose, PoseChunkHeader};
+pub use requests::{MapSaveRequest, MapSaveResponse, RequestService, request_service_name, MAP_SAVE_MESSAGE_LEN, MAP_SAVE_PATH_LEN};
 pub use stamped::Stamped;
 pub use topics::{service_name, Topic, TopicKind, DEFAULT_PREFIX};
 

@@ -26,6 +26,8 @@ fn rust_layout() -> Vec<(String, usize)> {
     fields!(v, WorldPoint, "kestrel_WorldPoint", [position_m, intensity]);
     fields!(v, PointChunkHeader, "kestrel_PointChunkHeader", [seq, first_stamp_ns, last_stamp_ns, scan_seq, frame, point_count, correction_epoch, reserved]);
     fields!(v, Health, "kestrel_Health", [stamp_ns, seq, frames_ok, checksum_errors, resyncs, reconnects, dropped, state, reserved, source]);
+    fields!(v, MapSaveRequest, "kestrel_MapSaveRequest", [path]);
+    fields!(v, MapSaveResponse, "kestrel_MapSaveResponse", [ok, reserved, points, message]);
     v
 }
 
@@ -115,7 +117,7 @@ fn python_type_names_match_rust() {
     use iceoryx2::prelude::ZeroCopySend;
     let python_dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/python");
     let script = "import sys; sys.path.insert(0, sys.argv[1]); import kestrel.types as t\n\
-for n in ['ImuSample','LidarScan','Pose','PoseChunkHeader','MotionEvent','WorldPoint','PointChunkHeader','Health']: print(getattr(t, n).type_name())";
+for n in ['ImuSample','LidarScan','Pose','PoseChunkHeader','MotionEvent','WorldPoint','PointChunkHeader','Health','MapSaveRequest','MapSaveResponse']: print(getattr(t, n).type_name())";
     let out = Command::new("python3").arg("-c").arg(script).arg(&python_dir).output().expect("python3");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     // SAFETY: type_name only returns a static string.
@@ -129,6 +131,8 @@ for n in ['ImuSample','LidarScan','Pose','PoseChunkHeader','MotionEvent','WorldP
             WorldPoint::type_name(),
             PointChunkHeader::type_name(),
             Health::type_name(),
+            MapSaveRequest::type_name(),
+            MapSaveResponse::type_name(),
         ]
     };
     let printed = String::from_utf8_lossy(&out.stdout);

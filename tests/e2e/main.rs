@@ -2,4 +2,6 @@
 //! shared memory. Each area is a module; each test uses its own service prefix.
 
 mod bus;
+mod mapper;
+mod drivers;
 mod python;

@@ -13,6 +13,7 @@ pub mod daemon;
 pub mod gaps;
 pub mod logging;
 pub mod receive;
+pub mod requests;
 pub mod settings;
 pub mod shutdown;
 pub mod systemd;

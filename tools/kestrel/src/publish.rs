@@ -1,6 +1,7 @@
 //! `kestrel pub SERVICE`: a synthetic test signal, for trying consumers and the bus without
 //! hardware (like `ros2 topic pub`). The IMU rests upright and turns slowly about z; the
-//! LiDAR turns with it at the centre of a 6 m × 4 m room.
+//! LiDAR turns with it at the centre of a 6 m × 4 m room; `points` are the walls of that
+//! room as world-frame chunks, one ring a chunk, climbing 1 cm per chunk.
 
 use std::f64::consts::TAU;
 use std::path::Path;
@@ -8,13 +9,13 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Result, bail};
 use kestrel_runtime::{Delivery, shutdown};
-use kestrel_types::{ImuSample, LidarScan, Topic, clock};
+use kestrel_types::{Frame, ImuSample, LidarScan, PointChunkHeader, Topic, WorldPoint, clock};
 
 use crate::bus_cli;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// `imu/raw` or `lidar/scan`.
+    /// `imu/raw`, `lidar/scan` or `points`.
     service: String,
     /// Samples (revolutions) per second; default 1000 for the IMU, 10 for scans.
     #[arg(long, value_name = "HZ")]
@@ -22,7 +23,7 @@ pub struct Args {
     /// Stop after this many samples; without it, run until Ctrl-C.
     #[arg(long, short = 'n', value_name = "N")]
     count: Option<u64>,
-    /// Points per revolution (scans only).
+    /// Points per revolution (scans) or per chunk (points).
     #[arg(long, default_value_t = 500, value_name = "N")]
     points: usize,
     /// Yaw rate of the synthetic device, rad/s.
@@ -80,11 +81,13 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
     enum Source {
         Imu(kestrel_runtime::Publisher<ImuSample>),
         Scan(kestrel_runtime::Publisher<LidarScan>),
+        Points(kestrel_runtime::ChunkPublisher<WorldPoint, PointChunkHeader>, Vec<WorldPoint>),
     }
-    let source = match topic {
+    let mut source = match topic {
         Topic::ImuRaw => Source::Imu(bus.publisher(topic, delivery)?),
         Topic::LidarScan => Source::Scan(bus.publisher(topic, delivery)?),
-        other => bail!("`kestrel pub` makes imu/raw and lidar/scan signals, not {}", other.path()),
+        Topic::Points => Source::Points(bus.chunk_publisher(topic, delivery)?, Vec::with_capacity(args.points)),
+        other => bail!("`kestrel pub` makes imu/raw, lidar/scan and points signals, not {}", other.path()),
     };
 
     while bus.port_counts(topic)?.is_some_and(|c| c.subscribers < args.wait_subscribers) {
@@ -105,7 +108,7 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
         }
         let stamp_ns = clock::monotonic_ns();
         let t_s = clock::ns_to_s(stamp_ns - t0_ns);
-        match &source {
+        match &mut source {
             Source::Imu(p) => {
                 p.publish(ImuSample::new(stamp_ns, seq, [0.0, 0.0, args.yaw_rate], [0.0, 0.0, GRAVITY_M_S2]))?;
             }
@@ -115,12 +118,33 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
                     fill_scan(scan, seq, stamp_ns, period.as_secs_f64(), args.points, args.yaw_rate, t_s)
                 })?;
             }
+            Source::Points(p, ring) => {
+                ring.clear();
+                let z = 0.01 * seq as f64;
+                ring.extend((0..args.points).map(|i| {
+                    let a = TAU * i as f64 / args.points as f64;
+                    let r = room_range_m(a);
+                    WorldPoint { position_m: [(r * a.cos()) as f32, (r * a.sin()) as f32, z as f32], intensity: 100.0 }
+                }));
+                let header = PointChunkHeader {
+                    seq,
+                    first_stamp_ns: stamp_ns,
+                    last_stamp_ns: stamp_ns,
+                    scan_seq: seq,
+                    frame: Frame::World as u32,
+                    point_count: ring.len() as u32,
+                    correction_epoch: 0,
+                    reserved: 0,
+                };
+                p.publish(header, ring)?;
+            }
         }
         seq += 1;
     }
     let dropped = match &source {
         Source::Imu(p) => p.dropped(),
         Source::Scan(p) => p.dropped(),
+        Source::Points(p, _) => p.dropped(),
     };
     eprintln!("kestrel pub: {seq} samples on {service}, {dropped} not delivered to a full subscriber");
     Ok(())

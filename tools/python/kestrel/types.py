@@ -152,6 +152,29 @@ class Health(_Payload):
     ]
 
 
+MAP_SAVE_PATH_LEN = 512
+MAP_SAVE_MESSAGE_LEN = 240
+
+
+class MapSaveRequest(_Payload):
+    """`kestrel.MapSaveRequest.v1`: request of `<prefix>/map/save` (request-response)."""
+
+    _iox2_type_name = "kestrel.MapSaveRequest.v1"
+    _fields_ = [("path", ctypes.c_char * MAP_SAVE_PATH_LEN)]
+
+
+class MapSaveResponse(_Payload):
+    """`kestrel.MapSaveResponse.v1`: response of `<prefix>/map/save`."""
+
+    _iox2_type_name = "kestrel.MapSaveResponse.v1"
+    _fields_ = [
+        ("ok", ctypes.c_uint32),
+        ("reserved", ctypes.c_uint32),
+        ("points", ctypes.c_uint64),
+        ("message", ctypes.c_char * MAP_SAVE_MESSAGE_LEN),
+    ]
+
+
 # topic path -> (payload type, user header type or None for fixed-size samples)
 TOPICS = {
     "imu/raw": (ImuSample, None),
