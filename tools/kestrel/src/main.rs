@@ -13,12 +13,14 @@ mod bus_cli;
 mod calibrate;
 mod decode;
 mod echo;
+mod eval;
 mod hz;
 mod imu_files;
 mod list;
 mod process;
 mod map;
 mod publish;
+mod sim;
 mod tap;
 
 /// kestrel: IMU + 2D-LiDAR pose estimation and mapping over shared memory.
@@ -51,6 +53,10 @@ enum Command {
     Decode(decode::Args),
     /// Run the estimator offline over recorded data and write the trajectories.
     Process(process::Args),
+    /// Simulate a run with ground truth: recording, true trajectory, cloud and calibration.
+    Sim(sim::Args),
+    /// Compare a cloud (and trajectories) with ground truth: ICP, deviations, drift, plots.
+    Eval(eval::Args),
 }
 
 fn main() -> ExitCode {
@@ -66,6 +72,8 @@ fn main() -> ExitCode {
         Command::Decode(args) => decode::run(args),
         Command::Process(args) => process::run(args, config),
         Command::Map(args) => map::run(args, config),
+        Command::Sim(args) => sim::run(args),
+        Command::Eval(args) => eval::run(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

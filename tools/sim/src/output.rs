@@ -5,10 +5,12 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+use kestrel_recorder::{RecordingWriter, SampleRef, WriterOptions};
+use kestrel_types::Topic;
 use ply_rs_bw::ply::{Addable, ElementDef, Encoding, Ply, PropertyAccess, PropertyDef, PropertyType, ScalarType};
 use ply_rs_bw::writer::Writer;
 
-use crate::simulation::Simulation;
+use crate::simulation::{SimEvent, Simulation};
 
 /// A file that could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -106,4 +108,39 @@ pub fn write_truth_calibration(sim: &Simulation, path: &Path) -> Result<(), Outp
         sim.truth_calibration().to_toml()
     );
     std::fs::write(path, text).map_err(io(path))
+}
+
+/// Counts of what [`write_recording`] wrote.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RecordingCounts {
+    /// IMU samples.
+    pub imu_samples: u64,
+    /// LiDAR revolutions.
+    pub scans: u64,
+    /// LiDAR points (with and without return).
+    pub points: u64,
+}
+
+/// Writes the run as live acquisition would have been recorded: `imu/raw` and `lidar/scan`
+/// on the recorder's default channels (lossless kestrel channels plus ROS 2 mirrors), each
+/// logged when it became available (an IMU sample at its stamp, a scan at its last point).
+/// `path` must not exist.
+pub fn write_recording(sim: &Simulation, path: &Path) -> Result<RecordingCounts, OutputError> {
+    let fail = |e: kestrel_recorder::WriteError| OutputError::Recording { path: path.to_path_buf(), reason: e.to_string() };
+    let mut writer = RecordingWriter::new(path, WriterOptions::default()).map_err(fail)?;
+    let mut counts = RecordingCounts::default();
+    sim.run(|event| match event {
+        SimEvent::Imu(s) => {
+            counts.imu_samples += 1;
+            writer.write(Topic::ImuRaw, s.stamp_ns, SampleRef::Imu(s))
+        }
+        SimEvent::Scan(scan) => {
+            counts.scans += 1;
+            counts.points += scan.len() as u64;
+            writer.write(Topic::LidarScan, scan.stamp_ns + scan.duration_ns, SampleRef::Scan(scan))
+        }
+    })
+    .map_err(fail)?;
+    writer.finish().map_err(fail)?;
+    Ok(counts)
 }

@@ -1,0 +1,148 @@
+//! How good is a kestrel run? Compares a point cloud (and trajectories) with ground truth,
+//! the way the paper's section 7 does.
+//!
+//! - [`icp`]: rigid point-to-plane ICP (normals from the k nearest neighbours, `kiddo`
+//!   k-d trees), trimmed and with a tightening distance cap, from the identity;
+//! - [`deviation`]: each point's nearest-neighbour distance to the truth, percentiles
+//!   50/70/90/95 and a histogram;
+//! - [`trajectory`]: absolute trajectory error after the best rigid alignment, and end-point
+//!   drift from a common start pose;
+//! - [`plot`]: the paper's figures as PNG (histogram with colour scale, Fig. 7;
+//!   trajectories with and without drift removal, Fig. 4/5); [`cloud_io`] writes the cloud
+//!   coloured by deviation (Fig. 6) and reads PLY and legacy VTK clouds;
+//! - [`evaluate`]: all of it for `kestrel eval`, with [`EvalReport`] as Markdown and JSON.
+//!
+//! Not for: producing clouds or trajectories (the estimator and `kestrel process` do), or
+//! simulating ground truth (`kestrel-sim`).
+
+pub mod cloud_io;
+pub mod colormap;
+pub mod deviation;
+pub mod icp;
+pub mod kdtree;
+pub mod normals;
+pub mod plot;
+pub mod report;
+pub mod trajectory;
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::Isometry3;
+
+pub use icp::IcpSettings;
+pub use report::{EvalReport, TrajectoryFigures};
+
+/// The files and settings of one evaluation.
+#[derive(Debug, Clone)]
+pub struct EvalInputs {
+    /// The cloud to evaluate (PLY or VTK).
+    pub cloud: PathBuf,
+    /// The ground-truth cloud.
+    pub truth: PathBuf,
+    /// The estimated trajectory (with drift removal) and the true one.
+    pub trajectories: Option<(PathBuf, PathBuf)>,
+    /// The estimated trajectory without drift removal.
+    pub trajectory_raw: Option<PathBuf>,
+    /// ICP settings.
+    pub icp: IcpSettings,
+}
+
+/// The files [`evaluate`] writes into its output directory.
+pub const OUTPUT_FILES: [&str; 5] = ["eval.md", "eval.json", "deviation_histogram.png", "cloud_deviation.ply", "trajectories.png"];
+
+/// Why an evaluation could not be done.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// A cloud could not be read or written.
+    #[error(transparent)]
+    Cloud(#[from] cloud_io::CloudError),
+    /// A cloud is empty or too large.
+    #[error("{}: {source}", path.display())]
+    Tree {
+        /// The cloud.
+        path: PathBuf,
+        /// Why.
+        source: kdtree::TreeError,
+    },
+    /// A trajectory could not be read or compared.
+    #[error(transparent)]
+    Trajectory(#[from] trajectory::TrajectoryError),
+    /// A figure could not be drawn.
+    #[error(transparent)]
+    Plot(#[from] plot::PlotError),
+    /// A report file could not be written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
+}
+
+fn figures(c: &trajectory::TrajectoryComparison) -> TrajectoryFigures {
+    TrajectoryFigures { ate_rmse_m: c.ate_rmse_m, end_drift_m: c.end_drift_m, truth_length_m: c.truth_length_m, matched: c.matched }
+}
+
+/// Registers the cloud onto the truth from the identity, measures its deviations, compares
+/// the trajectories, and writes [`OUTPUT_FILES`] into `out_dir` (which must exist).
+pub fn evaluate(inputs: &EvalInputs, out_dir: &Path) -> Result<EvalReport, EvalError> {
+    let cloud = cloud_io::read_cloud(&inputs.cloud)?;
+    let truth = cloud_io::read_cloud(&inputs.truth)?;
+    if cloud.is_empty() {
+        return Err(EvalError::Tree { path: inputs.cloud.clone(), source: kdtree::TreeError::Empty });
+    }
+    let mut reference =
+        icp::Reference::new(&truth, inputs.icp.normal_neighbours).map_err(|source| EvalError::Tree { path: inputs.truth.clone(), source })?;
+    let registration = icp::register(&cloud, &mut reference, Isometry3::identity(), &inputs.icp);
+    let before = deviation::nearest_distances(&cloud, &Isometry3::identity(), reference.tree());
+    let deviations = deviation::nearest_distances(&cloud, &registration.reference_from_cloud, reference.tree());
+    let percentiles = deviation::Percentiles::of(&deviations);
+    let mut report = EvalReport {
+        points: cloud.len(),
+        percentiles,
+        percentiles_before_icp: deviation::Percentiles::of(&before),
+        registration,
+        trajectory: None,
+        trajectory_raw: None,
+    };
+    let name = |p: &Path| p.file_name().map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into_owned());
+    plot::deviation_histogram(
+        &out_dir.join("deviation_histogram.png"),
+        &deviations,
+        &percentiles,
+        &format!("{}: deviation from {} after ICP ({} points)", name(&inputs.cloud), name(&inputs.truth), cloud.len()),
+    )?;
+    let scale = colormap::scale_max(percentiles.p95);
+    let colours: Vec<[u8; 3]> = deviations.iter().map(|&d| colormap::colour(d, scale)).collect();
+    let moved = deviation::transform(&cloud, &report.registration.reference_from_cloud);
+    cloud_io::write_ply(
+        &out_dir.join("cloud_deviation.ply"),
+        &moved,
+        Some((&colours, &deviations)),
+        &format!("kestrel eval: registered onto the truth, coloured by deviation, blue 0 m to red {scale:.2} m"),
+    )?;
+    if let Some((estimate_path, truth_path)) = &inputs.trajectories {
+        let estimate = trajectory::read_trajectory(estimate_path)?;
+        let truth_trajectory = trajectory::read_trajectory(truth_path)?;
+        let corrected = trajectory::compare(&estimate, &truth_trajectory)?;
+        report.trajectory = Some(figures(&corrected));
+        let raw = match &inputs.trajectory_raw {
+            Some(p) => Some(trajectory::compare(&trajectory::read_trajectory(p)?, &truth_trajectory)?),
+            None => None,
+        };
+        report.trajectory_raw = raw.as_ref().map(figures);
+        plot::trajectories(
+            &out_dir.join("trajectories.png"),
+            &truth_trajectory,
+            &corrected.start_aligned,
+            raw.as_ref().map(|r| &r.start_aligned),
+            &format!("{} against the truth, started at the true pose (top view)", name(estimate_path)),
+        )?;
+    }
+    for (file, text) in [("eval.md", report.markdown()), ("eval.json", report.json() + "\n")] {
+        let path = out_dir.join(file);
+        std::fs::write(&path, text).map_err(|source| EvalError::Io { path, source })?;
+    }
+    Ok(report)
+}

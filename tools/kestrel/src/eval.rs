@@ -1,0 +1,55 @@
+//! `kestrel eval --cloud A.ply --truth B.ply --out DIR`: how far a cloud (and a trajectory)
+//! is from the ground truth, as the paper's section 7 measures it.
+//!
+//! Registers the cloud onto the truth with point-to-plane ICP from the identity, prints the
+//! Markdown table of nearest-neighbour deviation percentiles (and, with trajectories, ATE and
+//! end drift) and writes `eval.md`, `eval.json`, `deviation_histogram.png`,
+//! `cloud_deviation.ply` and, with trajectories, `trajectories.png` into DIR.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use kestrel_eval::{EvalInputs, IcpSettings, evaluate};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The cloud to evaluate (PLY, or legacy VTK ASCII).
+    #[arg(long, value_name = "A.ply")]
+    cloud: PathBuf,
+    /// The ground-truth cloud.
+    #[arg(long, value_name = "B.ply")]
+    truth: PathBuf,
+    /// The estimated trajectory (`t_s,x,y,z,qw,qx,qy,qz`, after drift removal).
+    #[arg(long, value_name = "T.csv", requires = "truth_trajectory")]
+    trajectory: Option<PathBuf>,
+    /// The true trajectory, same columns and clock.
+    #[arg(long, value_name = "G.csv", requires = "trajectory")]
+    truth_trajectory: Option<PathBuf>,
+    /// The estimated trajectory without drift removal, for comparison.
+    #[arg(long, value_name = "R.csv", requires = "trajectory")]
+    trajectory_raw: Option<PathBuf>,
+    /// Directory for the report and figures (created if missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Fraction of the closest point pairs ICP fits to.
+    #[arg(long, default_value_t = IcpSettings::default().trim_ratio, value_name = "R")]
+    icp_trim: f64,
+}
+
+pub fn run(args: Args) -> Result<()> {
+    if !(args.icp_trim > 0.0 && args.icp_trim <= 1.0) {
+        bail!("--icp-trim must be in (0, 1], got {}", args.icp_trim);
+    }
+    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    let inputs = EvalInputs {
+        cloud: args.cloud,
+        truth: args.truth,
+        trajectories: args.trajectory.zip(args.truth_trajectory),
+        trajectory_raw: args.trajectory_raw,
+        icp: IcpSettings { trim_ratio: args.icp_trim, ..IcpSettings::default() },
+    };
+    let report = evaluate(&inputs, &args.out)?;
+    print!("{}", report.markdown());
+    println!("\nwritten to {}", args.out.display());
+    Ok(())
+}

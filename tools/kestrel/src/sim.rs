@@ -1,0 +1,74 @@
+//! `kestrel sim --scenario NAME --out DIR`: a simulated run with ground truth, for trying
+//! kestrel without hardware and for measuring how good it is.
+//!
+//! Writes `recording.mcap` (what live acquisition would have recorded: `imu/raw` and
+//! `lidar/scan`), `truth_trajectory.csv`, `truth_cloud.ply` and `truth_calibration.toml`.
+//! For `kestrel calibrate` use `--scenario static-poses`: it starts with 40 s still, more
+//! than calibrate's default `--init-static 30`.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use kestrel_sim::output::{self, RecordingCounts};
+use kestrel_sim::{Scenario, ScenarioName, SimConfig, Simulation};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// `corridor` (the paper's walk: an L-shaped corridor, 4 stops), `loop` (a closed walk,
+    /// a stop every 4 m) or `static-poses` (24 held orientations, for `kestrel calibrate`).
+    #[arg(long, value_name = "NAME", value_parser = |s: &str| s.parse::<ScenarioName>())]
+    scenario: ScenarioName,
+    /// Directory for the files (created if missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Seed of the sensor noise.
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    seed: u64,
+    /// Which simulated IMU (its misalignment, scale and bias errors), independent of the
+    /// seed: calibrate a device on one run and use the calibration on another.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    device: u64,
+    /// Spacing of the ground-truth cloud's samples, m.
+    #[arg(long, default_value_t = 0.02, value_name = "M")]
+    truth_spacing: f64,
+    /// Replace the files of an earlier run in DIR.
+    #[arg(long)]
+    force: bool,
+}
+
+const FILES: [&str; 4] = ["recording.mcap", "truth_trajectory.csv", "truth_cloud.ply", "truth_calibration.toml"];
+
+pub fn run(args: Args) -> Result<()> {
+    if !(args.truth_spacing >= 0.005 && args.truth_spacing <= 1.0) {
+        bail!("--truth-spacing must be in [0.005, 1] m, got {}", args.truth_spacing);
+    }
+    std::fs::create_dir_all(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    for name in FILES {
+        let path = args.out.join(name);
+        if path.exists() {
+            if !args.force {
+                bail!("{} exists: choose another --out or pass --force to replace it", path.display());
+            }
+            std::fs::remove_file(&path).with_context(|| format!("cannot remove {}", path.display()))?;
+        }
+    }
+    let scenario = Scenario::new(args.scenario);
+    let sim = Simulation::new(scenario, SimConfig { seed: args.seed, device: args.device, ..SimConfig::default() });
+    let [recording, trajectory, cloud, calibration] = FILES.map(|f| args.out.join(f));
+    let RecordingCounts { imu_samples, scans, points } = output::write_recording(&sim, &recording)?;
+    output::write_truth_trajectory(&sim, &trajectory)?;
+    let truth_points = output::write_truth_cloud(&sim, args.truth_spacing, &cloud)?;
+    output::write_truth_calibration(&sim, &calibration)?;
+    println!(
+        "kestrel sim {}: {:.1} s, seed {}, device {}",
+        args.scenario,
+        sim.scenario().duration_s(),
+        args.seed,
+        args.device
+    );
+    println!("  {}: {imu_samples} IMU samples, {scans} scans ({points} points)", recording.display());
+    println!("  {}", trajectory.display());
+    println!("  {}: {truth_points} points", cloud.display());
+    println!("  {}", calibration.display());
+    Ok(())
+}
