@@ -364,7 +364,7 @@ impl Bus {
     /// A publisher of chunks (header `H` plus a slice of `T`) on `topic`.
     pub fn chunk_publisher<T, H>(&self, topic: Topic, delivery: Delivery) -> Result<ChunkPublisher<T, H>, BusError>
     where
-        T: Debug + ZeroCopySend + Copy + Default + 'static,
+        T: Debug + ZeroCopySend + Copy + 'static,
         H: Debug + ZeroCopySend + Stamped + Default + 'static,
     {
         self.check_topic::<T, H>(topic, TopicKind::Chunk)?;
@@ -452,7 +452,7 @@ pub struct ChunkPublisher<T: Debug + ZeroCopySend + 'static, H: Debug + ZeroCopy
 
 impl<T, H> ChunkPublisher<T, H>
 where
-    T: Debug + ZeroCopySend + Copy + Default + 'static,
+    T: Debug + ZeroCopySend + Copy + 'static,
     H: Debug + ZeroCopySend + Default + 'static,
 {
     /// Publishes `header` and a copy of `items`; returns the subscribers reached.

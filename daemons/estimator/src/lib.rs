@@ -1,0 +1,107 @@
+//! The kestrel-estimator daemon: subscribes to `imu/raw` and `lidar/scan`, applies the
+//! calibration file and runs `kestrel-method`'s streaming [`Estimator`] — the very code
+//! `kestrel process` runs offline — and publishes
+//! - `pose/live` for every IMU sample, the moment it is computed (the low-latency output);
+//! - `motion` when a standstill begins or ends;
+//! - `pose/corrected`, the final trajectory (after each standstill, the corrected motion
+//!   phase before it);
+//! - `points`, the scans of each corrected phase as world points.
+//!
+//! Scans are handed to the estimator in the order `kestrel process` uses: a scan goes in
+//! just before the first IMU sample stamped at or after its last point. So a recording
+//! replayed in order gives the same outputs as processing it offline.
+//!
+//! Not for: the method itself (that is `kestrel-method`), acquisition, mapping.
+
+mod config;
+mod order;
+mod outputs;
+
+use kestrel_method::{Calibration, Estimator};
+use kestrel_runtime::daemon::Context;
+use kestrel_runtime::receive::{self, Flow, Wake};
+use kestrel_runtime::{BusError, Wakeable};
+use kestrel_types::{ImuSample, LidarScan, Topic};
+
+pub use config::EstimatorDaemonConfig;
+use order::ScanQueue;
+use outputs::Outputs;
+
+/// Error of the daemon's body.
+pub type BoxError = Box<dyn std::error::Error + Send + Sync>;
+
+/// The daemon body.
+pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
+    let config = ctx.config.clone();
+    let calibration = match config.calibration.file.as_str() {
+        "" => {
+            tracing::warn!("no calibration file configured: raw IMU readings are used as they are");
+            Calibration::identity()
+        }
+        path => {
+            let text = std::fs::read_to_string(path).map_err(|e| format!("calibration file {path}: {e}"))?;
+            Calibration::from_toml(&text).map_err(|e| format!("calibration file {path}: {e}"))?
+        }
+    };
+    let mut estimator = Estimator::new(config.estimator.clone(), &calibration)?;
+    let bus = &ctx.bus;
+    let imu = bus.subscriber::<ImuSample>(Topic::ImuRaw)?;
+    let scans = bus.subscriber::<LidarScan>(Topic::LidarScan)?;
+    let mut outputs = Outputs::new(bus, config.outputs.delivery())?;
+    let mut queue = ScanQueue::new(config.outputs.scan_queue);
+    let mut rejected = 0u64;
+
+    let tick = ctx.systemd.suggested_tick(config.bus.tick());
+    ctx.systemd.ready();
+    let systemd = &mut ctx.systemd;
+    let sources: [&dyn Wakeable; 2] = [&imu, &scans];
+    let exit = receive::run::<BoxError>(&sources, config.bus.wait, tick, |wake| {
+        match wake {
+            Wake::Data => loop {
+                // Scans first: any scan published before the next IMU sample is queued
+                // before that sample is looked at, so replay order is kept.
+                scans.drain(|scan| queue.push(scan, &mut estimator, &mut outputs))?;
+                let Some(sample) = imu.receive()? else { break };
+                let sample = *sample.payload();
+                queue.release_until(sample.stamp_ns, &mut estimator, &mut outputs);
+                match estimator.push_imu(&sample, &mut outputs) {
+                    Ok(pose) if pose.imu_seq == sample.seq && pose.stamp_ns == sample.stamp_ns => outputs.live(pose)?,
+                    Ok(_) => {} // a repeated stamp: the estimator skipped it
+                    Err(e) => {
+                        rejected += 1;
+                        if rejected.is_power_of_two() {
+                            tracing::warn!(rejected, "IMU sample refused: {e}");
+                        }
+                    }
+                }
+                outputs.flush_full()?;
+            },
+            Wake::PublisherDied => tracing::warn!("a publisher of imu/raw or lidar/scan died"),
+            Wake::Tick => {
+                systemd.tick();
+                // A LiDAR without IMU samples: do not hold its scans forever.
+                queue.release_stale(&mut estimator, &mut outputs);
+                outputs.flush_all()?;
+            }
+        }
+        Ok(Flow::Continue)
+    })?;
+
+    // Everything held becomes final, so recorder and mapper get the last phase too.
+    queue.release_all(&mut estimator, &mut outputs);
+    estimator.finish(&mut outputs);
+    let flushed = outputs.flush_all();
+    let stats = estimator.stats();
+    tracing::info!(
+        ?exit,
+        imu_samples = stats.imu_samples,
+        scans = stats.scans,
+        standstills = stats.standstills,
+        rejected,
+        imu_missed = imu.gap_stats().missed,
+        scans_missed = scans.gap_stats().missed,
+        late_scans = queue.late(),
+        "estimator finished"
+    );
+    flushed.map_err(|e: BusError| e.into())
+}

@@ -1,0 +1,109 @@
+//! The estimator's publishers, as the estimator's sink.
+
+use kestrel_method::EstimatorSink;
+use kestrel_method::estimator::POSE_CHUNK;
+use kestrel_runtime::{Bus, BusError, ChunkPublisher, Delivery, Publisher};
+use kestrel_types::{MotionEvent, PointChunkHeader, Pose, PoseChunkHeader, Topic, WorldPoint, clock};
+
+/// Corrected poses wait here until a chunk is full or a tick flushes them: one message per
+/// 1024 poses rather than one per sample while standing still.
+pub struct Outputs {
+    live: Publisher<Pose>,
+    motion: Publisher<MotionEvent>,
+    corrected: ChunkPublisher<Pose, PoseChunkHeader>,
+    points: ChunkPublisher<WorldPoint, PointChunkHeader>,
+    pending: Vec<Pose>,
+    corrected_seq: u64,
+    error: Option<BusError>,
+}
+
+impl Outputs {
+    /// Opens the four publishers.
+    pub fn new(bus: &Bus, delivery: Delivery) -> Result<Self, BusError> {
+        Ok(Self {
+            live: bus.publisher(Topic::PoseLive, delivery)?,
+            motion: bus.publisher(Topic::Motion, delivery)?,
+            corrected: bus.chunk_publisher(Topic::PoseCorrected, delivery)?,
+            points: bus.chunk_publisher(Topic::Points, delivery)?,
+            // A whole phase buffer could arrive at once; room for a few chunks suffices,
+            // full chunks are published as soon as they are complete.
+            pending: Vec::with_capacity(4 * POSE_CHUNK),
+            corrected_seq: 0,
+            error: None,
+        })
+    }
+
+    /// Publishes the live pose, stamped with the time it leaves.
+    pub fn live(&mut self, mut pose: Pose) -> Result<(), BusError> {
+        pose.source_stamp_ns = clock::monotonic_ns();
+        self.live.publish(pose)?;
+        self.take_error()
+    }
+
+    fn take_error(&mut self) -> Result<(), BusError> {
+        match self.error.take() {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
+    }
+
+    fn publish_chunks(&mut self, all: bool) -> Result<(), BusError> {
+        let full = self.pending.len() / POSE_CHUNK;
+        let count = if all { self.pending.len().div_ceil(POSE_CHUNK) } else { full };
+        let mut published = 0;
+        for index in 0..count {
+            let start = index * POSE_CHUNK;
+            let end = (start + POSE_CHUNK).min(self.pending.len());
+            let chunk = &self.pending[start..end];
+            let header = PoseChunkHeader {
+                seq: self.corrected_seq,
+                first_stamp_ns: chunk[0].stamp_ns,
+                last_stamp_ns: chunk[chunk.len() - 1].stamp_ns,
+                pose_count: chunk.len() as u32,
+                correction_epoch: chunk[chunk.len() - 1].correction_epoch,
+                chunk_index: index as u32,
+                chunk_count: count as u32,
+            };
+            self.corrected_seq += 1;
+            self.corrected.publish(header, chunk)?;
+            published = end;
+        }
+        self.pending.drain(..published);
+        Ok(())
+    }
+
+    /// Publishes the complete chunks of corrected poses.
+    pub fn flush_full(&mut self) -> Result<(), BusError> {
+        self.publish_chunks(false)?;
+        self.take_error()
+    }
+
+    /// Publishes every pending corrected pose.
+    pub fn flush_all(&mut self) -> Result<(), BusError> {
+        self.publish_chunks(true)?;
+        self.take_error()
+    }
+}
+
+impl EstimatorSink for Outputs {
+    fn motion(&mut self, event: &MotionEvent) {
+        if let Err(e) = self.motion.publish(*event) {
+            self.error.get_or_insert(e);
+        }
+    }
+
+    fn corrected(&mut self, poses: &[Pose]) {
+        self.pending.extend_from_slice(poses);
+        if self.pending.len() >= 4 * POSE_CHUNK {
+            if let Err(e) = self.publish_chunks(false) {
+                self.error.get_or_insert(e);
+            }
+        }
+    }
+
+    fn points(&mut self, header: &PointChunkHeader, points: &[WorldPoint]) {
+        if let Err(e) = self.points.publish(*header, points) {
+            self.error.get_or_insert(e);
+        }
+    }
+}
