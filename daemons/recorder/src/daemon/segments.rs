@@ -1,0 +1,299 @@
+//! The recorder's files: one [`RecordingWriter`] at a time, flushed and synced on a cadence,
+//! rotated by size and time, and stopped (not crashed) when the disk is full.
+//!
+//! Crash safety: the open chunk is written at least every `flush_ms`, so a kill -9 loses at
+//! most that much; `fdatasync` every `sync_ms` bounds a power loss. A file cut short has no
+//! summary; readers read it linearly up to its last complete chunk.
+//!
+//! Full disk: below `min_free_mib` the current file is finished cleanly (the reserve leaves
+//! room for its summary); a write that fails anyway (ENOSPC) abandons the file, cut back to
+//! its last complete record. Either way every sample from then on is counted as dropped,
+//! the state is logged (once, then every 10 s), and every `retry_ms` the recorder checks for
+//! space and resumes in a new file.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use kestrel_types::Topic;
+
+use crate::daemon::config::RecorderConfig;
+use crate::sample::SampleRef;
+use crate::sink::free_bytes;
+use crate::writer::{RecordingWriter, WriteError, WriterOptions};
+
+/// Totals over all files of a run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SegmentStats {
+    /// Samples that reached a file and were flushed or are in the open chunk.
+    pub recorded: u64,
+    /// Samples lost: received while no file could be written, or in the open chunk of a
+    /// file whose write failed.
+    pub dropped: u64,
+    /// Files started.
+    pub files: u64,
+    /// Writes that failed (each abandons a file).
+    pub write_errors: u64,
+}
+
+struct Open {
+    writer: RecordingWriter,
+    opened: Instant,
+    last_flush: Instant,
+    last_sync: Instant,
+}
+
+struct Waiting {
+    reason: String,
+    next_try: Instant,
+    last_log: Instant,
+    dropped_at_start: u64,
+}
+
+/// The files of one recorder run.
+pub struct Segments {
+    dir: PathBuf,
+    name: String,
+    session: String,
+    options: WriterOptions,
+    flush_every: Duration,
+    sync_every: Option<Duration>,
+    rotate_bytes: Option<u64>,
+    rotate_after: Option<Duration>,
+    min_free: u64,
+    retry_every: Duration,
+    next_index: u32,
+    current: Option<Open>,
+    waiting: Option<Waiting>,
+    stats: SegmentStats,
+    finished_files: Vec<PathBuf>,
+}
+
+/// Why the recorder cannot start.
+#[derive(Debug, thiserror::Error)]
+pub enum StartError {
+    /// The output directory cannot be created.
+    #[error("cannot create the recording directory {}: {source}", dir.display())]
+    Dir { dir: PathBuf, source: std::io::Error },
+    /// The first file cannot be created for a reason other than a full disk.
+    #[error(transparent)]
+    Create(WriteError),
+}
+
+fn nonzero_ms(ms: u64) -> Option<Duration> {
+    (ms > 0).then(|| Duration::from_millis(ms))
+}
+
+impl Segments {
+    /// Prepares the output directory and opens the first file. A full disk is not an error
+    /// (the recorder waits for space); an unwritable directory is.
+    pub fn start(config: &RecorderConfig) -> Result<Self, StartError> {
+        let o = &config.output;
+        std::fs::create_dir_all(&o.dir).map_err(|source| StartError::Dir { dir: o.dir.clone(), source })?;
+        let mut segments = Self {
+            dir: o.dir.clone(),
+            name: o.name.clone(),
+            session: chrono::Utc::now().format("%Y%m%dT%H%M%SZ").to_string(),
+            options: config.writer_options(),
+            flush_every: config.flush_every(),
+            sync_every: nonzero_ms(o.sync_ms),
+            rotate_bytes: (o.rotate_mib > 0).then(|| o.rotate_mib * 1024 * 1024),
+            rotate_after: (o.rotate_s > 0).then(|| Duration::from_secs(o.rotate_s)),
+            min_free: o.min_free_mib * 1024 * 1024,
+            retry_every: Duration::from_millis(o.retry_ms),
+            next_index: 0,
+            current: None,
+            waiting: None,
+            stats: SegmentStats::default(),
+            finished_files: Vec::new(),
+        };
+        match segments.open_next(Instant::now()) {
+            Ok(()) => Ok(segments),
+            Err(e) if e.is_no_space() => {
+                segments.wait(Instant::now(), format!("{e}"));
+                Ok(segments)
+            }
+            Err(e) => Err(StartError::Create(e)),
+        }
+    }
+
+    /// Totals so far.
+    pub fn stats(&self) -> SegmentStats {
+        self.stats
+    }
+
+    /// The file being written, if any.
+    pub fn current_path(&self) -> Option<&Path> {
+        self.current.as_ref().map(|o| o.writer.path())
+    }
+
+    /// Files finished (or abandoned) so far, oldest first.
+    pub fn finished_files(&self) -> &[PathBuf] {
+        &self.finished_files
+    }
+
+    fn has_space(&self) -> Result<(), String> {
+        match free_bytes(&self.dir) {
+            Ok(free) if free < self.min_free => Err(format!(
+                "{} has {} MiB free, below output.min_free_mib = {}",
+                self.dir.display(),
+                free / (1024 * 1024),
+                self.min_free / (1024 * 1024)
+            )),
+            // Without statvfs the writes themselves tell when the disk is full.
+            _ => Ok(()),
+        }
+    }
+
+    fn open_next(&mut self, now: Instant) -> Result<(), WriteError> {
+        let path = self.dir.join(format!("{}_{}_{:04}.mcap", self.name, self.session, self.next_index));
+        let writer = RecordingWriter::new(&path, self.options.clone())?;
+        self.next_index += 1;
+        self.stats.files += 1;
+        tracing::info!(file = %path.display(), "recording");
+        self.current = Some(Open { writer, opened: now, last_flush: now, last_sync: now });
+        Ok(())
+    }
+
+    fn wait(&mut self, now: Instant, reason: String) {
+        tracing::error!(dir = %self.dir.display(), "recording stopped, samples are dropped until space returns: {reason}");
+        self.waiting =
+            Some(Waiting { reason, next_try: now + self.retry_every, last_log: now, dropped_at_start: self.stats.dropped });
+    }
+
+    /// A write failed: give the file up, count what it lost, and wait for space.
+    fn fail(&mut self, now: Instant, e: WriteError) {
+        self.stats.write_errors += 1;
+        if let Some(open) = self.current.take() {
+            let path = open.writer.path().to_path_buf();
+            let lost = open.writer.abandon();
+            self.stats.recorded = self.stats.recorded.saturating_sub(lost);
+            self.stats.dropped += lost;
+            self.finished_files.push(path);
+        }
+        self.wait(now, e.to_string());
+    }
+
+    fn close_current(&mut self, now: Instant) {
+        if let Some(open) = self.current.take() {
+            let path = open.writer.path().to_path_buf();
+            let unflushed = open.writer.stats().unflushed_samples;
+            match open.writer.finish() {
+                Ok(stats) => {
+                    tracing::info!(file = %path.display(), samples = stats.samples, bytes = stats.bytes, "file finished");
+                    self.finished_files.push(path);
+                }
+                Err(e) => {
+                    // finish() only fails writing, and then the open chunk is lost.
+                    self.stats.recorded = self.stats.recorded.saturating_sub(unflushed);
+                    self.stats.dropped += unflushed;
+                    self.stats.write_errors += 1;
+                    self.finished_files.push(path);
+                    self.wait(now, e.to_string());
+                }
+            }
+        }
+    }
+
+    /// Writes one sample, or counts it as dropped while no file can be written.
+    pub fn write(&mut self, topic: Topic, log_time_ns: u64, sample: SampleRef<'_>) {
+        let Some(open) = self.current.as_mut() else {
+            self.stats.dropped += 1;
+            return;
+        };
+        match open.writer.write(topic, log_time_ns, sample) {
+            Ok(()) => {
+                self.stats.recorded += 1;
+                if self.rotate_bytes.is_some_and(|limit| open.writer.stats().bytes >= limit) {
+                    let now = Instant::now();
+                    self.rotate(now);
+                }
+            }
+            Err(WriteError::TopicMismatch { .. }) => self.stats.dropped += 1,
+            Err(e) => {
+                self.stats.dropped += 1;
+                self.fail(Instant::now(), e);
+            }
+        }
+    }
+
+    fn rotate(&mut self, now: Instant) {
+        self.close_current(now);
+        if self.waiting.is_none() {
+            self.try_open(now);
+        }
+    }
+
+    fn try_open(&mut self, now: Instant) {
+        if let Err(reason) = self.has_space() {
+            match self.waiting.as_mut() {
+                Some(w) => w.next_try = now + self.retry_every,
+                None => self.wait(now, reason),
+            }
+            return;
+        }
+        match self.open_next(now) {
+            Ok(()) => {
+                if let Some(w) = self.waiting.take() {
+                    tracing::warn!(
+                        dropped = self.stats.dropped - w.dropped_at_start,
+                        after = %w.reason,
+                        "recording resumed"
+                    );
+                }
+            }
+            Err(e) => match self.waiting.as_mut() {
+                Some(w) => w.next_try = now + self.retry_every,
+                None => self.wait(now, e.to_string()),
+            },
+        }
+    }
+
+    /// Housekeeping, called on every loop tick: retry after a full disk, stop before the
+    /// disk fills, flush and sync on their cadence, rotate by time.
+    pub fn tick(&mut self, now: Instant) {
+        if let Some(w) = self.waiting.as_mut() {
+            if now.duration_since(w.last_log) >= Duration::from_secs(10) {
+                w.last_log = now;
+                tracing::warn!(dropped = self.stats.dropped - w.dropped_at_start, reason = %w.reason, "still not recording");
+            }
+            if now >= w.next_try {
+                self.try_open(now);
+            }
+            return;
+        }
+        let Some(open) = self.current.as_mut() else { return };
+        let flush_due = now.duration_since(open.last_flush) >= self.flush_every;
+        if flush_due {
+            open.last_flush = now;
+            if let Err(reason) = self.has_space() {
+                self.close_current(now);
+                if self.waiting.is_none() {
+                    self.wait(now, reason);
+                }
+                return;
+            }
+        }
+        let Some(open) = self.current.as_mut() else { return };
+        let sync_due = self.sync_every.is_some_and(|every| now.duration_since(open.last_sync) >= every);
+        let result = if sync_due {
+            open.last_sync = now;
+            open.writer.sync()
+        } else if flush_due && open.writer.stats().unflushed_samples > 0 {
+            open.writer.flush()
+        } else {
+            Ok(())
+        };
+        if let Err(e) = result {
+            self.fail(now, e);
+            return;
+        }
+        if self.rotate_after.is_some_and(|after| now.duration_since(open.opened) >= after) {
+            self.rotate(now);
+        }
+    }
+
+    /// Finishes the current file (at shutdown).
+    pub fn finish(&mut self) {
+        self.close_current(Instant::now());
+    }
+}
