@@ -31,8 +31,8 @@ impl StreamDecoder for YdlidarDecoder {
     fn stats(&self) -> ParseStats {
         YdlidarDecoder::stats(self)
     }
-    fn link_lost(&mut self, _out: &mut dyn FnMut(&LidarScan)) {
-        self.discard_partial();
+    fn link_lost(&mut self, out: &mut dyn FnMut(&LidarScan)) {
+        Self::link_lost(self, out);
     }
     fn finish(&mut self, out: &mut dyn FnMut(&LidarScan)) {
         YdlidarDecoder::finish(self, out);
@@ -47,8 +47,8 @@ impl StreamDecoder for Ld06Decoder {
     fn stats(&self) -> ParseStats {
         Ld06Decoder::stats(self)
     }
-    fn link_lost(&mut self, _out: &mut dyn FnMut(&LidarScan)) {
-        self.discard_partial();
+    fn link_lost(&mut self, out: &mut dyn FnMut(&LidarScan)) {
+        Self::link_lost(self, out);
     }
     fn finish(&mut self, out: &mut dyn FnMut(&LidarScan)) {
         Ld06Decoder::finish(self, out);

@@ -160,10 +160,10 @@ impl Ld06Decoder {
     }
 
     /// The link dropped: the partial packet is counted as skipped and the revolution in
-    /// progress is marked incomplete (it is handed out at the next start).
-    pub fn discard_partial(&mut self) {
+    /// progress is handed out now, marked incomplete.
+    pub fn link_lost(&mut self, out: &mut dyn FnMut(&LidarScan)) {
         self.deframer.finish();
-        self.revolution.mark_incomplete();
+        self.revolution.flush(out);
     }
 
     /// The end of a capture: hands out the partial revolution and counts leftover bytes.

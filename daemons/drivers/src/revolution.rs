@@ -28,9 +28,9 @@ impl Rotation {
             Rotation::Clockwise => -device_deg,
             Rotation::CounterClockwise => device_deg,
         };
-        let r = ccw_deg.rem_euclid(360.0) * PI / 180.0;
-        // rem_euclid can round up to exactly 360 for tiny negative inputs.
-        (if r >= 2.0 * PI { 0.0 } else { r }) as f32
+        let r = (ccw_deg.rem_euclid(360.0) * PI / 180.0) as f32;
+        // Rounding (in rem_euclid or to f32) can land exactly on 2π, which is 0.
+        if r >= core::f32::consts::TAU { 0.0 } else { r }
     }
 }
 
