@@ -20,6 +20,7 @@ mod list;
 mod process;
 mod map;
 mod publish;
+mod run;
 mod sim;
 mod tap;
 
@@ -43,6 +44,8 @@ enum Command {
     Echo(echo::Args),
     /// Rate, seq gaps and stamp-to-receive latency of a service.
     Hz(hz::Args),
+    /// Start the configured daemons, restart any that dies, stop all on Ctrl-C.
+    Run(run::Args),
     /// Commands to the running mapper (`kestrel map save FILE`).
     Map(map::Args),
     /// Publish a synthetic test signal on a service (IMU at rest, a rotating room scan).
@@ -72,6 +75,7 @@ fn main() -> ExitCode {
         Command::Decode(args) => decode::run(args),
         Command::Process(args) => process::run(args, config),
         Command::Map(args) => map::run(args, config),
+        Command::Run(args) => run::run(args, config),
         Command::Sim(args) => sim::run(args),
         Command::Eval(args) => eval::run(args),
     };
