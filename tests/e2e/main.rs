@@ -5,3 +5,4 @@ mod bus;
 mod mapper;
 mod drivers;
 mod python;
+mod systemd;
