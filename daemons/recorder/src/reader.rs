@@ -165,7 +165,7 @@ impl Recording {
     pub fn raw_messages(&self) -> Result<RawMessages, ReadError> {
         let io_err = |source| ReadError::Io { path: self.path.clone(), source };
         let file = File::open(&self.path).map_err(io_err)?;
-        let limit = usize::try_from(self.len).unwrap_or(usize::MAX);
+        let limit = record_limit(self.len);
         let backend = match &self.summary {
             Some(summary) if !summary.chunk_indexes.is_empty() => {
                 let options = IndexedReaderOptions::new().with_order(ReadOrder::LogTime).with_record_length_limit(limit);
@@ -190,8 +190,16 @@ impl Recording {
     }
 }
 
+/// Largest record (or decompressed chunk) the readers accept: a damaged length field must
+/// not make them allocate without bound. Chunks are at most 64 MiB uncompressed
+/// (`output.chunk_kib`); a stored record can also not be longer than the file.
+fn record_limit(file_len: u64) -> usize {
+    const MAX_CHUNK: u64 = 256 * 1024 * 1024;
+    usize::try_from(file_len.max(MAX_CHUNK)).unwrap_or(usize::MAX)
+}
+
 fn read_summary(file: &mut File, len: u64) -> Result<Option<mcap::Summary>, McapError> {
-    let limit = usize::try_from(len).unwrap_or(usize::MAX);
+    let limit = record_limit(len);
     let mut reader = SummaryReader::new_with_options(
         SummaryReaderOptions::default().with_file_size(len).with_record_length_limit(limit),
     );

@@ -209,3 +209,17 @@ fn the_writer_refuses_a_sample_on_the_wrong_topic_and_an_existing_file() {
     w.finish().expect("finish");
     assert!(RecordingWriter::new(&path, WriterOptions::default()).is_err(), "never overwrites a recording");
 }
+
+#[test]
+fn a_file_smaller_than_its_uncompressed_chunk_reads() {
+    // Regression: the record-length limit was the file size, which a well-compressed chunk
+    // exceeds once decompressed.
+    let path = scratch("small");
+    let mut w = RecordingWriter::new(&path, WriterOptions::default()).expect("create");
+    for i in 0..3000 {
+        w.write_imu(&imu(i)).expect("imu");
+    }
+    w.finish().expect("finish");
+    let rec = Recording::open(&path).expect("open");
+    assert_eq!(rec.messages().expect("messages").filter(|m| m.is_ok()).count(), 3000);
+}

@@ -16,10 +16,13 @@ mod echo;
 mod eval;
 mod hz;
 mod imu_files;
+mod info;
 mod list;
 mod process;
 mod map;
 mod publish;
+mod recording_cli;
+mod replay;
 mod run;
 mod sim;
 mod tap;
@@ -54,6 +57,10 @@ enum Command {
     Calibrate(calibrate::Args),
     /// Decode a raw byte capture of a sensor (YDLIDAR, LD06, WitMotion, MAVLink) to JSON lines.
     Decode(decode::Args),
+    /// Publish a recording into shared memory, with its timing or as fast as possible.
+    Replay(replay::Args),
+    /// Channels, message counts, rates, duration and seq gaps of a recording.
+    Info(info::Args),
     /// Run the estimator offline over recorded data and write the trajectories.
     Process(process::Args),
     /// Simulate a run with ground truth: recording, true trajectory, cloud and calibration.
@@ -74,6 +81,8 @@ fn main() -> ExitCode {
         Command::Calibrate(args) => calibrate::run(args, config),
         Command::Decode(args) => decode::run(args),
         Command::Process(args) => process::run(args, config),
+        Command::Replay(args) => replay::run(args, config),
+        Command::Info(args) => info::run(args),
         Command::Map(args) => map::run(args, config),
         Command::Run(args) => run::run(args, config),
         Command::Sim(args) => sim::run(args),

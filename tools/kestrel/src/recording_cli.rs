@@ -1,0 +1,59 @@
+//! What `replay`, `info` and `process` share about recordings: opening one, the progress
+//! bar, and the one rule for a file that is cut short.
+
+use std::path::Path;
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use kestrel_recorder::{ReadError, Recording};
+
+/// Opens `path` as a recording (an error names the file and what is wrong with it).
+pub fn open(path: &Path) -> Result<Recording> {
+    Recording::open(path).with_context(|| format!("opening recording {}", path.display()))
+}
+
+/// Messages on the lossless channels by the summary, when the file has one.
+pub fn lossless_messages(rec: &Recording) -> Option<u64> {
+    let summary = rec.summary()?;
+    let stats = summary.stats.as_ref()?;
+    Some(
+        summary
+            .channels
+            .iter()
+            .filter(|(_, c)| kestrel_recorder::reader::kestrel_topic(c).is_some())
+            .map(|(id, _)| stats.channel_message_counts.get(id).copied().unwrap_or(0))
+            .sum(),
+    )
+}
+
+/// A progress bar on stderr (drawn only on a terminal) over `total` items, or a spinner.
+pub fn progress(total: Option<u64>, what: &str) -> ProgressBar {
+    let bar = match total {
+        Some(n) => ProgressBar::new(n),
+        None => ProgressBar::new_spinner(),
+    };
+    let template = if total.is_some() {
+        "{prefix} [{elapsed_precise}] {wide_bar} {pos}/{len} ({per_sec}, eta {eta})"
+    } else {
+        "{prefix} [{elapsed_precise}] {spinner} {pos} ({per_sec})"
+    };
+    if let Ok(style) = ProgressStyle::with_template(template) {
+        bar.set_style(style);
+    }
+    bar.set_prefix(what.to_string());
+    bar.enable_steady_tick(Duration::from_millis(200));
+    bar
+}
+
+/// The message stream ended in `e`. A file cut short (a killed recorder) is an error
+/// unless `allow_truncated`, which keeps everything before the cut with a warning; any
+/// other damage is always an error.
+pub fn stream_ended(e: ReadError, allow_truncated: bool) -> Result<()> {
+    if allow_truncated && e.is_truncated() {
+        eprintln!("kestrel: warning: {e}; used everything before the cut (--allow-truncated)");
+        return Ok(());
+    }
+    let hint = if e.is_truncated() { " (--allow-truncated uses the complete part)" } else { "" };
+    Err(anyhow::Error::new(e)).context(format!("reading the recording{hint}"))
+}

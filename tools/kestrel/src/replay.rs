@@ -1,0 +1,182 @@
+//! `kestrel replay FILE`: publishes a recording's lossless channels into shared memory, with
+//! the recorded timing (`--rate` scales it) or as fast as the subscribers take the samples
+//! (`--max`). Publishers block while a subscriber's buffer is full, so nothing is lost; a
+//! subscriber that takes nothing for `--give-up-s` is skipped and counted.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{Result, bail};
+use kestrel_recorder::Sample;
+use kestrel_runtime::{Bus, ChunkPublisher, Delivery, Publisher, shutdown};
+use kestrel_types::*;
+
+use crate::{bus_cli, recording_cli};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// The MCAP recording.
+    file: PathBuf,
+    /// Speed relative to the recorded timing (2.0: twice as fast).
+    #[arg(long, default_value_t = 1.0, value_name = "R")]
+    rate: f64,
+    /// Ignore the timing: publish as fast as the subscribers take the samples.
+    #[arg(long)]
+    max: bool,
+    /// Only these topics, e.g. `imu/raw,lidar/scan` (default: every recorded one).
+    #[arg(long, value_delimiter = ',', value_name = "TOPICS")]
+    topics: Vec<String>,
+    /// How long one full subscriber may hold up a publish before it is skipped, s.
+    #[arg(long = "give-up-s", default_value_t = 5.0, value_name = "S")]
+    give_up_s: f64,
+    /// Before the first sample, wait for this many subscribers on every topic the
+    /// recording's summary lists.
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    wait_subscribers: usize,
+    /// Replay the complete part of a file that is cut short (recorder killed).
+    #[arg(long)]
+    allow_truncated: bool,
+}
+
+/// A publisher of one topic, whatever its type.
+enum Pub {
+    Imu(Publisher<ImuSample>),
+    Scan(Publisher<LidarScan>),
+    Pose(Publisher<Pose>),
+    Motion(Publisher<MotionEvent>),
+    Health(Publisher<Health>),
+    Poses(ChunkPublisher<Pose, PoseChunkHeader>),
+    Points(ChunkPublisher<WorldPoint, PointChunkHeader>),
+}
+
+impl Pub {
+    fn open(bus: &Bus, topic: Topic, delivery: Delivery) -> Result<Self> {
+        Ok(match topic {
+            Topic::ImuRaw => Pub::Imu(bus.publisher(topic, delivery)?),
+            Topic::LidarScan => Pub::Scan(bus.publisher(topic, delivery)?),
+            Topic::PoseLive => Pub::Pose(bus.publisher(topic, delivery)?),
+            Topic::Motion => Pub::Motion(bus.publisher(topic, delivery)?),
+            Topic::ImuHealth | Topic::LidarHealth => Pub::Health(bus.publisher(topic, delivery)?),
+            Topic::PoseCorrected => Pub::Poses(bus.chunk_publisher(topic, delivery)?),
+            Topic::Points | Topic::Map => Pub::Points(bus.chunk_publisher(topic, delivery)?),
+        })
+    }
+
+    fn publish(&self, sample: &Sample) -> Result<()> {
+        match (self, sample) {
+            (Pub::Imu(p), Sample::Imu(s)) => p.publish(*s).map(drop)?,
+            (Pub::Scan(p), Sample::Scan(s)) => p
+                .publish_in_place(|slot| {
+                    let scan = LidarScan::init_in(slot);
+                    scan.copy_from(s);
+                    scan
+                })
+                .map(drop)?,
+            (Pub::Pose(p), Sample::Pose(s)) => p.publish(*s).map(drop)?,
+            (Pub::Motion(p), Sample::Motion(s)) => p.publish(*s).map(drop)?,
+            (Pub::Health(p), Sample::Health(s)) => p.publish(*s).map(drop)?,
+            (Pub::Poses(p), Sample::Poses(h, v)) => p.publish(*h, v).map(drop)?,
+            (Pub::Points(p), Sample::Points(h, v)) => p.publish(*h, v).map(drop)?,
+            _ => bail!("a recorded sample does not match its topic's type"),
+        }
+        Ok(())
+    }
+
+    fn dropped(&self) -> u64 {
+        match self {
+            Pub::Imu(p) => p.dropped(),
+            Pub::Scan(p) => p.dropped(),
+            Pub::Pose(p) => p.dropped(),
+            Pub::Motion(p) => p.dropped(),
+            Pub::Health(p) => p.dropped(),
+            Pub::Poses(p) => p.dropped(),
+            Pub::Points(p) => p.dropped(),
+        }
+    }
+}
+
+fn index(topic: Topic) -> usize {
+    Topic::ALL.iter().position(|&t| t == topic).unwrap_or(0)
+}
+
+pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
+    if !args.max && !(args.rate > 0.0 && args.rate.is_finite()) {
+        bail!("--rate must be a positive number, got {}", args.rate);
+    }
+    if !(args.give_up_s > 0.0 && args.give_up_s.is_finite()) {
+        bail!("--give-up-s must be a positive number, got {}", args.give_up_s);
+    }
+    let bus_config = bus_cli::bus_config(config)?;
+    let only: Vec<Topic> = args.topics.iter().map(|t| bus_cli::topic(&bus_config.prefix, t)).collect::<Result<_>>()?;
+    let rec = recording_cli::open(&args.file)?;
+    let bus = bus_cli::open("replay", &bus_config)?;
+    let delivery = Delivery::Blocking { give_up_after: Duration::from_secs_f64(args.give_up_s) };
+    let wanted = |t: Topic| only.is_empty() || only.contains(&t);
+    let mut pubs: [Option<Pub>; Topic::ALL.len()] = Default::default();
+
+    // Topics the summary lists get their publishers up front, so subscribers can connect
+    // (and --wait-subscribers can wait for them) before the first sample.
+    let listed: Vec<Topic> = rec
+        .summary()
+        .map(|s| s.channels.values().filter_map(|c| kestrel_recorder::reader::kestrel_topic(c)).filter(|&t| wanted(t)).collect())
+        .unwrap_or_default();
+    for &t in &listed {
+        if pubs[index(t)].is_none() {
+            pubs[index(t)] = Some(Pub::open(&bus, t, delivery)?);
+        }
+    }
+    while args.wait_subscribers > 0 && !shutdown::requested() {
+        let mut ready = true;
+        for &t in &listed {
+            ready &= bus.port_counts(t)?.is_some_and(|c| c.subscribers >= args.wait_subscribers);
+        }
+        if ready {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+
+    let bar = recording_cli::progress(recording_cli::lossless_messages(&rec), "replay");
+    let mut first: Option<(u64, Instant)> = None;
+    let mut published = 0u64;
+    let mut end = None;
+    for message in rec.messages()? {
+        if shutdown::requested() {
+            break;
+        }
+        let m = match message {
+            Ok(m) => m,
+            Err(e) => {
+                end = Some(e);
+                break;
+            }
+        };
+        bar.inc(1);
+        if !wanted(m.topic) {
+            continue;
+        }
+        if !args.max {
+            let (t0, start) = *first.get_or_insert((m.log_time_ns, Instant::now()));
+            let offset = Duration::from_nanos(m.log_time_ns.saturating_sub(t0)).div_f64(args.rate);
+            if let Some(wait) = (start + offset).checked_duration_since(Instant::now()) {
+                std::thread::sleep(wait);
+            }
+        }
+        let slot = &mut pubs[index(m.topic)];
+        if slot.is_none() {
+            *slot = Some(Pub::open(&bus, m.topic, delivery)?);
+        }
+        if let Some(p) = slot {
+            p.publish(&m.sample)?;
+        }
+        published += 1;
+    }
+    bar.finish_and_clear();
+    let dropped: u64 = pubs.iter().flatten().map(Pub::dropped).sum();
+    let interrupted = if shutdown::requested() { " (interrupted)" } else { "" };
+    eprintln!("kestrel replay: {published} samples published{interrupted}, {dropped} skipped for a subscriber that stopped taking them");
+    match end {
+        Some(e) => recording_cli::stream_ended(e, args.allow_truncated),
+        None => Ok(()),
+    }
+}
