@@ -4,8 +4,9 @@
 //! The framing (v1 `FE`, v2 `FD`, signed v2 frames) is found here, resynchronising like every
 //! kestrel parser; checksums and payloads are the `mavlink` crate's (ardupilotmega dialect,
 //! which contains common). A frame whose CRC fails is a checksum error when its message id
-//! is known to the dialect, and skipped as unknown otherwise (its CRC_EXTRA is unknown, so
-//! it cannot be checked).
+//! is known to the dialect. A message the dialect does not know cannot be checked (its
+//! CRC_EXTRA is unknown); it is taken as an "other" frame when the next frame's start
+//! marker follows it directly, as in any healthy stream, and skipped otherwise.
 //!
 //! Units: `HIGHRES_IMU` is SI already (m/s², rad/s, gauss). `SCALED_IMU*` are mG, mrad/s,
 //! mgauss and cdegC. `RAW_IMU` is "raw" by the spec; ArduPilot fills it with the units of
@@ -124,8 +125,13 @@ pub fn examine(buf: &[u8]) -> Examine {
         Examine::Frame(len)
     } else if MavMessage::default_message_from_id(msg_id).is_some() {
         Examine::BadChecksum
+    } else if buf.len() < len + 1 {
+        // Unknown to the dialect, so its CRC cannot be checked: wait for the next byte.
+        Examine::NeedMore
+    } else if buf[len] == mavlink::MAV_STX || buf[len] == mavlink::MAV_STX_V2 {
+        // Followed directly by the next frame's start: taken as a frame of another dialect.
+        Examine::Frame(len)
     } else {
-        // Unknown to the dialect: cannot be checked, so it is not taken as a frame.
         Examine::NotAFrame
     }
 }
@@ -181,8 +187,10 @@ impl MavlinkImuDecoder {
                 return Verdict::Other;
             }
             let payload = &frame[header..header + usize::from(frame[1])];
-            let Ok(msg) = MavMessage::parse(version, message_id(frame, version), payload) else {
-                return Verdict::Malformed;
+            let msg = match MavMessage::parse(version, message_id(frame, version), payload) {
+                Ok(msg) => msg,
+                Err(mavlink::error::ParserError::UnknownMessage { .. }) => return Verdict::Other,
+                Err(_) => return Verdict::Malformed,
             };
             let Some((kind, instance, sample)) = to_sample(&msg, info.t_ns, &config.raw) else {
                 return Verdict::Other;

@@ -129,3 +129,19 @@ fn corrupt_frames_garbage_and_other_messages_are_counted() {
     // Bad frame, garbage and cut frame are one run of skipped bytes.
     assert_eq!(s.resyncs, 1, "{s:?}");
 }
+
+#[test]
+fn messages_of_another_dialect_between_frames_are_other_not_resyncs() {
+    // Message id 0xABCDE is in no dialect: its CRC cannot be checked.
+    let unknown = [0xFD, 3, 0, 0, 7, 1, 1, 0xDE, 0xBC, 0x0A, 1, 2, 3, 0x12, 0x34];
+    let mut c = Corrupt::new();
+    for k in 0..4u8 {
+        c.frame(&encode::mavlink_v2(&highres(u64::from(k), -9.8), k));
+        c.frame(&unknown);
+    }
+    c.frame(&encode::mavlink_v2(&highres(9, -9.8), 9));
+    let (got, d) = decode(MavlinkConfig::default(), &c.bytes, 5);
+    let s = d.stats();
+    assert_eq!(got.len(), 5);
+    assert_eq!((s.frames_other, s.resyncs, s.checksum_errors), (4, 0, 0), "{s:?}");
+}
