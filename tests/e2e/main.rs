@@ -5,4 +5,5 @@ mod bus;
 mod mapper;
 mod drivers;
 mod python;
+mod recording;
 mod systemd;
