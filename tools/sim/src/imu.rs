@@ -132,9 +132,9 @@ pub struct DeviceErrorParams {
 impl Default for DeviceErrorParams {
     fn default() -> Self {
         Self {
-            accel_misalignment_rad: 0.01,
-            accel_scale: 0.02,
-            accel_bias_m_s2: 0.08,
+            accel_misalignment_rad: 0.015,
+            accel_scale: 0.03,
+            accel_bias_m_s2: 0.15,
             gyro_misalignment_rad: 0.01,
             gyro_scale: 0.02,
             gyro_bias_rad_s: 0.5 * DEG,

@@ -58,8 +58,9 @@ fn integrating_the_ideal_imu_recovers_the_corridor_walk() {
 fn integrating_the_ideal_imu_at_250_hz_stays_close() {
     let (max_pos, max_deg, end) = integrate_and_compare(ScenarioName::Loop, 250.0);
     eprintln!("loop at 250 Hz: max position error {max_pos:.2e} m, max angle error {max_deg:.2e}°, end {end:.2e} m");
-    assert!(max_pos < 0.1, "{max_pos} m");
-    assert!(max_deg < 0.05, "{max_deg}°");
+    // The integrator's own error at 250 Hz over the 90 s loop (16× the 1 kHz one).
+    assert!(max_pos < 0.25, "{max_pos} m");
+    assert!(max_deg < 0.01, "{max_deg}°");
 }
 
 #[test]
