@@ -87,3 +87,35 @@ impl DaemonConfig for EstimatorDaemonConfig {
         &self.bus
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    #[test]
+    fn the_shipped_config_file_is_the_defaults() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/estimator.toml");
+        let text = std::fs::read_to_string(&path).expect("config/estimator.toml");
+        let c: EstimatorDaemonConfig = kestrel_runtime::config::parse(&text, &path).expect("parses");
+        assert_eq!(c.estimator, EstimatorConfig::default());
+        assert_eq!(c.bus, BusConfig::default());
+        assert_eq!(c.calibration.file, "");
+        assert_eq!(c.outputs.delivery, DeliveryMode::Lossy);
+    }
+
+    #[test]
+    fn a_bad_estimator_value_names_its_key() {
+        let e = kestrel_runtime::config::parse::<EstimatorDaemonConfig>(
+            "[estimator.standstill.lidar]\nthreshold = 7\n",
+            Path::new("e.toml"),
+        )
+        .expect_err("out of range")
+        .to_string();
+        assert!(e.contains("estimator.standstill.lidar.threshold") && e.contains("e.toml"), "{e}");
+        let e = kestrel_runtime::config::parse::<EstimatorDaemonConfig>("[outputs]\ndelivry = \"lossy\"\n", Path::new("e.toml"))
+            .expect_err("unknown key")
+            .to_string();
+        assert!(e.contains("delivry"), "{e}");
+    }
+}

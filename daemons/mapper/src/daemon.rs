@@ -160,3 +160,30 @@ pub fn run(ctx: &mut Context<MapperConfig>) -> Result<(), BoxError> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    #[test]
+    fn the_shipped_config_file_is_the_defaults() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/mapper.toml");
+        let text = std::fs::read_to_string(&path).expect("config/mapper.toml");
+        let c: MapperConfig = kestrel_runtime::config::parse(&text, &path).expect("parses");
+        let d = MapSection::default();
+        assert_eq!(c.bus, BusConfig::default());
+        assert_eq!(
+            (c.mapper.voxel_m, c.mapper.max_voxels, c.mapper.save_on_exit.as_str(), c.mapper.update_interval_ms, c.mapper.update_chunk),
+            (d.voxel_m, d.max_voxels, d.save_on_exit.as_str(), d.update_interval_ms, d.update_chunk)
+        );
+    }
+
+    #[test]
+    fn a_bad_value_names_its_key() {
+        let e = kestrel_runtime::config::parse::<MapperConfig>("[mapper]\nvoxel_m = 0\n", Path::new("m.toml"))
+            .expect_err("range")
+            .to_string();
+        assert!(e.contains("mapper.voxel_m") && e.contains("m.toml"), "{e}");
+    }
+}

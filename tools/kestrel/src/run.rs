@@ -277,3 +277,24 @@ pub fn run(args: Args, config_path: Option<&Path>) -> Result<()> {
         None => Ok(()),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_run_file_is_the_defaults() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/kestrel.toml");
+        let text = std::fs::read_to_string(&path).expect("config/kestrel.toml");
+        let c: RunConfig = config::parse(&text, &path).expect("parses");
+        let d = RunSection::default();
+        assert_eq!(c.run.daemons, d.daemons);
+        assert_eq!((c.run.restart_initial_ms, c.run.restart_max_ms, c.run.stop_timeout_ms), (d.restart_initial_ms, d.restart_max_ms, d.stop_timeout_ms));
+    }
+
+    #[test]
+    fn an_unknown_daemon_is_named() {
+        let e = config::parse::<RunConfig>("[run]\ndaemons = [\"imu\", \"gps\"]\n", Path::new("k.toml")).expect_err("unknown").to_string();
+        assert!(e.contains("gps") && e.contains("run.daemons"), "{e}");
+    }
+}
