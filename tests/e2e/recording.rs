@@ -381,3 +381,35 @@ fn truncated_and_corrupt_recordings_give_clear_errors_in_replay_info_and_process
         }
     }
 }
+
+#[test]
+fn process_runs_the_estimator_over_a_recording_and_writes_trajectories_cloud_and_summary() {
+    let dir = scratch_dir("process");
+    // `kestrel sim` writes its recording through the recorder's writer: IMU and scans.
+    let (status, _, err) = run(Command::new(bin("kestrel")).args(["sim", "--scenario", "corridor", "--out"]).arg(dir.join("sim")));
+    assert!(status.success(), "sim failed: {err}");
+    let out = dir.join("out");
+    let (status, stdout, err) = run(Command::new(bin("kestrel"))
+        .arg("process")
+        .arg(dir.join("sim/recording.mcap"))
+        .args(["--standstill", "both", "--out"])
+        .arg(&out));
+    assert!(status.success(), "process failed: {err}");
+    let imu = stdout.lines().find_map(|l| l.strip_prefix("input: ")).and_then(|l| l.split_whitespace().next()).and_then(|n| n.parse::<usize>().ok());
+    let imu = imu.unwrap_or_else(|| panic!("no input line: {stdout}"));
+    assert!(imu > 10_000, "{stdout}");
+    for name in ["trajectory.csv", "trajectory_raw.csv"] {
+        let text = std::fs::read_to_string(out.join(name)).expect("trajectory written");
+        assert_eq!(text.lines().next(), Some("t_s,x,y,z,qw,qx,qy,qz"));
+        assert_eq!(text.lines().count() - 1, imu, "{name}: one pose per IMU sample");
+    }
+    let ply = std::fs::read(out.join("cloud.ply")).expect("cloud written");
+    let header_end = ply.windows(11).position(|w| w == b"end_header\n").expect("PLY header") + 11;
+    let header = String::from_utf8_lossy(&ply[..header_end]).to_string();
+    assert!(header.contains("format binary_little_endian 1.0") && header.contains("property float x"), "{header}");
+    let vertices: usize = header.lines().find_map(|l| l.strip_prefix("element vertex ")).and_then(|n| n.parse().ok()).expect("count");
+    assert!(vertices > 1000, "{header}");
+    assert_eq!(ply.len() - header_end, vertices * (4 * 4 + 4), "x y z intensity float32 + scan uint32 per vertex");
+    assert!(stdout.contains(&format!("cloud: {vertices} points")), "{stdout}");
+    assert!(std::fs::read_to_string(out.join("summary.txt")).is_ok_and(|s| s.contains("standstills:")));
+}

@@ -19,6 +19,7 @@ mod imu_files;
 mod info;
 mod list;
 mod process;
+mod process_recording;
 mod map;
 mod publish;
 mod recording_cli;

@@ -3,9 +3,10 @@
 //! (no drift removal), `t_s,x,y,z,qw,qx,qy,qz`, and prints path length and end-point
 //! distance from the start.
 //!
-//! Input today is an IMU CSV (IMU-only dead reckoning, e.g. a foot-mounted IMU). Recordings
-//! with scans come with the recording issue: a reader that yields `ImuSample`s and
-//! `LidarScan`s hands them to [`estimate`], which drives the estimator for any source.
+//! Input is a kestrel recording (`kestrel process FILE.mcap`: IMU samples and scans, see
+//! `process_recording`, which also writes `cloud.ply` and `summary.txt`) or an IMU CSV
+//! (`--imu-csv`: IMU-only dead reckoning, e.g. a foot-mounted IMU). Both hand their samples
+//! to [`estimate`], which drives the estimator for any source.
 //!
 //! Estimator settings come from the `[estimator]` section of `--config` (the same table the
 //! daemon reads), then the flags below override single keys.
@@ -37,10 +38,16 @@ pub enum Standstill {
 /// Run the estimator offline and write the trajectories.
 #[derive(Debug, clap::Args)]
 pub struct Args {
+    /// A kestrel MCAP recording (its lossless IMU and scan channels).
+    #[arg(value_name = "FILE.mcap", required_unless_present = "imu_csv")]
+    recording: Option<PathBuf>,
     /// IMU CSV `t_s,gx,gy,gz,ax,ay,az` (rad/s, m/s²; degrees and g when the header says so
-    /// or the unit flags do).
-    #[arg(long = "imu-csv", value_name = "FILE")]
-    imu_csv: PathBuf,
+    /// or the unit flags do), instead of a recording.
+    #[arg(long = "imu-csv", value_name = "FILE", conflicts_with = "recording")]
+    imu_csv: Option<PathBuf>,
+    /// Use the complete part of a recording that is cut short (recorder killed).
+    #[arg(long)]
+    allow_truncated: bool,
     /// Standstill detector.
     #[arg(long, value_enum)]
     standstill: Standstill,
@@ -152,6 +159,8 @@ pub struct Outcome {
     pub events: Vec<MotionEvent>,
     /// World points placed.
     pub points: u64,
+    /// The world points with the `seq` of the scan each came from.
+    pub cloud: Vec<(WorldPoint, u64)>,
     /// IMU samples the estimator refused, with the first reason.
     pub rejected: (u64, Option<String>),
     /// The estimator's counters.
@@ -165,8 +174,9 @@ impl EstimatorSink for Outcome {
     fn corrected(&mut self, poses: &[Pose]) {
         self.corrected.extend_from_slice(poses);
     }
-    fn points(&mut self, _header: &PointChunkHeader, points: &[WorldPoint]) {
+    fn points(&mut self, header: &PointChunkHeader, points: &[WorldPoint]) {
         self.points += points.len() as u64;
+        self.cloud.extend(points.iter().map(|p| (*p, header.scan_seq)));
     }
 }
 
@@ -216,9 +226,6 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
     let mut estimator_config = estimator_config(config)?;
     args.apply(&mut estimator_config);
     estimator_config.validate()?;
-    if args.standstill != Standstill::Imu {
-        bail!("--standstill lidar and both need LiDAR scans, and an IMU CSV has none: use --standstill imu (recordings with scans come with the recording issue)");
-    }
     let calibration = match &args.calibration {
         Some(path) => {
             let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
@@ -226,8 +233,18 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
         }
         None => Calibration::identity(),
     };
-    let csv = imu_files::read_imu_csv(&args.imu_csv)?;
-    let samples = csv.samples(args.gyro_unit, args.accel_unit).with_context(|| format!("{}", args.imu_csv.display()))?;
+    let imu_csv = match (&args.recording, &args.imu_csv) {
+        (Some(recording), _) => {
+            return crate::process_recording::run(recording, &args.out, args.allow_truncated, estimator_config, &calibration);
+        }
+        (None, Some(csv)) => csv,
+        (None, None) => bail!("give a recording FILE.mcap or --imu-csv FILE"),
+    };
+    if args.standstill != Standstill::Imu {
+        bail!("--standstill lidar and both need LiDAR scans, and an IMU CSV has none: use --standstill imu, or process a recording with scans");
+    }
+    let csv = imu_files::read_imu_csv(imu_csv)?;
+    let samples = csv.samples(args.gyro_unit, args.accel_unit).with_context(|| format!("{}", imu_csv.display()))?;
     let n = samples.len();
     let outcome = estimate(estimator_config, &calibration, samples, Vec::new())?;
 
@@ -261,7 +278,9 @@ mod tests {
     fn processes_the_foot_mounted_walk_into_two_trajectories() {
         let out = std::env::temp_dir().join(format!("kestrel-process-{}", std::process::id()));
         let args = Args {
-            imu_csv: shared("xio_gait_short/short_walk.csv"),
+            recording: None,
+            imu_csv: Some(shared("xio_gait_short/short_walk.csv")),
+            allow_truncated: false,
             standstill: Standstill::Imu,
             out: out.clone(),
             calibration: None,
