@@ -6,4 +6,5 @@ mod mapper;
 mod drivers;
 mod python;
 mod recording;
+mod sim;
 mod systemd;

@@ -41,9 +41,9 @@ fn lamp(w: &mut World, x: [f64; 2], y: [f64; 2], ceiling_z: f64) {
     w.add_box(Point3::new(x[0], y[0], ceiling_z - 0.08), Point3::new(x[1], y[1], ceiling_z));
 }
 
-/// The paper's experiment: an L-shaped institute corridor, 2.4 m wide, 28 m along +x, a
-/// left turn, 21 m along +y. Doors, a window front, cabinets, a bench, pillars and lamps.
-/// Returns the world and the walk's waypoints.
+/// The paper's experiment: an L-shaped institute corridor, 2.4 m wide, 29 m along +x, a
+/// left turn, 21 m along +y; the walk goes 25 m, turns, and goes 19 m. Doors, a 12 m window
+/// front, cabinets, a bench, pillars and lamps. Returns the world and the walk's waypoints.
 pub fn corridor(carry_height_m: f64) -> (World, Vec<Vector2<f64>>) {
     let mut w = World::new();
     let floor = -carry_height_m;

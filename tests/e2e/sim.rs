@@ -1,0 +1,210 @@
+//! Ground truth (issue 5): `kestrel sim` writes a recording that the independent Python MCAP
+//! reader opens, with truth files that match it; runs are reproducible; `kestrel eval`
+//! reproduces the reference figures on real 3D scans and measures known errors.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use kestrel_tests::*;
+use serde_json::Value;
+
+fn kestrel() -> Command {
+    Command::new(bin("kestrel"))
+}
+
+/// Runs `kestrel sim` and returns its stdout.
+fn sim(scenario: &str, out: &Path, extra: &[&str]) -> String {
+    let (status, stdout, stderr) = run(kestrel().args(["sim", "--scenario", scenario, "--out"]).arg(out).args(extra));
+    assert!(status.success(), "kestrel sim {scenario} failed: {stderr}");
+    stdout
+}
+
+/// The number after `label` in `text` (e.g. "17078 IMU samples").
+fn count_before(text: &str, label: &str) -> u64 {
+    let at = text.find(label).unwrap_or_else(|| panic!("`{label}` not in {text}"));
+    text[..at].split_whitespace().last().and_then(|n| n.trim_start_matches('(').parse().ok()).unwrap_or_else(|| panic!("no count before `{label}` in {text}"))
+}
+
+fn eval_json(out: &Path) -> Value {
+    let text = std::fs::read_to_string(out.join("eval.json")).expect("eval.json");
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("eval.json is not JSON: {e}: {text}"))
+}
+
+fn number(v: &Value, key: &str) -> f64 {
+    v[key].as_f64().unwrap_or_else(|| panic!("`{key}` missing in {v}"))
+}
+
+fn is_png(path: &Path) -> bool {
+    std::fs::read(path).is_ok_and(|b| b.len() > 1000 && b.starts_with(b"\x89PNG\r\n\x1a\n"))
+}
+
+/// `t_s` and position columns of a trajectory CSV with a header.
+fn read_csv(path: &Path) -> Vec<[f64; 8]> {
+    let text = std::fs::read_to_string(path).expect("trajectory");
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("t_s,x,y,z,qw,qx,qy,qz"));
+    lines
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|f| f.parse().expect("number")).collect();
+            v.try_into().expect("8 columns")
+        })
+        .collect()
+}
+
+fn write_csv(path: &Path, rows: &[[f64; 8]]) {
+    let mut text = String::from("t_s,x,y,z,qw,qx,qy,qz\n");
+    for r in rows {
+        text.push_str(&r.map(|x| x.to_string()).join(","));
+        text.push('\n');
+    }
+    std::fs::write(path, text).expect("write trajectory");
+}
+
+#[test]
+fn sim_corridor_recording_opens_in_python_and_matches_its_truth_files() {
+    let dir = scratch_dir("sim_corridor");
+    let out = sim("corridor", &dir, &["--truth-spacing", "0.05"]);
+    let imu = count_before(&out, "IMU samples");
+    let scans = count_before(&out, "scans");
+    let truth_points = count_before(&out, "points\n");
+    // About 68 s at 250 Hz and 6 revolutions per second.
+    assert!((15_000..20_000).contains(&imu) && (350..450).contains(&scans), "{out}");
+
+    // The independent reader: every channel complete, lossless and ROS 2 alike, no seq gap.
+    let script = repo_root().join("tests/python/check_recording.py");
+    let (status, stdout, stderr) = run(Command::new(python()).arg(&script).arg("stream").arg(dir.join("recording.mcap")));
+    assert!(status.success(), "{stderr}");
+    let v: Value = serde_json::from_str(stdout.trim()).expect("JSON");
+    assert_eq!(v["ended"], "complete");
+    for (channel, n) in [("/kestrel/imu/raw", imu), ("/imu/raw", imu), ("/kestrel/lidar/scan", scans), ("/lidar/scan", scans)] {
+        assert_eq!(v["counts"][channel].as_u64(), Some(n), "{channel}: {}", v["counts"]);
+    }
+    let seqs: Vec<u64> = v["seqs"]["imu/raw"].as_array().expect("seqs").iter().filter_map(Value::as_u64).collect();
+    assert!(seqs.iter().enumerate().all(|(i, &s)| s == i as u64), "IMU seqs count up from 0 without gaps");
+
+    // ROS 2 IMU messages decode to a device at rest: |a| near g (through its own errors).
+    let (status, stdout, stderr) = run(Command::new(python()).arg(&script).args(["decode", "--max-per-topic", "50"]).arg(dir.join("recording.mcap")));
+    assert!(status.success(), "{stderr}");
+    let imu_msgs: Vec<Value> = stdout.lines().filter_map(|l| serde_json::from_str::<Value>(l).ok()).filter_map(|m| m.get("msg").filter(|msg| msg.get("accel").is_some()).cloned()).collect();
+    assert!(!imu_msgs.is_empty());
+    for m in &imu_msgs {
+        let a: Vec<f64> = m["accel"].as_array().expect("accel").iter().filter_map(Value::as_f64).collect();
+        let norm = a.iter().map(|x| x * x).sum::<f64>().sqrt();
+        assert!((norm - 9.81).abs() < 0.5, "{m}");
+    }
+
+    // The true trajectory has a pose per IMU sample on the recording's clock, starts at the
+    // origin, and ends after the 90° turn.
+    let truth = read_csv(&dir.join("truth_trajectory.csv"));
+    assert_eq!(truth.len() as u64, imu);
+    let first_stamp_s = imu_msgs[0]["stamp_ns"].as_f64().expect("stamp") * 1e-9;
+    assert!((truth[0][0] - first_stamp_s).abs() < 1e-9, "{} vs {first_stamp_s}", truth[0][0]);
+    assert!(truth[0][1..4].iter().all(|x| x.abs() < 1e-12));
+    let end = truth[truth.len() - 1];
+    assert!((end[1] - 25.0).abs() < 1e-6 && (end[2] - 19.0).abs() < 1e-6, "{end:?}");
+
+    // The truth cloud is a binary PLY with the points it says; the calibration is the TOML
+    // of `kestrel calibrate`.
+    let ply = std::fs::read(dir.join("truth_cloud.ply")).expect("ply");
+    let header = String::from_utf8_lossy(&ply[..300.min(ply.len())]).to_string();
+    assert!(header.contains("format binary_little_endian 1.0") && header.contains(&format!("element vertex {truth_points}\n")), "{header}");
+    let toml = std::fs::read_to_string(dir.join("truth_calibration.toml")).expect("toml");
+    for key in ["[accel]", "[gyro]", "misalignment = [", "scale = [", "bias = ["] {
+        assert!(toml.contains(key), "{toml}");
+    }
+}
+
+#[test]
+fn sim_is_reproducible_and_does_not_overwrite_by_accident() {
+    let (a, b) = (scratch_dir("sim_repro_a"), scratch_dir("sim_repro_b"));
+    sim("static-poses", &a, &["--seed", "5", "--truth-spacing", "0.1"]);
+    sim("static-poses", &b, &["--seed", "5", "--truth-spacing", "0.1"]);
+    for f in ["truth_trajectory.csv", "truth_cloud.ply", "truth_calibration.toml"] {
+        assert!(std::fs::read(a.join(f)).expect("a") == std::fs::read(b.join(f)).expect("b"), "{f} differs");
+    }
+    let size = |d: &PathBuf| std::fs::metadata(d.join("recording.mcap")).map(|m| m.len()).unwrap_or(0);
+    assert_eq!(size(&a), size(&b));
+    // Another device: another calibration; the same dir again: refused without --force.
+    let (status, _, stderr) = run(kestrel().args(["sim", "--scenario", "static-poses", "--device", "2", "--out"]).arg(&a));
+    assert!(!status.success() && stderr.contains("--force"), "{stderr}");
+    sim("static-poses", &a, &["--device", "2", "--force", "--truth-spacing", "0.1"]);
+    assert!(std::fs::read(a.join("truth_calibration.toml")).expect("a") != std::fs::read(b.join("truth_calibration.toml")).expect("b"));
+    let (status, _, stderr) = run(kestrel().args(["sim", "--scenario", "hallway", "--out"]).arg(&b));
+    assert!(!status.success() && stderr.contains("unknown scenario"), "{stderr}");
+}
+
+#[test]
+fn eval_brings_the_libpointmatcher_scans_to_the_reference_figures() {
+    let data = data_dir().join("libpointmatcher_icp");
+    let out = scratch_dir("eval_lpm");
+    let (status, stdout, stderr) = run(
+        kestrel().arg("eval").arg("--cloud").arg(data.join("cloud.00001.vtk")).arg("--truth").arg(data.join("cloud.00000.vtk")).arg("--out").arg(&out),
+    );
+    assert!(status.success(), "{stderr}");
+    assert!(stdout.contains("| 70 % below |"), "{stdout}");
+    let v = eval_json(&out);
+    // The data's reference transform gives 70 % ≈ 0.155 m, 90 % ≈ 0.470 m.
+    assert!((number(&v, "p70") / 0.155 - 1.0).abs() < 0.1, "{v}");
+    assert!((number(&v, "p90") / 0.470 - 1.0).abs() < 0.1, "{v}");
+    assert_eq!(v["points"].as_u64(), Some(25_193));
+    assert!(v.get("ate_rmse").is_none() && v.get("end_drift").is_none(), "no trajectory keys without trajectories");
+    assert!(is_png(&out.join("deviation_histogram.png")));
+    assert!(std::fs::read_to_string(out.join("eval.md")).expect("md").contains("| 90 % below |"));
+    let ply = std::fs::read(out.join("cloud_deviation.ply")).expect("ply");
+    let header = String::from_utf8_lossy(&ply[..400]).to_string();
+    assert!(header.contains("property uchar red") && header.contains("property float deviation"), "{header}");
+}
+
+#[test]
+fn eval_measures_a_known_drift_and_a_sparser_copy_of_the_truth() {
+    let dir = scratch_dir("eval_known");
+    sim("loop", &dir.join("dense"), &["--truth-spacing", "0.03"]);
+    sim("loop", &dir.join("sparse"), &["--truth-spacing", "0.15"]);
+    // An "estimate": the truth in another frame (rotated 30° about z and shifted, as an
+    // estimator starting at its own origin would be), drifting linearly to 0.5 m along its
+    // x by the end; and a "raw" one drifting to 5 m.
+    let truth = read_csv(&dir.join("dense/truth_trajectory.csv"));
+    let (c, s) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
+    let drifted = |total: f64| -> Vec<[f64; 8]> {
+        let n = truth.len() as f64;
+        truth
+            .iter()
+            .enumerate()
+            .map(|(i, r)| {
+                let x = r[1] + total * i as f64 / (n - 1.0);
+                // q_est = Rz(30°) ⊗ q_truth for the orientation; positions rotated and shifted.
+                let (hw, hz) = (15f64.to_radians().cos(), 15f64.to_radians().sin());
+                let q = [hw * r[4] - hz * r[7], hw * r[5] - hz * r[6], hw * r[6] + hz * r[5], hw * r[7] + hz * r[4]];
+                [r[0], c * x - s * r[2] + 3.0, s * x + c * r[2] - 1.0, r[3] + 0.2, q[0], q[1], q[2], q[3]]
+            })
+            .collect()
+    };
+    write_csv(&dir.join("estimate.csv"), &drifted(0.5));
+    write_csv(&dir.join("raw.csv"), &drifted(5.0));
+    let out = dir.join("eval");
+    let (status, stdout, stderr) = run(
+        kestrel()
+            .arg("eval")
+            .arg("--cloud")
+            .arg(dir.join("sparse/truth_cloud.ply"))
+            .arg("--truth")
+            .arg(dir.join("dense/truth_cloud.ply"))
+            .arg("--trajectory")
+            .arg(dir.join("estimate.csv"))
+            .arg("--truth-trajectory")
+            .arg(dir.join("dense/truth_trajectory.csv"))
+            .arg("--trajectory-raw")
+            .arg(dir.join("raw.csv"))
+            .arg("--out")
+            .arg(&out),
+    );
+    assert!(status.success(), "{stderr}");
+    assert!(stdout.contains("without drift removal"), "{stdout}");
+    let v = eval_json(&out);
+    // Surface samples 15 cm apart against samples 3 cm apart: all within a cell diagonal.
+    assert!(number(&v, "p95") < 0.03, "{v}");
+    assert!((number(&v, "end_drift") - 0.5).abs() < 1e-3, "{v}");
+    assert!((number(&v, "end_drift_raw") - 5.0).abs() < 1e-2, "{v}");
+    assert!(number(&v, "ate_rmse") > 0.05 && number(&v, "ate_rmse") < number(&v, "ate_rmse_raw"), "{v}");
+    assert!(is_png(&out.join("trajectories.png")) && is_png(&out.join("deviation_histogram.png")));
+}
