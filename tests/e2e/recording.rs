@@ -372,6 +372,7 @@ fn truncated_and_corrupt_recordings_give_clear_errors_in_replay_info_and_process
             vec!["info", f],
             vec!["replay", "--max", f],
             vec!["process", f, "--standstill", "imu", "--out", o],
+            vec!["calibrate", "--recording", f],
         ] {
             let (status, _, err) = run(kestrel(&config).args(&args));
             assert!(!status.success(), "{what}: `kestrel {}` succeeded", args.join(" "));
@@ -412,4 +413,22 @@ fn process_runs_the_estimator_over_a_recording_and_writes_trajectories_cloud_and
     assert_eq!(ply.len() - header_end, vertices * (4 * 4 + 4), "x y z intensity float32 + scan uint32 per vertex");
     assert!(stdout.contains(&format!("cloud: {vertices} points")), "{stdout}");
     assert!(std::fs::read_to_string(out.join("summary.txt")).is_ok_and(|s| s.contains("standstills:")));
+}
+
+#[test]
+fn calibrate_reads_the_imu_channel_of_a_recording() {
+    let dir = scratch_dir("calrec");
+    let (status, _, err) = run(Command::new(bin("kestrel")).args(["sim", "--scenario", "static-poses", "--out"]).arg(dir.join("sim")));
+    assert!(status.success(), "sim failed: {err}");
+    let (status, stdout, err) =
+        run(Command::new(bin("kestrel")).args(["calibrate", "--recording"]).arg(dir.join("sim/recording.mcap")));
+    assert!(status.success(), "calibrate failed: {err}");
+    let text = format!("{stdout}{err}");
+    let after: f64 = text
+        .lines()
+        .find_map(|l| l.strip_prefix("|a| after:"))
+        .and_then(|l| l.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no |a| after line: {text}"));
+    assert!((after - 9.80665).abs() < 0.01, "{text}");
 }

@@ -2,9 +2,8 @@
 //! the IMU held still for an initial period and then in many orientations. Writes the
 //! calibration TOML that `kestrel process` and the estimator apply, and prints its figures.
 //!
-//! Input: a kestrel IMU CSV (`--csv`) or imu_tk's two ASCII files (`--imu-tk ACC GYRO`, raw
-//! counts). Reading the IMU channel of a kestrel recording (`--recording FILE.mcap`) comes
-//! with the recording issue; until then, export the recording's IMU to CSV.
+//! Input: the IMU channel of a kestrel recording (`--recording FILE.mcap`), a kestrel IMU
+//! CSV (`--csv`) or imu_tk's two ASCII files (`--imu-tk ACC GYRO`, raw counts).
 
 use std::path::{Path, PathBuf};
 
@@ -16,7 +15,7 @@ use crate::imu_files;
 
 /// Calibrate an IMU (accelerometer and gyro misalignment, scale, bias).
 #[derive(Debug, clap::Args)]
-#[command(group(clap::ArgGroup::new("input").required(true).args(["csv", "imu_tk"])))]
+#[command(group(clap::ArgGroup::new("input").required(true).args(["csv", "imu_tk", "recording"])))]
 pub struct Args {
     /// IMU CSV `t_s,gx,gy,gz,ax,ay,az` (any units: raw counts work; header optional).
     #[arg(long, value_name = "FILE")]
@@ -24,6 +23,12 @@ pub struct Args {
     /// imu_tk ASCII files, accelerometer then gyro, lines `t_s x y z` (raw counts).
     #[arg(long = "imu-tk", value_names = ["ACC", "GYRO"], num_args = 2)]
     imu_tk: Option<Vec<PathBuf>>,
+    /// A kestrel MCAP recording: its lossless `imu/raw` channel.
+    #[arg(long, value_name = "FILE.mcap")]
+    recording: Option<PathBuf>,
+    /// Use the complete part of a recording that is cut short (recorder killed).
+    #[arg(long, requires = "recording")]
+    allow_truncated: bool,
     /// Local gravity, m/s².
     #[arg(long, default_value_t = 9.80665)]
     gravity: f64,
@@ -50,6 +55,16 @@ struct Series {
 }
 
 fn read(args: &Args) -> Result<Series> {
+    if let Some(path) = &args.recording {
+        let imu = crate::recording_cli::read_imu(path, args.allow_truncated)?;
+        let t: Vec<f64> = imu.iter().map(|s| s.stamp_ns as f64 * 1e-9).collect();
+        return Ok(Series {
+            accel_t: t.clone(),
+            accel: imu.iter().map(|s| Vector3::from(s.accel_m_s2)).collect(),
+            gyro_t: t,
+            gyro: imu.iter().map(|s| Vector3::from(s.gyro_rad_s)).collect(),
+        });
+    }
     if let Some(path) = &args.csv {
         let csv = imu_files::read_imu_csv(path)?;
         let t: Vec<f64> = csv.rows.iter().map(|r| r.t_s).collect();

@@ -57,3 +57,29 @@ pub fn stream_ended(e: ReadError, allow_truncated: bool) -> Result<()> {
     let hint = if e.is_truncated() { " (--allow-truncated uses the complete part)" } else { "" };
     Err(anyhow::Error::new(e)).context(format!("reading the recording{hint}"))
 }
+
+/// The IMU samples of a recording's lossless `imu/raw` channel, sorted by stamp, with a
+/// progress bar.
+pub fn read_imu(path: &Path, allow_truncated: bool) -> Result<Vec<kestrel_types::ImuSample>> {
+    let rec = open(path)?;
+    let bar = progress(lossless_messages(&rec), "reading");
+    let mut imu = Vec::new();
+    let mut end = None;
+    for m in rec.messages()? {
+        bar.inc(1);
+        match m {
+            Ok(kestrel_recorder::Message { sample: kestrel_recorder::Sample::Imu(s), .. }) => imu.push(s),
+            Ok(_) => {}
+            Err(e) => {
+                end = Some(e);
+                break;
+            }
+        }
+    }
+    bar.finish_and_clear();
+    if let Some(e) = end {
+        stream_ended(e, allow_truncated)?;
+    }
+    imu.sort_by_key(|s| s.stamp_ns);
+    Ok(imu)
+}

@@ -95,6 +95,15 @@ impl Pub {
     }
 }
 
+/// After the first sample of each topic, how long replay waits before the next.
+///
+/// iceoryx2 0.10 drops samples silently, without calling the back-pressure handler, when a
+/// subscriber's buffer is full and the subscriber has not yet attached to the new
+/// publisher (it attaches on its next receive). A replay at full speed fills a 2048-sample
+/// buffer in milliseconds, faster than a sleeping recorder wakes, so it publishes one sample,
+/// gives the subscribers this long to receive it (they attach then), and only then goes on.
+const ATTACH_GRACE: Duration = Duration::from_millis(300);
+
 fn index(topic: Topic) -> usize {
     Topic::ALL.iter().position(|&t| t == topic).unwrap_or(0)
 }
@@ -138,6 +147,7 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
 
     let bar = recording_cli::progress(recording_cli::lossless_messages(&rec), "replay");
     let mut first: Option<(u64, Instant)> = None;
+    let mut started = [false; Topic::ALL.len()];
     let mut published = 0u64;
     let mut end = None;
     for message in rec.messages()? {
@@ -170,6 +180,13 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
             p.publish(&m.sample)?;
         }
         published += 1;
+        if !started[index(m.topic)] {
+            started[index(m.topic)] = true;
+            std::thread::sleep(ATTACH_GRACE);
+            if let Some((_, start)) = first.as_mut() {
+                *start += ATTACH_GRACE;
+            }
+        }
     }
     bar.finish_and_clear();
     let dropped: u64 = pubs.iter().flatten().map(Pub::dropped).sum();
