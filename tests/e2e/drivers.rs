@@ -311,3 +311,154 @@ fn witmotion_samples_through_a_pty_arrive_paired_in_si_units_with_faults_counted
     assert!(got.windows(2).all(|w| w[1].stamp_ns >= w[0].stamp_ns));
     assert_eq!(samples.gap_stats().missed, 0);
 }
+
+#[test]
+fn ld06_revolutions_through_a_pty_end_at_the_angle_wrap() {
+    let dir = scratch_dir("ld06_pty");
+    let prefix = unique_prefix("ld06_pty");
+    let config = bus_config(&dir, &prefix, "[health]\nperiod_ms = 100\n");
+    let bus = Bus::new(&format!("test-ld06-{}", std::process::id()), &prefix).expect("bus");
+    let scans = bus.subscriber::<LidarScan>(Topic::LidarScan).expect("scan subscriber");
+    let health = bus.subscriber::<Health>(Topic::LidarHealth).expect("health subscriber");
+    let mut pty = openpty();
+    let lidar = daemon("kestrel-lidar", &config, "ld06", &pty.path);
+    health_where(&health, &lidar, Duration::from_secs(20), "with the port open", |h| h.health_state() != Some(HealthState::Disconnected));
+
+    // 11 revolutions of 38 frames (456 points); a corrupt frame in the 5th.
+    let bad = encode::ld06_frame(3600, 100, &[(500, 10); 12], 1000, 5);
+    let mut c = Corrupt::new();
+    for r in 0..11u64 {
+        c.frame(&encode::ld06_revolution(38, r * 100, |a| 1000.0 + 2.0 * a));
+        if r == 4 {
+            c.bad_checksum(&bad);
+        }
+    }
+    pty.send(&c.bytes);
+    let h = health_where(&health, &lidar, Duration::from_secs(20), "with every frame", |h| h.frames_ok >= 11 * 38);
+    assert_eq!((h.frames_ok, h.checksum_errors, h.resyncs), (11 * 38, 1, 1), "{h:?}");
+    let mut seen = Vec::new();
+    assert!(wait_for(Duration::from_secs(5), || {
+        drain_scans(&scans, &mut seen);
+        (seen.len() >= 10).then_some(())
+    })
+    .is_some(), "{} scans; stderr:\n{}", seen.len(), lidar.stderr());
+    // The 11th revolution ends only when a 12th begins.
+    assert_eq!(seen.len(), 10);
+    for (i, s) in seen.iter().enumerate() {
+        assert_eq!(s.seq, i as u64);
+        assert_eq!(s.points, 456);
+        // Without a start mark the first revolution cannot be known to be whole; the 5th
+        // lost a frame.
+        assert_eq!(s.flags & LidarScan::FLAG_INCOMPLETE != 0, i == 0 || i == 4, "scan {i}");
+        assert!((s.ranges[0] - 1.0).abs() < 0.002, "{}", s.ranges[0]);
+    }
+}
+
+#[test]
+fn mavlink_highres_imu_through_a_pty_among_other_messages() {
+    use mavlink::dialects::ardupilotmega::{self as apm, MavMessage};
+    let dir = scratch_dir("mavlink_pty");
+    let prefix = unique_prefix("mavlink_pty");
+    let config = bus_config(&dir, &prefix, "[health]\nperiod_ms = 100\n");
+    let bus = Bus::new(&format!("test-mavlink-{}", std::process::id()), &prefix).expect("bus");
+    let samples = bus.subscriber::<ImuSample>(Topic::ImuRaw).expect("imu subscriber");
+    let health = bus.subscriber::<Health>(Topic::ImuHealth).expect("health subscriber");
+    let mut pty = openpty();
+    let imu = daemon("kestrel-imu", &config, "mavlink", &pty.path);
+    health_where(&health, &imu, Duration::from_secs(20), "with the port open", |h| h.health_state() != Some(HealthState::Disconnected));
+
+    let n = 500u64;
+    let mut c = Corrupt::new();
+    for i in 0..n {
+        let msg = MavMessage::HIGHRES_IMU(apm::HIGHRES_IMU_DATA {
+            time_usec: 1_000_000 + 5000 * i,
+            xacc: 0.01 * i as f32,
+            zacc: -9.81,
+            zgyro: 0.001 * i as f32,
+            temperature: 40.0,
+            ..Default::default()
+        });
+        c.frame(&encode::mavlink_v2(&msg, i as u8));
+        if i % 10 == 0 {
+            c.frame(&encode::mavlink_v2(&MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA::default()), i as u8));
+        }
+        if i == 250 {
+            c.garbage(64, 7, &[0xFD, 0xFE]);
+        }
+    }
+    pty.send(&c.bytes);
+    let h = health_where(&health, &imu, Duration::from_secs(20), "with every sample", |h| h.frames_ok >= n);
+    assert_eq!((h.frames_ok, h.checksum_errors, h.resyncs), (n, 0, 1), "{h:?}");
+    let mut got = Vec::new();
+    assert!(wait_for(Duration::from_secs(5), || {
+        let _ = samples.drain(|s| got.push(*s));
+        (got.len() >= n as usize).then_some(())
+    })
+    .is_some(), "{} samples; stderr:\n{}", got.len(), imu.stderr());
+    for (i, s) in got.iter().enumerate() {
+        assert_eq!(s.seq, i as u64);
+        assert_eq!(s.device_stamp_ns, (1_000_000 + 5000 * i as u64) * 1000);
+        assert!((s.accel_m_s2[0] - f64::from(0.01 * i as f32)).abs() < 1e-9);
+        assert!((s.accel_m_s2[2] + 9.81).abs() < 1e-5);
+    }
+}
+
+#[test]
+fn a_missing_phidgets_board_is_reported_disconnected_and_the_daemon_keeps_running() {
+    let dir = scratch_dir("phidgets_absent");
+    let prefix = unique_prefix("phidgets_absent");
+    let config = bus_config(&dir, &prefix, "[health]\nperiod_ms = 100\n");
+    let bus = Bus::new(&format!("test-phidgets-{}", std::process::id()), &prefix).expect("bus");
+    let health = bus.subscriber::<Health>(Topic::ImuHealth).expect("health subscriber");
+    // No Spatial 1044 is attached to a test machine: the daemon must wait for one.
+    let mut imu = daemon("kestrel-imu", &config, "phidgets", Path::new("/dev/null"));
+    let h = health_where(&health, &imu, Duration::from_secs(20), "disconnected", |h| h.health_state() == Some(HealthState::Disconnected) && h.seq >= 5);
+    assert_eq!(h.frames_ok, 0);
+    assert_eq!(h.source_name(), "phidgets:usb");
+    assert!(imu.child.try_wait().expect("try_wait").is_none(), "{}", imu.stderr());
+    imu.signal(libc::SIGTERM);
+    assert!(imu.wait_timeout(Duration::from_secs(10)).is_some_and(|s| s.success()), "{}", imu.stderr());
+    // The absence is logged once, not once per retry.
+    let stderr = imu.stderr();
+    assert_eq!(stderr.matches("retrying with backoff").count(), 1, "{stderr}");
+}
+
+#[test]
+fn kestrel_decode_turns_a_garbled_capture_into_revolutions_and_counts() {
+    let dir = scratch_dir("decode");
+    let mut c = Corrupt::new();
+    c.frame(&ydlidar::START_HEADER).garbage(40, 5, &[0xAA, 0xA5]);
+    for _ in 0..5 {
+        c.frame(&revolution());
+    }
+    c.bad_checksum(&zero_packet()).frame(&zero_packet());
+    let capture = dir.join("capture.bin");
+    std::fs::write(&capture, &c.bytes).expect("write capture");
+    let (status, stdout, stderr) = run(Command::new(bin("kestrel")).args(["decode", "--format", "ydlidar"]).arg(&capture));
+    assert!(status.success(), "{stderr}");
+    let lines: Vec<serde_json::Value> = stdout.lines().map(|l| serde_json::from_str(l).expect("JSON line")).collect();
+    let (summary, revs) = lines.split_last().expect("a summary line");
+    assert_eq!(summary["summary"], true);
+    assert_eq!(summary["packets"], 5 * 14 + 1);
+    assert_eq!(summary["checksum_errors"], 1);
+    assert_eq!(summary["resyncs"], 2);
+    assert_eq!(summary["other_frames"], 1, "the start-up header");
+    // 5 revolutions, then the last zero packet's point, handed out at the end as incomplete.
+    assert_eq!(revs.len(), 6);
+    for (i, r) in revs[..5].iter().enumerate() {
+        assert_eq!(r["seq"], i as u64);
+        assert_eq!(r["points"], POINTS as u64 + 1);
+        assert_eq!(r["valid"], POINTS as u64);
+        assert!((r["min_range_m"].as_f64().expect("min") - 2.0).abs() < 0.001);
+        // Towards the room's corners, sqrt(3² + 2²) m; the nearest sample is 0.15° off it.
+        let max = r["max_range_m"].as_f64().expect("max");
+        assert!(max > 3.58 && max <= 13f64.sqrt(), "{max}");
+    }
+    assert_eq!(revs[4]["incomplete"], true, "the bad zero packet came after it");
+    // Garbage only: counted, no revolutions, success.
+    std::fs::write(&capture, vec![0x5Au8; 10_000]).expect("write");
+    let (status, stdout, _) = run(Command::new(bin("kestrel")).args(["decode", "--format", "ld06"]).arg(&capture));
+    assert!(status.success());
+    let summary: serde_json::Value = serde_json::from_str(stdout.lines().last().expect("summary")).expect("JSON");
+    assert_eq!((summary["bytes_skipped"].as_u64(), summary["revolutions"].as_u64()), (Some(10_000), Some(0)));
+}
