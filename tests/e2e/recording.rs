@@ -432,3 +432,31 @@ fn calibrate_reads_the_imu_channel_of_a_recording() {
         .unwrap_or_else(|| panic!("no |a| after line: {text}"));
     assert!((after - 9.80665).abs() < 0.01, "{text}");
 }
+
+#[test]
+fn files_rotate_by_size_and_time_and_together_hold_every_sample_once() {
+    let dir = scratch_dir("rotate");
+    let prefix = unique_prefix("rotate");
+    let out = dir.join("out");
+    let config = bus_config(&dir, &prefix, "");
+    let rec = recorder(&dir, &prefix, &out, "rotate_mib = 1\nrotate_s = 1\nchunk_kib = 256\n");
+    let mut scans = Proc::spawn(
+        "pub scans",
+        kestrel(&config).args(["pub", "lidar/scan", "-n", "300", "--rate", "100", "--points", "4096", "--reliable", "--wait-subscribers", "1"]),
+    );
+    assert!(scans.wait_timeout(Duration::from_secs(60)).is_some_and(|s| s.success()), "{}", scans.stderr());
+    let log = stop(rec);
+    assert!(log.contains("recorded=300 dropped=0"), "{log}");
+    let files = mcap_files(&out);
+    assert!(files.len() >= 3, "3 s of 4096-point scans at 100 Hz: expected several files, got {files:?}");
+    let mut seqs = Vec::new();
+    for f in &files {
+        let info = info_json(f);
+        assert_eq!(info["finished"], true, "{}", f.display());
+        // The size limit is checked after each sample: a file overshoots by at most a chunk.
+        assert!(info["file_bytes"].as_u64().unwrap_or(u64::MAX) < 2 * 1024 * 1024, "{info}");
+        let rec = Recording::open(f).expect("open");
+        seqs.extend(rec.messages().expect("messages").map(|m| m.expect("decodes").sample.seq()));
+    }
+    assert_eq!(seqs, (0..300).collect::<Vec<u64>>(), "every scan once, in order across the files");
+}

@@ -148,7 +148,7 @@ impl RecordingInfo {
             info.messages += 1;
             info.start_ns = info.start_ns.min(m.log_time_ns);
             info.end_ns = info.end_ns.max(m.log_time_ns);
-            if info.messages % 4096 == 0 {
+            if info.messages.is_multiple_of(4096) {
                 progress(info.messages);
             }
         }

@@ -171,7 +171,7 @@ impl Recording {
                 let options = IndexedReaderOptions::new().with_order(ReadOrder::LogTime).with_record_length_limit(limit);
                 let reader = IndexedReader::new_with_options(summary, options)
                     .map_err(|e| classify(&self.path, 0, e))?;
-                Backend::Indexed { file, reader, channels: summary.channels.clone(), buf: Vec::new() }
+                Backend::Indexed { file, reader: Box::new(reader), channels: summary.channels.clone(), buf: Vec::new() }
             }
             _ => {
                 let options = LinearReaderOptions::default()
@@ -221,7 +221,7 @@ fn read_summary(file: &mut File, len: u64) -> Result<Option<mcap::Summary>, Mcap
 enum Backend {
     Indexed {
         file: File,
-        reader: IndexedReader,
+        reader: Box<IndexedReader>,
         channels: HashMap<u16, Arc<mcap::Channel<'static>>>,
         buf: Vec<u8>,
     },
