@@ -208,3 +208,89 @@ fn eval_measures_a_known_drift_and_a_sparser_copy_of_the_truth() {
     assert!(number(&v, "ate_rmse") > 0.05 && number(&v, "ate_rmse") < number(&v, "ate_rmse_raw"), "{v}");
     assert!(is_png(&out.join("trajectories.png")) && is_png(&out.join("deviation_histogram.png")));
 }
+
+/// The `[section]` arrays of a calibration TOML: `("accel.scale", [..])` and so on.
+fn calibration_arrays(path: &Path) -> Vec<(String, Vec<f64>)> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut section = String::new();
+    let mut out = Vec::new();
+    for line in text.lines() {
+        let line = line.split('#').next().unwrap_or("").trim();
+        if let Some(name) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+            section = name.to_string();
+        } else if let Some((key, value)) = line.split_once('=') {
+            if let Some(list) = value.trim().strip_prefix('[').and_then(|v| v.strip_suffix(']')) {
+                let values = list.split(',').map(|x| x.trim().parse().expect("number")).collect();
+                out.push((format!("{section}.{}", key.trim()), values));
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn sim_calibrate_process_eval_chain_with_and_without_the_calibration() {
+    let dir = scratch_dir("sim_chain");
+    // A user calibrates their IMU (device 1) once...
+    sim("static-poses", &dir.join("poses"), &["--truth-spacing", "0.2"]);
+    let calibration = dir.join("calibration.toml");
+    let (status, _, stderr) = run(kestrel().arg("calibrate").arg("--recording").arg(dir.join("poses/recording.mcap")).arg("--out").arg(&calibration));
+    assert!(status.success(), "kestrel calibrate failed: {stderr}");
+    let found = calibration_arrays(&calibration);
+    let truth: std::collections::BTreeMap<String, Vec<f64>> = calibration_arrays(&dir.join("poses/truth_calibration.toml")).into_iter().collect();
+    let limits = [
+        ("accel.misalignment", 5e-4),
+        ("accel.scale", 2e-4),
+        ("accel.bias", 3e-3),
+        ("gyro.misalignment", 1e-3),
+        ("gyro.scale", 1e-3),
+        ("gyro.bias", 1e-4),
+    ];
+    for (key, limit) in limits {
+        let f = &found.iter().find(|(k, _)| k == key).unwrap_or_else(|| panic!("{key} missing")).1;
+        let t = &truth[key];
+        let error = f.iter().zip(t).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        eprintln!("calibrate recovered {key} to {error:.1e}");
+        assert!(f.len() == t.len() && error < limit, "{key}: {f:?} vs {t:?}");
+    }
+    // ...then walks the corridor with it (other noise, the same device).
+    sim("corridor", &dir.join("walk"), &["--seed", "1", "--truth-spacing", "0.03"]);
+    let mut figures = Vec::new();
+    for (name, with) in [("with", true), ("without", false)] {
+        let processed = dir.join(format!("process-{name}"));
+        let mut cmd = kestrel();
+        cmd.arg("process").arg(dir.join("walk/recording.mcap")).args(["--standstill", "lidar", "--out"]).arg(&processed);
+        if with {
+            cmd.arg("--calibration").arg(&calibration);
+        }
+        let (status, _, stderr) = run(&mut cmd);
+        assert!(status.success(), "kestrel process ({name} calibration) failed: {stderr}");
+        let out = dir.join(format!("eval-{name}"));
+        let (status, stdout, stderr) = run(
+            kestrel()
+                .arg("eval")
+                .arg("--cloud")
+                .arg(processed.join("cloud.ply"))
+                .arg("--truth")
+                .arg(dir.join("walk/truth_cloud.ply"))
+                .arg("--trajectory")
+                .arg(processed.join("trajectory.csv"))
+                .arg("--truth-trajectory")
+                .arg(dir.join("walk/truth_trajectory.csv"))
+                .arg("--trajectory-raw")
+                .arg(processed.join("trajectory_raw.csv"))
+                .arg("--out")
+                .arg(&out),
+        );
+        assert!(status.success(), "kestrel eval ({name} calibration) failed: {stderr}");
+        eprintln!("{name} the calibration:\n{stdout}");
+        figures.push(eval_json(&out));
+    }
+    let (with, without) = (&figures[0], &figures[1]);
+    // The calibration must show: a better cloud and trajectory; and drift removal must
+    // beat no drift removal by far.
+    for key in ["p70", "p90", "ate_rmse", "end_drift"] {
+        assert!(number(with, key) < number(without, key), "{key}: with {with} without {without}");
+    }
+    assert!(number(with, "p90") < 0.5 && number(with, "end_drift") * 10.0 < number(with, "end_drift_raw"), "{with}");
+}

@@ -34,6 +34,11 @@ pub struct IcpSettings {
     pub max_points: usize,
     /// Neighbours for the reference's normals.
     pub normal_neighbours: usize,
+    /// The reference is thinned to one point (the centroid) per cube of this size before
+    /// ICP, m (0: not thinned). A dense ground truth makes every nearest-neighbour query
+    /// search many points for nothing: at 2 cm spacing a query 30 cm off a surface looks at
+    /// hundreds. Deviations are still measured against the full reference.
+    pub reference_voxel_m: f64,
 }
 
 impl Default for IcpSettings {
@@ -41,40 +46,71 @@ impl Default for IcpSettings {
         Self {
             max_distance_schedule_m: vec![f64::INFINITY, 1.0, 0.5],
             trim_ratio: 0.75,
-            max_iterations: 40,
-            min_rotation_step_rad: 1e-5,
-            min_translation_step_m: 1e-5,
-            max_points: 60_000,
+            max_iterations: 30,
+            min_rotation_step_rad: 1e-4,
+            min_translation_step_m: 1e-4,
+            max_points: 30_000,
             normal_neighbours: 10,
+            reference_voxel_m: 0.05,
         }
     }
 }
 
-/// The reference cloud, indexed, with normals computed as they are needed.
+/// The reference cloud as ICP uses it (thinned, indexed), with normals computed as they
+/// are needed.
 #[derive(Debug)]
-pub struct Reference<'a> {
-    points: &'a [[f64; 3]],
+pub struct Reference {
+    points: Vec<[f64; 3]>,
     tree: Tree,
     normals: Vec<Option<Vector3<f64>>>,
     k: NonZeroUsize,
 }
 
-impl<'a> Reference<'a> {
-    /// Indexes `points`.
-    pub fn new(points: &'a [[f64; 3]], normal_neighbours: usize) -> Result<Self, TreeError> {
-        let tree = Tree::new(points)?;
+/// One point per occupied cube of side `voxel_m`: the centroid of the points in it (which
+/// stays on a plane the points lie on). Deterministic: cubes in key order.
+pub fn voxel_thin(points: &[[f64; 3]], voxel_m: f64) -> Vec<[f64; 3]> {
+    if !(voxel_m > 0.0) {
+        return points.to_vec();
+    }
+    let mut keyed: Vec<([i64; 3], usize)> =
+        points.iter().enumerate().map(|(i, p)| (p.map(|c| (c / voxel_m).floor() as i64), i)).collect();
+    keyed.sort_unstable();
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < keyed.len() {
+        let k = keyed[i].0;
+        let (mut sum, mut n) = ([0.0; 3], 0.0);
+        while i < keyed.len() && keyed[i].0 == k {
+            let p = points[keyed[i].1];
+            for c in 0..3 {
+                sum[c] += p[c];
+            }
+            n += 1.0;
+            i += 1;
+        }
+        out.push(sum.map(|s| s / n));
+    }
+    out
+}
+
+impl Reference {
+    /// Thins `points` to `voxel_m` (0: keeps them all) and indexes them.
+    pub fn new(points: &[[f64; 3]], voxel_m: f64, normal_neighbours: usize) -> Result<Self, TreeError> {
+        let points = voxel_thin(points, voxel_m);
+        let tree = Tree::new(&points)?;
         let k = NonZeroUsize::new(normal_neighbours.max(3)).unwrap_or(NonZeroUsize::MIN);
-        Ok(Self { points, tree, normals: vec![None; points.len()], k })
+        let n = points.len();
+        Ok(Self { points, tree, normals: vec![None; n], k })
     }
 
-    /// The tree over the reference.
+    /// The tree over the (thinned) reference.
     pub fn tree(&self) -> &Tree {
         &self.tree
     }
 
-    /// The reference points.
+    /// The (thinned) reference points.
     pub fn points(&self) -> &[[f64; 3]] {
-        self.points
+        &self.points
     }
 
     /// Makes sure the normals of `indices` are known (a large ground truth needs normals
@@ -88,7 +124,7 @@ impl<'a> Reference<'a> {
         }
         let queries: Vec<[f64; 3]> = missing.iter().map(|&i| self.points[i]).collect();
         // The neighbourhoods come from the full reference, the queries only where needed.
-        let found = normals::estimate_at(self.points, &self.tree, &queries, self.k);
+        let found = normals::estimate_at(&self.points, &self.tree, &queries, self.k);
         for (&i, (n, _)) in missing.iter().zip(found) {
             self.normals[i] = Some(n);
         }
@@ -109,7 +145,7 @@ pub struct Registration {
 }
 
 /// Registers `cloud` onto `reference`, starting from `initial`.
-pub fn register(cloud: &[[f64; 3]], reference: &mut Reference<'_>, initial: Isometry3<f64>, settings: &IcpSettings) -> Registration {
+pub fn register(cloud: &[[f64; 3]], reference: &mut Reference, initial: Isometry3<f64>, settings: &IcpSettings) -> Registration {
     let stride = cloud.len().div_ceil(settings.max_points.max(1)).max(1);
     let source: Vec<Point3<f64>> = cloud.iter().step_by(stride).map(|p| Point3::from(*p)).collect();
     let mut transform = initial;
@@ -167,6 +203,14 @@ pub fn register(cloud: &[[f64; 3]], reference: &mut Reference<'_>, initial: Isom
 mod tests {
     use super::*;
 
+    #[test]
+    fn thinning_keeps_one_centroid_per_cube() {
+        let points = vec![[0.01, 0.01, 0.0], [0.03, 0.03, 0.0], [0.07, 0.0, 0.0], [-0.01, 0.0, 0.0]];
+        let thin = voxel_thin(&points, 0.05);
+        assert_eq!(thin, vec![[-0.01, 0.0, 0.0], [0.02, 0.02, 0.0], [0.07, 0.0, 0.0]]);
+        assert_eq!(voxel_thin(&points, 0.0), points);
+    }
+
     /// Three walls and a floor: a shape that fixes all six degrees of freedom.
     fn room() -> Vec<[f64; 3]> {
         let mut p = Vec::new();
@@ -187,7 +231,7 @@ mod tests {
         let truth = room();
         let moved_by = Isometry3::new(Vector3::new(0.3, -0.2, 0.1), Vector3::new(0.02, -0.03, 0.08));
         let cloud: Vec<[f64; 3]> = truth.iter().map(|p| (moved_by * Point3::from(*p)).coords.into()).collect::<Vec<[f64; 3]>>();
-        let mut reference = Reference::new(&truth, 10).expect("reference");
+        let mut reference = Reference::new(&truth, 0.0, 10).expect("reference");
         let settings = IcpSettings { trim_ratio: 1.0, ..IcpSettings::default() };
         let r = register(&cloud, &mut reference, Isometry3::identity(), &settings);
         let error = r.reference_from_cloud * moved_by;

@@ -92,11 +92,14 @@ pub fn evaluate(inputs: &EvalInputs, out_dir: &Path) -> Result<EvalReport, EvalE
     if cloud.is_empty() {
         return Err(EvalError::Tree { path: inputs.cloud.clone(), source: kdtree::TreeError::Empty });
     }
-    let mut reference =
-        icp::Reference::new(&truth, inputs.icp.normal_neighbours).map_err(|source| EvalError::Tree { path: inputs.truth.clone(), source })?;
+    let tree_error = |source| EvalError::Tree { path: inputs.truth.clone(), source };
+    let mut reference = icp::Reference::new(&truth, inputs.icp.reference_voxel_m, inputs.icp.normal_neighbours).map_err(tree_error)?;
     let registration = icp::register(&cloud, &mut reference, Isometry3::identity(), &inputs.icp);
-    let before = deviation::nearest_distances(&cloud, &Isometry3::identity(), reference.tree());
-    let deviations = deviation::nearest_distances(&cloud, &registration.reference_from_cloud, reference.tree());
+    drop(reference);
+    // Deviations against every truth point, not the thinned ones ICP used.
+    let full = kdtree::Tree::new(&truth).map_err(tree_error)?;
+    let before = deviation::nearest_distances(&cloud, &Isometry3::identity(), &full);
+    let deviations = deviation::nearest_distances(&cloud, &registration.reference_from_cloud, &full);
     let percentiles = deviation::Percentiles::of(&deviations);
     let mut report = EvalReport {
         points: cloud.len(),

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use kestrel_eval::cloud_io::read_vtk;
 use kestrel_eval::deviation::{Percentiles, nearest_distances};
 use kestrel_eval::icp::{IcpSettings, Reference, register};
+use kestrel_eval::kdtree::Tree;
 use nalgebra::{Isometry3, Matrix4, Rotation3, Translation3, UnitQuaternion};
 
 fn data() -> PathBuf {
@@ -24,11 +25,12 @@ fn reference_transform() -> Isometry3<f64> {
 fn icp_from_identity_reaches_the_reference_figures() {
     let reading = read_vtk(&data().join("cloud.00001.vtk")).expect("reading");
     let reference_points = read_vtk(&data().join("cloud.00000.vtk")).expect("reference");
-    let mut reference = Reference::new(&reference_points, 10).expect("tree");
     let settings = IcpSettings::default();
+    let mut reference = Reference::new(&reference_points, settings.reference_voxel_m, settings.normal_neighbours).expect("tree");
     let result = register(&reading, &mut reference, Isometry3::identity(), &settings);
-    let ours = Percentiles::of(&nearest_distances(&reading, &result.reference_from_cloud, reference.tree()));
-    let theirs = Percentiles::of(&nearest_distances(&reading, &reference_transform(), reference.tree()));
+    let full = Tree::new(&reference_points).expect("tree");
+    let ours = Percentiles::of(&nearest_distances(&reading, &result.reference_from_cloud, &full));
+    let theirs = Percentiles::of(&nearest_distances(&reading, &reference_transform(), &full));
     let error = result.reference_from_cloud.inverse() * reference_transform();
     eprintln!(
         "ICP: {} iterations; ours 50/70/90 % = {:.3}/{:.3}/{:.3} m, reference transform {:.3}/{:.3}/{:.3} m; transform difference {:.4} m, {:.3}°",
@@ -55,6 +57,7 @@ fn icp_from_identity_reaches_the_reference_figures() {
 fn sweep_icp_settings() {
     let reading = read_vtk(&data().join("cloud.00001.vtk")).expect("reading");
     let reference_points = read_vtk(&data().join("cloud.00000.vtk")).expect("reference");
+    let full = Tree::new(&reference_points).expect("tree");
     let schedules: [&[f64]; 4] = [&[f64::INFINITY], &[f64::INFINITY, 1.0, 0.5], &[2.0, 1.0, 0.5], &[f64::INFINITY, 0.5, 0.25]];
     let starts = [
         ("identity", Isometry3::identity()),
@@ -64,10 +67,10 @@ fn sweep_icp_settings() {
     for trim in [0.6, 0.7, 0.75, 0.8, 0.9] {
         for schedule in schedules {
             for (name, start) in &starts {
-                let mut reference = Reference::new(&reference_points, 10).expect("tree");
                 let settings = IcpSettings { trim_ratio: trim, max_distance_schedule_m: schedule.to_vec(), ..IcpSettings::default() };
+                let mut reference = Reference::new(&reference_points, settings.reference_voxel_m, 10).expect("tree");
                 let r = register(&reading, &mut reference, *start, &settings);
-                let p = Percentiles::of(&nearest_distances(&reading, &r.reference_from_cloud, reference.tree()));
+                let p = Percentiles::of(&nearest_distances(&reading, &r.reference_from_cloud, &full));
                 eprintln!(
                     "trim {trim:.2} caps {schedule:?} from {name}: 70 % {:.3} m ({:+.1} %), 90 % {:.3} m ({:+.1} %), {} iterations",
                     p.p70,

@@ -6,6 +6,7 @@
 //! end drift) and writes `eval.md`, `eval.json`, `deviation_histogram.png`,
 //! `cloud_deviation.ply` and, with trajectories, `trajectories.png` into DIR.
 
+use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
@@ -49,7 +50,7 @@ pub fn run(args: Args) -> Result<()> {
         icp: IcpSettings { trim_ratio: args.icp_trim, ..IcpSettings::default() },
     };
     let report = evaluate(&inputs, &args.out)?;
-    print!("{}", report.markdown());
-    println!("\nwritten to {}", args.out.display());
+    let mut out = std::io::stdout().lock();
+    write!(out, "{}\nwritten to {}\n", report.markdown(), args.out.display()).context("cannot write to stdout")?;
     Ok(())
 }

@@ -6,6 +6,7 @@
 //! For `kestrel calibrate` use `--scenario static-poses`: it starts with 40 s still, more
 //! than calibrate's default `--init-static 30`.
 
+use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
@@ -59,16 +60,17 @@ pub fn run(args: Args) -> Result<()> {
     output::write_truth_trajectory(&sim, &trajectory)?;
     let truth_points = output::write_truth_cloud(&sim, args.truth_spacing, &cloud)?;
     output::write_truth_calibration(&sim, &calibration)?;
-    println!(
-        "kestrel sim {}: {:.1} s, seed {}, device {}",
+    let summary = format!(
+        "kestrel sim {}: {:.1} s, seed {}, device {}\n  {}: {imu_samples} IMU samples, {scans} scans ({points} points)\n  {}\n  {}: {truth_points} points\n  {}\n",
         args.scenario,
         sim.scenario().duration_s(),
         args.seed,
-        args.device
+        args.device,
+        recording.display(),
+        trajectory.display(),
+        cloud.display(),
+        calibration.display()
     );
-    println!("  {}: {imu_samples} IMU samples, {scans} scans ({points} points)", recording.display());
-    println!("  {}", trajectory.display());
-    println!("  {}: {truth_points} points", cloud.display());
-    println!("  {}", calibration.display());
+    std::io::stdout().lock().write_all(summary.as_bytes()).context("cannot write to stdout")?;
     Ok(())
 }
