@@ -59,8 +59,12 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
         match wake {
             Wake::Data => loop {
                 // Scans first: any scan published before the next IMU sample is queued
-                // before that sample is looked at, so replay order is kept.
-                scans.drain(|scan| queue.push(scan, &mut estimator, &mut outputs))?;
+                // before that sample is looked at, so replay order is kept. Only as many as
+                // the queue holds: the rest wait, in order, in the subscriber's buffer.
+                while queue.has_room() {
+                    let Some(scan) = scans.receive()? else { break };
+                    queue.push(scan.payload(), &mut estimator, &mut outputs);
+                }
                 let Some(sample) = imu.receive()? else { break };
                 let sample = *sample.payload();
                 queue.release_until(sample.stamp_ns, &mut estimator, &mut outputs);

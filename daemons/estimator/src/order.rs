@@ -59,6 +59,11 @@ impl ScanQueue {
         self.waiting.push_back(slot);
     }
 
+    /// True while a scan can be queued without handing an older one to the estimator early.
+    pub fn has_room(&self) -> bool {
+        !self.free.is_empty()
+    }
+
     /// The next IMU sample is stamped `stamp_ns`: every scan that ended by then goes in.
     pub fn release_until(&mut self, stamp_ns: u64, estimator: &mut Estimator, sink: &mut impl EstimatorSink) {
         self.last_imu_ns = self.last_imu_ns.max(stamp_ns);

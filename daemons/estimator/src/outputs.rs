@@ -13,6 +13,9 @@ pub struct Outputs {
     corrected: ChunkPublisher<Pose, PoseChunkHeader>,
     points: ChunkPublisher<WorldPoint, PointChunkHeader>,
     pending: Vec<Pose>,
+    live_seq: u64,
+    motion_seq: u64,
+    points_seq: u64,
     corrected_seq: u64,
     error: Option<BusError>,
 }
@@ -28,13 +31,20 @@ impl Outputs {
             // A whole phase buffer could arrive at once; room for a few chunks suffices,
             // full chunks are published as soon as they are complete.
             pending: Vec::with_capacity(4 * POSE_CHUNK),
+            live_seq: 0,
+            motion_seq: 0,
+            points_seq: 0,
             corrected_seq: 0,
             error: None,
         })
     }
 
-    /// Publishes the live pose, stamped with the time it leaves.
+    /// Publishes the live pose, stamped with the time it leaves. Each topic's `seq` counts
+    /// what this daemon published on it (the estimator's own counters also count what it
+    /// did not publish, such as repeated stamps).
     pub fn live(&mut self, mut pose: Pose) -> Result<(), BusError> {
+        pose.seq = self.live_seq;
+        self.live_seq += 1;
         pose.source_stamp_ns = clock::monotonic_ns();
         self.live.publish(pose)?;
         self.take_error()
@@ -87,7 +97,9 @@ impl Outputs {
 
 impl EstimatorSink for Outputs {
     fn motion(&mut self, event: &MotionEvent) {
-        if let Err(e) = self.motion.publish(*event) {
+        let event = MotionEvent { seq: self.motion_seq, ..*event };
+        self.motion_seq += 1;
+        if let Err(e) = self.motion.publish(event) {
             self.error.get_or_insert(e);
         }
     }
@@ -102,7 +114,9 @@ impl EstimatorSink for Outputs {
     }
 
     fn points(&mut self, header: &PointChunkHeader, points: &[WorldPoint]) {
-        if let Err(e) = self.points.publish(*header, points) {
+        let header = PointChunkHeader { seq: self.points_seq, ..*header };
+        self.points_seq += 1;
+        if let Err(e) = self.points.publish(header, points) {
             self.error.get_or_insert(e);
         }
     }

@@ -12,6 +12,7 @@ use clap::{Parser, Subcommand};
 mod bus_cli;
 mod calibrate;
 mod decode;
+mod demo;
 mod echo;
 mod eval;
 mod hz;
@@ -42,6 +43,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Simulate the paper's experiment, play it through the real pipeline, evaluate it.
+    Demo(demo::Args),
     /// The kestrel services alive now, with publisher and subscriber counts.
     List(list::Args),
     /// Print the samples of a service, one line each (or one JSON object with --json).
@@ -75,6 +78,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let config = cli.config.as_deref();
     let result = match cli.command {
+        Command::Demo(args) => demo::run(args),
         Command::List(args) => list::run(args, config),
         Command::Echo(args) => echo::run(args, config),
         Command::Hz(args) => hz::run(args, config),

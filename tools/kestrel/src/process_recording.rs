@@ -44,7 +44,7 @@ impl PropertyAccess for Vertex {
 
 /// Binary little-endian PLY: float32 `x y z intensity` and uint32 `scan` (the `seq` of the
 /// scan the point came from, so one revolution can be picked out).
-fn write_cloud(path: &Path, cloud: &[(WorldPoint, u64)]) -> Result<()> {
+pub fn write_cloud(path: &Path, cloud: &[(WorldPoint, u64)]) -> Result<()> {
     let mut ply = Ply::<Vertex>::new();
     ply.header.encoding = Encoding::BinaryLittleEndian;
     ply.header.comments.push("kestrel process: corrected world-frame points, z up, metres".to_string());
