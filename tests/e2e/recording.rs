@@ -277,34 +277,41 @@ impl Drop for SmallDisk {
     }
 }
 
-#[test]
-fn a_full_disk_is_logged_counted_as_drops_and_recording_resumes_when_space_returns() {
-    let dir = scratch_dir("diskfull");
-    let disk = match SmallDisk::mount(&dir, "3m") {
+/// Fills a small tmpfs with 4096-point scans, frees it, and checks that the recorder kept
+/// running, logged, counted drops and resumed in a new file. `min_free_mib = 0` lets the
+/// writes hit ENOSPC (the file is abandoned, cut to its last record); a reserve makes the
+/// recorder stop first and finish the file cleanly.
+fn full_disk(test: &str, size: &str, min_free_mib: u64) {
+    let dir = scratch_dir(test);
+    let disk = match SmallDisk::mount(&dir, size) {
         Ok(d) => d,
         Err(e) => {
             // Mounting needs root (CI and the project machines run as root).
-            eprintln!("SKIPPED a_full_disk_...: cannot mount a tmpfs: {e}");
+            eprintln!("SKIPPED {test}: cannot mount a tmpfs: {e}");
             return;
         }
     };
-    let prefix = unique_prefix("diskfull");
+    let prefix = unique_prefix(test);
     let config = bus_config(&dir, &prefix, "");
-    // min_free_mib = 0: the writes themselves hit ENOSPC, the hardest case.
-    let rec = recorder(&dir, &prefix, &disk.0, "min_free_mib = 0\nretry_ms = 100\nflush_ms = 100\n");
+    let rec = recorder(&dir, &prefix, &disk.0, &format!("min_free_mib = {min_free_mib}\nretry_ms = 100\nflush_ms = 100\n"));
     let mut scans = Proc::spawn(
         "pub scans",
         kestrel(&config).args(["pub", "lidar/scan", "-n", "100000", "--rate", "200", "--points", "4096", "--wait-subscribers", "1"]),
     );
     wait_for(Duration::from_secs(60), || rec.stderr().contains("recording stopped").then_some(()))
         .unwrap_or_else(|| panic!("the disk never filled: {}", rec.stderr()));
-    assert!(rec.stderr().contains("No space left") || rec.stderr().contains("space"), "{}", rec.stderr());
+    let expected_reason = if min_free_mib == 0 { "No space left" } else { "below output.min_free_mib" };
+    assert!(rec.stderr().contains(expected_reason), "{}", rec.stderr());
     let full = mcap_files(&disk.0);
+    assert_eq!(full.len(), 1, "{full:?}");
+    let (status, _, err) = run(Command::new(bin("kestrel")).args(["info", "--allow-truncated"]).arg(&full[0]));
+    assert!(status.success(), "the file the disk filled up with is readable: {err}");
+    if min_free_mib > 0 {
+        assert_eq!(info_json(&full[0])["finished"], true, "stopping at the reserve finishes the file");
+    }
     std::thread::sleep(Duration::from_millis(500));
     assert!(scans.child.try_wait().ok().flatten().is_none(), "publisher still running");
-    for f in &full {
-        std::fs::remove_file(f).expect("free space");
-    }
+    std::fs::remove_file(&full[0]).expect("free space");
     wait_for(Duration::from_secs(30), || rec.stderr().contains("recording resumed").then_some(()))
         .unwrap_or_else(|| panic!("recording did not resume: {}", rec.stderr()));
     std::thread::sleep(Duration::from_millis(300));
@@ -316,13 +323,25 @@ fn a_full_disk_is_logged_counted_as_drops_and_recording_resumes_when_space_retur
     };
     assert!(field("dropped") > 0, "{line}");
     assert!(field("files") >= 2, "{line}");
-    assert!(field("write_errors") >= 1, "{line}");
-    // The file written after space returned is a good, finished recording (or, if the disk
-    // filled once more, one cut at a record boundary).
+    if min_free_mib == 0 {
+        assert!(field("write_errors") >= 1, "{line}");
+    }
+    // The file written after space returned is a good recording (cut at a record boundary
+    // if the disk filled once more).
     let resumed = mcap_files(&disk.0);
     assert!(!resumed.is_empty(), "no file after resuming");
     let (status, _, err) = run(Command::new(bin("kestrel")).args(["info", "--allow-truncated"]).arg(&resumed[0]));
     assert!(status.success(), "{err}");
+}
+
+#[test]
+fn a_full_disk_is_logged_counted_as_drops_and_recording_resumes_when_space_returns() {
+    full_disk("diskfull", "3m", 0);
+}
+
+#[test]
+fn below_the_free_space_reserve_the_file_is_finished_and_recording_resumes_later() {
+    full_disk("diskreserve", "8m", 5);
 }
 
 fn damaged_copies(dir: &Path) -> Vec<(String, PathBuf)> {

@@ -72,7 +72,7 @@ pub enum WriteError {
     Create { path: PathBuf, source: std::io::Error },
     /// Writing failed (disk full, I/O error). The writer is unusable afterwards; what was
     /// flushed before stays readable.
-    #[error("writing recording {} failed: {source}", path.display())]
+    #[error("writing recording {} failed: {}", .path.display(), describe(.source))]
     Write { path: PathBuf, source: mcap::McapError },
     /// Syncing the file to the disk failed.
     #[error("syncing recording {} failed: {source}", path.display())]
@@ -86,6 +86,14 @@ pub enum WriteError {
     /// A ROS 2 message could not be serialised.
     #[error("recording {}: {source}", path.display())]
     Encode { path: PathBuf, source: ros2::EncodeError },
+}
+
+/// The MCAP error with the OS error inside it spelled out ("No space left on device").
+fn describe(e: &mcap::McapError) -> String {
+    match e {
+        mcap::McapError::Io(io) => io.to_string(),
+        other => other.to_string(),
+    }
 }
 
 impl WriteError {
