@@ -191,10 +191,8 @@ impl WrappingMs {
     /// starts a new cycle.
     pub fn unwrap(&mut self, raw: u64) -> u64 {
         let raw = raw % self.modulus;
-        if let Some(last) = self.last {
-            if raw < last {
-                self.epoch += self.modulus;
-            }
+        if self.last.is_some_and(|last| raw < last) {
+            self.epoch += self.modulus;
         }
         self.last = Some(raw);
         self.epoch + raw

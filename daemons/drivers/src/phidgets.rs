@@ -113,10 +113,8 @@ impl PhidgetsDecoder {
     }
 
     fn unwrap_ms(&mut self, raw: u64, modulus: u64) -> u64 {
-        if let Some(last) = self.last_ms {
-            if raw < last {
-                self.epoch_ms += modulus;
-            }
+        if self.last_ms.is_some_and(|last| raw < last) {
+            self.epoch_ms += modulus;
         }
         self.last_ms = Some(raw);
         self.epoch_ms + raw

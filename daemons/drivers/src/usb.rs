@@ -223,10 +223,10 @@ impl PhidgetsSource {
     pub fn poll(&mut self, out: &mut dyn FnMut(&kestrel_types::ImuSample)) {
         match self.link.read(&mut self.buf) {
             Report::Data { n, t_ns, firmware } => {
-                if self.decoder.as_ref().is_some_and(|d| d.firmware() != firmware) {
-                    if let Some(old) = self.decoder.take() {
-                        self.earlier.accumulate(&old.stats());
-                    }
+                if self.decoder.as_ref().is_some_and(|d| d.firmware() != firmware)
+                    && let Some(old) = self.decoder.take()
+                {
+                    self.earlier.accumulate(&old.stats());
                 }
                 let period = self.sample_period_ns;
                 let decoder = self.decoder.get_or_insert_with(|| phidgets::PhidgetsDecoder::new(firmware, period));

@@ -113,10 +113,10 @@ impl WitmotionDecoder {
                 }
                 GYRO => {
                     // A lost frame between the two: they may be from different cycles.
-                    if info.after_fault {
-                        if let Some(alone) = pending.take() {
-                            out(&alone);
-                        }
+                    if info.after_fault
+                        && let Some(alone) = pending.take()
+                    {
+                        out(&alone);
                     }
                     let gyro = core::array::from_fn(|i| f64::from(w[i]) * gyro_scale);
                     let mut s = pending.take().unwrap_or_else(|| {

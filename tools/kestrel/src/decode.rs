@@ -156,10 +156,10 @@ fn decode_all<D: StreamDecoder>(
     let mut bytes = 0u64;
     let mut write_error = None;
     let mut emit = |item: &D::Item| {
-        if write_error.is_none() {
-            if let Err(e) = writeln!(out, "{}", to_json(seq, item)) {
-                write_error = Some(e);
-            }
+        if write_error.is_none()
+            && let Err(e) = writeln!(out, "{}", to_json(seq, item))
+        {
+            write_error = Some(e);
         }
         seq += 1;
     };

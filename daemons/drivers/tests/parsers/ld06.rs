@@ -6,7 +6,10 @@ use kestrel_types::LidarScan;
 
 use crate::vector;
 
-fn decode(bytes: &[u8], chunk: usize) -> (Vec<(usize, u32, u64, Vec<f32>, Vec<f32>)>, Ld06Decoder) {
+/// Points, flags, device stamp, angles, ranges of one revolution.
+type Rev = (usize, u32, u64, Vec<f32>, Vec<f32>);
+
+fn decode(bytes: &[u8], chunk: usize) -> (Vec<Rev>, Ld06Decoder) {
     let mut d = Ld06Decoder::new(Ld06Config::default(), ArrivalClock::with_byte_ns(0));
     let mut revs = Vec::new();
     let mut out = |s: &LidarScan| {
