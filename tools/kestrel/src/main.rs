@@ -9,6 +9,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod bench;
 mod bus_cli;
 mod calibrate;
 mod decode;
@@ -43,6 +44,12 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Latency of the live pose through kestrel-estimator: iceoryx2 (WaitSet, busy-poll)
+    /// against UNIX sockets, and the estimator's CPU use.
+    Bench(bench::Args),
+    /// The socket relay of `kestrel bench` (started by it).
+    #[command(hide = true)]
+    BenchRelay(bench::RelayArgs),
     /// Simulate the paper's experiment, play it through the real pipeline, evaluate it.
     Demo(demo::Args),
     /// The kestrel services alive now, with publisher and subscriber counts.
@@ -78,6 +85,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let config = cli.config.as_deref();
     let result = match cli.command {
+        Command::Bench(args) => bench::run(args),
+        Command::BenchRelay(args) => bench::relay(args),
         Command::Demo(args) => demo::run(args),
         Command::List(args) => list::run(args, config),
         Command::Echo(args) => echo::run(args, config),

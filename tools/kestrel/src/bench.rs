@@ -1,0 +1,315 @@
+//! `kestrel bench`: end-to-end latency of the live pose, from an IMU sample's publish to its
+//! `pose/live` at a consumer, through the real `kestrel-estimator` process: iceoryx2 with
+//! WaitSet wake-ups, iceoryx2 busy-polling, and the same two hops over UNIX stream sockets
+//! (a relay process running the same estimator), in one run; plus the estimator's CPU use.
+//!
+//! The publisher and the consumer are threads of this process, so both ends read the same
+//! clock; the estimator is a separate process, as in a vehicle.
+
+use std::io::{Read, Write};
+use std::os::unix::net::{UnixListener, UnixStream};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use kestrel_method::{Calibration, Estimator, EstimatorConfig};
+use kestrel_runtime::receive::{self, Flow, WaitMode};
+use kestrel_runtime::{Bus, BusError, Delivery, Wakeable};
+use kestrel_types::{ImuSample, Pose, Topic, clock};
+
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// IMU samples per mode.
+    #[arg(long, default_value_t = 10_000, value_name = "N")]
+    samples: u64,
+    /// IMU rate, Hz.
+    #[arg(long, default_value_t = 1000.0, value_name = "HZ")]
+    rate: f64,
+    /// Only these modes: waitset, busy-poll, unix-socket.
+    #[arg(long, value_delimiter = ',', value_name = "MODES")]
+    modes: Vec<String>,
+    /// One JSON object per mode instead of a table.
+    #[arg(long)]
+    json: bool,
+}
+
+/// The relay process of the UNIX-socket mode (started by `kestrel bench` itself).
+#[derive(Debug, clap::Args)]
+pub struct RelayArgs {
+    /// Socket the IMU samples come from.
+    input: PathBuf,
+    /// Socket the poses go to.
+    output: PathBuf,
+}
+
+/// Latency figures of one mode, µs, and the estimator's CPU use.
+struct Figures {
+    mode: &'static str,
+    received: usize,
+    p50_us: f64,
+    p99_us: f64,
+    max_us: f64,
+    estimator_cpu_percent: f64,
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+}
+
+/// CPU time (user + system) of a process so far, s.
+fn cpu_seconds(pid: u32) -> Result<f64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat"))?;
+    // Fields after the command name, which is in parentheses and may hold spaces.
+    let rest = stat.rsplit_once(')').map(|(_, r)| r).context("malformed /proc stat")?;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = fields.get(11).and_then(|u| u.parse::<f64>().ok()).unwrap_or(0.0)
+        + fields.get(12).and_then(|s| s.parse::<f64>().ok()).unwrap_or(0.0);
+    // SAFETY: sysconf has no preconditions.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    Ok(ticks / hz.max(1.0))
+}
+
+fn sample(seq: u64) -> ImuSample {
+    let t = seq as f64 * 1e-3;
+    ImuSample::new(clock::monotonic_ns(), seq, [0.01 * t.sin(), 0.0, 0.02], [0.0, 0.0, 9.80665])
+}
+
+/// Publishes `n` samples at `rate`, with absolute deadlines; `publish` stamps and sends.
+fn pace(n: u64, rate: f64, mut publish: impl FnMut(u64) -> Result<()>) -> Result<()> {
+    let period = Duration::from_secs_f64(1.0 / rate);
+    let start = Instant::now();
+    for seq in 0..n {
+        let deadline = start + period.mul_f64(seq as f64);
+        if let Some(wait) = deadline.checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+        publish(seq)?;
+    }
+    Ok(())
+}
+
+struct Estimatord(Child);
+
+impl Drop for Estimatord {
+    fn drop(&mut self) {
+        // SAFETY: kill(2) on our own child.
+        unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+        let _ = self.0.wait();
+    }
+}
+
+fn sibling(name: &str) -> Result<PathBuf> {
+    let exe = std::env::current_exe()?;
+    let path = exe.parent().context("no directory")?.join(name);
+    if !path.is_file() {
+        bail!("{} not found: build it with `cargo build --release`", path.display());
+    }
+    Ok(path)
+}
+
+fn iceoryx2_mode(args: &Args, mode: WaitMode, dir: &Path) -> Result<Figures> {
+    let name = if mode == WaitMode::BusyPoll { "busy-poll" } else { "waitset" };
+    let prefix = format!("kestrel_bench_{}_{}", std::process::id(), name.replace('-', "_"));
+    let config = dir.join(format!("estimator-{name}.toml"));
+    std::fs::write(
+        &config,
+        format!("[bus]\nprefix = \"{prefix}\"\nwait = \"{name}\"\n\n[estimator.standstill]\nmode = \"imu\"\n"),
+    )?;
+    let mut estimator = Estimatord(
+        Command::new(sibling("kestrel-estimator")?)
+            .arg("--config")
+            .arg(&config)
+            .env("RUST_LOG", "warn")
+            .stdin(Stdio::null())
+            .spawn()
+            .context("starting kestrel-estimator")?,
+    );
+
+    let n = args.samples;
+    let done = Arc::new(AtomicBool::new(false));
+    let ready = Arc::new(AtomicBool::new(false));
+    let consumer = {
+        let (prefix, done, ready) = (prefix.clone(), Arc::clone(&done), Arc::clone(&ready));
+        std::thread::spawn(move || -> Result<Vec<f64>> {
+            let bus = Bus::new(&format!("kestrel-bench-consumer-{}", std::process::id()), &prefix)?;
+            let poses = bus.subscriber::<Pose>(Topic::PoseLive)?;
+            ready.store(true, Ordering::SeqCst);
+            let mut latencies = Vec::with_capacity(n as usize);
+            let sources: [&dyn Wakeable; 1] = [&poses];
+            receive::run::<BusError>(&sources, mode, Duration::from_millis(50), |_| {
+                while let Some(pose) = poses.receive()? {
+                    let now = clock::monotonic_ns();
+                    latencies.push((now - pose.payload().stamp_ns) as f64 * 1e-3);
+                }
+                let finished = latencies.len() as u64 >= n || done.load(Ordering::SeqCst);
+                Ok(if finished { Flow::Stop } else { Flow::Continue })
+            })?;
+            Ok(latencies)
+        })
+    };
+
+    let bus = Bus::new(&format!("kestrel-bench-{}", std::process::id()), &prefix)?;
+    let publisher = bus.publisher::<ImuSample>(Topic::ImuRaw, Delivery::Lossy)?;
+    // Wait for the estimator's and the consumer's subscriptions.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !(ready.load(Ordering::SeqCst) && bus.port_counts(Topic::ImuRaw)?.is_some_and(|c| c.subscribers >= 1)
+        && bus.port_counts(Topic::PoseLive)?.is_some_and(|c| c.subscribers >= 1 && c.publishers >= 1))
+    {
+        if Instant::now() > deadline {
+            bail!("kestrel-estimator did not come up");
+        }
+        if let Some(status) = estimator.0.try_wait()? {
+            bail!("kestrel-estimator stopped: {status}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // Let the estimator's first wait begin before timing.
+    std::thread::sleep(Duration::from_millis(200));
+    let cpu_before = cpu_seconds(estimator.0.id())?;
+    let started = Instant::now();
+    pace(n, args.rate, |seq| publisher.publish(sample(seq)).map(drop).map_err(Into::into))?;
+    let elapsed = started.elapsed().as_secs_f64();
+    let cpu = cpu_seconds(estimator.0.id())? - cpu_before;
+    std::thread::sleep(Duration::from_millis(200));
+    done.store(true, Ordering::SeqCst);
+    let mut latencies = consumer.join().map_err(|_| anyhow::anyhow!("consumer thread panicked"))??;
+    drop(estimator);
+    latencies.sort_by(f64::total_cmp);
+    Ok(Figures {
+        mode: if mode == WaitMode::BusyPoll { "iceoryx2, busy-poll" } else { "iceoryx2, WaitSet" },
+        received: latencies.len(),
+        p50_us: percentile(&latencies, 0.5),
+        p99_us: percentile(&latencies, 0.99),
+        max_us: latencies.last().copied().unwrap_or(f64::NAN),
+        estimator_cpu_percent: 100.0 * cpu / elapsed,
+    })
+}
+
+fn as_bytes<T: Copy>(v: &T) -> &[u8] {
+    // SAFETY: T is one of the #[repr(C)] payloads (no padding holes that matter for a
+    // byte copy between processes of the same build).
+    unsafe { std::slice::from_raw_parts((v as *const T).cast::<u8>(), size_of::<T>()) }
+}
+
+fn read_value<T: Copy>(stream: &mut UnixStream, buf: &mut [u8]) -> std::io::Result<T> {
+    stream.read_exact(buf)?;
+    // SAFETY: buf holds size_of::<T>() bytes written by as_bytes of a T.
+    Ok(unsafe { std::ptr::read_unaligned(buf.as_ptr().cast::<T>()) })
+}
+
+fn socket_mode(args: &Args, dir: &Path) -> Result<Figures> {
+    let input = dir.join("imu.sock");
+    let output = dir.join("pose.sock");
+    let imu_listener = UnixListener::bind(&input)?;
+    let pose_listener = UnixListener::bind(&output)?;
+    let relay = Estimatord(
+        Command::new(std::env::current_exe()?)
+            .arg("bench-relay")
+            .arg(&input)
+            .arg(&output)
+            .stdin(Stdio::null())
+            .spawn()
+            .context("starting the socket relay")?,
+    );
+    let (mut to_relay, _) = imu_listener.accept()?;
+    let (mut from_relay, _) = pose_listener.accept()?;
+    let n = args.samples;
+    let consumer = std::thread::spawn(move || -> Result<Vec<f64>> {
+        let mut buf = vec![0u8; size_of::<Pose>()];
+        let mut latencies = Vec::with_capacity(n as usize);
+        for _ in 0..n {
+            let pose: Pose = read_value(&mut from_relay, &mut buf)?;
+            latencies.push((clock::monotonic_ns() - pose.stamp_ns) as f64 * 1e-3);
+        }
+        Ok(latencies)
+    });
+    std::thread::sleep(Duration::from_millis(200));
+    let cpu_before = cpu_seconds(relay.0.id())?;
+    let started = Instant::now();
+    pace(n, args.rate, |seq| to_relay.write_all(as_bytes(&sample(seq))).map_err(Into::into))?;
+    let elapsed = started.elapsed().as_secs_f64();
+    let cpu = cpu_seconds(relay.0.id())? - cpu_before;
+    let mut latencies = consumer.join().map_err(|_| anyhow::anyhow!("consumer thread panicked"))??;
+    drop(to_relay);
+    drop(relay);
+    latencies.sort_by(f64::total_cmp);
+    Ok(Figures {
+        mode: "UNIX stream sockets",
+        received: latencies.len(),
+        p50_us: percentile(&latencies, 0.5),
+        p99_us: percentile(&latencies, 0.99),
+        max_us: latencies.last().copied().unwrap_or(f64::NAN),
+        estimator_cpu_percent: 100.0 * cpu / elapsed,
+    })
+}
+
+/// The relay: IMU samples in from one socket, the estimator, poses out to the other.
+pub fn relay(args: RelayArgs) -> Result<()> {
+    let mut input = UnixStream::connect(&args.input)?;
+    let mut output = UnixStream::connect(&args.output)?;
+    let mut config = EstimatorConfig::default();
+    config.standstill.mode = kestrel_method::standstill::StandstillMode::Imu;
+    let mut estimator = Estimator::new(config, &Calibration::identity())?;
+    let mut buf = vec![0u8; size_of::<ImuSample>()];
+    loop {
+        let sample: ImuSample = match read_value(&mut input, &mut buf) {
+            Ok(s) => s,
+            Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => return Ok(()),
+            Err(e) => return Err(e.into()),
+        };
+        let mut pose = estimator.push_imu(&sample, &mut ())?;
+        pose.source_stamp_ns = clock::monotonic_ns();
+        output.write_all(as_bytes(&pose))?;
+    }
+}
+
+pub fn run(args: Args) -> Result<()> {
+    if !(args.rate > 0.0 && args.rate <= 20_000.0) || args.samples == 0 {
+        bail!("--rate must be in (0, 20000] and --samples positive");
+    }
+    let dir = std::env::temp_dir().join(format!("kestrel-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let wanted = |m: &str| args.modes.is_empty() || args.modes.iter().any(|x| x == m);
+    let mut results = Vec::new();
+    if wanted("waitset") {
+        results.push(iceoryx2_mode(&args, WaitMode::Waitset, &dir)?);
+    }
+    if wanted("busy-poll") {
+        results.push(iceoryx2_mode(&args, WaitMode::BusyPoll, &dir)?);
+    }
+    if wanted("unix-socket") {
+        results.push(socket_mode(&args, &dir)?);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    if args.json {
+        for r in &results {
+            println!(
+                "{}",
+                serde_json::json!({"mode": r.mode, "samples": r.received, "p50_us": r.p50_us, "p99_us": r.p99_us,
+                    "max_us": r.max_us, "estimator_cpu_percent": r.estimator_cpu_percent, "rate_hz": args.rate})
+            );
+        }
+    } else {
+        println!("IMU publish -> kestrel-estimator -> pose/live at a consumer, {} samples at {} Hz:\n", args.samples, args.rate);
+        println!("| transport | poses | p50 | p99 | max | estimator CPU |");
+        println!("| --- | --- | --- | --- | --- | --- |");
+        for r in &results {
+            println!(
+                "| {} | {} | {:.1} µs | {:.1} µs | {:.0} µs | {:.1} % |",
+                r.mode, r.received, r.p50_us, r.p99_us, r.max_us, r.estimator_cpu_percent
+            );
+        }
+    }
+    for r in &results {
+        if r.received as u64 != args.samples {
+            bail!("{}: {} of {} poses arrived", r.mode, r.received, args.samples);
+        }
+    }
+    Ok(())
+}
