@@ -139,10 +139,8 @@ pub fn read_vtk(path: &Path) -> Result<Vec<[f64; 3]>, CloudError> {
     let mut count = None;
     while let Some(t) = tokens.next() {
         match t {
-            "DATASET" => {
-                if tokens.next() != Some("POLYDATA") {
-                    return Err(format_err(path, "only DATASET POLYDATA is read"));
-                }
+            "DATASET" if tokens.next() != Some("POLYDATA") => {
+                return Err(format_err(path, "only DATASET POLYDATA is read"));
             }
             "POINTS" => {
                 let n = tokens.next().and_then(|n| n.parse::<usize>().ok());

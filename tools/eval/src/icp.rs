@@ -69,7 +69,7 @@ pub struct Reference {
 /// One point per occupied cube of side `voxel_m`: the centroid of the points in it (which
 /// stays on a plane the points lie on). Deterministic: cubes in key order.
 pub fn voxel_thin(points: &[[f64; 3]], voxel_m: f64) -> Vec<[f64; 3]> {
-    if !(voxel_m > 0.0) {
+    if voxel_m.is_nan() || voxel_m <= 0.0 {
         return points.to_vec();
     }
     let mut keyed: Vec<([i64; 3], usize)> =

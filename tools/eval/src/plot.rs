@@ -132,6 +132,9 @@ fn equal_ranges(series: &[&[(f64, f64)]], w: f64, h: f64) -> (std::ops::Range<f6
     (cx - 0.5 * span * w..cx + 0.5 * span * w, cy - 0.5 * span * h..cy + 0.5 * span * h)
 }
 
+/// A named, coloured line of xy points.
+type Series<'a> = (&'a str, &'a [(f64, f64)], RGBColor);
+
 fn xy(t: &Trajectory) -> Vec<(f64, f64)> {
     t.position.iter().map(|p| (p.x, p.y)).collect()
 }
@@ -153,11 +156,11 @@ fn draw_trajectories(path: &Path, truth: &Trajectory, corrected: &Trajectory, ra
     let (t, c) = (xy(truth), xy(corrected));
     let r = raw.map(xy);
     for (k, area) in areas.iter().enumerate() {
-        let mut series: Vec<(&str, &[(f64, f64)], RGBColor)> = vec![("truth", &t, BLACK), ("with drift removal", &c, RGBColor(30, 90, 220))];
-        if k == 1 {
-            if let Some(r) = &r {
-                series.push(("without drift removal", r, RGBColor(220, 40, 40)));
-            }
+        let mut series: Vec<Series<'_>> = vec![("truth", &t, BLACK), ("with drift removal", &c, RGBColor(30, 90, 220))];
+        if k == 1
+            && let Some(r) = &r
+        {
+            series.push(("without drift removal", r, RGBColor(220, 40, 40)));
         }
         let all: Vec<&[(f64, f64)]> = series.iter().map(|s| s.1).collect();
         let (w, h) = area.dim_in_pixel();

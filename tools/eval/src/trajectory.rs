@@ -71,7 +71,7 @@ pub fn read_trajectory(path: &Path) -> Result<Trajectory, TrajectoryError> {
             return Err(err(format!("time goes backwards ({} after {})", values[0], out.t_s[out.t_s.len() - 1])));
         }
         let q = nalgebra::Quaternion::new(values[4], values[5], values[6], values[7]);
-        if !(q.norm() > 1e-6) {
+        if q.norm().is_nan() || q.norm() <= 1e-6 {
             return Err(err("zero quaternion".into()));
         }
         out.t_s.push(values[0]);
