@@ -257,6 +257,17 @@ fn a_recorder_killed_with_sigkill_leaves_a_file_read_up_to_its_last_complete_chu
     assert!(status.success(), "{err}");
     let info: Value = serde_json::from_str(&out_text).expect("json");
     assert_eq!(info["finished"], false);
+
+    // A restarted recorder gives the file its summary back, in the background.
+    let rec = recorder(&dir, &prefix, &out, "");
+    wait_for(Duration::from_secs(30), || rec.stderr().contains("recovered a recording left unfinished").then_some(()))
+        .unwrap_or_else(|| panic!("no recovery: {}", rec.stderr()));
+    stop(rec);
+    let info = info_json(&file);
+    assert_eq!(info["finished"], true, "{info}");
+    // Seeking readers (Python make_reader) open it now, with every complete message.
+    let decoded = python_json_lines(&["decode", "--max-per-topic", "0"], &file);
+    assert_eq!(decoded.last().expect("counts")["counts"]["/kestrel/imu/raw"].as_u64(), Some(seqs.len() as u64));
 }
 
 /// A tmpfs of `size`, unmounted on drop.

@@ -91,6 +91,20 @@ pub enum RecorderError {
     Start(#[from] segments::StartError),
 }
 
+fn recover_all(files: Vec<std::path::PathBuf>) {
+    for file in files {
+        match crate::recover::recover(&file) {
+            Ok(r) => tracing::info!(
+                file = %file.display(),
+                messages = r.messages,
+                cut = %r.cut.map(|e| e.to_string()).unwrap_or_default(),
+                "recovered a recording left unfinished"
+            ),
+            Err(e) => tracing::warn!(file = %file.display(), "cannot recover an unfinished recording: {e}"),
+        }
+    }
+}
+
 /// Interval of the one-line status log.
 const STATUS_EVERY: Duration = Duration::from_secs(30);
 
@@ -99,7 +113,12 @@ pub fn run(ctx: &mut Context<RecorderConfig>) -> Result<(), RecorderError> {
     let topics = ctx.config.topics();
     let subs: Vec<(Topic, Sub)> =
         topics.iter().map(|&t| Sub::open(&ctx.bus, t).map(|s| (t, s))).collect::<Result<_, _>>()?;
+    // Files a crash left get their summary back, in the background: recording starts now.
+    let leftovers = if ctx.config.output.recover { crate::recover::unfinished_in(&ctx.config.output.dir) } else { Vec::new() };
     let mut segments = Segments::start(&ctx.config)?;
+    if !leftovers.is_empty() {
+        std::thread::spawn(move || recover_all(leftovers));
+    }
     let sources: Vec<&dyn Wakeable> = subs.iter().map(|(_, s)| s.wakeable()).collect();
     let tick = ctx.systemd.suggested_tick(ctx.config.bus.tick());
     let names: Vec<&str> = topics.iter().map(|t| t.path()).collect();

@@ -35,7 +35,9 @@
 //! ```
 //! [`RecordingWriter::flush`] closes the open chunk, so a crash after it loses nothing
 //! written before; [`RecordingWriter::finish`] writes the summary and index. Without
-//! `finish` the file is still readable linearly up to its last complete chunk.
+//! `finish` the file is still readable linearly up to its last complete chunk, and
+//! [`recover::recover`] rewrites it with its summary (the daemon does so at start-up for
+//! the files a crash left).
 //!
 //! # Reading
 //! ```no_run
@@ -59,6 +61,7 @@ pub mod daemon;
 pub mod info;
 pub mod lossless;
 pub mod reader;
+pub mod recover;
 pub mod ros2;
 pub mod sample;
 mod sink;

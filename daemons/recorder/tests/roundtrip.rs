@@ -223,3 +223,29 @@ fn a_file_smaller_than_its_uncompressed_chunk_reads() {
     let rec = Recording::open(&path).expect("open");
     assert_eq!(rec.messages().expect("messages").filter(|m| m.is_ok()).count(), 3000);
 }
+
+#[test]
+fn a_crashed_file_is_recovered_with_its_summary_and_every_complete_message() {
+    let path = scratch("recover");
+    let mut w = RecordingWriter::new(&path, WriterOptions::default()).expect("create");
+    for i in 0..1200 {
+        w.write_imu(&imu(i)).expect("imu");
+        if i == 999 {
+            w.flush().expect("flush");
+        }
+    }
+    std::mem::forget(w);
+    let dir = path.parent().expect("dir").to_path_buf();
+    assert_eq!(kestrel_recorder::recover::unfinished_in(&dir), vec![path.clone()]);
+    let r = kestrel_recorder::recover::recover(&path).expect("recovers");
+    // 1000 samples on two channels (lossless + ROS 2).
+    assert_eq!(r.messages, 2000);
+    assert!(r.cut.is_some_and(|e| e.is_truncated()));
+    let rec = Recording::open(&path).expect("open");
+    assert!(rec.is_finished());
+    let seqs: Vec<u64> = rec.messages().expect("messages").map(|m| m.expect("decodes").sample.seq()).collect();
+    assert_eq!(seqs, (0..1000).collect::<Vec<_>>());
+    assert!(kestrel_recorder::recover::unfinished_in(&dir).is_empty());
+    // A finished file is left alone.
+    assert_eq!(kestrel_recorder::recover::recover(&path).expect("no-op").messages, 0);
+}

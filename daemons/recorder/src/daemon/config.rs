@@ -75,6 +75,9 @@ pub struct OutputConfig {
     pub min_free_mib: u64,
     /// While stopped for lack of space, check this often whether space returned, ms.
     pub retry_ms: u64,
+    /// At start-up, rewrite the files in `dir` that a crash left without summary, in the
+    /// background, so that every tool opens them.
+    pub recover: bool,
 }
 
 impl Default for OutputConfig {
@@ -90,6 +93,7 @@ impl Default for OutputConfig {
             rotate_s: 3600,
             min_free_mib: 64,
             retry_ms: 1000,
+            recover: true,
         }
     }
 }
