@@ -169,6 +169,8 @@ mod tests {
         let args = Args {
             csv: Some(csv),
             imu_tk: None,
+            recording: None,
+            allow_truncated: false,
             gravity: 9.80665,
             init_static: 30.0,
             gyro_scale_guess: 1.0,
