@@ -132,7 +132,8 @@ impl DaemonConfig for ImuConfig {
     }
 }
 
-/// Command-line overrides of the configuration.
+/// kestrel-imu: reads one IMU, publishes its raw samples on imu/raw and its health on
+/// imu/health. The options below override the configuration file.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct Cli {
     /// The IMU to read (overrides `source`).

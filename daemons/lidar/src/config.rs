@@ -96,7 +96,8 @@ impl DaemonConfig for LidarConfig {
     }
 }
 
-/// Command-line overrides of the configuration.
+/// kestrel-lidar: reads one 2D LiDAR, publishes its revolutions on lidar/scan and its
+/// health on lidar/health. The options below override the configuration file.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct Cli {
     /// The LiDAR to read (overrides `source`).
