@@ -368,6 +368,12 @@ impl RecordingWriter {
         })
     }
 
+    /// A second handle on the file, for syncing it from another thread (`fdatasync` on a
+    /// slow card can take longer than the subscribers' buffers last).
+    pub fn file_handle(&self) -> std::io::Result<File> {
+        self.file.try_clone()
+    }
+
     /// Writes the last chunk, the summary (schemas, channels, statistics, chunk indexes)
     /// and the footer, and syncs the file. Returns the final totals.
     pub fn finish(mut self) -> Result<WriterStats, WriteError> {

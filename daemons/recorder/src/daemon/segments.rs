@@ -2,8 +2,10 @@
 //! rotated by size and time, and stopped (not crashed) when the disk is full.
 //!
 //! Crash safety: the open chunk is written at least every `flush_ms`, so a kill -9 loses at
-//! most that much; `fdatasync` every `sync_ms` bounds a power loss. A file cut short has no
-//! summary; readers read it linearly up to its last complete chunk.
+//! most that much; `fdatasync` every `sync_ms` bounds a power loss. The sync runs on its
+//! own thread, so a slow SD card never stalls the receive loop (whose subscriber buffers
+//! hold about two seconds). A file cut short has no summary; readers read it linearly up
+//! to its last complete chunk, and the next start recovers it ([`crate::recover`]).
 //!
 //! Full disk: below `min_free_mib` the current file is finished cleanly (the reserve leaves
 //! room for its summary); a write that fails anyway (ENOSPC) abandons the file, cut back to
@@ -11,7 +13,9 @@
 //! the state is logged (once, then every 10 s), and every `retry_ms` the recorder checks for
 //! space and resumes in a new file.
 
+use std::fs::File;
 use std::path::{Path, PathBuf};
+use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use kestrel_types::Topic;
@@ -49,6 +53,42 @@ struct Waiting {
     dropped_at_start: u64,
 }
 
+/// Syncs files on a thread of its own; at most one sync waits, a busier disk skips rounds.
+struct Syncer {
+    tx: Option<mpsc::SyncSender<(PathBuf, File)>>,
+}
+
+impl Syncer {
+    fn new() -> Self {
+        let (tx, rx) = mpsc::sync_channel::<(PathBuf, File)>(1);
+        let spawned = std::thread::Builder::new().name("recorder-sync".into()).spawn(move || {
+            for (path, file) in rx {
+                if let Err(e) = file.sync_data() {
+                    tracing::warn!(file = %path.display(), "fdatasync failed: {e}");
+                }
+            }
+        });
+        match spawned {
+            Ok(_) => Self { tx: Some(tx) },
+            Err(e) => {
+                tracing::warn!("no sync thread ({e}): syncing on the receive loop");
+                Self { tx: None }
+            }
+        }
+    }
+
+    /// Flushes `writer` and has its file synced; without the thread, syncs right here.
+    fn sync(&self, writer: &mut RecordingWriter) -> Result<(), WriteError> {
+        let Some(tx) = &self.tx else { return writer.sync() };
+        writer.flush()?;
+        if let Ok(file) = writer.file_handle() {
+            // A sync still running means the disk is busy: this round is skipped.
+            let _ = tx.try_send((writer.path().to_path_buf(), file));
+        }
+        Ok(())
+    }
+}
+
 /// The files of one recorder run.
 pub struct Segments {
     dir: PathBuf,
@@ -66,6 +106,7 @@ pub struct Segments {
     waiting: Option<Waiting>,
     stats: SegmentStats,
     finished_files: Vec<PathBuf>,
+    syncer: Syncer,
 }
 
 /// Why the recorder cannot start.
@@ -105,6 +146,7 @@ impl Segments {
             waiting: None,
             stats: SegmentStats::default(),
             finished_files: Vec::new(),
+            syncer: Syncer::new(),
         };
         match segments.open_next(Instant::now()) {
             Ok(()) => Ok(segments),
@@ -277,7 +319,7 @@ impl Segments {
         let sync_due = self.sync_every.is_some_and(|every| now.duration_since(open.last_sync) >= every);
         let result = if sync_due {
             open.last_sync = now;
-            open.writer.sync()
+            self.syncer.sync(&mut open.writer)
         } else if flush_due && open.writer.stats().unflushed_samples > 0 {
             open.writer.flush()
         } else {
