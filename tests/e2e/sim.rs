@@ -134,6 +134,27 @@ fn sim_is_reproducible_and_does_not_overwrite_by_accident() {
 }
 
 #[test]
+fn sim_takes_its_models_from_the_config_file() {
+    let dir = scratch_dir("sim_config");
+    let default = sim("corridor", &dir.join("default"), &["--truth-spacing", "0.2"]);
+    let config = dir.join("kestrel.toml");
+    std::fs::write(&config, "[bus]\nprefix = \"unused\"\n[sim.imu]\nrate_hz = 500.0\n[sim.lidar]\nrotation_hz = 10.0\n").expect("config");
+    let (status, faster, stderr) =
+        run(kestrel().arg("--config").arg(&config).args(["sim", "--scenario", "corridor", "--truth-spacing", "0.2", "--out"]).arg(dir.join("faster")));
+    assert!(status.success(), "{stderr}");
+    // The same walk: twice the IMU samples, 10/6 the revolutions.
+    let ratio = |label: &str| count_before(&faster, label) as f64 / count_before(&default, label) as f64;
+    assert!((ratio("IMU samples") - 2.0).abs() < 0.01, "{faster}");
+    assert!((ratio("scans") - 10.0 / 6.0).abs() < 0.02, "{faster}");
+    std::fs::write(&config, "[sim.lidar]\nrotaton_hz = 10.0\n").expect("config");
+    let (status, _, stderr) = run(kestrel().arg("--config").arg(&config).args(["sim", "--scenario", "corridor", "--out"]).arg(dir.join("typo")));
+    assert!(!status.success() && stderr.contains("rotaton_hz") && stderr.contains("kestrel.toml"), "{stderr}");
+    std::fs::write(&config, "[sim.imu.accel]\nnoise = [-1.0, 0.0, 0.0]\n").expect("config");
+    let (status, _, stderr) = run(kestrel().arg("--config").arg(&config).args(["sim", "--scenario", "corridor", "--out"]).arg(dir.join("bad")));
+    assert!(!status.success() && stderr.contains("sim.imu.accel.noise"), "{stderr}");
+}
+
+#[test]
 fn eval_brings_the_libpointmatcher_scans_to_the_reference_figures() {
     let data = data_dir().join("libpointmatcher_icp");
     let out = scratch_dir("eval_lpm");

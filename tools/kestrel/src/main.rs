@@ -99,7 +99,7 @@ fn main() -> ExitCode {
         Command::Info(args) => info::run(args),
         Command::Map(args) => map::run(args, config),
         Command::Run(args) => run::run(args, config),
-        Command::Sim(args) => sim::run(args),
+        Command::Sim(args) => sim::run(args, config),
         Command::Eval(args) => eval::run(args),
     };
     match result {

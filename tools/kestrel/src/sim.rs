@@ -5,13 +5,18 @@
 //! `lidar/scan`), `truth_trajectory.csv`, `truth_cloud.ply` and `truth_calibration.toml`.
 //! For `kestrel calibrate` use `--scenario static-poses`: it starts with 40 s still, more
 //! than calibrate's default `--init-static 30`.
+//!
+//! The sensor models and the scenarios' shape come from the `[sim]` section of `--config`
+//! (`kestrel_sim::SimSettings`: `[sim.imu]`, `[sim.lidar]`, `[sim.device_errors]`,
+//! `[sim.scenario]`, `[sim.scenario.walk]`); every key has a default.
 
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
+use kestrel_runtime::config::{ConfigError, Validate};
 use kestrel_sim::output::{self, RecordingCounts};
-use kestrel_sim::{Scenario, ScenarioName, SimConfig, Simulation};
+use kestrel_sim::{Scenario, ScenarioName, SimConfig, SimSettings, Simulation};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -39,7 +44,27 @@ pub struct Args {
 
 const FILES: [&str; 4] = ["recording.mcap", "truth_trajectory.csv", "truth_cloud.ply", "truth_calibration.toml"];
 
-pub fn run(args: Args) -> Result<()> {
+/// The `[sim]` section of the configuration file, or the defaults.
+fn settings(path: Option<&Path>) -> Result<SimSettings, ConfigError> {
+    let Some(path) = path else {
+        return Ok(SimSettings::default());
+    };
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
+    let table: toml::Table =
+        toml::from_str(&text).map_err(|e| ConfigError::Parse { path: path.to_path_buf(), message: e.to_string() })?;
+    let settings: SimSettings = match table.get("sim") {
+        None => SimSettings::default(),
+        Some(value) => value
+            .clone()
+            .try_into()
+            .map_err(|e: toml::de::Error| ConfigError::Parse { path: path.to_path_buf(), message: format!("in [sim]: {e}") })?,
+    };
+    settings.validate().map_err(|i| ConfigError::Invalid { path: path.to_path_buf(), key: i.key, message: i.message })?;
+    Ok(settings)
+}
+
+pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
+    let settings = settings(config)?;
     if !(args.truth_spacing >= 0.005 && args.truth_spacing <= 1.0) {
         bail!("--truth-spacing must be in [0.005, 1] m, got {}", args.truth_spacing);
     }
@@ -53,8 +78,18 @@ pub fn run(args: Args) -> Result<()> {
             std::fs::remove_file(&path).with_context(|| format!("cannot remove {}", path.display()))?;
         }
     }
-    let scenario = Scenario::new(args.scenario);
-    let sim = Simulation::new(scenario, SimConfig { seed: args.seed, device: args.device, ..SimConfig::default() });
+    let scenario = Scenario::with_options(args.scenario, &settings.scenario);
+    let sim = Simulation::new(
+        scenario,
+        SimConfig {
+            seed: args.seed,
+            device: args.device,
+            imu: settings.imu,
+            device_errors: settings.device_errors,
+            lidar: settings.lidar,
+            ..SimConfig::default()
+        },
+    );
     let [recording, trajectory, cloud, calibration] = FILES.map(|f| args.out.join(f));
     let RecordingCounts { imu_samples, scans, points } = output::write_recording(&sim, &recording)?;
     output::write_truth_trajectory(&sim, &trajectory)?;

@@ -19,16 +19,20 @@
 //! `a = T_a K_a (raw − b_a)`. Deterministic: the same scenario, seed and device give the same
 //! bytes (seeded ChaCha streams, no hash-map order, no wall clock).
 //!
+//! - [`SimSettings`]: the `[sim]` configuration section (every model and scenario knob).
+//!
 //! Not for: estimation, evaluation (`kestrel-eval`), or the bus (the daemons publish what
 //! the streams give them).
 //!
 //! [`Calibration`]: kestrel_method::Calibration
 
+pub mod config;
 pub mod geometry;
 pub mod imu;
 pub mod jet;
 pub mod lidar;
 pub mod live;
+pub mod looping;
 pub mod motion;
 pub mod output;
 pub mod path;
@@ -40,6 +44,7 @@ pub mod walk;
 pub mod world;
 pub mod worlds;
 
+pub use config::SimSettings;
 pub use imu::{DeviceErrorParams, ImuDevice, ImuParams, ImuStream, STANDARD_GRAVITY_M_S2};
 pub use lidar::{LidarParams, LidarStream};
 pub use motion::{BodyState, Motion};

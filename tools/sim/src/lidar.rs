@@ -20,16 +20,19 @@
 use std::f64::consts::TAU;
 use std::sync::Arc;
 
+use kestrel_runtime::config::{Invalid, check_range};
 use kestrel_types::{LidarScan, clock};
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
 
 use crate::geometry::Material;
 use crate::motion::Motion;
 use crate::rng::{Rand, Stream};
 use crate::world::World;
 
-/// The scanner's sampling, range and error figures.
-#[derive(Debug, Clone, PartialEq)]
+/// The scanner's sampling, range and error figures (`[sim.lidar]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct LidarParams {
     /// Samples per second.
     pub sample_rate_hz: f64,
@@ -55,9 +58,12 @@ pub struct LidarParams {
     pub max_incidence_rad: f64,
     /// Probability that a sample returns nothing anyway.
     pub dropout: f64,
-    /// Where the LiDAR sits on the body (identity: the paper's assumption that the LiDAR
-    /// frame is the body frame).
-    pub body_from_lidar: Isometry3<f64>,
+    /// Position of the LiDAR origin in the body frame, m (as the estimator's
+    /// `projection.lidar_in_body_m`).
+    pub lidar_in_body_m: [f64; 3],
+    /// Rotation `body_from_lidar`, Hamilton `[w, x, y, z]`, normalised on use (identity: the
+    /// paper's assumption that the LiDAR frame is the body frame).
+    pub body_from_lidar_wxyz: [f64; 4],
 }
 
 impl LidarParams {
@@ -76,8 +82,42 @@ impl LidarParams {
             parallax_residual: 0.05,
             max_incidence_rad: 82f64.to_radians(),
             dropout: 0.01,
-            body_from_lidar: Isometry3::identity(),
+            lidar_in_body_m: [0.0; 3],
+            body_from_lidar_wxyz: [1.0, 0.0, 0.0, 0.0],
         }
+    }
+
+    /// The mounting as a transform.
+    pub fn body_from_lidar(&self) -> Isometry3<f64> {
+        let [w, x, y, z] = self.body_from_lidar_wxyz;
+        let [px, py, pz] = self.lidar_in_body_m;
+        Isometry3::from_parts(Translation3::new(px, py, pz), UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)))
+    }
+
+    /// The first value out of range, with its key under `sim.lidar`.
+    pub fn validate(&self) -> Result<(), Invalid> {
+        check_range("sim.lidar.sample_rate_hz", self.sample_rate_hz, 10.0, 1e6)?;
+        check_range("sim.lidar.rotation_hz", self.rotation_hz, 0.5, 100.0)?;
+        // One revolution must fit a scan.
+        if self.sample_rate_hz / self.rotation_hz > 0.9 * kestrel_types::LIDAR_SCAN_CAPACITY as f64 {
+            return Err(Invalid::new("sim.lidar.sample_rate_hz", "gives more points per revolution than a scan holds"));
+        }
+        check_range("sim.lidar.rotation_jitter", self.rotation_jitter, 0.0, 0.2)?;
+        check_range("sim.lidar.range_min_m", self.range_min_m, 0.0, self.range_max_m)?;
+        check_range("sim.lidar.range_max_m", self.range_max_m, 0.1, 1000.0)?;
+        check_range("sim.lidar.range_noise_m", self.range_noise_m, 0.0, 1.0)?;
+        check_range("sim.lidar.range_noise_per_m2", self.range_noise_per_m2, 0.0, 1.0)?;
+        check_range("sim.lidar.range_resolution_m", self.range_resolution_m, 0.0, 0.1)?;
+        check_range("sim.lidar.angle_noise_rad", self.angle_noise_rad, 0.0, 0.1)?;
+        check_range("sim.lidar.parallax_residual", self.parallax_residual, -1.0, 1.0)?;
+        check_range("sim.lidar.max_incidence_rad", self.max_incidence_rad, 0.0, std::f64::consts::FRAC_PI_2)?;
+        check_range("sim.lidar.dropout", self.dropout, 0.0, 1.0)?;
+        let q = self.body_from_lidar_wxyz;
+        let norm = q.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if norm.is_nan() || norm <= 1e-6 || !self.lidar_in_body_m.iter().all(|x| x.is_finite()) {
+            return Err(Invalid::new("sim.lidar.body_from_lidar_wxyz", "must be a non-zero quaternion (and lidar_in_body_m finite)"));
+        }
+        Ok(())
     }
 
     /// A perfect scanner with the X2's timing and range limits: no noise, no angle error,
@@ -115,6 +155,7 @@ pub struct LidarStream {
     motion: Arc<Motion>,
     world: Arc<World>,
     params: LidarParams,
+    body_from_lidar: Isometry3<f64>,
     rand: Rand,
     base_stamp_ns: u64,
     sample: u64,
@@ -129,7 +170,8 @@ impl LidarStream {
     pub fn new(motion: Arc<Motion>, world: Arc<World>, params: LidarParams, seed: u64, base_stamp_ns: u64) -> Self {
         let mut rand = Rand::new(seed, Stream::LidarNoise);
         let rev_rate_hz = params.rotation_hz * (1.0 + params.rotation_jitter * rand.normal());
-        Self { motion, world, params, rand, base_stamp_ns, sample: 0, head_rad: 0.0, rev_rate_hz, seq: 0 }
+        let body_from_lidar = params.body_from_lidar();
+        Self { motion, world, params, body_from_lidar, rand, base_stamp_ns, sample: 0, head_rad: 0.0, rev_rate_hz, seq: 0 }
     }
 
     fn sample_time_s(&self, sample: u64) -> f64 {
@@ -171,7 +213,7 @@ impl LidarStream {
             }
             let state = self.motion.state(t);
             let world_from_lidar = nalgebra::Isometry3::from_parts(state.position_m.into(), state.world_from_body)
-                * self.params.body_from_lidar;
+                * self.body_from_lidar;
             let bearing = self.head_rad;
             let dir = world_from_lidar.rotation * Vector3::new(bearing.cos(), bearing.sin(), 0.0);
             let origin = Point3::from(world_from_lidar.translation.vector);

@@ -4,7 +4,9 @@ use std::fmt;
 use std::str::FromStr;
 use std::sync::Arc;
 
+use kestrel_runtime::config::{Invalid, check_range};
 use nalgebra::UnitQuaternion;
+use serde::{Deserialize, Serialize};
 
 use crate::motion::Motion;
 use crate::path::Path;
@@ -58,8 +60,9 @@ impl FromStr for ScenarioName {
     }
 }
 
-/// Knobs of the scenarios' shape.
-#[derive(Debug, Clone, PartialEq)]
+/// Knobs of the scenarios' shape (`[sim.scenario]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct ScenarioOptions {
     /// How the walker walks (walk scenarios).
     pub walk: WalkParams,
@@ -92,6 +95,20 @@ impl Default for ScenarioOptions {
             calibration_hold_s: 4.0,
             calibration_turn_s: 2.5,
         }
+    }
+}
+
+impl ScenarioOptions {
+    /// The first value out of range, with its key under `sim.scenario`.
+    pub fn validate(&self) -> Result<(), Invalid> {
+        self.walk.validate()?;
+        check_range("sim.scenario.carry_height_m", self.carry_height_m, 0.3, 2.5)?;
+        check_range("sim.scenario.initial_still_s", self.initial_still_s, 0.0, 600.0)?;
+        check_range("sim.scenario.stop_s", self.stop_s, 0.0, 600.0)?;
+        check_range("sim.scenario.calibration_init_s", self.calibration_init_s, 0.0, 3600.0)?;
+        check_range("sim.scenario.calibration_poses", self.calibration_poses, 1, 1000)?;
+        check_range("sim.scenario.calibration_hold_s", self.calibration_hold_s, 0.1, 600.0)?;
+        check_range("sim.scenario.calibration_turn_s", self.calibration_turn_s, 0.1, 60.0)
     }
 }
 

@@ -3,14 +3,17 @@
 //! device about its mount. Every oscillation is scaled by the walking speed, so a stop is a
 //! real stop: position, velocity, acceleration and angular rate exactly zero.
 
+use kestrel_runtime::config::{Invalid, check_range};
 use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
 
 use crate::jet::{Jet, SMOOTHSTEP5, SMOOTHSTEP5_INTEGRAL};
 use crate::motion::{BodyState, orientation_zyx};
 use crate::path::Path;
 
-/// How the person walks and how the device sits on them.
-#[derive(Debug, Clone, PartialEq)]
+/// How the person walks and how the device sits on them (`[sim.scenario.walk]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct WalkParams {
     /// Cruising speed, m/s.
     pub speed_m_s: f64,
@@ -55,6 +58,30 @@ impl Default for WalkParams {
             wobble_yaw_rad: 1.5f64.to_radians(),
             wobble_harmonic_rad: 0.6f64.to_radians(),
         }
+    }
+}
+
+impl WalkParams {
+    /// The first value out of range, with its key under `sim.scenario.walk`.
+    pub fn validate(&self) -> Result<(), Invalid> {
+        let k = |name: &str| format!("sim.scenario.walk.{name}");
+        check_range(&k("speed_m_s"), self.speed_m_s, 0.1, 5.0)?;
+        check_range(&k("ramp_s"), self.ramp_s, 0.1, 10.0)?;
+        check_range(&k("step_length_m"), self.step_length_m, 0.2, 2.0)?;
+        for (name, v) in [("bob_m", self.bob_m), ("sway_m", self.sway_m), ("surge_m", self.surge_m)] {
+            check_range(&k(name), v, 0.0, 0.2)?;
+        }
+        check_range(&k("mount_pitch_rad"), self.mount_pitch_rad, -1.2, 1.2)?;
+        check_range(&k("mount_roll_rad"), self.mount_roll_rad, -1.2, 1.2)?;
+        for (name, v) in [
+            ("wobble_roll_rad", self.wobble_roll_rad),
+            ("wobble_pitch_rad", self.wobble_pitch_rad),
+            ("wobble_yaw_rad", self.wobble_yaw_rad),
+            ("wobble_harmonic_rad", self.wobble_harmonic_rad),
+        ] {
+            check_range(&k(name), v, 0.0, 0.5)?;
+        }
+        Ok(())
     }
 }
 

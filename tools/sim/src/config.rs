@@ -1,0 +1,78 @@
+//! The `[sim]` section of a kestrel configuration file: every model and scenario knob,
+//! each defaulted (the Phidgets 1044 and the YDLIDAR X2, the walks of the scenarios), unknown
+//! keys an error that names them. Read with `kestrel_runtime::config`.
+//!
+//! ```toml
+//! [sim.imu]
+//! rate_hz = 500.0
+//! [sim.imu.gyro]
+//! noise = [0.002, 0.002, 0.002]     # rad/s per sample; the other gyro keys keep their defaults
+//! [sim.lidar]
+//! rotation_hz = 10.0
+//! [sim.device_errors]
+//! accel_scale = 0.05                # σ of the relative scale error among devices
+//! [sim.scenario]
+//! stop_s = 6.0
+//! [sim.scenario.walk]
+//! speed_m_s = 0.9
+//! ```
+
+use kestrel_runtime::config::{Invalid, Validate};
+use serde::{Deserialize, Serialize};
+
+use crate::imu::{DeviceErrorParams, ImuParams};
+use crate::lidar::LidarParams;
+use crate::scenario::ScenarioOptions;
+
+/// Everything `kestrel sim` can be told besides the scenario, seed and device.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimSettings {
+    /// The IMU's sampling and noise.
+    pub imu: ImuParams,
+    /// The spread of systematic IMU errors among devices.
+    pub device_errors: DeviceErrorParams,
+    /// The LiDAR.
+    pub lidar: LidarParams,
+    /// The scenarios' shape.
+    pub scenario: ScenarioOptions,
+}
+
+impl Validate for SimSettings {
+    fn validate(&self) -> Result<(), Invalid> {
+        self.imu.validate()?;
+        self.device_errors.validate()?;
+        self.lidar.validate()?;
+        self.scenario.validate()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use kestrel_runtime::config::parse;
+
+    use super::*;
+    use crate::imu::PHIDGETS_1044_GYRO;
+
+    #[test]
+    fn defaults_validate_and_partial_tables_keep_the_other_defaults() {
+        assert_eq!(SimSettings::default().validate(), Ok(()));
+        let s: SimSettings = parse("[imu.gyro]\nnoise = [0.002, 0.002, 0.002]\n[lidar]\nrotation_hz = 10.0\n", Path::new("t.toml")).expect("parses");
+        assert_eq!(s.imu.gyro.noise, [0.002; 3]);
+        assert_eq!(s.imu.gyro.range, PHIDGETS_1044_GYRO.range);
+        assert_eq!(s.lidar.rotation_hz, 10.0);
+        assert_eq!(s.lidar.sample_rate_hz, 3000.0);
+    }
+
+    #[test]
+    fn unknown_keys_and_bad_values_are_named() {
+        let e = parse::<SimSettings>("[lidar]\nrotaton_hz = 10.0\n", Path::new("t.toml")).expect_err("typo").to_string();
+        assert!(e.contains("rotaton_hz"), "{e}");
+        let e = parse::<SimSettings>("[imu.accel]\nnoise = [-1.0, 0.0, 0.0]\n", Path::new("t.toml")).expect_err("negative").to_string();
+        assert!(e.contains("sim.imu.accel.noise"), "{e}");
+        let e = parse::<SimSettings>("[scenario.walk]\nspeed_m_s = 50.0\n", Path::new("t.toml")).expect_err("fast").to_string();
+        assert!(e.contains("sim.scenario.walk.speed_m_s"), "{e}");
+    }
+}

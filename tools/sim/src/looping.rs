@@ -1,0 +1,167 @@
+//! The simulator as a live sensor that never stops: the scenario repeats, each repetition
+//! starting at a multiple of its period on `CLOCK_MONOTONIC`. At any instant every process
+//! (the IMU daemon, the LiDAR daemon, a restarted one) simulates the same repetition from
+//! the same start stamp, so their samples fit together as one offline run's would, with no
+//! coordination between them. Scenarios that end where they began, at rest (`loop`,
+//! `static-poses`), repeat seamlessly.
+
+use kestrel_types::{ImuSample, LidarScan, clock};
+
+use crate::{ImuStream, LidarStream, Scenario, SimConfig, Simulation};
+
+/// A scenario repeated for ever, aligned to its period.
+#[derive(Debug, Clone)]
+pub struct Looping {
+    scenario: Scenario,
+    config: SimConfig,
+    period_ns: u64,
+}
+
+impl Looping {
+    /// `scenario` with `config` (its `base_stamp_ns` is replaced per repetition). The period
+    /// is the scenario's length rounded up to a whole second.
+    pub fn new(scenario: Scenario, config: SimConfig) -> Self {
+        let period_ns = (scenario.duration_s().ceil().max(1.0) as u64) * 1_000_000_000;
+        Self { scenario, config, period_ns }
+    }
+
+    /// Length of one repetition, ns.
+    pub fn period_ns(&self) -> u64 {
+        self.period_ns
+    }
+
+    /// Start stamp of the repetition running at `now_ns`.
+    pub fn repetition_start_ns(&self, now_ns: u64) -> u64 {
+        now_ns - now_ns % self.period_ns
+    }
+
+    /// The simulation of the repetition starting at `start_ns`.
+    pub fn simulation(&self, start_ns: u64) -> Simulation {
+        Simulation::new(self.scenario.clone(), SimConfig { base_stamp_ns: start_ns, ..self.config.clone() })
+    }
+}
+
+/// Live IMU samples of a [`Looping`] scenario: each sample once, at its stamp.
+pub struct LiveImu {
+    looping: Looping,
+    start_ns: u64,
+    stream: ImuStream,
+    not_before_ns: u64,
+}
+
+impl LiveImu {
+    /// Samples from now on (earlier ones of the current repetition are skipped, as a sensor
+    /// switched on mid-run would).
+    pub fn new(looping: Looping) -> Self {
+        let now = clock::monotonic_ns();
+        let start_ns = looping.repetition_start_ns(now);
+        let stream = looping.simulation(start_ns).imu();
+        Self { looping, start_ns, stream, not_before_ns: now }
+    }
+
+    /// Hands every sample stamped up to now to `out`; returns the stamp of the next one.
+    pub fn poll(&mut self, out: &mut dyn FnMut(&ImuSample)) -> u64 {
+        let now = clock::monotonic_ns();
+        loop {
+            let next = self.stream.next_stamp_ns();
+            if next > now && next < self.start_ns + self.looping.period_ns {
+                return next;
+            }
+            match self.stream.next() {
+                Some(sample) if sample.stamp_ns < self.start_ns + self.looping.period_ns => {
+                    if sample.stamp_ns >= self.not_before_ns {
+                        out(&sample);
+                    }
+                }
+                // The repetition is over: the next one starts at the next multiple.
+                _ => {
+                    self.start_ns += self.looping.period_ns;
+                    self.stream = self.looping.simulation(self.start_ns).imu();
+                }
+            }
+        }
+    }
+}
+
+/// Live revolutions of a [`Looping`] scenario: each once, when its last point is measured.
+pub struct LiveLidar {
+    looping: Looping,
+    start_ns: u64,
+    stream: LidarStream,
+    scan: Box<LidarScan>,
+    ready: bool,
+    not_before_ns: u64,
+}
+
+impl LiveLidar {
+    /// Revolutions from now on.
+    pub fn new(looping: Looping) -> Self {
+        let now = clock::monotonic_ns();
+        let start_ns = looping.repetition_start_ns(now);
+        let stream = looping.simulation(start_ns).lidar();
+        Self { looping, start_ns, stream, scan: LidarScan::boxed(), ready: false, not_before_ns: now }
+    }
+
+    fn end_ns(scan: &LidarScan) -> u64 {
+        scan.stamp_ns + scan.duration_ns
+    }
+
+    /// Hands every revolution completed by now to `out`; returns when the next one will be.
+    pub fn poll(&mut self, out: &mut dyn FnMut(&LidarScan)) -> u64 {
+        let now = clock::monotonic_ns();
+        loop {
+            if !self.ready {
+                if self.stream.next_scan(&mut self.scan) {
+                    self.ready = true;
+                } else {
+                    self.start_ns += self.looping.period_ns;
+                    self.stream = self.looping.simulation(self.start_ns).lidar();
+                    continue;
+                }
+            }
+            let end = Self::end_ns(&self.scan);
+            if end > now {
+                return end;
+            }
+            if self.scan.stamp_ns >= self.not_before_ns {
+                out(&self.scan);
+            }
+            self.ready = false;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ScenarioName;
+
+    #[test]
+    fn processes_agree_on_the_repetition() {
+        let looping = Looping::new(Scenario::new(ScenarioName::Loop), SimConfig::default());
+        let p = looping.period_ns();
+        assert_eq!(p % 1_000_000_000, 0);
+        assert_eq!(looping.repetition_start_ns(5 * p + 17), 5 * p);
+        assert_eq!(looping.repetition_start_ns(5 * p), 5 * p);
+    }
+
+    #[test]
+    fn live_imu_samples_are_the_offline_samples_of_the_repetition() {
+        let looping = Looping::new(Scenario::new(ScenarioName::Loop), SimConfig::default());
+        let mut live = LiveImu::new(looping.clone());
+        let mut got = Vec::new();
+        let deadline = clock::monotonic_ns() + 60_000_000;
+        while clock::monotonic_ns() < deadline {
+            let next = live.poll(&mut |s| got.push(*s));
+            std::thread::sleep(std::time::Duration::from_nanos(next.saturating_sub(clock::monotonic_ns()).min(5_000_000)));
+        }
+        assert!(got.len() >= 10, "{} samples in 60 ms at 250 Hz", got.len());
+        let start = looping.repetition_start_ns(got[0].stamp_ns);
+        let offline: Vec<ImuSample> = looping.simulation(start).imu().collect();
+        for s in &got {
+            let same = offline.iter().find(|o| o.stamp_ns == s.stamp_ns).expect("the offline run has the sample");
+            assert_eq!(same, s);
+        }
+        assert!(got.windows(2).all(|w| w[1].stamp_ns > w[0].stamp_ns));
+    }
+}
