@@ -75,4 +75,7 @@ fn the_same_seed_gives_the_same_bytes() {
     assert!(ra.len() > 1_000_000);
     assert_ne!(rc.len(), 0);
     assert!(rc != rb, "another seed, other noise");
+    for d in [a, b, c] {
+        let _ = std::fs::remove_dir_all(d);
+    }
 }
