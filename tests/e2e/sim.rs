@@ -112,6 +112,7 @@ fn sim_corridor_recording_opens_in_python_and_matches_its_truth_files() {
     for key in ["[accel]", "[gyro]", "misalignment = [", "scale = [", "bias = ["] {
         assert!(toml.contains(key), "{toml}");
     }
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -131,6 +132,7 @@ fn sim_is_reproducible_and_does_not_overwrite_by_accident() {
     assert!(std::fs::read(a.join("truth_calibration.toml")).expect("a") != std::fs::read(b.join("truth_calibration.toml")).expect("b"));
     let (status, _, stderr) = run(kestrel().args(["sim", "--scenario", "hallway", "--out"]).arg(&b));
     assert!(!status.success() && stderr.contains("unknown scenario"), "{stderr}");
+    let _ = (std::fs::remove_dir_all(&a), std::fs::remove_dir_all(&b));
 }
 
 #[test]
@@ -152,6 +154,7 @@ fn sim_takes_its_models_from_the_config_file() {
     std::fs::write(&config, "[sim.imu.accel]\nnoise = [-1.0, 0.0, 0.0]\n").expect("config");
     let (status, _, stderr) = run(kestrel().arg("--config").arg(&config).args(["sim", "--scenario", "corridor", "--out"]).arg(dir.join("bad")));
     assert!(!status.success() && stderr.contains("sim.imu.accel.noise"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -228,6 +231,7 @@ fn eval_measures_a_known_drift_and_a_sparser_copy_of_the_truth() {
     assert!((number(&v, "end_drift_raw") - 5.0).abs() < 1e-2, "{v}");
     assert!(number(&v, "ate_rmse") > 0.05 && number(&v, "ate_rmse") < number(&v, "ate_rmse_raw"), "{v}");
     assert!(is_png(&out.join("trajectories.png")) && is_png(&out.join("deviation_histogram.png")));
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// The `[section]` arrays of a calibration TOML: `("accel.scale", [..])` and so on.
@@ -314,4 +318,5 @@ fn sim_calibrate_process_eval_chain_with_and_without_the_calibration() {
         assert!(number(with, key) < number(without, key), "{key}: with {with} without {without}");
     }
     assert!(number(with, "p90") < 0.5 && number(with, "end_drift") * 10.0 < number(with, "end_drift_raw"), "{with}");
+    let _ = std::fs::remove_dir_all(&dir);
 }
