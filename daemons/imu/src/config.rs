@@ -13,8 +13,12 @@ use serde::Deserialize;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum SourceKind {
-    /// WitMotion WT901 family over serial (9600 baud by default).
+    /// The simulator, live, in real time (`[sim]`): no hardware needed.
     #[default]
+    Sim,
+    /// A recording played at its recorded pace (`[replay]`).
+    Replay,
+    /// WitMotion WT901 family over serial (9600 baud by default).
     Witmotion,
     /// A MAVLink flight controller over serial (115200 baud by default).
     Mavlink,
@@ -26,6 +30,7 @@ impl SourceKind {
     /// The protocol's usual baud rate (0 for USB).
     pub fn default_baud(self) -> u32 {
         match self {
+            SourceKind::Sim | SourceKind::Replay => 0,
             SourceKind::Witmotion => 9600,
             SourceKind::Mavlink => 115_200,
             SourceKind::Phidgets => 0,
@@ -35,6 +40,8 @@ impl SourceKind {
     /// Name as in the configuration.
     pub fn name(self) -> &'static str {
         match self {
+            SourceKind::Sim => "sim",
+            SourceKind::Replay => "replay",
             SourceKind::Witmotion => "witmotion",
             SourceKind::Mavlink => "mavlink",
             SourceKind::Phidgets => "phidgets",
@@ -91,6 +98,10 @@ pub struct ImuConfig {
     pub mavlink: MavlinkConfig,
     /// Phidgets device selection.
     pub phidgets: PhidgetsConfig,
+    /// The live simulator (`source = "sim"`).
+    pub sim: kestrel_sim::looping::LiveSimConfig,
+    /// The recording to play (`source = "replay"`).
+    pub replay: kestrel_recorder::player::ReplayConfig,
     /// Health reports.
     pub health: HealthConfig,
 }
@@ -122,6 +133,13 @@ impl Validate for ImuConfig {
         }
         check_range("phidgets.sample_period_ms", self.phidgets.sample_period_ms, 0.5, 1000.0)?;
         check_range("phidgets.silence_timeout_ms", self.phidgets.silence_timeout_ms, 100, 600_000)?;
+        if self.sim.scenario.parse::<kestrel_sim::ScenarioName>().is_err() {
+            return Err(Invalid::new("sim.scenario", format!("unknown scenario `{}` (loop, corridor, static-poses)", self.sim.scenario)));
+        }
+        check_range("replay.rate", self.replay.rate, 0.01, 1000.0)?;
+        if self.source == SourceKind::Replay && self.replay.file.as_os_str().is_empty() {
+            return Err(Invalid::new("replay.file", "is needed with source = \"replay\""));
+        }
         check_range("health.period_ms", self.health.period_ms, 50, 60_000)
     }
 }

@@ -13,8 +13,12 @@ use serde::Deserialize;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum SourceKind {
-    /// YDLIDAR X2/X4 family over serial (115200 baud by default).
+    /// The simulator, live, in real time (`[sim]`): no hardware needed.
     #[default]
+    Sim,
+    /// A recording played at its recorded pace (`[replay]`).
+    Replay,
+    /// YDLIDAR X2/X4 family over serial (115200 baud by default).
     Ydlidar,
     /// LDROBOT LD06/LD19 over serial (230400 baud by default).
     Ld06,
@@ -24,6 +28,7 @@ impl SourceKind {
     /// The protocol's usual baud rate.
     pub fn default_baud(self) -> u32 {
         match self {
+            SourceKind::Sim | SourceKind::Replay => 0,
             SourceKind::Ydlidar => 115_200,
             SourceKind::Ld06 => 230_400,
         }
@@ -32,6 +37,8 @@ impl SourceKind {
     /// Name as in the configuration.
     pub fn name(self) -> &'static str {
         match self {
+            SourceKind::Sim => "sim",
+            SourceKind::Replay => "replay",
             SourceKind::Ydlidar => "ydlidar",
             SourceKind::Ld06 => "ld06",
         }
@@ -68,6 +75,10 @@ pub struct LidarConfig {
     pub ld06: Ld06Config,
     /// Health reports.
     pub health: HealthConfig,
+    /// The live simulator (`source = "sim"`).
+    pub sim: kestrel_sim::looping::LiveSimConfig,
+    /// The recording to play (`source = "replay"`).
+    pub replay: kestrel_recorder::player::ReplayConfig,
 }
 
 impl LidarConfig {
@@ -86,6 +97,13 @@ impl Validate for LidarConfig {
         check_range("serial.silence_timeout_ms", self.serial.silence_timeout_ms, 100, 600_000)?;
         check_range("ydlidar.sample_rate_hz", self.ydlidar.sample_rate_hz, 100.0, 100_000.0)?;
         check_range("ld06.sample_rate_hz", self.ld06.sample_rate_hz, 100.0, 100_000.0)?;
+        if self.sim.scenario.parse::<kestrel_sim::ScenarioName>().is_err() {
+            return Err(Invalid::new("sim.scenario", format!("unknown scenario `{}` (loop, corridor, static-poses)", self.sim.scenario)));
+        }
+        check_range("replay.rate", self.replay.rate, 0.01, 1000.0)?;
+        if self.source == SourceKind::Replay && self.replay.file.as_os_str().is_empty() {
+            return Err(Invalid::new("replay.file", "is needed with source = \"replay\""));
+        }
         check_range("health.period_ms", self.health.period_ms, 50, 60_000)
     }
 }

@@ -60,6 +60,7 @@ pub mod channels;
 pub mod daemon;
 pub mod info;
 pub mod lossless;
+pub mod player;
 pub mod reader;
 pub mod recover;
 pub mod ros2;
@@ -69,6 +70,7 @@ pub mod writer;
 
 pub use channels::ChannelSelection;
 pub use info::{ChannelInfo, RecordingInfo, SeqGaps};
+pub use player::{Next, Player};
 pub use reader::{Message, RawMessage, ReadError, Recording};
 pub use sample::{Sample, SampleRef};
 pub use sink::free_bytes;

@@ -12,6 +12,7 @@ pub mod config;
 pub mod daemon;
 pub mod gaps;
 pub mod logging;
+pub mod pace;
 pub mod receive;
 pub mod requests;
 pub mod settings;

@@ -165,3 +165,29 @@ mod tests {
         assert!(got.windows(2).all(|w| w[1].stamp_ns > w[0].stamp_ns));
     }
 }
+
+/// The `[sim]` section of the acquisition daemons: which scenario they simulate live.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LiveSimConfig {
+    /// `loop` (a closed walk that repeats seamlessly), `corridor` or `static-poses`.
+    pub scenario: String,
+    /// Seed of the sensor noise.
+    pub seed: u64,
+    /// Which simulated IMU (its systematic errors).
+    pub device: u64,
+}
+
+impl Default for LiveSimConfig {
+    fn default() -> Self {
+        Self { scenario: "loop".to_string(), seed: 1, device: 1 }
+    }
+}
+
+impl LiveSimConfig {
+    /// The looping scenario; an unknown scenario name is an error naming the known ones.
+    pub fn looping(&self) -> Result<Looping, crate::scenario::UnknownScenario> {
+        let name: crate::ScenarioName = self.scenario.parse()?;
+        Ok(Looping::new(Scenario::new(name), SimConfig { seed: self.seed, device: self.device, ..SimConfig::default() }))
+    }
+}
