@@ -26,6 +26,7 @@ use kestrel_types::{Stamped, Topic, TopicKind, service_name};
 
 use crate::gaps::{GapStats, SeqTracker};
 use crate::settings::{EVENT_DATA, EVENT_ID_MAX, EVENT_NOTIFIER_DEAD, settings};
+use crate::receive::WaitMode;
 use crate::shutdown;
 
 /// The iceoryx2 service flavour kestrel uses: inter-process, single-threaded ports.
@@ -155,6 +156,7 @@ fn iceoryx2_config() -> &'static iceoryx2::config::Config {
 pub struct Bus {
     node: Node<Ipc>,
     prefix: String,
+    wait: WaitMode,
 }
 
 impl Bus {
@@ -181,7 +183,20 @@ impl Bus {
                 "removed the remains of dead iceoryx2 nodes"
             );
         }
-        Ok(Self { node, prefix: prefix.to_string() })
+        Ok(Self { node, prefix: prefix.to_string(), wait: WaitMode::Waitset })
+    }
+
+    /// How this process's receive loops will wait (default: WaitSet). Subscribers of a
+    /// busy-polling process open no listener, so publishers skip the wake-up syscall for
+    /// them: that is most of the latency left once nobody sleeps.
+    pub fn with_wait_mode(mut self, wait: WaitMode) -> Self {
+        self.wait = wait;
+        self
+    }
+
+    /// The wait mode subscribers are opened for.
+    pub fn wait_mode(&self) -> WaitMode {
+        self.wait
     }
 
     /// The iceoryx2 node.
@@ -286,10 +301,14 @@ impl Bus {
             .map_err(|e| port_err("creating the notifier", &self.service_name(topic), e))
     }
 
-    fn listener(&self, topic: Topic) -> Result<Listener<Ipc>, BusError> {
+    fn listener(&self, topic: Topic) -> Result<Option<Listener<Ipc>>, BusError> {
+        if self.wait == WaitMode::BusyPoll {
+            return Ok(None);
+        }
         self.event(topic)?
             .listener_builder()
             .create()
+            .map(Some)
             .map_err(|e| port_err("creating the listener", &self.service_name(topic), e))
     }
 
@@ -481,19 +500,21 @@ where
 
 /// Anything the receive loop can wait on: a subscriber with its paired listener.
 pub trait Wakeable {
-    /// The listener of the paired event service.
-    fn listener(&self) -> &Listener<Ipc>;
+    /// The listener of the paired event service (none when opened for busy-polling).
+    fn listener(&self) -> Option<&Listener<Ipc>>;
     /// True when at least one sample waits.
     fn has_samples(&self) -> bool;
     /// Consumes pending wake-ups; returns true when a publisher's process died.
     fn clear_wakeups(&self) -> bool {
         let mut publisher_died = false;
-        // A failing listener only means no wake-up to consume; the samples are read anyway.
-        let _ = self.listener().try_wait(|event| {
-            if event.id.as_value() == EVENT_NOTIFIER_DEAD {
-                publisher_died = true;
-            }
-        });
+        if let Some(listener) = self.listener() {
+            // A failing listener only means no wake-up to consume; the samples are read anyway.
+            let _ = listener.try_wait(|event| {
+                if event.id.as_value() == EVENT_NOTIFIER_DEAD {
+                    publisher_died = true;
+                }
+            });
+        }
         publisher_died
     }
 }
@@ -501,7 +522,7 @@ pub trait Wakeable {
 /// Receives fixed-size samples of `T`, counting `seq` gaps per publisher.
 pub struct Subscriber<T: Debug + ZeroCopySend + 'static> {
     port: IoxSubscriber<Ipc, T, ()>,
-    listener: Listener<Ipc>,
+    listener: Option<Listener<Ipc>>,
     gaps: RefCell<SeqTracker>,
     service: String,
 }
@@ -538,8 +559,8 @@ impl<T: Debug + ZeroCopySend + Stamped + 'static> Subscriber<T> {
 }
 
 impl<T: Debug + ZeroCopySend + 'static> Wakeable for Subscriber<T> {
-    fn listener(&self) -> &Listener<Ipc> {
-        &self.listener
+    fn listener(&self) -> Option<&Listener<Ipc>> {
+        self.listener.as_ref()
     }
     fn has_samples(&self) -> bool {
         self.port.has_samples().unwrap_or(false)
@@ -549,7 +570,7 @@ impl<T: Debug + ZeroCopySend + 'static> Wakeable for Subscriber<T> {
 /// Receives chunks (header `H` plus a slice of `T`), counting `seq` gaps per publisher.
 pub struct ChunkSubscriber<T: Debug + ZeroCopySend + 'static, H: Debug + ZeroCopySend + 'static> {
     port: IoxSubscriber<Ipc, [T], H>,
-    listener: Listener<Ipc>,
+    listener: Option<Listener<Ipc>>,
     gaps: RefCell<SeqTracker>,
     service: String,
 }
@@ -590,8 +611,8 @@ where
 }
 
 impl<T: Debug + ZeroCopySend + 'static, H: Debug + ZeroCopySend + 'static> Wakeable for ChunkSubscriber<T, H> {
-    fn listener(&self) -> &Listener<Ipc> {
-        &self.listener
+    fn listener(&self) -> Option<&Listener<Ipc>> {
+        self.listener.as_ref()
     }
     fn has_samples(&self) -> bool {
         self.port.has_samples().unwrap_or(false)

@@ -16,7 +16,8 @@ pub enum WaitMode {
     /// idle, tens of µs of wake-up latency.
     #[default]
     Waitset,
-    /// Spin over the subscribers: lowest latency (about 1 µs), one core fully busy.
+    /// Spin over the subscribers: lowest latency, one core fully busy. Subscribers opened
+    /// for it take no wake-ups, so a dead publisher is not announced.
     BusyPoll,
 }
 
@@ -74,14 +75,6 @@ pub fn run<E: From<BusError>>(
     }
 }
 
-fn clear_all(sources: &[&dyn Wakeable]) -> bool {
-    let mut died = false;
-    for s in sources {
-        died |= s.clear_wakeups();
-    }
-    died
-}
-
 fn run_waitset<E: From<BusError>>(
     sources: &[&dyn Wakeable],
     tick: Duration,
@@ -93,8 +86,17 @@ fn run_waitset<E: From<BusError>>(
         .map_err(|e| waitset_err("creating the wait set", e))?;
     let mut guards = Vec::with_capacity(sources.len());
     for s in sources {
-        guards.push(waitset.attach_notification(s.listener()).map_err(|e| waitset_err("attaching a listener", e))?);
+        let Some(listener) = s.listener() else {
+            return Err(BusError::Port {
+                what: "waiting on a WaitSet",
+                service: "(wait set)".to_string(),
+                detail: "a subscriber was opened for busy-polling (Bus::with_wait_mode)".to_string(),
+            }
+            .into());
+        };
+        guards.push(waitset.attach_notification(listener).map_err(|e| waitset_err("attaching a listener", e))?);
     }
+    let mut fired = vec![false; sources.len()];
     let tick_guard = waitset.attach_interval(tick).map_err(|e| waitset_err("attaching the tick", e))?;
     loop {
         if shutdown::requested() {
@@ -102,18 +104,25 @@ fn run_waitset<E: From<BusError>>(
         }
         let mut data = false;
         let mut ticked = false;
+        fired.iter_mut().for_each(|f| *f = false);
         waitset
             .wait_and_process_once(|id| {
                 if id.has_event_from(&tick_guard) {
                     ticked = true;
-                } else {
+                } else if let Some(i) = guards.iter().position(|g| id.has_event_from(g)) {
+                    fired[i] = true;
                     data = true;
                 }
                 CallbackProgression::Continue
             })
             .map_err(|e| waitset_err("waiting", e))?;
         if data {
-            if clear_all(sources) && on_wake(Wake::PublisherDied)? == Flow::Stop {
+            // Only the listeners that fired have wake-ups to consume: one syscall each.
+            let mut died = false;
+            for (s, _) in sources.iter().zip(&fired).filter(|(_, f)| **f) {
+                died |= s.clear_wakeups();
+            }
+            if died && on_wake(Wake::PublisherDied)? == Flow::Stop {
                 return Ok(Exit::Stopped);
             }
             if on_wake(Wake::Data)? == Flow::Stop {
@@ -143,11 +152,6 @@ fn run_busy_poll<E: From<BusError>>(
         let now = Instant::now();
         if now >= next_tick {
             next_tick = now + tick;
-            // Wake-ups are not needed to poll, but consume them so the dead-publisher
-            // event is seen.
-            if clear_all(sources) && on_wake(Wake::PublisherDied)? == Flow::Stop {
-                return Ok(Exit::Stopped);
-            }
             if on_wake(Wake::Tick)? == Flow::Stop {
                 return Ok(Exit::Stopped);
             }

@@ -137,7 +137,7 @@ fn iceoryx2_mode(args: &Args, mode: WaitMode, dir: &Path) -> Result<Figures> {
     let consumer = {
         let (prefix, done, ready) = (prefix.clone(), Arc::clone(&done), Arc::clone(&ready));
         std::thread::spawn(move || -> Result<Vec<f64>> {
-            let bus = Bus::new(&format!("kestrel-bench-consumer-{}", std::process::id()), &prefix)?;
+            let bus = Bus::new(&format!("kestrel-bench-consumer-{}", std::process::id()), &prefix)?.with_wait_mode(mode);
             let poses = bus.subscriber::<Pose>(Topic::PoseLive)?;
             ready.store(true, Ordering::SeqCst);
             let mut latencies = Vec::with_capacity(n as usize);

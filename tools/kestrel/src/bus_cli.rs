@@ -35,7 +35,7 @@ pub fn bus_config(path: Option<&Path>) -> Result<BusConfig> {
 /// A node named `kestrel-<command>-<pid>` on the configured prefix.
 pub fn open(command: &str, config: &BusConfig) -> Result<Bus> {
     let name = format!("kestrel-{command}-{}", std::process::id());
-    Bus::new(&name, &config.prefix).with_context(|| format!("opening the bus for `kestrel {command}`"))
+    Bus::new(&name, &config.prefix).map(|b| b.with_wait_mode(config.wait)).with_context(|| format!("opening the bus for `kestrel {command}`"))
 }
 
 /// The topic a user named, as `imu/raw` or `kestrel/imu/raw`.
