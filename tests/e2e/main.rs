@@ -3,6 +3,7 @@
 
 mod bus;
 mod mapper;
+mod pipeline;
 mod drivers;
 mod python;
 mod recording;

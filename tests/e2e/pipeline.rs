@@ -1,0 +1,233 @@
+//! The live pipeline as real processes: `kestrel run` supervising the five daemons on the
+//! simulator, a daemon killed with SIGKILL and restarted, the demo (live pipeline equal to
+//! `kestrel process`), a Python consumer of the live estimator, clean SIGTERM and
+//! configuration errors of every daemon.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use kestrel_tests::*;
+use serde_json::Value;
+
+const DAEMONS: [&str; 5] = ["imu", "lidar", "estimator", "mapper", "recorder"];
+
+/// The shipped config/ files with the prefix, the recorder's directory and the mapper's
+/// exit file moved into `dir`.
+fn pipeline_configs(dir: &Path, prefix: &str) -> PathBuf {
+    for name in DAEMONS.iter().map(|d| format!("{d}.toml")).chain(["kestrel.toml".to_string()]) {
+        let text = std::fs::read_to_string(repo_root().join("config").join(&name)).expect("shipped config");
+        let mut text = text.replace("prefix = \"kestrel\"", &format!("prefix = \"{prefix}\""));
+        if name == "recorder.toml" {
+            text = text.replace("dir = \"recordings\"", &format!("dir = \"{}\"", dir.join("recordings").display()));
+        }
+        if name == "mapper.toml" {
+            text = text.replace("save_on_exit = \"\"", &format!("save_on_exit = \"{}\"", dir.join("map.ply").display()));
+        }
+        std::fs::write(dir.join(&name), text).expect("write config");
+    }
+    dir.join("kestrel.toml")
+}
+
+fn kestrel(config: &Path) -> Command {
+    let mut c = Command::new(bin("kestrel"));
+    c.arg("--config").arg(config);
+    c
+}
+
+fn recordings(dir: &Path) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir.join("recordings"))
+        .map(|d| d.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "mcap")).collect())
+        .unwrap_or_default();
+    files.sort();
+    files
+}
+
+/// `kestrel info --json` of a recording: channel topic -> (messages, seq gaps missed).
+fn info(file: &Path) -> Value {
+    let (status, out, err) = run(Command::new(bin("kestrel")).arg("info").arg("--json").arg(file));
+    assert!(status.success(), "kestrel info: {err}");
+    serde_json::from_str(&out).unwrap_or_else(|e| panic!("info JSON: {e}\n{out}"))
+}
+
+fn channel<'a>(info: &'a Value, topic: &str) -> &'a Value {
+    info["channels"]
+        .as_array()
+        .and_then(|cs| cs.iter().find(|c| c["topic"] == topic))
+        .unwrap_or_else(|| panic!("no channel {topic} in {info}"))
+}
+
+fn vertex_count(ply: &Path) -> usize {
+    let bytes = std::fs::read(ply).unwrap_or_else(|e| panic!("{}: {e}", ply.display()));
+    let head = String::from_utf8_lossy(&bytes[..bytes.len().min(1024)]).into_owned();
+    head.lines().find_map(|l| l.strip_prefix("element vertex ")).and_then(|n| n.trim().parse().ok()).expect("vertex count")
+}
+
+#[test]
+fn the_whole_pipeline_on_the_simulator_loses_nothing_and_writes_the_map() {
+    let dir = scratch_dir("pipeline");
+    let config = pipeline_configs(&dir, &unique_prefix("pipeline"));
+    let mut supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run"));
+    // About 25 s of the looping walk: several stops, so corrected points exist.
+    std::thread::sleep(Duration::from_secs(25));
+    supervisor.signal(libc::SIGINT);
+    let status = supervisor.wait_timeout(Duration::from_secs(30)).expect("kestrel run stops");
+    let log = supervisor.stderr();
+    assert!(status.success(), "kestrel run: {status}\n{log}");
+    assert!(!log.contains("restarting"), "a daemon died:\n{log}");
+
+    let files = recordings(&dir);
+    assert_eq!(files.len(), 1, "{files:?}");
+    let info = info(&files[0]);
+    let imu = channel(&info, "/kestrel/imu/raw")["messages"].as_u64().expect("count");
+    let live = channel(&info, "/kestrel/pose/live")["messages"].as_u64().expect("count");
+    assert!(imu > 20 * 240, "{imu} IMU samples in 25 s");
+    // Every IMU sample the recorder saw has its live pose (the estimator may have taken the
+    // last few after the recorder stopped listening... it stops last, so none).
+    assert_eq!(live, imu, "a pose/live for every IMU sample");
+    for c in info["channels"].as_array().expect("channels") {
+        if c["message_encoding"] == "kestrel-repr-c" {
+            assert_eq!(c["seq_gaps"]["missed"].as_u64().unwrap_or(0), 0, "seq gaps on {}", c["topic"]);
+        }
+    }
+    let points = channel(&info, "/kestrel/points")["messages"].as_u64().expect("count");
+    assert!(points > 0, "no corrected points in 25 s:\n{log}");
+    assert!(vertex_count(&dir.join("map.ply")) > 1000, "map.ply");
+}
+
+#[test]
+fn a_killed_lidar_daemon_is_restarted_and_the_pose_never_stops() {
+    let dir = scratch_dir("pipeline_kill");
+    let config = pipeline_configs(&dir, &unique_prefix("pipeline_kill"));
+    std::fs::write(
+        dir.join("kestrel.toml"),
+        std::fs::read_to_string(&config).expect("run file").replace("restart_initial_ms = 500", "restart_initial_ms = 300"),
+    )
+    .expect("write");
+    let supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run"));
+    let lidar_config = dir.join("lidar.toml");
+    let lidar_pid = || -> Option<i32> {
+        let (_, out, _) = run(Command::new("pgrep").arg("-f").arg(format!("kestrel-lidar --config {}", lidar_config.display())));
+        out.lines().next().and_then(|l| l.trim().parse().ok())
+    };
+    let first = wait_for(Duration::from_secs(20), lidar_pid).expect("kestrel-lidar is running");
+    // Scans flow before the kill.
+    let (status, _, err) = run(kestrel(&config).args(["echo", "lidar/scan", "--json", "-n", "2"]));
+    assert!(status.success(), "{err}");
+
+    // Watch pose/live across the kill.
+    let watcher = Proc::spawn("hz pose/live", kestrel(&config).args(["hz", "pose/live", "--json", "--duration", "6"]));
+    std::thread::sleep(Duration::from_millis(1500));
+    // SAFETY: kill(2) on the daemon's pid.
+    unsafe { libc::kill(first, libc::SIGKILL) };
+    let restarted = wait_for(Duration::from_secs(20), || lidar_pid().filter(|&p| p != first));
+    assert!(restarted.is_some(), "kestrel-lidar was not restarted:\n{}", supervisor.stderr());
+
+    let reports: Vec<Value> =
+        watcher.lines_until_eof(Duration::from_secs(20)).iter().filter_map(|l| serde_json::from_str(l).ok()).collect();
+    let rates: Vec<f64> = reports.iter().filter_map(|r| r["rate_hz"].as_f64()).collect();
+    assert!(rates.len() >= 4 && rates.iter().all(|&r| r > 200.0), "pose/live while the LiDAR was down: {rates:?}");
+
+    // Scans flow again from the restarted daemon (a new publisher: seq from 0).
+    let (status, out, err) = run(kestrel(&config).args(["echo", "lidar/scan", "--json", "-n", "2"]));
+    assert!(status.success(), "{err}");
+    let scan: Value = serde_json::from_str(out.lines().next().expect("a scan")).expect("JSON");
+    assert!(scan["seq"].as_u64().is_some_and(|s| s < 100), "{scan}");
+    let log = supervisor.stderr();
+    assert!(log.contains("kestrel-lidar was killed by signal 9; restarting"), "{log}");
+    drop(supervisor);
+}
+
+#[test]
+fn the_demo_runs_the_live_pipeline_identically_to_kestrel_process() {
+    let dir = scratch_dir("demo");
+    let out = dir.join("demo");
+    let started = Instant::now();
+    let (status, stdout, stderr) = run(Command::new(bin("kestrel")).arg("demo").arg("--out").arg(&out));
+    assert!(status.success(), "kestrel demo failed:\n{stdout}\n{stderr}");
+    assert!(stdout.contains("gave identical trajectories"), "{stdout}");
+    for f in ["cloud.ply", "map.ply", "trajectory.csv", "trajectory_raw.csv", "eval.json", "eval.md", "deviation_histogram.png", "trajectories.png", "demo.md"] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+    let eval: Value = serde_json::from_str(&std::fs::read_to_string(out.join("eval.json")).expect("eval.json")).expect("JSON");
+    // Regression bounds, well above what the method reaches (70 % ≈ 12 cm, 90 % ≈ 31 cm on
+    // seed 1) and well below what an uncorrected or uncalibrated run gives.
+    assert!(eval["p70"].as_f64().is_some_and(|v| v < 0.20), "{eval}");
+    assert!(eval["p90"].as_f64().is_some_and(|v| v < 0.50), "{eval}");
+    assert!(eval["end_drift"].as_f64().is_some_and(|v| v < 6.0), "{eval}");
+    eprintln!("kestrel demo took {:.1} s", started.elapsed().as_secs_f64());
+}
+
+#[test]
+fn a_python_consumer_receives_the_live_pose_of_every_imu_sample() {
+    let dir = scratch_dir("python_pose");
+    let prefix = unique_prefix("python_pose");
+    let config = bus_config(&dir, &prefix, "[estimator.standstill]\nmode = \"imu\"\n");
+    let _estimator = Proc::spawn("estimator", Command::new(bin("kestrel-estimator")).arg("--config").arg(&config));
+    let example = repo_root().join("tools/python/examples/print_pose.py");
+    let consumer = Proc::spawn(
+        "print_pose.py",
+        Command::new(python()).arg(&example).args(["--prefix", &prefix, "--csv", "--count", "400"]),
+    );
+    // The consumer and the estimator are both subscribed before the first sample.
+    let ready = wait_for(Duration::from_secs(20), || {
+        let (_, out, _) = run(kestrel(&config).args(["list", "--json"]));
+        let subs = |svc: &str| {
+            out.lines()
+                .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+                .find(|v| v["service"] == format!("{prefix}/{svc}"))
+                .and_then(|v| v["subscribers"].as_u64())
+                .unwrap_or(0)
+        };
+        (subs("imu/raw") >= 1 && subs("pose/live") >= 1).then_some(())
+    });
+    assert!(ready.is_some(), "python: {}", consumer.stderr());
+    let (status, _, err) = run(kestrel(&config).args(["pub", "imu/raw", "-n", "400", "--rate", "400", "--yaw-rate", "0.3"]));
+    assert!(status.success(), "{err}");
+    let lines = consumer.lines_until_eof(Duration::from_secs(30));
+    assert_eq!(lines.len(), 400, "python stderr: {}", consumer.stderr());
+    for (i, line) in lines.iter().enumerate() {
+        let f: Vec<&str> = line.split(',').collect();
+        assert_eq!(f[1].parse::<u64>().ok(), Some(i as u64), "imu_seq of pose {i}: {line}");
+        let q: Vec<f64> = f[6..10].iter().map(|v| v.parse().expect("quaternion")).collect();
+        let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        assert!((norm - 1.0).abs() < 1e-6, "unit quaternion: {line}");
+    }
+}
+
+#[test]
+fn every_daemon_stops_cleanly_on_sigterm_within_a_second() {
+    for daemon in DAEMONS {
+        let dir = scratch_dir(&format!("sigterm_{daemon}"));
+        let prefix = unique_prefix(&format!("sigterm_{daemon}"));
+        let extra = match daemon {
+            "recorder" => format!("[output]\ndir = \"{}\"\n", dir.join("rec").display()),
+            _ => String::new(),
+        };
+        let config = bus_config(&dir, &prefix, &extra);
+        let mut p = Proc::spawn(daemon, Command::new(bin(&format!("kestrel-{daemon}"))).arg("--config").arg(&config));
+        // Up: its services exist.
+        let up = wait_for(Duration::from_secs(20), || {
+            let (_, out, _) = run(kestrel(&config).args(["list", "--json"]));
+            (out.lines().count() > 0).then_some(())
+        });
+        assert!(up.is_some(), "{daemon} did not come up: {}", p.stderr());
+        std::thread::sleep(Duration::from_millis(300));
+        p.signal(libc::SIGTERM);
+        let status = p.wait_timeout(Duration::from_secs(1));
+        assert!(status.is_some(), "kestrel-{daemon} still running 1 s after SIGTERM");
+        assert!(status.is_some_and(|s| s.success()), "kestrel-{daemon}: {status:?}\n{}", p.stderr());
+    }
+}
+
+#[test]
+fn every_daemon_names_an_unknown_key_and_the_file() {
+    for daemon in DAEMONS {
+        let dir = scratch_dir(&format!("badkey_{daemon}"));
+        let file = dir.join(format!("{daemon}.toml"));
+        std::fs::write(&file, "[bus]\nprefix = \"x\"\nbogus_key = 1\n").expect("write");
+        let (status, _, err) = run(Command::new(bin(&format!("kestrel-{daemon}"))).arg("--config").arg(&file));
+        assert_eq!(status.code(), Some(2), "kestrel-{daemon}: {err}");
+        assert!(err.contains("bogus_key") && err.contains(&format!("{daemon}.toml")), "kestrel-{daemon}: {err}");
+    }
+}
