@@ -44,3 +44,42 @@ fn units_pass_systemd_analyze_verify_and_are_hardened() {
         assert!(level <= 3.0, "kestrel-{d}.service exposure {level} (systemd-analyze security)");
     }
 }
+
+#[test]
+fn daemons_speak_the_notify_protocol_ready_watchdog_stopping() {
+    use std::os::unix::net::UnixDatagram;
+    let dir = scratch_dir("notify");
+    let socket_path = dir.join("notify.sock");
+    let socket = UnixDatagram::bind(&socket_path).expect("bind notify socket");
+    socket.set_read_timeout(Some(std::time::Duration::from_secs(10))).expect("timeout");
+    let config = bus_config(&dir, &unique_prefix("notify"), "");
+    let mut daemon = Proc::spawn(
+        "estimator",
+        Command::new(bin("kestrel-estimator"))
+            .arg("--config")
+            .arg(&config)
+            .env("NOTIFY_SOCKET", &socket_path)
+            .env("WATCHDOG_USEC", "400000"),
+    );
+    let mut seen = Vec::new();
+    let mut buf = [0u8; 512];
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(10);
+    let mut signalled = false;
+    while std::time::Instant::now() < deadline {
+        let Ok(n) = socket.recv(&mut buf) else { break };
+        let msg = String::from_utf8_lossy(&buf[..n]).into_owned();
+        seen.push(msg.clone());
+        let watchdogs = seen.iter().filter(|m| m.contains("WATCHDOG=1")).count();
+        if !signalled && seen.iter().any(|m| m.contains("READY=1")) && watchdogs >= 3 {
+            daemon.signal(libc::SIGTERM);
+            signalled = true;
+        }
+        if msg.contains("STOPPING=1") {
+            break;
+        }
+    }
+    assert!(seen.first().is_some_and(|m| m.contains("READY=1")), "first message: {seen:?}");
+    assert!(seen.iter().filter(|m| m.contains("WATCHDOG=1")).count() >= 3, "{seen:?}");
+    assert!(seen.last().is_some_and(|m| m.contains("STOPPING=1")), "{seen:?}");
+    assert!(daemon.wait_timeout(std::time::Duration::from_secs(2)).is_some_and(|s| s.success()), "{}", daemon.stderr());
+}

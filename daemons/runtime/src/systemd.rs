@@ -5,6 +5,17 @@ use std::time::{Duration, Instant};
 
 use sd_notify::NotifyState;
 
+/// `WATCHDOG_USEC`, as libsystemd's `sd_watchdog_enabled` reads it: the watchdog is ours
+/// unless `WATCHDOG_PID` names another process.
+fn watchdog_from_env() -> Option<Duration> {
+    let usec: u64 = std::env::var("WATCHDOG_USEC").ok()?.trim().parse().ok()?;
+    let for_us = match std::env::var("WATCHDOG_PID") {
+        Ok(pid) => pid.trim().parse::<u32>().is_ok_and(|p| p == std::process::id()),
+        Err(_) => true,
+    };
+    (for_us && usec > 0).then(|| Duration::from_micros(usec))
+}
+
 /// The link to systemd of one daemon.
 #[derive(Debug)]
 pub struct Systemd {
@@ -17,9 +28,7 @@ impl Systemd {
     /// Reads `NOTIFY_SOCKET` and `WATCHDOG_USEC` from the environment.
     pub fn from_env() -> Self {
         let enabled = std::env::var_os("NOTIFY_SOCKET").is_some();
-        let mut usec = 0u64;
-        let watchdog = (enabled && sd_notify::watchdog_enabled(false, &mut usec))
-            .then(|| Duration::from_micros(usec));
+        let watchdog = enabled.then(watchdog_from_env).flatten();
         Self { enabled, watchdog, last_ping: Instant::now() }
     }
 
