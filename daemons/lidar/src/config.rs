@@ -76,9 +76,9 @@ pub struct LidarConfig {
     /// Health reports.
     pub health: HealthConfig,
     /// The live simulator (`source = "sim"`).
-    pub sim: kestrel_sim::looping::LiveSimConfig,
+    pub sim: kestrel_acquisition::sim::LiveSimConfig,
     /// The recording to play (`source = "replay"`).
-    pub replay: kestrel_recorder::player::ReplayConfig,
+    pub replay: kestrel_acquisition::replay::ReplayConfig,
 }
 
 impl LidarConfig {

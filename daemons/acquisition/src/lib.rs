@@ -1,0 +1,18 @@
+//! What kestrel's acquisition daemons share, so that `kestrel-imu` and `kestrel-lidar` differ
+//! only in their sensors:
+//! - [`Source`]: anything that yields samples of one kind (`ImuSample`, `LidarScan`), from a
+//!   serial or USB device, the live simulator, or a recording; it never fails, it reports;
+//! - [`acquire`]: the loop that publishes what a source yields with per-publisher `seq`
+//!   (lossy: a stuck consumer never stalls acquisition), a `Health` about once a second, the
+//!   systemd watchdog, until SIGINT/SIGTERM;
+//! - [`sim::SimSource`] and [`replay::ReplaySource`]: the two sources that are not devices.
+//!
+//! Not for: parsing or device links (`kestrel-drivers`), the daemons' configuration.
+
+mod acquire;
+pub mod replay;
+pub mod sim;
+mod source;
+
+pub use acquire::{Acquired, acquire};
+pub use source::{Source, SourceStatus};
