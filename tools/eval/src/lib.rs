@@ -15,7 +15,8 @@
 //! Not for: producing clouds or trajectories (the estimator and `kestrel process` do), or
 //! simulating ground truth (`kestrel-sim`).
 
-pub mod cloud_io;
+/// Point-cloud files (the shared `kestrel-cloud` crate).
+pub use kestrel_cloud as cloud_io;
 pub mod colormap;
 pub mod deviation;
 pub mod icp;
@@ -119,11 +120,20 @@ pub fn evaluate(inputs: &EvalInputs, out_dir: &Path) -> Result<EvalReport, EvalE
     let scale = colormap::scale_max(percentiles.p95);
     let colours: Vec<[u8; 3]> = deviations.iter().map(|&d| colormap::colour(d, scale)).collect();
     let moved = deviation::transform(&cloud, &report.registration.reference_from_cloud);
+    let xyz: Vec<[f32; 3]> = moved.iter().map(|p| p.map(|c| c as f32)).collect();
+    let channel = |k: usize| -> Vec<u8> { colours.iter().map(|c| c[k]).collect() };
+    let (red, green, blue) = (channel(0), channel(1), channel(2));
+    let deviation: Vec<f32> = deviations.iter().map(|&d| d as f32).collect();
     cloud_io::write_ply(
         &out_dir.join("cloud_deviation.ply"),
-        &moved,
-        Some((&colours, &deviations)),
         &format!("kestrel eval: registered onto the truth, coloured by deviation, blue 0 m to red {scale:.2} m"),
+        &xyz,
+        &[
+            cloud_io::Column::UChar("red", &red),
+            cloud_io::Column::UChar("green", &green),
+            cloud_io::Column::UChar("blue", &blue),
+            cloud_io::Column::Float("deviation", &deviation),
+        ],
     )?;
     if let Some((estimate_path, truth_path)) = &inputs.trajectories {
         let estimate = trajectory::read_trajectory(estimate_path)?;

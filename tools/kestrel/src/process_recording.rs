@@ -3,63 +3,29 @@
 //! (`cloud.ply`) and `summary.txt`.
 
 use std::fmt::Write as _;
-use std::fs::File;
-use std::io::{BufWriter, Write};
 use std::path::Path;
 
 use anyhow::{Context, Result};
 use kestrel_method::{Calibration, EstimatorConfig};
 use kestrel_recorder::Sample;
 use kestrel_types::{ImuSample, LidarScan, MotionEventKind, WorldPoint};
-use ply_rs_bw::ply::{Addable, ElementDef, Encoding, Ply, PropertyAccess, PropertyDef, PropertyType, ScalarType};
-use ply_rs_bw::writer::Writer;
 
 use crate::process::{self, Outcome};
 use crate::recording_cli;
 
-/// One vertex of `cloud.ply`.
-#[derive(Debug, Default, Clone, Copy)]
-struct Vertex {
-    point: WorldPoint,
-    scan_seq: u32,
-}
-
-impl PropertyAccess for Vertex {
-    fn new() -> Self {
-        Self::default()
-    }
-    fn get_float(&self, name: &str) -> Option<f32> {
-        match name {
-            "x" => Some(self.point.position_m[0]),
-            "y" => Some(self.point.position_m[1]),
-            "z" => Some(self.point.position_m[2]),
-            "intensity" => Some(self.point.intensity),
-            _ => None,
-        }
-    }
-    fn get_uint(&self, name: &str) -> Option<u32> {
-        (name == "scan").then_some(self.scan_seq)
-    }
-}
-
 /// Binary little-endian PLY: float32 `x y z intensity` and uint32 `scan` (the `seq` of the
 /// scan the point came from, so one revolution can be picked out).
 pub fn write_cloud(path: &Path, cloud: &[(WorldPoint, u64)]) -> Result<()> {
-    let mut ply = Ply::<Vertex>::new();
-    ply.header.encoding = Encoding::BinaryLittleEndian;
-    ply.header.comments.push("kestrel process: corrected world-frame points, z up, metres".to_string());
-    let mut vertex = ElementDef::new("vertex".to_string());
-    for name in ["x", "y", "z", "intensity"] {
-        vertex.properties.add(PropertyDef::new(name.to_string(), PropertyType::Scalar(ScalarType::Float)));
-    }
-    vertex.properties.add(PropertyDef::new("scan".to_string(), PropertyType::Scalar(ScalarType::UInt)));
-    ply.header.elements.add(vertex);
-    let rows = cloud.iter().map(|(point, scan)| Vertex { point: *point, scan_seq: *scan as u32 }).collect();
-    ply.payload.insert("vertex".to_string(), rows);
-    let file = File::create(path).with_context(|| format!("creating {}", path.display()))?;
-    let mut out = BufWriter::new(file);
-    Writer::new().write_ply(&mut out, &mut ply).with_context(|| format!("writing {}", path.display()))?;
-    out.flush().with_context(|| format!("writing {}", path.display()))
+    let xyz: Vec<[f32; 3]> = cloud.iter().map(|(p, _)| p.position_m).collect();
+    let intensity: Vec<f32> = cloud.iter().map(|(p, _)| p.intensity).collect();
+    let scan: Vec<u32> = cloud.iter().map(|&(_, s)| s as u32).collect();
+    kestrel_cloud::write_ply(
+        path,
+        "kestrel process: corrected world-frame points, z up, metres",
+        &xyz,
+        &[kestrel_cloud::Column::Float("intensity", &intensity), kestrel_cloud::Column::UInt("scan", &scan)],
+    )
+    .with_context(|| format!("writing {}", path.display()))
 }
 
 /// Reads the recording's IMU samples and scans, sorted by stamp (the estimator's order).

@@ -7,8 +7,6 @@ use std::path::{Path, PathBuf};
 
 use kestrel_recorder::{RecordingWriter, SampleRef, WriterOptions};
 use kestrel_types::Topic;
-use ply_rs_bw::ply::{Addable, ElementDef, Encoding, Ply, PropertyAccess, PropertyDef, PropertyType, ScalarType};
-use ply_rs_bw::writer::Writer;
 
 use crate::simulation::{SimEvent, Simulation};
 
@@ -23,6 +21,9 @@ pub enum OutputError {
         /// Why.
         source: std::io::Error,
     },
+    /// The cloud could not be written.
+    #[error("{0}")]
+    Cloud(String),
     /// The recording could not be written.
     #[error("{path}: {reason}")]
     Recording {
@@ -55,47 +56,11 @@ pub fn write_truth_trajectory(sim: &Simulation, path: &Path) -> Result<(), Outpu
     out.flush().map_err(io(path))
 }
 
-/// A vertex of the truth cloud as ply-rs-bw writes it.
-#[derive(Debug, Default, Clone, Copy)]
-struct Vertex([f32; 3]);
-
-impl PropertyAccess for Vertex {
-    fn new() -> Self {
-        Self::default()
-    }
-    fn get_float(&self, name: &str) -> Option<f32> {
-        match name {
-            "x" => Some(self.0[0]),
-            "y" => Some(self.0[1]),
-            "z" => Some(self.0[2]),
-            _ => None,
-        }
-    }
-}
-
-/// Writes a binary little-endian PLY of float32 `x y z` vertices.
-pub fn write_ply_xyz(points: &[[f32; 3]], comment: &str, path: &Path) -> Result<(), OutputError> {
-    let mut ply = Ply::<Vertex>::new();
-    ply.header.encoding = Encoding::BinaryLittleEndian;
-    ply.header.comments.push(comment.to_string());
-    let mut vertex = ElementDef::new("vertex".to_string());
-    for name in ["x", "y", "z"] {
-        vertex.properties.add(PropertyDef::new(name.to_string(), PropertyType::Scalar(ScalarType::Float)));
-    }
-    ply.header.elements.add(vertex);
-    ply.payload.insert("vertex".to_string(), points.iter().map(|p| Vertex(*p)).collect());
-    let mut out = BufWriter::new(File::create(path).map_err(io(path))?);
-    Writer::new()
-        .write_ply(&mut out, &mut ply)
-        .map_err(|e| OutputError::Io { path: path.to_path_buf(), source: std::io::Error::other(e.to_string()) })?;
-    out.flush().map_err(io(path))
-}
-
 /// Writes the world's surfaces sampled every `spacing_m`.
 pub fn write_truth_cloud(sim: &Simulation, spacing_m: f64, path: &Path) -> Result<usize, OutputError> {
     let points = sim.scenario().world.truth_cloud(spacing_m);
     let comment = format!("kestrel sim {}: ground truth, surfaces sampled every {spacing_m} m", sim.scenario().name);
-    write_ply_xyz(&points, &comment, path)?;
+    kestrel_cloud::write_ply(path, &comment, &points, &[]).map_err(|e| OutputError::Cloud(e.to_string()))?;
     Ok(points.len())
 }
 

@@ -1,14 +1,21 @@
-//! Point clouds in and out: PLY (any of its encodings, any numeric x/y/z type) and the
-//! legacy VTK ASCII POLYDATA of the libpointmatcher data; binary PLY out, optionally with a
-//! colour and a deviation per point.
+//! kestrel's point-cloud files, the one place they are read and written:
+//! - [`write_ply`]: binary little-endian PLY, float32 `x y z` plus any per-point columns
+//!   (`intensity`, `count`, colours, deviations), written atomically. Hand-written rather
+//!   than through `ply-rs-bw`'s writer, which wants a vertex type per layout: the format is
+//!   a text header and packed little-endian rows, and one function with columns serves
+//!   every writer (map, cloud, truth cloud, deviation cloud);
+//! - [`read_ply`] (any PLY encoding and numeric type, through `ply-rs-bw`), [`read_vtk`]
+//!   (the legacy VTK ASCII POLYDATA of the libpointmatcher data) and [`read_cloud`] (by
+//!   extension).
+//!
+//! Not for: registration or statistics (`kestrel-eval`), maps (`kestrel-mapper`).
 
 use std::fs::File;
 use std::io::{BufReader, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use ply_rs_bw::parser::{Parser, Reader};
-use ply_rs_bw::ply::{Addable, ElementDef, Encoding, Ply, PropertyAccess, PropertyAccessResult, PropertyDef, PropertyType, ScalarType};
-use ply_rs_bw::writer::Writer;
+use ply_rs_bw::ply::{PropertyAccess, PropertyAccessResult};
 
 /// A cloud file that could not be read or written.
 #[derive(Debug, thiserror::Error)]
@@ -184,69 +191,79 @@ pub fn read_cloud(path: &Path) -> Result<Vec<[f64; 3]>, CloudError> {
     }
 }
 
-/// A vertex as written: position, optional colour and deviation.
-#[derive(Debug, Default, Clone, Copy)]
-struct WriteVertex {
-    p: [f32; 3],
-    rgb: [u8; 3],
-    deviation: f32,
+/// A per-point column written after `x y z`.
+#[derive(Debug, Clone, Copy)]
+pub enum Column<'a> {
+    /// A float32 property, e.g. `intensity` or `deviation`.
+    Float(&'a str, &'a [f32]),
+    /// A uint32 property, e.g. `count` or `scan`.
+    UInt(&'a str, &'a [u32]),
+    /// A uchar property, e.g. `red`.
+    UChar(&'a str, &'a [u8]),
 }
 
-impl PropertyAccess for WriteVertex {
-    fn new() -> Self {
-        Self::default()
-    }
-    fn get_float(&self, name: &str) -> Option<f32> {
-        match name {
-            "x" => Some(self.p[0]),
-            "y" => Some(self.p[1]),
-            "z" => Some(self.p[2]),
-            "deviation" => Some(self.deviation),
-            _ => None,
+impl Column<'_> {
+    fn name(&self) -> &str {
+        match self {
+            Column::Float(n, _) | Column::UInt(n, _) | Column::UChar(n, _) => n,
         }
     }
-    fn get_uchar(&self, name: &str) -> Option<u8> {
-        match name {
-            "red" => Some(self.rgb[0]),
-            "green" => Some(self.rgb[1]),
-            "blue" => Some(self.rgb[2]),
-            _ => None,
+    fn len(&self) -> usize {
+        match self {
+            Column::Float(_, v) => v.len(),
+            Column::UInt(_, v) => v.len(),
+            Column::UChar(_, v) => v.len(),
+        }
+    }
+    fn ply_type(&self) -> &'static str {
+        match self {
+            Column::Float(..) => "float",
+            Column::UInt(..) => "uint",
+            Column::UChar(..) => "uchar",
         }
     }
 }
 
-/// Writes a binary little-endian PLY: float32 x y z, and with `colours` uchar red green
-/// blue plus float32 `deviation` (m).
-pub fn write_ply(path: &Path, points: &[[f64; 3]], colours: Option<(&[[u8; 3]], &[f64])>, comment: &str) -> Result<(), CloudError> {
-    let mut ply = Ply::<WriteVertex>::new();
-    ply.header.encoding = Encoding::BinaryLittleEndian;
-    ply.header.comments.push(comment.to_string());
-    let mut vertex = ElementDef::new("vertex".to_string());
-    let float = || PropertyType::Scalar(ScalarType::Float);
-    for name in ["x", "y", "z"] {
-        vertex.properties.add(PropertyDef::new(name.to_string(), float()));
-    }
-    if colours.is_some() {
-        for name in ["red", "green", "blue"] {
-            vertex.properties.add(PropertyDef::new(name.to_string(), PropertyType::Scalar(ScalarType::UChar)));
+/// Writes a binary little-endian PLY: float32 `x y z` per point, then `columns` in order.
+/// The file appears complete or not at all (written beside it, then renamed).
+pub fn write_ply(path: &Path, comment: &str, xyz: &[[f32; 3]], columns: &[Column<'_>]) -> Result<(), CloudError> {
+    for c in columns {
+        if c.len() != xyz.len() {
+            return Err(format_err(path, format!("column `{}` has {} values for {} points", c.name(), c.len(), xyz.len())));
         }
-        vertex.properties.add(PropertyDef::new("deviation".to_string(), float()));
+        if c.name().is_empty() || c.name().contains(char::is_whitespace) {
+            return Err(format_err(path, format!("bad PLY property name {:?}", c.name())));
+        }
     }
-    ply.header.elements.add(vertex);
-    let rows = points
-        .iter()
-        .enumerate()
-        .map(|(i, p)| WriteVertex {
-            p: p.map(|c| c as f32),
-            rgb: colours.map_or([0; 3], |(c, _)| c[i]),
-            deviation: colours.map_or(0.0, |(_, d)| d[i] as f32),
-        })
-        .collect();
-    ply.payload.insert("vertex".to_string(), rows);
     let io = |source| CloudError::Io { path: path.to_path_buf(), source };
-    let mut out = BufWriter::new(File::create(path).map_err(io)?);
-    Writer::new().write_ply(&mut out, &mut ply).map_err(|e| format_err(path, format!("PLY write: {e}")))?;
-    out.flush().map_err(io)
+    let partial = path.with_extension("ply.partial");
+    let mut out = BufWriter::new(File::create(&partial).map_err(io)?);
+    let mut header = String::from("ply\nformat binary_little_endian 1.0\n");
+    for line in comment.lines() {
+        header.push_str(&format!("comment {line}\n"));
+    }
+    header.push_str(&format!("element vertex {}\nproperty float x\nproperty float y\nproperty float z\n", xyz.len()));
+    for c in columns {
+        header.push_str(&format!("property {} {}\n", c.ply_type(), c.name()));
+    }
+    header.push_str("end_header\n");
+    out.write_all(header.as_bytes()).map_err(io)?;
+    for (i, p) in xyz.iter().enumerate() {
+        for v in p {
+            out.write_all(&v.to_le_bytes()).map_err(io)?;
+        }
+        for c in columns {
+            match c {
+                Column::Float(_, v) => out.write_all(&v[i].to_le_bytes()),
+                Column::UInt(_, v) => out.write_all(&v[i].to_le_bytes()),
+                Column::UChar(_, v) => out.write_all(&[v[i]]),
+            }
+            .map_err(io)?;
+        }
+    }
+    out.flush().map_err(io)?;
+    drop(out);
+    std::fs::rename(&partial, path).map_err(io)
 }
 
 #[cfg(test)]
@@ -254,7 +271,7 @@ mod tests {
     use super::*;
 
     fn scratch(name: &str) -> PathBuf {
-        let dir = std::env::temp_dir().join(format!("kestrel-eval-{}-{name}", std::process::id()));
+        let dir = std::env::temp_dir().join(format!("kestrel-cloud-{}-{name}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("scratch dir");
         dir
     }
@@ -265,11 +282,31 @@ mod tests {
         let path = dir.join("a.ply");
         let points = vec![[1.0, 2.0, 3.0], [-0.5, 0.25, 1e3]];
         let rgb = vec![[255, 0, 0], [0, 10, 20]];
-        write_ply(&path, &points, Some((&rgb, &[0.1, 0.2])), "test").expect("write");
+        let xyz: Vec<[f32; 3]> = points.iter().map(|p: &[f64; 3]| p.map(|c| c as f32)).collect();
+        let (r, g, b): (Vec<u8>, Vec<u8>, Vec<u8>) = (rgb.iter().map(|c: &[u8; 3]| c[0]).collect(), rgb.iter().map(|c| c[1]).collect(), rgb.iter().map(|c| c[2]).collect());
+        let columns = [Column::UChar("red", &r), Column::UChar("green", &g), Column::UChar("blue", &b), Column::Float("deviation", &[0.1, 0.2])];
+        write_ply(&path, "test", &xyz, &columns).expect("write");
         assert_eq!(read_ply(&path).expect("read"), points);
         let bytes = std::fs::read(&path).expect("bytes");
         let text = String::from_utf8_lossy(&bytes[..200.min(bytes.len())]).to_string();
         assert!(text.contains("binary_little_endian") && text.contains("property uchar red"), "{text}");
+    }
+
+    #[test]
+    fn columns_of_every_kind_are_written_in_order_and_checked() {
+        let dir = scratch("columns");
+        let path = dir.join("c.ply");
+        write_ply(&path, "two\nlines", &[[1.0, 2.0, 3.0]], &[Column::Float("intensity", &[7.5]), Column::UInt("count", &[9])]).expect("write");
+        let bytes = std::fs::read(&path).expect("bytes");
+        let head = b"ply\nformat binary_little_endian 1.0\ncomment two\ncomment lines\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nproperty float intensity\nproperty uint count\nend_header\n";
+        assert_eq!(&bytes[..head.len()], head);
+        let body = &bytes[head.len()..];
+        assert_eq!(body.len(), 20);
+        assert_eq!(f32::from_le_bytes(body[12..16].try_into().expect("4")), 7.5);
+        assert_eq!(u32::from_le_bytes(body[16..20].try_into().expect("4")), 9);
+        assert!(!dir.join("c.ply.partial").exists());
+        let err = write_ply(&path, "", &[[0.0; 3]; 2], &[Column::UInt("count", &[1])]).expect_err("length").to_string();
+        assert!(err.contains("`count` has 1 values for 2 points"), "{err}");
     }
 
     #[test]
