@@ -27,6 +27,44 @@ pub use config::EstimatorDaemonConfig;
 use order::ScanQueue;
 use outputs::Outputs;
 
+/// The two subscriptions and the scan queue: what is drained on every wake-up.
+struct Input<'a> {
+    imu: &'a kestrel_runtime::Subscriber<ImuSample>,
+    scans: &'a kestrel_runtime::Subscriber<LidarScan>,
+    queue: &'a mut ScanQueue,
+    rejected: u64,
+}
+
+impl Input<'_> {
+    /// Feeds every waiting IMU sample to the estimator, each preceded by the scans that
+    /// ended by its stamp, and publishes the live pose of each.
+    fn drain(&mut self, estimator: &mut Estimator, outputs: &mut Outputs) -> Result<(), BusError> {
+        loop {
+            // Scans first: any scan published before the next IMU sample is queued before
+            // that sample is looked at, so replay order is kept. Only as many as the queue
+            // holds: the rest wait, in order, in the subscriber's buffer.
+            while self.queue.has_room() {
+                let Some(scan) = self.scans.receive()? else { break };
+                self.queue.push(scan.payload(), estimator, outputs);
+            }
+            let Some(sample) = self.imu.receive()? else { return Ok(()) };
+            let sample = *sample.payload();
+            self.queue.release_until(sample.stamp_ns, estimator, outputs);
+            match estimator.push_imu(&sample, outputs) {
+                Ok(pose) if pose.imu_seq == sample.seq && pose.stamp_ns == sample.stamp_ns => outputs.live(pose)?,
+                Ok(_) => {} // a repeated stamp: the estimator skipped it
+                Err(e) => {
+                    self.rejected += 1;
+                    if self.rejected.is_power_of_two() {
+                        tracing::warn!(rejected = self.rejected, "IMU sample refused: {e}");
+                    }
+                }
+            }
+            outputs.flush_full()?;
+        }
+    }
+}
+
 /// Error of the daemon's body.
 pub type BoxError = Box<dyn std::error::Error + Send + Sync>;
 
@@ -49,47 +87,29 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
     let scans = bus.subscriber::<LidarScan>(Topic::LidarScan)?;
     let mut outputs = Outputs::new(bus, config.outputs.delivery())?;
     let mut queue = ScanQueue::new(config.outputs.scan_queue);
-    let mut rejected = 0u64;
 
     let tick = ctx.systemd.suggested_tick(config.bus.tick());
     ctx.systemd.ready();
     let systemd = &mut ctx.systemd;
     let sources: [&dyn Wakeable; 2] = [&imu, &scans];
+    let mut input = Input { imu: &imu, scans: &scans, queue: &mut queue, rejected: 0 };
     let exit = receive::run::<BoxError>(&sources, config.bus.wait, tick, |wake| {
         match wake {
-            Wake::Data => loop {
-                // Scans first: any scan published before the next IMU sample is queued
-                // before that sample is looked at, so replay order is kept. Only as many as
-                // the queue holds: the rest wait, in order, in the subscriber's buffer.
-                while queue.has_room() {
-                    let Some(scan) = scans.receive()? else { break };
-                    queue.push(scan.payload(), &mut estimator, &mut outputs);
-                }
-                let Some(sample) = imu.receive()? else { break };
-                let sample = *sample.payload();
-                queue.release_until(sample.stamp_ns, &mut estimator, &mut outputs);
-                match estimator.push_imu(&sample, &mut outputs) {
-                    Ok(pose) if pose.imu_seq == sample.seq && pose.stamp_ns == sample.stamp_ns => outputs.live(pose)?,
-                    Ok(_) => {} // a repeated stamp: the estimator skipped it
-                    Err(e) => {
-                        rejected += 1;
-                        if rejected.is_power_of_two() {
-                            tracing::warn!(rejected, "IMU sample refused: {e}");
-                        }
-                    }
-                }
-                outputs.flush_full()?;
-            },
+            Wake::Data => input.drain(&mut estimator, &mut outputs)?,
             Wake::PublisherDied => tracing::warn!("a publisher of imu/raw or lidar/scan died"),
             Wake::Tick => {
                 systemd.tick();
                 // A LiDAR without IMU samples: do not hold its scans forever.
-                queue.release_stale(&mut estimator, &mut outputs);
+                input.queue.release_stale(&mut estimator, &mut outputs);
                 outputs.flush_all()?;
             }
         }
         Ok(Flow::Continue)
     })?;
+    // What was already delivered when the stop came is part of the run (a replay that
+    // just ended has its last samples still queued here).
+    input.drain(&mut estimator, &mut outputs)?;
+    let rejected = input.rejected;
 
     // Everything held becomes final, so recorder and mapper get the last phase too.
     queue.release_all(&mut estimator, &mut outputs);

@@ -80,6 +80,14 @@ fn save(map: &VoxelMap, path: &std::path::Path) -> MapSaveResponse {
     }
 }
 
+/// Adds a chunk of world points; chunks in other frames are not for the map.
+fn add(map: &mut VoxelMap, epoch: &mut u32, header: &PointChunkHeader, chunk: &[WorldPoint]) {
+    if header.frame == Frame::World as u32 {
+        map.insert(chunk);
+        *epoch = (*epoch).max(header.correction_epoch);
+    }
+}
+
 /// The daemon body.
 pub fn run(ctx: &mut Context<MapperConfig>) -> Result<(), BoxError> {
     let cfg = ctx.config.mapper.clone();
@@ -101,12 +109,7 @@ pub fn run(ctx: &mut Context<MapperConfig>) -> Result<(), BoxError> {
     receive::run::<BoxError>(&sources, ctx.config.bus.wait, tick, |wake| {
         match wake {
             Wake::Data => {
-                points.drain(|header, chunk| {
-                    if header.frame == Frame::World as u32 {
-                        map.insert(chunk);
-                        epoch = epoch.max(header.correction_epoch);
-                    }
-                })?;
+                points.drain(|header, chunk| add(&mut map, &mut epoch, header, chunk))?;
             }
             Wake::PublisherDied => tracing::warn!("a publisher of points died"),
             Wake::Tick => {
@@ -141,6 +144,8 @@ pub fn run(ctx: &mut Context<MapperConfig>) -> Result<(), BoxError> {
         Ok(Flow::Continue)
     })?;
 
+    // Points already delivered when the stop came belong in the map.
+    points.drain(|header, chunk| add(&mut map, &mut epoch, header, chunk))?;
     let stats = map.stats();
     let gaps = points.gap_stats();
     tracing::info!(

@@ -363,7 +363,7 @@ impl Bus {
         let port = with_delivery!(builder, delivery, dropped)
             .create()
             .map_err(|e| port_err("creating the publisher", &service, e))?;
-        Ok(Publisher { port, notifier: self.notifier(topic)?, dropped, service })
+        Ok(Publisher { port, notifier: self.notifier(topic)?, dropped, service, attach: AttachGrace::for_delivery(delivery) })
     }
 
     /// A subscriber of fixed-size samples on `topic`.
@@ -397,7 +397,7 @@ impl Bus {
         let port = with_delivery!(builder, delivery, dropped)
             .create()
             .map_err(|e| port_err("creating the chunk publisher", &service, e))?;
-        Ok(ChunkPublisher { port, notifier: self.notifier(topic)?, dropped, service })
+        Ok(ChunkPublisher { port, notifier: self.notifier(topic)?, dropped, service, attach: AttachGrace::for_delivery(delivery) })
     }
 
     /// A subscriber of chunks (header `H` plus a slice of `T`) on `topic`.
@@ -417,12 +417,41 @@ impl Bus {
 }
 
 
+/// How long a blocking publisher waits after its first sample for the subscribers that
+/// existed before it to attach.
+///
+/// iceoryx2 0.10 drops a sample silently, without asking the back-pressure handler, when a
+/// subscriber's buffer is full and that subscriber has not yet connected to a new
+/// publisher (`NoConnectedReceiverAndBufferIsFull`): a subscriber connects on its next
+/// receive. A blocking publisher that goes as fast as it can (a replay with `--max`) fills
+/// a 2048-sample buffer in milliseconds, before a sleeping subscriber has woken. So after
+/// its first sample, which wakes them, it gives them this long. Subscribers created later
+/// connect to the publisher when they are created, so once is enough.
+pub const ATTACH_GRACE: Duration = Duration::from_millis(300);
+
+/// The once-per-publisher attach wait of blocking publishers.
+#[derive(Debug)]
+struct AttachGrace(core::cell::Cell<bool>);
+
+impl AttachGrace {
+    fn for_delivery(delivery: Delivery) -> Self {
+        Self(core::cell::Cell::new(matches!(delivery, Delivery::Blocking { .. })))
+    }
+
+    fn after_send(&self) {
+        if self.0.replace(false) {
+            std::thread::sleep(ATTACH_GRACE);
+        }
+    }
+}
+
 /// Publishes fixed-size samples of `T` and wakes the subscribers.
 pub struct Publisher<T: Debug + ZeroCopySend + 'static> {
     port: IoxPublisher<Ipc, T, ()>,
     notifier: Notifier<Ipc>,
     dropped: Arc<AtomicU64>,
     service: String,
+    attach: AttachGrace,
 }
 
 impl<T: Debug + ZeroCopySend + 'static> Publisher<T> {
@@ -447,7 +476,9 @@ impl<T: Debug + ZeroCopySend + 'static> Publisher<T> {
     }
 
     fn wake(&self) -> Result<(), BusError> {
-        self.notifier.notify().map(|_| ()).map_err(|e| port_err("notifying", &self.service, e))
+        self.notifier.notify().map(|_| ()).map_err(|e| port_err("notifying", &self.service, e))?;
+        self.attach.after_send();
+        Ok(())
     }
 
     /// Samples not delivered to some subscriber because its buffer was full.
@@ -467,6 +498,7 @@ pub struct ChunkPublisher<T: Debug + ZeroCopySend + 'static, H: Debug + ZeroCopy
     notifier: Notifier<Ipc>,
     dropped: Arc<AtomicU64>,
     service: String,
+    attach: AttachGrace,
 }
 
 impl<T, H> ChunkPublisher<T, H>
@@ -484,6 +516,7 @@ where
         let sample = sample.write_from_slice(items);
         let reached = sample.send().map_err(|e| port_err("sending a chunk", &self.service, e))?;
         self.notifier.notify().map_err(|e| port_err("notifying", &self.service, e))?;
+        self.attach.after_send();
         Ok(reached)
     }
 

@@ -95,14 +95,6 @@ impl Pub {
     }
 }
 
-/// After the first sample of each topic, how long replay waits before the next.
-///
-/// iceoryx2 0.10 drops samples silently, without calling the back-pressure handler, when a
-/// subscriber's buffer is full and the subscriber has not yet attached to the new
-/// publisher (it attaches on its next receive). A replay at full speed fills a 2048-sample
-/// buffer in milliseconds, faster than a sleeping recorder wakes, so it publishes one sample,
-/// gives the subscribers this long to receive it (they attach then), and only then goes on.
-const ATTACH_GRACE: Duration = Duration::from_millis(300);
 
 fn index(topic: Topic) -> usize {
     Topic::ALL.iter().position(|&t| t == topic).unwrap_or(0)
@@ -177,16 +169,18 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
             *slot = Some(Pub::open(&bus, m.topic, delivery)?);
         }
         if let Some(p) = slot {
+            let t = Instant::now();
             p.publish(&m.sample)?;
-        }
-        published += 1;
-        if !started[index(m.topic)] {
-            started[index(m.topic)] = true;
-            std::thread::sleep(ATTACH_GRACE);
-            if let Some((_, start)) = first.as_mut() {
-                *start += ATTACH_GRACE;
+            // A topic's first publish waits for the subscribers to attach (see
+            // kestrel_runtime::bus::ATTACH_GRACE): the recorded timing resumes after it.
+            if !started[index(m.topic)] {
+                started[index(m.topic)] = true;
+                if let Some((_, start)) = first.as_mut() {
+                    *start += t.elapsed();
+                }
             }
         }
+        published += 1;
     }
     bar.finish_and_clear();
     let dropped: u64 = pubs.iter().flatten().map(Pub::dropped).sum();
