@@ -133,13 +133,7 @@ impl Validate for ImuConfig {
         }
         check_range("phidgets.sample_period_ms", self.phidgets.sample_period_ms, 0.5, 1000.0)?;
         check_range("phidgets.silence_timeout_ms", self.phidgets.silence_timeout_ms, 100, 600_000)?;
-        if self.sim.scenario.parse::<kestrel_sim::ScenarioName>().is_err() {
-            return Err(Invalid::new("sim.scenario", format!("unknown scenario `{}` (loop, corridor, static-poses)", self.sim.scenario)));
-        }
-        check_range("replay.rate", self.replay.rate, 0.01, 1000.0)?;
-        if self.source == SourceKind::Replay && self.replay.file.as_os_str().is_empty() {
-            return Err(Invalid::new("replay.file", "is needed with source = \"replay\""));
-        }
+        kestrel_acquisition::validate_sources(&self.sim, &self.replay, self.source == SourceKind::Replay)?;
         check_range("health.period_ms", self.health.period_ms, 50, 60_000)
     }
 }

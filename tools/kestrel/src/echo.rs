@@ -6,6 +6,7 @@ use std::path::Path;
 use anyhow::Result;
 use kestrel_runtime::receive::Flow;
 
+use crate::tap::Describe;
 use crate::{bus_cli, tap};
 
 #[derive(Debug, clap::Args)]

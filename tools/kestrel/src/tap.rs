@@ -10,37 +10,24 @@ use kestrel_runtime::{Bus, BusError, Wakeable};
 use kestrel_types::*;
 use serde_json::{Value, json};
 
-/// One received sample of any kestrel topic.
-#[derive(Debug, Clone, Copy)]
-pub enum Item<'a> {
-    Imu(&'a ImuSample),
-    Scan(&'a LidarScan),
-    Pose(&'a Pose),
-    Motion(&'a MotionEvent),
-    Health(&'a Health),
-    Poses(&'a PoseChunkHeader, &'a [Pose]),
-    Points(&'a PointChunkHeader, &'a [WorldPoint]),
+/// One received sample of any kestrel topic: the recorder's view of a sample, so the tools
+/// and the recorder name the kinds alike.
+pub use kestrel_recorder::SampleRef as Item;
+
+/// How the tools show a sample: one human line, or one JSON object.
+pub trait Describe {
+    /// One human-readable line.
+    fn line(&self) -> String;
+    /// One JSON object; with `full`, scans and chunks include every point.
+    fn json(&self, full: bool) -> Value;
 }
 
 fn v3(a: [f64; 3]) -> String {
     format!("[{:+.4}, {:+.4}, {:+.4}]", a[0], a[1], a[2])
 }
 
-impl Item<'_> {
-    pub fn stamp_ns(&self) -> u64 {
-        match self {
-            Item::Imu(s) => s.stamp_ns,
-            Item::Scan(s) => s.stamp_ns,
-            Item::Pose(s) => s.stamp_ns,
-            Item::Motion(s) => s.stamp_ns,
-            Item::Health(s) => s.stamp_ns,
-            Item::Poses(h, _) => h.last_stamp_ns,
-            Item::Points(h, _) => h.last_stamp_ns,
-        }
-    }
-
-    /// One human-readable line.
-    pub fn line(&self) -> String {
+impl Describe for Item<'_> {
+    fn line(&self) -> String {
         let t = clock::ns_to_s(self.stamp_ns());
         match self {
             Item::Imu(s) => format!(
@@ -114,8 +101,7 @@ impl Item<'_> {
         }
     }
 
-    /// One JSON object; with `full`, scans and chunks include every point.
-    pub fn json(&self, full: bool) -> Value {
+    fn json(&self, full: bool) -> Value {
         match self {
             Item::Imu(s) => json!({
                 "seq": s.seq, "stamp_ns": s.stamp_ns, "device_stamp_ns": s.device_stamp_ns,
