@@ -51,6 +51,9 @@ pub struct WriterOptions {
     pub channels: ChannelSelection,
     /// The service prefix the samples came from, kept in each lossless channel's metadata.
     pub prefix: String,
+    /// Write the wall-clock start time (`started_utc` metadata). Offline producers that must
+    /// give the same bytes for the same input (`kestrel sim`) turn it off.
+    pub wall_clock_metadata: bool,
 }
 
 impl Default for WriterOptions {
@@ -60,6 +63,7 @@ impl Default for WriterOptions {
             chunk_bytes: 1024 * 1024,
             channels: ChannelSelection::all(),
             prefix: kestrel_types::DEFAULT_PREFIX.to_string(),
+            wall_clock_metadata: true,
         }
     }
 }
@@ -189,7 +193,9 @@ impl RecordingWriter {
         meta.insert("prefix".to_string(), writer.options.prefix.clone());
         meta.insert("recorder".to_string(), env!("CARGO_PKG_VERSION").to_string());
         meta.insert("clock".to_string(), "CLOCK_MONOTONIC ns".to_string());
-        meta.insert("started_utc".to_string(), chrono::Utc::now().to_rfc3339());
+        if writer.options.wall_clock_metadata {
+            meta.insert("started_utc".to_string(), chrono::Utc::now().to_rfc3339());
+        }
         writer.write_metadata("kestrel", meta)?;
         writer.flush()?;
         Ok(writer)

@@ -92,7 +92,7 @@ pub struct RecordingCounts {
 /// `path` must not exist.
 pub fn write_recording(sim: &Simulation, path: &Path) -> Result<RecordingCounts, OutputError> {
     let fail = |e: kestrel_recorder::WriteError| OutputError::Recording { path: path.to_path_buf(), reason: e.to_string() };
-    let mut writer = RecordingWriter::new(path, WriterOptions::default()).map_err(fail)?;
+    let mut writer = RecordingWriter::new(path, WriterOptions { wall_clock_metadata: false, ..WriterOptions::default() }).map_err(fail)?;
     let mut counts = RecordingCounts::default();
     sim.run(|event| match event {
         SimEvent::Imu(s) => {

@@ -157,6 +157,7 @@ impl RecorderConfig {
             chunk_bytes: self.output.chunk_kib * 1024,
             channels: ChannelSelection { lossless, ros2 },
             prefix: self.bus.prefix.clone(),
+            wall_clock_metadata: true,
         }
     }
 
