@@ -150,11 +150,14 @@ fn the_demo_runs_the_live_pipeline_identically_to_kestrel_process() {
         assert!(out.join(f).is_file(), "{f} missing");
     }
     let eval: Value = serde_json::from_str(&std::fs::read_to_string(out.join("eval.json")).expect("eval.json")).expect("JSON");
-    // Regression bounds, well above what the method reaches (70 % ≈ 12 cm, 90 % ≈ 31 cm on
-    // seed 1) and well below what an uncorrected or uncalibrated run gives.
-    assert!(eval["p70"].as_f64().is_some_and(|v| v < 0.20), "{eval}");
-    assert!(eval["p90"].as_f64().is_some_and(|v| v < 0.50), "{eval}");
-    assert!(eval["end_drift"].as_f64().is_some_and(|v| v < 6.0), "{eval}");
+    // Regression bounds, well above what the method reaches (seeds 1-3: 70 % < 2.1 cm, 90 %
+    // < 3.4 cm, end drift < 8 cm, ATE < 4 cm) and well below what the paper's detector
+    // times without a second filter pass give (seed 1: 12 cm, 31 cm, 3.5 m, 0.72 m) or an
+    // uncalibrated run (26 cm, 65 cm, 6.5 m, 1.35 m).
+    assert!(eval["p70"].as_f64().is_some_and(|v| v < 0.05), "{eval}");
+    assert!(eval["p90"].as_f64().is_some_and(|v| v < 0.10), "{eval}");
+    assert!(eval["end_drift"].as_f64().is_some_and(|v| v < 0.5), "{eval}");
+    assert!(eval["ate_rmse"].as_f64().is_some_and(|v| v < 0.2), "{eval}");
     eprintln!("kestrel demo took {:.1} s", started.elapsed().as_secs_f64());
 }
 

@@ -1,15 +1,17 @@
 //! The two hot paths on real data: one IMU sample through the estimator (calibration,
 //! Valenti filter, standstill detector, integration, with the standstill corrections the
 //! foot-mounted walk causes), and one LiDAR revolution (eq. 8–9 detector plus projecting
-//! every return with a pose interpolated at its own time).
+//! every return with a pose interpolated at its own time). And what a standstill
+//! transition costs once: filtering and integrating the held samples again.
 //!
 //! `CARGO_TARGET_DIR=... cargo bench -p kestrel-method`
 
 use std::hint::black_box;
 use std::path::PathBuf;
 
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use kestrel_method::integrator::TrajectorySample;
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
+use kestrel_method::filter::{FilterConfig, ValentiFilter};
+use kestrel_method::integrator::{Integrator, IntegratorConfig, TrajectorySample};
 use kestrel_method::projection::{interpolate, point_in_lidar, point_in_world, ProjectionConfig};
 use kestrel_method::standstill::{LidarStandstill, LidarStandstillConfig, StandstillMode};
 use kestrel_method::{Calibration, Estimator, EstimatorConfig};
@@ -89,7 +91,9 @@ fn lidar_scan(c: &mut Criterion) {
             dt_s: 0.0025,
             world_from_body: UnitQuaternion::from_euler_angles(0.0, 0.01 * i as f64, 0.02 * i as f64),
             accel_world_m_s2: Vector3::zeros(),
+            accel_body_m_s2: Vector3::zeros(),
             gyro_body_rad_s: Vector3::zeros(),
+            mag_body_ut: None,
             velocity_m_s: Vector3::new(1.0, 0.0, 0.0),
             position_m: Vector3::new(0.0025 * i as f64, 0.0, 0.0),
             still: false,
@@ -115,5 +119,39 @@ fn lidar_scan(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, imu_sample, lidar_scan);
+/// What a transition costs once: the estimator filters the held samples since the dated
+/// transition again and integrates them again (`filter.refilter_transitions`). 500 samples
+/// of the walk: 2 s at 250 Hz, more than the LiDAR's late start (about 0.7 s) needs.
+fn transition(c: &mut Criterion) {
+    const N: usize = 500;
+    let samples = walk();
+    let mut filter = ValentiFilter::new(FilterConfig::default());
+    let mut integrator = Integrator::new(IntegratorConfig::default(), 9.80665);
+    let mut prev = None;
+    for s in &samples[..=N] {
+        let dt = prev.map_or(0.0, |p: u64| (s.stamp_ns - p) as f64 * 1e-9);
+        prev = Some(s.stamp_ns);
+        let (gyro, accel) = (Vector3::from(s.gyro_rad_s), Vector3::from(s.accel_m_s2));
+        let q = filter.update(&gyro, &accel, None, dt);
+        integrator.push(s.stamp_ns, s.seq, dt, q, &accel, &gyro, None);
+    }
+    let from = *integrator.held().first().expect("held");
+    let mut group = c.benchmark_group("transition");
+    group.throughput(Throughput::Elements(N as u64));
+    group.bench_function("refilter 500 samples (filter + integrate again)", |b| {
+        b.iter_batched_ref(
+            || (integrator.clone(), filter.clone()),
+            |(integrator, filter)| {
+                filter.restore(&from.world_from_body, &from.gyro_body_rad_s);
+                filter.set_moving(true);
+                integrator.reorient_after(from.t_ns, |s| filter.update(&s.gyro_body_rad_s, &s.accel_body_m_s2, s.mag_body_ut.as_ref(), s.dt_s));
+                black_box(integrator.latest().copied())
+            },
+            BatchSize::SmallInput,
+        )
+    });
+    group.finish();
+}
+
+criterion_group!(benches, imu_sample, lidar_scan, transition);
 criterion_main!(benches);

@@ -9,6 +9,16 @@
 //!   corrected trajectory segments (every sample exactly once, in order), and the scans of
 //!   each corrected phase as world points.
 //!
+//! Transitions are decided after the fact (the LiDAR detector knows of a start about 0.3 s
+//! later, of a stop a window later). When one is decided, the IMU dates it
+//! ([`crate::standstill::timing`], modes `lidar` and `both`), and the held samples since
+//! that time are filtered again with the new state's gains and integrated again
+//! (`filter.refilter_transitions`): otherwise the accelerometer would have corrected the
+//! orientation at full gain while a walk already accelerated, and the tilt it caused would
+//! stay for the whole motion phase. That is a few hundred samples once per transition; the
+//! filter then goes on from the state of the newest one. The live pose of a sample is
+//! whatever the estimator knew when it came, so it can jump at a transition.
+//!
 //! Nothing on these paths allocates after [`Estimator::new`]: the phase buffer, the scan
 //! buffer and the output scratch are preallocated (see [`EstimatorConfig`] for their sizes
 //! and [`crate::integrator`] for what happens when a phase outlasts the buffer).
@@ -26,7 +36,7 @@ pub use replay::replay;
 use crate::calibration::{Calibration, CalibrationModel};
 use crate::filter::ValentiFilter;
 use crate::integrator::{Integrator, TrajectorySample};
-use crate::standstill::{StandstillDetector, StandstillMode, Transition};
+use crate::standstill::{StandstillDetector, StandstillMode, Transition, timing};
 use scans::ScanBuffer;
 
 /// Corrected poses are handed to the sink in chunks of at most this many.
@@ -232,7 +242,7 @@ impl Estimator {
             self.integrator.make_room();
             self.emit_ready(sink);
         }
-        let s = *self.integrator.push(t_ns, sample.seq, dt_s, world_from_body, &accel, &gyro);
+        let s = *self.integrator.push(t_ns, sample.seq, dt_s, world_from_body, &accel, &gyro, mag);
         if let Some(tr) = transition.filter(|_| matches!(self.detector.mode(), StandstillMode::Imu | StandstillMode::Both)) {
             self.apply(tr, t_ns, sink);
         }
@@ -241,12 +251,13 @@ impl Estimator {
         }
 
         self.pose_seq += 1;
+        // A transition may have filtered this sample again.
         let latest = self.integrator.latest().copied().unwrap_or(s);
         self.live = Pose {
             stamp_ns: t_ns,
             seq: self.pose_seq,
             imu_seq: sample.seq,
-            world_from_body: wxyz(&world_from_body),
+            world_from_body: wxyz(&latest.world_from_body),
             position_m: latest.position_m.into(),
             velocity_m_s: latest.velocity_m_s.into(),
             source_stamp_ns: 0,
@@ -286,7 +297,11 @@ impl Estimator {
         let source = self.detector.mode().source() as u32;
         match transition {
             Transition::Began { at_ns } => {
+                let at_ns = if self.refines() { timing::refine_stop(self.integrator.open(), at_ns, &self.config.standstill.timing) } else { at_ns };
                 let Some(c) = self.integrator.begin_standstill(at_ns) else { return };
+                if self.config.filter.refilter_transitions {
+                    self.refilter_after(c.stop_ns, false);
+                }
                 self.epoch += 1;
                 self.seen_standstill = true;
                 self.stats.standstills += 1;
@@ -305,9 +320,13 @@ impl Estimator {
                 });
             }
             Transition::Ended { at_ns } => {
+                let at_ns = if self.refines() { timing::refine_start(self.integrator.open(), at_ns, &self.config.standstill.timing) } else { at_ns };
                 let Some(e) = self.integrator.end_standstill(at_ns) else { return };
                 if let Some(b) = e.gyro_bias_rad_s {
                     self.filter.set_gyro_bias_rad_s(b);
+                }
+                if self.config.filter.refilter_transitions {
+                    self.refilter_after(e.moved_ns, true);
                 }
                 self.event_seq += 1;
                 sink.motion(&MotionEvent {
@@ -325,6 +344,26 @@ impl Estimator {
             }
         }
         self.emit_ready(sink);
+    }
+
+    /// Whether the IMU dates the transitions: only those the LiDAR takes part in. The IMU
+    /// detector's own times are the IMU's already, at the thresholds it was given (a foot
+    /// in stance rolls on the ground, which a test against the stance's own noise calls
+    /// motion).
+    fn refines(&self) -> bool {
+        self.config.standstill.timing.refine && matches!(self.detector.mode(), StandstillMode::Lidar | StandstillMode::Both)
+    }
+
+    /// Filters the held samples after the one at `t_ns` again, from that sample's state, as
+    /// `moving` (or still), and integrates them again. The filter ends in the state of the
+    /// newest sample, as if it had known all along. A few hundred samples once per
+    /// transition; allocation-free.
+    fn refilter_after(&mut self, t_ns: u64, moving: bool) {
+        let Some(from) = self.integrator.sample_at(t_ns).copied() else { return };
+        self.filter.restore(&from.world_from_body, &from.gyro_body_rad_s);
+        self.filter.set_moving(moving);
+        let filter = &mut self.filter;
+        self.integrator.reorient_after(t_ns, |s| filter.update(&s.gyro_body_rad_s, &s.accel_body_m_s2, s.mag_body_ut.as_ref(), s.dt_s));
     }
 
     /// Hands the final samples to the sink, then the scan points up to their end.

@@ -75,6 +75,11 @@ pub struct FilterConfig {
     pub steady_gyro_delta_rad_s: f64,
     /// Steady state: each gyro axis within this of its bias, rad/s (ROS: 0.2).
     pub steady_gyro_rad_s: f64,
+    /// When a standstill begins or ends, filter the samples since the time it is dated to
+    /// again, with the gains of the new state (the estimator does this; the detectors
+    /// decide after the fact, and until they do the filter ran with the old state's gains:
+    /// at a start, the accelerometer at full gain while the device already accelerates).
+    pub refilter_transitions: bool,
 }
 
 impl Default for FilterConfig {
@@ -94,6 +99,7 @@ impl Default for FilterConfig {
             steady_accel_tolerance_m_s2: 0.1,
             steady_gyro_delta_rad_s: 0.01,
             steady_gyro_rad_s: 0.2,
+            refilter_transitions: true,
         }
     }
 }
@@ -107,6 +113,7 @@ impl FilterConfig {
             adaptive_gain,
             gain_scaling: GainScaling::PerSample,
             moving_gain_factor: 1.0,
+            refilter_transitions: false,
             ..Self::default()
         }
     }
@@ -309,6 +316,17 @@ impl ValentiFilter {
     /// Replaces the gyro bias (e.g. with one re-estimated at a standstill).
     pub fn set_gyro_bias_rad_s(&mut self, bias: Vector3<f64>) {
         self.gyro_bias_rad_s = [bias.x, bias.y, bias.z];
+    }
+
+    /// Puts the filter back into the state it had after a past sample: that sample's output
+    /// orientation and its (calibrated) rate, which the steady-state test compares with the
+    /// next one. The bias is left as it is. For filtering past samples again once a
+    /// detector has dated a change of state into the past.
+    pub fn restore(&mut self, world_from_body: &UnitQuaternion<f64>, gyro_rad_s: &Vector3<f64>) {
+        let q = world_from_body.quaternion();
+        self.body_from_world = Q { w: q.w, x: -q.i, y: -q.j, z: -q.k };
+        self.gyro_prev_rad_s = [gyro_rad_s.x, gyro_rad_s.y, gyro_rad_s.z];
+        self.initialized = true;
     }
 
     /// The sensor's orientation in the z-up world (what ROS publishes).
@@ -531,6 +549,33 @@ mod tests {
             q = f.update(&Vector3::zeros(), &Vector3::new(0.0, 0.0, 9.81), Some(&m_off), 0.01);
         }
         assert!(angle_deg(&q, &off) < 0.5, "{:?}", q.euler_angles());
+    }
+
+    #[test]
+    fn a_restored_filter_goes_on_as_the_original_did() {
+        let mut f = ValentiFilter::new(FilterConfig::ros(0.02, true, true));
+        let step = |f: &mut ValentiFilter, k: usize| {
+            let t = k as f64 * 0.01;
+            let gyro = Vector3::new(0.3 * t.sin(), 0.1, -0.2 * t.cos());
+            let accel = Vector3::new(0.5 * t.cos(), 0.3, 9.7);
+            (f.update(&gyro, &accel, None, if k == 0 { 0.0 } else { 0.01 }), gyro)
+        };
+        let mut at_50 = None;
+        let mut original = Vec::new();
+        for k in 0..100 {
+            let (q, gyro) = step(&mut f, k);
+            if k == 50 {
+                at_50 = Some((q, gyro, f.gyro_bias_rad_s()));
+            }
+            original.push(q);
+        }
+        let (q, gyro, bias) = at_50.expect("stepped");
+        let mut g = ValentiFilter::new(f.config().clone());
+        g.set_gyro_bias_rad_s(bias);
+        g.restore(&q, &gyro);
+        for k in 51..100 {
+            assert!(angle_deg(&step(&mut g, k).0, &original[k]) < 1e-9, "sample {k}");
+        }
     }
 
     #[test]

@@ -11,7 +11,9 @@
 //!
 //! Detectors decide late: a stop is known only after a window of quiet, motion after a
 //! jolt. Both transitions therefore take the time at which they happened, and the samples
-//! since then are re-integrated under the new state.
+//! since then are re-integrated under the new state; [`Integrator::reorient_after`] also
+//! gives them the orientations the filter finds when it runs over them again under that
+//! state.
 //!
 //! Buffer: the samples since the last final one are held in a buffer preallocated for
 //! `max_phase_samples`. Samples become final (ready to publish, never changed again) when a
@@ -37,7 +39,8 @@ pub struct IntegratorConfig {
     pub reestimate_accel_bias: bool,
     /// Re-estimate biases only from standstills at least this long, s.
     pub bias_min_still_s: f64,
-    /// Still samples this much older than the newest are final, s.
+    /// Still samples this much older than the newest are final, s. Until then a start
+    /// decided late can still be dated among them.
     pub still_final_after_s: f64,
 }
 
@@ -48,7 +51,7 @@ impl Default for IntegratorConfig {
             reestimate_gyro_bias: true,
             reestimate_accel_bias: true,
             bias_min_still_s: 1.0,
-            still_final_after_s: 1.0,
+            still_final_after_s: 2.0,
         }
     }
 }
@@ -82,8 +85,13 @@ pub struct TrajectorySample {
     pub world_from_body: UnitQuaternion<f64>,
     /// Eq. 12: calibrated specific force rotated to the world, minus gravity, m/s².
     pub accel_world_m_s2: Vector3<f64>,
+    /// Calibrated specific force, body frame, m/s² (to date transitions, and to filter the
+    /// sample again under a new state).
+    pub accel_body_m_s2: Vector3<f64>,
     /// Calibrated angular rate, body frame, rad/s (for the bias at standstills).
     pub gyro_body_rad_s: Vector3<f64>,
+    /// The magnetometer reading the filter was given, body frame, µT.
+    pub mag_body_ut: Option<Vector3<f64>>,
     /// Velocity in the world, m/s.
     pub velocity_m_s: Vector3<f64>,
     /// Position in the world, m.
@@ -273,7 +281,9 @@ impl Integrator {
     }
 
     /// Eq. 10–14 for one sample. `dt_s` is the time since the previous sample (0 for the
-    /// first); the caller keeps time increasing.
+    /// first); the caller keeps time increasing. `mag_body_ut` is only kept, for filtering
+    /// the sample again ([`Integrator::reorient_after`]).
+    #[allow(clippy::too_many_arguments)]
     pub fn push(
         &mut self,
         t_ns: u64,
@@ -282,6 +292,7 @@ impl Integrator {
         world_from_body: UnitQuaternion<f64>,
         accel_body_m_s2: &Vector3<f64>,
         gyro_body_rad_s: &Vector3<f64>,
+        mag_body_ut: Option<Vector3<f64>>,
     ) -> &TrajectorySample {
         if self.is_full() {
             // The caller did not release: lose the oldest final samples rather than grow.
@@ -300,7 +311,9 @@ impl Integrator {
             dt_s,
             world_from_body,
             accel_world_m_s2,
+            accel_body_m_s2: *accel_body_m_s2,
             gyro_body_rad_s: *gyro_body_rad_s,
+            mag_body_ut,
             velocity_m_s: Vector3::zeros(),
             position_m: Vector3::zeros(),
             still: self.still,
@@ -329,6 +342,57 @@ impl Integrator {
             s.velocity_m_s = v_prev + a * s.dt_s;
             s.position_m = p_prev + s.velocity_m_s * s.dt_s;
         }
+    }
+
+    /// The samples a transition may still change, oldest first: from the newest final one
+    /// (the anchor the others integrate from) on. Transitions dated before its first sample
+    /// take that sample's time.
+    pub fn open(&self) -> &[TrajectorySample] {
+        &self.buf[self.open_from()..]
+    }
+
+    /// The sample that [`Integrator::reorient_after`] with `t_ns` starts from: the last one
+    /// at or before `t_ns`, but not before [`Integrator::open`].
+    pub fn sample_at(&self, t_ns: u64) -> Option<&TrajectorySample> {
+        (!self.buf.is_empty()).then(|| &self.buf[self.index_at(t_ns, self.open_from())])
+    }
+
+    fn open_from(&self) -> usize {
+        self.anchor.max(self.ready_end.saturating_sub(1)).min(self.buf.len().saturating_sub(1))
+    }
+
+    /// Gives every sample after the last one at or before `t_ns` a new orientation,
+    /// `orient(sample)`, called oldest first, and integrates them again (still samples stay
+    /// still, their bias sums follow). Only samples that are not final change; the raw
+    /// trajectory's state is moved to where the new orientations would have brought it, so
+    /// it goes on from them (what it already gave out stays). Allocation-free.
+    pub fn reorient_after(&mut self, t_ns: u64, mut orient: impl FnMut(&TrajectorySample) -> UnitQuaternion<f64>) {
+        if self.buf.is_empty() {
+            return;
+        }
+        let k = self.index_at(t_ns, self.open_from());
+        let up = Vector3::new(0.0, 0.0, self.gravity_m_s2);
+        // How the raw state would have moved: Σ Δa dt into velocity, and that running sum
+        // times dt into position.
+        let (mut dv_raw, mut dp_raw) = (Vector3::zeros(), Vector3::zeros());
+        for j in k + 1..self.buf.len() {
+            let old = self.buf[j];
+            let q = orient(&old);
+            let mut s = old;
+            s.world_from_body = q;
+            s.accel_world_m_s2 = q * s.accel_body_m_s2 - up;
+            dv_raw += (s.accel_world_m_s2 - old.accel_world_m_s2) * s.dt_s;
+            dp_raw += dv_raw * s.dt_s;
+            let (v_prev, p_prev) = (self.buf[j - 1].velocity_m_s, self.buf[j - 1].position_m);
+            self.step(&mut s, v_prev, p_prev);
+            if s.still {
+                self.sums.add(&old, -1.0);
+                self.sums.add(&s, 1.0);
+            }
+            self.buf[j] = s;
+        }
+        self.raw_velocity_m_s += dv_raw;
+        self.raw_position_m += dp_raw;
     }
 
     /// Index of the last held sample at or before `t_ns`, at least `min`.
@@ -427,7 +491,7 @@ mod tests {
     fn push_accel(i: &mut Integrator, k: u64, accel_world_rel: Vector3<f64>) {
         let a_body = accel_world_rel + Vector3::new(0.0, 0.0, G);
         let dt = if k == 0 { 0.0 } else { DT_NS as f64 * 1e-9 };
-        i.push(k * DT_NS, k, dt, UnitQuaternion::identity(), &a_body, &Vector3::zeros());
+        i.push(k * DT_NS, k, dt, UnitQuaternion::identity(), &a_body, &Vector3::zeros(), None);
     }
 
     #[test]
@@ -491,6 +555,35 @@ mod tests {
         let v = i.latest().expect("held").velocity_m_s;
         assert!((v.x - 0.1).abs() < 1e-9, "10 samples at 1 m/s²: {v}");
         assert!(v.z.abs() < 1e-9, "the bias along gravity is removed: {v}");
+    }
+
+    #[test]
+    fn reorienting_integrates_again_and_moves_the_raw_state_along() {
+        // 1 s at 1 m/s² forward, first integrated with an orientation tilted by 5° (which
+        // turns gravity into a horizontal acceleration), then given the true one.
+        let tilt = UnitQuaternion::from_euler_angles(0.0, 5f64.to_radians(), 0.0);
+        let mut i = Integrator::new(IntegratorConfig::default(), G);
+        let mut truth = Integrator::new(IntegratorConfig::default(), G);
+        for k in 0..=100u64 {
+            let a_body = Vector3::new(if k == 0 { 0.0 } else { 1.0 }, 0.0, G);
+            let dt = if k == 0 { 0.0 } else { DT_NS as f64 * 1e-9 };
+            i.push(k * DT_NS, k, dt, if k <= 20 { UnitQuaternion::identity() } else { tilt }, &a_body, &Vector3::zeros(), None);
+            truth.push(k * DT_NS, k, dt, UnitQuaternion::identity(), &a_body, &Vector3::zeros(), None);
+        }
+        let off = i.latest().expect("held").velocity_m_s;
+        assert!((off - truth.latest().expect("held").velocity_m_s).norm() > 0.5, "{off}");
+        let mut calls = 0;
+        i.reorient_after(20 * DT_NS, |s| {
+            calls += 1;
+            assert!(s.t_ns > 20 * DT_NS);
+            UnitQuaternion::identity()
+        });
+        assert_eq!(calls, 80);
+        for (a, b) in i.held().iter().zip(truth.held()) {
+            assert!((a.velocity_m_s - b.velocity_m_s).norm() < 1e-12 && (a.position_m - b.position_m).norm() < 1e-12);
+        }
+        let ((p, v), (tp, tv)) = (i.raw(), truth.raw());
+        assert!((v - tv).norm() < 1e-12 && (p - tp).norm() < 1e-12, "{p} {v} vs {tp} {tv}");
     }
 
     #[test]

@@ -2,10 +2,11 @@
 //! IMU alone ([`imu`]), or from both together ([`StandstillMode::Both`]: still only while
 //! both say so). [`StandstillDetector`] turns the per-sample verdicts into transitions with
 //! the time the device actually stopped or started to move, which lies before the moment
-//! the detector could tell.
+//! the detector could tell; [`timing`] then dates them more sharply with the IMU.
 
 pub mod imu;
 pub mod lidar;
+pub mod timing;
 
 use kestrel_types::{LidarScan, StandstillSource};
 use nalgebra::Vector3;
@@ -13,6 +14,7 @@ use serde::{Deserialize, Serialize};
 
 pub use imu::{ImuStandstill, ImuStandstillConfig};
 pub use lidar::{LidarStandstill, LidarStandstillConfig};
+pub use timing::TimingConfig;
 
 /// Which detector decides.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -47,11 +49,18 @@ pub struct StandstillConfig {
     pub lidar: LidarStandstillConfig,
     /// The IMU detector.
     pub imu: ImuStandstillConfig,
+    /// Dating the deciding detector's transitions with the IMU.
+    pub timing: TimingConfig,
 }
 
 impl Default for StandstillConfig {
     fn default() -> Self {
-        Self { mode: StandstillMode::Lidar, lidar: LidarStandstillConfig::default(), imu: ImuStandstillConfig::default() }
+        Self {
+            mode: StandstillMode::Lidar,
+            lidar: LidarStandstillConfig::default(),
+            imu: ImuStandstillConfig::default(),
+            timing: TimingConfig::default(),
+        }
     }
 }
 

@@ -96,6 +96,14 @@ pub struct Args {
     /// LiDAR standstill: revolutions i.
     #[arg(long = "lidar-revolutions", value_name = "I")]
     lidar_revolutions: Option<usize>,
+    /// Date the LiDAR's standstill begin and end with the IMU (true/false; false: the
+    /// detector's own times, as in the paper).
+    #[arg(long = "refine-timing", value_name = "BOOL")]
+    refine_timing: Option<bool>,
+    /// Filter the samples since a transition's time again with the new state's gains
+    /// (true/false; false: as in the paper).
+    #[arg(long = "refilter", value_name = "BOOL")]
+    refilter: Option<bool>,
 }
 
 /// The `[estimator]` section of `path`, or the defaults.
@@ -144,6 +152,12 @@ impl Args {
         set(&mut c.standstill.lidar.threshold, self.lidar_threshold);
         if let Some(v) = self.lidar_revolutions {
             c.standstill.lidar.revolutions = v;
+        }
+        if let Some(v) = self.refine_timing {
+            c.standstill.timing.refine = v;
+        }
+        if let Some(v) = self.refilter {
+            c.filter.refilter_transitions = v;
         }
     }
 }
@@ -297,6 +311,8 @@ mod tests {
             lidar_epsilon: None,
             lidar_threshold: None,
             lidar_revolutions: None,
+            refine_timing: None,
+            refilter: None,
         };
         run(args, None).expect("processes");
         for name in ["trajectory.csv", "trajectory_raw.csv"] {

@@ -105,6 +105,9 @@ impl EstimatorConfig {
         if let Some(k) = self.standstill.imu.invalid_key() {
             return Err(bad("standstill.imu", k));
         }
+        if let Some(k) = self.standstill.timing.invalid_key() {
+            return Err(bad("standstill.timing", k));
+        }
         if let Some(k) = self.integrator.invalid_key() {
             return Err(bad("integrator", k));
         }

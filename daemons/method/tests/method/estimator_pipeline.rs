@@ -46,11 +46,16 @@ fn lidar_mode_corrects_between_real_standstills_and_places_every_scan() {
     assert_eq!(sink.events[0].event_kind(), Some(MotionEventKind::StandstillBegan));
     assert_eq!(sink.events[1].event_kind(), Some(MotionEventKind::StandstillEnded));
     assert_eq!(sink.events[2].event_kind(), Some(MotionEventKind::StandstillBegan));
+    // The IMU dates both transitions (standstill.timing): the synthetic IMU starts swaying
+    // at `moved_from_ns` (its acceleration passes the 0.06 m/s² departure limit 77 ms
+    // later) and stops at the end of scan 333, a revolution after the scans stopped changing.
     let end = &sink.events[1];
-    assert!(end.event_time_ns >= moved_from_ns - 200_000_000 && end.event_time_ns < moved_from_ns + 500_000_000, "{kinds:?}");
+    assert!(end.event_time_ns >= moved_from_ns && end.event_time_ns < moved_from_ns + 100_000_000, "{kinds:?}");
     let stop = &sink.events[2];
+    let imu_stop_ns = scans[333].stamp_ns + scans[333].duration_ns;
     assert!(stop.event_time_ns.abs_diff(stop_ns) < 300_000_000, "stopped at {} vs {}", stop.event_time_ns, stop_ns);
-    assert!(stop.stamp_ns > stop.event_time_ns + 900_000_000, "decided a window later");
+    assert!(stop.event_time_ns.abs_diff(imu_stop_ns) < 10_000_000, "IMU stopped at {imu_stop_ns}, dated {}", stop.event_time_ns);
+    assert!(stop.stamp_ns > stop.event_time_ns + 800_000_000, "decided a window later");
     assert!(stop.phase_samples > 10_000, "k = {}", stop.phase_samples);
 
     // Corrected: every sample once, in order, at rest at the stop.
