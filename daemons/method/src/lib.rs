@@ -6,7 +6,7 @@
 //! - [`filter`]: the Valenti et al. 2015 complementary orientation filter, numerically the
 //!   ROS `imu_complementary_filter`.
 //! - [`standstill`]: when the device is at rest, from LiDAR scans (eq. 8–9), from the IMU, or
-//!   from both.
+//!   from both; and the IMU's sharper dating of the stops and starts the LiDAR decides.
 //! - [`integrator`]: gravity-free double integration with retroactive drift removal at each
 //!   standstill (eq. 10–15), keeping the raw and the corrected trajectory.
 //! - [`projection`]: scan points into the world at each point's own time (eq. 16–17).
