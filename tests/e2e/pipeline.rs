@@ -135,7 +135,25 @@ fn a_killed_lidar_daemon_is_restarted_and_the_pose_never_stops() {
     assert!(scan["seq"].as_u64().is_some_and(|s| s < 100), "{scan}");
     let log = supervisor.stderr();
     assert!(log.contains("kestrel-lidar was killed by signal 9; restarting"), "{log}");
-    drop(supervisor);
+    let mut supervisor = supervisor;
+    supervisor.signal(libc::SIGINT);
+    assert!(supervisor.wait_timeout(Duration::from_secs(30)).is_some_and(|s| s.success()), "{}", supervisor.stderr());
+}
+
+#[test]
+fn daemons_stop_when_their_supervisor_is_killed() {
+    let dir = scratch_dir("pipeline_orphans");
+    let config = pipeline_configs(&dir, &unique_prefix("pipeline_orphans"));
+    let mut supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run"));
+    let daemons = || -> usize {
+        let (_, out, _) = run(Command::new("pgrep").arg("-f").arg(format!("kestrel-[a-z]+ --config {}/", dir.display())));
+        out.lines().count()
+    };
+    assert!(wait_for(Duration::from_secs(20), || (daemons() == 5).then_some(())).is_some(), "{}", supervisor.stderr());
+    supervisor.kill9();
+    // The kernel tells every daemon (PR_SET_PDEATHSIG); each stops as on SIGTERM.
+    let gone = wait_for(Duration::from_secs(15), || (daemons() == 0).then_some(()));
+    assert!(gone.is_some(), "{} daemons outlived their supervisor", daemons());
 }
 
 #[test]

@@ -243,7 +243,7 @@ pub fn run(args: Args) -> Result<()> {
         let _ = writeln!(t, "| {label} | {} | {} | {paper} |", cm(f(&eval, key)), cm(f(&uncal, key)));
     }
     let _ = writeln!(t, "| end-point drift, with LiDAR drift removal | {} | {} | – |", m(f(&eval, "end_drift")), m(f(&uncal, "end_drift")));
-    let _ = writeln!(t, "| end-point drift, IMU only | {} | – | – |", m(raw.as_ref().and_then(|r| f(r, "end_drift"))));
+    let _ = writeln!(t, "| end-point drift, without drift removal | {} | – | – |", m(raw.as_ref().and_then(|r| f(r, "end_drift"))));
     let _ = writeln!(t, "| trajectory error (ATE RMSE), with drift removal | {} | {} | – |", m(f(&eval, "ate_rmse")), m(f(&uncal, "ate_rmse")));
     let fig = |v: Option<(f64, f64)>| v.map_or_else(|| "–".into(), |(a, b)| format!("{a:.3} ± {b:.3} m/s²"));
     let _ = writeln!(t, "| \\|a\\| at rest, before calibration | {} | | 9.846 ± 0.509 m/s² |", fig(before));

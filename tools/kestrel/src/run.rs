@@ -116,6 +116,17 @@ fn spawn(d: &mut Supervised) -> Result<()> {
     // Own process group: a Ctrl-C on the terminal reaches the supervisor only, which then
     // stops the daemons in order.
     std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+    // And if the supervisor itself is killed (SIGKILL, a crash), the kernel sends each
+    // daemon SIGTERM: no orphaned pipeline keeps running unsupervised.
+    // SAFETY: prctl is async-signal-safe and touches nothing of the parent's memory.
+    unsafe {
+        std::os::unix::process::CommandExt::pre_exec(&mut cmd, || {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
     cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
     let mut child = cmd.spawn().with_context(|| format!("starting {}", d.program.display()))?;
     for stream in [child.stdout.take().map(|s| Box::new(s) as Box<dyn std::io::Read + Send>), child.stderr.take().map(|s| Box::new(s) as _)]
