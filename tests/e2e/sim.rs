@@ -243,11 +243,11 @@ fn calibration_arrays(path: &Path) -> Vec<(String, Vec<f64>)> {
         let line = line.split('#').next().unwrap_or("").trim();
         if let Some(name) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
             section = name.to_string();
-        } else if let Some((key, value)) = line.split_once('=') {
-            if let Some(list) = value.trim().strip_prefix('[').and_then(|v| v.strip_suffix(']')) {
-                let values = list.split(',').map(|x| x.trim().parse().expect("number")).collect();
-                out.push((format!("{section}.{}", key.trim()), values));
-            }
+        } else if let Some((key, value)) = line.split_once('=')
+            && let Some(list) = value.trim().strip_prefix('[').and_then(|v| v.strip_suffix(']'))
+        {
+            let values = list.split(',').map(|x| x.trim().parse().expect("number")).collect();
+            out.push((format!("{section}.{}", key.trim()), values));
         }
     }
     out

@@ -5,47 +5,17 @@
 //! - [`acquire`]: the loop that publishes what a source yields with per-publisher `seq`
 //!   (lossy: a stuck consumer never stalls acquisition), a `Health` about once a second, the
 //!   systemd watchdog, until SIGINT/SIGTERM;
-//! - [`sim::SimSource`] and [`replay::ReplaySource`]: the two sources that are not devices.
+//! - [`sim::SimSource`] and [`replay::ReplaySource`]: the two sources that are not devices;
+//! - [`config`]: the configuration sections and command-line options both daemons have.
 //!
-//! Not for: parsing or device links (`kestrel-drivers`), the daemons' configuration.
+//! Not for: parsing or device links (`kestrel-drivers`), a sensor's own settings.
 
 mod acquire;
+pub mod config;
 pub mod replay;
 pub mod sim;
 mod source;
 
 pub use acquire::{Acquired, acquire};
+pub use config::{HealthConfig, SharedSections, SourceOverrides};
 pub use source::{Source, SourceStatus};
-
-use kestrel_runtime::config::{Invalid, check_range};
-
-/// Checks the `[sim]` and `[replay]` sections both daemons have; `replay_selected` when
-/// `source = "replay"` (which needs a file).
-pub fn validate_sources(sim: &sim::LiveSimConfig, replay: &replay::ReplayConfig, replay_selected: bool) -> Result<(), Invalid> {
-    if sim.scenario.parse::<kestrel_sim::ScenarioName>().is_err() {
-        return Err(Invalid::new("sim.scenario", format!("unknown scenario `{}` (loop, corridor, static-poses)", sim.scenario)));
-    }
-    check_range("replay.rate", replay.rate, 0.01, 1000.0)?;
-    if replay_selected && replay.file.as_os_str().is_empty() {
-        return Err(Invalid::new("replay.file", "is needed with source = \"replay\""));
-    }
-    Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn source_sections_name_their_bad_keys() {
-        let sim = sim::LiveSimConfig::default();
-        let replay = replay::ReplayConfig::default();
-        assert!(validate_sources(&sim, &replay, false).is_ok());
-        let bad_sim = sim::LiveSimConfig { scenario: "maze".into(), ..sim.clone() };
-        let e = validate_sources(&bad_sim, &replay, false).expect_err("scenario");
-        assert!(e.key == "sim.scenario" && e.message.contains("maze"), "{e:?}");
-        assert_eq!(validate_sources(&sim, &replay, true).expect_err("file").key, "replay.file");
-        let fast = replay::ReplayConfig { rate: 0.0, ..replay };
-        assert_eq!(validate_sources(&sim, &fast, false).expect_err("rate").key, "replay.rate");
-    }
-}

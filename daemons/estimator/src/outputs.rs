@@ -106,10 +106,10 @@ impl EstimatorSink for Outputs {
 
     fn corrected(&mut self, poses: &[Pose]) {
         self.pending.extend_from_slice(poses);
-        if self.pending.len() >= 4 * POSE_CHUNK {
-            if let Err(e) = self.publish_chunks(false) {
-                self.error.get_or_insert(e);
-            }
+        if self.pending.len() >= 4 * POSE_CHUNK
+            && let Err(e) = self.publish_chunks(false)
+        {
+            self.error.get_or_insert(e);
         }
     }
 

@@ -1,7 +1,6 @@
 //! `kestrel-imu`'s configuration (`config/imu.toml`) and command line.
 
-use std::path::PathBuf;
-
+use kestrel_acquisition::{HealthConfig, SharedSections, SourceOverrides};
 use kestrel_drivers::mavlink_imu::MavlinkConfig;
 use kestrel_drivers::serial::SerialConfig;
 use kestrel_drivers::witmotion::WitmotionConfig;
@@ -68,20 +67,6 @@ impl Default for PhidgetsConfig {
     }
 }
 
-/// Health reporting.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct HealthConfig {
-    /// Interval of `imu/health` reports, ms.
-    pub period_ms: u64,
-}
-
-impl Default for HealthConfig {
-    fn default() -> Self {
-        Self { period_ms: 1000 }
-    }
-}
-
 /// The whole configuration file; every key has a default.
 #[derive(Debug, Clone, PartialEq, Default, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -116,10 +101,14 @@ impl ImuConfig {
 impl Validate for ImuConfig {
     fn validate(&self) -> Result<(), Invalid> {
         self.bus.validate()?;
-        if self.serial.baud != 0 {
-            check_range("serial.baud", self.serial.baud, 1200, 4_000_000)?;
+        SharedSections {
+            serial: &self.serial,
+            sim: &self.sim,
+            replay: &self.replay,
+            health: &self.health,
+            replay_selected: self.source == SourceKind::Replay,
         }
-        check_range("serial.silence_timeout_ms", self.serial.silence_timeout_ms, 100, 600_000)?;
+        .validate()?;
         check_range("witmotion.accel_range_g", self.witmotion.accel_range_g, 0.5, 64.0)?;
         check_range("witmotion.gyro_range_dps", self.witmotion.gyro_range_dps, 10.0, 10_000.0)?;
         for (key, v) in [
@@ -133,8 +122,7 @@ impl Validate for ImuConfig {
         }
         check_range("phidgets.sample_period_ms", self.phidgets.sample_period_ms, 0.5, 1000.0)?;
         check_range("phidgets.silence_timeout_ms", self.phidgets.silence_timeout_ms, 100, 600_000)?;
-        kestrel_acquisition::validate_sources(&self.sim, &self.replay, self.source == SourceKind::Replay)?;
-        check_range("health.period_ms", self.health.period_ms, 50, 60_000)
+        Ok(())
     }
 }
 
@@ -148,29 +136,14 @@ impl DaemonConfig for ImuConfig {
 /// imu/health. The options below override the configuration file.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct Cli {
-    /// The IMU to read (overrides `source`).
-    #[arg(long, value_enum, value_name = "NAME")]
-    pub source: Option<SourceKind>,
-    /// Serial port (overrides `serial.port`).
-    #[arg(long, value_name = "PATH")]
-    pub port: Option<PathBuf>,
-    /// Baud rate (overrides `serial.baud`).
-    #[arg(long, value_name = "BAUD", value_parser = clap::value_parser!(u32).range(1200..=4_000_000))]
-    pub baud: Option<u32>,
+    #[command(flatten)]
+    pub overrides: SourceOverrides<SourceKind>,
 }
 
 impl Cli {
     /// Writes the overrides into `config`.
     pub fn apply(&self, config: &mut ImuConfig) {
-        if let Some(s) = self.source {
-            config.source = s;
-        }
-        if let Some(p) = &self.port {
-            config.serial.port = p.clone();
-        }
-        if let Some(b) = self.baud {
-            config.serial.baud = b;
-        }
+        self.overrides.apply(&mut config.source, &mut config.serial);
     }
 }
 
@@ -199,7 +172,7 @@ mod tests {
     #[test]
     fn the_command_line_overrides_the_file() {
         let mut c = ImuConfig::default();
-        Cli { source: Some(SourceKind::Mavlink), port: Some("/dev/ttyACM0".into()), baud: Some(921_600) }.apply(&mut c);
+        Cli { overrides: SourceOverrides { source: Some(SourceKind::Mavlink), port: Some("/dev/ttyACM0".into()), baud: Some(921_600) } }.apply(&mut c);
         assert_eq!(c.source, SourceKind::Mavlink);
         assert_eq!(c.baud(), 921_600);
     }

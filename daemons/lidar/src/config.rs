@@ -1,7 +1,6 @@
 //! `kestrel-lidar`'s configuration (`config/lidar.toml`) and command line.
 
-use std::path::PathBuf;
-
+use kestrel_acquisition::{HealthConfig, SharedSections, SourceOverrides};
 use kestrel_drivers::ld06::Ld06Config;
 use kestrel_drivers::serial::SerialConfig;
 use kestrel_drivers::ydlidar::YdlidarConfig;
@@ -45,20 +44,6 @@ impl SourceKind {
     }
 }
 
-/// Health reporting.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct HealthConfig {
-    /// Interval of `lidar/health` reports, ms.
-    pub period_ms: u64,
-}
-
-impl Default for HealthConfig {
-    fn default() -> Self {
-        Self { period_ms: 1000 }
-    }
-}
-
 /// The whole configuration file; every key has a default.
 #[derive(Debug, Clone, PartialEq, Default, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -91,14 +76,17 @@ impl LidarConfig {
 impl Validate for LidarConfig {
     fn validate(&self) -> Result<(), Invalid> {
         self.bus.validate()?;
-        if self.serial.baud != 0 {
-            check_range("serial.baud", self.serial.baud, 1200, 4_000_000)?;
+        SharedSections {
+            serial: &self.serial,
+            sim: &self.sim,
+            replay: &self.replay,
+            health: &self.health,
+            replay_selected: self.source == SourceKind::Replay,
         }
-        check_range("serial.silence_timeout_ms", self.serial.silence_timeout_ms, 100, 600_000)?;
+        .validate()?;
         check_range("ydlidar.sample_rate_hz", self.ydlidar.sample_rate_hz, 100.0, 100_000.0)?;
         check_range("ld06.sample_rate_hz", self.ld06.sample_rate_hz, 100.0, 100_000.0)?;
-        kestrel_acquisition::validate_sources(&self.sim, &self.replay, self.source == SourceKind::Replay)?;
-        check_range("health.period_ms", self.health.period_ms, 50, 60_000)
+        Ok(())
     }
 }
 
@@ -112,36 +100,21 @@ impl DaemonConfig for LidarConfig {
 /// health on lidar/health. The options below override the configuration file.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct Cli {
-    /// The LiDAR to read (overrides `source`).
-    #[arg(long, value_enum, value_name = "NAME")]
-    pub source: Option<SourceKind>,
-    /// Serial port (overrides `serial.port`).
-    #[arg(long, value_name = "PATH")]
-    pub port: Option<PathBuf>,
-    /// Baud rate (overrides `serial.baud`).
-    #[arg(long, value_name = "BAUD", value_parser = clap::value_parser!(u32).range(1200..=4_000_000))]
-    pub baud: Option<u32>,
+    #[command(flatten)]
+    pub overrides: SourceOverrides<SourceKind>,
 }
 
 impl Cli {
     /// Writes the overrides into `config`.
     pub fn apply(&self, config: &mut LidarConfig) {
-        if let Some(s) = self.source {
-            config.source = s;
-        }
-        if let Some(p) = &self.port {
-            config.serial.port = p.clone();
-        }
-        if let Some(b) = self.baud {
-            config.serial.baud = b;
-        }
+        self.overrides.apply(&mut config.source, &mut config.serial);
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::path::Path;
+    use std::path::{Path, PathBuf};
 
     #[test]
     fn the_shipped_config_file_parses_to_the_defaults() {
@@ -165,7 +138,7 @@ mod tests {
     #[test]
     fn the_command_line_overrides_the_file() {
         let mut c = LidarConfig::default();
-        Cli { source: Some(SourceKind::Ld06), port: Some("/dev/ttyS9".into()), baud: None }.apply(&mut c);
+        Cli { overrides: SourceOverrides { source: Some(SourceKind::Ld06), port: Some("/dev/ttyS9".into()), baud: None } }.apply(&mut c);
         assert_eq!(c.source, SourceKind::Ld06);
         assert_eq!(c.serial.port, PathBuf::from("/dev/ttyS9"));
         assert_eq!(c.baud(), 230_400);

@@ -132,10 +132,10 @@ impl VoxelMap {
         let before = self.voxels.len();
         self.voxels.retain(|_, v| v.last_tick > cut);
         // Never fewer than one slot freed, even if every voxel has the same tick.
-        if self.voxels.len() == before {
-            if let Some(key) = self.voxels.keys().next().copied() {
-                self.voxels.remove(&key);
-            }
+        if self.voxels.len() == before
+            && let Some(key) = self.voxels.keys().next().copied()
+        {
+            self.voxels.remove(&key);
         }
         let evicted = (before - self.voxels.len()) as u64;
         self.stats.evicted += evicted;

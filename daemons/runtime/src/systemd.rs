@@ -61,11 +61,11 @@ impl Systemd {
 
     /// Pings the watchdog when half its interval has passed; call from every loop tick.
     pub fn tick(&mut self) {
-        if let Some(w) = self.watchdog {
-            if self.last_ping.elapsed() >= w / 2 {
-                self.send(&[NotifyState::Watchdog]);
-                self.last_ping = Instant::now();
-            }
+        if let Some(w) = self.watchdog
+            && self.last_ping.elapsed() >= w / 2
+        {
+            self.send(&[NotifyState::Watchdog]);
+            self.last_ping = Instant::now();
         }
     }
 

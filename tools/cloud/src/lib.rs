@@ -281,7 +281,7 @@ mod tests {
         let dir = scratch("ply");
         let path = dir.join("a.ply");
         let points = vec![[1.0, 2.0, 3.0], [-0.5, 0.25, 1e3]];
-        let rgb = vec![[255, 0, 0], [0, 10, 20]];
+        let rgb = [[255, 0, 0], [0, 10, 20]];
         let xyz: Vec<[f32; 3]> = points.iter().map(|p: &[f64; 3]| p.map(|c| c as f32)).collect();
         let (r, g, b): (Vec<u8>, Vec<u8>, Vec<u8>) = (rgb.iter().map(|c: &[u8; 3]| c[0]).collect(), rgb.iter().map(|c| c[1]).collect(), rgb.iter().map(|c| c[2]).collect());
         let columns = [Column::UChar("red", &r), Column::UChar("green", &g), Column::UChar("blue", &b), Column::Float("deviation", &[0.1, 0.2])];

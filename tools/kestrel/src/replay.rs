@@ -101,7 +101,8 @@ fn index(topic: Topic) -> usize {
 }
 
 pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
-    if !args.max && !(args.rate > 0.0 && args.rate.is_finite()) {
+    let rate_ok = args.rate > 0.0 && args.rate.is_finite();
+    if !args.max && !rate_ok {
         bail!("--rate must be a positive number, got {}", args.rate);
     }
     if !(args.give_up_s > 0.0 && args.give_up_s.is_finite()) {
