@@ -181,15 +181,32 @@ fn the_demo_runs_the_live_pipeline_identically_to_kestrel_process() {
 
 #[test]
 fn a_python_consumer_receives_the_live_pose_of_every_imu_sample() {
-    let dir = scratch_dir("python_pose");
-    let prefix = unique_prefix("python_pose");
+    let example = repo_root().join("tools/python/examples/print_pose.py");
+    live_pose_consumer("python_pose", "print_pose.py", |prefix| {
+        let mut c = Command::new(python());
+        c.arg(&example).args(["--prefix", prefix, "--csv", "--count", "400"]);
+        c
+    });
+}
+
+#[test]
+fn the_rust_example_consumer_receives_the_live_pose_of_every_imu_sample() {
+    live_pose_consumer("rust_pose", "examples/print_pose", |prefix| {
+        let mut c = Command::new(bin("examples/print_pose"));
+        c.args(["--prefix", prefix, "--csv", "--count", "400"]);
+        c
+    });
+}
+
+/// Runs a consumer that prints 400 `pose/live` lines as CSV (`seq,imu_seq,stamp_ns,x,y,z,
+/// qw,qx,qy,qz,state`) against a live kestrel-estimator fed 400 IMU samples, and checks it
+/// got the pose of every sample, in order, each with a unit quaternion.
+fn live_pose_consumer(test: &str, name: &str, consumer: impl FnOnce(&str) -> Command) {
+    let dir = scratch_dir(test);
+    let prefix = unique_prefix(test);
     let config = bus_config(&dir, &prefix, "[estimator.standstill]\nmode = \"imu\"\n");
     let _estimator = Proc::spawn("estimator", Command::new(bin("kestrel-estimator")).arg("--config").arg(&config));
-    let example = repo_root().join("tools/python/examples/print_pose.py");
-    let consumer = Proc::spawn(
-        "print_pose.py",
-        Command::new(python()).arg(&example).args(["--prefix", &prefix, "--csv", "--count", "400"]),
-    );
+    let consumer = Proc::spawn(name, &mut consumer(&prefix));
     // The consumer and the estimator are both subscribed before the first sample.
     let ready = wait_for(Duration::from_secs(20), || {
         let (_, out, _) = run(kestrel(&config).args(["list", "--json"]));
@@ -202,11 +219,11 @@ fn a_python_consumer_receives_the_live_pose_of_every_imu_sample() {
         };
         (subs("imu/raw") >= 1 && subs("pose/live") >= 1).then_some(())
     });
-    assert!(ready.is_some(), "python: {}", consumer.stderr());
+    assert!(ready.is_some(), "{name}: {}", consumer.stderr());
     let (status, _, err) = run(kestrel(&config).args(["pub", "imu/raw", "-n", "400", "--rate", "400", "--yaw-rate", "0.3"]));
     assert!(status.success(), "{err}");
     let lines = consumer.lines_until_eof(Duration::from_secs(30));
-    assert_eq!(lines.len(), 400, "python stderr: {}", consumer.stderr());
+    assert_eq!(lines.len(), 400, "{name} stderr: {}", consumer.stderr());
     for (i, line) in lines.iter().enumerate() {
         let f: Vec<&str> = line.split(',').collect();
         assert_eq!(f[1].parse::<u64>().ok(), Some(i as u64), "imu_seq of pose {i}: {line}");
