@@ -198,6 +198,40 @@ fn the_rust_example_consumer_receives_the_live_pose_of_every_imu_sample() {
     });
 }
 
+#[test]
+fn the_c_example_consumer_receives_the_live_pose_of_every_imu_sample() {
+    // libkestrel_client.so and the two headers, compiled as C and as C++ the way a user's
+    // controller would be.
+    let lib = bin("libkestrel_client.so");
+    let lib_dir = lib.parent().expect("target dir").to_path_buf();
+    let dir = scratch_dir("c_pose_build");
+    let root = repo_root();
+    let mut built = Vec::new();
+    for (compiler, lang) in [("gcc", "c"), ("g++", "c++")] {
+        let exe = dir.join(format!("print_pose_{lang}"));
+        let (status, out, err) = run(Command::new(compiler)
+            .args(["-O2", "-Wall", "-Wextra", "-Werror", "-x", lang])
+            .arg(root.join("tools/c-client/examples/print_pose.c"))
+            .arg("-I")
+            .arg(root.join("shared_types/include"))
+            .arg("-I")
+            .arg(root.join("tools/c-client/include"))
+            .arg("-L")
+            .arg(&lib_dir)
+            .arg("-lkestrel_client")
+            .arg(format!("-Wl,-rpath,{}", lib_dir.display()))
+            .arg("-o")
+            .arg(&exe));
+        assert!(status.success(), "{compiler}: {out}{err}");
+        built.push(exe);
+    }
+    live_pose_consumer("c_pose", "print_pose (C)", |prefix| {
+        let mut c = Command::new(&built[0]);
+        c.args(["--prefix", prefix, "--csv", "--count", "400"]);
+        c
+    });
+}
+
 /// Runs a consumer that prints 400 `pose/live` lines as CSV (`seq,imu_seq,stamp_ns,x,y,z,
 /// qw,qx,qy,qz,state`) against a live kestrel-estimator fed 400 IMU samples, and checks it
 /// got the pose of every sample, in order, each with a unit quaternion.

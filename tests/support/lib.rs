@@ -27,7 +27,7 @@ pub fn bin(name: &str) -> PathBuf {
     let path = dir.join(name);
     assert!(
         path.is_file(),
-        "{} is missing: build the binaries first (`cargo build --workspace --release --bins --examples`, as tools/test does)",
+        "{} is missing: build the binaries first (`cargo build --workspace --release --lib --bins --examples`, as tools/test does)",
         path.display()
     );
     path

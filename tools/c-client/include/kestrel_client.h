@@ -1,0 +1,68 @@
+/*
+ * kestrel_client.h: subscribe to kestrel's services from C or C++.
+ *
+ * Link with libkestrel_client.so (built by `cargo build --release -p kestrel-client`, in
+ * target/release/); the payload structs are those of kestrel_types.h. The library opens
+ * iceoryx2 ports with the settings the kestrel daemons use, so it attaches to a running
+ * pipeline; samples are copied into your struct (a kestrel_Pose is 120 bytes).
+ *
+ *   kestrel_subscriber *sub = kestrel_subscriber_open("kestrel", "pose/live");
+ *   if (!sub) { fprintf(stderr, "%s\n", kestrel_last_error()); return 1; }
+ *   kestrel_Pose pose;
+ *   for (;;) {
+ *       if (kestrel_subscriber_wait(sub, 100) < 0) break;
+ *       while (kestrel_subscriber_take(sub, &pose, sizeof pose) == 1) use(&pose);
+ *   }
+ *   kestrel_subscriber_close(sub);
+ *
+ * Topics: "imu/raw" (kestrel_ImuSample), "lidar/scan" (kestrel_LidarScan), "pose/live"
+ * (kestrel_Pose), "motion" (kestrel_MotionEvent), "imu/health" and "lidar/health"
+ * (kestrel_Health). The chunk topics (pose/corrected, points, map) are not offered here.
+ *
+ * A handle belongs to one thread at a time; different handles may be used from different
+ * threads. Errors never abort: functions return NULL or -1 and kestrel_last_error() says why.
+ * See tools/c-client/examples/print_pose.c.
+ */
+#ifndef KESTREL_CLIENT_H
+#define KESTREL_CLIENT_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#include "kestrel_types.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef struct KestrelSubscriber kestrel_subscriber;
+
+/* Opens a subscriber on "<prefix>/<topic>" (prefix NULL: "kestrel"). The publisher need not
+ * exist yet. NULL on failure. */
+kestrel_subscriber *kestrel_subscriber_open(const char *prefix, const char *topic);
+
+/* Bytes of one sample of the topic (sizeof(kestrel_Pose), ...); 0 for NULL. */
+size_t kestrel_subscriber_payload_size(const kestrel_subscriber *sub);
+
+/* Copies the oldest waiting sample into out, whose size must be the payload size:
+ * 1 a sample was copied, 0 none is waiting, -1 error. */
+int kestrel_subscriber_take(kestrel_subscriber *sub, void *out, size_t out_size);
+
+/* Sleeps until a sample may be waiting or timeout_ms passes: 1 woken (or a sample already
+ * waits), 0 timed out, -1 error. Returns early on a signal: check your stop flag. */
+int kestrel_subscriber_wait(kestrel_subscriber *sub, uint32_t timeout_ms);
+
+/* Samples sent by the publishers that this subscriber never received (its seq gaps). */
+uint64_t kestrel_subscriber_missed(const kestrel_subscriber *sub);
+
+/* Closes the subscriber; NULL is allowed. */
+void kestrel_subscriber_close(kestrel_subscriber *sub);
+
+/* This thread's last error message, "" when none. Valid until its next failing call. */
+const char *kestrel_last_error(void);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* KESTREL_CLIENT_H */
