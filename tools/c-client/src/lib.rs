@@ -9,6 +9,9 @@
 //! bytes). A handle belongs to one thread at a time. Every function catches panics, never
 //! unwinds into C, and reports failures through its return value and
 //! [`kestrel_last_error`].
+//!
+//! Not for: publishing, the chunk topics (`pose/corrected`, `points`, `map`), or Rust
+//! programs (they use `kestrel_runtime::Bus` directly).
 
 use std::cell::RefCell;
 use std::ffi::{CStr, CString, c_char, c_int};
