@@ -16,7 +16,8 @@ pub enum WaitMode {
     /// idle, tens of µs of wake-up latency.
     #[default]
     Waitset,
-    /// Spin over the subscribers: lowest latency, one core fully busy. Subscribers opened
+    /// Spin over the subscribers (yielding the CPU on every empty poll): lowest latency, one
+    /// core fully busy unless other threads want it. Subscribers opened
     /// for it take no wake-ups, so a dead publisher is not announced.
     BusyPoll,
 }
@@ -157,7 +158,11 @@ fn run_busy_poll<E: From<BusError>>(
             }
         }
         if !any {
-            core::hint::spin_loop();
+            // Not a bare spin: on a companion computer with fewer free cores than spinning
+            // threads, the publisher we wait for must get the CPU. `kestrel bench`, six
+            // alternating runs on 2 cores: p99 196 against 305 µs, max 5.0 against 6.5 ms, for
+            // p50 23 against 18 µs. With a core to spare a sched_yield returns in 0.23 µs here.
+            std::thread::yield_now();
         }
     }
 }
