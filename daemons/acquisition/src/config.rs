@@ -44,32 +44,13 @@ impl SharedSections<'_> {
         if self.serial.baud != 0 {
             check_range("serial.baud", self.serial.baud, 1200, 4_000_000)?;
         }
-        check_range(
-            "serial.silence_timeout_ms",
-            self.serial.silence_timeout_ms,
-            100,
-            600_000,
-        )?;
-        if self
-            .sim
-            .scenario
-            .parse::<kestrel_sim::ScenarioName>()
-            .is_err()
-        {
-            return Err(Invalid::new(
-                "sim.scenario",
-                format!(
-                    "unknown scenario `{}` (loop, corridor, static-poses)",
-                    self.sim.scenario
-                ),
-            ));
+        check_range("serial.silence_timeout_ms", self.serial.silence_timeout_ms, 100, 600_000)?;
+        if self.sim.scenario.parse::<kestrel_sim::ScenarioName>().is_err() {
+            return Err(Invalid::new("sim.scenario", format!("unknown scenario `{}` (loop, corridor, static-poses)", self.sim.scenario)));
         }
         check_range("replay.rate", self.replay.rate, 0.01, 1000.0)?;
         if self.replay_selected && self.replay.file.as_os_str().is_empty() {
-            return Err(Invalid::new(
-                "replay.file",
-                "is needed with source = \"replay\"",
-            ));
+            return Err(Invalid::new("replay.file", "is needed with source = \"replay\""));
         }
         check_range("health.period_ms", self.health.period_ms, 50, 60_000)
     }
@@ -109,68 +90,40 @@ impl<K: clap::ValueEnum + Clone + Send + Sync + 'static> SourceOverrides<K> {
 mod tests {
     use super::*;
 
-    fn check(
-        f: impl FnOnce(
-            &mut SerialConfig,
-            &mut LiveSimConfig,
-            &mut ReplayConfig,
-            &mut HealthConfig,
-        ) -> bool,
-    ) -> Result<(), Invalid> {
-        let (mut serial, mut sim, mut replay, mut health) = Default::default();
-        let replay_selected = f(&mut serial, &mut sim, &mut replay, &mut health);
-        SharedSections {
-            serial: &serial,
-            sim: &sim,
-            replay: &replay,
-            health: &health,
-            replay_selected,
+    /// The shared sections as a daemon's file holds them.
+    #[derive(Default)]
+    struct File {
+        serial: SerialConfig,
+        sim: LiveSimConfig,
+        replay: ReplayConfig,
+        health: HealthConfig,
+        replay_selected: bool,
+    }
+
+    impl File {
+        fn check(&self) -> Result<(), Invalid> {
+            let File { serial, sim, replay, health, replay_selected } = self;
+            SharedSections { serial, sim, replay, health, replay_selected: *replay_selected }.validate()
         }
-        .validate()
+    }
+
+    /// The error of a default file changed by `edit`.
+    fn error(edit: impl FnOnce(&mut File)) -> Invalid {
+        let mut file = File::default();
+        edit(&mut file);
+        file.check().expect_err("invalid")
     }
 
     #[test]
     fn shared_sections_name_their_bad_keys() {
-        assert!(check(|_, _, _, _| false).is_ok());
-        let key = |r: Result<(), Invalid>| r.expect_err("invalid").key;
-        let e = check(|_, sim, _, _| {
-            sim.scenario = "maze".into();
-            false
-        })
-        .expect_err("scenario");
-        assert!(
-            e.key == "sim.scenario" && e.message.contains("maze"),
-            "{e:?}"
-        );
-        assert_eq!(key(check(|_, _, _, _| true)), "replay.file");
-        assert_eq!(
-            key(check(|_, _, r, _| {
-                r.rate = 0.0;
-                false
-            })),
-            "replay.rate"
-        );
-        assert_eq!(
-            key(check(|s, _, _, _| {
-                s.baud = 300;
-                false
-            })),
-            "serial.baud"
-        );
-        assert_eq!(
-            key(check(|s, _, _, _| {
-                s.silence_timeout_ms = 5;
-                false
-            })),
-            "serial.silence_timeout_ms"
-        );
-        assert_eq!(
-            key(check(|_, _, _, h| {
-                h.period_ms = 0;
-                false
-            })),
-            "health.period_ms"
-        );
+        assert!(File::default().check().is_ok());
+        let e = error(|f| f.sim.scenario = "maze".into());
+        assert!(e.key == "sim.scenario" && e.message.contains("maze"), "{e:?}");
+        assert_eq!(error(|f| f.replay_selected = true).key, "replay.file");
+        assert_eq!(error(|f| f.replay.rate = 0.0).key, "replay.rate");
+        assert_eq!(error(|f| f.serial.baud = 300).key, "serial.baud");
+        assert_eq!(error(|f| f.serial.silence_timeout_ms = 5).key, "serial.silence_timeout_ms");
+        assert_eq!(error(|f| f.health.period_ms = 0).key, "health.period_ms");
     }
 
     #[derive(Debug, Clone, Copy, PartialEq, Default, clap::ValueEnum)]
@@ -183,20 +136,11 @@ mod tests {
     #[test]
     fn the_command_line_overrides_the_file() {
         let (mut kind, mut serial) = (Kind::A, SerialConfig::default());
-        SourceOverrides {
-            source: Some(Kind::B),
-            port: Some("/dev/ttyS9".into()),
-            baud: None,
-        }
-        .apply(&mut kind, &mut serial);
+        SourceOverrides { source: Some(Kind::B), port: Some("/dev/ttyS9".into()), baud: None }.apply(&mut kind, &mut serial);
         assert_eq!(kind, Kind::B);
         assert_eq!(serial.port, PathBuf::from("/dev/ttyS9"));
         assert_eq!(serial.baud, SerialConfig::default().baud);
-        SourceOverrides::<Kind> {
-            baud: Some(921_600),
-            ..Default::default()
-        }
-        .apply(&mut kind, &mut serial);
+        SourceOverrides::<Kind> { baud: Some(921_600), ..Default::default() }.apply(&mut kind, &mut serial);
         assert_eq!((kind, serial.baud), (Kind::B, 921_600));
     }
 }
