@@ -230,6 +230,20 @@ fn the_c_example_consumer_receives_the_live_pose_of_every_imu_sample() {
         c.args(["--prefix", prefix, "--csv", "--count", "400"]);
         c
     });
+
+    // Ctrl-C while it waits for a pipeline that is not there: a clean exit, not an error.
+    let prefix = unique_prefix("c_pose_idle");
+    let config = bus_config(&dir, &prefix, "");
+    let mut idle = Proc::spawn("print_pose (C, idle)", Command::new(&built[0]).args(["--prefix", &prefix]));
+    let waiting = wait_for(Duration::from_secs(10), || {
+        let (_, out, _) = run(kestrel(&config).args(["list", "--json"]));
+        out.contains(&format!("{prefix}/pose/live")).then_some(())
+    });
+    assert!(waiting.is_some(), "{}", idle.stderr());
+    idle.signal(libc::SIGINT);
+    let status = idle.wait_timeout(Duration::from_secs(5));
+    assert!(status.is_some_and(|s| s.success()), "{status:?}: {}", idle.stderr());
+    assert_eq!(idle.stderr().trim(), "0 poses printed; 0 missed");
 }
 
 /// Runs a consumer that prints 400 `pose/live` lines as CSV (`seq,imu_seq,stamp_ns,x,y,z,

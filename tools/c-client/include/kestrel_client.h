@@ -49,7 +49,7 @@ size_t kestrel_subscriber_payload_size(const kestrel_subscriber *sub);
 int kestrel_subscriber_take(kestrel_subscriber *sub, void *out, size_t out_size);
 
 /* Sleeps until a sample may be waiting or timeout_ms passes: 1 woken (or a sample already
- * waits), 0 timed out, -1 error. Returns early on a signal: check your stop flag. */
+ * waits), 0 timed out or interrupted by a signal (check your stop flag), -1 error. */
 int kestrel_subscriber_wait(kestrel_subscriber *sub, uint32_t timeout_ms);
 
 /* Samples sent by the publishers that this subscriber never received (its seq gaps). */

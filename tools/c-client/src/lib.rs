@@ -18,6 +18,7 @@ use std::ffi::{CStr, CString, c_char, c_int};
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::time::Duration;
 
+use iceoryx2::port::listener::ListenerWaitError;
 use iceoryx2::prelude::ZeroCopySend;
 use kestrel_runtime::bus::{Bus, BusError, Subscriber, Wakeable};
 use kestrel_types::{Health, ImuSample, LidarScan, MotionEvent, Pose, Stamped, Topic, TopicKind};
@@ -160,8 +161,8 @@ pub unsafe extern "C" fn kestrel_subscriber_take(sub: *mut KestrelSubscriber, ou
 }
 
 /// Sleeps until a sample may be waiting or `timeout_ms` passes: 1 woken (or a sample
-/// already waits), 0 timed out, -1 error. Returns early on a signal (EINTR): check your
-/// stop flag and call again.
+/// already waits), 0 timed out or interrupted by a signal (check your stop flag and call
+/// again), -1 error.
 ///
 /// # Safety
 /// `sub` is an open handle.
@@ -174,8 +175,12 @@ pub unsafe extern "C" fn kestrel_subscriber_wait(sub: *mut KestrelSubscriber, ti
                 return Ok(1);
             }
             let listener = s.listener().ok_or("this subscriber has no listener")?;
-            let woken = listener.timed_wait(|_| {}, Duration::from_millis(timeout_ms.into())).map_err(|e| format!("waiting: {e:?}"))?;
-            Ok(c_int::from(woken > 0 || s.has_samples()))
+            match listener.timed_wait(|_| {}, Duration::from_millis(timeout_ms.into())) {
+                Ok(woken) => Ok(c_int::from(woken > 0 || s.has_samples())),
+                // A signal (the caller's Ctrl-C handler) ends the wait early: not an error.
+                Err(ListenerWaitError::InterruptSignal) => Ok(c_int::from(s.has_samples())),
+                Err(e) => Err(format!("waiting: {e:?}")),
+            }
         })
     })
 }
