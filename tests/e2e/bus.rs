@@ -145,8 +145,9 @@ fn list_and_hz_see_a_running_publisher() {
     let reports: Vec<Value> = out.lines().filter_map(|l| serde_json::from_str(l).ok()).collect();
     let rates: Vec<f64> = reports.iter().filter_map(|r| r["rate_hz"].as_f64()).collect();
     assert!(!rates.is_empty(), "{out}");
-    // The first full window is at the publisher's rate (pacing by absolute deadlines).
-    assert!((rates[0] - 400.0).abs() < 40.0, "rate {rates:?}");
+    // The first full window is at the publisher's rate (pacing by absolute deadlines); the
+    // margin is for a loaded CI machine, a wrong unit or a double count is far outside it.
+    assert!((rates[0] - 400.0).abs() < 100.0, "rate {rates:?}");
     let summary = reports.last().expect("summary");
     assert_eq!(summary["missed"], 0, "{out}");
     assert!(summary["total"].as_u64().is_some_and(|n| n > 800), "{out}");

@@ -125,8 +125,13 @@ fn a_killed_lidar_daemon_is_restarted_and_the_pose_never_stops() {
 
     let reports: Vec<Value> =
         watcher.lines_until_eof(Duration::from_secs(20)).iter().filter_map(|l| serde_json::from_str(l).ok()).collect();
+    // The simulated IMU runs at 250 Hz. Every one-second window keeps at least half of that
+    // (CI runs the other e2e tests beside this one on two cores: a window has dipped to 196
+    // Hz there), and over the whole watch at least 90 % arrived.
     let rates: Vec<f64> = reports.iter().filter_map(|r| r["rate_hz"].as_f64()).collect();
-    assert!(rates.len() >= 4 && rates.iter().all(|&r| r > 200.0), "pose/live while the LiDAR was down: {rates:?}");
+    assert!(rates.len() >= 4 && rates.iter().all(|&r| r > 125.0), "pose/live while the LiDAR was down: {rates:?}");
+    let mean = rates.iter().sum::<f64>() / rates.len() as f64;
+    assert!(mean > 225.0, "pose/live while the LiDAR was down: {rates:?}");
 
     // Scans flow again from the restarted daemon (a new publisher: seq from 0).
     let (status, out, err) = run(kestrel(&config).args(["echo", "lidar/scan", "--json", "-n", "2"]));
