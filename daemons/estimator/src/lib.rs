@@ -92,6 +92,7 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
     ctx.systemd.ready();
     let systemd = &mut ctx.systemd;
     let sources: [&dyn Wakeable; 2] = [&imu, &scans];
+    let mut drops = DropLog::default();
     let mut input = Input { imu: &imu, scans: &scans, queue: &mut queue, rejected: 0 };
     let exit = receive::run::<BoxError>(&sources, config.bus.wait, tick, |wake| {
         match wake {
@@ -102,6 +103,7 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
                 // A LiDAR without IMU samples: do not hold its scans forever.
                 input.queue.release_stale(&mut estimator, &mut outputs);
                 outputs.flush_all()?;
+                drops.check(outputs.dropped());
             }
         }
         Ok(Flow::Continue)
@@ -127,5 +129,28 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
         late_scans = queue.late(),
         "estimator finished"
     );
+    let [live, motion, corrected, points] = outputs.dropped();
+    if live + motion + corrected + points > 0 {
+        tracing::warn!(live, motion, corrected, points, "outputs not delivered to some subscriber (full, or gave up)");
+    }
     flushed.map_err(|e: BusError| e.into())
+}
+
+/// Warns when outputs were not delivered, at most once a second, with the totals.
+#[derive(Default)]
+struct DropLog {
+    reported: [u64; 4],
+    last: Option<std::time::Instant>,
+}
+
+impl DropLog {
+    fn check(&mut self, now: [u64; 4]) {
+        if now == self.reported || self.last.is_some_and(|t| t.elapsed() < std::time::Duration::from_secs(1)) {
+            return;
+        }
+        let [live, motion, corrected, points] = now;
+        tracing::warn!(live, motion, corrected, points, "outputs not delivered to some subscriber (full, or gave up) so far");
+        self.reported = now;
+        self.last = Some(std::time::Instant::now());
+    }
 }

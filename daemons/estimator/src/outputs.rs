@@ -50,6 +50,13 @@ impl Outputs {
         self.take_error()
     }
 
+    /// Samples not delivered to some subscriber, per output: `[pose/live, motion,
+    /// pose/corrected, points]` (lossy delivery to a full subscriber, or a blocked publish
+    /// that gave up).
+    pub fn dropped(&self) -> [u64; 4] {
+        [self.live.dropped(), self.motion.dropped(), self.corrected.dropped(), self.points.dropped()]
+    }
+
     fn take_error(&mut self) -> Result<(), BusError> {
         match self.error.take() {
             Some(e) => Err(e),

@@ -90,13 +90,19 @@ pub enum Delivery {
     /// a stuck consumer must never stall acquisition). The subscriber sees a `seq` gap.
     Lossy,
     /// Wait until the subscriber has room (replay, offline runs: nothing may be lost); a
-    /// subscriber that takes no sample for `give_up_after` is skipped and counted, and a
-    /// shutdown request ends the wait.
+    /// subscriber that takes no sample for `give_up_after` is skipped and counted. After a
+    /// shutdown request a daemon still delivers what it drains for [`STOP_DRAIN`], then
+    /// stops waiting.
     Blocking {
         /// How long one subscriber may hold up a publish.
         give_up_after: Duration,
     },
 }
+
+/// How long after a stop request blocked publishes keep waiting for their subscribers: a
+/// daemon that drains its input at a stop (the estimator after a replay) hands the rest to
+/// recorder and mapper, which stop after it, yet a stuck subscriber cannot hold the stop up.
+pub const STOP_DRAIN: Duration = Duration::from_millis(500);
 
 /// Sets the backpressure strategy and a handler that counts what could not be delivered.
 macro_rules! with_delivery {
@@ -112,7 +118,8 @@ macro_rules! with_delivery {
             Delivery::Blocking { give_up_after } => $builder
                 .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
                 .set_backpressure_handler(move |info: &iceoryx2::port::BackpressureInfo| {
-                    if info.elapsed_time >= give_up_after || shutdown::requested() {
+                    let drain_over = shutdown::stopping_for().is_some_and(|t| t >= STOP_DRAIN);
+                    if info.elapsed_time >= give_up_after || drain_over {
                         dropped.fetch_add(1, Ordering::Relaxed);
                         return BackpressureAction::DiscardData;
                     }

@@ -5,11 +5,14 @@
 //! off on every node and wait set, because its flag is consumed by the first reader and a
 //! second loop would never see the request.
 
-use std::sync::Once;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Once, OnceLock};
+use std::time::{Duration, Instant};
 
 static REQUESTED: AtomicBool = AtomicBool::new(false);
 static INSTALL: Once = Once::new();
+/// When this process first saw the request (a signal handler cannot read the clock safely).
+static SEEN_AT: OnceLock<Instant> = OnceLock::new();
 
 /// Installs the SIGINT/SIGTERM handlers (idempotent). After this, the signals no longer
 /// kill the process: they set the latch, and interrupted waits return early.
@@ -30,7 +33,16 @@ pub fn install() {
 
 /// True once SIGINT or SIGTERM arrived, or [`request`] was called.
 pub fn requested() -> bool {
-    REQUESTED.load(Ordering::SeqCst)
+    let requested = REQUESTED.load(Ordering::SeqCst);
+    if requested {
+        SEEN_AT.get_or_init(Instant::now);
+    }
+    requested
+}
+
+/// How long ago this process first saw the stop request; `None` before it.
+pub fn stopping_for() -> Option<Duration> {
+    requested().then(|| SEEN_AT.get().map_or(Duration::ZERO, Instant::elapsed))
 }
 
 /// Asks every loop of this process to finish, as a signal would.
