@@ -45,8 +45,8 @@ impl SharedSections<'_> {
             check_range("serial.baud", self.serial.baud, 1200, 4_000_000)?;
         }
         check_range("serial.silence_timeout_ms", self.serial.silence_timeout_ms, 100, 600_000)?;
-        if self.sim.scenario.parse::<kestrel_sim::ScenarioName>().is_err() {
-            return Err(Invalid::new("sim.scenario", format!("unknown scenario `{}` (loop, corridor, static-poses)", self.sim.scenario)));
+        if let Err(e) = self.sim.scenario.parse::<kestrel_sim::ScenarioName>() {
+            return Err(Invalid::new("sim.scenario", e.to_string()));
         }
         check_range("replay.rate", self.replay.rate, 0.01, 1000.0)?;
         if self.replay_selected && self.replay.file.as_os_str().is_empty() {

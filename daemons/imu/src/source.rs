@@ -23,7 +23,7 @@ pub fn open_source(config: &ImuConfig) -> Result<Box<dyn Source<ImuSample>>, Str
     let serial = || SerialLink::new(config.serial.clone(), baud);
     let clock = ArrivalClock::for_baud(baud);
     Ok(match config.source {
-        SourceKind::Sim => Box::new(SimSource::<LiveImu>::new(&config.sim).map_err(|e| format!("sim.scenario: unknown scenario `{}`", e.0))?),
+        SourceKind::Sim => Box::new(SimSource::<LiveImu>::new(&config.sim).map_err(|e| format!("sim.scenario: {e}"))?),
         SourceKind::Replay => Box::new(ReplaySource::new::<ImuSample>(&config.replay)),
         SourceKind::Witmotion => Box::new(SerialSource::new(name, serial(), WitmotionDecoder::new(config.witmotion, clock))),
         SourceKind::Mavlink => Box::new(SerialSource::new(name, serial(), MavlinkImuDecoder::new(config.mavlink, clock))),
