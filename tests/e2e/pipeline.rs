@@ -145,6 +145,130 @@ fn a_killed_lidar_daemon_is_restarted_and_the_pose_never_stops() {
     assert!(supervisor.wait_timeout(Duration::from_secs(30)).is_some_and(|s| s.success()), "{}", supervisor.stderr());
 }
 
+/// The supervisor's start order (consumers first).
+const START_ORDER: [&str; 5] = ["recorder", "mapper", "estimator", "lidar", "imu"];
+
+/// `kestrel list --json` now: service path (after the prefix) -> (publishers, subscribers).
+fn port_counts(config: &Path) -> std::collections::HashMap<String, (u64, u64)> {
+    let (status, out, err) = run(kestrel(config).args(["list", "--json"]));
+    assert!(status.success(), "kestrel list: {err}");
+    out.lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter_map(|v| {
+            let service = v["service"].as_str()?;
+            let topic = service.split_once('/').map_or(service, |(_, t)| t).to_string();
+            Some((topic, (v["publishers"].as_u64()?, v["subscribers"].as_u64()?)))
+        })
+        .collect()
+}
+
+#[test]
+fn kestrel_run_starts_each_daemon_once_the_one_before_is_ready_and_then_says_ready() {
+    use std::os::unix::net::UnixDatagram;
+    let dir = scratch_dir("pipeline_ready");
+    let config = pipeline_configs(&dir, &unique_prefix("pipeline_ready"));
+    let socket_path = dir.join("notify.sock");
+    let socket = UnixDatagram::bind(&socket_path).expect("bind notify socket");
+    socket.set_read_timeout(Some(Duration::from_secs(30))).expect("timeout");
+    let mut supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run").env("NOTIFY_SOCKET", &socket_path));
+    let mut buf = [0u8; 512];
+    let received = |buf: &mut [u8]| -> String {
+        let n = socket.recv(buf).unwrap_or_else(|e| panic!("no notification from kestrel run ({e}):\n{}", supervisor.stderr()));
+        String::from_utf8_lossy(&buf[..n]).into_owned()
+    };
+    let mut first = received(&mut buf);
+    while !first.contains("READY=1") {
+        first = received(&mut buf);
+    }
+    // At READY every daemon has opened its ports: a consumer started after this sees the
+    // whole pipeline, and no producer published before its consumers subscribed.
+    let counts = port_counts(&config);
+    let at_least = |topic: &str, publishers: u64, subscribers: u64| {
+        let c = counts.get(topic).copied().unwrap_or_default();
+        assert!(c.0 >= publishers && c.1 >= subscribers, "{topic}: {c:?} at READY=1 (want {publishers} pub, {subscribers} sub): {counts:?}");
+    };
+    at_least("imu/raw", 1, 2); // estimator, recorder
+    at_least("lidar/scan", 1, 2);
+    at_least("pose/live", 1, 1); // recorder
+    at_least("points", 1, 2); // mapper, recorder
+    at_least("pose/corrected", 1, 1);
+
+    let log = supervisor.stderr();
+    let at = |needle: &str| log.find(needle).unwrap_or_else(|| panic!("`{needle}` not in the log:\n{log}"));
+    for pair in START_ORDER.windows(2) {
+        assert!(at(&format!("kestrel-{} ready", pair[0])) < at(&format!("started kestrel-{}", pair[1])), "{log}");
+    }
+
+    supervisor.signal(libc::SIGINT);
+    let mut stopping = received(&mut buf);
+    while !stopping.contains("STOPPING=1") {
+        stopping = received(&mut buf);
+    }
+    assert!(supervisor.wait_timeout(Duration::from_secs(30)).is_some_and(|s| s.success()), "{}", supervisor.stderr());
+}
+
+#[test]
+fn a_hung_daemon_is_aborted_by_the_watchdog_and_restarted() {
+    let dir = scratch_dir("pipeline_hung");
+    let config = pipeline_configs(&dir, &unique_prefix("pipeline_hung"));
+    let run_file = std::fs::read_to_string(&config).expect("run file");
+    std::fs::write(&config, run_file.replace("watchdog_ms = 5000", "watchdog_ms = 1000").replace("restart_initial_ms = 500", "restart_initial_ms = 200"))
+        .expect("write");
+    let supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run"));
+    let estimator_config = dir.join("estimator.toml");
+    let estimator_pid = || -> Option<i32> {
+        let (_, out, _) = run(Command::new("pgrep").arg("-f").arg(format!("kestrel-estimator --config {}", estimator_config.display())));
+        out.lines().next().and_then(|l| l.trim().parse().ok())
+    };
+    wait_for(Duration::from_secs(30), || supervisor.stderr().contains("daemons ready").then_some(())).expect("kestrel run ready");
+    let first = estimator_pid().expect("kestrel-estimator runs");
+    // Hung as a deadlock would leave it: alive, but its loop does not turn.
+    // SAFETY: kill(2) on the daemon's pid.
+    unsafe { libc::kill(first, libc::SIGSTOP) };
+    let restarted = wait_for(Duration::from_secs(20), || estimator_pid().filter(|&p| p != first));
+    let log = supervisor.stderr();
+    assert!(restarted.is_some(), "the hung estimator was not replaced:\n{log}");
+    assert!(log.contains("kestrel-estimator sent no watchdog ping for"), "{log}");
+    assert!(log.contains("kestrel-estimator was killed by signal 6; restarting"), "{log}");
+    // And the pose flows again, from the new estimator.
+    let (status, out, err) = run(kestrel(&config).args(["echo", "pose/live", "--json", "-n", "2"]));
+    assert!(status.success() && out.lines().count() == 2, "pose/live after the restart: {err}\n{}", supervisor.stderr());
+    let mut supervisor = supervisor;
+    supervisor.signal(libc::SIGINT);
+    assert!(supervisor.wait_timeout(Duration::from_secs(30)).is_some_and(|s| s.success()), "{}", supervisor.stderr());
+}
+
+#[test]
+fn a_daemon_that_never_gets_ready_is_restarted_and_does_not_hold_up_the_others() {
+    let dir = scratch_dir("pipeline_never_ready");
+    let config = pipeline_configs(&dir, &unique_prefix("pipeline_never_ready"));
+    let run_file = std::fs::read_to_string(&config).expect("run file");
+    std::fs::write(&config, run_file.replace("ready_timeout_ms = 30000", "ready_timeout_ms = 1000")).expect("write");
+    // The real daemons, except a recorder stuck in its start-up (a process that never says
+    // READY=1: no real daemon can be made to hang there on purpose).
+    let bin_dir = dir.join("bin");
+    std::fs::create_dir_all(&bin_dir).expect("bin dir");
+    for d in START_ORDER.iter().filter(|&&d| d != "recorder") {
+        std::os::unix::fs::symlink(bin(&format!("kestrel-{d}")), bin_dir.join(format!("kestrel-{d}"))).expect("symlink");
+    }
+    let stuck = bin_dir.join("kestrel-recorder");
+    std::fs::write(&stuck, "#!/bin/sh\nexec sleep 600\n").expect("script");
+    std::fs::set_permissions(&stuck, std::os::unix::fs::PermissionsExt::from_mode(0o755)).expect("chmod");
+
+    let mut supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run").arg("--bin-dir").arg(&bin_dir));
+    let restarted = wait_for(Duration::from_secs(30), || supervisor.stderr().contains("restarted kestrel-recorder").then_some(()));
+    let log = supervisor.stderr();
+    assert!(restarted.is_some(), "{log}");
+    assert!(log.contains("kestrel-recorder did not report ready within 1.0 s: aborting it (SIGABRT)"), "{log}");
+    assert!(log.contains("kestrel-recorder was killed by signal 6; restarting"), "{log}");
+    // The rest of the pipeline started and runs.
+    assert!(log.contains("kestrel run: 4 of 5 daemons ready"), "{log}");
+    let (status, out, err) = run(kestrel(&config).args(["echo", "pose/live", "--json", "-n", "2"]));
+    assert!(status.success() && out.lines().count() == 2, "pose/live: {err}\n{log}");
+    supervisor.signal(libc::SIGINT);
+    assert!(supervisor.wait_timeout(Duration::from_secs(30)).is_some_and(|s| s.success()), "{}", supervisor.stderr());
+}
+
 #[test]
 fn daemons_stop_when_their_supervisor_is_killed() {
     let dir = scratch_dir("pipeline_orphans");

@@ -27,6 +27,16 @@ fn units_pass_systemd_analyze_verify_and_are_hardened() {
         std::fs::write(&path, text).expect("write unit");
         paths.push(path);
     }
+    // Consumers before producers, as `kestrel run` starts them: with Type=notify, After=
+    // waits for READY=1, so nothing is published before its consumers subscribe.
+    let start_order = ["recorder", "mapper", "estimator", "lidar", "imu"];
+    for (i, d) in start_order.iter().enumerate() {
+        let text = std::fs::read_to_string(units.join(format!("kestrel-{d}.service"))).expect("unit");
+        let after: Vec<&str> = text.lines().filter_map(|l| l.strip_prefix("After=")).flat_map(str::split_whitespace).collect();
+        for consumer in start_order[..i].iter().filter(|&&c| !(c == "lidar" && *d == "imu")) {
+            assert!(after.contains(&format!("kestrel-{consumer}.service").as_str()), "kestrel-{d}.service is not After= kestrel-{consumer}.service: {after:?}");
+        }
+    }
     let (status, out, err) = run(Command::new("systemd-analyze").arg("verify").args(&paths));
     assert!(status.success() && err.trim().is_empty(), "systemd-analyze verify:\n{out}\n{err}");
 

@@ -1,9 +1,13 @@
 //! systemd's notify protocol: READY, WATCHDOG, STOPPING and STATUS, when `NOTIFY_SOCKET`
-//! is set (a unit with `Type=notify`); nothing otherwise.
+//! is set (a unit with `Type=notify`, or `kestrel run`); nothing otherwise.
+//!
+//! The datagrams go out without blocking: a listener that stops reading (a `kestrel run`
+//! suspended with Ctrl-Z: the kernel queues only `net.unix.max_dgram_qlen` datagrams, 10
+//! here) costs a lost notification, never a stalled daemon. (The `sd-notify` crate sends
+//! blocking, which is why this is written out.)
 
+use std::os::unix::net::{SocketAddr, UnixDatagram};
 use std::time::{Duration, Instant};
-
-use sd_notify::NotifyState;
 
 /// `WATCHDOG_USEC`, as libsystemd's `sd_watchdog_enabled` reads it: the watchdog is ours
 /// unless `WATCHDOG_PID` names another process.
@@ -16,10 +20,39 @@ fn watchdog_from_env() -> Option<Duration> {
     (for_us && usec > 0).then(|| Duration::from_micros(usec))
 }
 
+/// Where `NOTIFY_SOCKET` points: a path, or an abstract name after `@`.
+fn notify_target(value: &std::ffi::OsStr) -> Option<(UnixDatagram, SocketAddr)> {
+    use std::os::unix::ffi::OsStrExt;
+    let addr = match value.as_bytes().strip_prefix(b"@") {
+        Some(name) => <SocketAddr as std::os::linux::net::SocketAddrExt>::from_abstract_name(name),
+        None => SocketAddr::from_pathname(value),
+    };
+    let target = addr.and_then(|addr| {
+        let socket = UnixDatagram::unbound()?;
+        socket.set_nonblocking(true)?;
+        Ok((socket, addr))
+    });
+    match target {
+        Ok(t) => Some(t),
+        Err(e) => {
+            tracing::warn!(socket = ?value, error = %e, "NOTIFY_SOCKET is unusable: no systemd notifications");
+            None
+        }
+    }
+}
+
+/// One message of the protocol.
+enum NotifyState<'a> {
+    Ready,
+    Watchdog,
+    Stopping,
+    Status(&'a str),
+}
+
 /// The link to systemd of one daemon.
 #[derive(Debug)]
 pub struct Systemd {
-    enabled: bool,
+    target: Option<(UnixDatagram, SocketAddr)>,
     watchdog: Option<Duration>,
     last_ping: Instant,
 }
@@ -27,9 +60,9 @@ pub struct Systemd {
 impl Systemd {
     /// Reads `NOTIFY_SOCKET` and `WATCHDOG_USEC` from the environment.
     pub fn from_env() -> Self {
-        let enabled = std::env::var_os("NOTIFY_SOCKET").is_some();
-        let watchdog = enabled.then(watchdog_from_env).flatten();
-        Self { enabled, watchdog, last_ping: Instant::now() }
+        let target = std::env::var_os("NOTIFY_SOCKET").and_then(|v| notify_target(&v));
+        let watchdog = target.as_ref().and_then(|_| watchdog_from_env());
+        Self { target, watchdog, last_ping: Instant::now() }
     }
 
     /// The tick a loop should run at at most, so the watchdog is pinged twice per interval.
@@ -41,11 +74,24 @@ impl Systemd {
     }
 
     fn send(&self, state: &[NotifyState]) {
-        if self.enabled {
-            // Notify errors only mean systemd does not listen; the daemon works regardless.
-            if let Err(e) = sd_notify::notify(false, state) {
-                tracing::debug!(error = %e, "systemd notify failed");
+        let Some((socket, addr)) = &self.target else { return };
+        let mut msg = String::new();
+        for s in state {
+            match s {
+                NotifyState::Ready => msg.push_str("READY=1\n"),
+                NotifyState::Watchdog => msg.push_str("WATCHDOG=1\n"),
+                NotifyState::Stopping => msg.push_str("STOPPING=1\n"),
+                // One line: a newline would end the assignment.
+                NotifyState::Status(text) => {
+                    msg.push_str("STATUS=");
+                    msg.extend(text.chars().map(|c| if c == '\n' { ' ' } else { c }));
+                    msg.push('\n');
+                }
             }
+        }
+        // Notify errors only mean nobody listens (or reads) now; the daemon works regardless.
+        if let Err(e) = socket.send_to_addr(msg.as_bytes(), addr) {
+            tracing::debug!(error = %e, "systemd notify failed");
         }
     }
 
@@ -72,5 +118,62 @@ impl Systemd {
     /// Shutdown has begun.
     pub fn stopping(&self) {
         self.send(&[NotifyState::Stopping]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn to(value: &str) -> Systemd {
+        Systemd { target: notify_target(std::ffi::OsStr::new(value)), watchdog: None, last_ping: Instant::now() }
+    }
+
+    fn received(socket: &UnixDatagram) -> String {
+        let mut buf = [0u8; 512];
+        let n = socket.recv(&mut buf).expect("a notification");
+        String::from_utf8_lossy(&buf[..n]).into_owned()
+    }
+
+    #[test]
+    fn notifications_reach_a_path_and_an_abstract_socket() {
+        let path = std::env::temp_dir().join(format!("kestrel-notify-test-{}.sock", std::process::id()));
+        let _ = std::fs::remove_file(&path);
+        let by_path = UnixDatagram::bind(&path).expect("bind");
+        let name = format!("kestrel-notify-test-{}", std::process::id());
+        let addr = <SocketAddr as std::os::linux::net::SocketAddrExt>::from_abstract_name(name.as_bytes()).expect("name");
+        let abstract_ = UnixDatagram::bind_addr(&addr).expect("bind abstract");
+        for s in [&by_path, &abstract_] {
+            s.set_read_timeout(Some(Duration::from_secs(5))).expect("timeout");
+        }
+
+        let sd = to(path.to_str().expect("utf-8"));
+        sd.ready();
+        assert_eq!(received(&by_path), "READY=1\n");
+        // A status is one assignment: its newlines must not start another.
+        sd.status("line one\nWATCHDOG=1");
+        assert_eq!(received(&by_path), "STATUS=line one WATCHDOG=1\n");
+        let sd = to(&format!("@{name}"));
+        sd.stopping();
+        assert_eq!(received(&abstract_), "STOPPING=1\n");
+        let _ = std::fs::remove_file(&path);
+    }
+
+    #[test]
+    fn a_listener_that_does_not_read_never_blocks_the_daemon() {
+        let path = std::env::temp_dir().join(format!("kestrel-notify-full-{}.sock", std::process::id()));
+        let _ = std::fs::remove_file(&path);
+        let _listener = UnixDatagram::bind(&path).expect("bind");
+        let sd = to(path.to_str().expect("utf-8"));
+        // Far more than the kernel queues for an unread datagram socket (max_dgram_qlen).
+        let (done, finished) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            for _ in 0..10_000 {
+                sd.status("still here");
+            }
+            let _ = done.send(());
+        });
+        assert!(finished.recv_timeout(Duration::from_secs(30)).is_ok(), "notifying blocked on a listener that does not read");
+        let _ = std::fs::remove_file(&path);
     }
 }

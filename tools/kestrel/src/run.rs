@@ -5,8 +5,18 @@
 //!
 //! The run file names the daemons; each reads `<name>.toml` from the run file's directory
 //! (the default files in `config/` run the whole pipeline on the simulator).
+//!
+//! Each daemon gets its own notify socket (`NOTIFY_SOCKET`, systemd's protocol, which the
+//! daemons speak anyway): the next daemon starts only once the one before has said
+//! `READY=1`, that is, has opened its ports, so a recorder or estimator is subscribed
+//! before anything it consumes is published. A ready daemon that stops pinging its
+//! watchdog for `watchdog_ms` is hung: it gets SIGABRT (a core dump shows where), SIGKILL
+//! if that does not end it, and is restarted, as systemd does with `WatchdogSec`. When all
+//! are started `kestrel run` says `READY=1` itself, so it can run as one `Type=notify`
+//! unit.
 
 use std::io::{BufRead, BufReader};
+use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
@@ -14,6 +24,7 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, Result, bail};
 use kestrel_runtime::config::{self, BusConfig, Invalid, Validate, check_range};
 use kestrel_runtime::shutdown;
+use kestrel_runtime::systemd::Systemd;
 use serde::Deserialize;
 
 #[derive(Debug, clap::Args)]
@@ -55,6 +66,12 @@ pub struct RunSection {
     pub stable_after_ms: u64,
     /// How long a daemon may take to stop after SIGTERM before it is killed, ms.
     pub stop_timeout_ms: u64,
+    /// How long a daemon may take to report ready (`READY=1`) before it is killed and
+    /// restarted, ms; the next daemon starts when it is ready or this has passed.
+    pub ready_timeout_ms: u64,
+    /// A ready daemon that does not ping its watchdog for this long is hung: it is
+    /// aborted and restarted, ms (0: no watchdog). The systemd units use 5 s.
+    pub watchdog_ms: u64,
 }
 
 impl Default for RunSection {
@@ -65,6 +82,8 @@ impl Default for RunSection {
             restart_max_ms: 30_000,
             stable_after_ms: 60_000,
             stop_timeout_ms: 5_000,
+            ready_timeout_ms: 30_000,
+            watchdog_ms: 5_000,
         }
     }
 }
@@ -81,7 +100,85 @@ impl Validate for RunConfig {
         check_range("run.restart_initial_ms", r.restart_initial_ms, 10, 600_000)?;
         check_range("run.restart_max_ms", r.restart_max_ms, r.restart_initial_ms, 3_600_000)?;
         check_range("run.stable_after_ms", r.stable_after_ms, 0, 86_400_000)?;
-        check_range("run.stop_timeout_ms", r.stop_timeout_ms, 100, 600_000)
+        check_range("run.stop_timeout_ms", r.stop_timeout_ms, 100, 600_000)?;
+        check_range("run.ready_timeout_ms", r.ready_timeout_ms, 100, 600_000)?;
+        if r.watchdog_ms != 0 {
+            // The daemons ping at half the interval from loops that tick every 100 ms or so.
+            check_range("run.watchdog_ms", r.watchdog_ms, 500, 600_000)?;
+        }
+        Ok(())
+    }
+}
+
+/// The end of systemd's notify protocol that a daemon's messages arrive at: one datagram
+/// socket per daemon, so who sent a message needs no credentials.
+struct NotifySocket {
+    socket: UnixDatagram,
+    path: PathBuf,
+}
+
+/// What a daemon said since the last look.
+#[derive(Debug, Default, PartialEq)]
+struct Notified {
+    ready: bool,
+    watchdog: bool,
+    stopping: bool,
+    status: Option<String>,
+}
+
+impl NotifySocket {
+    fn bind(path: PathBuf) -> Result<Self> {
+        let _ = std::fs::remove_file(&path);
+        let socket = UnixDatagram::bind(&path).with_context(|| format!("binding the notify socket {}", path.display()))?;
+        socket.set_nonblocking(true)?;
+        Ok(Self { socket, path })
+    }
+
+    /// Every message waiting, folded together (a datagram holds newline-separated
+    /// `KEY=value` assignments).
+    fn take(&self) -> Notified {
+        let mut n = Notified::default();
+        let mut buf = [0u8; 4096];
+        while let Ok(len) = self.socket.recv(&mut buf) {
+            for line in String::from_utf8_lossy(&buf[..len]).lines() {
+                match line.split_once('=') {
+                    Some(("READY", "1")) => n.ready = true,
+                    Some(("WATCHDOG", "1")) => n.watchdog = true,
+                    Some(("STOPPING", "1")) => n.stopping = true,
+                    Some(("STATUS", text)) => n.status = Some(text.to_string()),
+                    _ => {}
+                }
+            }
+        }
+        n
+    }
+}
+
+impl Drop for NotifySocket {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
+/// The private directory of the notify sockets, removed at exit.
+struct SocketDir(PathBuf);
+
+impl SocketDir {
+    fn create() -> Result<Self> {
+        use std::os::unix::fs::DirBuilderExt;
+        let dir = std::env::var_os("RUNTIME_DIRECTORY")
+            .or_else(|| std::env::var_os("XDG_RUNTIME_DIR"))
+            .map_or_else(std::env::temp_dir, PathBuf::from)
+            .join(format!("kestrel-run-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::DirBuilder::new().mode(0o700).create(&dir).with_context(|| format!("creating {}", dir.display()))?;
+        Ok(Self(dir))
+    }
+}
+
+impl Drop for SocketDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
     }
 }
 
@@ -90,11 +187,53 @@ struct Supervised {
     name: String,
     program: PathBuf,
     config: Option<PathBuf>,
+    notify: NotifySocket,
     child: Option<Child>,
     started: Instant,
+    /// `READY=1` arrived from the running child.
+    ready: bool,
+    /// Its last watchdog ping (or `READY=1`).
+    last_ping: Instant,
+    /// It said `STOPPING=1`: no more watchdog.
+    stopping: bool,
+    /// Its last `STATUS=`, told when it is killed.
+    status: Option<String>,
+    /// SIGABRT sent (hung, or not ready in time) at this instant; SIGKILL follows.
+    aborted_at: Option<Instant>,
     restarts: u32,
     backoff: Duration,
     restart_at: Option<Instant>,
+}
+
+impl Supervised {
+    /// Takes what the child said; tells whether it has just become ready.
+    fn listen(&mut self) -> bool {
+        let n = self.notify.take();
+        if n.status.is_some() {
+            self.status = n.status;
+        }
+        self.stopping |= n.stopping;
+        if n.watchdog || n.ready {
+            self.last_ping = Instant::now();
+        }
+        let became_ready = n.ready && !self.ready && self.child.is_some();
+        self.ready |= n.ready;
+        became_ready
+    }
+
+    /// SIGABRT now, because of `why`; SIGKILL if it still runs `grace` later.
+    fn abort(&mut self, why: &str) {
+        let Some(child) = &self.child else { return };
+        if self.aborted_at.is_some() {
+            return;
+        }
+        let status = self.status.as_deref().map(|s| format!(" (its last status: {s})")).unwrap_or_default();
+        eprintln!("kestrel run: kestrel-{} {why}{status}: aborting it (SIGABRT)", self.name);
+        signal(child, libc::SIGABRT);
+        // A stopped process would hold the signal pending.
+        signal(child, libc::SIGCONT);
+        self.aborted_at = Some(Instant::now());
+    }
 }
 
 /// Reads a daemon's file only for its `[bus] prefix`, which must match the run file's.
@@ -108,11 +247,18 @@ fn daemon_prefix(path: &Path) -> Result<String> {
     Ok(bus.prefix)
 }
 
-fn spawn(d: &mut Supervised) -> Result<()> {
+fn spawn(d: &mut Supervised, watchdog: Option<Duration>) -> Result<()> {
     let mut cmd = Command::new(&d.program);
     if let Some(c) = &d.config {
         cmd.arg("--config").arg(c);
     }
+    // What a previous run of this daemon said is no news about the new one.
+    d.notify.take();
+    cmd.env("NOTIFY_SOCKET", &d.notify.path).env_remove("WATCHDOG_PID");
+    match watchdog {
+        Some(w) => cmd.env("WATCHDOG_USEC", w.as_micros().to_string()),
+        None => cmd.env_remove("WATCHDOG_USEC"),
+    };
     // Own process group: a Ctrl-C on the terminal reaches the supervisor only, which then
     // stops the daemons in order.
     std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
@@ -143,6 +289,10 @@ fn spawn(d: &mut Supervised) -> Result<()> {
     }
     d.child = Some(child);
     d.started = Instant::now();
+    d.ready = false;
+    d.stopping = false;
+    d.status = None;
+    d.aborted_at = None;
     Ok(())
 }
 
@@ -184,6 +334,96 @@ fn stop(d: &mut Supervised, timeout: Duration) {
     }
 }
 
+/// The supervisor's timings, from `[run]`.
+struct Timings {
+    initial: Duration,
+    max: Duration,
+    stable: Duration,
+    ready: Duration,
+    watchdog: Option<Duration>,
+    /// From SIGABRT to SIGKILL.
+    abort_grace: Duration,
+}
+
+impl Timings {
+    fn new(r: &RunSection) -> Self {
+        let ms = Duration::from_millis;
+        Self {
+            initial: ms(r.restart_initial_ms),
+            max: ms(r.restart_max_ms),
+            stable: ms(r.stable_after_ms),
+            ready: ms(r.ready_timeout_ms),
+            watchdog: (r.watchdog_ms > 0).then(|| ms(r.watchdog_ms)),
+            abort_grace: ms(r.stop_timeout_ms),
+        }
+    }
+}
+
+/// One look at `d`: reaps a child that ended (and schedules its restart, or returns why
+/// the whole run must end), restarts one whose delay is over, and aborts one that is not
+/// ready in time or has stopped pinging its watchdog.
+fn supervise(d: &mut Supervised, t: &Timings) -> Option<String> {
+    if d.listen() {
+        eprintln!("kestrel run: kestrel-{} ready ({:.2} s)", d.name, d.started.elapsed().as_secs_f64());
+    }
+    if let Some(child) = &mut d.child {
+        match child.try_wait() {
+            Ok(Some(status)) => {
+                d.child = None;
+                d.ready = false;
+                // Exit code 2 is a configuration error: restarting cannot help.
+                if status.code() == Some(2) {
+                    return Some(format!("kestrel-{} {}: its configuration is wrong (see its message above)", d.name, describe(status)));
+                }
+                if d.started.elapsed() >= t.stable {
+                    d.backoff = t.initial;
+                }
+                d.restarts += 1;
+                eprintln!(
+                    "kestrel run: kestrel-{} {}; restarting in {:.1} s (restart {})",
+                    d.name,
+                    describe(status),
+                    d.backoff.as_secs_f64(),
+                    d.restarts
+                );
+                d.restart_at = Some(Instant::now() + d.backoff);
+                d.backoff = (d.backoff * 2).min(t.max);
+            }
+            Ok(None) => {
+                if let Some(at) = d.aborted_at {
+                    if at.elapsed() >= t.abort_grace {
+                        eprintln!("kestrel run: kestrel-{} did not end on SIGABRT: killing it", d.name);
+                        let _ = child.kill();
+                    }
+                } else if !d.ready && d.started.elapsed() >= t.ready {
+                    d.abort(&format!("did not report ready within {:.1} s", t.ready.as_secs_f64()));
+                } else if let Some(w) = t.watchdog
+                    && d.ready
+                    && !d.stopping
+                    && d.last_ping.elapsed() >= w
+                {
+                    d.abort(&format!("sent no watchdog ping for {:.1} s (hung?)", d.last_ping.elapsed().as_secs_f64()));
+                }
+            }
+            Err(e) => eprintln!("kestrel run: cannot wait for kestrel-{}: {e}", d.name),
+        }
+    } else if d.restart_at.is_some_and(|at| Instant::now() >= at) {
+        d.restart_at = None;
+        match spawn(d, t.watchdog) {
+            Ok(()) => eprintln!("kestrel run: restarted kestrel-{} (pid {})", d.name, d.child.as_ref().map_or(0, Child::id)),
+            Err(e) => {
+                eprintln!("kestrel run: {e:#}; trying again in {:.1} s", d.backoff.as_secs_f64());
+                d.restart_at = Some(Instant::now() + d.backoff);
+                d.backoff = (d.backoff * 2).min(t.max);
+            }
+        }
+    }
+    None
+}
+
+/// How often the supervisor looks at its daemons.
+const LOOK_EVERY: Duration = Duration::from_millis(20);
+
 pub fn run(args: Args, config_path: Option<&Path>) -> Result<()> {
     let cfg: RunConfig = config::load(config_path)?;
     let config_dir = match (config_path, &args.config_dir) {
@@ -196,6 +436,7 @@ pub fn run(args: Args, config_path: Option<&Path>) -> Result<()> {
         None => std::env::current_exe()?.parent().context("the kestrel binary has no directory")?.to_path_buf(),
     };
 
+    let sockets = SocketDir::create()?;
     let mut daemons = Vec::new();
     for name in DAEMONS.iter().filter(|d| cfg.run.daemons.iter().any(|c| c == *d)) {
         let program = bin_dir.join(format!("kestrel-{name}"));
@@ -218,8 +459,14 @@ pub fn run(args: Args, config_path: Option<&Path>) -> Result<()> {
             name: name.to_string(),
             program,
             config,
+            notify: NotifySocket::bind(sockets.0.join(format!("{name}.sock")))?,
             child: None,
             started: Instant::now(),
+            ready: false,
+            last_ping: Instant::now(),
+            stopping: false,
+            status: None,
+            aborted_at: None,
             restarts: 0,
             backoff: Duration::from_millis(cfg.run.restart_initial_ms),
             restart_at: None,
@@ -230,59 +477,60 @@ pub fn run(args: Args, config_path: Option<&Path>) -> Result<()> {
     }
 
     shutdown::install();
-    for d in &mut daemons {
-        spawn(d)?;
-        eprintln!("kestrel run: started kestrel-{} (pid {})", d.name, d.child.as_ref().map_or(0, Child::id));
-    }
-
-    let initial = Duration::from_millis(cfg.run.restart_initial_ms);
-    let max = Duration::from_millis(cfg.run.restart_max_ms);
-    let stable = Duration::from_millis(cfg.run.stable_after_ms);
+    let t = Timings::new(&cfg.run);
+    let mut me = Systemd::from_env();
     let mut fatal = None;
-    while !shutdown::requested() && fatal.is_none() {
-        for d in &mut daemons {
-            if let Some(child) = &mut d.child {
-                let Ok(Some(status)) = child.try_wait() else { continue };
-                d.child = None;
-                // Exit code 2 is a configuration error: restarting cannot help.
-                if status.code() == Some(2) {
-                    fatal = Some(format!("kestrel-{} {}: its configuration is wrong (see its message above)", d.name, describe(status)));
-                    break;
-                }
-                if d.started.elapsed() >= stable {
-                    d.backoff = initial;
-                }
-                d.restarts += 1;
-                eprintln!(
-                    "kestrel run: kestrel-{} {}; restarting in {:.1} s (restart {})",
-                    d.name,
-                    describe(status),
-                    d.backoff.as_secs_f64(),
-                    d.restarts
-                );
-                d.restart_at = Some(Instant::now() + d.backoff);
-                d.backoff = (d.backoff * 2).min(max);
-            } else if d.restart_at.is_some_and(|t| Instant::now() >= t) {
-                d.restart_at = None;
-                match spawn(d) {
-                    Ok(()) => eprintln!("kestrel run: restarted kestrel-{} (pid {})", d.name, d.child.as_ref().map_or(0, Child::id)),
-                    Err(e) => {
-                        eprintln!("kestrel run: {e:#}; trying again in {:.1} s", d.backoff.as_secs_f64());
-                        d.restart_at = Some(Instant::now() + d.backoff);
-                        d.backoff = (d.backoff * 2).min(max);
-                    }
+    // One after the other, each once ready (or given up on: then it is supervised like one
+    // that died, and the next starts anyway).
+    'start: for i in 0..daemons.len() {
+        let d = &mut daemons[i];
+        spawn(d, t.watchdog)?;
+        eprintln!("kestrel run: started kestrel-{} (pid {})", d.name, d.child.as_ref().map_or(0, Child::id));
+        loop {
+            for d in &mut daemons[..=i] {
+                fatal = supervise(d, &t);
+                if fatal.is_some() {
+                    break 'start;
                 }
             }
+            let d = &daemons[i];
+            if shutdown::requested() {
+                break 'start;
+            }
+            if d.ready || d.child.is_none() || d.aborted_at.is_some() {
+                break;
+            }
+            me.tick();
+            std::thread::sleep(LOOK_EVERY);
         }
-        std::thread::sleep(Duration::from_millis(20));
+    }
+    if fatal.is_none() && !shutdown::requested() {
+        let ready = daemons.iter().filter(|d| d.ready).count();
+        eprintln!("kestrel run: {ready} of {} daemons ready", daemons.len());
+        me.ready();
+        me.status(&format!("{ready} of {} daemons ready", daemons.len()));
+    }
+
+    while !shutdown::requested() && fatal.is_none() {
+        for d in &mut daemons {
+            fatal = supervise(d, &t);
+            if fatal.is_some() {
+                break;
+            }
+        }
+        me.tick();
+        std::thread::sleep(LOOK_EVERY);
     }
 
     eprintln!("kestrel run: stopping");
+    me.stopping();
     let timeout = Duration::from_millis(cfg.run.stop_timeout_ms);
     // Reverse start order: producers first, the recorder last.
     for d in daemons.iter_mut().rev() {
         stop(d, timeout);
     }
+    drop(daemons);
+    drop(sockets);
     match fatal {
         Some(reason) => bail!(reason),
         None => Ok(()),
@@ -300,7 +548,28 @@ mod tests {
         let c: RunConfig = config::parse(&text, &path).expect("parses");
         let d = RunSection::default();
         assert_eq!(c.run.daemons, d.daemons);
-        assert_eq!((c.run.restart_initial_ms, c.run.restart_max_ms, c.run.stop_timeout_ms), (d.restart_initial_ms, d.restart_max_ms, d.stop_timeout_ms));
+        let timings = |r: &RunSection| (r.restart_initial_ms, r.restart_max_ms, r.stable_after_ms, r.stop_timeout_ms, r.ready_timeout_ms, r.watchdog_ms);
+        assert_eq!(timings(&c.run), timings(&d));
+    }
+
+    #[test]
+    fn notify_messages_are_folded_together() {
+        let dir = SocketDir::create().expect("dir");
+        let n = NotifySocket::bind(dir.0.join("t.sock")).expect("bind");
+        let to = UnixDatagram::unbound().expect("socket");
+        assert_eq!(n.take(), Notified::default());
+        for m in ["READY=1\nSTATUS=starting", "WATCHDOG=1", "STATUS=fine=yes\nX=1", "WATCHDOG=trigger"] {
+            to.send_to(m.as_bytes(), &n.path).expect("send");
+        }
+        assert_eq!(n.take(), Notified { ready: true, watchdog: true, stopping: false, status: Some("fine=yes".into()) });
+        assert_eq!(n.take(), Notified::default());
+    }
+
+    #[test]
+    fn a_watchdog_shorter_than_the_daemons_can_ping_is_refused() {
+        let e = config::parse::<RunConfig>("[run]\nwatchdog_ms = 100\n", Path::new("k.toml")).expect_err("too short").to_string();
+        assert!(e.contains("run.watchdog_ms"), "{e}");
+        assert!(config::parse::<RunConfig>("[run]\nwatchdog_ms = 0\n", Path::new("k.toml")).is_ok());
     }
 
     #[test]
