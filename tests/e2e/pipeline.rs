@@ -63,6 +63,34 @@ fn vertex_count(ply: &Path) -> usize {
     head.lines().find_map(|l| l.strip_prefix("element vertex ")).and_then(|n| n.trim().parse().ok()).expect("vertex count")
 }
 
+/// Changes `[run]` settings of the run file `config`: each (from, to) line replaced.
+fn edit_run_file(config: &Path, edits: &[(&str, &str)]) {
+    let mut text = std::fs::read_to_string(config).expect("run file");
+    for (from, to) in edits {
+        assert!(text.contains(from), "`{from}` not in the run file");
+        text = text.replace(from, to);
+    }
+    std::fs::write(config, text).expect("write run file");
+}
+
+/// The pid of the running `kestrel-<daemon>` that reads its file from `dir`.
+fn daemon_pid(dir: &Path, daemon: &str) -> Option<i32> {
+    let (_, out, _) = run(Command::new("pgrep").arg("-f").arg(format!("kestrel-{daemon} --config {}", dir.join(format!("{daemon}.toml")).display())));
+    out.lines().next().and_then(|l| l.trim().parse().ok())
+}
+
+/// Live poses arrive (two of them).
+fn assert_pose_flows(config: &Path, supervisor: &Proc) {
+    let (status, out, err) = run(kestrel(config).args(["echo", "pose/live", "--json", "-n", "2"]));
+    assert!(status.success() && out.lines().count() == 2, "pose/live: {err}\n{}", supervisor.stderr());
+}
+
+/// Ctrl-C, and the supervisor stops everything and exits 0.
+fn stop_cleanly(mut supervisor: Proc) {
+    supervisor.signal(libc::SIGINT);
+    assert!(supervisor.wait_timeout(Duration::from_secs(30)).is_some_and(|s| s.success()), "{}", supervisor.stderr());
+}
+
 #[test]
 fn the_whole_pipeline_on_the_simulator_loses_nothing_and_writes_the_map() {
     let dir = scratch_dir("pipeline");
@@ -99,17 +127,9 @@ fn the_whole_pipeline_on_the_simulator_loses_nothing_and_writes_the_map() {
 fn a_killed_lidar_daemon_is_restarted_and_the_pose_never_stops() {
     let dir = scratch_dir("pipeline_kill");
     let config = pipeline_configs(&dir, &unique_prefix("pipeline_kill"));
-    std::fs::write(
-        dir.join("kestrel.toml"),
-        std::fs::read_to_string(&config).expect("run file").replace("restart_initial_ms = 500", "restart_initial_ms = 300"),
-    )
-    .expect("write");
+    edit_run_file(&config, &[("restart_initial_ms = 500", "restart_initial_ms = 300")]);
     let supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run"));
-    let lidar_config = dir.join("lidar.toml");
-    let lidar_pid = || -> Option<i32> {
-        let (_, out, _) = run(Command::new("pgrep").arg("-f").arg(format!("kestrel-lidar --config {}", lidar_config.display())));
-        out.lines().next().and_then(|l| l.trim().parse().ok())
-    };
+    let lidar_pid = || daemon_pid(&dir, "lidar");
     let first = wait_for(Duration::from_secs(20), lidar_pid).expect("kestrel-lidar is running");
     // Scans flow before the kill.
     let (status, _, err) = run(kestrel(&config).args(["echo", "lidar/scan", "--json", "-n", "2"]));
@@ -140,9 +160,7 @@ fn a_killed_lidar_daemon_is_restarted_and_the_pose_never_stops() {
     assert!(scan["seq"].as_u64().is_some_and(|s| s < 100), "{scan}");
     let log = supervisor.stderr();
     assert!(log.contains("kestrel-lidar was killed by signal 9; restarting"), "{log}");
-    let mut supervisor = supervisor;
-    supervisor.signal(libc::SIGINT);
-    assert!(supervisor.wait_timeout(Duration::from_secs(30)).is_some_and(|s| s.success()), "{}", supervisor.stderr());
+    stop_cleanly(supervisor);
 }
 
 /// The supervisor's start order (consumers first).
@@ -211,15 +229,9 @@ fn kestrel_run_starts_each_daemon_once_the_one_before_is_ready_and_then_says_rea
 fn a_hung_daemon_is_aborted_by_the_watchdog_and_restarted() {
     let dir = scratch_dir("pipeline_hung");
     let config = pipeline_configs(&dir, &unique_prefix("pipeline_hung"));
-    let run_file = std::fs::read_to_string(&config).expect("run file");
-    std::fs::write(&config, run_file.replace("watchdog_ms = 5000", "watchdog_ms = 1000").replace("restart_initial_ms = 500", "restart_initial_ms = 200"))
-        .expect("write");
+    edit_run_file(&config, &[("watchdog_ms = 5000", "watchdog_ms = 1000"), ("restart_initial_ms = 500", "restart_initial_ms = 200")]);
     let supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run"));
-    let estimator_config = dir.join("estimator.toml");
-    let estimator_pid = || -> Option<i32> {
-        let (_, out, _) = run(Command::new("pgrep").arg("-f").arg(format!("kestrel-estimator --config {}", estimator_config.display())));
-        out.lines().next().and_then(|l| l.trim().parse().ok())
-    };
+    let estimator_pid = || daemon_pid(&dir, "estimator");
     wait_for(Duration::from_secs(30), || supervisor.stderr().contains("daemons ready").then_some(())).expect("kestrel run ready");
     let first = estimator_pid().expect("kestrel-estimator runs");
     // Hung as a deadlock would leave it: alive, but its loop does not turn.
@@ -231,19 +243,15 @@ fn a_hung_daemon_is_aborted_by_the_watchdog_and_restarted() {
     assert!(log.contains("kestrel-estimator sent no watchdog ping for"), "{log}");
     assert!(log.contains("kestrel-estimator was killed by signal 6; restarting"), "{log}");
     // And the pose flows again, from the new estimator.
-    let (status, out, err) = run(kestrel(&config).args(["echo", "pose/live", "--json", "-n", "2"]));
-    assert!(status.success() && out.lines().count() == 2, "pose/live after the restart: {err}\n{}", supervisor.stderr());
-    let mut supervisor = supervisor;
-    supervisor.signal(libc::SIGINT);
-    assert!(supervisor.wait_timeout(Duration::from_secs(30)).is_some_and(|s| s.success()), "{}", supervisor.stderr());
+    assert_pose_flows(&config, &supervisor);
+    stop_cleanly(supervisor);
 }
 
 #[test]
 fn a_daemon_that_never_gets_ready_is_restarted_and_does_not_hold_up_the_others() {
     let dir = scratch_dir("pipeline_never_ready");
     let config = pipeline_configs(&dir, &unique_prefix("pipeline_never_ready"));
-    let run_file = std::fs::read_to_string(&config).expect("run file");
-    std::fs::write(&config, run_file.replace("ready_timeout_ms = 30000", "ready_timeout_ms = 1000")).expect("write");
+    edit_run_file(&config, &[("ready_timeout_ms = 30000", "ready_timeout_ms = 1000")]);
     // The real daemons, except a recorder stuck in its start-up (a process that never says
     // READY=1: no real daemon can be made to hang there on purpose).
     let bin_dir = dir.join("bin");
@@ -255,7 +263,7 @@ fn a_daemon_that_never_gets_ready_is_restarted_and_does_not_hold_up_the_others()
     std::fs::write(&stuck, "#!/bin/sh\nexec sleep 600\n").expect("script");
     std::fs::set_permissions(&stuck, std::os::unix::fs::PermissionsExt::from_mode(0o755)).expect("chmod");
 
-    let mut supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run").arg("--bin-dir").arg(&bin_dir));
+    let supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run").arg("--bin-dir").arg(&bin_dir));
     let restarted = wait_for(Duration::from_secs(30), || supervisor.stderr().contains("restarted kestrel-recorder").then_some(()));
     let log = supervisor.stderr();
     assert!(restarted.is_some(), "{log}");
@@ -263,10 +271,8 @@ fn a_daemon_that_never_gets_ready_is_restarted_and_does_not_hold_up_the_others()
     assert!(log.contains("kestrel-recorder was killed by signal 6; restarting"), "{log}");
     // The rest of the pipeline started and runs.
     assert!(log.contains("kestrel run: 4 of 5 daemons ready"), "{log}");
-    let (status, out, err) = run(kestrel(&config).args(["echo", "pose/live", "--json", "-n", "2"]));
-    assert!(status.success() && out.lines().count() == 2, "pose/live: {err}\n{log}");
-    supervisor.signal(libc::SIGINT);
-    assert!(supervisor.wait_timeout(Duration::from_secs(30)).is_some_and(|s| s.success()), "{}", supervisor.stderr());
+    assert_pose_flows(&config, &supervisor);
+    stop_cleanly(supervisor);
 }
 
 #[test]

@@ -221,6 +221,13 @@ impl Supervised {
         became_ready
     }
 
+    /// Starting failed with `e`: the next try after the backoff, which doubles up to `max`.
+    fn retry_later(&mut self, e: &anyhow::Error, max: Duration) {
+        eprintln!("kestrel run: {e:#}; trying again in {:.1} s", self.backoff.as_secs_f64());
+        self.restart_at = Some(Instant::now() + self.backoff);
+        self.backoff = (self.backoff * 2).min(max);
+    }
+
     /// SIGABRT now, because of `why`; SIGKILL if it still runs `grace` later.
     fn abort(&mut self, why: &str) {
         let Some(child) = &self.child else { return };
@@ -411,11 +418,7 @@ fn supervise(d: &mut Supervised, t: &Timings) -> Option<String> {
         d.restart_at = None;
         match spawn(d, t.watchdog) {
             Ok(()) => eprintln!("kestrel run: restarted kestrel-{} (pid {})", d.name, d.child.as_ref().map_or(0, Child::id)),
-            Err(e) => {
-                eprintln!("kestrel run: {e:#}; trying again in {:.1} s", d.backoff.as_secs_f64());
-                d.restart_at = Some(Instant::now() + d.backoff);
-                d.backoff = (d.backoff * 2).min(t.max);
-            }
+            Err(e) => d.retry_later(&e, t.max),
         }
     }
     None
@@ -484,8 +487,14 @@ pub fn run(args: Args, config_path: Option<&Path>) -> Result<()> {
     // that died, and the next starts anyway).
     'start: for i in 0..daemons.len() {
         let d = &mut daemons[i];
-        spawn(d, t.watchdog)?;
-        eprintln!("kestrel run: started kestrel-{} (pid {})", d.name, d.child.as_ref().map_or(0, Child::id));
+        match spawn(d, t.watchdog) {
+            Ok(()) => eprintln!("kestrel run: started kestrel-{} (pid {})", d.name, d.child.as_ref().map_or(0, Child::id)),
+            Err(e) => {
+                // As a restart that failed: tried again later, the others start now.
+                d.retry_later(&e, t.max);
+                continue;
+            }
+        }
         loop {
             for d in &mut daemons[..=i] {
                 fatal = supervise(d, &t);
