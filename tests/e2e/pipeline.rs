@@ -276,6 +276,39 @@ fn a_daemon_that_never_gets_ready_is_restarted_and_does_not_hold_up_the_others()
 }
 
 #[test]
+fn a_second_pipeline_on_the_same_prefix_is_refused_and_the_first_runs_on() {
+    let dir = scratch_dir("pipeline_twice");
+    let config = pipeline_configs(&dir, &unique_prefix("pipeline_twice"));
+    let supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run"));
+    wait_for(Duration::from_secs(30), || supervisor.stderr().contains("daemons ready").then_some(())).expect("kestrel run ready");
+
+    // A second `kestrel run` stops before it starts anything.
+    let (status, _, err) = run(kestrel(&config).arg("run"));
+    assert!(!status.success(), "a second kestrel run on the prefix started");
+    // (The mapper is the first of the configured daemons with an output.)
+    assert!(err.contains("kestrel-mapper cannot start") && err.contains("map is already published by the live process(es) kestrel-mapper-"), "{err}");
+    assert!(!err.contains("started kestrel-"), "{err}");
+    // A daemon started by hand (as a systemd unit would be) refuses with exit code 2, which
+    // kestrel run and `RestartPreventExitStatus=2` take as "restarting cannot help".
+    let (status, _, err) = run(Command::new(bin("kestrel-estimator")).arg("--config").arg(dir.join("estimator.toml")));
+    assert_eq!(status.code(), Some(2), "{err}");
+    assert!(err.contains("is already published by the live process(es) kestrel-estimator-"), "{err}");
+    let (status, _, err) = run(Command::new(bin("kestrel-imu")).arg("--config").arg(dir.join("imu.toml")));
+    assert_eq!(status.code(), Some(2), "{err}");
+    assert!(err.contains("imu/raw is already published by the live process(es) kestrel-imu-"), "{err}");
+
+    // The first pipeline never noticed.
+    assert_pose_flows(&config, &supervisor);
+    let (status, out, err) = run(kestrel(&config).args(["hz", "pose/live", "--json", "--duration", "2"]));
+    assert!(status.success(), "{err}");
+    let rates: Vec<f64> = out.lines().filter_map(|l| serde_json::from_str::<Value>(l).ok()).filter_map(|r| r["rate_hz"].as_f64()).collect();
+    // 250 Hz from one IMU; two mixed would show about twice that.
+    assert!(!rates.is_empty() && rates.iter().all(|&r| r > 125.0 && r < 300.0), "pose/live: {rates:?}");
+    assert!(!supervisor.stderr().contains("restarting"), "{}", supervisor.stderr());
+    stop_cleanly(supervisor);
+}
+
+#[test]
 fn daemons_stop_when_their_supervisor_is_killed() {
     let dir = scratch_dir("pipeline_orphans");
     let config = pipeline_configs(&dir, &unique_prefix("pipeline_orphans"));

@@ -16,7 +16,7 @@ fn units_pass_systemd_analyze_verify_and_are_hardened() {
     for name in DAEMONS.iter().map(|d| format!("kestrel-{d}.service")).chain(["kestrel.target".to_string()]) {
         let text = std::fs::read_to_string(units.join(&name)).unwrap_or_else(|e| panic!("{name}: {e}"));
         if name.ends_with(".service") {
-            for key in ["Type=notify", "WatchdogSec=", "Restart=on-failure", "User=kestrel", "RemoveIPC=no", "PrivateTmp=no", "NoNewPrivileges=yes"] {
+            for key in ["Type=notify", "WatchdogSec=", "Restart=on-failure", "RestartPreventExitStatus=2", "User=kestrel", "RemoveIPC=no", "PrivateTmp=no", "NoNewPrivileges=yes"] {
                 assert!(text.contains(key), "{name} lacks {key}");
             }
             let daemon = name.trim_end_matches(".service");

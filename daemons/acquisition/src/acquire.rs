@@ -63,6 +63,7 @@ pub fn acquire<T: Acquired, C: DaemonConfig>(
     health: Topic,
     health_period: Duration,
 ) -> BodyResult {
+    ctx.bus.claim(data)?;
     let samples = ctx.bus.publisher::<T>(data, Delivery::Lossy)?;
     let health_out = ctx.bus.publisher::<Health>(health, Delivery::Lossy)?;
     let mut tracker = HealthTracker::new(source.name());

@@ -21,8 +21,11 @@ pub struct Outputs {
 }
 
 impl Outputs {
-    /// Opens the four publishers.
+    /// Opens the four publishers, once no other live estimator publishes on them.
     pub fn new(bus: &Bus, delivery: Delivery) -> Result<Self, BusError> {
+        for topic in [Topic::PoseLive, Topic::Motion, Topic::PoseCorrected, Topic::Points] {
+            bus.claim(topic)?;
+        }
         Ok(Self {
             live: bus.publisher(Topic::PoseLive, delivery)?,
             motion: bus.publisher(Topic::Motion, delivery)?,

@@ -93,6 +93,7 @@ pub fn run(ctx: &mut Context<MapperConfig>) -> Result<(), BoxError> {
     let cfg = ctx.config.mapper.clone();
     let bus = &ctx.bus;
     let points = bus.chunk_subscriber::<WorldPoint, PointChunkHeader>(Topic::Points)?;
+    bus.claim(Topic::Map)?;
     let updates = bus.chunk_publisher::<WorldPoint, PointChunkHeader>(Topic::Map, Delivery::Lossy)?;
     let server = RequestServer::<MapSaveRequest, MapSaveResponse>::new(bus, RequestService::MapSave)?;
     let mut map = VoxelMap::new(cfg.voxel_m, cfg.max_voxels);

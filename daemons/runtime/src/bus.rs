@@ -12,6 +12,8 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
+use iceoryx2::identifiers::UniqueNodeId;
+use iceoryx2::node::NodeView;
 use iceoryx2::port::BackpressureAction;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -50,6 +52,13 @@ pub enum BusError {
     /// iceoryx2 refused an operation.
     #[error("{what} on service {service} failed: {detail}")]
     Port { what: &'static str, service: String, detail: String },
+    /// Another live process publishes what this one is about to: the subscribers would get
+    /// both streams mixed into one.
+    #[error(
+        "{service} is already published by the live process(es) {by}: a second publisher would mix its samples into theirs. \
+         Is another kestrel pipeline running on this prefix (`kestrel list`)? Stop it, or give this one another [bus] prefix"
+    )]
+    AlreadyPublished { service: String, by: String },
 }
 
 fn port_err(what: &'static str, service: &str, e: impl Debug) -> BusError {
@@ -67,20 +76,41 @@ pub struct PortCounts {
     pub nodes: usize,
 }
 
-fn counts_from<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend>(factory: &PubSubFactory<Ipc, P, H>) -> PortCounts {
+/// A look at a service: its ports, and which live processes besides this one publish.
+struct ServiceView {
+    counts: PortCounts,
+    /// Names of the alive nodes other than ours with a publisher (a crashed process's
+    /// leftover publisher is not one of them).
+    live_publishers: Vec<String>,
+}
+
+fn inspect<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend>(factory: &PubSubFactory<Ipc, P, H>, own: &UniqueNodeId) -> ServiceView {
     let dynamic = factory.dynamic_config();
-    let mut nodes = 0usize;
-    // A node that cannot be inspected is simply not counted.
-    let _ = factory.nodes(|_| {
-        nodes += 1;
+    let mut publisher_nodes = Vec::new();
+    dynamic.list_publishers(|p| {
+        publisher_nodes.push(p.node_id);
         CallbackProgression::Continue
     });
-    PortCounts {
+    let mut nodes = 0usize;
+    let mut live_publishers = Vec::new();
+    // A node that cannot be inspected is simply not counted.
+    let _ = factory.nodes(|state| {
+        nodes += 1;
+        if let NodeState::Alive(view) = state
+            && view.id() != own
+            && publisher_nodes.contains(view.id())
+        {
+            live_publishers.push(view.details().as_ref().map_or_else(|| format!("{:?}", view.id()), |d| d.name().to_string()));
+        }
+        CallbackProgression::Continue
+    });
+    let counts = PortCounts {
         publishers: dynamic.number_of_publishers(),
         subscribers: dynamic.number_of_subscribers(),
         // Our own node opened the service to count; do not count it.
         nodes: nodes.saturating_sub(1),
-    }
+    };
+    ServiceView { counts, live_publishers }
 }
 
 /// How a publisher behaves when a subscriber's buffer is full.
@@ -322,23 +352,40 @@ impl Bus {
     /// Publishers, subscribers and nodes on `topic` right now; `None` when the service
     /// does not exist. Opens the service for a moment without taking a port.
     pub fn port_counts(&self, topic: Topic) -> Result<Option<PortCounts>, BusError> {
-        use kestrel_types::*;
-        match topic {
-            Topic::ImuRaw => self.counts_of::<ImuSample, ()>(topic, false),
-            Topic::LidarScan => self.counts_of::<LidarScan, ()>(topic, false),
-            Topic::PoseLive => self.counts_of::<Pose, ()>(topic, false),
-            Topic::Motion => self.counts_of::<MotionEvent, ()>(topic, false),
-            Topic::ImuHealth | Topic::LidarHealth => self.counts_of::<Health, ()>(topic, false),
-            Topic::PoseCorrected => self.counts_of::<Pose, PoseChunkHeader>(topic, true),
-            Topic::Points | Topic::Map => self.counts_of::<WorldPoint, PointChunkHeader>(topic, true),
+        Ok(self.inspect(topic)?.map(|v| v.counts))
+    }
+
+    /// Makes sure no other live process publishes on `topic`, before this one starts to:
+    /// a daemon's output has one source (two estimators or two IMU daemons on one prefix
+    /// would interleave their streams, and every consumer would take the mix for one).
+    /// A crashed predecessor's leftover publisher does not count.
+    pub fn claim(&self, topic: Topic) -> Result<(), BusError> {
+        match self.inspect(topic)? {
+            Some(v) if !v.live_publishers.is_empty() => {
+                Err(BusError::AlreadyPublished { service: self.service_name(topic), by: v.live_publishers.join(", ") })
+            }
+            _ => Ok(()),
         }
     }
 
-    fn counts_of<T: Debug + ZeroCopySend + 'static, H: Debug + ZeroCopySend + 'static>(
+    fn inspect(&self, topic: Topic) -> Result<Option<ServiceView>, BusError> {
+        use kestrel_types::*;
+        match topic {
+            Topic::ImuRaw => self.inspect_as::<ImuSample, ()>(topic, false),
+            Topic::LidarScan => self.inspect_as::<LidarScan, ()>(topic, false),
+            Topic::PoseLive => self.inspect_as::<Pose, ()>(topic, false),
+            Topic::Motion => self.inspect_as::<MotionEvent, ()>(topic, false),
+            Topic::ImuHealth | Topic::LidarHealth => self.inspect_as::<Health, ()>(topic, false),
+            Topic::PoseCorrected => self.inspect_as::<Pose, PoseChunkHeader>(topic, true),
+            Topic::Points | Topic::Map => self.inspect_as::<WorldPoint, PointChunkHeader>(topic, true),
+        }
+    }
+
+    fn inspect_as<T: Debug + ZeroCopySend + 'static, H: Debug + ZeroCopySend + 'static>(
         &self,
         topic: Topic,
         chunk: bool,
-    ) -> Result<Option<PortCounts>, BusError> {
+    ) -> Result<Option<ServiceView>, BusError> {
         let name = self.iox_name(topic)?;
         let service = self.service_name(topic);
         let exists = Ipc::does_exist(&name, self.node.config(), MessagingPattern::PublishSubscribe)
@@ -347,14 +394,15 @@ impl Bus {
             return Ok(None);
         }
         let builder = self.node.service_builder(&name);
-        let counts = if chunk {
+        let own = self.node.id();
+        let view = if chunk {
             let f = builder.publish_subscribe::<[T]>().user_header::<H>().open();
-            counts_from(&f.map_err(|e| port_err("opening", &service, e))?)
+            inspect(&f.map_err(|e| port_err("opening", &service, e))?, own)
         } else {
             let f = builder.publish_subscribe::<T>().user_header::<H>().open();
-            counts_from(&f.map_err(|e| port_err("opening", &service, e))?)
+            inspect(&f.map_err(|e| port_err("opening", &service, e))?, own)
         };
-        Ok(Some(counts))
+        Ok(Some(view))
     }
 
     /// A publisher of fixed-size samples on `topic`.

@@ -45,7 +45,9 @@ pub type BodyResult = Result<(), Box<dyn std::error::Error + Send + Sync>>;
 
 /// Runs a daemon: parses `--config`, sets up logging, loads and validates the
 /// configuration, creates the node `name`, calls `body`, and reports STOPPING. Errors are
-/// reported once, here, and give exit code 1; a configuration error gives exit code 2.
+/// reported once, here, and give exit code 1; an error a restart cannot mend gives exit
+/// code 2: a configuration error, or another live process already publishing this
+/// daemon's output (a second pipeline on the prefix).
 pub fn main<C: DaemonConfig>(name: &str, body: impl FnOnce(&mut Context<C>) -> BodyResult) -> ExitCode {
     main_with_args::<C, NoArgs>(name, |ctx, _| body(ctx))
 }
@@ -86,7 +88,11 @@ pub fn main_with_args<C: DaemonConfig, A: clap::Args>(
         }
         Err(e) => {
             tracing::error!(daemon = name, "{e}");
-            ExitCode::FAILURE
+            if matches!(e.downcast_ref::<crate::bus::BusError>(), Some(crate::bus::BusError::AlreadyPublished { .. })) {
+                ExitCode::from(2)
+            } else {
+                ExitCode::FAILURE
+            }
         }
     }
 }

@@ -51,6 +51,8 @@ enum Pub {
 
 impl Pub {
     fn open(bus: &Bus, topic: Topic, delivery: Delivery) -> Result<Self> {
+        // Replayed samples mixed into a live daemon's would be nonsense to every consumer.
+        bus.claim(topic)?;
         Ok(match topic {
             Topic::ImuRaw => Pub::Imu(bus.publisher(topic, delivery)?),
             Topic::LidarScan => Pub::Scan(bus.publisher(topic, delivery)?),

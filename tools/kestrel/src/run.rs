@@ -25,6 +25,7 @@ use anyhow::{Context, Result, bail};
 use kestrel_runtime::config::{self, BusConfig, Invalid, Validate, check_range};
 use kestrel_runtime::shutdown;
 use kestrel_runtime::systemd::Systemd;
+use kestrel_types::Topic;
 use serde::Deserialize;
 
 #[derive(Debug, clap::Args)]
@@ -40,6 +41,17 @@ pub struct Args {
 /// The daemons kestrel knows, in start order: consumers before producers, so nothing
 /// published is missed.
 pub const DAEMONS: [&str; 5] = ["recorder", "mapper", "estimator", "lidar", "imu"];
+
+/// The topic a daemon is the one publisher of (the recorder publishes nothing).
+fn output_of(daemon: &str) -> Option<Topic> {
+    match daemon {
+        "imu" => Some(Topic::ImuRaw),
+        "lidar" => Some(Topic::LidarScan),
+        "estimator" => Some(Topic::PoseLive),
+        "mapper" => Some(Topic::Map),
+        _ => None,
+    }
+}
 
 /// The run file (`config/kestrel.toml`).
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -378,9 +390,10 @@ fn supervise(d: &mut Supervised, t: &Timings) -> Option<String> {
             Ok(Some(status)) => {
                 d.child = None;
                 d.ready = false;
-                // Exit code 2 is a configuration error: restarting cannot help.
+                // Exit code 2: a configuration error, or another pipeline on the prefix;
+                // restarting cannot help.
                 if status.code() == Some(2) {
-                    return Some(format!("kestrel-{} {}: its configuration is wrong (see its message above)", d.name, describe(status)));
+                    return Some(format!("kestrel-{} {}: it cannot run as configured (see its message above)", d.name, describe(status)));
                 }
                 if d.started.elapsed() >= t.stable {
                     d.backoff = t.initial;
@@ -478,6 +491,15 @@ pub fn run(args: Args, config_path: Option<&Path>) -> Result<()> {
     if daemons.is_empty() {
         bail!("no daemons configured in [run] daemons");
     }
+    // A second pipeline on the prefix is refused before anything starts (each daemon
+    // checks again for itself).
+    let bus = kestrel_runtime::bus::Bus::new(&format!("kestrel-run-{}", std::process::id()), &cfg.bus.prefix)?;
+    for d in &daemons {
+        if let Some(topic) = output_of(&d.name) {
+            bus.claim(topic).with_context(|| format!("kestrel-{} cannot start", d.name))?;
+        }
+    }
+    drop(bus);
 
     shutdown::install();
     let t = Timings::new(&cfg.run);
