@@ -368,31 +368,7 @@ fn the_rust_example_consumer_receives_the_live_pose_of_every_imu_sample() {
 
 #[test]
 fn the_c_example_consumer_receives_the_live_pose_of_every_imu_sample() {
-    // libkestrel_client.so and the two headers, compiled as C and as C++ the way a user's
-    // controller would be.
-    let lib = bin("libkestrel_client.so");
-    let lib_dir = lib.parent().expect("target dir").to_path_buf();
-    let dir = scratch_dir("c_pose_build");
-    let root = repo_root();
-    let mut built = Vec::new();
-    for (compiler, lang) in [("gcc", "c"), ("g++", "c++")] {
-        let exe = dir.join(format!("print_pose_{lang}"));
-        let (status, out, err) = run(Command::new(compiler)
-            .args(["-O2", "-Wall", "-Wextra", "-Werror", "-x", lang])
-            .arg(root.join("tools/c-client/examples/print_pose.c"))
-            .arg("-I")
-            .arg(root.join("shared_types/include"))
-            .arg("-I")
-            .arg(root.join("tools/c-client/include"))
-            .arg("-L")
-            .arg(&lib_dir)
-            .arg("-lkestrel_client")
-            .arg(format!("-Wl,-rpath,{}", lib_dir.display()))
-            .arg("-o")
-            .arg(&exe));
-        assert!(status.success(), "{compiler}: {out}{err}");
-        built.push(exe);
-    }
+    let built = build_c_example("print_pose");
     live_pose_consumer("c_pose", "print_pose (C)", |prefix| {
         let mut c = Command::new(&built[0]);
         c.args(["--prefix", prefix, "--csv", "--count", "400"]);
@@ -401,6 +377,7 @@ fn the_c_example_consumer_receives_the_live_pose_of_every_imu_sample() {
 
     // Ctrl-C while it waits for a pipeline that is not there: a clean exit, not an error.
     let prefix = unique_prefix("c_pose_idle");
+    let dir = scratch_dir("c_pose_idle");
     let config = bus_config(&dir, &prefix, "");
     let mut idle = Proc::spawn("print_pose (C, idle)", Command::new(&built[0]).args(["--prefix", &prefix]));
     let waiting = wait_for(Duration::from_secs(10), || {
@@ -412,6 +389,70 @@ fn the_c_example_consumer_receives_the_live_pose_of_every_imu_sample() {
     let status = idle.wait_timeout(Duration::from_secs(5));
     assert!(status.is_some_and(|s| s.success()), "{status:?}: {}", idle.stderr());
     assert_eq!(idle.stderr().trim(), "0 poses printed; 0 missed");
+}
+
+/// tools/c-client/examples/`name`.c against libkestrel_client.so and the two headers,
+/// compiled as C and as C++ (warnings are errors) the way a user's program would be.
+fn build_c_example(name: &str) -> Vec<PathBuf> {
+    let lib = bin("libkestrel_client.so");
+    let lib_dir = lib.parent().expect("target dir").to_path_buf();
+    let dir = scratch_dir(&format!("c_build_{name}"));
+    let root = repo_root();
+    let mut built = Vec::new();
+    for (compiler, lang) in [("gcc", "c"), ("g++", "c++")] {
+        let exe = dir.join(format!("{name}_{lang}"));
+        let (status, out, err) = run(Command::new(compiler)
+            .args(["-O2", "-Wall", "-Wextra", "-Werror", "-x", lang])
+            .arg(root.join(format!("tools/c-client/examples/{name}.c")))
+            .arg("-I")
+            .arg(root.join("shared_types/include"))
+            .arg("-I")
+            .arg(root.join("tools/c-client/include"))
+            .arg("-L")
+            .arg(&lib_dir)
+            .arg("-lkestrel_client")
+            .arg(format!("-Wl,-rpath,{}", lib_dir.display()))
+            .arg("-o")
+            .arg(&exe));
+        assert!(status.success(), "{compiler} {name}.c: {out}{err}");
+        built.push(exe);
+    }
+    built
+}
+
+#[test]
+fn the_c_chunk_example_reads_points_and_the_live_mappers_map() {
+    let built = build_c_example("print_points");
+    let dir = scratch_dir("c_points");
+    let prefix = unique_prefix("c_points");
+    let config = bus_config(&dir, &prefix, "[mapper]\nupdate_interval_ms = 100\n");
+    let _mapper = Proc::spawn("mapper", Command::new(bin("kestrel-mapper")).arg("--config").arg(&config));
+    // The C build reads the published chunks, the C++ build the mapper's map updates.
+    let points = Proc::spawn("print_points (C)", Command::new(&built[0]).args(["--prefix", &prefix, "--csv", "--count", "5"]));
+    let map = Proc::spawn("print_points (C++)", Command::new(&built[1]).args(["--prefix", &prefix, "--topic", "map", "--csv", "--count", "1"]));
+    let subscribed = wait_for(Duration::from_secs(20), || {
+        let counts = port_counts(&config);
+        (counts.get("points").is_some_and(|c| c.1 >= 2) && counts.get("map").is_some_and(|c| c.1 >= 1)).then_some(())
+    });
+    assert!(subscribed.is_some(), "{}\n{}", points.stderr(), map.stderr());
+    // 1 000 points a chunk: more than the example's first buffer (256), so it grows it.
+    let (status, _, err) = run(kestrel(&config).args(["pub", "points", "-n", "5", "--points", "1000", "--rate", "20", "--reliable"]));
+    assert!(status.success(), "{err}");
+    let lines = points.lines_until_eof(Duration::from_secs(20));
+    assert_eq!(lines.len(), 5, "{}", points.stderr());
+    for (i, line) in lines.iter().enumerate() {
+        let f: Vec<&str> = line.split(',').collect();
+        assert_eq!((f[0], f[1]), (i.to_string().as_str(), "1000"), "{line}");
+        // `kestrel pub points` lifts chunk n to z = 0.01 n m.
+        let z: f64 = f[5].parse().expect("z");
+        assert!((z - 0.01 * i as f64).abs() < 1e-6, "{line}");
+    }
+    assert!(points.stderr().contains("5 chunks printed; 0 missed"), "{}", points.stderr());
+    let map_lines = map.lines_until_eof(Duration::from_secs(20));
+    assert_eq!(map_lines.len(), 1, "{}", map.stderr());
+    let voxels: usize = map_lines[0].split(',').nth(1).and_then(|n| n.parse().ok()).expect("element count");
+    // The room's wall at 5 cm voxels: hundreds of voxels from 5 000 points.
+    assert!(voxels > 100, "map update with {voxels} voxels: {}", map_lines[0]);
 }
 
 /// Runs a consumer that prints 400 `pose/live` lines as CSV (`seq,imu_seq,stamp_ns,x,y,z,

@@ -4,14 +4,15 @@
 //! (`kestrel_runtime::settings`); iceoryx2 refuses a subscriber whose settings differ, and
 //! re-creating them by hand in another language is how that goes wrong.
 //!
-//! Fixed-size topics only (`imu/raw`, `lidar/scan`, `pose/live`, `motion`, `imu/health`,
+//! Fixed-size topics (`imu/raw`, `lidar/scan`, `pose/live`, `motion`, `imu/health`,
 //! `lidar/health`): a sample is copied into the caller's struct (a `kestrel_Pose` is 120
-//! bytes). A handle belongs to one thread at a time. Every function catches panics, never
-//! unwinds into C, and reports failures through its return value and
-//! [`kestrel_last_error`].
+//! bytes). Chunk topics (`pose/corrected`, `points`, `map`: a header plus a run of poses or
+//! points): the header and the elements are copied into the caller's buffers; a chunk that
+//! does not fit stays first in line until the caller comes back with room for it. A
+//! handle belongs to one thread at a time. Every function catches panics, never unwinds
+//! into C, and reports failures through its return value and [`kestrel_last_error`].
 //!
-//! Not for: publishing, the chunk topics (`pose/corrected`, `points`, `map`), or Rust
-//! programs (they use `kestrel_runtime::Bus` directly).
+//! Not for: publishing, or Rust programs (they use `kestrel_runtime::Bus` directly).
 
 use std::cell::RefCell;
 use std::ffi::{CStr, CString, c_char, c_int};
@@ -20,8 +21,10 @@ use std::time::Duration;
 
 use iceoryx2::port::listener::ListenerWaitError;
 use iceoryx2::prelude::ZeroCopySend;
-use kestrel_runtime::bus::{Bus, BusError, Subscriber, Wakeable};
-use kestrel_types::{Health, ImuSample, LidarScan, MotionEvent, Pose, Stamped, Topic, TopicKind};
+use iceoryx2::sample::Sample;
+use kestrel_runtime::bus::{Bus, BusError, ChunkSubscriber, Ipc, Subscriber, Wakeable};
+use kestrel_runtime::gaps::GapStats;
+use kestrel_types::{Health, ImuSample, LidarScan, MotionEvent, PointChunkHeader, Pose, PoseChunkHeader, Stamped, Topic, WorldPoint};
 
 thread_local! {
     static LAST_ERROR: RefCell<CString> = RefCell::new(CString::default());
@@ -47,51 +50,71 @@ fn guarded<R>(fallback: R, f: impl FnOnce() -> Result<R, String>) -> R {
     }
 }
 
+/// A chunk subscriber and the chunk that did not fit the caller's buffer, if any.
+struct Chunks<T: std::fmt::Debug + ZeroCopySend + 'static, H: std::fmt::Debug + ZeroCopySend + 'static> {
+    // Drops before the subscriber it was received from.
+    held: Option<Sample<Ipc, [T], H>>,
+    sub: ChunkSubscriber<T, H>,
+}
+
 enum Port {
     Imu(Subscriber<ImuSample>),
     Scan(Subscriber<LidarScan>),
     Pose(Subscriber<Pose>),
     Motion(Subscriber<MotionEvent>),
     Health(Subscriber<Health>),
+    Poses(Chunks<Pose, PoseChunkHeader>),
+    Points(Chunks<WorldPoint, PointChunkHeader>),
 }
 
-/// Applies `$body` to the typed subscriber inside a [`Port`], whatever its payload type.
-macro_rules! with_port {
-    ($port:expr, $sub:ident => $body:expr) => {
-        match $port {
-            Port::Imu($sub) => $body,
-            Port::Scan($sub) => $body,
-            Port::Pose($sub) => $body,
-            Port::Motion($sub) => $body,
-            Port::Health($sub) => $body,
+impl Port {
+    /// The subscriber to wait on, its gap counts, and whether a chunk is held back.
+    fn parts(&self) -> (&dyn Wakeable, GapStats, bool) {
+        match self {
+            Port::Imu(s) => (s, s.gap_stats(), false),
+            Port::Scan(s) => (s, s.gap_stats(), false),
+            Port::Pose(s) => (s, s.gap_stats(), false),
+            Port::Motion(s) => (s, s.gap_stats(), false),
+            Port::Health(s) => (s, s.gap_stats(), false),
+            Port::Poses(c) => (&c.sub, c.sub.gap_stats(), c.held.is_some()),
+            Port::Points(c) => (&c.sub, c.sub.gap_stats(), c.held.is_some()),
         }
-    };
+    }
 }
 
 /// An open subscription (`kestrel_subscriber` in C).
 pub struct KestrelSubscriber {
     port: Port,
+    /// A fixed-size topic's sample size; 0 for a chunk topic.
     payload_size: usize,
+    /// A chunk topic's header and element sizes; 0 for a fixed-size topic.
+    header_size: usize,
+    element_size: usize,
     // The node must outlive its ports: fields drop in declaration order.
     _bus: Bus,
 }
 
 fn open(prefix: &str, topic_name: &str) -> Result<KestrelSubscriber, String> {
     let topic = Topic::from_name(prefix, topic_name).ok_or_else(|| format!("unknown topic `{topic_name}`"))?;
-    if topic.kind() != TopicKind::Sample {
-        return Err(format!("`{}` carries chunks (header + slice); libkestrel_client reads fixed-size topics only", topic.path()));
-    }
     let bus = Bus::new(&format!("kestrel-client-{}", std::process::id()), prefix).map_err(|e| e.to_string())?;
     let err = |e: BusError| e.to_string();
-    let (port, payload_size) = match topic {
-        Topic::ImuRaw => (Port::Imu(bus.subscriber(topic).map_err(err)?), size_of::<ImuSample>()),
-        Topic::LidarScan => (Port::Scan(bus.subscriber(topic).map_err(err)?), size_of::<LidarScan>()),
-        Topic::PoseLive => (Port::Pose(bus.subscriber(topic).map_err(err)?), size_of::<Pose>()),
-        Topic::Motion => (Port::Motion(bus.subscriber(topic).map_err(err)?), size_of::<MotionEvent>()),
-        Topic::ImuHealth | Topic::LidarHealth => (Port::Health(bus.subscriber(topic).map_err(err)?), size_of::<Health>()),
-        other => return Err(format!("`{}` is not a fixed-size topic", other.path())),
+    let fixed = |port: Port, size: usize| (port, size, 0, 0);
+    let (port, payload_size, header_size, element_size) = match topic {
+        Topic::ImuRaw => fixed(Port::Imu(bus.subscriber(topic).map_err(err)?), size_of::<ImuSample>()),
+        Topic::LidarScan => fixed(Port::Scan(bus.subscriber(topic).map_err(err)?), size_of::<LidarScan>()),
+        Topic::PoseLive => fixed(Port::Pose(bus.subscriber(topic).map_err(err)?), size_of::<Pose>()),
+        Topic::Motion => fixed(Port::Motion(bus.subscriber(topic).map_err(err)?), size_of::<MotionEvent>()),
+        Topic::ImuHealth | Topic::LidarHealth => fixed(Port::Health(bus.subscriber(topic).map_err(err)?), size_of::<Health>()),
+        Topic::PoseCorrected => {
+            let sub = bus.chunk_subscriber(topic).map_err(err)?;
+            (Port::Poses(Chunks { held: None, sub }), 0, size_of::<PoseChunkHeader>(), size_of::<Pose>())
+        }
+        Topic::Points | Topic::Map => {
+            let sub = bus.chunk_subscriber(topic).map_err(err)?;
+            (Port::Points(Chunks { held: None, sub }), 0, size_of::<PointChunkHeader>(), size_of::<WorldPoint>())
+        }
     };
-    Ok(KestrelSubscriber { port, payload_size, _bus: bus })
+    Ok(KestrelSubscriber { port, payload_size, header_size, element_size, _bus: bus })
 }
 
 /// Copies the oldest waiting sample of `sub` into `out`; 1 when one was taken, 0 when none.
@@ -105,6 +128,43 @@ fn take<T: std::fmt::Debug + ZeroCopySend + Stamped + 'static>(sub: &Subscriber<
         }
         None => Ok(0),
     }
+}
+
+/// Copies the oldest waiting chunk (or the one held back) into `header` and `elements`;
+/// its element count goes to `len`. 1 copied, 0 none waits, -2 more elements than
+/// `capacity` (the chunk is held back for the next call).
+fn take_chunk<T, H>(c: &mut Chunks<T, H>, header: *mut u8, elements: *mut u8, capacity: usize, len: &mut usize) -> Result<c_int, String>
+where
+    T: std::fmt::Debug + ZeroCopySend + 'static,
+    H: std::fmt::Debug + ZeroCopySend + Stamped + 'static,
+{
+    let chunk = match c.held.take() {
+        Some(held) => held,
+        None => match c.sub.receive().map_err(|e| e.to_string())? {
+            Some(chunk) => chunk,
+            None => return Ok(0),
+        },
+    };
+    let n = chunk.payload().len();
+    *len = n;
+    if n > capacity {
+        c.held = Some(chunk);
+        return Ok(-2);
+    }
+    if n > 0 && elements.is_null() {
+        c.held = Some(chunk);
+        return Err(format!("elements is NULL and the chunk has {n}"));
+    }
+    // SAFETY: the caller guarantees `header` holds `size_of::<H>()` bytes (checked against
+    // header_size before) and `elements` `capacity` elements (n <= capacity); byte copies,
+    // so any alignment will do.
+    unsafe {
+        std::ptr::copy_nonoverlapping((chunk.user_header() as *const H).cast::<u8>(), header, size_of::<H>());
+        if n > 0 {
+            std::ptr::copy_nonoverlapping(chunk.payload().as_ptr().cast::<u8>(), elements, size_of_val(chunk.payload()));
+        }
+    }
+    Ok(1)
 }
 
 fn c_str<'a>(p: *const c_char, what: &str) -> Result<&'a str, String> {
@@ -144,6 +204,64 @@ pub unsafe extern "C" fn kestrel_subscriber_payload_size(sub: *const KestrelSubs
     unsafe { sub.as_ref() }.map_or(0, |s| s.payload_size)
 }
 
+/// A chunk topic's header size (`sizeof(kestrel_PoseChunkHeader)`, …); 0 for a fixed-size
+/// topic or NULL.
+///
+/// # Safety
+/// `sub` is NULL or an open handle.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn kestrel_subscriber_header_size(sub: *const KestrelSubscriber) -> usize {
+    // SAFETY: as documented.
+    unsafe { sub.as_ref() }.map_or(0, |s| s.header_size)
+}
+
+/// A chunk topic's element size (`sizeof(kestrel_Pose)`, `sizeof(kestrel_WorldPoint)`); 0
+/// for a fixed-size topic or NULL.
+///
+/// # Safety
+/// `sub` is NULL or an open handle.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn kestrel_subscriber_element_size(sub: *const KestrelSubscriber) -> usize {
+    // SAFETY: as documented.
+    unsafe { sub.as_ref() }.map_or(0, |s| s.element_size)
+}
+
+/// Takes the oldest waiting chunk: its header into `header` (`header_size` must equal the
+/// header size), up to `capacity` elements into `elements`, its element count into `*len`.
+/// 1 copied, 0 none waits, -1 error, -2 the chunk has more than `capacity` elements:
+/// nothing is copied, `*len` says how many, and the chunk stays first in line for a call
+/// with room for it.
+///
+/// # Safety
+/// `sub` is an open handle; `header` points to `header_size` writable bytes, `elements` to
+/// `capacity` writable elements (NULL if `capacity` is 0), `len` to a `size_t`.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn kestrel_subscriber_take_chunk(
+    sub: *mut KestrelSubscriber,
+    header: *mut u8,
+    header_size: usize,
+    elements: *mut u8,
+    capacity: usize,
+    len: *mut usize,
+) -> c_int {
+    guarded(-1, || {
+        let sub = handle(sub)?;
+        if sub.header_size == 0 {
+            return Err("a fixed-size topic: use kestrel_subscriber_take".into());
+        }
+        if header.is_null() || header_size != sub.header_size {
+            return Err(format!("header must point to {} bytes (the header's size), got {header_size}", sub.header_size));
+        }
+        // SAFETY: as documented.
+        let len = unsafe { len.as_mut() }.ok_or("len is NULL")?;
+        match &mut sub.port {
+            Port::Poses(c) => take_chunk(c, header, elements, capacity, len),
+            Port::Points(c) => take_chunk(c, header, elements, capacity, len),
+            _ => Err("a fixed-size topic: use kestrel_subscriber_take".into()),
+        }
+    })
+}
+
 /// Takes the oldest waiting sample into `out` (`out_size` must equal the payload size):
 /// 1 a sample was copied, 0 none waits, -1 error.
 ///
@@ -156,7 +274,14 @@ pub unsafe extern "C" fn kestrel_subscriber_take(sub: *mut KestrelSubscriber, ou
         if out.is_null() || out_size != sub.payload_size {
             return Err(format!("out must point to {} bytes (the payload's size), got {out_size}", sub.payload_size));
         }
-        with_port!(&sub.port, s => take(s, out))
+        match &sub.port {
+            Port::Imu(s) => take(s, out),
+            Port::Scan(s) => take(s, out),
+            Port::Pose(s) => take(s, out),
+            Port::Motion(s) => take(s, out),
+            Port::Health(s) => take(s, out),
+            Port::Poses(_) | Port::Points(_) => Err("a chunk topic: use kestrel_subscriber_take_chunk".into()),
+        }
     })
 }
 
@@ -170,18 +295,17 @@ pub unsafe extern "C" fn kestrel_subscriber_take(sub: *mut KestrelSubscriber, ou
 pub unsafe extern "C" fn kestrel_subscriber_wait(sub: *mut KestrelSubscriber, timeout_ms: u32) -> c_int {
     guarded(-1, || {
         let sub = handle(sub)?;
-        with_port!(&sub.port, s => {
-            if s.has_samples() {
-                return Ok(1);
-            }
-            let listener = s.listener().ok_or("this subscriber has no listener")?;
-            match listener.timed_wait(|_| {}, Duration::from_millis(timeout_ms.into())) {
-                Ok(woken) => Ok(c_int::from(woken > 0 || s.has_samples())),
-                // A signal (the caller's Ctrl-C handler) ends the wait early: not an error.
-                Err(ListenerWaitError::InterruptSignal) => Ok(c_int::from(s.has_samples())),
-                Err(e) => Err(format!("waiting: {e:?}")),
-            }
-        })
+        let (s, _, held) = sub.port.parts();
+        if held || s.has_samples() {
+            return Ok(1);
+        }
+        let listener = s.listener().ok_or("this subscriber has no listener")?;
+        match listener.timed_wait(|_| {}, Duration::from_millis(timeout_ms.into())) {
+            Ok(woken) => Ok(c_int::from(woken > 0 || s.has_samples())),
+            // A signal (the caller's Ctrl-C handler) ends the wait early: not an error.
+            Err(ListenerWaitError::InterruptSignal) => Ok(c_int::from(s.has_samples())),
+            Err(e) => Err(format!("waiting: {e:?}")),
+        }
     })
 }
 
@@ -193,7 +317,7 @@ pub unsafe extern "C" fn kestrel_subscriber_wait(sub: *mut KestrelSubscriber, ti
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn kestrel_subscriber_missed(sub: *const KestrelSubscriber) -> u64 {
     // SAFETY: as documented.
-    unsafe { sub.as_ref() }.map_or(0, |s| with_port!(&s.port, p => p.gap_stats().missed))
+    unsafe { sub.as_ref() }.map_or(0, |s| s.port.parts().1.missed)
 }
 
 /// Closes the subscriber (NULL is allowed).
@@ -232,8 +356,6 @@ mod tests {
             assert!(last_error().contains("topic is NULL"), "{}", last_error());
             assert!(kestrel_subscriber_open(c"kt_client".as_ptr(), c"no/such".as_ptr()).is_null());
             assert!(last_error().contains("unknown topic `no/such`"), "{}", last_error());
-            assert!(kestrel_subscriber_open(c"kt_client".as_ptr(), c"points".as_ptr()).is_null());
-            assert!(last_error().contains("fixed-size topics only"), "{}", last_error());
             assert_eq!(kestrel_subscriber_take(std::ptr::null_mut(), std::ptr::null_mut(), 0), -1);
             assert_eq!(kestrel_subscriber_wait(std::ptr::null_mut(), 0), -1);
             assert_eq!(kestrel_subscriber_payload_size(std::ptr::null()), 0);
@@ -271,6 +393,65 @@ mod tests {
             }
             assert_eq!(got, [100, 101, 102]);
             assert_eq!(kestrel_subscriber_missed(sub), 0);
+            kestrel_subscriber_close(sub);
+        }
+    }
+
+    #[test]
+    fn chunks_arrive_through_the_c_abi_and_one_too_big_waits_for_room() {
+        let prefix = format!("kt_client_chunks_{}", std::process::id());
+        let cprefix = CString::new(prefix.clone()).expect("prefix");
+        // SAFETY: valid strings and buffers of the sizes given; the handle is used only while open.
+        unsafe {
+            let sub = kestrel_subscriber_open(cprefix.as_ptr(), c"points".as_ptr());
+            assert!(!sub.is_null(), "{}", last_error());
+            assert_eq!(kestrel_subscriber_payload_size(sub), 0);
+            assert_eq!(kestrel_subscriber_header_size(sub), size_of::<PointChunkHeader>());
+            assert_eq!(kestrel_subscriber_element_size(sub), size_of::<WorldPoint>());
+            let mut header = std::mem::MaybeUninit::<PointChunkHeader>::uninit();
+            let hp = header.as_mut_ptr().cast::<u8>();
+            let mut points = vec![WorldPoint { position_m: [0.0; 3], intensity: 0.0 }; 4];
+            let mut len = 99usize;
+            assert_eq!(kestrel_subscriber_take_chunk(sub, hp, size_of::<PointChunkHeader>(), points.as_mut_ptr().cast(), 4, &mut len), 0);
+            assert_eq!(kestrel_subscriber_take(sub, hp, 0), -1);
+            assert!(last_error().contains("kestrel_subscriber_take_chunk"), "{}", last_error());
+
+            let bus = Bus::new("kt-client-chunk-pub", &prefix).expect("bus");
+            let publisher = bus.chunk_publisher::<WorldPoint, PointChunkHeader>(Topic::Points, kestrel_runtime::bus::Delivery::Lossy).expect("publisher");
+            let chunk = |n: usize| -> Vec<WorldPoint> { (0..n).map(|i| WorldPoint { position_m: [i as f32, 2.0, 3.0], intensity: 0.5 }).collect() };
+            for (seq, n) in [(0u64, 3usize), (1, 10), (2, 0)] {
+                let mut h: PointChunkHeader = std::mem::zeroed();
+                h.seq = seq;
+                h.point_count = n as u32;
+                publisher.publish(h, &chunk(n)).expect("publish");
+            }
+            assert_eq!(kestrel_subscriber_wait(sub, 1000), 1);
+            assert_eq!(kestrel_subscriber_take_chunk(sub, hp, 3, points.as_mut_ptr().cast(), 4, &mut len), -1, "wrong header size");
+            assert_eq!(kestrel_subscriber_take_chunk(sub, hp, size_of::<PointChunkHeader>(), points.as_mut_ptr().cast(), 4, &mut len), 1);
+            assert_eq!((header.assume_init().seq, len), (0, 3));
+            assert_eq!(points[2].position_m, [2.0, 2.0, 3.0]);
+            // Ten points do not fit in four: told how many, and the chunk waits.
+            assert_eq!(kestrel_subscriber_take_chunk(sub, hp, size_of::<PointChunkHeader>(), points.as_mut_ptr().cast(), 4, &mut len), -2);
+            assert_eq!(len, 10);
+            assert_eq!(kestrel_subscriber_wait(sub, 0), 1, "a held chunk is waiting");
+            points.resize(len, WorldPoint { position_m: [0.0; 3], intensity: 0.0 });
+            assert_eq!(kestrel_subscriber_take_chunk(sub, hp, size_of::<PointChunkHeader>(), points.as_mut_ptr().cast(), len, &mut len), 1);
+            assert_eq!((header.assume_init().seq, len, points[9].position_m[0]), (1, 10, 9.0));
+            // An empty chunk needs no element buffer.
+            assert_eq!(kestrel_subscriber_take_chunk(sub, hp, size_of::<PointChunkHeader>(), std::ptr::null_mut(), 0, &mut len), 1);
+            assert_eq!((header.assume_init().seq, len), (2, 0));
+            assert_eq!(kestrel_subscriber_take_chunk(sub, hp, size_of::<PointChunkHeader>(), points.as_mut_ptr().cast(), 10, &mut len), 0);
+            assert_eq!(kestrel_subscriber_missed(sub), 0);
+            kestrel_subscriber_close(sub);
+
+            // The corrected poses, and the fixed-size call refused on them.
+            let sub = kestrel_subscriber_open(cprefix.as_ptr(), c"pose/corrected".as_ptr());
+            assert!(!sub.is_null(), "{}", last_error());
+            assert_eq!((kestrel_subscriber_header_size(sub), kestrel_subscriber_element_size(sub)), (size_of::<PoseChunkHeader>(), size_of::<Pose>()));
+            kestrel_subscriber_close(sub);
+            let sub = kestrel_subscriber_open(cprefix.as_ptr(), c"pose/live".as_ptr());
+            assert_eq!(kestrel_subscriber_take_chunk(sub, hp, size_of::<PointChunkHeader>(), std::ptr::null_mut(), 0, &mut len), -1);
+            assert!(last_error().contains("kestrel_subscriber_take"), "{}", last_error());
             kestrel_subscriber_close(sub);
         }
     }
