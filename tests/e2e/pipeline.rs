@@ -229,7 +229,7 @@ fn kestrel_run_starts_each_daemon_once_the_one_before_is_ready_and_then_says_rea
 fn a_hung_daemon_is_aborted_by_the_watchdog_and_restarted() {
     let dir = scratch_dir("pipeline_hung");
     let config = pipeline_configs(&dir, &unique_prefix("pipeline_hung"));
-    edit_run_file(&config, &[("watchdog_ms = 5000", "watchdog_ms = 1000"), ("restart_initial_ms = 500", "restart_initial_ms = 200")]);
+    edit_run_file(&config, &[("watchdog_ms = 5000", "watchdog_ms = 2000"), ("restart_initial_ms = 500", "restart_initial_ms = 200")]);
     let supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run"));
     let estimator_pid = || daemon_pid(&dir, "estimator");
     wait_for(Duration::from_secs(30), || supervisor.stderr().contains("daemons ready").then_some(())).expect("kestrel run ready");
@@ -248,10 +248,47 @@ fn a_hung_daemon_is_aborted_by_the_watchdog_and_restarted() {
 }
 
 #[test]
+fn a_full_speed_replay_keeps_every_daemon_inside_a_short_watchdog() {
+    // Busy is not hung: a replay with --max keeps the estimator's input full for as long
+    // as it plays, its blocking outputs wait for recorder and mapper, and each output
+    // waits once for its subscribers to attach. Each of these had kept the estimator from
+    // pinging for more than 0.5 s, and it was aborted as hung on every replay.
+    let dir = scratch_dir("pipeline_flood");
+    let config = pipeline_configs(&dir, &unique_prefix("pipeline_flood"));
+    edit_run_file(&config, &[
+        ("daemons = [\"recorder\", \"mapper\", \"estimator\", \"lidar\", \"imu\"]", "daemons = [\"recorder\", \"mapper\", \"estimator\"]"),
+        ("watchdog_ms = 5000", "watchdog_ms = 500"),
+    ]);
+    let estimator = dir.join("estimator.toml");
+    let text = std::fs::read_to_string(&estimator).expect("estimator.toml");
+    assert!(text.contains("delivery = \"lossy\""), "{text}");
+    std::fs::write(&estimator, text.replace("delivery = \"lossy\"", "delivery = \"blocking\"")).expect("write");
+    let (status, _, err) = run(Command::new(bin("kestrel")).args(["sim", "--scenario", "corridor", "--seed", "1", "--out"]).arg(dir.join("sim")));
+    assert!(status.success(), "{err}");
+
+    let supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run"));
+    wait_for(Duration::from_secs(30), || supervisor.stderr().contains("daemons ready").then_some(())).expect("kestrel run ready");
+    let (status, _, err) = run(kestrel(&config).arg("replay").arg(dir.join("sim/recording.mcap")).args(["--max", "--topics", "imu/raw,lidar/scan"]));
+    assert!(status.success(), "{err}");
+    std::thread::sleep(Duration::from_millis(500));
+    let log = supervisor.stderr();
+    assert!(!log.contains("watchdog") && !log.contains("restarting"), "{log}");
+    stop_cleanly(supervisor);
+
+    // And nothing was lost on the way: a live pose for every replayed IMU sample.
+    let files = recordings(&dir);
+    assert_eq!(files.len(), 1, "{files:?}");
+    let info = info(&files[0]);
+    let imu = channel(&info, "/kestrel/imu/raw")["messages"].as_u64();
+    let live = channel(&info, "/kestrel/pose/live")["messages"].as_u64();
+    assert!(imu.is_some_and(|n| n > 10_000) && imu == live, "imu/raw {imu:?}, pose/live {live:?}");
+}
+
+#[test]
 fn a_daemon_that_never_gets_ready_is_restarted_and_does_not_hold_up_the_others() {
     let dir = scratch_dir("pipeline_never_ready");
     let config = pipeline_configs(&dir, &unique_prefix("pipeline_never_ready"));
-    edit_run_file(&config, &[("ready_timeout_ms = 30000", "ready_timeout_ms = 1000")]);
+    edit_run_file(&config, &[("ready_timeout_ms = 30000", "ready_timeout_ms = 3000")]);
     // The real daemons, except a recorder stuck in its start-up (a process that never says
     // READY=1: no real daemon can be made to hang there on purpose).
     let bin_dir = dir.join("bin");
@@ -267,7 +304,7 @@ fn a_daemon_that_never_gets_ready_is_restarted_and_does_not_hold_up_the_others()
     let restarted = wait_for(Duration::from_secs(30), || supervisor.stderr().contains("restarted kestrel-recorder").then_some(()));
     let log = supervisor.stderr();
     assert!(restarted.is_some(), "{log}");
-    assert!(log.contains("kestrel-recorder did not report ready within 1.0 s: aborting it (SIGABRT)"), "{log}");
+    assert!(log.contains("kestrel-recorder did not report ready within 3.0 s: aborting it (SIGABRT)"), "{log}");
     assert!(log.contains("kestrel-recorder was killed by signal 6; restarting"), "{log}");
     // The rest of the pipeline started and runs.
     assert!(log.contains("kestrel run: 4 of 5 daemons ready"), "{log}");

@@ -20,7 +20,8 @@ mod outputs;
 use kestrel_method::{Calibration, Estimator};
 use kestrel_runtime::daemon::Context;
 use kestrel_runtime::receive::{self, Flow, Wake};
-use kestrel_runtime::{BusError, Wakeable};
+use kestrel_runtime::settings::settings;
+use kestrel_runtime::{BusError, Wakeable, shutdown};
 use kestrel_types::{ImuSample, LidarScan, Topic};
 
 pub use config::EstimatorDaemonConfig;
@@ -38,8 +39,9 @@ struct Input<'a> {
 impl Input<'_> {
     /// Feeds every waiting IMU sample to the estimator, each preceded by the scans that
     /// ended by its stamp, and publishes the live pose of each.
-    fn drain(&mut self, estimator: &mut Estimator, outputs: &mut Outputs) -> Result<(), BusError> {
-        loop {
+    /// Takes what waits, at most [`DRAIN_BATCH`] IMU samples; true when more may wait.
+    fn drain(&mut self, estimator: &mut Estimator, outputs: &mut Outputs) -> Result<bool, BusError> {
+        for _ in 0..DRAIN_BATCH {
             // Scans first: any scan published before the next IMU sample is queued before
             // that sample is looked at, so replay order is kept. Only as many as the queue
             // holds: the rest wait, in order, in the subscriber's buffer.
@@ -47,7 +49,7 @@ impl Input<'_> {
                 let Some(scan) = self.scans.receive()? else { break };
                 self.queue.push(scan.payload(), estimator, outputs);
             }
-            let Some(sample) = self.imu.receive()? else { return Ok(()) };
+            let Some(sample) = self.imu.receive()? else { return Ok(false) };
             let sample = *sample.payload();
             self.queue.release_until(sample.stamp_ns, estimator, outputs);
             match estimator.push_imu(&sample, outputs) {
@@ -62,8 +64,36 @@ impl Input<'_> {
             }
             outputs.flush_full()?;
         }
+        Ok(true)
+    }
+
+    /// Takes everything that waits, in batches, calling `between` after each full one,
+    /// until none waits or a stop is requested.
+    fn drain_all(&mut self, estimator: &mut Estimator, outputs: &mut Outputs, mut between: impl FnMut()) -> Result<(), BusError> {
+        while self.drain(estimator, outputs)? && !shutdown::requested() {
+            between();
+        }
+        Ok(())
+    }
+
+    /// At the stop: what was delivered by then (at most a full input buffer), not a
+    /// publisher that goes on publishing.
+    fn drain_delivered(&mut self, estimator: &mut Estimator, outputs: &mut Outputs) -> Result<(), BusError> {
+        let batches = settings(Topic::ImuRaw).subscriber_buffer.div_ceil(DRAIN_BATCH);
+        for _ in 0..batches {
+            if !self.drain(estimator, outputs)? {
+                break;
+            }
+        }
+        Ok(())
     }
 }
+
+/// Most IMU samples one drain takes before the loop gets a turn: a replay at full speed
+/// keeps the input full for as long as it plays, and the watchdog must still be pinged
+/// (found with `kestrel run`, `watchdog_ms = 500`: every full-speed replay of the corridor
+/// walk had the estimator aborted as hung, as systemd's `WatchdogSec` would on a longer one).
+const DRAIN_BATCH: usize = 1024;
 
 /// Error of the daemon's body.
 pub type BoxError = Box<dyn std::error::Error + Send + Sync>;
@@ -96,7 +126,7 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
     let mut input = Input { imu: &imu, scans: &scans, queue: &mut queue, rejected: 0 };
     let exit = receive::run::<BoxError>(&sources, config.bus.wait, tick, |wake| {
         match wake {
-            Wake::Data => input.drain(&mut estimator, &mut outputs)?,
+            Wake::Data => input.drain_all(&mut estimator, &mut outputs, || systemd.tick())?,
             Wake::PublisherDied => tracing::warn!("a publisher of imu/raw or lidar/scan died"),
             Wake::Tick => {
                 systemd.tick();
@@ -110,7 +140,7 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
     })?;
     // What was already delivered when the stop came is part of the run (a replay that
     // just ended has its last samples still queued here).
-    input.drain(&mut estimator, &mut outputs)?;
+    input.drain_delivered(&mut estimator, &mut outputs)?;
     let rejected = input.rejected;
 
     // Everything held becomes final, so recorder and mapper get the last phase too.

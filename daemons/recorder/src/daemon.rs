@@ -9,7 +9,9 @@ use std::time::{Duration, Instant};
 use kestrel_runtime::daemon::Context;
 use kestrel_runtime::gaps::GapStats;
 use kestrel_runtime::receive::{self, Exit, Flow, Wake};
-use kestrel_runtime::{Bus, BusError, ChunkSubscriber, Subscriber, Wakeable};
+use kestrel_runtime::settings::settings;
+use kestrel_runtime::systemd::Systemd;
+use kestrel_runtime::{Bus, BusError, ChunkSubscriber, Subscriber, Wakeable, shutdown};
 use kestrel_types::{
     Health, ImuSample, LidarScan, MotionEvent, PointChunkHeader, Pose, PoseChunkHeader, Topic, WorldPoint, clock,
 };
@@ -54,16 +56,16 @@ impl Sub {
         }
     }
 
-    /// Hands every waiting sample to `f` with its receive time; returns how many.
-    fn drain(&self, mut f: impl FnMut(u64, SampleRef<'_>)) -> Result<usize, BusError> {
+    /// Hands at most `max` waiting samples to `f` with their receive time; returns how many.
+    fn drain(&self, max: usize, mut f: impl FnMut(u64, SampleRef<'_>)) -> Result<usize, BusError> {
         match self {
-            Sub::Imu(s) => s.drain(|v| f(clock::monotonic_ns(), SampleRef::Imu(v))),
-            Sub::Scan(s) => s.drain(|v| f(clock::monotonic_ns(), SampleRef::Scan(v))),
-            Sub::Pose(s) => s.drain(|v| f(clock::monotonic_ns(), SampleRef::Pose(v))),
-            Sub::Motion(s) => s.drain(|v| f(clock::monotonic_ns(), SampleRef::Motion(v))),
-            Sub::Health(s) => s.drain(|v| f(clock::monotonic_ns(), SampleRef::Health(v))),
-            Sub::Poses(s) => s.drain(|h, p| f(clock::monotonic_ns(), SampleRef::Poses(h, p))),
-            Sub::Points(s) => s.drain(|h, p| f(clock::monotonic_ns(), SampleRef::Points(h, p))),
+            Sub::Imu(s) => s.drain_up_to(max, |v| f(clock::monotonic_ns(), SampleRef::Imu(v))),
+            Sub::Scan(s) => s.drain_up_to(max, |v| f(clock::monotonic_ns(), SampleRef::Scan(v))),
+            Sub::Pose(s) => s.drain_up_to(max, |v| f(clock::monotonic_ns(), SampleRef::Pose(v))),
+            Sub::Motion(s) => s.drain_up_to(max, |v| f(clock::monotonic_ns(), SampleRef::Motion(v))),
+            Sub::Health(s) => s.drain_up_to(max, |v| f(clock::monotonic_ns(), SampleRef::Health(v))),
+            Sub::Poses(s) => s.drain_up_to(max, |h, p| f(clock::monotonic_ns(), SampleRef::Poses(h, p))),
+            Sub::Points(s) => s.drain_up_to(max, |h, p| f(clock::monotonic_ns(), SampleRef::Points(h, p))),
         }
     }
 
@@ -105,6 +107,30 @@ fn recover_all(files: Vec<std::path::PathBuf>) {
     }
 }
 
+/// Most samples of one topic written per round: a flood (a replay at full speed) is taken
+/// in rounds, with the watchdog pinged and the segments' timers run between them.
+const DRAIN_BATCH: usize = 1024;
+
+/// Writes up to `max(topic)` waiting samples of every topic; true when a topic may have
+/// more.
+fn drain_round(subs: &[(Topic, Sub)], segments: &mut Segments, max: impl Fn(Topic) -> usize) -> Result<bool, BusError> {
+    let mut more = false;
+    for (topic, sub) in subs {
+        let m = max(*topic);
+        more |= sub.drain(m, |received_ns, sample| segments.write(*topic, received_ns, sample))? == m;
+    }
+    Ok(more)
+}
+
+/// Writes everything waiting, round by round, until none is left or a stop is requested.
+fn drain_all(subs: &[(Topic, Sub)], segments: &mut Segments, systemd: &mut Systemd) -> Result<(), BusError> {
+    while drain_round(subs, segments, |_| DRAIN_BATCH)? && !shutdown::requested() {
+        segments.tick(Instant::now());
+        systemd.tick();
+    }
+    Ok(())
+}
+
 /// Interval of the one-line status log.
 const STATUS_EVERY: Duration = Duration::from_secs(30);
 
@@ -128,16 +154,10 @@ pub fn run(ctx: &mut Context<RecorderConfig>) -> Result<(), RecorderError> {
     let systemd = &mut ctx.systemd;
     let exit = receive::run::<RecorderError>(&sources, ctx.config.bus.wait, tick, |wake| {
         match wake {
-            Wake::Data | Wake::PublisherDied => {
-                for (topic, sub) in &subs {
-                    sub.drain(|received_ns, sample| segments.write(*topic, received_ns, sample))?;
-                }
-            }
+            Wake::Data | Wake::PublisherDied => drain_all(&subs, &mut segments, systemd)?,
             Wake::Tick => {
                 // Samples that arrived since the last wake-up go in before the flush.
-                for (topic, sub) in &subs {
-                    sub.drain(|received_ns, sample| segments.write(*topic, received_ns, sample))?;
-                }
+                drain_all(&subs, &mut segments, systemd)?;
                 let now = Instant::now();
                 segments.tick(now);
                 systemd.tick();
@@ -153,10 +173,9 @@ pub fn run(ctx: &mut Context<RecorderConfig>) -> Result<(), RecorderError> {
         }
         Ok(Flow::Continue)
     })?;
-    // Whatever is still queued is part of the run.
-    for (topic, sub) in &subs {
-        sub.drain(|received_ns, sample| segments.write(*topic, received_ns, sample))?;
-    }
+    // Whatever was delivered by the stop is part of the run (at most a full buffer of each
+    // topic: not a publisher that goes on publishing).
+    drain_round(&subs, &mut segments, |t| settings(t).subscriber_buffer)?;
     segments.finish();
     let s = segments.stats();
     for (topic, sub) in &subs {

@@ -153,6 +153,9 @@ macro_rules! with_delivery {
                         dropped.fetch_add(1, Ordering::Relaxed);
                         return BackpressureAction::DiscardData;
                     }
+                    // Waiting for a slow subscriber is not being hung: the watchdog hears
+                    // from a blocked publish too (a burst of blocked chunks can outlast it).
+                    crate::systemd::keepalive();
                     // Spin briefly for the low-latency case, then sleep so a slow reader
                     // does not cost a whole core.
                     if info.retries > 64 {
@@ -495,7 +498,13 @@ impl AttachGrace {
 
     fn after_send(&self) {
         if self.0.replace(false) {
-            std::thread::sleep(ATTACH_GRACE);
+            // In slices, with the watchdog told: a daemon's four outputs can each wait
+            // once, back to back, longer than a short watchdog interval.
+            let until = std::time::Instant::now() + ATTACH_GRACE;
+            while let Some(left) = until.checked_duration_since(std::time::Instant::now()).filter(|d| !d.is_zero()) {
+                std::thread::sleep(left.min(Duration::from_millis(50)));
+                crate::systemd::keepalive();
+            }
         }
     }
 }
@@ -626,9 +635,17 @@ impl<T: Debug + ZeroCopySend + Stamped + 'static> Subscriber<T> {
     }
 
     /// Hands every waiting sample to `f`; returns how many there were.
-    pub fn drain(&self, mut f: impl FnMut(&T)) -> Result<usize, BusError> {
+    pub fn drain(&self, f: impl FnMut(&T)) -> Result<usize, BusError> {
+        self.drain_up_to(usize::MAX, f)
+    }
+
+    /// Hands at most `max` waiting samples to `f`; returns how many. A loop that must
+    /// also do other things (ping its watchdog) takes a flood in slices this way.
+    pub fn drain_up_to(&self, max: usize, mut f: impl FnMut(&T)) -> Result<usize, BusError> {
         let mut n = 0;
-        while let Some(sample) = self.receive()? {
+        while n < max
+            && let Some(sample) = self.receive()?
+        {
             f(sample.payload());
             n += 1;
         }
@@ -678,9 +695,16 @@ where
     }
 
     /// Hands every waiting chunk to `f`; returns how many there were.
-    pub fn drain(&self, mut f: impl FnMut(&H, &[T])) -> Result<usize, BusError> {
+    pub fn drain(&self, f: impl FnMut(&H, &[T])) -> Result<usize, BusError> {
+        self.drain_up_to(usize::MAX, f)
+    }
+
+    /// Hands at most `max` waiting chunks to `f`; returns how many.
+    pub fn drain_up_to(&self, max: usize, mut f: impl FnMut(&H, &[T])) -> Result<usize, BusError> {
         let mut n = 0;
-        while let Some(sample) = self.receive()? {
+        while n < max
+            && let Some(sample) = self.receive()?
+        {
             f(sample.user_header(), sample.payload());
             n += 1;
         }

@@ -7,6 +7,8 @@
 //! blocking, which is why this is written out.)
 
 use std::os::unix::net::{SocketAddr, UnixDatagram};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, OnceLock};
 use std::time::{Duration, Instant};
 
 /// `WATCHDOG_USEC`, as libsystemd's `sd_watchdog_enabled` reads it: the watchdog is ours
@@ -49,32 +51,20 @@ enum NotifyState<'a> {
     Status(&'a str),
 }
 
-/// The link to systemd of one daemon.
+/// The notify socket and the watchdog's state, shared by a daemon's [`Systemd`] and
+/// [`keepalive`].
 #[derive(Debug)]
-pub struct Systemd {
-    target: Option<(UnixDatagram, SocketAddr)>,
+struct Link {
+    socket: UnixDatagram,
+    addr: SocketAddr,
     watchdog: Option<Duration>,
-    last_ping: Instant,
+    /// When the watchdog was last pinged, ns after `epoch`.
+    epoch: Instant,
+    last_ping_ns: AtomicU64,
 }
 
-impl Systemd {
-    /// Reads `NOTIFY_SOCKET` and `WATCHDOG_USEC` from the environment.
-    pub fn from_env() -> Self {
-        let target = std::env::var_os("NOTIFY_SOCKET").and_then(|v| notify_target(&v));
-        let watchdog = target.as_ref().and_then(|_| watchdog_from_env());
-        Self { target, watchdog, last_ping: Instant::now() }
-    }
-
-    /// The tick a loop should run at at most, so the watchdog is pinged twice per interval.
-    pub fn suggested_tick(&self, wanted: Duration) -> Duration {
-        match self.watchdog {
-            Some(w) => wanted.min(w / 2),
-            None => wanted,
-        }
-    }
-
+impl Link {
     fn send(&self, state: &[NotifyState]) {
-        let Some((socket, addr)) = &self.target else { return };
         let mut msg = String::new();
         for s in state {
             match s {
@@ -90,8 +80,75 @@ impl Systemd {
             }
         }
         // Notify errors only mean nobody listens (or reads) now; the daemon works regardless.
-        if let Err(e) = socket.send_to_addr(msg.as_bytes(), addr) {
+        if let Err(e) = self.socket.send_to_addr(msg.as_bytes(), &self.addr) {
             tracing::debug!(error = %e, "systemd notify failed");
+        }
+    }
+
+    /// Pings the watchdog when half its interval has passed since the last ping.
+    fn tick(&self) {
+        let Some(w) = self.watchdog else { return };
+        let now = self.epoch.elapsed().as_nanos() as u64;
+        let last = self.last_ping_ns.load(Ordering::Relaxed);
+        if now.saturating_sub(last) >= (w / 2).as_nanos() as u64
+            && self.last_ping_ns.compare_exchange(last, now, Ordering::Relaxed, Ordering::Relaxed).is_ok()
+        {
+            self.send(&[NotifyState::Watchdog]);
+        }
+    }
+}
+
+/// The process's link, for [`keepalive`]: set by the first [`Systemd::from_env`].
+static PROCESS_LINK: OnceLock<Arc<Link>> = OnceLock::new();
+
+/// Pings the process's watchdog if it is due, from code that waits on purpose and may
+/// wait longer than a loop tick (a blocked publish waiting for a slow subscriber): that
+/// daemon is alive, not hung. Nothing without a watchdog.
+pub fn keepalive() {
+    if let Some(link) = PROCESS_LINK.get() {
+        link.tick();
+    }
+}
+
+/// The link to systemd of one daemon.
+#[derive(Debug)]
+pub struct Systemd {
+    link: Option<Arc<Link>>,
+}
+
+impl Systemd {
+    /// Reads `NOTIFY_SOCKET` and `WATCHDOG_USEC` from the environment.
+    pub fn from_env() -> Self {
+        let link = std::env::var_os("NOTIFY_SOCKET").and_then(|v| Self::to(&v, watchdog_from_env()).link);
+        if let Some(l) = &link {
+            let _ = PROCESS_LINK.set(Arc::clone(l));
+        }
+        Self { link }
+    }
+
+    /// A link to the notify socket `value` with the watchdog `watchdog`.
+    fn to(value: &std::ffi::OsStr, watchdog: Option<Duration>) -> Self {
+        let link = notify_target(value).map(|(socket, addr)| {
+            Arc::new(Link { socket, addr, watchdog, epoch: Instant::now(), last_ping_ns: AtomicU64::new(0) })
+        });
+        Self { link }
+    }
+
+    fn watchdog(&self) -> Option<Duration> {
+        self.link.as_ref().and_then(|l| l.watchdog)
+    }
+
+    /// The tick a loop should run at at most, so the watchdog is pinged twice per interval.
+    pub fn suggested_tick(&self, wanted: Duration) -> Duration {
+        match self.watchdog() {
+            Some(w) => wanted.min(w / 2),
+            None => wanted,
+        }
+    }
+
+    fn send(&self, state: &[NotifyState]) {
+        if let Some(link) = &self.link {
+            link.send(state);
         }
     }
 
@@ -107,11 +164,8 @@ impl Systemd {
 
     /// Pings the watchdog when half its interval has passed; call from every loop tick.
     pub fn tick(&mut self) {
-        if let Some(w) = self.watchdog
-            && self.last_ping.elapsed() >= w / 2
-        {
-            self.send(&[NotifyState::Watchdog]);
-            self.last_ping = Instant::now();
+        if let Some(link) = &self.link {
+            link.tick();
         }
     }
 
@@ -126,7 +180,7 @@ mod tests {
     use super::*;
 
     fn to(value: &str) -> Systemd {
-        Systemd { target: notify_target(std::ffi::OsStr::new(value)), watchdog: None, last_ping: Instant::now() }
+        Systemd::to(std::ffi::OsStr::new(value), None)
     }
 
     fn received(socket: &UnixDatagram) -> String {
