@@ -37,9 +37,9 @@ struct Input<'a> {
 }
 
 impl Input<'_> {
-    /// Feeds every waiting IMU sample to the estimator, each preceded by the scans that
-    /// ended by its stamp, and publishes the live pose of each.
-    /// Takes what waits, at most [`DRAIN_BATCH`] IMU samples; true when more may wait.
+    /// Feeds waiting IMU samples to the estimator, at most [`DRAIN_BATCH`], each preceded
+    /// by the scans that ended by its stamp, and publishes the live pose of each; true when
+    /// more may wait.
     fn drain(&mut self, estimator: &mut Estimator, outputs: &mut Outputs) -> Result<bool, BusError> {
         for _ in 0..DRAIN_BATCH {
             // Scans first: any scan published before the next IMU sample is queued before

@@ -64,6 +64,12 @@ struct Link {
 }
 
 impl Link {
+    /// A link to the notify socket `value` (a path, or `@name`) with the watchdog `watchdog`.
+    fn open(value: &std::ffi::OsStr, watchdog: Option<Duration>) -> Option<Arc<Self>> {
+        let (socket, addr) = notify_target(value)?;
+        Some(Arc::new(Link { socket, addr, watchdog, epoch: Instant::now(), last_ping_ns: AtomicU64::new(0) }))
+    }
+
     fn send(&self, state: &[NotifyState]) {
         let mut msg = String::new();
         for s in state {
@@ -119,18 +125,10 @@ pub struct Systemd {
 impl Systemd {
     /// Reads `NOTIFY_SOCKET` and `WATCHDOG_USEC` from the environment.
     pub fn from_env() -> Self {
-        let link = std::env::var_os("NOTIFY_SOCKET").and_then(|v| Self::to(&v, watchdog_from_env()).link);
+        let link = std::env::var_os("NOTIFY_SOCKET").and_then(|v| Link::open(&v, watchdog_from_env()));
         if let Some(l) = &link {
             let _ = PROCESS_LINK.set(Arc::clone(l));
         }
-        Self { link }
-    }
-
-    /// A link to the notify socket `value` with the watchdog `watchdog`.
-    fn to(value: &std::ffi::OsStr, watchdog: Option<Duration>) -> Self {
-        let link = notify_target(value).map(|(socket, addr)| {
-            Arc::new(Link { socket, addr, watchdog, epoch: Instant::now(), last_ping_ns: AtomicU64::new(0) })
-        });
         Self { link }
     }
 
@@ -180,7 +178,7 @@ mod tests {
     use super::*;
 
     fn to(value: &str) -> Systemd {
-        Systemd::to(std::ffi::OsStr::new(value), None)
+        Systemd { link: Link::open(std::ffi::OsStr::new(value), None) }
     }
 
     fn received(socket: &UnixDatagram) -> String {

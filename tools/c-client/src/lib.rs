@@ -80,16 +80,38 @@ impl Port {
             Port::Points(c) => (&c.sub, c.sub.gap_stats(), c.held.is_some()),
         }
     }
+
+    /// A fixed-size topic's sample size; 0 for a chunk topic.
+    fn payload_size(&self) -> usize {
+        fn of<T: std::fmt::Debug + ZeroCopySend + 'static>(_: &Subscriber<T>) -> usize {
+            size_of::<T>()
+        }
+        match self {
+            Port::Imu(s) => of(s),
+            Port::Scan(s) => of(s),
+            Port::Pose(s) => of(s),
+            Port::Motion(s) => of(s),
+            Port::Health(s) => of(s),
+            Port::Poses(_) | Port::Points(_) => 0,
+        }
+    }
+
+    /// A chunk topic's header and element sizes; zeros for a fixed-size topic.
+    fn chunk_sizes(&self) -> (usize, usize) {
+        fn of<T: std::fmt::Debug + ZeroCopySend + 'static, H: std::fmt::Debug + ZeroCopySend + 'static>(_: &Chunks<T, H>) -> (usize, usize) {
+            (size_of::<H>(), size_of::<T>())
+        }
+        match self {
+            Port::Poses(c) => of(c),
+            Port::Points(c) => of(c),
+            _ => (0, 0),
+        }
+    }
 }
 
 /// An open subscription (`kestrel_subscriber` in C).
 pub struct KestrelSubscriber {
     port: Port,
-    /// A fixed-size topic's sample size; 0 for a chunk topic.
-    payload_size: usize,
-    /// A chunk topic's header and element sizes; 0 for a fixed-size topic.
-    header_size: usize,
-    element_size: usize,
     // The node must outlive its ports: fields drop in declaration order.
     _bus: Bus,
 }
@@ -98,23 +120,16 @@ fn open(prefix: &str, topic_name: &str) -> Result<KestrelSubscriber, String> {
     let topic = Topic::from_name(prefix, topic_name).ok_or_else(|| format!("unknown topic `{topic_name}`"))?;
     let bus = Bus::new(&format!("kestrel-client-{}", std::process::id()), prefix).map_err(|e| e.to_string())?;
     let err = |e: BusError| e.to_string();
-    let fixed = |port: Port, size: usize| (port, size, 0, 0);
-    let (port, payload_size, header_size, element_size) = match topic {
-        Topic::ImuRaw => fixed(Port::Imu(bus.subscriber(topic).map_err(err)?), size_of::<ImuSample>()),
-        Topic::LidarScan => fixed(Port::Scan(bus.subscriber(topic).map_err(err)?), size_of::<LidarScan>()),
-        Topic::PoseLive => fixed(Port::Pose(bus.subscriber(topic).map_err(err)?), size_of::<Pose>()),
-        Topic::Motion => fixed(Port::Motion(bus.subscriber(topic).map_err(err)?), size_of::<MotionEvent>()),
-        Topic::ImuHealth | Topic::LidarHealth => fixed(Port::Health(bus.subscriber(topic).map_err(err)?), size_of::<Health>()),
-        Topic::PoseCorrected => {
-            let sub = bus.chunk_subscriber(topic).map_err(err)?;
-            (Port::Poses(Chunks { held: None, sub }), 0, size_of::<PoseChunkHeader>(), size_of::<Pose>())
-        }
-        Topic::Points | Topic::Map => {
-            let sub = bus.chunk_subscriber(topic).map_err(err)?;
-            (Port::Points(Chunks { held: None, sub }), 0, size_of::<PointChunkHeader>(), size_of::<WorldPoint>())
-        }
+    let port = match topic {
+        Topic::ImuRaw => Port::Imu(bus.subscriber(topic).map_err(err)?),
+        Topic::LidarScan => Port::Scan(bus.subscriber(topic).map_err(err)?),
+        Topic::PoseLive => Port::Pose(bus.subscriber(topic).map_err(err)?),
+        Topic::Motion => Port::Motion(bus.subscriber(topic).map_err(err)?),
+        Topic::ImuHealth | Topic::LidarHealth => Port::Health(bus.subscriber(topic).map_err(err)?),
+        Topic::PoseCorrected => Port::Poses(Chunks { held: None, sub: bus.chunk_subscriber(topic).map_err(err)? }),
+        Topic::Points | Topic::Map => Port::Points(Chunks { held: None, sub: bus.chunk_subscriber(topic).map_err(err)? }),
     };
-    Ok(KestrelSubscriber { port, payload_size, header_size, element_size, _bus: bus })
+    Ok(KestrelSubscriber { port, _bus: bus })
 }
 
 /// Copies the oldest waiting sample of `sub` into `out`; 1 when one was taken, 0 when none.
@@ -201,7 +216,7 @@ pub unsafe extern "C" fn kestrel_subscriber_open(prefix: *const c_char, topic: *
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn kestrel_subscriber_payload_size(sub: *const KestrelSubscriber) -> usize {
     // SAFETY: as documented.
-    unsafe { sub.as_ref() }.map_or(0, |s| s.payload_size)
+    unsafe { sub.as_ref() }.map_or(0, |s| s.port.payload_size())
 }
 
 /// A chunk topic's header size (`sizeof(kestrel_PoseChunkHeader)`, …); 0 for a fixed-size
@@ -212,7 +227,7 @@ pub unsafe extern "C" fn kestrel_subscriber_payload_size(sub: *const KestrelSubs
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn kestrel_subscriber_header_size(sub: *const KestrelSubscriber) -> usize {
     // SAFETY: as documented.
-    unsafe { sub.as_ref() }.map_or(0, |s| s.header_size)
+    unsafe { sub.as_ref() }.map_or(0, |s| s.port.chunk_sizes().0)
 }
 
 /// A chunk topic's element size (`sizeof(kestrel_Pose)`, `sizeof(kestrel_WorldPoint)`); 0
@@ -223,7 +238,7 @@ pub unsafe extern "C" fn kestrel_subscriber_header_size(sub: *const KestrelSubsc
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn kestrel_subscriber_element_size(sub: *const KestrelSubscriber) -> usize {
     // SAFETY: as documented.
-    unsafe { sub.as_ref() }.map_or(0, |s| s.element_size)
+    unsafe { sub.as_ref() }.map_or(0, |s| s.port.chunk_sizes().1)
 }
 
 /// Takes the oldest waiting chunk: its header into `header` (`header_size` must equal the
@@ -246,11 +261,12 @@ pub unsafe extern "C" fn kestrel_subscriber_take_chunk(
 ) -> c_int {
     guarded(-1, || {
         let sub = handle(sub)?;
-        if sub.header_size == 0 {
+        let (size, _) = sub.port.chunk_sizes();
+        if size == 0 {
             return Err("a fixed-size topic: use kestrel_subscriber_take".into());
         }
-        if header.is_null() || header_size != sub.header_size {
-            return Err(format!("header must point to {} bytes (the header's size), got {header_size}", sub.header_size));
+        if header.is_null() || header_size != size {
+            return Err(format!("header must point to {size} bytes (the header's size), got {header_size}"));
         }
         // SAFETY: as documented.
         let len = unsafe { len.as_mut() }.ok_or("len is NULL")?;
@@ -271,8 +287,9 @@ pub unsafe extern "C" fn kestrel_subscriber_take_chunk(
 pub unsafe extern "C" fn kestrel_subscriber_take(sub: *mut KestrelSubscriber, out: *mut u8, out_size: usize) -> c_int {
     guarded(-1, || {
         let sub = handle(sub)?;
-        if out.is_null() || out_size != sub.payload_size {
-            return Err(format!("out must point to {} bytes (the payload's size), got {out_size}", sub.payload_size));
+        let size = sub.port.payload_size();
+        if out.is_null() || out_size != size {
+            return Err(format!("out must point to {size} bytes (the payload's size), got {out_size}"));
         }
         match &sub.port {
             Port::Imu(s) => take(s, out),

@@ -194,24 +194,59 @@ impl Drop for SocketDir {
     }
 }
 
+/// One run of a daemon: its process and what it has said.
+struct Running {
+    child: Child,
+    started: Instant,
+    /// `READY=1` arrived.
+    ready: bool,
+    /// Its last watchdog ping (or `READY=1`).
+    last_ping: Instant,
+    /// It said `STOPPING=1`: no more watchdog.
+    stopping: bool,
+    /// Its last `STATUS=`, told when it is aborted.
+    status: Option<String>,
+    /// SIGABRT sent (hung, or not ready in time) at this instant; SIGKILL follows.
+    aborted_at: Option<Instant>,
+}
+
+impl Running {
+    /// Takes what was said; tells whether it has just become ready.
+    fn heard(&mut self, n: Notified) -> bool {
+        if n.status.is_some() {
+            self.status = n.status;
+        }
+        self.stopping |= n.stopping;
+        if n.watchdog || n.ready {
+            self.last_ping = Instant::now();
+        }
+        let became_ready = n.ready && !self.ready;
+        self.ready |= n.ready;
+        became_ready
+    }
+
+    /// SIGABRT now, because of `why` (once; SIGKILL follows if it does not end).
+    fn abort(&mut self, name: &str, why: &str) {
+        if self.aborted_at.is_some() {
+            return;
+        }
+        let status = self.status.as_deref().map(|s| format!(" (its last status: {s})")).unwrap_or_default();
+        eprintln!("kestrel run: kestrel-{name} {why}{status}: aborting it (SIGABRT)");
+        signal(&self.child, libc::SIGABRT);
+        // A stopped process would hold the signal pending.
+        signal(&self.child, libc::SIGCONT);
+        self.aborted_at = Some(Instant::now());
+    }
+}
+
 /// One supervised daemon.
 struct Supervised {
     name: String,
     program: PathBuf,
     config: Option<PathBuf>,
     notify: NotifySocket,
-    child: Option<Child>,
-    started: Instant,
-    /// `READY=1` arrived from the running child.
-    ready: bool,
-    /// Its last watchdog ping (or `READY=1`).
-    last_ping: Instant,
-    /// It said `STOPPING=1`: no more watchdog.
-    stopping: bool,
-    /// Its last `STATUS=`, told when it is killed.
-    status: Option<String>,
-    /// SIGABRT sent (hung, or not ready in time) at this instant; SIGKILL follows.
-    aborted_at: Option<Instant>,
+    /// The current run; `None` while it waits to be (re)started.
+    run: Option<Running>,
     restarts: u32,
     backoff: Duration,
     restart_at: Option<Instant>,
@@ -221,37 +256,27 @@ impl Supervised {
     /// Takes what the child said; tells whether it has just become ready.
     fn listen(&mut self) -> bool {
         let n = self.notify.take();
-        if n.status.is_some() {
-            self.status = n.status;
-        }
-        self.stopping |= n.stopping;
-        if n.watchdog || n.ready {
-            self.last_ping = Instant::now();
-        }
-        let became_ready = n.ready && !self.ready && self.child.is_some();
-        self.ready |= n.ready;
-        became_ready
+        self.run.as_mut().is_some_and(|r| r.heard(n))
     }
 
-    /// Starting failed with `e`: the next try after the backoff, which doubles up to `max`.
-    fn retry_later(&mut self, e: &anyhow::Error, max: Duration) {
-        eprintln!("kestrel run: {e:#}; trying again in {:.1} s", self.backoff.as_secs_f64());
+    fn ready(&self) -> bool {
+        self.run.as_ref().is_some_and(|r| r.ready)
+    }
+
+    fn pid(&self) -> u32 {
+        self.run.as_ref().map_or(0, |r| r.child.id())
+    }
+
+    /// The next start after the backoff, which then doubles up to `max`.
+    fn restart_later(&mut self, max: Duration) {
         self.restart_at = Some(Instant::now() + self.backoff);
         self.backoff = (self.backoff * 2).min(max);
     }
 
-    /// SIGABRT now, because of `why`; SIGKILL if it still runs `grace` later.
-    fn abort(&mut self, why: &str) {
-        let Some(child) = &self.child else { return };
-        if self.aborted_at.is_some() {
-            return;
-        }
-        let status = self.status.as_deref().map(|s| format!(" (its last status: {s})")).unwrap_or_default();
-        eprintln!("kestrel run: kestrel-{} {why}{status}: aborting it (SIGABRT)", self.name);
-        signal(child, libc::SIGABRT);
-        // A stopped process would hold the signal pending.
-        signal(child, libc::SIGCONT);
-        self.aborted_at = Some(Instant::now());
+    /// Starting failed with `e`: tried again after the backoff.
+    fn retry_later(&mut self, e: &anyhow::Error, max: Duration) {
+        eprintln!("kestrel run: {e:#}; trying again in {:.1} s", self.backoff.as_secs_f64());
+        self.restart_later(max);
     }
 }
 
@@ -306,12 +331,8 @@ fn spawn(d: &mut Supervised, watchdog: Option<Duration>) -> Result<()> {
             }
         });
     }
-    d.child = Some(child);
-    d.started = Instant::now();
-    d.ready = false;
-    d.stopping = false;
-    d.status = None;
-    d.aborted_at = None;
+    let now = Instant::now();
+    d.run = Some(Running { child, started: now, ready: false, last_ping: now, stopping: false, status: None, aborted_at: None });
     Ok(())
 }
 
@@ -331,7 +352,7 @@ fn signal(child: &Child, sig: i32) {
 
 /// Stops `d`: SIGTERM, then SIGKILL after `timeout`.
 fn stop(d: &mut Supervised, timeout: Duration) {
-    let Some(mut child) = d.child.take() else { return };
+    let Some(Running { mut child, .. }) = d.run.take() else { return };
     signal(&child, libc::SIGTERM);
     let deadline = Instant::now() + timeout;
     loop {
@@ -383,56 +404,57 @@ impl Timings {
 /// ready in time or has stopped pinging its watchdog.
 fn supervise(d: &mut Supervised, t: &Timings) -> Option<String> {
     if d.listen() {
-        eprintln!("kestrel run: kestrel-{} ready ({:.2} s)", d.name, d.started.elapsed().as_secs_f64());
+        eprintln!("kestrel run: kestrel-{} ready ({:.2} s)", d.name, d.run.as_ref().map_or(0.0, |r| r.started.elapsed().as_secs_f64()));
     }
-    if let Some(child) = &mut d.child {
-        match child.try_wait() {
-            Ok(Some(status)) => {
-                d.child = None;
-                d.ready = false;
-                // Exit code 2: a configuration error, or another pipeline on the prefix;
-                // restarting cannot help.
-                if status.code() == Some(2) {
-                    return Some(format!("kestrel-{} {}: it cannot run as configured (see its message above)", d.name, describe(status)));
-                }
-                if d.started.elapsed() >= t.stable {
-                    d.backoff = t.initial;
-                }
-                d.restarts += 1;
-                eprintln!(
-                    "kestrel run: kestrel-{} {}; restarting in {:.1} s (restart {})",
-                    d.name,
-                    describe(status),
-                    d.backoff.as_secs_f64(),
-                    d.restarts
-                );
-                d.restart_at = Some(Instant::now() + d.backoff);
-                d.backoff = (d.backoff * 2).min(t.max);
+    let Some(r) = &mut d.run else {
+        if d.restart_at.is_some_and(|at| Instant::now() >= at) {
+            d.restart_at = None;
+            match spawn(d, t.watchdog) {
+                Ok(()) => eprintln!("kestrel run: restarted kestrel-{} (pid {})", d.name, d.pid()),
+                Err(e) => d.retry_later(&e, t.max),
             }
-            Ok(None) => {
-                if let Some(at) = d.aborted_at {
-                    if at.elapsed() >= t.abort_grace {
-                        eprintln!("kestrel run: kestrel-{} did not end on SIGABRT: killing it", d.name);
-                        let _ = child.kill();
-                    }
-                } else if !d.ready && d.started.elapsed() >= t.ready {
-                    d.abort(&format!("did not report ready within {:.1} s", t.ready.as_secs_f64()));
-                } else if let Some(w) = t.watchdog
-                    && d.ready
-                    && !d.stopping
-                    && d.last_ping.elapsed() >= w
-                {
-                    d.abort(&format!("sent no watchdog ping for {:.1} s (hung?)", d.last_ping.elapsed().as_secs_f64()));
-                }
+        }
+        return None;
+    };
+    match r.child.try_wait() {
+        Ok(Some(status)) => {
+            let ran = r.started.elapsed();
+            d.run = None;
+            // Exit code 2: a configuration error, or another pipeline on the prefix;
+            // restarting cannot help.
+            if status.code() == Some(2) {
+                return Some(format!("kestrel-{} {}: it cannot run as configured (see its message above)", d.name, describe(status)));
             }
-            Err(e) => eprintln!("kestrel run: cannot wait for kestrel-{}: {e}", d.name),
+            if ran >= t.stable {
+                d.backoff = t.initial;
+            }
+            d.restarts += 1;
+            eprintln!(
+                "kestrel run: kestrel-{} {}; restarting in {:.1} s (restart {})",
+                d.name,
+                describe(status),
+                d.backoff.as_secs_f64(),
+                d.restarts
+            );
+            d.restart_later(t.max);
         }
-    } else if d.restart_at.is_some_and(|at| Instant::now() >= at) {
-        d.restart_at = None;
-        match spawn(d, t.watchdog) {
-            Ok(()) => eprintln!("kestrel run: restarted kestrel-{} (pid {})", d.name, d.child.as_ref().map_or(0, Child::id)),
-            Err(e) => d.retry_later(&e, t.max),
+        Ok(None) => {
+            if let Some(at) = r.aborted_at {
+                if at.elapsed() >= t.abort_grace {
+                    eprintln!("kestrel run: kestrel-{} did not end on SIGABRT: killing it", d.name);
+                    let _ = r.child.kill();
+                }
+            } else if !r.ready && r.started.elapsed() >= t.ready {
+                r.abort(&d.name, &format!("did not report ready within {:.1} s", t.ready.as_secs_f64()));
+            } else if let Some(w) = t.watchdog
+                && r.ready
+                && !r.stopping
+                && r.last_ping.elapsed() >= w
+            {
+                r.abort(&d.name, &format!("sent no watchdog ping for {:.1} s (hung?)", r.last_ping.elapsed().as_secs_f64()));
+            }
         }
+        Err(e) => eprintln!("kestrel run: cannot wait for kestrel-{}: {e}", d.name),
     }
     None
 }
@@ -452,6 +474,7 @@ pub fn run(args: Args, config_path: Option<&Path>) -> Result<()> {
         None => std::env::current_exe()?.parent().context("the kestrel binary has no directory")?.to_path_buf(),
     };
 
+    let t = Timings::new(&cfg.run);
     let sockets = SocketDir::create()?;
     let mut daemons = Vec::new();
     for name in DAEMONS.iter().filter(|d| cfg.run.daemons.iter().any(|c| c == *d)) {
@@ -476,15 +499,9 @@ pub fn run(args: Args, config_path: Option<&Path>) -> Result<()> {
             program,
             config,
             notify: NotifySocket::bind(sockets.0.join(format!("{name}.sock")))?,
-            child: None,
-            started: Instant::now(),
-            ready: false,
-            last_ping: Instant::now(),
-            stopping: false,
-            status: None,
-            aborted_at: None,
+            run: None,
             restarts: 0,
-            backoff: Duration::from_millis(cfg.run.restart_initial_ms),
+            backoff: t.initial,
             restart_at: None,
         });
     }
@@ -502,7 +519,6 @@ pub fn run(args: Args, config_path: Option<&Path>) -> Result<()> {
     drop(bus);
 
     shutdown::install();
-    let t = Timings::new(&cfg.run);
     let mut me = Systemd::from_env();
     let mut fatal = None;
     // One after the other, each once ready (or given up on: then it is supervised like one
@@ -510,7 +526,7 @@ pub fn run(args: Args, config_path: Option<&Path>) -> Result<()> {
     'start: for i in 0..daemons.len() {
         let d = &mut daemons[i];
         match spawn(d, t.watchdog) {
-            Ok(()) => eprintln!("kestrel run: started kestrel-{} (pid {})", d.name, d.child.as_ref().map_or(0, Child::id)),
+            Ok(()) => eprintln!("kestrel run: started kestrel-{} (pid {})", d.name, d.pid()),
             Err(e) => {
                 // As a restart that failed: tried again later, the others start now.
                 d.retry_later(&e, t.max);
@@ -528,7 +544,8 @@ pub fn run(args: Args, config_path: Option<&Path>) -> Result<()> {
             if shutdown::requested() {
                 break 'start;
             }
-            if d.ready || d.child.is_none() || d.aborted_at.is_some() {
+            // Ready, ended, or being aborted: the next one starts.
+            if d.run.as_ref().is_none_or(|r| r.ready || r.aborted_at.is_some()) {
                 break;
             }
             me.tick();
@@ -536,7 +553,7 @@ pub fn run(args: Args, config_path: Option<&Path>) -> Result<()> {
         }
     }
     if fatal.is_none() && !shutdown::requested() {
-        let ready = daemons.iter().filter(|d| d.ready).count();
+        let ready = daemons.iter().filter(|d| d.ready()).count();
         eprintln!("kestrel run: {ready} of {} daemons ready", daemons.len());
         me.ready();
         me.status(&format!("{ready} of {} daemons ready", daemons.len()));
