@@ -127,6 +127,7 @@ fn sigterm_ends_a_subscriber_and_a_publisher_cleanly_within_a_second() {
 
 #[test]
 fn list_and_hz_see_a_running_publisher() {
+    let _cores = cores();
     let dir = scratch_dir("listhz");
     let prefix = unique_prefix("listhz");
     let config = bus_config(&dir, &prefix, "");

@@ -79,6 +79,14 @@ fn daemon_pid(dir: &Path, daemon: &str) -> Option<i32> {
     out.lines().next().and_then(|l| l.trim().parse().ok())
 }
 
+/// `kestrel run` on the run file `config`, once it says all its daemons were started.
+fn ready_pipeline(config: &Path) -> Proc {
+    let supervisor = Proc::spawn("kestrel run", kestrel(config).arg("run"));
+    let ready = wait_for(Duration::from_secs(30), || supervisor.stderr().contains("daemons ready").then_some(()));
+    assert!(ready.is_some(), "kestrel run not ready:\n{}", supervisor.stderr());
+    supervisor
+}
+
 /// Live poses arrive (two of them).
 fn assert_pose_flows(config: &Path, supervisor: &Proc) {
     let (status, out, err) = run(kestrel(config).args(["echo", "pose/live", "--json", "-n", "2"]));
@@ -125,6 +133,7 @@ fn the_whole_pipeline_on_the_simulator_loses_nothing_and_writes_the_map() {
 
 #[test]
 fn a_killed_lidar_daemon_is_restarted_and_the_pose_never_stops() {
+    let _cores = cores();
     let dir = scratch_dir("pipeline_kill");
     let config = pipeline_configs(&dir, &unique_prefix("pipeline_kill"));
     edit_run_file(&config, &[("restart_initial_ms = 500", "restart_initial_ms = 300")]);
@@ -230,9 +239,8 @@ fn a_hung_daemon_is_aborted_by_the_watchdog_and_restarted() {
     let dir = scratch_dir("pipeline_hung");
     let config = pipeline_configs(&dir, &unique_prefix("pipeline_hung"));
     edit_run_file(&config, &[("watchdog_ms = 5000", "watchdog_ms = 2000"), ("restart_initial_ms = 500", "restart_initial_ms = 200")]);
-    let supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run"));
+    let supervisor = ready_pipeline(&config);
     let estimator_pid = || daemon_pid(&dir, "estimator");
-    wait_for(Duration::from_secs(30), || supervisor.stderr().contains("daemons ready").then_some(())).expect("kestrel run ready");
     let first = estimator_pid().expect("kestrel-estimator runs");
     // Hung as a deadlock would leave it: alive, but its loop does not turn.
     // SAFETY: kill(2) on the daemon's pid.
@@ -249,6 +257,7 @@ fn a_hung_daemon_is_aborted_by_the_watchdog_and_restarted() {
 
 #[test]
 fn a_full_speed_replay_keeps_every_daemon_inside_a_short_watchdog() {
+    let _cores = cores();
     // Busy is not hung: a replay with --max keeps the estimator's input full for as long
     // as it plays, its blocking outputs wait for recorder and mapper, and each output
     // waits once for its subscribers to attach. Each of these had kept the estimator from
@@ -266,8 +275,7 @@ fn a_full_speed_replay_keeps_every_daemon_inside_a_short_watchdog() {
     let (status, _, err) = run(Command::new(bin("kestrel")).args(["sim", "--scenario", "corridor", "--seed", "1", "--out"]).arg(dir.join("sim")));
     assert!(status.success(), "{err}");
 
-    let supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run"));
-    wait_for(Duration::from_secs(30), || supervisor.stderr().contains("daemons ready").then_some(())).expect("kestrel run ready");
+    let supervisor = ready_pipeline(&config);
     let (status, _, err) = run(kestrel(&config).arg("replay").arg(dir.join("sim/recording.mcap")).args(["--max", "--topics", "imu/raw,lidar/scan"]));
     assert!(status.success(), "{err}");
     std::thread::sleep(Duration::from_millis(500));
@@ -314,10 +322,10 @@ fn a_daemon_that_never_gets_ready_is_restarted_and_does_not_hold_up_the_others()
 
 #[test]
 fn a_second_pipeline_on_the_same_prefix_is_refused_and_the_first_runs_on() {
+    let _cores = cores();
     let dir = scratch_dir("pipeline_twice");
     let config = pipeline_configs(&dir, &unique_prefix("pipeline_twice"));
-    let supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run"));
-    wait_for(Duration::from_secs(30), || supervisor.stderr().contains("daemons ready").then_some(())).expect("kestrel run ready");
+    let supervisor = ready_pipeline(&config);
 
     // A second `kestrel run` stops before it starts anything.
     let (status, _, err) = run(kestrel(&config).arg("run"));
@@ -365,6 +373,7 @@ fn daemons_stop_when_their_supervisor_is_killed() {
 
 #[test]
 fn the_demo_runs_the_live_pipeline_identically_to_kestrel_process() {
+    let _cores = cores();
     let dir = scratch_dir("demo");
     let out = dir.join("demo");
     let started = Instant::now();

@@ -117,7 +117,9 @@ fn sixty_seconds_of_imu_and_scans_record_without_gaps_and_replay_records_the_sam
     // Replay A into a second pipeline while a second recorder records it.
     let config_b = bus_config(&dir, &prefix_b, "");
     let rec_b = recorder(&dir, &prefix_b, &out_b, "");
+    let cores = cores();
     let (status, _, err) = run(kestrel(&config_b).args(["replay", "--max", "--wait-subscribers", "1"]).arg(&file_a));
+    drop(cores);
     assert!(status.success(), "replay failed: {err}");
     assert!(err.contains("60600 samples published, 0 skipped"), "{err}");
     let log = stop(rec_b);

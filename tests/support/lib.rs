@@ -163,6 +163,17 @@ impl Drop for Proc {
     }
 }
 
+/// The two cores, for tests that need them: tests that measure a rate, and tests that keep
+/// both cores busy (a replay at full speed, the demo), take turns. On the 2-core CI machine
+/// one of the latter beside one of the former starved the former's pipeline for about a
+/// second (pose/live windows at 88 and 60 Hz in two tests at once), which says nothing
+/// about either. Hold the guard for as long as the test measures or floods.
+pub fn cores() -> std::sync::MutexGuard<'static, ()> {
+    static CORES: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    // A test that failed while holding it leaves it poisoned; the next may still run.
+    CORES.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 /// Polls `f` every 10 ms until it returns `Some`, at most `timeout`.
 pub fn wait_for<T>(timeout: Duration, mut f: impl FnMut() -> Option<T>) -> Option<T> {
     let deadline = Instant::now() + timeout;
