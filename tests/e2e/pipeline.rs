@@ -347,10 +347,8 @@ fn a_second_pipeline_on_the_same_prefix_is_refused_and_the_first_runs_on() {
     let (status, out, err) = run(kestrel(&config).args(["hz", "pose/live", "--json", "--duration", "2"]));
     assert!(status.success(), "{err}");
     let rates: Vec<f64> = out.lines().filter_map(|l| serde_json::from_str::<Value>(l).ok()).filter_map(|r| r["rate_hz"].as_f64()).collect();
-    // 250 Hz from one IMU; two mixed would show about twice that. (The mean: under load
-    // one window can be short and the next catch up.)
-    let mean = rates.iter().sum::<f64>() / rates.len().max(1) as f64;
-    assert!(!rates.is_empty() && mean > 150.0 && mean < 375.0, "pose/live: {rates:?}");
+    // 250 Hz from one IMU in every window; two mixed would show about twice that.
+    assert!(!rates.is_empty() && rates.iter().all(|&r| r > 125.0 && r < 300.0), "pose/live: {rates:?}");
     assert!(!supervisor.stderr().contains("restarting"), "{}", supervisor.stderr());
     stop_cleanly(supervisor);
 }
