@@ -291,12 +291,13 @@ impl Drop for SmallDisk {
 }
 
 /// Fills a small tmpfs with 4096-point scans, frees it, and checks that the recorder kept
-/// running, logged, counted drops and resumed in a new file. `min_free_mib = 0` lets the
-/// writes hit ENOSPC (the file is abandoned, cut to its last record); a reserve makes the
-/// recorder stop first and finish the file cleanly.
-fn full_disk(test: &str, size: &str, min_free_mib: u64) {
+/// running, logged, counted drops and resumed in a new file: below the reserve the
+/// recorder stops first and finishes the file cleanly.
+#[test]
+fn below_the_free_space_reserve_the_file_is_finished_and_recording_resumes_later() {
+    let test = "diskreserve";
     let dir = scratch_dir(test);
-    let disk = match SmallDisk::mount(&dir, size) {
+    let disk = match SmallDisk::mount(&dir, "8m") {
         Ok(d) => d,
         Err(e) => {
             // Mounting needs root (CI and the project machines run as root).
@@ -306,22 +307,17 @@ fn full_disk(test: &str, size: &str, min_free_mib: u64) {
     };
     let prefix = unique_prefix(test);
     let config = bus_config(&dir, &prefix, "");
-    let rec = recorder(&dir, &prefix, &disk.0, &format!("min_free_mib = {min_free_mib}\nretry_ms = 100\nflush_ms = 100\n"));
+    let rec = recorder(&dir, &prefix, &disk.0, "min_free_mib = 5\nretry_ms = 100\nflush_ms = 100\n");
     let mut scans = Proc::spawn(
         "pub scans",
         kestrel(&config).args(["pub", "lidar/scan", "-n", "100000", "--rate", "200", "--points", "4096", "--wait-subscribers", "1"]),
     );
     wait_for(Duration::from_secs(60), || rec.stderr().contains("recording stopped").then_some(()))
         .unwrap_or_else(|| panic!("the disk never filled: {}", rec.stderr()));
-    let expected_reason = if min_free_mib == 0 { "No space left" } else { "below output.min_free_mib" };
-    assert!(rec.stderr().contains(expected_reason), "{}", rec.stderr());
+    assert!(rec.stderr().contains("below output.min_free_mib"), "{}", rec.stderr());
     let full = mcap_files(&disk.0);
     assert_eq!(full.len(), 1, "{full:?}");
-    let (status, _, err) = run(Command::new(bin("kestrel")).args(["info", "--allow-truncated"]).arg(&full[0]));
-    assert!(status.success(), "the file the disk filled up with is readable: {err}");
-    if min_free_mib > 0 {
-        assert_eq!(info_json(&full[0])["finished"], true, "stopping at the reserve finishes the file");
-    }
+    assert_eq!(info_json(&full[0])["finished"], true, "stopping at the reserve finishes the file");
     std::thread::sleep(Duration::from_millis(500));
     assert!(scans.child.try_wait().ok().flatten().is_none(), "publisher still running");
     std::fs::remove_file(&full[0]).expect("free space");
@@ -330,15 +326,8 @@ fn full_disk(test: &str, size: &str, min_free_mib: u64) {
     std::thread::sleep(Duration::from_millis(300));
     scans.kill9();
     let log = stop(rec);
-    let line = log.lines().find(|l| l.contains("recorder finished")).expect("final totals");
-    let field = |name: &str| -> u64 {
-        line.split_whitespace().find_map(|w| w.strip_prefix(&format!("{name}="))).and_then(|v| v.parse().ok()).unwrap_or(0)
-    };
-    assert!(field("dropped") > 0, "{line}");
-    assert!(field("files") >= 2, "{line}");
-    if min_free_mib == 0 {
-        assert!(field("write_errors") >= 1, "{line}");
-    }
+    let totals = final_totals(&log);
+    assert!(totals("dropped") > 0 && totals("files") >= 2, "{log}");
     // The file written after space returned is a good recording (cut at a record boundary
     // if the disk filled once more).
     let resumed = mcap_files(&disk.0);
@@ -347,14 +336,62 @@ fn full_disk(test: &str, size: &str, min_free_mib: u64) {
     assert!(status.success(), "{err}");
 }
 
-#[test]
-fn a_full_disk_is_logged_counted_as_drops_and_recording_resumes_when_space_returns() {
-    full_disk("diskfull", "3m", 0);
+/// The recorder's `recorder finished` totals, by field name.
+fn final_totals(log: &str) -> impl Fn(&str) -> u64 + '_ {
+    let line = log.lines().find(|l| l.contains("recorder finished")).unwrap_or("");
+    move |name: &str| {
+        line.split_whitespace().find_map(|w| w.strip_prefix(&format!("{name}="))).and_then(|v| v.parse().ok()).unwrap_or(0)
+    }
 }
 
+/// Regression: with `min_free_mib = 0` the writes hit ENOSPC, and the recorder then started
+/// a new, empty file at every retry ("recording resumed", fail again: 15 files in 44 s).
+/// Now the disk-full stop leaves one file, which gets its summary once space returns, and
+/// recording resumes once.
 #[test]
-fn below_the_free_space_reserve_the_file_is_finished_and_recording_resumes_later() {
-    full_disk("diskreserve", "8m", 5);
+fn a_full_disk_without_reserve_leaves_one_finished_file_and_recording_resumes_once_space_returns() {
+    let test = "diskfull";
+    let dir = scratch_dir(test);
+    let disk = match SmallDisk::mount(&dir, "7m") {
+        Ok(d) => d,
+        Err(e) => {
+            eprintln!("SKIPPED {test}: cannot mount a tmpfs: {e}");
+            return;
+        }
+    };
+    // Space that can be given back later without touching the recording.
+    let ballast = disk.0.join("ballast");
+    std::fs::write(&ballast, vec![1u8; 4 * 1024 * 1024]).expect("ballast");
+    let prefix = unique_prefix(test);
+    let config = bus_config(&dir, &prefix, "");
+    let rec = recorder(&dir, &prefix, &disk.0, "min_free_mib = 0\nretry_ms = 100\nflush_ms = 100\n");
+    let mut scans = Proc::spawn(
+        "pub scans",
+        kestrel(&config).args(["pub", "lidar/scan", "-n", "100000", "--rate", "200", "--points", "4096", "--wait-subscribers", "1"]),
+    );
+    wait_for(Duration::from_secs(60), || rec.stderr().contains("recording stopped").then_some(()))
+        .unwrap_or_else(|| panic!("the disk never filled: {}", rec.stderr()));
+    assert!(rec.stderr().contains("No space left"), "{}", rec.stderr());
+    // Twenty retries on a disk that is still full: no new file.
+    std::thread::sleep(Duration::from_secs(2));
+    let full = mcap_files(&disk.0);
+    assert_eq!(full.len(), 1, "one file while the disk is full: {full:?}\n{}", rec.stderr());
+    assert!(!rec.stderr().contains("recording resumed"), "{}", rec.stderr());
+    let (status, _, err) = run(Command::new(bin("kestrel")).args(["info", "--allow-truncated"]).arg(&full[0]));
+    assert!(status.success(), "the file the disk filled up with is readable: {err}");
+    scans.kill9();
+    std::fs::remove_file(&ballast).expect("free space");
+    wait_for(Duration::from_secs(30), || rec.stderr().contains("recovered a recording left unfinished").then_some(()))
+        .unwrap_or_else(|| panic!("the abandoned file did not get its summary: {}", rec.stderr()));
+    assert_eq!(rec.stderr().matches("recording resumed").count(), 1, "{}", rec.stderr());
+    assert_eq!(info_json(&full[0])["finished"], true, "the disk-full file is finished");
+    let log = stop(rec);
+    let totals = final_totals(&log);
+    assert!(totals("dropped") > 0 && totals("write_errors") >= 1, "{log}");
+    assert_eq!(totals("files"), 2, "{log}");
+    for f in mcap_files(&disk.0) {
+        assert_eq!(info_json(&f)["finished"], true, "{}", f.display());
+    }
 }
 
 fn damaged_copies(dir: &Path) -> Vec<(String, PathBuf)> {
@@ -491,4 +528,70 @@ fn files_rotate_by_size_and_time_and_together_hold_every_sample_once() {
         seqs.extend(rec.messages().expect("messages").map(|m| m.expect("decodes").sample.seq()));
     }
     assert_eq!(seqs, (0..300).collect::<Vec<u64>>(), "every scan once, in order across the files");
+}
+
+/// Regression: a second recorder (another pipeline's, or a bare `kestrel-recorder`)
+/// started in the same directory "recovered" the first one's open file, which then went on
+/// writing into a deleted inode; and two recorders started within one second collided on
+/// the file name (`File exists`).
+#[test]
+fn recorders_sharing_a_directory_never_recover_or_reuse_each_others_open_files() {
+    let dir = scratch_dir("sharedir");
+    let (prefix_a, prefix_b) = (unique_prefix("sharedira"), unique_prefix("sharedirb"));
+    let out = dir.join("out");
+    let config_a = bus_config(&dir, &prefix_a, "");
+    // Both start within a second: the second must take the next free name.
+    let rec_a = recorder(&dir, &prefix_a, &out, "flush_ms = 50\n");
+    let rec_b = recorder(&dir, &prefix_b, &out, "flush_ms = 50\n");
+    let mut imu = Proc::spawn(
+        "pub imu",
+        kestrel(&config_a).args(["pub", "imu/raw", "-n", "6000", "--rate", "2000", "--reliable", "--wait-subscribers", "1"]),
+    );
+    // Once A's file has flushed chunks on disk (and no summary), a third recorder starts.
+    wait_for(Duration::from_secs(30), || {
+        mcap_files(&out).iter().any(|f| Recording::open(f).is_ok_and(|r| r.messages().is_ok_and(|m| m.count() > 200))).then_some(())
+    })
+    .unwrap_or_else(|| panic!("no samples on disk: {}", rec_a.stderr()));
+    let rec_c = recorder(&dir, &unique_prefix("sharedirc"), &out, "");
+    wait_for(Duration::from_secs(30), || (rec_c.stderr().matches("left alone").count() >= 2).then_some(()))
+        .unwrap_or_else(|| panic!("the third recorder did not leave both open files alone: {}", rec_c.stderr()));
+    assert!(imu.wait_timeout(Duration::from_secs(60)).is_some_and(|s| s.success()), "{}", imu.stderr());
+    let log_c = stop(rec_c);
+    assert!(!log_c.contains("recovered a recording"), "{log_c}");
+    let log_a = stop(rec_a);
+    stop(rec_b);
+    assert!(log_a.contains("recorded=6000 dropped=0"), "{log_a}");
+    let files = mcap_files(&out);
+    assert_eq!(files.len(), 3, "{files:?}");
+    let mut imu_messages = 0;
+    for f in &files {
+        let info = info_json(f);
+        assert_eq!(info["finished"], true, "{}: {info}", f.display());
+        imu_messages += info["channels"]
+            .as_array()
+            .expect("channels")
+            .iter()
+            .filter(|c| c["topic"] == "/kestrel/imu/raw")
+            .map(|c| c["messages"].as_u64().unwrap_or(0))
+            .sum::<u64>();
+    }
+    assert_eq!(imu_messages, 6000, "every sample A recorded is in a file on disk");
+}
+
+/// Regression: `kestrel replay` of a cut file without `--allow-truncated` published the
+/// complete part (8 671 samples) and only then failed. A recorder on the bus sees nothing.
+#[test]
+fn replay_of_a_damaged_file_publishes_nothing_before_it_fails() {
+    let dir = scratch_dir("replaycheck");
+    let prefix = unique_prefix("replaycheck");
+    let config = bus_config(&dir, &prefix, "");
+    let out = dir.join("out");
+    let rec = recorder(&dir, &prefix, &out, "");
+    for (what, file) in damaged_copies(&dir).into_iter().take(2) {
+        let (status, _, err) = run(kestrel(&config).args(["replay", "--max"]).arg(&file));
+        assert!(!status.success(), "{what}: replay succeeded");
+        assert!(!err.contains("samples published"), "{what}: {err}");
+    }
+    let log = stop(rec);
+    assert!(log.contains("recorded=0 dropped=0"), "{log}");
 }

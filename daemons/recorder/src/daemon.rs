@@ -93,20 +93,6 @@ pub enum RecorderError {
     Start(#[from] segments::StartError),
 }
 
-fn recover_all(files: Vec<std::path::PathBuf>) {
-    for file in files {
-        match crate::recover::recover(&file) {
-            Ok(r) => tracing::info!(
-                file = %file.display(),
-                messages = r.messages,
-                cut = %r.cut.map(|e| e.to_string()).unwrap_or_default(),
-                "recovered a recording left unfinished"
-            ),
-            Err(e) => tracing::warn!(file = %file.display(), "cannot recover an unfinished recording: {e}"),
-        }
-    }
-}
-
 /// Most samples of one topic written per round: a flood (a replay at full speed) is taken
 /// in rounds, with the watchdog pinged and the segments' timers run between them.
 const DRAIN_BATCH: usize = 1024;
@@ -143,7 +129,7 @@ pub fn run(ctx: &mut Context<RecorderConfig>) -> Result<(), RecorderError> {
     let leftovers = if ctx.config.output.recover { crate::recover::unfinished_in(&ctx.config.output.dir) } else { Vec::new() };
     let mut segments = Segments::start(&ctx.config)?;
     if !leftovers.is_empty() {
-        std::thread::spawn(move || recover_all(leftovers));
+        crate::recover::spawn_recovery(leftovers);
     }
     let sources: Vec<&dyn Wakeable> = subs.iter().map(|(_, s)| s.wakeable()).collect();
     let tick = ctx.systemd.suggested_tick(ctx.config.bus.tick());

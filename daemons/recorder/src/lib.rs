@@ -59,6 +59,7 @@
 pub mod channels;
 pub mod daemon;
 pub mod info;
+mod lock;
 pub mod lossless;
 pub mod player;
 pub mod reader;

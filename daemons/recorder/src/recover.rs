@@ -24,6 +24,24 @@ pub enum RecoverError {
     /// The copy does not read back with every message.
     #[error("the recovered copy {} reads back {got} messages, not {expected}", path.display())]
     Verify { path: PathBuf, expected: u64, got: u64 },
+    /// A live process holds the file's lock: it is being written (or recovered) right now.
+    #[error("{} is being written by a live process; it is left alone", path.display())]
+    InUse { path: PathBuf },
+}
+
+/// Opens `path` and takes its lock, or says who holds it.
+fn lock(path: &Path) -> Result<File, RecoverError> {
+    let file = File::open(path).map_err(|source| ReadError::Io { path: path.to_path_buf(), source })?;
+    match crate::lock::try_lock_exclusive(&file) {
+        Ok(true) => Ok(file),
+        Ok(false) => Err(RecoverError::InUse { path: path.to_path_buf() }),
+        Err(source) => Err(ReadError::Io { path: path.to_path_buf(), source }.into()),
+    }
+}
+
+/// True when no live process holds `path`'s lock (a file that cannot be opened is not free).
+fn is_free(path: &Path) -> bool {
+    lock(path).is_ok()
 }
 
 /// What [`recover`] did.
@@ -36,8 +54,11 @@ pub struct Recovered {
 }
 
 /// Rewrites `path` as a finished recording if it has no summary; a finished file is left
-/// as it is. The copy is written beside it, read back, and only then renamed over it.
+/// as it is, and so is a file that a live process is writing ([`RecoverError::InUse`]).
+/// The copy is written beside it, read back, and only then renamed over it; the file's
+/// lock is held throughout, so two recorders starting together never recover it twice.
 pub fn recover(path: &Path) -> Result<Recovered, RecoverError> {
+    let _lock = lock(path)?;
     let rec = Recording::open(path)?;
     if rec.is_finished() {
         return Ok(Recovered { messages: 0, cut: None });
@@ -99,14 +120,17 @@ pub fn recover(path: &Path) -> Result<Recovered, RecoverError> {
     Ok(Recovered { messages, cut })
 }
 
-/// The `.mcap` files in `dir` that have no summary (left by a crash), oldest name first.
-/// Copies a recovery was interrupted in (`.mcap.recovering`) are removed: their original
-/// is still there.
+/// The `.mcap` files in `dir` that have no summary, oldest name first: left by a crash, or
+/// being written by a live process, which [`recover`] finds out under the file's lock. Copies a recovery was interrupted in
+/// (`.mcap.recovering`) are removed when nobody is recovering their original, which is
+/// still there.
 pub fn unfinished_in(dir: &Path) -> Vec<PathBuf> {
     let Ok(entries) = std::fs::read_dir(dir) else { return Vec::new() };
     let paths: Vec<PathBuf> = entries.flatten().map(|e| e.path()).collect();
     for p in paths.iter().filter(|p| p.extension().is_some_and(|x| x == "recovering")) {
-        let _ = std::fs::remove_file(p);
+        if is_free(&p.with_extension("")) {
+            let _ = std::fs::remove_file(p);
+        }
     }
     let mut files: Vec<PathBuf> = paths
         .into_iter()
@@ -115,4 +139,28 @@ pub fn unfinished_in(dir: &Path) -> Vec<PathBuf> {
         .collect();
     files.sort();
     files
+}
+
+/// Recovers `files` on a thread of its own, logging what happened to each: the recorder
+/// goes on recording meanwhile.
+pub fn spawn_recovery(files: Vec<PathBuf>) {
+    let spawned = std::thread::Builder::new().name("recorder-recover".into()).spawn(move || {
+        for file in files {
+            match recover(&file) {
+                // Finished meanwhile (by another recorder's recovery).
+                Ok(r) if r.cut.is_none() && r.messages == 0 => {}
+                Err(e @ RecoverError::InUse { .. }) => tracing::info!("{e}"),
+                Ok(r) => tracing::info!(
+                    file = %file.display(),
+                    messages = r.messages,
+                    cut = %r.cut.map(|e| e.to_string()).unwrap_or_default(),
+                    "recovered a recording left unfinished"
+                ),
+                Err(e) => tracing::warn!(file = %file.display(), "cannot recover an unfinished recording: {e}"),
+            }
+        }
+    });
+    if let Err(e) = spawned {
+        tracing::warn!("no recovery thread ({e}): unfinished recordings are left for the next start");
+    }
 }

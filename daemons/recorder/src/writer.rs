@@ -155,11 +155,18 @@ fn topic_index(topic: Topic) -> usize {
 }
 
 impl RecordingWriter {
-    /// Creates `path` (which must not exist) and writes the MCAP header.
+    /// Creates `path` (which must not exist), locks it for as long as the writer lives (see
+    /// [`crate::lock`]) and writes the MCAP header.
     pub fn new(path: impl AsRef<Path>, options: WriterOptions) -> Result<Self, WriteError> {
         let path = path.as_ref().to_path_buf();
         let create_err = |source| WriteError::Create { path: path.clone(), source };
         let file = OpenOptions::new().write(true).create_new(true).open(&path).map_err(create_err)?;
+        // Locked before its first byte: a recovery never takes a file being written.
+        match crate::lock::try_lock_exclusive(&file) {
+            Ok(true) => {}
+            Ok(false) => return Err(create_err(std::io::Error::from_raw_os_error(libc::EWOULDBLOCK))),
+            Err(e) => return Err(create_err(e)),
+        }
         let handle = file.try_clone().map_err(create_err)?;
         let written = Arc::new(AtomicU64::new(0));
         let mut mcap_options = mcap::WriteOptions::new()

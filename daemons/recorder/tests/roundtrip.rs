@@ -234,8 +234,13 @@ fn a_crashed_file_is_recovered_with_its_summary_and_every_complete_message() {
             w.flush().expect("flush");
         }
     }
-    std::mem::forget(w);
-    let dir = path.parent().expect("dir").to_path_buf();
+    // What a killed recorder leaves: the file as it is on disk now, without its writer.
+    let dir = path.parent().expect("dir").join("recover-crashed");
+    std::fs::create_dir_all(&dir).expect("dir");
+    let crashed = dir.join("crashed.mcap");
+    std::fs::copy(&path, &crashed).expect("copy");
+    drop(w);
+    let path = crashed;
     assert_eq!(kestrel_recorder::recover::unfinished_in(&dir), vec![path.clone()]);
     let r = kestrel_recorder::recover::recover(&path).expect("recovers");
     // 1000 samples on two channels (lossless + ROS 2).
@@ -248,4 +253,27 @@ fn a_crashed_file_is_recovered_with_its_summary_and_every_complete_message() {
     assert!(kestrel_recorder::recover::unfinished_in(&dir).is_empty());
     // A finished file is left alone.
     assert_eq!(kestrel_recorder::recover::recover(&path).expect("no-op").messages, 0);
+}
+
+#[test]
+fn a_recording_being_written_is_never_recovered_under_its_writer() {
+    // Regression: a second recorder starting in the same directory "recovered" the first
+    // one's open file, which then went on writing into a deleted inode.
+    let path = scratch("inuse");
+    let mut w = RecordingWriter::new(&path, WriterOptions::default()).expect("create");
+    for i in 0..500 {
+        w.write_imu(&imu(i)).expect("imu");
+    }
+    w.flush().expect("flush");
+    let dir = path.parent().expect("dir").to_path_buf();
+    assert!(kestrel_recorder::recover::unfinished_in(&dir).contains(&path), "without summary yet");
+    let e = kestrel_recorder::recover::recover(&path).expect_err("in use");
+    assert!(matches!(e, kestrel_recorder::recover::RecoverError::InUse { .. }), "{e}");
+    for i in 500..1000 {
+        w.write_imu(&imu(i)).expect("imu");
+    }
+    w.finish().expect("finish");
+    let rec = Recording::open(&path).expect("open");
+    assert!(rec.is_finished());
+    assert_eq!(rec.messages().expect("messages").filter(|m| m.is_ok()).count(), 1000, "every sample in the file on disk");
 }

@@ -58,6 +58,31 @@ pub fn stream_ended(e: ReadError, allow_truncated: bool) -> Result<()> {
     Err(anyhow::Error::new(e)).context(format!("reading the recording{hint}"))
 }
 
+/// Reads every lossless message of `rec` once, without using it, and returns how many
+/// there are (before the cut, with `allow_truncated`): commands that act on samples
+/// (`replay` publishes them) check the whole file first, so that a damaged file is an error
+/// before anything happened, not after half of it went out.
+pub fn check_whole(rec: &Recording, allow_truncated: bool) -> Result<u64> {
+    let bar = progress(lossless_messages(rec), "checking");
+    let mut n = 0u64;
+    let mut end = None;
+    for m in rec.messages()? {
+        match m {
+            Ok(_) => n += 1,
+            Err(e) => {
+                end = Some(e);
+                break;
+            }
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    if let Some(e) = end {
+        stream_ended(e, allow_truncated)?;
+    }
+    Ok(n)
+}
+
 /// The IMU samples of a recording's lossless `imu/raw` channel, sorted by stamp, with a
 /// progress bar.
 pub fn read_imu(path: &Path, allow_truncated: bool) -> Result<Vec<kestrel_types::ImuSample>> {

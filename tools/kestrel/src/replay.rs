@@ -113,6 +113,7 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
     let bus_config = bus_cli::bus_config(config)?;
     let only: Vec<Topic> = args.topics.iter().map(|t| bus_cli::topic(&bus_config.prefix, t)).collect::<Result<_>>()?;
     let rec = recording_cli::open(&args.file)?;
+    let total = recording_cli::check_whole(&rec, args.allow_truncated)?;
     let bus = bus_cli::open("replay", &bus_config)?;
     let delivery = Delivery::Blocking { give_up_after: Duration::from_secs_f64(args.give_up_s) };
     let wanted = |t: Topic| only.is_empty() || only.contains(&t);
@@ -140,12 +141,14 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
         std::thread::sleep(Duration::from_millis(10));
     }
 
-    let bar = recording_cli::progress(recording_cli::lossless_messages(&rec), "replay");
+    let bar = recording_cli::progress(Some(total), "replay");
     let mut first: Option<(u64, Instant)> = None;
     let mut started = [false; Topic::ALL.len()];
     let mut published = 0u64;
     let mut end = None;
-    for message in rec.messages()? {
+    // The check read `total` good messages; the stream ends there (a cut allowed and
+    // warned about already), or in an error the file did not have a moment ago.
+    for message in rec.messages()?.take(total as usize) {
         if shutdown::requested() {
             break;
         }
@@ -190,7 +193,7 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
     let interrupted = if shutdown::requested() { " (interrupted)" } else { "" };
     eprintln!("kestrel replay: {published} samples published{interrupted}, {dropped} skipped for a subscriber that stopped taking them");
     match end {
-        Some(e) => recording_cli::stream_ended(e, args.allow_truncated),
+        Some(e) => recording_cli::stream_ended(e, false),
         None => Ok(()),
     }
 }

@@ -8,10 +8,14 @@
 //! to its last complete chunk, and the next start recovers it ([`crate::recover`]).
 //!
 //! Full disk: below `min_free_mib` the current file is finished cleanly (the reserve leaves
-//! room for its summary); a write that fails anyway (ENOSPC) abandons the file, cut back to
-//! its last complete record. Either way every sample from then on is counted as dropped,
-//! the state is logged (once, then every 10 s), and every `retry_ms` the recorder checks for
-//! space and resumes in a new file.
+//! room for its summary); a write that fails anyway (ENOSPC: no reserve, or another process
+//! filled the disk between two checks) abandons the file, cut back to its last complete
+//! record. Either way every sample from then on is counted as dropped, the state is logged
+//! (once, then every 10 s), and every `retry_ms` the recorder checks for space and resumes
+//! in a new file. After ENOSPC, space has returned only once there is room for two chunks
+//! above the reserve, so a disk that is still full does not get a new, empty file at every
+//! retry; the abandoned file then gets its summary back ([`crate::recover`]) in the
+//! background, so the stop leaves one finished, readable file as the reserve stop does.
 
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -21,9 +25,19 @@ use std::time::{Duration, Instant};
 use kestrel_types::Topic;
 
 use crate::daemon::config::RecorderConfig;
+use crate::recover::spawn_recovery;
 use crate::sample::SampleRef;
 use crate::sink::free_bytes;
 use crate::writer::{RecordingWriter, WriteError, WriterOptions};
+
+/// Free bytes needed to (re)start writing: the reserve, and after the disk ran full room
+/// for two chunks on top.
+fn needed_to_write(min_free: u64, chunk_bytes: u64, after_no_space: bool) -> u64 {
+    if after_no_space { min_free + 2 * chunk_bytes } else { min_free }
+}
+
+/// File indexes are four digits; past them a name collision is an error.
+const MAX_INDEX: u32 = 10_000;
 
 /// Totals over all files of a run.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -48,6 +62,8 @@ struct Open {
 
 struct Waiting {
     reason: String,
+    /// Free bytes needed to resume: the reserve, plus room for two chunks after ENOSPC.
+    resume_at: u64,
     next_try: Instant,
     last_log: Instant,
     dropped_at_start: u64,
@@ -101,6 +117,9 @@ pub struct Segments {
     rotate_after: Option<Duration>,
     min_free: u64,
     retry_every: Duration,
+    chunk_bytes: u64,
+    /// Files given up after ENOSPC, to be given their summary once space returns.
+    abandoned: Vec<PathBuf>,
     next_index: u32,
     current: Option<Open>,
     waiting: Option<Waiting>,
@@ -141,6 +160,8 @@ impl Segments {
             rotate_after: (o.rotate_s > 0).then(|| Duration::from_secs(o.rotate_s)),
             min_free: o.min_free_mib * 1024 * 1024,
             retry_every: Duration::from_millis(o.retry_ms),
+            chunk_bytes: o.chunk_kib * 1024,
+            abandoned: Vec::new(),
             next_index: 0,
             current: None,
             waiting: None,
@@ -151,7 +172,7 @@ impl Segments {
         match segments.open_next(Instant::now()) {
             Ok(()) => Ok(segments),
             Err(e) if e.is_no_space() => {
-                segments.wait(Instant::now(), format!("{e}"));
+                segments.wait(Instant::now(), format!("{e}"), true);
                 Ok(segments)
             }
             Err(e) => Err(StartError::Create(e)),
@@ -173,9 +194,23 @@ impl Segments {
         &self.finished_files
     }
 
+    fn needed(&self, after_no_space: bool) -> u64 {
+        needed_to_write(self.min_free, self.chunk_bytes, after_no_space)
+    }
+
     fn has_space(&self) -> Result<(), String> {
+        self.has(self.min_free)
+    }
+
+    fn has(&self, needed: u64) -> Result<(), String> {
         match free_bytes(&self.dir) {
-            Ok(free) if free < self.min_free => Err(format!(
+            Ok(free) if free < needed && needed > self.min_free => Err(format!(
+                "{} has {} KiB free, less than two chunks above output.min_free_mib = {}",
+                self.dir.display(),
+                free / 1024,
+                self.min_free / (1024 * 1024)
+            )),
+            Ok(free) if free < needed => Err(format!(
                 "{} has {} MiB free, below output.min_free_mib = {}",
                 self.dir.display(),
                 free / (1024 * 1024),
@@ -186,33 +221,58 @@ impl Segments {
         }
     }
 
+    /// Opens the next free `<name>_<session>_<index>.mcap`. An index taken already (another
+    /// recorder started in the same second into the same directory, or this one restarted
+    /// within it) is skipped: files are created exclusively, never reused.
     fn open_next(&mut self, now: Instant) -> Result<(), WriteError> {
-        let path = self.dir.join(format!("{}_{}_{:04}.mcap", self.name, self.session, self.next_index));
-        let writer = RecordingWriter::new(&path, self.options.clone())?;
-        self.next_index += 1;
+        let (path, writer) = loop {
+            let path = self.dir.join(format!("{}_{}_{:04}.mcap", self.name, self.session, self.next_index));
+            self.next_index += 1;
+            match RecordingWriter::new(&path, self.options.clone()) {
+                Ok(writer) => break (path, writer),
+                Err(WriteError::Create { source, .. })
+                    if source.kind() == std::io::ErrorKind::AlreadyExists && self.next_index < MAX_INDEX => {}
+                Err(e) => return Err(e),
+            }
+        };
         self.stats.files += 1;
         tracing::info!(file = %path.display(), "recording");
         self.current = Some(Open { writer, opened: now, last_flush: now, last_sync: now });
         Ok(())
     }
 
-    fn wait(&mut self, now: Instant, reason: String) {
+    fn wait(&mut self, now: Instant, reason: String, no_space: bool) {
         tracing::error!(dir = %self.dir.display(), "recording stopped, samples are dropped until space returns: {reason}");
-        self.waiting =
-            Some(Waiting { reason, next_try: now + self.retry_every, last_log: now, dropped_at_start: self.stats.dropped });
+        self.waiting = Some(Waiting {
+            reason,
+            resume_at: self.needed(no_space),
+            next_try: now + self.retry_every,
+            last_log: now,
+            dropped_at_start: self.stats.dropped,
+        });
     }
 
     /// A write failed: give the file up, count what it lost, and wait for space.
     fn fail(&mut self, now: Instant, e: WriteError) {
         self.stats.write_errors += 1;
+        let no_space = e.is_no_space();
         if let Some(open) = self.current.take() {
             let path = open.writer.path().to_path_buf();
+            let taken = open.writer.stats().samples;
             let lost = open.writer.abandon();
             self.stats.recorded = self.stats.recorded.saturating_sub(lost);
             self.stats.dropped += lost;
-            self.finished_files.push(path);
+            if taken > lost {
+                if no_space {
+                    self.abandoned.push(path.clone());
+                }
+                self.finished_files.push(path);
+            } else if let Err(e) = std::fs::remove_file(&path) {
+                // Nothing of the run is in it: a file of just a header would be clutter.
+                tracing::warn!(file = %path.display(), "cannot remove an empty recording: {e}");
+            }
         }
-        self.wait(now, e.to_string());
+        self.wait(now, e.to_string(), no_space);
     }
 
     fn close_current(&mut self, now: Instant) {
@@ -230,7 +290,8 @@ impl Segments {
                     self.stats.dropped += unflushed;
                     self.stats.write_errors += 1;
                     self.finished_files.push(path);
-                    self.wait(now, e.to_string());
+                    let no_space = e.is_no_space();
+                    self.wait(now, e.to_string(), no_space);
                 }
             }
         }
@@ -266,10 +327,11 @@ impl Segments {
     }
 
     fn try_open(&mut self, now: Instant) {
-        if let Err(reason) = self.has_space() {
+        let needed = self.waiting.as_ref().map_or(self.min_free, |w| w.resume_at);
+        if let Err(reason) = self.has(needed) {
             match self.waiting.as_mut() {
                 Some(w) => w.next_try = now + self.retry_every,
-                None => self.wait(now, reason),
+                None => self.wait(now, reason, false),
             }
             return;
         }
@@ -282,10 +344,20 @@ impl Segments {
                         "recording resumed"
                     );
                 }
+                let abandoned = std::mem::take(&mut self.abandoned);
+                if !abandoned.is_empty() {
+                    spawn_recovery(abandoned);
+                }
             }
             Err(e) => match self.waiting.as_mut() {
-                Some(w) => w.next_try = now + self.retry_every,
-                None => self.wait(now, e.to_string()),
+                Some(w) => {
+                    w.next_try = now + self.retry_every;
+                    w.resume_at = w.resume_at.max(needed_to_write(self.min_free, self.chunk_bytes, e.is_no_space()));
+                }
+                None => {
+                    let no_space = e.is_no_space();
+                    self.wait(now, e.to_string(), no_space);
+                }
             },
         }
     }
@@ -310,7 +382,7 @@ impl Segments {
             if let Err(reason) = self.has_space() {
                 self.close_current(now);
                 if self.waiting.is_none() {
-                    self.wait(now, reason);
+                    self.wait(now, reason, false);
                 }
                 return;
             }
@@ -337,5 +409,37 @@ impl Segments {
     /// Finishes the current file (at shutdown).
     pub fn finish(&mut self) {
         self.close_current(Instant::now());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_name_taken_in_the_same_second_is_skipped_not_an_error() {
+        // Regression: two recorders started in the same second into one directory, or a
+        // restart within a second, failed with `File exists (os error 17)`.
+        let dir = std::env::temp_dir().join(format!("kestrel-segments-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("dir");
+        let mut config = RecorderConfig::default();
+        config.output.dir = dir.clone();
+        // The names of this second and the next are taken already.
+        let now = chrono::Utc::now();
+        for t in [now, now + chrono::Duration::seconds(1)] {
+            let name = format!("kestrel_{}_0000.mcap", t.format("%Y%m%dT%H%M%SZ"));
+            std::fs::write(dir.join(name), b"someone else's").expect("taken");
+        }
+        let mut a = Segments::start(&config).expect("first");
+        let mut b = Segments::start(&config).expect("second, same second");
+        let (pa, pb) = (a.current_path().expect("a").to_path_buf(), b.current_path().expect("b").to_path_buf());
+        assert_ne!(pa, pb);
+        for p in [&pa, &pb] {
+            assert!(!p.to_string_lossy().ends_with("_0000.mcap"), "{}", p.display());
+        }
+        a.finish();
+        b.finish();
+        let _ = std::fs::remove_dir_all(dir);
     }
 }
