@@ -90,6 +90,20 @@ pub enum CalibrationError {
         /// Number of readings.
         values: usize,
     },
+    /// A time or a reading is NaN or infinite.
+    #[error("{what}: sample {index} holds a value that is not a finite number")]
+    NotFinite {
+        /// Which sensor.
+        what: &'static str,
+        /// Index of the offending sample.
+        index: usize,
+    },
+    /// The fit ended in values that are not finite numbers (degenerate input).
+    #[error("the fit gave a calibration whose {key} is not finite: the input does not determine it")]
+    Diverged {
+        /// The calibration key.
+        key: &'static str,
+    },
     /// A time does not increase.
     #[error("{what}: time goes backwards at sample {index}")]
     TimeNotIncreasing {
@@ -150,6 +164,10 @@ pub struct CalibrationReport {
 fn check_series(what: &'static str, t: &[f64], v: &[Vector3<f64>]) -> Result<(), CalibrationError> {
     if t.len() != v.len() {
         return Err(CalibrationError::LengthMismatch { what, times: t.len(), values: v.len() });
+    }
+    let finite = |i: usize| t[i].is_finite() && v[i].iter().all(|x| x.is_finite());
+    if let Some(index) = (0..t.len()).find(|&i| !finite(i)) {
+        return Err(CalibrationError::NotFinite { what, index });
     }
     if let Some(index) = t.windows(2).position(|w| !(w[1] >= w[0])) {
         return Err(CalibrationError::TimeNotIncreasing { what, index: index + 1 });
@@ -254,12 +272,16 @@ pub fn calibrate(input: CalibrationInput<'_>, settings: &CalibrationSettings) ->
     let gyro = gyro_fit::fit(&motions, gyro_bias, settings.gyro_scale_guess, settings.optimise_gyro_bias);
 
     let static_count = best.intervals.len();
+    let calibration = Calibration {
+        accel: accel_cal,
+        gyro: gyro.calibration,
+        fit: Some(FitSummary { static_intervals: static_count, accel_norm_after }),
+    };
+    if let Some(key) = calibration.invalid_key() {
+        return Err(CalibrationError::Diverged { key });
+    }
     Ok(CalibrationReport {
-        calibration: Calibration {
-            accel: accel_cal,
-            gyro: gyro.calibration,
-            fit: Some(FitSummary { static_intervals: static_count, accel_norm_after }),
-        },
+        calibration,
         accel_norm_before,
         accel_norm_after,
         static_intervals: static_count,

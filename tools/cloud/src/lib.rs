@@ -225,8 +225,19 @@ impl Column<'_> {
 }
 
 /// Writes a binary little-endian PLY: float32 `x y z` per point, then `columns` in order.
-/// The file appears complete or not at all (written beside it, then renamed).
+/// The file appears complete or not at all (written beside it, then renamed). A point or
+/// float value that is not finite is an error naming it: nothing non-finite is ever written.
 pub fn write_ply(path: &Path, comment: &str, xyz: &[[f32; 3]], columns: &[Column<'_>]) -> Result<(), CloudError> {
+    if let Some(i) = xyz.iter().position(|p| !p.iter().all(|c| c.is_finite())) {
+        return Err(format_err(path, format!("point {i} is not finite: {:?}", xyz[i])));
+    }
+    for c in columns {
+        if let Column::Float(name, v) = c
+            && let Some(i) = v.iter().position(|x| !x.is_finite())
+        {
+            return Err(format_err(path, format!("`{name}` of point {i} is not finite: {}", v[i])));
+        }
+    }
     for c in columns {
         if c.len() != xyz.len() {
             return Err(format_err(path, format!("column `{}` has {} values for {} points", c.name(), c.len(), xyz.len())));
@@ -274,6 +285,17 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("kestrel-cloud-{}-{name}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("scratch dir");
         dir
+    }
+
+    #[test]
+    fn a_non_finite_point_or_value_is_refused_and_named() {
+        let dir = scratch("nan");
+        let path = dir.join("n.ply");
+        let e = write_ply(&path, "", &[[0.0; 3], [f32::NAN, 0.0, 0.0]], &[]).expect_err("nan point");
+        assert!(e.to_string().contains("point 1"), "{e}");
+        let e = write_ply(&path, "", &[[0.0; 3]], &[Column::Float("intensity", &[f32::INFINITY])]).expect_err("inf value");
+        assert!(e.to_string().contains("intensity") && e.to_string().contains("point 0"), "{e}");
+        assert!(!path.exists(), "nothing written");
     }
 
     #[test]

@@ -48,6 +48,15 @@ pub struct EvalInputs {
     pub icp: IcpSettings,
 }
 
+/// Fewest points in a cloud (and in the truth) that [`evaluate`] takes: ICP fits 6 degrees
+/// of freedom to its closest pairs, with normals from neighbours, and the 95th percentile
+/// of a deviation needs a few dozen points to mean anything; a handful of points would
+/// give percentiles that look like a result.
+pub const MIN_POINTS: usize = 100;
+
+/// Fewest point pairs a registration must keep: six unknowns, and some redundancy.
+const MIN_PAIRS: usize = 12;
+
 /// The files [`evaluate`] writes into its output directory.
 pub const OUTPUT_FILES: [&str; 5] = ["eval.md", "eval.json", "deviation_histogram.png", "cloud_deviation.ply", "trajectories.png"];
 
@@ -57,6 +66,22 @@ pub enum EvalError {
     /// A cloud could not be read or written.
     #[error(transparent)]
     Cloud(#[from] cloud_io::CloudError),
+    /// A cloud has too few points to be registered and measured.
+    #[error("{}: {points} points, fewer than the {MIN_POINTS} an evaluation needs: no figures are computed", path.display())]
+    TooFewPoints {
+        /// The cloud.
+        path: PathBuf,
+        /// Its points.
+        points: usize,
+    },
+    /// ICP found too few point pairs within its distance caps: the clouds do not overlap.
+    #[error("{}: ICP kept {pairs} point pairs within its distance caps (at least {MIN_PAIRS} needed): the cloud does not overlap the truth", path.display())]
+    NoRegistration {
+        /// The cloud.
+        path: PathBuf,
+        /// Pairs kept in the last iteration.
+        pairs: usize,
+    },
     /// A cloud is empty or too large.
     #[error("{}: {source}", path.display())]
     Tree {
@@ -90,13 +115,18 @@ fn figures(c: &trajectory::TrajectoryComparison) -> TrajectoryFigures {
 pub fn evaluate(inputs: &EvalInputs, out_dir: &Path) -> Result<EvalReport, EvalError> {
     let cloud = cloud_io::read_cloud(&inputs.cloud)?;
     let truth = cloud_io::read_cloud(&inputs.truth)?;
-    if cloud.is_empty() {
-        return Err(EvalError::Tree { path: inputs.cloud.clone(), source: kdtree::TreeError::Empty });
+    for (path, points) in [(&inputs.cloud, cloud.len()), (&inputs.truth, truth.len())] {
+        if points < MIN_POINTS {
+            return Err(EvalError::TooFewPoints { path: path.clone(), points });
+        }
     }
     let tree_error = |source| EvalError::Tree { path: inputs.truth.clone(), source };
     let mut reference = icp::Reference::new(&truth, inputs.icp.reference_voxel_m, inputs.icp.normal_neighbours).map_err(tree_error)?;
     let registration = icp::register(&cloud, &mut reference, Isometry3::identity(), &inputs.icp);
     drop(reference);
+    if !(registration.rmse_m.is_finite() && registration.pairs >= MIN_PAIRS) {
+        return Err(EvalError::NoRegistration { path: inputs.cloud.clone(), pairs: registration.pairs });
+    }
     // Deviations against every truth point, not the thinned ones ICP used.
     let full = kdtree::Tree::new(&truth).map_err(tree_error)?;
     let before = deviation::nearest_distances(&cloud, &Isometry3::identity(), &full);

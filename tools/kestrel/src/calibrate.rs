@@ -67,6 +67,7 @@ fn read(args: &Args) -> Result<Series> {
     }
     if let Some(path) = &args.csv {
         let csv = imu_files::read_imu_csv(path)?;
+        csv.non_finite.warn(path);
         let t: Vec<f64> = csv.rows.iter().map(|r| r.t_s).collect();
         return Ok(Series {
             accel_t: t.clone(),
@@ -79,13 +80,15 @@ fn read(args: &Args) -> Result<Series> {
     let [acc_path, gyro_path] = files else {
         anyhow::bail!("--imu-tk needs two files: ACC GYRO");
     };
-    let (accel_t, accel) = imu_files::read_imu_tk(acc_path)?;
-    let (gyro_t, gyro) = imu_files::read_imu_tk(gyro_path)?;
+    let acc = imu_files::read_imu_tk(acc_path)?;
+    acc.non_finite.warn(acc_path);
+    let gyro = imu_files::read_imu_tk(gyro_path)?;
+    gyro.non_finite.warn(gyro_path);
     Ok(Series {
-        accel_t,
-        accel: accel.into_iter().map(Vector3::from).collect(),
-        gyro_t,
-        gyro: gyro.into_iter().map(Vector3::from).collect(),
+        accel_t: acc.t_s,
+        accel: acc.values.into_iter().map(Vector3::from).collect(),
+        gyro_t: gyro.t_s,
+        gyro: gyro.values.into_iter().map(Vector3::from).collect(),
     })
 }
 

@@ -45,11 +45,41 @@ pub struct ImuRow {
     pub accel: [f64; 3],
 }
 
+/// Rows skipped because a value is NaN or infinite (`nan`, `inf` parse as numbers): counted,
+/// with the first one's line, and told to the user, never used.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct NonFinite {
+    /// Rows skipped.
+    pub rows: u64,
+    /// Line number (1-based) of the first.
+    pub first_line: Option<usize>,
+}
+
+impl NonFinite {
+    fn note(&mut self, line: usize) {
+        self.rows += 1;
+        self.first_line.get_or_insert(line);
+    }
+
+    /// Prints a warning on stderr when rows were skipped.
+    pub fn warn(&self, path: &Path) {
+        if let Some(line) = self.first_line {
+            eprintln!(
+                "kestrel: warning: {}: {} rows skipped because a value is not a finite number (first: line {line})",
+                path.display(),
+                self.rows
+            );
+        }
+    }
+}
+
 /// An IMU CSV: its rows and the units its header names, if any.
 #[derive(Debug, Clone)]
 pub struct ImuCsv {
-    /// The rows, in file order.
+    /// The rows, in file order (without the skipped ones).
     pub rows: Vec<ImuRow>,
+    /// Rows skipped for a NaN or infinite value.
+    pub non_finite: NonFinite,
     /// The header said degrees per second.
     pub header_deg_s: bool,
     /// The header said g.
@@ -64,7 +94,7 @@ fn fields(line: &str) -> impl Iterator<Item = &str> {
 /// comma or whitespace separated, an optional header line, `#` comments.
 pub fn read_imu_csv(path: &Path) -> Result<ImuCsv> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let mut out = ImuCsv { rows: Vec::new(), header_deg_s: false, header_g: false };
+    let mut out = ImuCsv { rows: Vec::new(), non_finite: NonFinite::default(), header_deg_s: false, header_g: false };
     for (number, line) in text.lines().enumerate() {
         let line = line.trim();
         if line.is_empty() || line.starts_with('#') {
@@ -72,6 +102,7 @@ pub fn read_imu_csv(path: &Path) -> Result<ImuCsv> {
         }
         let values: Result<Vec<f64>, _> = fields(line).take(7).map(str::parse::<f64>).collect();
         match values {
+            Ok(v) if v.len() == 7 && !v.iter().all(|x| x.is_finite()) => out.non_finite.note(number + 1),
             Ok(v) if v.len() == 7 => out.rows.push(ImuRow { t_s: v[0], gyro: [v[1], v[2], v[3]], accel: [v[4], v[5], v[6]] }),
             Ok(v) => bail!("{}:{}: expected 7 columns (t_s,gx,gy,gz,ax,ay,az), found {}", path.display(), number + 1, v.len()),
             Err(_) if out.rows.is_empty() => {
@@ -83,7 +114,7 @@ pub fn read_imu_csv(path: &Path) -> Result<ImuCsv> {
         }
     }
     if out.rows.is_empty() {
-        bail!("{}: no IMU rows", path.display());
+        bail!("{}: no IMU rows with finite values ({} skipped)", path.display(), out.non_finite.rows);
     }
     Ok(out)
 }
@@ -119,10 +150,22 @@ impl ImuCsv {
     }
 }
 
+/// One imu_tk file: times and readings, in file order, without the skipped lines.
+#[derive(Debug, Clone)]
+pub struct ImuTkFile {
+    /// Times, s.
+    pub t_s: Vec<f64>,
+    /// Readings, x y z.
+    pub values: Vec<[f64; 3]>,
+    /// Lines skipped for a NaN or infinite value.
+    pub non_finite: NonFinite,
+}
+
 /// One imu_tk file: `t_s x y z` per line.
-pub fn read_imu_tk(path: &Path) -> Result<(Vec<f64>, Vec<[f64; 3]>)> {
+pub fn read_imu_tk(path: &Path) -> Result<ImuTkFile> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let (mut t, mut v) = (Vec::new(), Vec::new());
+    let mut non_finite = NonFinite::default();
     for (number, line) in text.lines().enumerate() {
         let line = line.trim();
         if line.is_empty() || line.starts_with('#') || line.starts_with('%') {
@@ -136,13 +179,17 @@ pub fn read_imu_tk(path: &Path) -> Result<(Vec<f64>, Vec<[f64; 3]>)> {
         if values.len() != 4 {
             bail!("{}:{}: expected `t x y z`, found {} values", path.display(), number + 1, values.len());
         }
+        if !values.iter().all(|x| x.is_finite()) {
+            non_finite.note(number + 1);
+            continue;
+        }
         t.push(values[0]);
         v.push([values[1], values[2], values[3]]);
     }
     if t.is_empty() {
-        bail!("{}: no samples", path.display());
+        bail!("{}: no samples with finite values ({} skipped)", path.display(), non_finite.rows);
     }
-    Ok((t, v))
+    Ok(ImuTkFile { t_s: t, values: v, non_finite })
 }
 
 #[cfg(test)]
@@ -190,8 +237,22 @@ mod tests {
     #[test]
     fn reads_imu_tk_files() {
         let p = temp("acc.mat", "0.00 100 -20 16384\n0.01 101 -21 16380\n");
-        let (t, v) = read_imu_tk(&p).expect("reads");
-        assert_eq!(t, vec![0.0, 0.01]);
-        assert_eq!(v[1], [101.0, -21.0, 16380.0]);
+        let f = read_imu_tk(&p).expect("reads");
+        assert_eq!(f.t_s, vec![0.0, 0.01]);
+        assert_eq!(f.values[1], [101.0, -21.0, 16380.0]);
+    }
+
+    #[test]
+    fn rows_with_nan_or_inf_are_skipped_counted_and_named() {
+        // Regression: `NaN` parses as a number, and one made the calibration's bias NaN.
+        let p = temp("nan.csv", "t_s,gx,gy,gz,ax,ay,az\n0,0,0,0,0,0,9.8\n0.01,NaN,0,0,0,0,9.8\n0.02,0,0,0,inf,0,9.8\n0.03,0,0,0,0,0,9.8\n");
+        let csv = read_imu_csv(&p).expect("reads");
+        assert_eq!(csv.rows.len(), 2);
+        assert_eq!(csv.non_finite, NonFinite { rows: 2, first_line: Some(3) });
+        let p = temp("nan.mat", "0.00 100 -20 16384\n0.01 nan -21 16380\n");
+        let f = read_imu_tk(&p).expect("reads");
+        assert_eq!((f.t_s.len(), f.non_finite.rows, f.non_finite.first_line), (1, 1, Some(2)));
+        let p = temp("allnan.csv", "0,nan,0,0,0,0,9.8\n");
+        assert!(read_imu_csv(&p).expect_err("nothing left").to_string().contains("1 skipped"));
     }
 }

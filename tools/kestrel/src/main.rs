@@ -105,8 +105,54 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("kestrel: error: {e:#}");
+            eprintln!("kestrel: error: {}", error_chain(&e));
             ExitCode::FAILURE
         }
+    }
+}
+
+/// The error and its causes, `: `-separated, each said once: many errors spell out their
+/// source in their own message too, and `{:#}` would then print it twice.
+fn error_chain(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.contains(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_cause_already_in_the_message_is_not_printed_again() {
+        // Regression: "No such file or directory (os error 2): No such file or directory (os error 2)".
+        let io = std::io::Error::from_raw_os_error(libc_enoent());
+        let e = anyhow::Error::new(io).context("reading x.csv").context("calibration");
+        assert_eq!(super::error_chain(&e), "calibration: reading x.csv: No such file or directory (os error 2)");
+        #[derive(Debug)]
+        struct Wrapper(std::io::Error);
+        impl std::fmt::Display for Wrapper {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                write!(f, "a.ply: {}", self.0)
+            }
+        }
+        impl std::error::Error for Wrapper {
+            fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+                Some(&self.0)
+            }
+        }
+        let e = anyhow::Error::new(Wrapper(std::io::Error::from_raw_os_error(libc_enoent())));
+        assert_eq!(super::error_chain(&e), "a.ply: No such file or directory (os error 2)");
+    }
+
+    fn libc_enoent() -> i32 {
+        2
     }
 }

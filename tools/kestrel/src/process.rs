@@ -197,6 +197,7 @@ impl EstimatorSink for Outcome {
 /// Drives one estimator over samples and scans in time order (the loop every offline input
 /// shares).
 pub fn estimate(config: EstimatorConfig, calibration: &Calibration, imu: Vec<ImuSample>, scans: Vec<Box<LidarScan>>) -> Result<Outcome> {
+    let n = imu.len();
     let mut estimator = Estimator::new(config, calibration)?;
     let mut outcome = Outcome { raw: Vec::with_capacity(imu.len()), corrected: Vec::with_capacity(imu.len()), ..Outcome::default() };
     let mut raw = Vec::with_capacity(imu.len());
@@ -208,11 +209,40 @@ pub fn estimate(config: EstimatorConfig, calibration: &Calibration, imu: Vec<Imu
     outcome.raw = raw;
     outcome.rejected = rejected;
     outcome.stats = estimator.stats();
+    enough_data(n, &outcome)?;
     Ok(outcome)
 }
 
-/// Writes `t_s,x,y,z,qw,qx,qy,qz`.
+/// A trajectory is only worth writing when most of the input went into it: more than half
+/// of the IMU samples refused (NaN values, time going back) means the input is not what
+/// the user thinks it is, and a path built on the rest would look like a result.
+fn enough_data(given: usize, outcome: &Outcome) -> Result<()> {
+    let (refused, first) = (outcome.rejected.0, outcome.rejected.1.as_deref().unwrap_or(""));
+    if refused as usize * 2 > given {
+        bail!("the estimator refused {refused} of {given} IMU samples (first: {first}): no result is written from the rest");
+    }
+    if outcome.stats.imu_samples < 2 {
+        bail!("only {} of {given} IMU samples have distinct stamps: no trajectory to write", outcome.stats.imu_samples);
+    }
+    Ok(())
+}
+
+/// The reader's part of the same rule: rows skipped for NaN or inf count against the input.
+fn enough_rows(path: &Path, kept: usize, skipped: u64) -> Result<()> {
+    if skipped as usize >= kept {
+        bail!(
+            "{}: {skipped} rows skipped because a value is not a finite number, {kept} left: no result is written from so little",
+            path.display()
+        );
+    }
+    Ok(())
+}
+
+/// Writes `t_s,x,y,z,qw,qx,qy,qz`; a pose that is not finite is an error, never a row.
 pub fn write_trajectory(path: &Path, poses: &[Pose]) -> Result<()> {
+    if let Some(p) = poses.iter().find(|p| !p.position_m.iter().chain(&p.world_from_body).all(|v| v.is_finite())) {
+        bail!("{}: the pose at {} ns (IMU seq {}) is not finite: no trajectory is written", path.display(), p.stamp_ns, p.imu_seq);
+    }
     let file = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
     let mut w = std::io::BufWriter::new(file);
     writeln!(w, "t_s,x,y,z,qw,qx,qy,qz")?;
@@ -258,6 +288,8 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
         bail!("--standstill lidar and both need LiDAR scans, and an IMU CSV has none: use --standstill imu, or process a recording with scans");
     }
     let csv = imu_files::read_imu_csv(imu_csv)?;
+    csv.non_finite.warn(imu_csv);
+    enough_rows(imu_csv, csv.rows.len(), csv.non_finite.rows)?;
     let samples = csv.samples(args.gyro_unit, args.accel_unit).with_context(|| format!("{}", imu_csv.display()))?;
     let n = samples.len();
     let outcome = estimate(estimator_config, &calibration, samples, Vec::new())?;
@@ -286,6 +318,28 @@ mod tests {
 
     fn shared(rel: &str) -> PathBuf {
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data").join(rel)
+    }
+
+    #[test]
+    fn a_trajectory_with_a_non_finite_pose_is_not_written() {
+        let path = std::env::temp_dir().join(format!("kestrel-nan-trajectory-{}.csv", std::process::id()));
+        let pose = Pose {
+            stamp_ns: 0,
+            seq: 0,
+            imu_seq: 0,
+            world_from_body: [1.0, 0.0, 0.0, 0.0],
+            position_m: [0.0; 3],
+            velocity_m_s: [0.0; 3],
+            source_stamp_ns: 0,
+            motion_state: 0,
+            correction_epoch: 0,
+        };
+        let mut poses = vec![pose; 3];
+        poses[2].position_m[1] = f64::NAN;
+        poses[2].imu_seq = 2;
+        let e = write_trajectory(&path, &poses).expect_err("nan");
+        assert!(e.to_string().contains("IMU seq 2"), "{e}");
+        assert!(!path.exists());
     }
 
     #[test]

@@ -90,9 +90,16 @@ pub fn read_imu(path: &Path, allow_truncated: bool) -> Result<Vec<kestrel_types:
     let bar = progress(lossless_messages(&rec), "reading");
     let mut imu = Vec::new();
     let mut end = None;
+    let (mut non_finite, mut first_seq) = (0u64, None);
     for m in rec.messages()? {
         bar.inc(1);
         match m {
+            Ok(kestrel_recorder::Message { sample: kestrel_recorder::Sample::Imu(s), .. })
+                if !s.gyro_rad_s.iter().chain(&s.accel_m_s2).all(|v| v.is_finite()) =>
+            {
+                non_finite += 1;
+                first_seq.get_or_insert(s.seq);
+            }
             Ok(kestrel_recorder::Message { sample: kestrel_recorder::Sample::Imu(s), .. }) => imu.push(s),
             Ok(_) => {}
             Err(e) => {
@@ -104,6 +111,12 @@ pub fn read_imu(path: &Path, allow_truncated: bool) -> Result<Vec<kestrel_types:
     bar.finish_and_clear();
     if let Some(e) = end {
         stream_ended(e, allow_truncated)?;
+    }
+    if let Some(seq) = first_seq {
+        eprintln!(
+            "kestrel: warning: {}: {non_finite} IMU samples skipped because a value is not a finite number (first: seq {seq})",
+            path.display()
+        );
     }
     imu.sort_by_key(|s| s.stamp_ns);
     Ok(imu)

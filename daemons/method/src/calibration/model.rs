@@ -108,21 +108,25 @@ impl Calibration {
     /// Parses the TOML that [`Calibration::to_toml`] writes.
     pub fn from_toml(text: &str) -> Result<Self, CalibrationParseError> {
         let c: Calibration = toml::from_str(text)?;
+        match c.invalid_key() {
+            Some(key) => Err(CalibrationParseError::Invalid { key, reason: "must be finite (and scales non-zero)" }),
+            None => Ok(c),
+        }
+    }
+
+    /// The first key whose value is not finite (or a scale that is zero), if any: such a
+    /// calibration is never written nor applied.
+    pub fn invalid_key(&self) -> Option<&'static str> {
         let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
         let checks: [(&'static str, bool); 6] = [
-            ("accel.misalignment", finite(&c.accel.misalignment)),
-            ("accel.scale", finite(&c.accel.scale) && c.accel.scale.iter().all(|s| *s != 0.0)),
-            ("accel.bias", finite(&c.accel.bias)),
-            ("gyro.misalignment", finite(&c.gyro.misalignment)),
-            ("gyro.scale", finite(&c.gyro.scale) && c.gyro.scale.iter().all(|s| *s != 0.0)),
-            ("gyro.bias", finite(&c.gyro.bias)),
+            ("accel.misalignment", finite(&self.accel.misalignment)),
+            ("accel.scale", finite(&self.accel.scale) && self.accel.scale.iter().all(|s| *s != 0.0)),
+            ("accel.bias", finite(&self.accel.bias)),
+            ("gyro.misalignment", finite(&self.gyro.misalignment)),
+            ("gyro.scale", finite(&self.gyro.scale) && self.gyro.scale.iter().all(|s| *s != 0.0)),
+            ("gyro.bias", finite(&self.gyro.bias)),
         ];
-        for (key, ok) in checks {
-            if !ok {
-                return Err(CalibrationParseError::Invalid { key, reason: "must be finite (and scales non-zero)" });
-            }
-        }
-        Ok(c)
+        checks.into_iter().find_map(|(key, ok)| (!ok).then_some(key))
     }
 
     /// The TOML form of issue 3: `[accel]`, `[gyro]`, and `[fit]` when known.

@@ -218,3 +218,17 @@ fn turning_about_gravity_only_does_not_count_as_new_orientations() {
     let err = run(&seq, &CalibrationSettings::default()).expect_err("one direction");
     assert!(matches!(err, CalibrationError::TooFewOrientations { found: 1, .. }), "{err:?}");
 }
+
+#[test]
+fn a_nan_time_or_reading_is_named_not_taken_for_time_going_backwards() {
+    // Regression: a NaN stamp was reported as "time goes backwards", a NaN reading was used.
+    let mut seq = sequence(&si_truth(), &orientations(12), 30.0, 0.002, 0.0002);
+    seq.accel[500].y = f64::NAN;
+    let err = run(&seq, &CalibrationSettings::default()).expect_err("nan reading");
+    assert_eq!(err, CalibrationError::NotFinite { what: "accelerometer", index: 500 });
+    let mut seq = sequence(&si_truth(), &orientations(12), 30.0, 0.002, 0.0002);
+    seq.t_s[700] = f64::NAN;
+    let err = run(&seq, &CalibrationSettings::default()).expect_err("nan time");
+    assert_eq!(err, CalibrationError::NotFinite { what: "accelerometer", index: 700 });
+    assert!(err.to_string().contains("not a finite number"), "{err}");
+}
