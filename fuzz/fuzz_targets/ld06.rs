@@ -3,7 +3,7 @@
 
 use kestrel_drivers::ld06::{Ld06Config, Ld06Decoder};
 use kestrel_drivers::{ArrivalClock, StreamDecoder};
-use kestrel_types::{LidarScan, LIDAR_SCAN_CAPACITY};
+use kestrel_types::{LIDAR_SCAN_CAPACITY, LidarScan};
 use libfuzzer_sys::fuzz_target;
 
 fn check(scan: &LidarScan) {

@@ -29,15 +29,17 @@ mod requests;
 mod stamped;
 mod topics;
 
-pub use health::{Health, HealthState, HEALTH_SOURCE_LEN};
+pub use health::{HEALTH_SOURCE_LEN, Health, HealthState};
 pub use imu::{ImuFlags, ImuSample};
-pub use lidar::{LidarScan, LIDAR_SCAN_CAPACITY};
+pub use lidar::{LIDAR_SCAN_CAPACITY, LidarScan};
 pub use motion::{MotionEvent, MotionEventKind, StandstillSource};
 pub use points::{Frame, PointChunkHeader, WorldPoint};
 pub use pose::{MotionState, Pose, PoseChunkHeader};
-pub use requests::{MapSaveRequest, MapSaveResponse, RequestService, request_service_name, MAP_SAVE_MESSAGE_LEN, MAP_SAVE_PATH_LEN};
+pub use requests::{
+    MAP_SAVE_MESSAGE_LEN, MAP_SAVE_PATH_LEN, MapSaveRequest, MapSaveResponse, RequestService, request_service_name,
+};
 pub use stamped::Stamped;
-pub use topics::{service_name, Topic, TopicKind, DEFAULT_PREFIX};
+pub use topics::{DEFAULT_PREFIX, Topic, TopicKind, service_name};
 
 /// Compile-time layout check: the size and alignment that foreign mirrors must reproduce.
 macro_rules! assert_layout {

@@ -68,10 +68,7 @@ impl Topic {
     /// The topic whose path is `path` (`imu/raw`), or whose full service name under
     /// `prefix` is `path` (`kestrel/imu/raw`).
     pub fn from_name(prefix: &str, path: &str) -> Option<Topic> {
-        let rel = path
-            .strip_prefix(prefix)
-            .and_then(|rest| rest.strip_prefix('/'))
-            .unwrap_or(path);
+        let rel = path.strip_prefix(prefix).and_then(|rest| rest.strip_prefix('/')).unwrap_or(path);
         Topic::ALL.into_iter().find(|t| t.path() == rel)
     }
 
@@ -110,11 +107,7 @@ impl Topic {
 /// This is the only place service names are made; every process and tool calls it.
 pub fn service_name(prefix: &str, topic: Topic) -> String {
     let prefix = prefix.trim_end_matches('/');
-    if prefix.is_empty() {
-        topic.path().to_string()
-    } else {
-        format!("{prefix}/{}", topic.path())
-    }
+    if prefix.is_empty() { topic.path().to_string() } else { format!("{prefix}/{}", topic.path()) }
 }
 
 #[cfg(test)]

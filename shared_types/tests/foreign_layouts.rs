@@ -18,14 +18,81 @@ macro_rules! fields {
 
 fn rust_layout() -> Vec<(String, usize)> {
     let mut v = Vec::new();
-    fields!(v, ImuSample, "kestrel_ImuSample", [stamp_ns, device_stamp_ns, seq, gyro_rad_s, accel_m_s2, mag_ut, temperature_c, flags, reserved]);
-    fields!(v, LidarScan, "kestrel_LidarScan", [stamp_ns, device_stamp_ns, seq, duration_ns, point_count, flags, time_offset_ns, angle_rad, range_m, intensity]);
-    fields!(v, Pose, "kestrel_Pose", [stamp_ns, seq, imu_seq, world_from_body, position_m, velocity_m_s, source_stamp_ns, motion_state, correction_epoch]);
-    fields!(v, PoseChunkHeader, "kestrel_PoseChunkHeader", [seq, first_stamp_ns, last_stamp_ns, pose_count, correction_epoch, chunk_index, chunk_count]);
-    fields!(v, MotionEvent, "kestrel_MotionEvent", [stamp_ns, seq, event_time_ns, phase_start_ns, velocity_removed_m_s, kind, source, correction_epoch, phase_samples, reserved]);
+    fields!(
+        v,
+        ImuSample,
+        "kestrel_ImuSample",
+        [stamp_ns, device_stamp_ns, seq, gyro_rad_s, accel_m_s2, mag_ut, temperature_c, flags, reserved]
+    );
+    fields!(
+        v,
+        LidarScan,
+        "kestrel_LidarScan",
+        [
+            stamp_ns,
+            device_stamp_ns,
+            seq,
+            duration_ns,
+            point_count,
+            flags,
+            time_offset_ns,
+            angle_rad,
+            range_m,
+            intensity
+        ]
+    );
+    fields!(
+        v,
+        Pose,
+        "kestrel_Pose",
+        [
+            stamp_ns,
+            seq,
+            imu_seq,
+            world_from_body,
+            position_m,
+            velocity_m_s,
+            source_stamp_ns,
+            motion_state,
+            correction_epoch
+        ]
+    );
+    fields!(
+        v,
+        PoseChunkHeader,
+        "kestrel_PoseChunkHeader",
+        [seq, first_stamp_ns, last_stamp_ns, pose_count, correction_epoch, chunk_index, chunk_count]
+    );
+    fields!(
+        v,
+        MotionEvent,
+        "kestrel_MotionEvent",
+        [
+            stamp_ns,
+            seq,
+            event_time_ns,
+            phase_start_ns,
+            velocity_removed_m_s,
+            kind,
+            source,
+            correction_epoch,
+            phase_samples,
+            reserved
+        ]
+    );
     fields!(v, WorldPoint, "kestrel_WorldPoint", [position_m, intensity]);
-    fields!(v, PointChunkHeader, "kestrel_PointChunkHeader", [seq, first_stamp_ns, last_stamp_ns, scan_seq, frame, point_count, correction_epoch, reserved]);
-    fields!(v, Health, "kestrel_Health", [stamp_ns, seq, frames_ok, checksum_errors, resyncs, reconnects, dropped, state, reserved, source]);
+    fields!(
+        v,
+        PointChunkHeader,
+        "kestrel_PointChunkHeader",
+        [seq, first_stamp_ns, last_stamp_ns, scan_seq, frame, point_count, correction_epoch, reserved]
+    );
+    fields!(
+        v,
+        Health,
+        "kestrel_Health",
+        [stamp_ns, seq, frames_ok, checksum_errors, resyncs, reconnects, dropped, state, reserved, source]
+    );
     fields!(v, MapSaveRequest, "kestrel_MapSaveRequest", [path]);
     fields!(v, MapSaveResponse, "kestrel_MapSaveResponse", [ok, reserved, points, message]);
     v
@@ -34,7 +101,8 @@ fn rust_layout() -> Vec<(String, usize)> {
 #[test]
 fn c_header_matches_rust_layout() {
     let expected = rust_layout();
-    let mut program = String::from("#include <stdio.h>\n#include <stddef.h>\n#include \"kestrel_types.h\"\nint main(void) {\n");
+    let mut program =
+        String::from("#include <stdio.h>\n#include <stddef.h>\n#include \"kestrel_types.h\"\nint main(void) {\n");
     for (key, _) in &expected {
         let (ty, field) = key.split_once('.').expect("type.field");
         let expr = match field {

@@ -52,7 +52,11 @@ fn calibrate_skips_and_names_rows_with_nan_or_inf_and_writes_only_finite_values(
     let csv = mpu9150_with(&dir, "clean.csv", &[]);
     let (ok, _, err) = kestrel(&["calibrate", "--csv", s(&csv), "--init-static", "5", "--out", s(&clean)]);
     assert!(ok, "{err}");
-    let bad = mpu9150_with(&dir, "nan.csv", &[(101, "1.0,NaN,0.001,0.04,-8.42,0.06,5.24"), (9001, "90.0,0.01,0.0,0.0,inf,0.0,9.8")]);
+    let bad = mpu9150_with(
+        &dir,
+        "nan.csv",
+        &[(101, "1.0,NaN,0.001,0.04,-8.42,0.06,5.24"), (9001, "90.0,0.01,0.0,0.0,inf,0.0,9.8")],
+    );
     let out = dir.join("nan.toml");
     let (ok, _, err) = kestrel(&["calibrate", "--csv", s(&bad), "--init-static", "5", "--out", s(&out)]);
     assert!(ok, "{err}");
@@ -69,7 +73,8 @@ fn calibrate_skips_and_names_rows_with_nan_or_inf_and_writes_only_finite_values(
 fn process_refuses_to_write_a_trajectory_built_on_almost_no_samples() {
     let dir = scratch_dir("procnodata");
     // Time runs backwards: every sample after the first goes back in time.
-    let rows: String = (0..12_500).map(|i| format!("{},0.0,0.0,0.0,0.0,0.0,9.81\n", (12_500 - i) as f64 * 0.01)).collect();
+    let rows: String =
+        (0..12_500).map(|i| format!("{},0.0,0.0,0.0,0.0,0.0,9.81\n", (12_500 - i) as f64 * 0.01)).collect();
     let csv = dir.join("backwards.csv");
     std::fs::write(&csv, rows).expect("write");
     let out = dir.join("out");
@@ -78,8 +83,9 @@ fn process_refuses_to_write_a_trajectory_built_on_almost_no_samples() {
     assert!(err.contains("12499 of 12500"), "{err}");
     assert!(!out.join("trajectory.csv").exists(), "nothing written");
     // The same when the values, not the times, are bad.
-    let rows: String =
-        (0..12_500).map(|i| format!("{},{},0.0,0.0,0.0,0.0,9.81\n", i as f64 * 0.01, if i == 0 { "0.0" } else { "nan" })).collect();
+    let rows: String = (0..12_500)
+        .map(|i| format!("{},{},0.0,0.0,0.0,0.0,9.81\n", i as f64 * 0.01, if i == 0 { "0.0" } else { "nan" }))
+        .collect();
     std::fs::write(&csv, rows).expect("write");
     let (ok, stdout, err) = kestrel(&["process", "--imu-csv", s(&csv), "--standstill", "imu", "--out", s(&out)]);
     assert!(!ok, "succeeded: {stdout}");
@@ -87,7 +93,10 @@ fn process_refuses_to_write_a_trajectory_built_on_almost_no_samples() {
 }
 
 fn ascii_ply(path: &Path, points: &[[f64; 3]]) {
-    let mut text = format!("ply\nformat ascii 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nend_header\n", points.len());
+    let mut text = format!(
+        "ply\nformat ascii 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nend_header\n",
+        points.len()
+    );
     for p in points {
         text.push_str(&format!("{} {} {}\n", p[0], p[1], p[2]));
     }
@@ -99,7 +108,8 @@ fn ascii_ply(path: &Path, points: &[[f64; 3]]) {
 fn eval_refuses_a_cloud_too_small_to_measure() {
     let dir = scratch_dir("evalone");
     let truth = dir.join("truth.ply");
-    let grid: Vec<[f64; 3]> = (0..400).map(|i| [(i % 20) as f64 * 0.1, (i / 20) as f64 * 0.1, 0.01 * (i % 7) as f64]).collect();
+    let grid: Vec<[f64; 3]> =
+        (0..400).map(|i| [(i % 20) as f64 * 0.1, (i / 20) as f64 * 0.1, 0.01 * (i % 7) as f64]).collect();
     ascii_ply(&truth, &grid);
     let one = dir.join("one.ply");
     ascii_ply(&one, &[[0.5, 0.5, 0.0]]);
@@ -125,7 +135,8 @@ fn an_error_says_its_cause_once() {
     assert!(!ok);
     assert_eq!(err.matches("No such file or directory").count(), 1, "{err}");
     let missing_ply = dir.join("missing.ply");
-    let (ok, _, err) = kestrel(&["eval", "--cloud", s(&missing_ply), "--truth", s(&missing_ply), "--out", s(&dir.join("e"))]);
+    let (ok, _, err) =
+        kestrel(&["eval", "--cloud", s(&missing_ply), "--truth", s(&missing_ply), "--out", s(&dir.join("e"))]);
     assert!(!ok);
     assert_eq!(err.matches("No such file or directory").count(), 1, "{err}");
 }

@@ -32,7 +32,18 @@ fn ten_thousand_imu_samples_and_a_hundred_full_scans_arrive_complete_and_in_orde
     );
     let mut scan_pub = Proc::spawn(
         "pub scans",
-        kestrel(&config).args(["pub", "lidar/scan", "-n", "100", "--rate", "20", "--points", "4096", "--wait-subscribers", "1"]),
+        kestrel(&config).args([
+            "pub",
+            "lidar/scan",
+            "-n",
+            "100",
+            "--rate",
+            "20",
+            "--points",
+            "4096",
+            "--wait-subscribers",
+            "1",
+        ]),
     );
 
     let imu = parse_json_lines(&imu_sub.lines_until_eof(Duration::from_secs(60)));

@@ -12,8 +12,8 @@ use std::process::Command;
 use std::time::Duration;
 
 use kestrel_drivers::encode::{self, Corrupt};
-use kestrel_drivers::ydlidar::{self, SampleFormat};
 use kestrel_drivers::witmotion;
+use kestrel_drivers::ydlidar::{self, SampleFormat};
 use kestrel_runtime::{Bus, Subscriber};
 use kestrel_tests::*;
 use kestrel_types::{Health, HealthState, ImuFlags, ImuSample, LidarScan, Topic};
@@ -73,7 +73,13 @@ fn daemon(name: &str, config: &Path, source: &str, port: &Path) -> Proc {
 }
 
 /// The newest health report, waiting until `pred` holds for one (at most `timeout`).
-fn health_where(sub: &Subscriber<Health>, proc: &Proc, timeout: Duration, what: &str, pred: impl Fn(&Health) -> bool) -> Health {
+fn health_where(
+    sub: &Subscriber<Health>,
+    proc: &Proc,
+    timeout: Duration,
+    what: &str,
+    pred: impl Fn(&Health) -> bool,
+) -> Health {
     let mut last = None;
     let found = wait_for(timeout, || {
         while let Ok(Some(s)) = sub.receive() {
@@ -127,7 +133,9 @@ fn ydlidar_revolutions_through_a_pty_arrive_whole_with_faults_counted() {
     let health = bus.subscriber::<Health>(Topic::LidarHealth).expect("health subscriber");
     let mut pty = openpty();
     let lidar = daemon("kestrel-lidar", &config, "ydlidar", &pty.path);
-    health_where(&health, &lidar, Duration::from_secs(20), "with the port open", |h| h.health_state() != Some(HealthState::Disconnected));
+    health_where(&health, &lidar, Duration::from_secs(20), "with the port open", |h| {
+        h.health_state() != Some(HealthState::Disconnected)
+    });
 
     let rev = revolution();
     let packet = encode::ydlidar_packet(false, 100.0, 110.0, &[(0, 8000); 40], SampleFormat::Distance);
@@ -153,13 +161,19 @@ fn ydlidar_revolutions_through_a_pty_arrive_whole_with_faults_counted() {
     pty.send(&c.bytes);
 
     let packets_sent = 20 * (1 + POINTS.div_ceil(PER_PACKET)) as u64 + 1;
-    let h = health_where(&health, &lidar, Duration::from_secs(20), "with every packet", |h| h.frames_ok >= packets_sent);
+    let h =
+        health_where(&health, &lidar, Duration::from_secs(20), "with every packet", |h| h.frames_ok >= packets_sent);
     let mut seen = Vec::new();
-    assert!(wait_for(Duration::from_secs(5), || {
-        drain_scans(&scans, &mut seen);
-        (seen.len() >= 20).then_some(())
-    })
-    .is_some(), "{} scans; stderr:\n{}", seen.len(), lidar.stderr());
+    assert!(
+        wait_for(Duration::from_secs(5), || {
+            drain_scans(&scans, &mut seen);
+            (seen.len() >= 20).then_some(())
+        })
+        .is_some(),
+        "{} scans; stderr:\n{}",
+        seen.len(),
+        lidar.stderr()
+    );
 
     assert_eq!(h.frames_ok, packets_sent, "{h:?}");
     // The flipped checksum and the cut packet (which swallows the next packet's start).
@@ -178,7 +192,11 @@ fn ydlidar_revolutions_through_a_pty_arrive_whole_with_faults_counted() {
         assert_eq!(s.flags & LidarScan::FLAG_INCOMPLETE != 0, faulty, "scan {i} flags {:#x}", s.flags);
         for k in 0..POINTS {
             let want = room_mm(k as f64 * 360.0 / POINTS as f64) / 1000.0;
-            assert!((f64::from(s.ranges[k + 1]) - want).abs() < 0.001, "scan {i} point {k}: {} vs {want}", s.ranges[k + 1]);
+            assert!(
+                (f64::from(s.ranges[k + 1]) - want).abs() < 0.001,
+                "scan {i} point {k}: {} vs {want}",
+                s.ranges[k + 1]
+            );
         }
     }
     assert_eq!(scans.gap_stats().missed, 0);
@@ -198,7 +216,9 @@ fn the_lidar_daemon_survives_its_port_vanishing_and_reconnects_when_it_returns()
     let mut pty = openpty();
     std::os::unix::fs::symlink(&pty.path, &link).expect("symlink");
     let mut lidar = daemon("kestrel-lidar", &config, "ydlidar", &link);
-    health_where(&health, &lidar, Duration::from_secs(20), "with the port open", |h| h.health_state() != Some(HealthState::Disconnected));
+    health_where(&health, &lidar, Duration::from_secs(20), "with the port open", |h| {
+        h.health_state() != Some(HealthState::Disconnected)
+    });
 
     let mut first = Vec::new();
     for _ in 0..3 {
@@ -207,16 +227,22 @@ fn the_lidar_daemon_survives_its_port_vanishing_and_reconnects_when_it_returns()
     first.extend(zero_packet());
     pty.send(&first);
     let mut seen = Vec::new();
-    assert!(wait_for(Duration::from_secs(10), || {
-        drain_scans(&scans, &mut seen);
-        (seen.len() >= 3).then_some(())
-    })
-    .is_some(), "stderr:\n{}", lidar.stderr());
+    assert!(
+        wait_for(Duration::from_secs(10), || {
+            drain_scans(&scans, &mut seen);
+            (seen.len() >= 3).then_some(())
+        })
+        .is_some(),
+        "stderr:\n{}",
+        lidar.stderr()
+    );
 
     // Unplug: the device disappears, its name too.
     drop(pty);
     std::fs::remove_file(&link).expect("unlink");
-    let h = health_where(&health, &lidar, Duration::from_secs(20), "disconnected", |h| h.health_state() == Some(HealthState::Disconnected));
+    let h = health_where(&health, &lidar, Duration::from_secs(20), "disconnected", |h| {
+        h.health_state() == Some(HealthState::Disconnected)
+    });
     assert_eq!(h.reconnects, 0);
     std::thread::sleep(Duration::from_millis(500));
     assert!(lidar.child.try_wait().expect("try_wait").is_none(), "the daemon exited: {}", lidar.stderr());
@@ -224,24 +250,33 @@ fn the_lidar_daemon_survives_its_port_vanishing_and_reconnects_when_it_returns()
     // Replug: a new pty under the same name.
     let mut pty = openpty();
     std::os::unix::fs::symlink(&pty.path, &link).expect("symlink");
-    health_where(&health, &lidar, Duration::from_secs(20), "reconnected", |h| h.reconnects >= 1 && h.health_state() != Some(HealthState::Disconnected));
+    health_where(&health, &lidar, Duration::from_secs(20), "reconnected", |h| {
+        h.reconnects >= 1 && h.health_state() != Some(HealthState::Disconnected)
+    });
     let mut second = Vec::new();
     for _ in 0..3 {
         second.extend(revolution());
     }
     second.extend(zero_packet());
     pty.send(&second);
-    assert!(wait_for(Duration::from_secs(10), || {
-        drain_scans(&scans, &mut seen);
-        (seen.len() >= 7).then_some(())
-    })
-    .is_some(), "{} scans; stderr:\n{}", seen.len(), lidar.stderr());
+    assert!(
+        wait_for(Duration::from_secs(10), || {
+            drain_scans(&scans, &mut seen);
+            (seen.len() >= 7).then_some(())
+        })
+        .is_some(),
+        "{} scans; stderr:\n{}",
+        seen.len(),
+        lidar.stderr()
+    );
     let seqs: Vec<u64> = seen.iter().map(|s| s.seq).collect();
     assert_eq!(seqs, (0..7).collect::<Vec<u64>>());
     // The revolution the unplug cut (the one point of the last zero packet) was handed out
     // at once, flagged; the ones after the replug are whole.
     assert_eq!((seen[3].points, seen[3].flags & LidarScan::FLAG_INCOMPLETE != 0), (1, true));
-    assert!(seen[..3].iter().chain(&seen[4..]).all(|s| s.points == POINTS + 1 && s.flags & LidarScan::FLAG_INCOMPLETE == 0));
+    assert!(
+        seen[..3].iter().chain(&seen[4..]).all(|s| s.points == POINTS + 1 && s.flags & LidarScan::FLAG_INCOMPLETE == 0)
+    );
     let stderr = lidar.stderr();
     assert!(stderr.contains("reopen"), "{stderr}");
     lidar.signal(libc::SIGTERM);
@@ -258,7 +293,9 @@ fn witmotion_samples_through_a_pty_arrive_paired_in_si_units_with_faults_counted
     let health = bus.subscriber::<Health>(Topic::ImuHealth).expect("health subscriber");
     let mut pty = openpty();
     let imu = daemon("kestrel-imu", &config, "witmotion", &pty.path);
-    health_where(&health, &imu, Duration::from_secs(20), "with the port open", |h| h.health_state() != Some(HealthState::Disconnected));
+    health_where(&health, &imu, Duration::from_secs(20), "with the port open", |h| {
+        h.health_state() != Some(HealthState::Disconnected)
+    });
 
     let n = 300i16;
     let angle = encode::witmotion_frame(0x53, [1, 2, 3, 4]);
@@ -287,11 +324,16 @@ fn witmotion_samples_through_a_pty_arrive_paired_in_si_units_with_faults_counted
 
     let h = health_where(&health, &imu, Duration::from_secs(20), "with every frame", |h| h.frames_ok >= 2 * n as u64);
     let mut got = Vec::new();
-    assert!(wait_for(Duration::from_secs(5), || {
-        let _ = samples.drain(|s| got.push(*s));
-        (got.len() >= n as usize).then_some(())
-    })
-    .is_some(), "{} samples; stderr:\n{}", got.len(), imu.stderr());
+    assert!(
+        wait_for(Duration::from_secs(5), || {
+            let _ = samples.drain(|s| got.push(*s));
+            (got.len() >= n as usize).then_some(())
+        })
+        .is_some(),
+        "{} samples; stderr:\n{}",
+        got.len(),
+        imu.stderr()
+    );
     assert_eq!(h.frames_ok, 2 * n as u64, "{h:?}");
     assert_eq!(h.checksum_errors, 2, "{h:?}");
     assert_eq!(h.resyncs, 3, "{h:?}");
@@ -322,7 +364,9 @@ fn ld06_revolutions_through_a_pty_end_at_the_angle_wrap() {
     let health = bus.subscriber::<Health>(Topic::LidarHealth).expect("health subscriber");
     let mut pty = openpty();
     let lidar = daemon("kestrel-lidar", &config, "ld06", &pty.path);
-    health_where(&health, &lidar, Duration::from_secs(20), "with the port open", |h| h.health_state() != Some(HealthState::Disconnected));
+    health_where(&health, &lidar, Duration::from_secs(20), "with the port open", |h| {
+        h.health_state() != Some(HealthState::Disconnected)
+    });
 
     // 11 revolutions of 38 frames (456 points); a corrupt frame in the 5th.
     let bad = encode::ld06_frame(3600, 100, &[(500, 10); 12], 1000, 5);
@@ -337,11 +381,16 @@ fn ld06_revolutions_through_a_pty_end_at_the_angle_wrap() {
     let h = health_where(&health, &lidar, Duration::from_secs(20), "with every frame", |h| h.frames_ok >= 11 * 38);
     assert_eq!((h.frames_ok, h.checksum_errors, h.resyncs), (11 * 38, 1, 1), "{h:?}");
     let mut seen = Vec::new();
-    assert!(wait_for(Duration::from_secs(5), || {
-        drain_scans(&scans, &mut seen);
-        (seen.len() >= 10).then_some(())
-    })
-    .is_some(), "{} scans; stderr:\n{}", seen.len(), lidar.stderr());
+    assert!(
+        wait_for(Duration::from_secs(5), || {
+            drain_scans(&scans, &mut seen);
+            (seen.len() >= 10).then_some(())
+        })
+        .is_some(),
+        "{} scans; stderr:\n{}",
+        seen.len(),
+        lidar.stderr()
+    );
     // The 11th revolution ends only when a 12th begins.
     assert_eq!(seen.len(), 10);
     for (i, s) in seen.iter().enumerate() {
@@ -365,7 +414,9 @@ fn mavlink_highres_imu_through_a_pty_among_other_messages() {
     let health = bus.subscriber::<Health>(Topic::ImuHealth).expect("health subscriber");
     let mut pty = openpty();
     let imu = daemon("kestrel-imu", &config, "mavlink", &pty.path);
-    health_where(&health, &imu, Duration::from_secs(20), "with the port open", |h| h.health_state() != Some(HealthState::Disconnected));
+    health_where(&health, &imu, Duration::from_secs(20), "with the port open", |h| {
+        h.health_state() != Some(HealthState::Disconnected)
+    });
 
     let n = 500u64;
     let mut c = Corrupt::new();
@@ -390,11 +441,16 @@ fn mavlink_highres_imu_through_a_pty_among_other_messages() {
     let h = health_where(&health, &imu, Duration::from_secs(20), "with every sample", |h| h.frames_ok >= n);
     assert_eq!((h.frames_ok, h.checksum_errors, h.resyncs), (n, 0, 1), "{h:?}");
     let mut got = Vec::new();
-    assert!(wait_for(Duration::from_secs(5), || {
-        let _ = samples.drain(|s| got.push(*s));
-        (got.len() >= n as usize).then_some(())
-    })
-    .is_some(), "{} samples; stderr:\n{}", got.len(), imu.stderr());
+    assert!(
+        wait_for(Duration::from_secs(5), || {
+            let _ = samples.drain(|s| got.push(*s));
+            (got.len() >= n as usize).then_some(())
+        })
+        .is_some(),
+        "{} samples; stderr:\n{}",
+        got.len(),
+        imu.stderr()
+    );
     for (i, s) in got.iter().enumerate() {
         assert_eq!(s.seq, i as u64);
         assert_eq!(s.device_stamp_ns, (1_000_000 + 5000 * i as u64) * 1000);
@@ -412,7 +468,9 @@ fn a_missing_phidgets_board_is_reported_disconnected_and_the_daemon_keeps_runnin
     let health = bus.subscriber::<Health>(Topic::ImuHealth).expect("health subscriber");
     // No Spatial 1044 is attached to a test machine: the daemon must wait for one.
     let mut imu = daemon("kestrel-imu", &config, "phidgets", Path::new("/dev/null"));
-    let h = health_where(&health, &imu, Duration::from_secs(20), "disconnected", |h| h.health_state() == Some(HealthState::Disconnected) && h.seq >= 5);
+    let h = health_where(&health, &imu, Duration::from_secs(20), "disconnected", |h| {
+        h.health_state() == Some(HealthState::Disconnected) && h.seq >= 5
+    });
     assert_eq!(h.frames_ok, 0);
     assert_eq!(h.source_name(), "phidgets:usb");
     assert!(imu.child.try_wait().expect("try_wait").is_none(), "{}", imu.stderr());
@@ -434,7 +492,8 @@ fn kestrel_decode_turns_a_garbled_capture_into_revolutions_and_counts() {
     c.bad_checksum(&zero_packet()).frame(&zero_packet());
     let capture = dir.join("capture.bin");
     std::fs::write(&capture, &c.bytes).expect("write capture");
-    let (status, stdout, stderr) = run(Command::new(bin("kestrel")).args(["decode", "--format", "ydlidar"]).arg(&capture));
+    let (status, stdout, stderr) =
+        run(Command::new(bin("kestrel")).args(["decode", "--format", "ydlidar"]).arg(&capture));
     assert!(status.success(), "{stderr}");
     let lines: Vec<serde_json::Value> = stdout.lines().map(|l| serde_json::from_str(l).expect("JSON line")).collect();
     let (summary, revs) = lines.split_last().expect("a summary line");

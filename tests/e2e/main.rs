@@ -3,9 +3,9 @@
 
 mod bad_input;
 mod bus;
+mod drivers;
 mod mapper;
 mod pipeline;
-mod drivers;
 mod python;
 mod recording;
 mod sim;

@@ -16,7 +16,10 @@ fn read_map_ply(path: &Path) -> Vec<([f32; 3], f32, u32)> {
     let header = String::from_utf8_lossy(&bytes[..header_len]);
     assert!(header.starts_with("ply\nformat binary_little_endian 1.0\n"), "{header}");
     let props: Vec<&str> = header.lines().filter(|l| l.starts_with("property")).collect();
-    assert_eq!(props, ["property float x", "property float y", "property float z", "property float intensity", "property uint count"]);
+    assert_eq!(
+        props,
+        ["property float x", "property float y", "property float z", "property float intensity", "property uint count"]
+    );
     let n: usize = header
         .lines()
         .find_map(|l| l.strip_prefix("element vertex "))
@@ -88,7 +91,13 @@ fn the_mapper_builds_a_voxel_map_saves_it_on_request_and_at_exit() {
 fn map_save_without_a_mapper_says_so() {
     let dir = scratch_dir("mapper_absent");
     let config = bus_config(&dir, &unique_prefix("mapper_absent"), "");
-    let (status, _, err) = run(Command::new(bin("kestrel")).arg("--config").arg(&config).args(["map", "save", "x.ply", "--timeout", "0.5"]));
+    let (status, _, err) = run(Command::new(bin("kestrel")).arg("--config").arg(&config).args([
+        "map",
+        "save",
+        "x.ply",
+        "--timeout",
+        "0.5",
+    ]));
     assert!(!status.success());
     assert!(err.contains("no answer from kestrel-mapper"), "{err}");
 }

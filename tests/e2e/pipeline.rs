@@ -22,7 +22,8 @@ fn pipeline_configs(dir: &Path, prefix: &str) -> PathBuf {
             text = text.replace("dir = \"recordings\"", &format!("dir = \"{}\"", dir.join("recordings").display()));
         }
         if name == "mapper.toml" {
-            text = text.replace("save_on_exit = \"\"", &format!("save_on_exit = \"{}\"", dir.join("map.ply").display()));
+            text =
+                text.replace("save_on_exit = \"\"", &format!("save_on_exit = \"{}\"", dir.join("map.ply").display()));
         }
         std::fs::write(dir.join(&name), text).expect("write config");
     }
@@ -37,7 +38,9 @@ fn kestrel(config: &Path) -> Command {
 
 fn recordings(dir: &Path) -> Vec<PathBuf> {
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir.join("recordings"))
-        .map(|d| d.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "mcap")).collect())
+        .map(|d| {
+            d.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "mcap")).collect()
+        })
         .unwrap_or_default();
     files.sort();
     files
@@ -60,7 +63,10 @@ fn channel<'a>(info: &'a Value, topic: &str) -> &'a Value {
 fn vertex_count(ply: &Path) -> usize {
     let bytes = std::fs::read(ply).unwrap_or_else(|e| panic!("{}: {e}", ply.display()));
     let head = String::from_utf8_lossy(&bytes[..bytes.len().min(1024)]).into_owned();
-    head.lines().find_map(|l| l.strip_prefix("element vertex ")).and_then(|n| n.trim().parse().ok()).expect("vertex count")
+    head.lines()
+        .find_map(|l| l.strip_prefix("element vertex "))
+        .and_then(|n| n.trim().parse().ok())
+        .expect("vertex count")
 }
 
 /// Changes `[run]` settings of the run file `config`: each (from, to) line replaced.
@@ -75,7 +81,9 @@ fn edit_run_file(config: &Path, edits: &[(&str, &str)]) {
 
 /// The pid of the running `kestrel-<daemon>` that reads its file from `dir`.
 fn daemon_pid(dir: &Path, daemon: &str) -> Option<i32> {
-    let (_, out, _) = run(Command::new("pgrep").arg("-f").arg(format!("kestrel-{daemon} --config {}", dir.join(format!("{daemon}.toml")).display())));
+    let (_, out, _) = run(Command::new("pgrep")
+        .arg("-f")
+        .arg(format!("kestrel-{daemon} --config {}", dir.join(format!("{daemon}.toml")).display())));
     out.lines().next().and_then(|l| l.trim().parse().ok())
 }
 
@@ -200,7 +208,9 @@ fn kestrel_run_starts_each_daemon_once_the_one_before_is_ready_and_then_says_rea
     let mut supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run").env("NOTIFY_SOCKET", &socket_path));
     let mut buf = [0u8; 512];
     let received = |buf: &mut [u8]| -> String {
-        let n = socket.recv(buf).unwrap_or_else(|e| panic!("no notification from kestrel run ({e}):\n{}", supervisor.stderr()));
+        let n = socket
+            .recv(buf)
+            .unwrap_or_else(|e| panic!("no notification from kestrel run ({e}):\n{}", supervisor.stderr()));
         String::from_utf8_lossy(&buf[..n]).into_owned()
     };
     let mut first = received(&mut buf);
@@ -212,7 +222,10 @@ fn kestrel_run_starts_each_daemon_once_the_one_before_is_ready_and_then_says_rea
     let counts = port_counts(&config);
     let at_least = |topic: &str, publishers: u64, subscribers: u64| {
         let c = counts.get(topic).copied().unwrap_or_default();
-        assert!(c.0 >= publishers && c.1 >= subscribers, "{topic}: {c:?} at READY=1 (want {publishers} pub, {subscribers} sub): {counts:?}");
+        assert!(
+            c.0 >= publishers && c.1 >= subscribers,
+            "{topic}: {c:?} at READY=1 (want {publishers} pub, {subscribers} sub): {counts:?}"
+        );
     };
     at_least("imu/raw", 1, 2); // estimator, recorder
     at_least("lidar/scan", 1, 2);
@@ -238,7 +251,10 @@ fn kestrel_run_starts_each_daemon_once_the_one_before_is_ready_and_then_says_rea
 fn a_hung_daemon_is_aborted_by_the_watchdog_and_restarted() {
     let dir = scratch_dir("pipeline_hung");
     let config = pipeline_configs(&dir, &unique_prefix("pipeline_hung"));
-    edit_run_file(&config, &[("watchdog_ms = 5000", "watchdog_ms = 2000"), ("restart_initial_ms = 500", "restart_initial_ms = 200")]);
+    edit_run_file(
+        &config,
+        &[("watchdog_ms = 5000", "watchdog_ms = 2000"), ("restart_initial_ms = 500", "restart_initial_ms = 200")],
+    );
     let supervisor = ready_pipeline(&config);
     let estimator_pid = || daemon_pid(&dir, "estimator");
     let first = estimator_pid().expect("kestrel-estimator runs");
@@ -264,19 +280,31 @@ fn a_full_speed_replay_keeps_every_daemon_inside_a_short_watchdog() {
     // pinging for more than 0.5 s, and it was aborted as hung on every replay.
     let dir = scratch_dir("pipeline_flood");
     let config = pipeline_configs(&dir, &unique_prefix("pipeline_flood"));
-    edit_run_file(&config, &[
-        ("daemons = [\"recorder\", \"mapper\", \"estimator\", \"lidar\", \"imu\"]", "daemons = [\"recorder\", \"mapper\", \"estimator\"]"),
-        ("watchdog_ms = 5000", "watchdog_ms = 500"),
-    ]);
+    edit_run_file(
+        &config,
+        &[
+            (
+                "daemons = [\"recorder\", \"mapper\", \"estimator\", \"lidar\", \"imu\"]",
+                "daemons = [\"recorder\", \"mapper\", \"estimator\"]",
+            ),
+            ("watchdog_ms = 5000", "watchdog_ms = 500"),
+        ],
+    );
     let estimator = dir.join("estimator.toml");
     let text = std::fs::read_to_string(&estimator).expect("estimator.toml");
     assert!(text.contains("delivery = \"lossy\""), "{text}");
     std::fs::write(&estimator, text.replace("delivery = \"lossy\"", "delivery = \"blocking\"")).expect("write");
-    let (status, _, err) = run(Command::new(bin("kestrel")).args(["sim", "--scenario", "corridor", "--seed", "1", "--out"]).arg(dir.join("sim")));
+    let (status, _, err) = run(Command::new(bin("kestrel"))
+        .args(["sim", "--scenario", "corridor", "--seed", "1", "--out"])
+        .arg(dir.join("sim")));
     assert!(status.success(), "{err}");
 
     let supervisor = ready_pipeline(&config);
-    let (status, _, err) = run(kestrel(&config).arg("replay").arg(dir.join("sim/recording.mcap")).args(["--max", "--topics", "imu/raw,lidar/scan"]));
+    let (status, _, err) = run(kestrel(&config).arg("replay").arg(dir.join("sim/recording.mcap")).args([
+        "--max",
+        "--topics",
+        "imu/raw,lidar/scan",
+    ]));
     assert!(status.success(), "{err}");
     std::thread::sleep(Duration::from_millis(500));
     let log = supervisor.stderr();
@@ -302,14 +330,16 @@ fn a_daemon_that_never_gets_ready_is_restarted_and_does_not_hold_up_the_others()
     let bin_dir = dir.join("bin");
     std::fs::create_dir_all(&bin_dir).expect("bin dir");
     for d in START_ORDER.iter().filter(|&&d| d != "recorder") {
-        std::os::unix::fs::symlink(bin(&format!("kestrel-{d}")), bin_dir.join(format!("kestrel-{d}"))).expect("symlink");
+        std::os::unix::fs::symlink(bin(&format!("kestrel-{d}")), bin_dir.join(format!("kestrel-{d}")))
+            .expect("symlink");
     }
     let stuck = bin_dir.join("kestrel-recorder");
     std::fs::write(&stuck, "#!/bin/sh\nexec sleep 600\n").expect("script");
     std::fs::set_permissions(&stuck, std::os::unix::fs::PermissionsExt::from_mode(0o755)).expect("chmod");
 
     let supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run").arg("--bin-dir").arg(&bin_dir));
-    let restarted = wait_for(Duration::from_secs(30), || supervisor.stderr().contains("restarted kestrel-recorder").then_some(()));
+    let restarted =
+        wait_for(Duration::from_secs(30), || supervisor.stderr().contains("restarted kestrel-recorder").then_some(()));
     let log = supervisor.stderr();
     assert!(restarted.is_some(), "{log}");
     assert!(log.contains("kestrel-recorder did not report ready within 3.0 s: aborting it (SIGABRT)"), "{log}");
@@ -331,7 +361,11 @@ fn a_second_pipeline_on_the_same_prefix_is_refused_and_the_first_runs_on() {
     let (status, _, err) = run(kestrel(&config).arg("run"));
     assert!(!status.success(), "a second kestrel run on the prefix started");
     // (The mapper is the first of the configured daemons with an output.)
-    assert!(err.contains("kestrel-mapper cannot start") && err.contains("map is already published by the live process(es) kestrel-mapper-"), "{err}");
+    assert!(
+        err.contains("kestrel-mapper cannot start")
+            && err.contains("map is already published by the live process(es) kestrel-mapper-"),
+        "{err}"
+    );
     assert!(!err.contains("started kestrel-"), "{err}");
     // A daemon started by hand (as a systemd unit would be) refuses with exit code 2, which
     // kestrel run and `RestartPreventExitStatus=2` take as "restarting cannot help".
@@ -346,7 +380,11 @@ fn a_second_pipeline_on_the_same_prefix_is_refused_and_the_first_runs_on() {
     assert_pose_flows(&config, &supervisor);
     let (status, out, err) = run(kestrel(&config).args(["hz", "pose/live", "--json", "--duration", "2"]));
     assert!(status.success(), "{err}");
-    let rates: Vec<f64> = out.lines().filter_map(|l| serde_json::from_str::<Value>(l).ok()).filter_map(|r| r["rate_hz"].as_f64()).collect();
+    let rates: Vec<f64> = out
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter_map(|r| r["rate_hz"].as_f64())
+        .collect();
     // 250 Hz from one IMU in every window; two mixed would show about twice that.
     assert!(!rates.is_empty() && rates.iter().all(|&r| r > 125.0 && r < 300.0), "pose/live: {rates:?}");
     assert!(!supervisor.stderr().contains("restarting"), "{}", supervisor.stderr());
@@ -359,7 +397,8 @@ fn daemons_stop_when_their_supervisor_is_killed() {
     let config = pipeline_configs(&dir, &unique_prefix("pipeline_orphans"));
     let mut supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run"));
     let daemons = || -> usize {
-        let (_, out, _) = run(Command::new("pgrep").arg("-f").arg(format!("kestrel-[a-z]+ --config {}/", dir.display())));
+        let (_, out, _) =
+            run(Command::new("pgrep").arg("-f").arg(format!("kestrel-[a-z]+ --config {}/", dir.display())));
         out.lines().count()
     };
     assert!(wait_for(Duration::from_secs(20), || (daemons() == 5).then_some(())).is_some(), "{}", supervisor.stderr());
@@ -378,10 +417,21 @@ fn the_demo_runs_the_live_pipeline_identically_to_kestrel_process() {
     let (status, stdout, stderr) = run(Command::new(bin("kestrel")).arg("demo").arg("--out").arg(&out));
     assert!(status.success(), "kestrel demo failed:\n{stdout}\n{stderr}");
     assert!(stdout.contains("gave identical trajectories"), "{stdout}");
-    for f in ["cloud.ply", "map.ply", "trajectory.csv", "trajectory_raw.csv", "eval.json", "eval.md", "deviation_histogram.png", "trajectories.png", "demo.md"] {
+    for f in [
+        "cloud.ply",
+        "map.ply",
+        "trajectory.csv",
+        "trajectory_raw.csv",
+        "eval.json",
+        "eval.md",
+        "deviation_histogram.png",
+        "trajectories.png",
+        "demo.md",
+    ] {
         assert!(out.join(f).is_file(), "{f} missing");
     }
-    let eval: Value = serde_json::from_str(&std::fs::read_to_string(out.join("eval.json")).expect("eval.json")).expect("JSON");
+    let eval: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("eval.json")).expect("eval.json")).expect("JSON");
     // Regression bounds, well above what the method reaches (seeds 1-3: 70 % < 2.1 cm, 90 %
     // < 3.4 cm, end drift < 8 cm, ATE < 4 cm) and well below what the paper's detector
     // times without a second filter pass give (seed 1: 12 cm, 31 cm, 3.5 m, 0.72 m) or an
@@ -474,15 +524,20 @@ fn the_c_chunk_example_reads_points_and_the_live_mappers_map() {
     let config = bus_config(&dir, &prefix, "[mapper]\nupdate_interval_ms = 100\n");
     let _mapper = Proc::spawn("mapper", Command::new(bin("kestrel-mapper")).arg("--config").arg(&config));
     // The C build reads the published chunks, the C++ build the mapper's map updates.
-    let points = Proc::spawn("print_points (C)", Command::new(&built[0]).args(["--prefix", &prefix, "--csv", "--count", "5"]));
-    let map = Proc::spawn("print_points (C++)", Command::new(&built[1]).args(["--prefix", &prefix, "--topic", "map", "--csv", "--count", "1"]));
+    let points =
+        Proc::spawn("print_points (C)", Command::new(&built[0]).args(["--prefix", &prefix, "--csv", "--count", "5"]));
+    let map = Proc::spawn(
+        "print_points (C++)",
+        Command::new(&built[1]).args(["--prefix", &prefix, "--topic", "map", "--csv", "--count", "1"]),
+    );
     let subscribed = wait_for(Duration::from_secs(20), || {
         let counts = port_counts(&config);
         (counts.get("points").is_some_and(|c| c.1 >= 2) && counts.get("map").is_some_and(|c| c.1 >= 1)).then_some(())
     });
     assert!(subscribed.is_some(), "{}\n{}", points.stderr(), map.stderr());
     // 1 000 points a chunk: more than the example's first buffer (256), so it grows it.
-    let (status, _, err) = run(kestrel(&config).args(["pub", "points", "-n", "5", "--points", "1000", "--rate", "20", "--reliable"]));
+    let (status, _, err) =
+        run(kestrel(&config).args(["pub", "points", "-n", "5", "--points", "1000", "--rate", "20", "--reliable"]));
     assert!(status.success(), "{err}");
     let lines = points.lines_until_eof(Duration::from_secs(20));
     assert_eq!(lines.len(), 5, "{}", points.stderr());
@@ -523,7 +578,8 @@ fn live_pose_consumer(test: &str, name: &str, consumer: impl FnOnce(&str) -> Com
         (subs("imu/raw") >= 1 && subs("pose/live") >= 1).then_some(())
     });
     assert!(ready.is_some(), "{name}: {}", consumer.stderr());
-    let (status, _, err) = run(kestrel(&config).args(["pub", "imu/raw", "-n", "400", "--rate", "400", "--yaw-rate", "0.3"]));
+    let (status, _, err) =
+        run(kestrel(&config).args(["pub", "imu/raw", "-n", "400", "--rate", "400", "--yaw-rate", "0.3"]));
     assert!(status.success(), "{err}");
     let lines = consumer.lines_until_eof(Duration::from_secs(30));
     assert_eq!(lines.len(), 400, "{name} stderr: {}", consumer.stderr());

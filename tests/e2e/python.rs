@@ -19,10 +19,16 @@ fn the_python_example_receives_every_imu_sample_in_order() {
     // The consumer opens (never creates) services, so it waits for the publisher.
     let mut publisher = Proc::spawn(
         "pub",
-        Command::new(bin("kestrel"))
-            .arg("--config")
-            .arg(&config)
-            .args(["pub", "imu/raw", "-n", "300", "--rate", "300", "--wait-subscribers", "1"]),
+        Command::new(bin("kestrel")).arg("--config").arg(&config).args([
+            "pub",
+            "imu/raw",
+            "-n",
+            "300",
+            "--rate",
+            "300",
+            "--wait-subscribers",
+            "1",
+        ]),
     );
     let lines = consumer.lines_until_eof(Duration::from_secs(30));
     assert!(publisher.wait_timeout(Duration::from_secs(10)).is_some_and(|s| s.success()), "{}", publisher.stderr());

@@ -89,11 +89,31 @@ fn sixty_seconds_of_imu_and_scans_record_without_gaps_and_replay_records_the_sam
     let rec_a = recorder(&dir, &prefix_a, &out_a, "");
     let mut imu = Proc::spawn(
         "pub imu",
-        kestrel(&config_a).args(["pub", "imu/raw", "-n", "60000", "--rate", "10000", "--reliable", "--wait-subscribers", "1"]),
+        kestrel(&config_a).args([
+            "pub",
+            "imu/raw",
+            "-n",
+            "60000",
+            "--rate",
+            "10000",
+            "--reliable",
+            "--wait-subscribers",
+            "1",
+        ]),
     );
     let mut scans = Proc::spawn(
         "pub scans",
-        kestrel(&config_a).args(["pub", "lidar/scan", "-n", "600", "--rate", "100", "--reliable", "--wait-subscribers", "1"]),
+        kestrel(&config_a).args([
+            "pub",
+            "lidar/scan",
+            "-n",
+            "600",
+            "--rate",
+            "100",
+            "--reliable",
+            "--wait-subscribers",
+            "1",
+        ]),
     );
     assert!(imu.wait_timeout(Duration::from_secs(120)).is_some_and(|s| s.success()), "{}", imu.stderr());
     assert!(scans.wait_timeout(Duration::from_secs(120)).is_some_and(|s| s.success()), "{}", scans.stderr());
@@ -104,9 +124,15 @@ fn sixty_seconds_of_imu_and_scans_record_without_gaps_and_replay_records_the_sam
     let file_a = only_file(&out_a);
     let info = info_json(&file_a);
     assert_eq!(info["finished"], true);
-    let channels: BTreeMap<String, Value> =
-        info["channels"].as_array().expect("channels").iter().map(|c| (c["topic"].as_str().unwrap_or("").to_string(), c.clone())).collect();
-    for (topic, n) in [("/kestrel/imu/raw", 60_000), ("/imu/raw", 60_000), ("/kestrel/lidar/scan", 600), ("/lidar/scan", 600)] {
+    let channels: BTreeMap<String, Value> = info["channels"]
+        .as_array()
+        .expect("channels")
+        .iter()
+        .map(|c| (c["topic"].as_str().unwrap_or("").to_string(), c.clone()))
+        .collect();
+    for (topic, n) in
+        [("/kestrel/imu/raw", 60_000), ("/imu/raw", 60_000), ("/kestrel/lidar/scan", 600), ("/lidar/scan", 600)]
+    {
         assert_eq!(channels[topic]["messages"], n, "{topic}: {info}");
     }
     for topic in ["/kestrel/imu/raw", "/kestrel/lidar/scan"] {
@@ -197,13 +223,27 @@ fn the_python_readers_decode_imu_scan_pose_and_cloud_with_the_written_values() {
     w.write_scan(&scan).expect("scan");
     let p = pose(3);
     w.write_pose(&p).expect("pose");
-    let points = [WorldPoint { position_m: [1.0, 2.0, 3.0], intensity: 4.0 }, WorldPoint { position_m: [-1.5, 0.5, 8.25], intensity: 0.0 }];
-    let header = PointChunkHeader { seq: 1, first_stamp_ns: 4_200_000_000, last_stamp_ns: 4_300_000_000, scan_seq: 3, frame: 1, point_count: 2, correction_epoch: 1, reserved: 0 };
+    let points = [
+        WorldPoint { position_m: [1.0, 2.0, 3.0], intensity: 4.0 },
+        WorldPoint { position_m: [-1.5, 0.5, 8.25], intensity: 0.0 },
+    ];
+    let header = PointChunkHeader {
+        seq: 1,
+        first_stamp_ns: 4_200_000_000,
+        last_stamp_ns: 4_300_000_000,
+        scan_seq: 3,
+        frame: 1,
+        point_count: 2,
+        correction_epoch: 1,
+        reserved: 0,
+    };
     w.write_points(Topic::Points, &header, &points).expect("points");
     w.finish().expect("finish");
 
     let decoded = python_json_lines(&["decode"], &file);
-    let by = |channel: &str| decoded.iter().find(|m| m["channel"] == channel).unwrap_or_else(|| panic!("no {channel}: {decoded:?}"));
+    let by = |channel: &str| {
+        decoded.iter().find(|m| m["channel"] == channel).unwrap_or_else(|| panic!("no {channel}: {decoded:?}"))
+    };
     let m = &by("/imu/raw")["msg"];
     assert_eq!(m["stamp_ns"], 4_000_000_123u64);
     assert_close(&m["gyro"], &[0.125, -0.5, 2.0], "gyro");
@@ -214,7 +254,10 @@ fn the_python_readers_decode_imu_scan_pose_and_cloud_with_the_written_values() {
     assert_eq!(m["fields"], serde_json::json!(["x", "y", "z", "intensity", "range", "angle", "t"]));
     let pts = m["points"].as_array().expect("points");
     assert_eq!(pts.len(), 3);
-    assert_eq!((pts[0]["x"].as_f64(), pts[0]["y"].as_f64(), pts[0]["intensity"].as_f64()), (Some(2.0), Some(0.0), Some(10.0)));
+    assert_eq!(
+        (pts[0]["x"].as_f64(), pts[0]["y"].as_f64(), pts[0]["intensity"].as_f64()),
+        (Some(2.0), Some(0.0), Some(10.0))
+    );
     assert!(pts[1]["x"].is_null() && pts[1]["range"] == 0.0, "no return is NaN: {}", pts[1]);
     assert!((pts[2]["x"].as_f64().expect("x") + 1.5).abs() < 1e-6 && pts[2]["t"] == 2000);
     let m = &by("/pose/live")["msg"];
@@ -223,9 +266,12 @@ fn the_python_readers_decode_imu_scan_pose_and_cloud_with_the_written_values() {
     assert_close(&m["orientation_wxyz"], &p.world_from_body, "orientation");
     let c = &by("/points")["msg"];
     assert_eq!(c["stamp_ns"], 4_300_000_000u64);
-    assert_eq!(c["points"], serde_json::json!([
-        {"x": 1.0, "y": 2.0, "z": 3.0, "intensity": 4.0}, {"x": -1.5, "y": 0.5, "z": 8.25, "intensity": 0.0}
-    ]));
+    assert_eq!(
+        c["points"],
+        serde_json::json!([
+            {"x": 1.0, "y": 2.0, "z": 3.0, "intensity": 4.0}, {"x": -1.5, "y": 0.5, "z": 8.25, "intensity": 0.0}
+        ])
+    );
 }
 
 #[test]
@@ -245,7 +291,8 @@ fn a_recorder_killed_with_sigkill_leaves_a_file_read_up_to_its_last_complete_chu
     let file = only_file(&out);
     let stream = &python_json_lines(&["stream"], &file)[0];
     assert_eq!(stream["ended"], "end_of_file", "{stream}");
-    let seqs: Vec<u64> = stream["seqs"]["imu/raw"].as_array().expect("imu seqs").iter().filter_map(Value::as_u64).collect();
+    let seqs: Vec<u64> =
+        stream["seqs"]["imu/raw"].as_array().expect("imu seqs").iter().filter_map(Value::as_u64).collect();
     // 2.5 s at 1 kHz were published; chunks close every 200 ms, so at most ~0.2 s (plus a
     // tick) are lost, and none of what was written is out of order or missing.
     assert!(seqs.len() >= 1500, "only {} samples readable", seqs.len());
@@ -255,7 +302,8 @@ fn a_recorder_killed_with_sigkill_leaves_a_file_read_up_to_its_last_complete_chu
     // kestrel's own tools: a clear error, unless told to use the complete part.
     let (status, _, err) = run(Command::new(bin("kestrel")).arg("info").arg(&file));
     assert!(!status.success() && err.contains("cut short"), "{err}");
-    let (status, out_text, err) = run(Command::new(bin("kestrel")).args(["info", "--json", "--allow-truncated"]).arg(&file));
+    let (status, out_text, err) =
+        run(Command::new(bin("kestrel")).args(["info", "--json", "--allow-truncated"]).arg(&file));
     assert!(status.success(), "{err}");
     let info: Value = serde_json::from_str(&out_text).expect("json");
     assert_eq!(info["finished"], false);
@@ -279,7 +327,8 @@ impl SmallDisk {
     fn mount(dir: &Path, size: &str) -> Result<SmallDisk, String> {
         let at = dir.join("disk");
         std::fs::create_dir_all(&at).map_err(|e| e.to_string())?;
-        let (status, _, err) = run(Command::new("mount").args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"]).arg(&at));
+        let (status, _, err) =
+            run(Command::new("mount").args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"]).arg(&at));
         if status.success() { Ok(SmallDisk(at)) } else { Err(err) }
     }
 }
@@ -310,7 +359,18 @@ fn below_the_free_space_reserve_the_file_is_finished_and_recording_resumes_later
     let rec = recorder(&dir, &prefix, &disk.0, "min_free_mib = 5\nretry_ms = 100\nflush_ms = 100\n");
     let mut scans = Proc::spawn(
         "pub scans",
-        kestrel(&config).args(["pub", "lidar/scan", "-n", "100000", "--rate", "200", "--points", "4096", "--wait-subscribers", "1"]),
+        kestrel(&config).args([
+            "pub",
+            "lidar/scan",
+            "-n",
+            "100000",
+            "--rate",
+            "200",
+            "--points",
+            "4096",
+            "--wait-subscribers",
+            "1",
+        ]),
     );
     wait_for(Duration::from_secs(60), || rec.stderr().contains("recording stopped").then_some(()))
         .unwrap_or_else(|| panic!("the disk never filled: {}", rec.stderr()));
@@ -340,7 +400,10 @@ fn below_the_free_space_reserve_the_file_is_finished_and_recording_resumes_later
 fn final_totals(log: &str) -> impl Fn(&str) -> u64 + '_ {
     let line = log.lines().find(|l| l.contains("recorder finished")).unwrap_or("");
     move |name: &str| {
-        line.split_whitespace().find_map(|w| w.strip_prefix(&format!("{name}="))).and_then(|v| v.parse().ok()).unwrap_or(0)
+        line.split_whitespace()
+            .find_map(|w| w.strip_prefix(&format!("{name}=")))
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0)
     }
 }
 
@@ -367,7 +430,18 @@ fn a_full_disk_without_reserve_leaves_one_finished_file_and_recording_resumes_on
     let rec = recorder(&dir, &prefix, &disk.0, "min_free_mib = 0\nretry_ms = 100\nflush_ms = 100\n");
     let mut scans = Proc::spawn(
         "pub scans",
-        kestrel(&config).args(["pub", "lidar/scan", "-n", "100000", "--rate", "200", "--points", "4096", "--wait-subscribers", "1"]),
+        kestrel(&config).args([
+            "pub",
+            "lidar/scan",
+            "-n",
+            "100000",
+            "--rate",
+            "200",
+            "--points",
+            "4096",
+            "--wait-subscribers",
+            "1",
+        ]),
     );
     wait_for(Duration::from_secs(60), || rec.stderr().contains("recording stopped").then_some(()))
         .unwrap_or_else(|| panic!("the disk never filled: {}", rec.stderr()));
@@ -396,7 +470,8 @@ fn a_full_disk_without_reserve_leaves_one_finished_file_and_recording_resumes_on
 
 fn damaged_copies(dir: &Path) -> Vec<(String, PathBuf)> {
     let good = dir.join("good.mcap");
-    let mut w = RecordingWriter::new(&good, WriterOptions { chunk_bytes: 16 * 1024, ..Default::default() }).expect("create");
+    let mut w =
+        RecordingWriter::new(&good, WriterOptions { chunk_bytes: 16 * 1024, ..Default::default() }).expect("create");
     for i in 0..3000u64 {
         w.write_imu(&ImuSample::new(1_000_000_000 + i * 1_000_000, i, [0.0; 3], [0.0, 0.0, 9.81])).expect("imu");
         if i % 100 == 0 {
@@ -445,8 +520,12 @@ fn truncated_and_corrupt_recordings_give_clear_errors_in_replay_info_and_process
         ] {
             let (status, _, err) = run(kestrel(&config).args(&args));
             assert!(!status.success(), "{what}: `kestrel {}` succeeded", args.join(" "));
-            assert!(err.contains("kestrel: error:") && err.contains(file.file_name().and_then(|n| n.to_str()).unwrap_or("")),
-                "{what}: `kestrel {}`: unclear error: {err}", args.join(" "));
+            assert!(
+                err.contains("kestrel: error:")
+                    && err.contains(file.file_name().and_then(|n| n.to_str()).unwrap_or("")),
+                "{what}: `kestrel {}`: unclear error: {err}",
+                args.join(" ")
+            );
             assert!(!err.contains("panicked"), "{what}: `kestrel {}` panicked: {err}", args.join(" "));
         }
     }
@@ -456,7 +535,8 @@ fn truncated_and_corrupt_recordings_give_clear_errors_in_replay_info_and_process
 fn process_runs_the_estimator_over_a_recording_and_writes_trajectories_cloud_and_summary() {
     let dir = scratch_dir("process");
     // `kestrel sim` writes its recording through the recorder's writer: IMU and scans.
-    let (status, _, err) = run(Command::new(bin("kestrel")).args(["sim", "--scenario", "corridor", "--out"]).arg(dir.join("sim")));
+    let (status, _, err) =
+        run(Command::new(bin("kestrel")).args(["sim", "--scenario", "corridor", "--out"]).arg(dir.join("sim")));
     assert!(status.success(), "sim failed: {err}");
     let out = dir.join("out");
     let (status, stdout, err) = run(Command::new(bin("kestrel"))
@@ -465,7 +545,11 @@ fn process_runs_the_estimator_over_a_recording_and_writes_trajectories_cloud_and
         .args(["--standstill", "both", "--out"])
         .arg(&out));
     assert!(status.success(), "process failed: {err}");
-    let imu = stdout.lines().find_map(|l| l.strip_prefix("input: ")).and_then(|l| l.split_whitespace().next()).and_then(|n| n.parse::<usize>().ok());
+    let imu = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("input: "))
+        .and_then(|l| l.split_whitespace().next())
+        .and_then(|n| n.parse::<usize>().ok());
     let imu = imu.unwrap_or_else(|| panic!("no input line: {stdout}"));
     assert!(imu > 10_000, "{stdout}");
     for name in ["trajectory.csv", "trajectory_raw.csv"] {
@@ -477,7 +561,8 @@ fn process_runs_the_estimator_over_a_recording_and_writes_trajectories_cloud_and
     let header_end = ply.windows(11).position(|w| w == b"end_header\n").expect("PLY header") + 11;
     let header = String::from_utf8_lossy(&ply[..header_end]).to_string();
     assert!(header.contains("format binary_little_endian 1.0") && header.contains("property float x"), "{header}");
-    let vertices: usize = header.lines().find_map(|l| l.strip_prefix("element vertex ")).and_then(|n| n.parse().ok()).expect("count");
+    let vertices: usize =
+        header.lines().find_map(|l| l.strip_prefix("element vertex ")).and_then(|n| n.parse().ok()).expect("count");
     assert!(vertices > 1000, "{header}");
     assert_eq!(ply.len() - header_end, vertices * (4 * 4 + 4), "x y z intensity float32 + scan uint32 per vertex");
     assert!(stdout.contains(&format!("cloud: {vertices} points")), "{stdout}");
@@ -487,7 +572,8 @@ fn process_runs_the_estimator_over_a_recording_and_writes_trajectories_cloud_and
 #[test]
 fn calibrate_reads_the_imu_channel_of_a_recording() {
     let dir = scratch_dir("calrec");
-    let (status, _, err) = run(Command::new(bin("kestrel")).args(["sim", "--scenario", "static-poses", "--out"]).arg(dir.join("sim")));
+    let (status, _, err) =
+        run(Command::new(bin("kestrel")).args(["sim", "--scenario", "static-poses", "--out"]).arg(dir.join("sim")));
     assert!(status.success(), "sim failed: {err}");
     let (status, stdout, err) =
         run(Command::new(bin("kestrel")).args(["calibrate", "--recording"]).arg(dir.join("sim/recording.mcap")));
@@ -511,7 +597,19 @@ fn files_rotate_by_size_and_time_and_together_hold_every_sample_once() {
     let rec = recorder(&dir, &prefix, &out, "rotate_mib = 1\nrotate_s = 1\nchunk_kib = 256\n");
     let mut scans = Proc::spawn(
         "pub scans",
-        kestrel(&config).args(["pub", "lidar/scan", "-n", "300", "--rate", "100", "--points", "4096", "--reliable", "--wait-subscribers", "1"]),
+        kestrel(&config).args([
+            "pub",
+            "lidar/scan",
+            "-n",
+            "300",
+            "--rate",
+            "100",
+            "--points",
+            "4096",
+            "--reliable",
+            "--wait-subscribers",
+            "1",
+        ]),
     );
     assert!(scans.wait_timeout(Duration::from_secs(60)).is_some_and(|s| s.success()), "{}", scans.stderr());
     let log = stop(rec);
@@ -545,11 +643,24 @@ fn recorders_sharing_a_directory_never_recover_or_reuse_each_others_open_files()
     let rec_b = recorder(&dir, &prefix_b, &out, "flush_ms = 50\n");
     let mut imu = Proc::spawn(
         "pub imu",
-        kestrel(&config_a).args(["pub", "imu/raw", "-n", "6000", "--rate", "2000", "--reliable", "--wait-subscribers", "1"]),
+        kestrel(&config_a).args([
+            "pub",
+            "imu/raw",
+            "-n",
+            "6000",
+            "--rate",
+            "2000",
+            "--reliable",
+            "--wait-subscribers",
+            "1",
+        ]),
     );
     // Once A's file has flushed chunks on disk (and no summary), a third recorder starts.
     wait_for(Duration::from_secs(30), || {
-        mcap_files(&out).iter().any(|f| Recording::open(f).is_ok_and(|r| r.messages().is_ok_and(|m| m.count() > 200))).then_some(())
+        mcap_files(&out)
+            .iter()
+            .any(|f| Recording::open(f).is_ok_and(|r| r.messages().is_ok_and(|m| m.count() > 200)))
+            .then_some(())
     })
     .unwrap_or_else(|| panic!("no samples on disk: {}", rec_a.stderr()));
     let rec_c = recorder(&dir, &unique_prefix("sharedirc"), &out, "");

@@ -22,7 +22,11 @@ fn sim(scenario: &str, out: &Path, extra: &[&str]) -> String {
 /// The number after `label` in `text` (e.g. "17078 IMU samples").
 fn count_before(text: &str, label: &str) -> u64 {
     let at = text.find(label).unwrap_or_else(|| panic!("`{label}` not in {text}"));
-    text[..at].split_whitespace().last().and_then(|n| n.trim_start_matches('(').parse().ok()).unwrap_or_else(|| panic!("no count before `{label}` in {text}"))
+    text[..at]
+        .split_whitespace()
+        .last()
+        .and_then(|n| n.trim_start_matches('(').parse().ok())
+        .unwrap_or_else(|| panic!("no count before `{label}` in {text}"))
 }
 
 fn eval_json(out: &Path) -> Value {
@@ -72,20 +76,30 @@ fn sim_corridor_recording_opens_in_python_and_matches_its_truth_files() {
 
     // The independent reader: every channel complete, lossless and ROS 2 alike, no seq gap.
     let script = repo_root().join("tests/python/check_recording.py");
-    let (status, stdout, stderr) = run(Command::new(python()).arg(&script).arg("stream").arg(dir.join("recording.mcap")));
+    let (status, stdout, stderr) =
+        run(Command::new(python()).arg(&script).arg("stream").arg(dir.join("recording.mcap")));
     assert!(status.success(), "{stderr}");
     let v: Value = serde_json::from_str(stdout.trim()).expect("JSON");
     assert_eq!(v["ended"], "complete");
-    for (channel, n) in [("/kestrel/imu/raw", imu), ("/imu/raw", imu), ("/kestrel/lidar/scan", scans), ("/lidar/scan", scans)] {
+    for (channel, n) in
+        [("/kestrel/imu/raw", imu), ("/imu/raw", imu), ("/kestrel/lidar/scan", scans), ("/lidar/scan", scans)]
+    {
         assert_eq!(v["counts"][channel].as_u64(), Some(n), "{channel}: {}", v["counts"]);
     }
     let seqs: Vec<u64> = v["seqs"]["imu/raw"].as_array().expect("seqs").iter().filter_map(Value::as_u64).collect();
     assert!(seqs.iter().enumerate().all(|(i, &s)| s == i as u64), "IMU seqs count up from 0 without gaps");
 
     // ROS 2 IMU messages decode to a device at rest: |a| near g (through its own errors).
-    let (status, stdout, stderr) = run(Command::new(python()).arg(&script).args(["decode", "--max-per-topic", "50"]).arg(dir.join("recording.mcap")));
+    let (status, stdout, stderr) = run(Command::new(python())
+        .arg(&script)
+        .args(["decode", "--max-per-topic", "50"])
+        .arg(dir.join("recording.mcap")));
     assert!(status.success(), "{stderr}");
-    let imu_msgs: Vec<Value> = stdout.lines().filter_map(|l| serde_json::from_str::<Value>(l).ok()).filter_map(|m| m.get("msg").filter(|msg| msg.get("accel").is_some()).cloned()).collect();
+    let imu_msgs: Vec<Value> = stdout
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter_map(|m| m.get("msg").filter(|msg| msg.get("accel").is_some()).cloned())
+        .collect();
     assert!(!imu_msgs.is_empty());
     for m in &imu_msgs {
         let a: Vec<f64> = m["accel"].as_array().expect("accel").iter().filter_map(Value::as_f64).collect();
@@ -107,7 +121,11 @@ fn sim_corridor_recording_opens_in_python_and_matches_its_truth_files() {
     // of `kestrel calibrate`.
     let ply = std::fs::read(dir.join("truth_cloud.ply")).expect("ply");
     let header = String::from_utf8_lossy(&ply[..300.min(ply.len())]).to_string();
-    assert!(header.contains("format binary_little_endian 1.0") && header.contains(&format!("element vertex {truth_points}\n")), "{header}");
+    assert!(
+        header.contains("format binary_little_endian 1.0")
+            && header.contains(&format!("element vertex {truth_points}\n")),
+        "{header}"
+    );
     let toml = std::fs::read_to_string(dir.join("truth_calibration.toml")).expect("toml");
     for key in ["[accel]", "[gyro]", "misalignment = [", "scale = [", "bias = ["] {
         assert!(toml.contains(key), "{toml}");
@@ -126,10 +144,14 @@ fn sim_is_reproducible_and_does_not_overwrite_by_accident() {
     let size = |d: &PathBuf| std::fs::metadata(d.join("recording.mcap")).map(|m| m.len()).unwrap_or(0);
     assert_eq!(size(&a), size(&b));
     // Another device: another calibration; the same dir again: refused without --force.
-    let (status, _, stderr) = run(kestrel().args(["sim", "--scenario", "static-poses", "--device", "2", "--out"]).arg(&a));
+    let (status, _, stderr) =
+        run(kestrel().args(["sim", "--scenario", "static-poses", "--device", "2", "--out"]).arg(&a));
     assert!(!status.success() && stderr.contains("--force"), "{stderr}");
     sim("static-poses", &a, &["--device", "2", "--force", "--truth-spacing", "0.1"]);
-    assert!(std::fs::read(a.join("truth_calibration.toml")).expect("a") != std::fs::read(b.join("truth_calibration.toml")).expect("b"));
+    assert!(
+        std::fs::read(a.join("truth_calibration.toml")).expect("a")
+            != std::fs::read(b.join("truth_calibration.toml")).expect("b")
+    );
     let (status, _, stderr) = run(kestrel().args(["sim", "--scenario", "hallway", "--out"]).arg(&b));
     assert!(!status.success() && stderr.contains("unknown scenario"), "{stderr}");
     let _ = (std::fs::remove_dir_all(&a), std::fs::remove_dir_all(&b));
@@ -140,19 +162,34 @@ fn sim_takes_its_models_from_the_config_file() {
     let dir = scratch_dir("sim_config");
     let default = sim("corridor", &dir.join("default"), &["--truth-spacing", "0.2"]);
     let config = dir.join("kestrel.toml");
-    std::fs::write(&config, "[bus]\nprefix = \"unused\"\n[sim.imu]\nrate_hz = 500.0\n[sim.lidar]\nrotation_hz = 10.0\n").expect("config");
-    let (status, faster, stderr) =
-        run(kestrel().arg("--config").arg(&config).args(["sim", "--scenario", "corridor", "--truth-spacing", "0.2", "--out"]).arg(dir.join("faster")));
+    std::fs::write(
+        &config,
+        "[bus]\nprefix = \"unused\"\n[sim.imu]\nrate_hz = 500.0\n[sim.lidar]\nrotation_hz = 10.0\n",
+    )
+    .expect("config");
+    let (status, faster, stderr) = run(kestrel()
+        .arg("--config")
+        .arg(&config)
+        .args(["sim", "--scenario", "corridor", "--truth-spacing", "0.2", "--out"])
+        .arg(dir.join("faster")));
     assert!(status.success(), "{stderr}");
     // The same walk: twice the IMU samples, 10/6 the revolutions.
     let ratio = |label: &str| count_before(&faster, label) as f64 / count_before(&default, label) as f64;
     assert!((ratio("IMU samples") - 2.0).abs() < 0.01, "{faster}");
     assert!((ratio("scans") - 10.0 / 6.0).abs() < 0.02, "{faster}");
     std::fs::write(&config, "[sim.lidar]\nrotaton_hz = 10.0\n").expect("config");
-    let (status, _, stderr) = run(kestrel().arg("--config").arg(&config).args(["sim", "--scenario", "corridor", "--out"]).arg(dir.join("typo")));
+    let (status, _, stderr) = run(kestrel()
+        .arg("--config")
+        .arg(&config)
+        .args(["sim", "--scenario", "corridor", "--out"])
+        .arg(dir.join("typo")));
     assert!(!status.success() && stderr.contains("rotaton_hz") && stderr.contains("kestrel.toml"), "{stderr}");
     std::fs::write(&config, "[sim.imu.accel]\nnoise = [-1.0, 0.0, 0.0]\n").expect("config");
-    let (status, _, stderr) = run(kestrel().arg("--config").arg(&config).args(["sim", "--scenario", "corridor", "--out"]).arg(dir.join("bad")));
+    let (status, _, stderr) = run(kestrel()
+        .arg("--config")
+        .arg(&config)
+        .args(["sim", "--scenario", "corridor", "--out"])
+        .arg(dir.join("bad")));
     assert!(!status.success() && stderr.contains("sim.imu.accel.noise"), "{stderr}");
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -161,9 +198,14 @@ fn sim_takes_its_models_from_the_config_file() {
 fn eval_brings_the_libpointmatcher_scans_to_the_reference_figures() {
     let data = data_dir().join("libpointmatcher_icp");
     let out = scratch_dir("eval_lpm");
-    let (status, stdout, stderr) = run(
-        kestrel().arg("eval").arg("--cloud").arg(data.join("cloud.00001.vtk")).arg("--truth").arg(data.join("cloud.00000.vtk")).arg("--out").arg(&out),
-    );
+    let (status, stdout, stderr) = run(kestrel()
+        .arg("eval")
+        .arg("--cloud")
+        .arg(data.join("cloud.00001.vtk"))
+        .arg("--truth")
+        .arg(data.join("cloud.00000.vtk"))
+        .arg("--out")
+        .arg(&out));
     assert!(status.success(), "{stderr}");
     assert!(stdout.contains("| 70 % below |"), "{stdout}");
     let v = eval_json(&out);
@@ -206,22 +248,20 @@ fn eval_measures_a_known_drift_and_a_sparser_copy_of_the_truth() {
     write_csv(&dir.join("estimate.csv"), &drifted(0.5));
     write_csv(&dir.join("raw.csv"), &drifted(5.0));
     let out = dir.join("eval");
-    let (status, stdout, stderr) = run(
-        kestrel()
-            .arg("eval")
-            .arg("--cloud")
-            .arg(dir.join("sparse/truth_cloud.ply"))
-            .arg("--truth")
-            .arg(dir.join("dense/truth_cloud.ply"))
-            .arg("--trajectory")
-            .arg(dir.join("estimate.csv"))
-            .arg("--truth-trajectory")
-            .arg(dir.join("dense/truth_trajectory.csv"))
-            .arg("--trajectory-raw")
-            .arg(dir.join("raw.csv"))
-            .arg("--out")
-            .arg(&out),
-    );
+    let (status, stdout, stderr) = run(kestrel()
+        .arg("eval")
+        .arg("--cloud")
+        .arg(dir.join("sparse/truth_cloud.ply"))
+        .arg("--truth")
+        .arg(dir.join("dense/truth_cloud.ply"))
+        .arg("--trajectory")
+        .arg(dir.join("estimate.csv"))
+        .arg("--truth-trajectory")
+        .arg(dir.join("dense/truth_trajectory.csv"))
+        .arg("--trajectory-raw")
+        .arg(dir.join("raw.csv"))
+        .arg("--out")
+        .arg(&out));
     assert!(status.success(), "{stderr}");
     assert!(stdout.contains("without drift removal"), "{stdout}");
     let v = eval_json(&out);
@@ -259,10 +299,16 @@ fn sim_calibrate_process_eval_chain_with_and_without_the_calibration() {
     // A user calibrates their IMU (device 1) once...
     sim("static-poses", &dir.join("poses"), &["--truth-spacing", "0.2"]);
     let calibration = dir.join("calibration.toml");
-    let (status, _, stderr) = run(kestrel().arg("calibrate").arg("--recording").arg(dir.join("poses/recording.mcap")).arg("--out").arg(&calibration));
+    let (status, _, stderr) = run(kestrel()
+        .arg("calibrate")
+        .arg("--recording")
+        .arg(dir.join("poses/recording.mcap"))
+        .arg("--out")
+        .arg(&calibration));
     assert!(status.success(), "kestrel calibrate failed: {stderr}");
     let found = calibration_arrays(&calibration);
-    let truth: std::collections::BTreeMap<String, Vec<f64>> = calibration_arrays(&dir.join("poses/truth_calibration.toml")).into_iter().collect();
+    let truth: std::collections::BTreeMap<String, Vec<f64>> =
+        calibration_arrays(&dir.join("poses/truth_calibration.toml")).into_iter().collect();
     let limits = [
         ("accel.misalignment", 5e-4),
         ("accel.scale", 2e-4),
@@ -284,29 +330,30 @@ fn sim_calibrate_process_eval_chain_with_and_without_the_calibration() {
     for (name, with) in [("with", true), ("without", false)] {
         let processed = dir.join(format!("process-{name}"));
         let mut cmd = kestrel();
-        cmd.arg("process").arg(dir.join("walk/recording.mcap")).args(["--standstill", "lidar", "--out"]).arg(&processed);
+        cmd.arg("process")
+            .arg(dir.join("walk/recording.mcap"))
+            .args(["--standstill", "lidar", "--out"])
+            .arg(&processed);
         if with {
             cmd.arg("--calibration").arg(&calibration);
         }
         let (status, _, stderr) = run(&mut cmd);
         assert!(status.success(), "kestrel process ({name} calibration) failed: {stderr}");
         let out = dir.join(format!("eval-{name}"));
-        let (status, stdout, stderr) = run(
-            kestrel()
-                .arg("eval")
-                .arg("--cloud")
-                .arg(processed.join("cloud.ply"))
-                .arg("--truth")
-                .arg(dir.join("walk/truth_cloud.ply"))
-                .arg("--trajectory")
-                .arg(processed.join("trajectory.csv"))
-                .arg("--truth-trajectory")
-                .arg(dir.join("walk/truth_trajectory.csv"))
-                .arg("--trajectory-raw")
-                .arg(processed.join("trajectory_raw.csv"))
-                .arg("--out")
-                .arg(&out),
-        );
+        let (status, stdout, stderr) = run(kestrel()
+            .arg("eval")
+            .arg("--cloud")
+            .arg(processed.join("cloud.ply"))
+            .arg("--truth")
+            .arg(dir.join("walk/truth_cloud.ply"))
+            .arg("--trajectory")
+            .arg(processed.join("trajectory.csv"))
+            .arg("--truth-trajectory")
+            .arg(dir.join("walk/truth_trajectory.csv"))
+            .arg("--trajectory-raw")
+            .arg(processed.join("trajectory_raw.csv"))
+            .arg("--out")
+            .arg(&out));
         assert!(status.success(), "kestrel eval ({name} calibration) failed: {stderr}");
         eprintln!("{name} the calibration:\n{stdout}");
         figures.push(eval_json(&out));

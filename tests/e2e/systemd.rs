@@ -16,7 +16,16 @@ fn units_pass_systemd_analyze_verify_and_are_hardened() {
     for name in DAEMONS.iter().map(|d| format!("kestrel-{d}.service")).chain(["kestrel.target".to_string()]) {
         let text = std::fs::read_to_string(units.join(&name)).unwrap_or_else(|e| panic!("{name}: {e}"));
         if name.ends_with(".service") {
-            for key in ["Type=notify", "WatchdogSec=", "Restart=on-failure", "RestartPreventExitStatus=2", "User=kestrel", "RemoveIPC=no", "PrivateTmp=no", "NoNewPrivileges=yes"] {
+            for key in [
+                "Type=notify",
+                "WatchdogSec=",
+                "Restart=on-failure",
+                "RestartPreventExitStatus=2",
+                "User=kestrel",
+                "RemoveIPC=no",
+                "PrivateTmp=no",
+                "NoNewPrivileges=yes",
+            ] {
                 assert!(text.contains(key), "{name} lacks {key}");
             }
             let daemon = name.trim_end_matches(".service");
@@ -32,9 +41,13 @@ fn units_pass_systemd_analyze_verify_and_are_hardened() {
     let start_order = ["recorder", "mapper", "estimator", "lidar", "imu"];
     for (i, d) in start_order.iter().enumerate() {
         let text = std::fs::read_to_string(units.join(format!("kestrel-{d}.service"))).expect("unit");
-        let after: Vec<&str> = text.lines().filter_map(|l| l.strip_prefix("After=")).flat_map(str::split_whitespace).collect();
+        let after: Vec<&str> =
+            text.lines().filter_map(|l| l.strip_prefix("After=")).flat_map(str::split_whitespace).collect();
         for consumer in start_order[..i].iter().filter(|&&c| !(c == "lidar" && *d == "imu")) {
-            assert!(after.contains(&format!("kestrel-{consumer}.service").as_str()), "kestrel-{d}.service is not After= kestrel-{consumer}.service: {after:?}");
+            assert!(
+                after.contains(&format!("kestrel-{consumer}.service").as_str()),
+                "kestrel-{d}.service is not After= kestrel-{consumer}.service: {after:?}"
+            );
         }
     }
     let (status, out, err) = run(Command::new("systemd-analyze").arg("verify").args(&paths));

@@ -42,10 +42,8 @@ pub fn python() -> PathBuf {
 
 /// A service prefix no other test (or earlier run) uses: services are global on the host.
 pub fn unique_prefix(test: &str) -> String {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.subsec_nanos())
-        .unwrap_or(0);
+    let nanos =
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.subsec_nanos()).unwrap_or(0);
     format!("kt_{test}_{}_{nanos}", std::process::id())
 }
 

@@ -44,7 +44,13 @@ impl Acquired for LidarScan {
 fn log_event(source: &str, event: Option<HealthEvent>) {
     match event {
         Some(HealthEvent::FaultsBegan { checksum_errors, resyncs, malformed }) => {
-            tracing::warn!(source, checksum_errors, resyncs, malformed, "corrupt data from the sensor (logged again when it stops)")
+            tracing::warn!(
+                source,
+                checksum_errors,
+                resyncs,
+                malformed,
+                "corrupt data from the sensor (logged again when it stops)"
+            )
         }
         Some(HealthEvent::FaultsEnded { checksum_errors, resyncs, malformed }) => {
             tracing::info!(source, checksum_errors, resyncs, malformed, "sensor data clean again after a fault burst")

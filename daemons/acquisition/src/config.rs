@@ -136,7 +136,8 @@ mod tests {
     #[test]
     fn the_command_line_overrides_the_file() {
         let (mut kind, mut serial) = (Kind::A, SerialConfig::default());
-        SourceOverrides { source: Some(Kind::B), port: Some("/dev/ttyS9".into()), baud: None }.apply(&mut kind, &mut serial);
+        SourceOverrides { source: Some(Kind::B), port: Some("/dev/ttyS9".into()), baud: None }
+            .apply(&mut kind, &mut serial);
         assert_eq!(kind, Kind::B);
         assert_eq!(serial.port, PathBuf::from("/dev/ttyS9"));
         assert_eq!(serial.baud, SerialConfig::default().baud);

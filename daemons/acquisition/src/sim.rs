@@ -67,7 +67,11 @@ impl<T, L: Live<T>> Source<T> for SimSource<L> {
         kestrel_runtime::pace::sleep_until(next, Duration::from_millis(50));
     }
     fn status(&self) -> SourceStatus {
-        SourceStatus { link: LinkState::Receiving, stats: ParseStats { frames_ok: self.produced, ..ParseStats::default() }, reconnects: 0 }
+        SourceStatus {
+            link: LinkState::Receiving,
+            stats: ParseStats { frames_ok: self.produced, ..ParseStats::default() },
+            reconnects: 0,
+        }
     }
     fn name(&self) -> &str {
         &self.name

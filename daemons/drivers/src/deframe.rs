@@ -60,7 +60,15 @@ impl Deframer {
     /// A deframer whose buffer holds `capacity` bytes (at least twice the largest frame),
     /// stamping with `clock`.
     pub fn new(capacity: usize, clock: ArrivalClock) -> Self {
-        Self { buf: vec![0u8; capacity.max(64)].into_boxed_slice(), len: 0, base_pos: 0, clock, stats: ParseStats::default(), skipping: false, fault_pending: false }
+        Self {
+            buf: vec![0u8; capacity.max(64)].into_boxed_slice(),
+            len: 0,
+            base_pos: 0,
+            clock,
+            stats: ParseStats::default(),
+            skipping: false,
+            fault_pending: false,
+        }
     }
 
     /// The counters.

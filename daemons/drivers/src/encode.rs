@@ -13,7 +13,13 @@ pub fn ydlidar_angle_field(deg: f64) -> u16 {
 
 /// A YDLIDAR packet. `samples` are `(intensity, distance word)`; the intensity is sent
 /// only for [`ydlidar::SampleFormat::IntensityDistance`]. `start` sets CT bit 0.
-pub fn ydlidar_packet(start: bool, fsa_deg: f64, lsa_deg: f64, samples: &[(u8, u16)], format: ydlidar::SampleFormat) -> Vec<u8> {
+pub fn ydlidar_packet(
+    start: bool,
+    fsa_deg: f64,
+    lsa_deg: f64,
+    samples: &[(u8, u16)],
+    format: ydlidar::SampleFormat,
+) -> Vec<u8> {
     assert!(!samples.is_empty() && samples.len() <= 255, "1..=255 samples");
     let mut p = vec![0xAA, 0x55, u8::from(start), samples.len() as u8];
     p.extend_from_slice(&ydlidar_angle_field(fsa_deg).to_le_bytes());
@@ -33,7 +39,12 @@ pub fn ydlidar_packet(start: bool, fsa_deg: f64, lsa_deg: f64, samples: &[(u8, u
 /// One YDLIDAR revolution as the X2 sends it: a zero packet, then packets of `per_packet`
 /// samples covering 0..360° evenly. `range_mm(angle_deg)` gives each sample's distance
 /// (at the sensor's uncorrected angle); 0 is no return.
-pub fn ydlidar_revolution(points: usize, per_packet: usize, format: ydlidar::SampleFormat, range_mm: impl Fn(f64) -> f64) -> Vec<u8> {
+pub fn ydlidar_revolution(
+    points: usize,
+    per_packet: usize,
+    format: ydlidar::SampleFormat,
+    range_mm: impl Fn(f64) -> f64,
+) -> Vec<u8> {
     let word = |d_mm: f64| -> u16 {
         match format {
             ydlidar::SampleFormat::Distance => (d_mm * 4.0).round().clamp(0.0, 65535.0) as u16,
@@ -53,7 +64,13 @@ pub fn ydlidar_revolution(points: usize, per_packet: usize, format: ydlidar::Sam
 }
 
 /// An LD06/LD19 frame: angles in 0.01°, points `(distance mm, intensity)`.
-pub fn ld06_frame(speed_deg_s: u16, start_cdeg: u16, points: &[(u16, u8); ld06::POINTS], end_cdeg: u16, timestamp_ms: u16) -> [u8; ld06::FRAME_LEN] {
+pub fn ld06_frame(
+    speed_deg_s: u16,
+    start_cdeg: u16,
+    points: &[(u16, u8); ld06::POINTS],
+    end_cdeg: u16,
+    timestamp_ms: u16,
+) -> [u8; ld06::FRAME_LEN] {
     let mut f = [0u8; ld06::FRAME_LEN];
     f[0] = 0x54;
     f[1] = 0x2C;

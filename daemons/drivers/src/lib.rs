@@ -37,7 +37,6 @@ mod stats;
 pub mod witmotion;
 pub mod ydlidar;
 
-
 pub use arrival::ArrivalClock;
 pub use decoder::StreamDecoder;
 pub use revolution::Rotation;

@@ -78,12 +78,24 @@ pub struct HealthTracker {
 impl HealthTracker {
     /// A tracker for the source named `source` (e.g. `ydlidar:/dev/ttyUSB0`).
     pub fn new(source: &str) -> Self {
-        Self { health: Health::new(source), last: ParseStats::default(), in_burst: false, burst_start: ParseStats::default() }
+        Self {
+            health: Health::new(source),
+            last: ParseStats::default(),
+            in_burst: false,
+            burst_start: ParseStats::default(),
+        }
     }
 
     /// The report for the period that just ended: `stats` and `reconnects` are totals,
     /// `dropped` the publisher's undelivered count. Returns the report and what to log.
-    pub fn report(&mut self, stamp_ns: u64, link: LinkState, stats: &ParseStats, reconnects: u64, dropped: u64) -> (Health, Option<HealthEvent>) {
+    pub fn report(
+        &mut self,
+        stamp_ns: u64,
+        link: LinkState,
+        stats: &ParseStats,
+        reconnects: u64,
+        dropped: u64,
+    ) -> (Health, Option<HealthEvent>) {
         let faults = |s: &ParseStats| s.checksum_errors + s.resyncs + s.malformed;
         let faulty = faults(stats) > faults(&self.last);
         let progressing = stats.frames_ok > self.last.frames_ok;

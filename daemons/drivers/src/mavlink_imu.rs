@@ -224,12 +224,7 @@ fn finite3(v: [f64; 3]) -> bool {
 /// The sample in a message, its kind and IMU instance; `None` for other messages.
 fn to_sample(msg: &MavMessage, t_ns: u64, raw: &RawImuScale) -> Option<(ImuMessage, Option<u8>, ImuSample)> {
     let scaled = |time_boot_ms: u32, acc: [i16; 3], gyro: [i16; 3], mag: [i16; 3], temp_cdeg: i16| {
-        let mut s = ImuSample::new(
-            t_ns,
-            0,
-            gyro.map(|g| f64::from(g) * 1e-3),
-            acc.map(|a| f64::from(a) * G0 * 1e-3),
-        );
+        let mut s = ImuSample::new(t_ns, 0, gyro.map(|g| f64::from(g) * 1e-3), acc.map(|a| f64::from(a) * G0 * 1e-3));
         s.mag_ut = mag.map(|m| f64::from(m) * 0.1);
         s.device_stamp_ns = u64::from(time_boot_ms) * 1_000_000;
         s.flags |= ImuFlags::MAG_VALID | ImuFlags::DEVICE_STAMP_VALID;
@@ -263,17 +258,35 @@ fn to_sample(msg: &MavMessage, t_ns: u64, raw: &RawImuScale) -> Option<(ImuMessa
         MavMessage::SCALED_IMU(d) => Some((
             ImuMessage::ScaledImu,
             None,
-            scaled(d.time_boot_ms, [d.xacc, d.yacc, d.zacc], [d.xgyro, d.ygyro, d.zgyro], [d.xmag, d.ymag, d.zmag], d.temperature),
+            scaled(
+                d.time_boot_ms,
+                [d.xacc, d.yacc, d.zacc],
+                [d.xgyro, d.ygyro, d.zgyro],
+                [d.xmag, d.ymag, d.zmag],
+                d.temperature,
+            ),
         )),
         MavMessage::SCALED_IMU2(d) => Some((
             ImuMessage::ScaledImu2,
             None,
-            scaled(d.time_boot_ms, [d.xacc, d.yacc, d.zacc], [d.xgyro, d.ygyro, d.zgyro], [d.xmag, d.ymag, d.zmag], d.temperature),
+            scaled(
+                d.time_boot_ms,
+                [d.xacc, d.yacc, d.zacc],
+                [d.xgyro, d.ygyro, d.zgyro],
+                [d.xmag, d.ymag, d.zmag],
+                d.temperature,
+            ),
         )),
         MavMessage::SCALED_IMU3(d) => Some((
             ImuMessage::ScaledImu3,
             None,
-            scaled(d.time_boot_ms, [d.xacc, d.yacc, d.zacc], [d.xgyro, d.ygyro, d.zgyro], [d.xmag, d.ymag, d.zmag], d.temperature),
+            scaled(
+                d.time_boot_ms,
+                [d.xacc, d.yacc, d.zacc],
+                [d.xgyro, d.ygyro, d.zgyro],
+                [d.xmag, d.ymag, d.zmag],
+                d.temperature,
+            ),
         )),
         MavMessage::RAW_IMU(d) => {
             let mut s = ImuSample::new(

@@ -7,7 +7,7 @@
 
 use core::f64::consts::PI;
 
-use kestrel_types::{LidarScan, LIDAR_SCAN_CAPACITY};
+use kestrel_types::{LIDAR_SCAN_CAPACITY, LidarScan};
 use serde::Deserialize;
 
 /// Which way the sensor's angles grow, seen from above (from the LiDAR frame's +z).

@@ -109,7 +109,10 @@ impl PhidgetsLink {
             }
             let bcd = raw_bcd_device(&handle).unwrap_or_else(|| {
                 let v = desc.device_version();
-                (u16::from(v.major() / 10) << 12) | (u16::from(v.major() % 10) << 8) | (u16::from(v.minor()) << 4) | u16::from(v.sub_minor())
+                (u16::from(v.major() / 10) << 12)
+                    | (u16::from(v.major() % 10) << 8)
+                    | (u16::from(v.minor()) << 4)
+                    | u16::from(v.sub_minor())
             });
             let version = phidgets::firmware_version(bcd);
             let firmware = Firmware::from_version(version).ok_or(OpenError::Firmware(version))?;

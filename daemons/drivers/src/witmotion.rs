@@ -102,7 +102,8 @@ impl WitmotionDecoder {
                     if let Some(alone) = pending.take() {
                         out(&alone);
                     }
-                    let mut s = ImuSample::new(info.t_ns, 0, [0.0; 3], core::array::from_fn(|i| f64::from(w[i]) * accel_scale));
+                    let mut s =
+                        ImuSample::new(info.t_ns, 0, [0.0; 3], core::array::from_fn(|i| f64::from(w[i]) * accel_scale));
                     s.temperature_c = f64::from(w[3]) / 100.0;
                     s.flags = ImuFlags::ACCEL_VALID | ImuFlags::TEMPERATURE_VALID;
                     if saturated(&w[..3]) {

@@ -83,7 +83,12 @@ pub struct YdlidarConfig {
 
 impl Default for YdlidarConfig {
     fn default() -> Self {
-        Self { format: SampleFormat::Distance, angle_correction: true, sample_rate_hz: 3000.0, rotation: Rotation::Clockwise }
+        Self {
+            format: SampleFormat::Distance,
+            angle_correction: true,
+            sample_rate_hz: 3000.0,
+            rotation: Rotation::Clockwise,
+        }
     }
 }
 
@@ -189,16 +194,21 @@ impl YdlidarDecoder {
     pub fn push(&mut self, bytes: &[u8], t_ns: u64, out: &mut dyn FnMut(&LidarScan)) {
         let format = self.config.format;
         let Self { deframer, config, revolution, sample_period_ns } = self;
-        deframer.push(bytes, t_ns, |b| examine(b, format), |packet, info| {
-            if packet[0] == START_HEADER[0] {
-                return Verdict::Other;
-            }
-            if info.after_fault {
-                revolution.mark_incomplete();
-            }
-            decode_packet(packet, info.t_ns, config, *sample_period_ns, revolution, out);
-            Verdict::Used
-        });
+        deframer.push(
+            bytes,
+            t_ns,
+            |b| examine(b, format),
+            |packet, info| {
+                if packet[0] == START_HEADER[0] {
+                    return Verdict::Other;
+                }
+                if info.after_fault {
+                    revolution.mark_incomplete();
+                }
+                decode_packet(packet, info.t_ns, config, *sample_period_ns, revolution, out);
+                Verdict::Used
+            },
+        );
     }
 
     /// The link dropped: the partial packet is counted as skipped and the revolution in

@@ -2,9 +2,9 @@
 
 use kestrel_method::EstimatorConfig;
 use kestrel_method::estimator::ConfigError;
+use kestrel_runtime::Delivery;
 use kestrel_runtime::config::{BusConfig, Invalid, Validate, check_range};
 use kestrel_runtime::daemon::DaemonConfig;
-use kestrel_runtime::Delivery;
 use serde::Deserialize;
 
 /// The estimator daemon's configuration file.
@@ -113,9 +113,12 @@ mod tests {
         .expect_err("out of range")
         .to_string();
         assert!(e.contains("estimator.standstill.lidar.threshold") && e.contains("e.toml"), "{e}");
-        let e = kestrel_runtime::config::parse::<EstimatorDaemonConfig>("[outputs]\ndelivry = \"lossy\"\n", Path::new("e.toml"))
-            .expect_err("unknown key")
-            .to_string();
+        let e = kestrel_runtime::config::parse::<EstimatorDaemonConfig>(
+            "[outputs]\ndelivry = \"lossy\"\n",
+            Path::new("e.toml"),
+        )
+        .expect_err("unknown key")
+        .to_string();
         assert!(e.contains("delivry"), "{e}");
     }
 }

@@ -69,7 +69,12 @@ impl Input<'_> {
 
     /// Takes everything that waits, in batches, calling `between` after each full one,
     /// until none waits or a stop is requested.
-    fn drain_all(&mut self, estimator: &mut Estimator, outputs: &mut Outputs, mut between: impl FnMut()) -> Result<(), BusError> {
+    fn drain_all(
+        &mut self,
+        estimator: &mut Estimator,
+        outputs: &mut Outputs,
+        mut between: impl FnMut(),
+    ) -> Result<(), BusError> {
         while self.drain(estimator, outputs)? && !shutdown::requested() {
             between();
         }
@@ -179,7 +184,13 @@ impl DropLog {
             return;
         }
         let [live, motion, corrected, points] = now;
-        tracing::warn!(live, motion, corrected, points, "outputs not delivered to some subscriber (full, or gave up) so far");
+        tracing::warn!(
+            live,
+            motion,
+            corrected,
+            points,
+            "outputs not delivered to some subscriber (full, or gave up) so far"
+        );
         self.reported = now;
         self.last = Some(std::time::Instant::now());
     }

@@ -163,16 +163,27 @@ mod tests {
     #[test]
     fn bad_values_are_named() {
         let p = Path::new("x.toml");
-        let e = kestrel_runtime::config::parse::<ImuConfig>("[mavlink]\nmessage = \"attitude\"\n", p).expect_err("msg").to_string();
+        let e = kestrel_runtime::config::parse::<ImuConfig>("[mavlink]\nmessage = \"attitude\"\n", p)
+            .expect_err("msg")
+            .to_string();
         assert!(e.contains("attitude"), "{e}");
-        let e = kestrel_runtime::config::parse::<ImuConfig>("[mavlink.raw]\ngyro_rad_s_per_count = -1.0\n", p).expect_err("scale").to_string();
+        let e = kestrel_runtime::config::parse::<ImuConfig>("[mavlink.raw]\ngyro_rad_s_per_count = -1.0\n", p)
+            .expect_err("scale")
+            .to_string();
         assert!(e.contains("mavlink.raw.gyro_rad_s_per_count"), "{e}");
     }
 
     #[test]
     fn the_command_line_overrides_the_file() {
         let mut c = ImuConfig::default();
-        Cli { overrides: SourceOverrides { source: Some(SourceKind::Mavlink), port: Some("/dev/ttyACM0".into()), baud: Some(921_600) } }.apply(&mut c);
+        Cli {
+            overrides: SourceOverrides {
+                source: Some(SourceKind::Mavlink),
+                port: Some("/dev/ttyACM0".into()),
+                baud: Some(921_600),
+            },
+        }
+        .apply(&mut c);
         assert_eq!(c.source, SourceKind::Mavlink);
         assert_eq!(c.baud(), 921_600);
     }

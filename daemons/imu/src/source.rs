@@ -25,8 +25,12 @@ pub fn open_source(config: &ImuConfig) -> Result<Box<dyn Source<ImuSample>>, Str
     Ok(match config.source {
         SourceKind::Sim => Box::new(SimSource::<LiveImu>::new(&config.sim).map_err(|e| format!("sim.scenario: {e}"))?),
         SourceKind::Replay => Box::new(ReplaySource::new::<ImuSample>(&config.replay)),
-        SourceKind::Witmotion => Box::new(SerialSource::new(name, serial(), WitmotionDecoder::new(config.witmotion, clock))),
-        SourceKind::Mavlink => Box::new(SerialSource::new(name, serial(), MavlinkImuDecoder::new(config.mavlink, clock))),
+        SourceKind::Witmotion => {
+            Box::new(SerialSource::new(name, serial(), WitmotionDecoder::new(config.witmotion, clock)))
+        }
+        SourceKind::Mavlink => {
+            Box::new(SerialSource::new(name, serial(), MavlinkImuDecoder::new(config.mavlink, clock)))
+        }
         SourceKind::Phidgets => {
             let p = &config.phidgets;
             let serial_number = (!p.serial_number.is_empty()).then(|| p.serial_number.clone());

@@ -127,9 +127,13 @@ mod tests {
     #[test]
     fn unknown_keys_and_bad_sample_sizes_are_named() {
         let p = Path::new("x.toml");
-        let e = kestrel_runtime::config::parse::<LidarConfig>("[ydlidar]\nsample_bytes = 4\n", p).expect_err("4").to_string();
+        let e = kestrel_runtime::config::parse::<LidarConfig>("[ydlidar]\nsample_bytes = 4\n", p)
+            .expect_err("4")
+            .to_string();
         assert!(e.contains("sample_bytes"), "{e}");
-        let e = kestrel_runtime::config::parse::<LidarConfig>("[serial]\nprot = \"/dev/x\"\n", p).expect_err("typo").to_string();
+        let e = kestrel_runtime::config::parse::<LidarConfig>("[serial]\nprot = \"/dev/x\"\n", p)
+            .expect_err("typo")
+            .to_string();
         assert!(e.contains("prot"), "{e}");
         let e = kestrel_runtime::config::parse::<LidarConfig>("source = \"sick\"\n", p).expect_err("kind").to_string();
         assert!(e.contains("sick"), "{e}");
@@ -138,7 +142,10 @@ mod tests {
     #[test]
     fn the_command_line_overrides_the_file() {
         let mut c = LidarConfig::default();
-        Cli { overrides: SourceOverrides { source: Some(SourceKind::Ld06), port: Some("/dev/ttyS9".into()), baud: None } }.apply(&mut c);
+        Cli {
+            overrides: SourceOverrides { source: Some(SourceKind::Ld06), port: Some("/dev/ttyS9".into()), baud: None },
+        }
+        .apply(&mut c);
         assert_eq!(c.source, SourceKind::Ld06);
         assert_eq!(c.serial.port, PathBuf::from("/dev/ttyS9"));
         assert_eq!(c.baud(), 230_400);

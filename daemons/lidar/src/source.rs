@@ -20,7 +20,9 @@ pub fn open_source(config: &LidarConfig) -> Result<Box<dyn Source<LidarScan>>, S
     let link = || SerialLink::new(config.serial.clone(), baud);
     let clock = ArrivalClock::for_baud(baud);
     Ok(match config.source {
-        SourceKind::Sim => Box::new(SimSource::<LiveLidar>::new(&config.sim).map_err(|e| format!("sim.scenario: {e}"))?),
+        SourceKind::Sim => {
+            Box::new(SimSource::<LiveLidar>::new(&config.sim).map_err(|e| format!("sim.scenario: {e}"))?)
+        }
         SourceKind::Replay => Box::new(ReplaySource::new::<LidarScan>(&config.replay)),
         SourceKind::Ydlidar => Box::new(SerialSource::new(name, link(), YdlidarDecoder::new(config.ydlidar, clock))),
         SourceKind::Ld06 => Box::new(SerialSource::new(name, link(), Ld06Decoder::new(config.ld06, clock))),

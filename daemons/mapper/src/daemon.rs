@@ -8,7 +8,9 @@ use kestrel_runtime::daemon::{Context, DaemonConfig};
 use kestrel_runtime::receive::{self, Flow, Wake};
 use kestrel_runtime::requests::RequestServer;
 use kestrel_runtime::{BusError, Delivery, Wakeable};
-use kestrel_types::{Frame, MapSaveRequest, MapSaveResponse, PointChunkHeader, RequestService, Topic, WorldPoint, clock};
+use kestrel_types::{
+    Frame, MapSaveRequest, MapSaveResponse, PointChunkHeader, RequestService, Topic, WorldPoint, clock,
+};
 use serde::Deserialize;
 
 use crate::ply::write_map;
@@ -42,7 +44,13 @@ pub struct MapSection {
 
 impl Default for MapSection {
     fn default() -> Self {
-        Self { voxel_m: 0.05, max_voxels: 2_000_000, save_on_exit: String::new(), update_interval_ms: 500, update_chunk: 4096 }
+        Self {
+            voxel_m: 0.05,
+            max_voxels: 2_000_000,
+            save_on_exit: String::new(),
+            update_interval_ms: 500,
+            update_chunk: 4096,
+        }
     }
 }
 
@@ -71,7 +79,11 @@ fn save(map: &VoxelMap, path: &std::path::Path) -> MapSaveResponse {
     match write_map(path, &points) {
         Ok(()) => {
             tracing::info!(path = %path.display(), voxels = points.len(), "map written");
-            MapSaveResponse::new(true, points.len() as u64, &format!("wrote {} voxels to {}", points.len(), path.display()))
+            MapSaveResponse::new(
+                true,
+                points.len() as u64,
+                &format!("wrote {} voxels to {}", points.len(), path.display()),
+            )
         }
         Err(e) => {
             tracing::error!("{e}");
@@ -180,7 +192,13 @@ mod tests {
         let d = MapSection::default();
         assert_eq!(c.bus, BusConfig::default());
         assert_eq!(
-            (c.mapper.voxel_m, c.mapper.max_voxels, c.mapper.save_on_exit.as_str(), c.mapper.update_interval_ms, c.mapper.update_chunk),
+            (
+                c.mapper.voxel_m,
+                c.mapper.max_voxels,
+                c.mapper.save_on_exit.as_str(),
+                c.mapper.update_interval_ms,
+                c.mapper.update_chunk
+            ),
             (d.voxel_m, d.max_voxels, d.save_on_exit.as_str(), d.update_interval_ms, d.update_chunk)
         );
     }

@@ -139,12 +139,22 @@ impl VoxelMap {
         }
         let evicted = (before - self.voxels.len()) as u64;
         self.stats.evicted += evicted;
-        tracing::warn!(evicted, kept = self.voxels.len(), max_voxels = self.max_voxels, "map full: evicted the least recently seen voxels");
+        tracing::warn!(
+            evicted,
+            kept = self.voxels.len(),
+            max_voxels = self.max_voxels,
+            "map full: evicted the least recently seen voxels"
+        );
     }
 
     /// The voxels that changed since the last call, handed to `f` in chunks of at most
     /// `chunk` points; returns the number of voxels.
-    pub fn take_updates(&mut self, chunk: usize, scratch: &mut Vec<WorldPoint>, mut f: impl FnMut(&[WorldPoint])) -> usize {
+    pub fn take_updates(
+        &mut self,
+        chunk: usize,
+        scratch: &mut Vec<WorldPoint>,
+        mut f: impl FnMut(&[WorldPoint]),
+    ) -> usize {
         let chunk = chunk.max(1);
         let mut n = 0;
         scratch.clear();

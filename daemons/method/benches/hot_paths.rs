@@ -9,10 +9,10 @@
 use std::hint::black_box;
 use std::path::PathBuf;
 
-use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
+use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use kestrel_method::filter::{FilterConfig, ValentiFilter};
 use kestrel_method::integrator::{Integrator, IntegratorConfig, TrajectorySample};
-use kestrel_method::projection::{interpolate, point_in_lidar, point_in_world, ProjectionConfig};
+use kestrel_method::projection::{ProjectionConfig, interpolate, point_in_lidar, point_in_world};
 use kestrel_method::standstill::{LidarStandstill, LidarStandstillConfig, StandstillMode};
 use kestrel_method::{Calibration, Estimator, EstimatorConfig};
 use kestrel_types::{ImuSample, LidarScan};
@@ -33,7 +33,14 @@ fn walk() -> Vec<ImuSample> {
         .lines()
         .filter_map(numbers)
         .enumerate()
-        .map(|(i, r)| ImuSample::new((r[0] * 1e9).round() as u64, i as u64, [r[1].to_radians(), r[2].to_radians(), r[3].to_radians()], [r[4] * g, r[5] * g, r[6] * g]))
+        .map(|(i, r)| {
+            ImuSample::new(
+                (r[0] * 1e9).round() as u64,
+                i as u64,
+                [r[1].to_radians(), r[2].to_radians(), r[3].to_radians()],
+                [r[4] * g, r[5] * g, r[6] * g],
+            )
+        })
         .collect()
 }
 
@@ -110,7 +117,11 @@ fn lidar_scan(c: &mut Criterion) {
             let mut sum = Vector3::zeros();
             for (dt, angle, range, _) in scan.returns() {
                 if let Some(world_from_body) = interpolate(&trajectory, u64::from(dt)) {
-                    sum += point_in_world(&world_from_body, &body_from_lidar, &point_in_lidar(f64::from(angle), f64::from(range)));
+                    sum += point_in_world(
+                        &world_from_body,
+                        &body_from_lidar,
+                        &point_in_lidar(f64::from(angle), f64::from(range)),
+                    );
                 }
             }
             black_box((verdict, sum))
@@ -144,7 +155,9 @@ fn transition(c: &mut Criterion) {
             |(integrator, filter)| {
                 filter.restore(&from.world_from_body, &from.gyro_body_rad_s);
                 filter.set_moving(true);
-                integrator.reorient_after(from.t_ns, |s| filter.update(&s.gyro_body_rad_s, &s.accel_body_m_s2, s.mag_body_ut.as_ref(), s.dt_s));
+                integrator.reorient_after(from.t_ns, |s| {
+                    filter.update(&s.gyro_body_rad_s, &s.accel_body_m_s2, s.mag_body_ut.as_ref(), s.dt_s)
+                });
                 black_box(integrator.latest().copied())
             },
             BatchSize::SmallInput,

@@ -18,8 +18,8 @@ use nalgebra::Vector3;
 
 pub use gyro_fit::integrate_rk4;
 pub use model::{
-    accel_misalignment, gyro_misalignment, AccelCalibration, Calibration, CalibrationModel,
-    CalibrationParseError, FitSummary, GyroCalibration,
+    AccelCalibration, Calibration, CalibrationModel, CalibrationParseError, FitSummary, GyroCalibration,
+    accel_misalignment, gyro_misalignment,
 };
 use static_intervals::Interval;
 
@@ -187,7 +187,10 @@ fn mean(v: &[Vector3<f64>]) -> Vector3<f64> {
 }
 
 /// Runs the full calibration.
-pub fn calibrate(input: CalibrationInput<'_>, settings: &CalibrationSettings) -> Result<CalibrationReport, CalibrationError> {
+pub fn calibrate(
+    input: CalibrationInput<'_>,
+    settings: &CalibrationSettings,
+) -> Result<CalibrationReport, CalibrationError> {
     check_series("accelerometer", input.accel_t_s, input.accel)?;
     check_series("gyroscope", input.gyro_t_s, input.gyro)?;
     let (t, acc) = (input.accel_t_s, input.accel);
@@ -204,7 +207,10 @@ pub fn calibrate(input: CalibrationInput<'_>, settings: &CalibrationSettings) ->
     let init_end = t.partition_point(|&x| x < t0 + settings.init_static_s);
     let init_variance = static_intervals::variance(&acc[..init_end]).norm();
     if !(init_variance > 0.0 && init_variance.is_finite()) {
-        return Err(CalibrationError::InitialPeriodUnusable { init_s: settings.init_static_s, variance: init_variance });
+        return Err(CalibrationError::InitialPeriodUnusable {
+            init_s: settings.init_static_s,
+            variance: init_variance,
+        });
     }
     let half = ((settings.window_s * rate_hz / 2.0).round() as usize).max(1);
     let interval_n = ((settings.interval_s * rate_hz).round() as usize).max(2);
@@ -219,7 +225,8 @@ pub fn calibrate(input: CalibrationInput<'_>, settings: &CalibrationSettings) ->
     let mut best: Option<Best> = None;
     let mut most_distinct = 0;
     for &k in &settings.threshold_multipliers {
-        let intervals = static_intervals::central_parts(&static_intervals::detect(&var_norm, k * init_variance), interval_n);
+        let intervals =
+            static_intervals::central_parts(&static_intervals::detect(&var_norm, k * init_variance), interval_n);
         let means: Vec<Vector3<f64>> = intervals.iter().map(|iv| mean(&acc[iv.start..iv.end])).collect();
         let directions: Vec<Vector3<f64>> = means.iter().map(|m| m.normalize()).collect();
         let distinct = static_intervals::distinct_directions(&directions, settings.distinct_angle_rad);
@@ -227,7 +234,8 @@ pub fn calibrate(input: CalibrationInput<'_>, settings: &CalibrationSettings) ->
         if distinct < MIN_ORIENTATIONS {
             continue;
         }
-        let samples: Vec<Vector3<f64>> = intervals.iter().flat_map(|iv| acc[iv.start..iv.end].iter().copied()).collect();
+        let samples: Vec<Vector3<f64>> =
+            intervals.iter().flat_map(|iv| acc[iv.start..iv.end].iter().copied()).collect();
         let guess = accel_fit::initial_guess(&means, g);
         let fit = accel_fit::fit(&samples, &guess, g);
         if best.as_ref().is_none_or(|b| fit.rms_m_s2 < b.fit.rms_m_s2) {

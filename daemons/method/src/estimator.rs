@@ -27,7 +27,9 @@ mod config;
 mod replay;
 mod scans;
 
-use kestrel_types::{ImuFlags, ImuSample, LidarScan, MotionEvent, MotionEventKind, MotionState, PointChunkHeader, Pose, WorldPoint};
+use kestrel_types::{
+    ImuFlags, ImuSample, LidarScan, MotionEvent, MotionEventKind, MotionState, PointChunkHeader, Pose, WorldPoint,
+};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
 pub use config::{ConfigError, EstimatorConfig, ScanBufferConfig};
@@ -142,10 +144,10 @@ impl Estimator {
     /// Validates the configuration and allocates every buffer.
     pub fn new(config: EstimatorConfig, calibration: &Calibration) -> Result<Self, EstimatorError> {
         config.validate()?;
-        let body_from_lidar = config
-            .projection
-            .body_from_lidar()
-            .ok_or_else(|| ConfigError::Invalid { key: "projection.body_from_lidar_wxyz".into(), reason: "must be a finite, non-zero quaternion" })?;
+        let body_from_lidar = config.projection.body_from_lidar().ok_or_else(|| ConfigError::Invalid {
+            key: "projection.body_from_lidar_wxyz".into(),
+            reason: "must be a finite, non-zero quaternion",
+        })?;
         Ok(Self {
             calibration: calibration.model(),
             body_from_lidar,
@@ -217,7 +219,9 @@ impl Estimator {
         }
         let t_ns = sample.stamp_ns;
         let dt_s = match self.last_stamp_ns {
-            Some(prev) if t_ns < prev => return Err(EstimatorError::TimeWentBack { seq: sample.seq, stamp_ns: t_ns, previous_ns: prev }),
+            Some(prev) if t_ns < prev => {
+                return Err(EstimatorError::TimeWentBack { seq: sample.seq, stamp_ns: t_ns, previous_ns: prev });
+            }
             Some(prev) if t_ns == prev => {
                 self.stats.duplicate_stamps += 1;
                 return Ok(self.live);
@@ -230,7 +234,10 @@ impl Estimator {
 
         let accel = self.calibration.accel(&Vector3::from(sample.accel_m_s2));
         let gyro = self.calibration.gyro(&Vector3::from(sample.gyro_rad_s));
-        let mag = sample.has(ImuFlags::MAG_VALID).then(|| Vector3::from(sample.mag_ut)).filter(|m| m.iter().all(|v| v.is_finite()));
+        let mag = sample
+            .has(ImuFlags::MAG_VALID)
+            .then(|| Vector3::from(sample.mag_ut))
+            .filter(|m| m.iter().all(|v| v.is_finite()));
         // Until the first standstill nothing says the accelerometer is unreliable: correct
         // with it as the ROS filter would.
         self.filter.set_moving(self.seen_standstill && !self.detector.is_still());
@@ -243,7 +250,9 @@ impl Estimator {
             self.emit_ready(sink);
         }
         let s = *self.integrator.push(t_ns, sample.seq, dt_s, world_from_body, &accel, &gyro, mag);
-        if let Some(tr) = transition.filter(|_| matches!(self.detector.mode(), StandstillMode::Imu | StandstillMode::Both)) {
+        if let Some(tr) =
+            transition.filter(|_| matches!(self.detector.mode(), StandstillMode::Imu | StandstillMode::Both))
+        {
             self.apply(tr, t_ns, sink);
         }
         if self.integrator.ready().len() >= POSE_CHUNK {
@@ -281,7 +290,9 @@ impl Estimator {
         self.stats.scans += 1;
         self.scans.push(scan);
         let transition = self.detector.push_scan(scan);
-        if let Some(tr) = transition.filter(|_| matches!(self.detector.mode(), StandstillMode::Lidar | StandstillMode::Both)) {
+        if let Some(tr) =
+            transition.filter(|_| matches!(self.detector.mode(), StandstillMode::Lidar | StandstillMode::Both))
+        {
             self.apply(tr, scan.stamp_ns + scan.duration_ns, sink);
         }
     }
@@ -297,7 +308,11 @@ impl Estimator {
         let source = self.detector.mode().source() as u32;
         match transition {
             Transition::Began { at_ns } => {
-                let at_ns = if self.refines() { timing::refine_stop(self.integrator.open(), at_ns, &self.config.standstill.timing) } else { at_ns };
+                let at_ns = if self.refines() {
+                    timing::refine_stop(self.integrator.open(), at_ns, &self.config.standstill.timing)
+                } else {
+                    at_ns
+                };
                 let Some(c) = self.integrator.begin_standstill(at_ns) else { return };
                 if self.config.filter.refilter_transitions {
                     self.refilter_after(c.stop_ns, false);
@@ -320,7 +335,11 @@ impl Estimator {
                 });
             }
             Transition::Ended { at_ns } => {
-                let at_ns = if self.refines() { timing::refine_start(self.integrator.open(), at_ns, &self.config.standstill.timing) } else { at_ns };
+                let at_ns = if self.refines() {
+                    timing::refine_start(self.integrator.open(), at_ns, &self.config.standstill.timing)
+                } else {
+                    at_ns
+                };
                 let Some(e) = self.integrator.end_standstill(at_ns) else { return };
                 if let Some(b) = e.gyro_bias_rad_s {
                     self.filter.set_gyro_bias_rad_s(b);
@@ -351,7 +370,8 @@ impl Estimator {
     /// in stance rolls on the ground, which a test against the stance's own noise calls
     /// motion).
     fn refines(&self) -> bool {
-        self.config.standstill.timing.refine && matches!(self.detector.mode(), StandstillMode::Lidar | StandstillMode::Both)
+        self.config.standstill.timing.refine
+            && matches!(self.detector.mode(), StandstillMode::Lidar | StandstillMode::Both)
     }
 
     /// Filters the held samples after the one at `t_ns` again, from that sample's state, as
@@ -363,7 +383,9 @@ impl Estimator {
         self.filter.restore(&from.world_from_body, &from.gyro_body_rad_s);
         self.filter.set_moving(moving);
         let filter = &mut self.filter;
-        self.integrator.reorient_after(t_ns, |s| filter.update(&s.gyro_body_rad_s, &s.accel_body_m_s2, s.mag_body_ut.as_ref(), s.dt_s));
+        self.integrator.reorient_after(t_ns, |s| {
+            filter.update(&s.gyro_body_rad_s, &s.accel_body_m_s2, s.mag_body_ut.as_ref(), s.dt_s)
+        });
     }
 
     /// Hands the final samples to the sink, then the scan points up to their end.
@@ -382,7 +404,9 @@ impl Estimator {
         }
         // The final samples, with the anchor before them, place the points.
         let trajectory = self.integrator.final_held();
-        self.scans.project_until(trajectory, &self.body_from_lidar, self.epoch, &mut self.chunk_seq, |h, p| sink.points(h, p));
+        self.scans.project_until(trajectory, &self.body_from_lidar, self.epoch, &mut self.chunk_seq, |h, p| {
+            sink.points(h, p)
+        });
         self.integrator.release();
     }
 }

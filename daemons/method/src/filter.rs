@@ -413,11 +413,8 @@ impl ValentiFilter {
 
     /// ROS `getPrediction`: first-order integration of the unbiased rate, normalised.
     fn predict(&self, w: [f64; 3], dt_s: f64) -> Q {
-        let [wx, wy, wz] = [
-            w[0] - self.gyro_bias_rad_s[0],
-            w[1] - self.gyro_bias_rad_s[1],
-            w[2] - self.gyro_bias_rad_s[2],
-        ];
+        let [wx, wy, wz] =
+            [w[0] - self.gyro_bias_rad_s[0], w[1] - self.gyro_bias_rad_s[1], w[2] - self.gyro_bias_rad_s[2]];
         let q = self.body_from_world;
         let h = 0.5 * dt_s;
         Q {

@@ -501,7 +501,13 @@ mod tests {
         let mut i = Integrator::new(IntegratorConfig::default(), G);
         let bias = Vector3::new(0.05, 0.0, 0.0);
         for k in 0..=200u64 {
-            let a = if k == 0 { 0.0 } else if k <= 100 { 1.0 } else { -1.0 };
+            let a = if k == 0 {
+                0.0
+            } else if k <= 100 {
+                1.0
+            } else {
+                -1.0
+            };
             push_accel(&mut i, k, Vector3::new(a, 0.0, 0.0) + bias);
         }
         let before = i.latest().expect("held").velocity_m_s;
@@ -567,7 +573,15 @@ mod tests {
         for k in 0..=100u64 {
             let a_body = Vector3::new(if k == 0 { 0.0 } else { 1.0 }, 0.0, G);
             let dt = if k == 0 { 0.0 } else { DT_NS as f64 * 1e-9 };
-            i.push(k * DT_NS, k, dt, if k <= 20 { UnitQuaternion::identity() } else { tilt }, &a_body, &Vector3::zeros(), None);
+            i.push(
+                k * DT_NS,
+                k,
+                dt,
+                if k <= 20 { UnitQuaternion::identity() } else { tilt },
+                &a_body,
+                &Vector3::zeros(),
+                None,
+            );
             truth.push(k * DT_NS, k, dt, UnitQuaternion::identity(), &a_body, &Vector3::zeros(), None);
         }
         let off = i.latest().expect("held").velocity_m_s;

@@ -27,7 +27,12 @@ pub struct ProjectionConfig {
 impl Default for ProjectionConfig {
     fn default() -> Self {
         // The paper's assumption: the LiDAR frame is the body frame.
-        Self { lidar_in_body_m: [0.0; 3], body_from_lidar_wxyz: [1.0, 0.0, 0.0, 0.0], min_range_m: 0.0, max_range_m: f64::INFINITY }
+        Self {
+            lidar_in_body_m: [0.0; 3],
+            body_from_lidar_wxyz: [1.0, 0.0, 0.0, 0.0],
+            min_range_m: 0.0,
+            max_range_m: f64::INFINITY,
+        }
     }
 }
 
@@ -48,7 +53,10 @@ impl ProjectionConfig {
     /// The first key that is out of range, with the reason.
     pub fn invalid_key(&self) -> Option<(&'static str, &'static str)> {
         if self.body_from_lidar().is_none() {
-            return Some(("body_from_lidar_wxyz", "must be a finite, non-zero quaternion (and lidar_in_body_m finite)"));
+            return Some((
+                "body_from_lidar_wxyz",
+                "must be a finite, non-zero quaternion (and lidar_in_body_m finite)",
+            ));
         }
         if !(self.min_range_m >= 0.0) {
             return Some(("min_range_m", "must be a non-negative number"));
@@ -67,7 +75,11 @@ pub fn point_in_lidar(angle_rad: f64, range_m: f64) -> Vector3<f64> {
 }
 
 /// Eq. 17: the point moved into the world by the body pose and the LiDAR mounting.
-pub fn point_in_world(world_from_body: &Isometry3<f64>, body_from_lidar: &Isometry3<f64>, point_in_lidar: &Vector3<f64>) -> Vector3<f64> {
+pub fn point_in_world(
+    world_from_body: &Isometry3<f64>,
+    body_from_lidar: &Isometry3<f64>,
+    point_in_lidar: &Vector3<f64>,
+) -> Vector3<f64> {
     let point_in_body = body_from_lidar.transform_point(&(*point_in_lidar).into());
     world_from_body.transform_point(&point_in_body).coords
 }
@@ -128,7 +140,8 @@ mod tests {
     #[test]
     fn known_pose_and_ranges_give_known_points() {
         // Body at (1, 2, 3), yawed 90° left; LiDAR 0.1 m ahead of the body, upright.
-        let world_from_body = isometry(UnitQuaternion::from_euler_angles(0.0, 0.0, FRAC_PI_2), Vector3::new(1.0, 2.0, 3.0));
+        let world_from_body =
+            isometry(UnitQuaternion::from_euler_angles(0.0, 0.0, FRAC_PI_2), Vector3::new(1.0, 2.0, 3.0));
         let config = ProjectionConfig { lidar_in_body_m: [0.1, 0.0, 0.0], ..ProjectionConfig::default() };
         let body_from_lidar = config.body_from_lidar().expect("valid");
         // 2 m straight ahead of the LiDAR: 2.1 m ahead of the body, which faces world +y.
@@ -142,7 +155,11 @@ mod tests {
     #[test]
     fn a_lidar_mounted_upside_down_mirrors_y() {
         let config = ProjectionConfig { body_from_lidar_wxyz: [0.0, 1.0, 0.0, 0.0], ..ProjectionConfig::default() };
-        let p = point_in_world(&Isometry3::identity(), &config.body_from_lidar().expect("valid"), &point_in_lidar(FRAC_PI_2, 1.0));
+        let p = point_in_world(
+            &Isometry3::identity(),
+            &config.body_from_lidar().expect("valid"),
+            &point_in_lidar(FRAC_PI_2, 1.0),
+        );
         assert!((p - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-12, "{p}");
     }
 

@@ -83,7 +83,8 @@ fn run_watched(config: EstimatorConfig) -> (Tally, u64) {
     let ((), allocations) = watched(|| {
         let mut next_scan = 0;
         for sample in &imu {
-            while next_scan < scans.len() && scans[next_scan].stamp_ns + scans[next_scan].duration_ns <= sample.stamp_ns {
+            while next_scan < scans.len() && scans[next_scan].stamp_ns + scans[next_scan].duration_ns <= sample.stamp_ns
+            {
                 estimator.push_scan(&scans[next_scan], &mut sink);
                 next_scan += 1;
             }
@@ -104,7 +105,13 @@ fn the_watcher_sees_allocations() {
 #[test]
 fn push_imu_and_push_scan_allocate_nothing_after_new() {
     let (sink, allocations) = run_watched(EstimatorConfig::default());
-    assert!(sink.events >= 3 && sink.poses > 10_000 && sink.points > 100_000, "the run did the work: {} {} {}", sink.events, sink.poses, sink.points);
+    assert!(
+        sink.events >= 3 && sink.poses > 10_000 && sink.points > 100_000,
+        "the run did the work: {} {} {}",
+        sink.events,
+        sink.poses,
+        sink.points
+    );
     assert_eq!(allocations, 0);
 }
 

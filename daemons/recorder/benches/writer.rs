@@ -31,7 +31,8 @@ fn one_second(w: &mut RecordingWriter, scans: &[Box<LidarScan>], second: u64, po
     let base = second * 1_000_000_000;
     for i in 0..1000u64 {
         let t = base + i * 1_000_000;
-        let mut s = ImuSample::new(t, second * 1000 + i, [1e-3 * i as f64, -2e-3, 0.2], [0.01, -0.02, 9.81 + 1e-4 * i as f64]);
+        let mut s =
+            ImuSample::new(t, second * 1000 + i, [1e-3 * i as f64, -2e-3, 0.2], [0.01, -0.02, 9.81 + 1e-4 * i as f64]);
         s.temperature_c = 25.0;
         w.write_imu(&s).expect("imu");
         if poses {

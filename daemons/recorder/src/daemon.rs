@@ -126,7 +126,8 @@ pub fn run(ctx: &mut Context<RecorderConfig>) -> Result<(), RecorderError> {
     let subs: Vec<(Topic, Sub)> =
         topics.iter().map(|&t| Sub::open(&ctx.bus, t).map(|s| (t, s))).collect::<Result<_, _>>()?;
     // Files a crash left get their summary back, in the background: recording starts now.
-    let leftovers = if ctx.config.output.recover { crate::recover::unfinished_in(&ctx.config.output.dir) } else { Vec::new() };
+    let leftovers =
+        if ctx.config.output.recover { crate::recover::unfinished_in(&ctx.config.output.dir) } else { Vec::new() };
     let mut segments = Segments::start(&ctx.config)?;
     if !leftovers.is_empty() {
         crate::recover::spawn_recovery(leftovers);
@@ -151,9 +152,11 @@ pub fn run(ctx: &mut Context<RecorderConfig>) -> Result<(), RecorderError> {
                     last_status = now;
                     let s = segments.stats();
                     let missed: u64 = subs.iter().map(|(_, sub)| sub.gap_stats().missed).sum();
-                    let file = segments.current_path().map(|p| p.display().to_string()).unwrap_or_else(|| "none".into());
+                    let file =
+                        segments.current_path().map(|p| p.display().to_string()).unwrap_or_else(|| "none".into());
                     tracing::info!(recorded = s.recorded, dropped = s.dropped, missed_on_bus = missed, file = %file, "status");
-                    systemd.status(&format!("recorded {} dropped {} missed {missed} file {file}", s.recorded, s.dropped));
+                    systemd
+                        .status(&format!("recorded {} dropped {} missed {missed} file {file}", s.recorded, s.dropped));
                 }
             }
         }
@@ -167,7 +170,13 @@ pub fn run(ctx: &mut Context<RecorderConfig>) -> Result<(), RecorderError> {
     for (topic, sub) in &subs {
         let g = sub.gap_stats();
         if g.received > 0 || g.missed > 0 {
-            tracing::info!(topic = topic.path(), received = g.received, missed = g.missed, gaps = g.gaps, "subscription totals");
+            tracing::info!(
+                topic = topic.path(),
+                received = g.received,
+                missed = g.missed,
+                gaps = g.gaps,
+                "subscription totals"
+            );
         }
     }
     tracing::info!(

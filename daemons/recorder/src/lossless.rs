@@ -143,14 +143,23 @@ fn encode_scan(scan: &LidarScan, out: &mut Vec<u8>) {
 pub fn decode_scan_into(bytes: &[u8], scan: &mut LidarScan) -> Result<(), DecodeError> {
     const NAME: &str = "kestrel.LidarScan.v1";
     if bytes.len() < SCAN_HEADER_LEN {
-        return Err(DecodeError::Length { type_name: NAME, len: bytes.len(), expected: format!(">= {SCAN_HEADER_LEN}") });
+        return Err(DecodeError::Length {
+            type_name: NAME,
+            len: bytes.len(),
+            expected: format!(">= {SCAN_HEADER_LEN}"),
+        });
     }
     let count_at = offset_of!(LidarScan, point_count);
     let mut count = [0u8; 4];
     count.copy_from_slice(&bytes[count_at..count_at + 4]);
     let n = u32::from_le_bytes(count) as usize;
     if n > LIDAR_SCAN_CAPACITY {
-        return Err(DecodeError::Count { type_name: NAME, field: "point_count", value: n as u64, max: LIDAR_SCAN_CAPACITY });
+        return Err(DecodeError::Count {
+            type_name: NAME,
+            field: "point_count",
+            value: n as u64,
+            max: LIDAR_SCAN_CAPACITY,
+        });
     }
     let expected = SCAN_HEADER_LEN + n * SCAN_POINT_LEN;
     if bytes.len() != expected {
@@ -261,87 +270,116 @@ macro_rules! f {
 
 fn struct_layout(topic_type: &str) -> Value {
     let (size, align, fields) = match topic_type {
-        "kestrel.ImuSample.v1" => (size_of::<ImuSample>(), align_of::<ImuSample>(), vec![
-            f!(ImuSample, stamp_ns, "uint64_t"),
-            f!(ImuSample, device_stamp_ns, "uint64_t"),
-            f!(ImuSample, seq, "uint64_t"),
-            f!(ImuSample, gyro_rad_s, "double", 3),
-            f!(ImuSample, accel_m_s2, "double", 3),
-            f!(ImuSample, mag_ut, "double", 3),
-            f!(ImuSample, temperature_c, "double"),
-            f!(ImuSample, flags, "uint32_t"),
-            f!(ImuSample, reserved, "uint32_t"),
-        ]),
-        "kestrel.LidarScan.v1" => (size_of::<LidarScan>(), align_of::<LidarScan>(), vec![
-            f!(LidarScan, stamp_ns, "uint64_t"),
-            f!(LidarScan, device_stamp_ns, "uint64_t"),
-            f!(LidarScan, seq, "uint64_t"),
-            f!(LidarScan, duration_ns, "uint64_t"),
-            f!(LidarScan, point_count, "uint32_t"),
-            f!(LidarScan, flags, "uint32_t"),
-            f!(LidarScan, time_offset_ns, "uint32_t", LIDAR_SCAN_CAPACITY),
-            f!(LidarScan, angle_rad, "float", LIDAR_SCAN_CAPACITY),
-            f!(LidarScan, range_m, "float", LIDAR_SCAN_CAPACITY),
-            f!(LidarScan, intensity, "uint16_t", LIDAR_SCAN_CAPACITY),
-        ]),
-        "kestrel.Pose.v1" => (size_of::<Pose>(), align_of::<Pose>(), vec![
-            f!(Pose, stamp_ns, "uint64_t"),
-            f!(Pose, seq, "uint64_t"),
-            f!(Pose, imu_seq, "uint64_t"),
-            f!(Pose, world_from_body, "double", 4),
-            f!(Pose, position_m, "double", 3),
-            f!(Pose, velocity_m_s, "double", 3),
-            f!(Pose, source_stamp_ns, "uint64_t"),
-            f!(Pose, motion_state, "uint32_t"),
-            f!(Pose, correction_epoch, "uint32_t"),
-        ]),
-        "kestrel.PoseChunkHeader.v1" => (size_of::<PoseChunkHeader>(), align_of::<PoseChunkHeader>(), vec![
-            f!(PoseChunkHeader, seq, "uint64_t"),
-            f!(PoseChunkHeader, first_stamp_ns, "uint64_t"),
-            f!(PoseChunkHeader, last_stamp_ns, "uint64_t"),
-            f!(PoseChunkHeader, pose_count, "uint32_t"),
-            f!(PoseChunkHeader, correction_epoch, "uint32_t"),
-            f!(PoseChunkHeader, chunk_index, "uint32_t"),
-            f!(PoseChunkHeader, chunk_count, "uint32_t"),
-        ]),
-        "kestrel.MotionEvent.v1" => (size_of::<MotionEvent>(), align_of::<MotionEvent>(), vec![
-            f!(MotionEvent, stamp_ns, "uint64_t"),
-            f!(MotionEvent, seq, "uint64_t"),
-            f!(MotionEvent, event_time_ns, "uint64_t"),
-            f!(MotionEvent, phase_start_ns, "uint64_t"),
-            f!(MotionEvent, velocity_removed_m_s, "double", 3),
-            f!(MotionEvent, kind, "uint32_t"),
-            f!(MotionEvent, source, "uint32_t"),
-            f!(MotionEvent, correction_epoch, "uint32_t"),
-            f!(MotionEvent, phase_samples, "uint32_t"),
-            f!(MotionEvent, reserved, "uint64_t"),
-        ]),
-        "kestrel.Health.v1" => (size_of::<Health>(), align_of::<Health>(), vec![
-            f!(Health, stamp_ns, "uint64_t"),
-            f!(Health, seq, "uint64_t"),
-            f!(Health, frames_ok, "uint64_t"),
-            f!(Health, checksum_errors, "uint64_t"),
-            f!(Health, resyncs, "uint64_t"),
-            f!(Health, reconnects, "uint64_t"),
-            f!(Health, dropped, "uint64_t"),
-            f!(Health, state, "uint32_t"),
-            f!(Health, reserved, "uint32_t"),
-            f!(Health, source, "char", kestrel_types::HEALTH_SOURCE_LEN),
-        ]),
-        "kestrel.PointChunkHeader.v1" => (size_of::<PointChunkHeader>(), align_of::<PointChunkHeader>(), vec![
-            f!(PointChunkHeader, seq, "uint64_t"),
-            f!(PointChunkHeader, first_stamp_ns, "uint64_t"),
-            f!(PointChunkHeader, last_stamp_ns, "uint64_t"),
-            f!(PointChunkHeader, scan_seq, "uint64_t"),
-            f!(PointChunkHeader, frame, "uint32_t"),
-            f!(PointChunkHeader, point_count, "uint32_t"),
-            f!(PointChunkHeader, correction_epoch, "uint32_t"),
-            f!(PointChunkHeader, reserved, "uint32_t"),
-        ]),
-        "kestrel.WorldPoint.v1" => (size_of::<WorldPoint>(), align_of::<WorldPoint>(), vec![
-            f!(WorldPoint, position_m, "float", 3),
-            f!(WorldPoint, intensity, "float"),
-        ]),
+        "kestrel.ImuSample.v1" => (
+            size_of::<ImuSample>(),
+            align_of::<ImuSample>(),
+            vec![
+                f!(ImuSample, stamp_ns, "uint64_t"),
+                f!(ImuSample, device_stamp_ns, "uint64_t"),
+                f!(ImuSample, seq, "uint64_t"),
+                f!(ImuSample, gyro_rad_s, "double", 3),
+                f!(ImuSample, accel_m_s2, "double", 3),
+                f!(ImuSample, mag_ut, "double", 3),
+                f!(ImuSample, temperature_c, "double"),
+                f!(ImuSample, flags, "uint32_t"),
+                f!(ImuSample, reserved, "uint32_t"),
+            ],
+        ),
+        "kestrel.LidarScan.v1" => (
+            size_of::<LidarScan>(),
+            align_of::<LidarScan>(),
+            vec![
+                f!(LidarScan, stamp_ns, "uint64_t"),
+                f!(LidarScan, device_stamp_ns, "uint64_t"),
+                f!(LidarScan, seq, "uint64_t"),
+                f!(LidarScan, duration_ns, "uint64_t"),
+                f!(LidarScan, point_count, "uint32_t"),
+                f!(LidarScan, flags, "uint32_t"),
+                f!(LidarScan, time_offset_ns, "uint32_t", LIDAR_SCAN_CAPACITY),
+                f!(LidarScan, angle_rad, "float", LIDAR_SCAN_CAPACITY),
+                f!(LidarScan, range_m, "float", LIDAR_SCAN_CAPACITY),
+                f!(LidarScan, intensity, "uint16_t", LIDAR_SCAN_CAPACITY),
+            ],
+        ),
+        "kestrel.Pose.v1" => (
+            size_of::<Pose>(),
+            align_of::<Pose>(),
+            vec![
+                f!(Pose, stamp_ns, "uint64_t"),
+                f!(Pose, seq, "uint64_t"),
+                f!(Pose, imu_seq, "uint64_t"),
+                f!(Pose, world_from_body, "double", 4),
+                f!(Pose, position_m, "double", 3),
+                f!(Pose, velocity_m_s, "double", 3),
+                f!(Pose, source_stamp_ns, "uint64_t"),
+                f!(Pose, motion_state, "uint32_t"),
+                f!(Pose, correction_epoch, "uint32_t"),
+            ],
+        ),
+        "kestrel.PoseChunkHeader.v1" => (
+            size_of::<PoseChunkHeader>(),
+            align_of::<PoseChunkHeader>(),
+            vec![
+                f!(PoseChunkHeader, seq, "uint64_t"),
+                f!(PoseChunkHeader, first_stamp_ns, "uint64_t"),
+                f!(PoseChunkHeader, last_stamp_ns, "uint64_t"),
+                f!(PoseChunkHeader, pose_count, "uint32_t"),
+                f!(PoseChunkHeader, correction_epoch, "uint32_t"),
+                f!(PoseChunkHeader, chunk_index, "uint32_t"),
+                f!(PoseChunkHeader, chunk_count, "uint32_t"),
+            ],
+        ),
+        "kestrel.MotionEvent.v1" => (
+            size_of::<MotionEvent>(),
+            align_of::<MotionEvent>(),
+            vec![
+                f!(MotionEvent, stamp_ns, "uint64_t"),
+                f!(MotionEvent, seq, "uint64_t"),
+                f!(MotionEvent, event_time_ns, "uint64_t"),
+                f!(MotionEvent, phase_start_ns, "uint64_t"),
+                f!(MotionEvent, velocity_removed_m_s, "double", 3),
+                f!(MotionEvent, kind, "uint32_t"),
+                f!(MotionEvent, source, "uint32_t"),
+                f!(MotionEvent, correction_epoch, "uint32_t"),
+                f!(MotionEvent, phase_samples, "uint32_t"),
+                f!(MotionEvent, reserved, "uint64_t"),
+            ],
+        ),
+        "kestrel.Health.v1" => (
+            size_of::<Health>(),
+            align_of::<Health>(),
+            vec![
+                f!(Health, stamp_ns, "uint64_t"),
+                f!(Health, seq, "uint64_t"),
+                f!(Health, frames_ok, "uint64_t"),
+                f!(Health, checksum_errors, "uint64_t"),
+                f!(Health, resyncs, "uint64_t"),
+                f!(Health, reconnects, "uint64_t"),
+                f!(Health, dropped, "uint64_t"),
+                f!(Health, state, "uint32_t"),
+                f!(Health, reserved, "uint32_t"),
+                f!(Health, source, "char", kestrel_types::HEALTH_SOURCE_LEN),
+            ],
+        ),
+        "kestrel.PointChunkHeader.v1" => (
+            size_of::<PointChunkHeader>(),
+            align_of::<PointChunkHeader>(),
+            vec![
+                f!(PointChunkHeader, seq, "uint64_t"),
+                f!(PointChunkHeader, first_stamp_ns, "uint64_t"),
+                f!(PointChunkHeader, last_stamp_ns, "uint64_t"),
+                f!(PointChunkHeader, scan_seq, "uint64_t"),
+                f!(PointChunkHeader, frame, "uint32_t"),
+                f!(PointChunkHeader, point_count, "uint32_t"),
+                f!(PointChunkHeader, correction_epoch, "uint32_t"),
+                f!(PointChunkHeader, reserved, "uint32_t"),
+            ],
+        ),
+        "kestrel.WorldPoint.v1" => (
+            size_of::<WorldPoint>(),
+            align_of::<WorldPoint>(),
+            vec![f!(WorldPoint, position_m, "float", 3), f!(WorldPoint, intensity, "float")],
+        ),
         _ => (0, 0, Vec::new()),
     };
     json!({ "type": topic_type, "size": size, "align": align, "fields": fields })
@@ -468,7 +506,10 @@ mod tests {
             assert!(layout["fields"].as_array().is_some_and(|f| !f.is_empty()), "{topic:?}");
         }
         let doc: Value = serde_json::from_slice(&schema(Topic::ImuRaw)).expect("json");
-        assert_eq!(doc["struct"]["fields"][3], json!({"name": "gyro_rad_s", "offset": 24, "type": "double", "count": 3}));
+        assert_eq!(
+            doc["struct"]["fields"][3],
+            json!({"name": "gyro_rad_s", "offset": 24, "type": "double", "count": 3})
+        );
         assert_eq!(schema_name(Topic::Points), "kestrel.PointChunkHeader.v1+[kestrel.WorldPoint.v1]");
     }
 }

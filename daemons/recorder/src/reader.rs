@@ -15,9 +15,9 @@ use std::sync::Arc;
 
 use kestrel_types::Topic;
 use mcap::McapError;
+use mcap::sans_io::LinearReaderOptions;
 use mcap::sans_io::indexed_reader::{IndexedReadEvent, IndexedReader, IndexedReaderOptions, ReadOrder};
 use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
-use mcap::sans_io::LinearReaderOptions;
 
 use crate::channels::META_TOPIC;
 use crate::lossless::{self, DecodeError};
@@ -168,15 +168,15 @@ impl Recording {
         let limit = record_limit(self.len);
         let backend = match &self.summary {
             Some(summary) if !summary.chunk_indexes.is_empty() => {
-                let options = IndexedReaderOptions::new().with_order(ReadOrder::LogTime).with_record_length_limit(limit);
-                let reader = IndexedReader::new_with_options(summary, options)
-                    .map_err(|e| classify(&self.path, 0, e))?;
+                let options =
+                    IndexedReaderOptions::new().with_order(ReadOrder::LogTime).with_record_length_limit(limit);
+                let reader =
+                    IndexedReader::new_with_options(summary, options).map_err(|e| classify(&self.path, 0, e))?;
                 Backend::Indexed { file, reader: Box::new(reader), channels: summary.channels.clone(), buf: Vec::new() }
             }
             _ => {
-                let options = LinearReaderOptions::default()
-                    .with_validate_chunk_crcs(true)
-                    .with_record_length_limit(limit);
+                let options =
+                    LinearReaderOptions::default().with_validate_chunk_crcs(true).with_record_length_limit(limit);
                 Backend::Linear(Box::new(mcap::io::MessageReader::new_with_options(BufReader::new(file), options)))
             }
         };
@@ -340,7 +340,9 @@ impl Iterator for Messages {
             };
             let Some(topic) = raw.kestrel_topic else { continue };
             return Some(match lossless::decode(topic, &raw.data) {
-                Ok(sample) => Ok(Message { topic, log_time_ns: raw.log_time_ns, publish_time_ns: raw.publish_time_ns, sample }),
+                Ok(sample) => {
+                    Ok(Message { topic, log_time_ns: raw.log_time_ns, publish_time_ns: raw.publish_time_ns, sample })
+                }
                 Err(source) => {
                     self.raw.done = true;
                     Err(ReadError::Decode { path: self.raw.path.clone(), topic, log_time_ns: raw.log_time_ns, source })

@@ -95,8 +95,12 @@ pub fn recover(path: &Path) -> Result<Recovered, RecoverError> {
                 id
             }
         };
-        let header =
-            MessageHeader { channel_id: id, sequence: m.sequence, log_time: m.log_time_ns, publish_time: m.publish_time_ns };
+        let header = MessageHeader {
+            channel_id: id,
+            sequence: m.sequence,
+            log_time: m.log_time_ns,
+            publish_time: m.publish_time_ns,
+        };
         out.write_to_known_channel(&header, &m.data).map_err(|e| write_err(e.to_string()))?;
         messages += 1;
     }

@@ -298,7 +298,12 @@ impl RosEncoder {
 
     /// `sensor_msgs/msg/PointCloud2` of a chunk of world points, stamped with the chunk's
     /// last stamp.
-    pub fn points(&mut self, header: &PointChunkHeader, points: &[WorldPoint], out: &mut Vec<u8>) -> Result<(), EncodeError> {
+    pub fn points(
+        &mut self,
+        header: &PointChunkHeader,
+        points: &[WorldPoint],
+        out: &mut Vec<u8>,
+    ) -> Result<(), EncodeError> {
         self.cloud.clear();
         let mut dense = true;
         for p in points {

@@ -6,7 +6,9 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use kestrel_types::{Health, ImuSample, LidarScan, MotionEvent, PointChunkHeader, Pose, PoseChunkHeader, Topic, WorldPoint};
+use kestrel_types::{
+    Health, ImuSample, LidarScan, MotionEvent, PointChunkHeader, Pose, PoseChunkHeader, Topic, WorldPoint,
+};
 use mcap::records::MessageHeader;
 use serde::Deserialize;
 
@@ -250,7 +252,8 @@ impl RecordingWriter {
         }
         let r = self.mcap.add_schema(ty.name(), ros2::SCHEMA_ENCODING, ty.schema().as_bytes());
         let schema_id = self.io(r)?;
-        let r = self.mcap.add_channel(schema_id, &channels::ros2_channel(topic), ros2::MESSAGE_ENCODING, &BTreeMap::new());
+        let r =
+            self.mcap.add_channel(schema_id, &channels::ros2_channel(topic), ros2::MESSAGE_ENCODING, &BTreeMap::new());
         let id = self.io(r)?;
         self.ros2_ids[topic_index(topic)] = Some(id);
         Ok(id)
@@ -260,7 +263,14 @@ impl RecordingWriter {
         WriteError::Encode { path: self.path.clone(), source }
     }
 
-    fn put(&mut self, channel_id: u16, seq: u64, log_time: u64, publish_time: u64, ros: bool) -> Result<(), WriteError> {
+    fn put(
+        &mut self,
+        channel_id: u16,
+        seq: u64,
+        log_time: u64,
+        publish_time: u64,
+        ros: bool,
+    ) -> Result<(), WriteError> {
         let header = MessageHeader { channel_id, sequence: seq as u32, log_time, publish_time };
         let data = if ros { &self.ros_buf } else { &self.buf };
         let r = self.mcap.write_to_known_channel(&header, data);
@@ -346,7 +356,12 @@ impl RecordingWriter {
     }
 
     /// A chunk of world points of `topic` (`Points` or `Map`), logged at its last stamp.
-    pub fn write_points(&mut self, topic: Topic, header: &PointChunkHeader, points: &[WorldPoint]) -> Result<(), WriteError> {
+    pub fn write_points(
+        &mut self,
+        topic: Topic,
+        header: &PointChunkHeader,
+        points: &[WorldPoint],
+    ) -> Result<(), WriteError> {
         self.write(topic, header.last_stamp_ns, SampleRef::Points(header, points))
     }
 
@@ -376,9 +391,7 @@ impl RecordingWriter {
     /// power loss.
     pub fn sync(&mut self) -> Result<(), WriteError> {
         self.flush()?;
-        self.file.sync_data().map_err(|source| {
-            WriteError::Sync { path: self.path.clone(), source }
-        })
+        self.file.sync_data().map_err(|source| WriteError::Sync { path: self.path.clone(), source })
     }
 
     /// A second handle on the file, for syncing it from another thread (`fdatasync` on a

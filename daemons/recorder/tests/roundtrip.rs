@@ -58,13 +58,36 @@ fn write_all(path: &PathBuf, options: WriterOptions) -> Vec<(Topic, Sample)> {
         }
     }
     let poses: Vec<Pose> = (0..5)
-        .map(|k| Pose { stamp_ns: 1_000_000_000 + k, seq: k, world_from_body: [1.0, 0.0, 0.0, 0.0], ..unsafe_zero_pose() })
+        .map(|k| Pose {
+            stamp_ns: 1_000_000_000 + k,
+            seq: k,
+            world_from_body: [1.0, 0.0, 0.0, 0.0],
+            ..unsafe_zero_pose()
+        })
         .collect();
-    let header = PoseChunkHeader { seq: 0, first_stamp_ns: 1_000_000_000, last_stamp_ns: 2_999_000_000, pose_count: 5, correction_epoch: 1, chunk_index: 0, chunk_count: 1 };
+    let header = PoseChunkHeader {
+        seq: 0,
+        first_stamp_ns: 1_000_000_000,
+        last_stamp_ns: 2_999_000_000,
+        pose_count: 5,
+        correction_epoch: 1,
+        chunk_index: 0,
+        chunk_count: 1,
+    };
     w.write_corrected(&header, &poses).expect("corrected");
     written.push((Topic::PoseCorrected, Sample::Poses(header, poses)));
-    let points: Vec<WorldPoint> = (0..100).map(|k| WorldPoint { position_m: [k as f32, 1.0, 2.0], intensity: 3.0 }).collect();
-    let ph = PointChunkHeader { seq: 0, first_stamp_ns: 2_999_000_000, last_stamp_ns: 2_999_000_001, scan_seq: 3, frame: 1, point_count: 100, correction_epoch: 1, reserved: 0 };
+    let points: Vec<WorldPoint> =
+        (0..100).map(|k| WorldPoint { position_m: [k as f32, 1.0, 2.0], intensity: 3.0 }).collect();
+    let ph = PointChunkHeader {
+        seq: 0,
+        first_stamp_ns: 2_999_000_000,
+        last_stamp_ns: 2_999_000_001,
+        scan_seq: 3,
+        frame: 1,
+        point_count: 100,
+        correction_epoch: 1,
+        reserved: 0,
+    };
     w.write_points(Topic::Points, &ph, &points).expect("points");
     written.push((Topic::Points, Sample::Points(ph, points)));
     let mut health = Health::new("ydlidar:/dev/ttyUSB0");
@@ -275,5 +298,9 @@ fn a_recording_being_written_is_never_recovered_under_its_writer() {
     w.finish().expect("finish");
     let rec = Recording::open(&path).expect("open");
     assert!(rec.is_finished());
-    assert_eq!(rec.messages().expect("messages").filter(|m| m.is_ok()).count(), 1000, "every sample in the file on disk");
+    assert_eq!(
+        rec.messages().expect("messages").filter(|m| m.is_ok()).count(),
+        1000,
+        "every sample in the file on disk"
+    );
 }

@@ -14,7 +14,7 @@ use std::time::Duration;
 
 use clap::Parser;
 use kestrel_runtime::bus::{Bus, BusError};
-use kestrel_runtime::receive::{self, Flow, Wake, WaitMode};
+use kestrel_runtime::receive::{self, Flow, WaitMode, Wake};
 use kestrel_types::{Pose, Topic, clock};
 
 #[derive(Parser)]

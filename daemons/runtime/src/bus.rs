@@ -5,8 +5,8 @@
 //! (a publish wakes the subscribers' wait sets) and check that the Rust type matches the
 //! topic's versioned type name, so a wrong type is an error at start-up, not garbage.
 
-use core::fmt::Debug;
 use core::cell::RefCell;
+use core::fmt::Debug;
 use core::mem::MaybeUninit;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -21,14 +21,14 @@ use iceoryx2::port::publisher::Publisher as IoxPublisher;
 use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
-use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::builder::publish_subscribe::Builder as PubSubBuilder;
+use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use kestrel_types::{Stamped, Topic, TopicKind, service_name};
 
 use crate::gaps::{GapStats, SeqTracker};
-use crate::settings::{EVENT_DATA, EVENT_ID_MAX, EVENT_NOTIFIER_DEAD, settings};
 use crate::receive::WaitMode;
+use crate::settings::{EVENT_DATA, EVENT_ID_MAX, EVENT_NOTIFIER_DEAD, settings};
 use crate::shutdown;
 
 /// The iceoryx2 service flavour kestrel uses: inter-process, single-threaded ports.
@@ -84,7 +84,10 @@ struct ServiceView {
     live_publishers: Vec<String>,
 }
 
-fn inspect<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend>(factory: &PubSubFactory<Ipc, P, H>, own: &UniqueNodeId) -> ServiceView {
+fn inspect<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend>(
+    factory: &PubSubFactory<Ipc, P, H>,
+    own: &UniqueNodeId,
+) -> ServiceView {
     let dynamic = factory.dynamic_config();
     let mut publisher_nodes = Vec::new();
     dynamic.list_publishers(|p| {
@@ -100,7 +103,8 @@ fn inspect<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend>(factory: &P
             && view.id() != own
             && publisher_nodes.contains(view.id())
         {
-            live_publishers.push(view.details().as_ref().map_or_else(|| format!("{:?}", view.id()), |d| d.name().to_string()));
+            live_publishers
+                .push(view.details().as_ref().map_or_else(|| format!("{:?}", view.id()), |d| d.name().to_string()));
         }
         CallbackProgression::Continue
     });
@@ -259,11 +263,7 @@ impl Bus {
         ServiceName::new(&service).map_err(|e| BusError::Name { service, detail: format!("{e:?}") })
     }
 
-    fn check_topic<T: ZeroCopySend, H: ZeroCopySend>(
-        &self,
-        topic: Topic,
-        kind: TopicKind,
-    ) -> Result<(), BusError> {
+    fn check_topic<T: ZeroCopySend, H: ZeroCopySend>(&self, topic: Topic, kind: TopicKind) -> Result<(), BusError> {
         let service = self.service_name(topic);
         if topic.kind() != kind {
             return Err(BusError::KindMismatch { service, kind: topic.kind() });
@@ -303,7 +303,10 @@ impl Bus {
             .subscriber_max_borrowed_samples(s.max_borrowed))
     }
 
-    fn sample_service<T: Debug + ZeroCopySend + 'static>(&self, topic: Topic) -> Result<PubSubFactory<Ipc, T, ()>, BusError> {
+    fn sample_service<T: Debug + ZeroCopySend + 'static>(
+        &self,
+        topic: Topic,
+    ) -> Result<PubSubFactory<Ipc, T, ()>, BusError> {
         self.configured::<T, ()>(topic)?
             .open_or_create()
             .map_err(|e| port_err("opening the publish-subscribe service", &self.service_name(topic), e))
@@ -421,7 +424,13 @@ impl Bus {
         let port = with_delivery!(builder, delivery, dropped)
             .create()
             .map_err(|e| port_err("creating the publisher", &service, e))?;
-        Ok(Publisher { port, notifier: self.notifier(topic)?, dropped, service, attach: AttachGrace::for_delivery(delivery) })
+        Ok(Publisher {
+            port,
+            notifier: self.notifier(topic)?,
+            dropped,
+            service,
+            attach: AttachGrace::for_delivery(delivery),
+        })
     }
 
     /// A subscriber of fixed-size samples on `topic`.
@@ -431,7 +440,8 @@ impl Bus {
     {
         self.check_topic::<T, ()>(topic, TopicKind::Sample)?;
         let service = self.service_name(topic);
-        let port = self.sample_service::<T>(topic)?
+        let port = self
+            .sample_service::<T>(topic)?
             .subscriber_builder()
             .create()
             .map_err(|e| port_err("creating the subscriber", &service, e))?;
@@ -455,7 +465,13 @@ impl Bus {
         let port = with_delivery!(builder, delivery, dropped)
             .create()
             .map_err(|e| port_err("creating the chunk publisher", &service, e))?;
-        Ok(ChunkPublisher { port, notifier: self.notifier(topic)?, dropped, service, attach: AttachGrace::for_delivery(delivery) })
+        Ok(ChunkPublisher {
+            port,
+            notifier: self.notifier(topic)?,
+            dropped,
+            service,
+            attach: AttachGrace::for_delivery(delivery),
+        })
     }
 
     /// A subscriber of chunks (header `H` plus a slice of `T`) on `topic`.
@@ -466,14 +482,19 @@ impl Bus {
     {
         self.check_topic::<T, H>(topic, TopicKind::Chunk)?;
         let service = self.service_name(topic);
-        let port = self.chunk_service::<T, H>(topic)?
+        let port = self
+            .chunk_service::<T, H>(topic)?
             .subscriber_builder()
             .create()
             .map_err(|e| port_err("creating the chunk subscriber", &service, e))?;
-        Ok(ChunkSubscriber { port, listener: self.listener(topic)?, gaps: RefCell::new(SeqTracker::new(&service)), service })
+        Ok(ChunkSubscriber {
+            port,
+            listener: self.listener(topic)?,
+            gaps: RefCell::new(SeqTracker::new(&service)),
+            service,
+        })
     }
 }
-
 
 /// How long a blocking publisher waits after its first sample for the subscribers that
 /// existed before it to attach.
@@ -572,10 +593,8 @@ where
 {
     /// Publishes `header` and a copy of `items`; returns the subscribers reached.
     pub fn publish(&self, header: H, items: &[T]) -> Result<usize, BusError> {
-        let mut sample = self
-            .port
-            .loan_slice_uninit(items.len())
-            .map_err(|e| port_err("loaning a chunk", &self.service, e))?;
+        let mut sample =
+            self.port.loan_slice_uninit(items.len()).map_err(|e| port_err("loaning a chunk", &self.service, e))?;
         *sample.user_header_mut() = header;
         let sample = sample.write_from_slice(items);
         let reached = sample.send().map_err(|e| port_err("sending a chunk", &self.service, e))?;

@@ -66,9 +66,7 @@ pub fn check_range<T: PartialOrd + std::fmt::Display>(key: &str, value: T, lo: T
 pub fn parse<T: DeserializeOwned + Validate>(text: &str, path: &Path) -> Result<T, ConfigError> {
     let config: T =
         toml::from_str(text).map_err(|e| ConfigError::Parse { path: path.to_path_buf(), message: e.to_string() })?;
-    config
-        .validate()
-        .map_err(|i| ConfigError::Invalid { path: path.to_path_buf(), key: i.key, message: i.message })?;
+    config.validate().map_err(|i| ConfigError::Invalid { path: path.to_path_buf(), key: i.key, message: i.message })?;
     Ok(config)
 }
 

@@ -70,7 +70,9 @@ pub fn main_with_args<C: DaemonConfig, A: clap::Args>(
             return ExitCode::from(2);
         }
     };
-    let bus = match Bus::new(&format!("{name}-{}", std::process::id()), &config.bus().prefix).map(|b| b.with_wait_mode(config.bus().wait)) {
+    let bus = match Bus::new(&format!("{name}-{}", std::process::id()), &config.bus().prefix)
+        .map(|b| b.with_wait_mode(config.bus().wait))
+    {
         Ok(b) => b,
         Err(e) => {
             tracing::error!("{e}");

@@ -39,8 +39,7 @@ fn err(what: &'static str, service: &str, e: impl Debug) -> BusError {
     BusError::Port { what, service: service.to_string(), detail: format!("{e:?}") }
 }
 
-type Factory<Req, Resp> =
-    iceoryx2::service::port_factory::request_response::PortFactory<Ipc, Req, (), Resp, ()>;
+type Factory<Req, Resp> = iceoryx2::service::port_factory::request_response::PortFactory<Ipc, Req, (), Resp, ()>;
 
 fn open<Req, Resp>(bus: &Bus, service: RequestService) -> Result<(Factory<Req, Resp>, String), BusError>
 where

@@ -20,9 +20,8 @@ pub fn install() {
     INSTALL.call_once(|| {
         for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
             // SAFETY: the action only stores to an atomic, which is async-signal-safe.
-            let result = unsafe {
-                signal_hook::low_level::register(signal, || REQUESTED.store(true, Ordering::SeqCst))
-            };
+            let result =
+                unsafe { signal_hook::low_level::register(signal, || REQUESTED.store(true, Ordering::SeqCst)) };
             // If the OS refuses, the default action (exit) remains: safe, only less clean.
             if let Err(e) = result {
                 tracing::warn!(signal, error = %e, "cannot install the signal handler");

@@ -193,7 +193,8 @@ mod tests {
         let _ = std::fs::remove_file(&path);
         let by_path = UnixDatagram::bind(&path).expect("bind");
         let name = format!("kestrel-notify-test-{}", std::process::id());
-        let addr = <SocketAddr as std::os::linux::net::SocketAddrExt>::from_abstract_name(name.as_bytes()).expect("name");
+        let addr =
+            <SocketAddr as std::os::linux::net::SocketAddrExt>::from_abstract_name(name.as_bytes()).expect("name");
         let abstract_ = UnixDatagram::bind_addr(&addr).expect("bind abstract");
         for s in [&by_path, &abstract_] {
             s.set_read_timeout(Some(Duration::from_secs(5))).expect("timeout");
@@ -225,7 +226,10 @@ mod tests {
             }
             let _ = done.send(());
         });
-        assert!(finished.recv_timeout(Duration::from_secs(30)).is_ok(), "notifying blocked on a listener that does not read");
+        assert!(
+            finished.recv_timeout(Duration::from_secs(30)).is_ok(),
+            "notifying blocked on a listener that does not read"
+        );
         let _ = std::fs::remove_file(&path);
     }
 }

@@ -52,8 +52,9 @@ fn a_stop_request_neither_drops_what_a_live_subscriber_takes_nor_waits_for_a_stu
     from_reader.recv().expect("subscribed");
 
     let bus = Bus::new("kt-stopdrain-writer", &prefix).expect("bus");
-    let publisher =
-        bus.publisher::<ImuSample>(Topic::ImuRaw, Delivery::Blocking { give_up_after: Duration::from_secs(600) }).expect("publisher");
+    let publisher = bus
+        .publisher::<ImuSample>(Topic::ImuRaw, Delivery::Blocking { give_up_after: Duration::from_secs(600) })
+        .expect("publisher");
     publisher.publish(sample(0)).expect("publish");
     to_reader.send(()).expect("attach");
     assert_eq!(from_reader.recv().expect("attached"), 1);
@@ -70,7 +71,14 @@ fn a_stop_request_neither_drops_what_a_live_subscriber_takes_nor_waits_for_a_stu
     assert_eq!(publisher.dropped(), 0, "publishes after the stop request were given up");
     let seqs = reader.join().expect("reader");
     let expected: Vec<u64> = (0..=buffer + extra).collect();
-    assert!(seqs == expected, "received {} samples, {:?}..{:?}; expected {}", seqs.len(), seqs.first(), seqs.last(), expected.len());
+    assert!(
+        seqs == expected,
+        "received {} samples, {:?}..{:?}; expected {}",
+        seqs.len(),
+        seqs.first(),
+        seqs.last(),
+        expected.len()
+    );
 
     // A subscriber that takes nothing after attaching: with a 600 s give-up this would hang;
     // once the stop drain is over, the publish gives up instead, and counts it.

@@ -24,7 +24,9 @@ use iceoryx2::prelude::ZeroCopySend;
 use iceoryx2::sample::Sample;
 use kestrel_runtime::bus::{Bus, BusError, ChunkSubscriber, Ipc, Subscriber, Wakeable};
 use kestrel_runtime::gaps::GapStats;
-use kestrel_types::{Health, ImuSample, LidarScan, MotionEvent, PointChunkHeader, Pose, PoseChunkHeader, Stamped, Topic, WorldPoint};
+use kestrel_types::{
+    Health, ImuSample, LidarScan, MotionEvent, PointChunkHeader, Pose, PoseChunkHeader, Stamped, Topic, WorldPoint,
+};
 
 thread_local! {
     static LAST_ERROR: RefCell<CString> = RefCell::new(CString::default());
@@ -98,7 +100,9 @@ impl Port {
 
     /// A chunk topic's header and element sizes; zeros for a fixed-size topic.
     fn chunk_sizes(&self) -> (usize, usize) {
-        fn of<T: std::fmt::Debug + ZeroCopySend + 'static, H: std::fmt::Debug + ZeroCopySend + 'static>(_: &Chunks<T, H>) -> (usize, usize) {
+        fn of<T: std::fmt::Debug + ZeroCopySend + 'static, H: std::fmt::Debug + ZeroCopySend + 'static>(
+            _: &Chunks<T, H>,
+        ) -> (usize, usize) {
             (size_of::<H>(), size_of::<T>())
         }
         match self {
@@ -127,13 +131,18 @@ fn open(prefix: &str, topic_name: &str) -> Result<KestrelSubscriber, String> {
         Topic::Motion => Port::Motion(bus.subscriber(topic).map_err(err)?),
         Topic::ImuHealth | Topic::LidarHealth => Port::Health(bus.subscriber(topic).map_err(err)?),
         Topic::PoseCorrected => Port::Poses(Chunks { held: None, sub: bus.chunk_subscriber(topic).map_err(err)? }),
-        Topic::Points | Topic::Map => Port::Points(Chunks { held: None, sub: bus.chunk_subscriber(topic).map_err(err)? }),
+        Topic::Points | Topic::Map => {
+            Port::Points(Chunks { held: None, sub: bus.chunk_subscriber(topic).map_err(err)? })
+        }
     };
     Ok(KestrelSubscriber { port, _bus: bus })
 }
 
 /// Copies the oldest waiting sample of `sub` into `out`; 1 when one was taken, 0 when none.
-fn take<T: std::fmt::Debug + ZeroCopySend + Stamped + 'static>(sub: &Subscriber<T>, out: *mut u8) -> Result<c_int, String> {
+fn take<T: std::fmt::Debug + ZeroCopySend + Stamped + 'static>(
+    sub: &Subscriber<T>,
+    out: *mut u8,
+) -> Result<c_int, String> {
     match sub.receive().map_err(|e| e.to_string())? {
         Some(sample) => {
             // SAFETY: the caller guarantees `out` points to `size_of::<T>()` writable bytes
@@ -148,7 +157,13 @@ fn take<T: std::fmt::Debug + ZeroCopySend + Stamped + 'static>(sub: &Subscriber<
 /// Copies the oldest waiting chunk (or the one held back) into `header` and `elements`;
 /// its element count goes to `len`. 1 copied, 0 none waits, -2 more elements than
 /// `capacity` (the chunk is held back for the next call).
-fn take_chunk<T, H>(c: &mut Chunks<T, H>, header: *mut u8, elements: *mut u8, capacity: usize, len: &mut usize) -> Result<c_int, String>
+fn take_chunk<T, H>(
+    c: &mut Chunks<T, H>,
+    header: *mut u8,
+    elements: *mut u8,
+    capacity: usize,
+    len: &mut usize,
+) -> Result<c_int, String>
 where
     T: std::fmt::Debug + ZeroCopySend + 'static,
     H: std::fmt::Debug + ZeroCopySend + Stamped + 'static,
@@ -176,7 +191,11 @@ where
     unsafe {
         std::ptr::copy_nonoverlapping((chunk.user_header() as *const H).cast::<u8>(), header, size_of::<H>());
         if n > 0 {
-            std::ptr::copy_nonoverlapping(chunk.payload().as_ptr().cast::<u8>(), elements, size_of_val(chunk.payload()));
+            std::ptr::copy_nonoverlapping(
+                chunk.payload().as_ptr().cast::<u8>(),
+                elements,
+                size_of_val(chunk.payload()),
+            );
         }
     }
     Ok(1)
@@ -200,7 +219,10 @@ fn handle<'a>(sub: *mut KestrelSubscriber) -> Result<&'a mut KestrelSubscriber, 
 /// # Safety
 /// `prefix` (NULL means `kestrel`) and `topic` are NUL-terminated strings.
 #[unsafe(no_mangle)]
-pub unsafe extern "C" fn kestrel_subscriber_open(prefix: *const c_char, topic: *const c_char) -> *mut KestrelSubscriber {
+pub unsafe extern "C" fn kestrel_subscriber_open(
+    prefix: *const c_char,
+    topic: *const c_char,
+) -> *mut KestrelSubscriber {
     guarded(std::ptr::null_mut(), || {
         let prefix = if prefix.is_null() { "kestrel" } else { c_str(prefix, "prefix")? };
         let topic = c_str(topic, "topic")?;
@@ -395,7 +417,8 @@ mod tests {
             assert_eq!(kestrel_subscriber_wait(sub, 10), 0, "nothing published: times out");
 
             let bus = Bus::new("kt-client-pub", &prefix).expect("bus");
-            let publisher = bus.publisher::<Pose>(Topic::PoseLive, kestrel_runtime::bus::Delivery::Lossy).expect("publisher");
+            let publisher =
+                bus.publisher::<Pose>(Topic::PoseLive, kestrel_runtime::bus::Delivery::Lossy).expect("publisher");
             for seq in 0..3u64 {
                 let mut p: Pose = bytemuck_zeroed();
                 p.seq = seq;
@@ -429,13 +452,27 @@ mod tests {
             let hp = header.as_mut_ptr().cast::<u8>();
             let mut points = vec![WorldPoint { position_m: [0.0; 3], intensity: 0.0 }; 4];
             let mut len = 99usize;
-            assert_eq!(kestrel_subscriber_take_chunk(sub, hp, size_of::<PointChunkHeader>(), points.as_mut_ptr().cast(), 4, &mut len), 0);
+            assert_eq!(
+                kestrel_subscriber_take_chunk(
+                    sub,
+                    hp,
+                    size_of::<PointChunkHeader>(),
+                    points.as_mut_ptr().cast(),
+                    4,
+                    &mut len
+                ),
+                0
+            );
             assert_eq!(kestrel_subscriber_take(sub, hp, 0), -1);
             assert!(last_error().contains("kestrel_subscriber_take_chunk"), "{}", last_error());
 
             let bus = Bus::new("kt-client-chunk-pub", &prefix).expect("bus");
-            let publisher = bus.chunk_publisher::<WorldPoint, PointChunkHeader>(Topic::Points, kestrel_runtime::bus::Delivery::Lossy).expect("publisher");
-            let chunk = |n: usize| -> Vec<WorldPoint> { (0..n).map(|i| WorldPoint { position_m: [i as f32, 2.0, 3.0], intensity: 0.5 }).collect() };
+            let publisher = bus
+                .chunk_publisher::<WorldPoint, PointChunkHeader>(Topic::Points, kestrel_runtime::bus::Delivery::Lossy)
+                .expect("publisher");
+            let chunk = |n: usize| -> Vec<WorldPoint> {
+                (0..n).map(|i| WorldPoint { position_m: [i as f32, 2.0, 3.0], intensity: 0.5 }).collect()
+            };
             for (seq, n) in [(0u64, 3usize), (1, 10), (2, 0)] {
                 let mut h: PointChunkHeader = std::mem::zeroed();
                 h.seq = seq;
@@ -443,31 +480,98 @@ mod tests {
                 publisher.publish(h, &chunk(n)).expect("publish");
             }
             assert_eq!(kestrel_subscriber_wait(sub, 1000), 1);
-            assert_eq!(kestrel_subscriber_take_chunk(sub, hp, 3, points.as_mut_ptr().cast(), 4, &mut len), -1, "wrong header size");
-            assert_eq!(kestrel_subscriber_take_chunk(sub, hp, size_of::<PointChunkHeader>(), points.as_mut_ptr().cast(), 4, &mut len), 1);
+            assert_eq!(
+                kestrel_subscriber_take_chunk(sub, hp, 3, points.as_mut_ptr().cast(), 4, &mut len),
+                -1,
+                "wrong header size"
+            );
+            assert_eq!(
+                kestrel_subscriber_take_chunk(
+                    sub,
+                    hp,
+                    size_of::<PointChunkHeader>(),
+                    points.as_mut_ptr().cast(),
+                    4,
+                    &mut len
+                ),
+                1
+            );
             assert_eq!((header.assume_init().seq, len), (0, 3));
             assert_eq!(points[2].position_m, [2.0, 2.0, 3.0]);
             // Ten points do not fit in four: told how many, and the chunk waits.
-            assert_eq!(kestrel_subscriber_take_chunk(sub, hp, size_of::<PointChunkHeader>(), points.as_mut_ptr().cast(), 4, &mut len), -2);
+            assert_eq!(
+                kestrel_subscriber_take_chunk(
+                    sub,
+                    hp,
+                    size_of::<PointChunkHeader>(),
+                    points.as_mut_ptr().cast(),
+                    4,
+                    &mut len
+                ),
+                -2
+            );
             assert_eq!(len, 10);
             assert_eq!(kestrel_subscriber_wait(sub, 0), 1, "a held chunk is waiting");
             points.resize(len, WorldPoint { position_m: [0.0; 3], intensity: 0.0 });
-            assert_eq!(kestrel_subscriber_take_chunk(sub, hp, size_of::<PointChunkHeader>(), points.as_mut_ptr().cast(), len, &mut len), 1);
+            assert_eq!(
+                kestrel_subscriber_take_chunk(
+                    sub,
+                    hp,
+                    size_of::<PointChunkHeader>(),
+                    points.as_mut_ptr().cast(),
+                    len,
+                    &mut len
+                ),
+                1
+            );
             assert_eq!((header.assume_init().seq, len, points[9].position_m[0]), (1, 10, 9.0));
             // An empty chunk needs no element buffer.
-            assert_eq!(kestrel_subscriber_take_chunk(sub, hp, size_of::<PointChunkHeader>(), std::ptr::null_mut(), 0, &mut len), 1);
+            assert_eq!(
+                kestrel_subscriber_take_chunk(
+                    sub,
+                    hp,
+                    size_of::<PointChunkHeader>(),
+                    std::ptr::null_mut(),
+                    0,
+                    &mut len
+                ),
+                1
+            );
             assert_eq!((header.assume_init().seq, len), (2, 0));
-            assert_eq!(kestrel_subscriber_take_chunk(sub, hp, size_of::<PointChunkHeader>(), points.as_mut_ptr().cast(), 10, &mut len), 0);
+            assert_eq!(
+                kestrel_subscriber_take_chunk(
+                    sub,
+                    hp,
+                    size_of::<PointChunkHeader>(),
+                    points.as_mut_ptr().cast(),
+                    10,
+                    &mut len
+                ),
+                0
+            );
             assert_eq!(kestrel_subscriber_missed(sub), 0);
             kestrel_subscriber_close(sub);
 
             // The corrected poses, and the fixed-size call refused on them.
             let sub = kestrel_subscriber_open(cprefix.as_ptr(), c"pose/corrected".as_ptr());
             assert!(!sub.is_null(), "{}", last_error());
-            assert_eq!((kestrel_subscriber_header_size(sub), kestrel_subscriber_element_size(sub)), (size_of::<PoseChunkHeader>(), size_of::<Pose>()));
+            assert_eq!(
+                (kestrel_subscriber_header_size(sub), kestrel_subscriber_element_size(sub)),
+                (size_of::<PoseChunkHeader>(), size_of::<Pose>())
+            );
             kestrel_subscriber_close(sub);
             let sub = kestrel_subscriber_open(cprefix.as_ptr(), c"pose/live".as_ptr());
-            assert_eq!(kestrel_subscriber_take_chunk(sub, hp, size_of::<PointChunkHeader>(), std::ptr::null_mut(), 0, &mut len), -1);
+            assert_eq!(
+                kestrel_subscriber_take_chunk(
+                    sub,
+                    hp,
+                    size_of::<PointChunkHeader>(),
+                    std::ptr::null_mut(),
+                    0,
+                    &mut len
+                ),
+                -1
+            );
             assert!(last_error().contains("kestrel_subscriber_take"), "{}", last_error());
             kestrel_subscriber_close(sub);
         }

@@ -240,7 +240,10 @@ pub fn write_ply(path: &Path, comment: &str, xyz: &[[f32; 3]], columns: &[Column
     }
     for c in columns {
         if c.len() != xyz.len() {
-            return Err(format_err(path, format!("column `{}` has {} values for {} points", c.name(), c.len(), xyz.len())));
+            return Err(format_err(
+                path,
+                format!("column `{}` has {} values for {} points", c.name(), c.len(), xyz.len()),
+            ));
         }
         if c.name().is_empty() || c.name().contains(char::is_whitespace) {
             return Err(format_err(path, format!("bad PLY property name {:?}", c.name())));
@@ -293,7 +296,8 @@ mod tests {
         let path = dir.join("n.ply");
         let e = write_ply(&path, "", &[[0.0; 3], [f32::NAN, 0.0, 0.0]], &[]).expect_err("nan point");
         assert!(e.to_string().contains("point 1"), "{e}");
-        let e = write_ply(&path, "", &[[0.0; 3]], &[Column::Float("intensity", &[f32::INFINITY])]).expect_err("inf value");
+        let e =
+            write_ply(&path, "", &[[0.0; 3]], &[Column::Float("intensity", &[f32::INFINITY])]).expect_err("inf value");
         assert!(e.to_string().contains("intensity") && e.to_string().contains("point 0"), "{e}");
         assert!(!path.exists(), "nothing written");
     }
@@ -305,8 +309,17 @@ mod tests {
         let points = vec![[1.0, 2.0, 3.0], [-0.5, 0.25, 1e3]];
         let rgb = [[255, 0, 0], [0, 10, 20]];
         let xyz: Vec<[f32; 3]> = points.iter().map(|p: &[f64; 3]| p.map(|c| c as f32)).collect();
-        let (r, g, b): (Vec<u8>, Vec<u8>, Vec<u8>) = (rgb.iter().map(|c: &[u8; 3]| c[0]).collect(), rgb.iter().map(|c| c[1]).collect(), rgb.iter().map(|c| c[2]).collect());
-        let columns = [Column::UChar("red", &r), Column::UChar("green", &g), Column::UChar("blue", &b), Column::Float("deviation", &[0.1, 0.2])];
+        let (r, g, b): (Vec<u8>, Vec<u8>, Vec<u8>) = (
+            rgb.iter().map(|c: &[u8; 3]| c[0]).collect(),
+            rgb.iter().map(|c| c[1]).collect(),
+            rgb.iter().map(|c| c[2]).collect(),
+        );
+        let columns = [
+            Column::UChar("red", &r),
+            Column::UChar("green", &g),
+            Column::UChar("blue", &b),
+            Column::Float("deviation", &[0.1, 0.2]),
+        ];
         write_ply(&path, "test", &xyz, &columns).expect("write");
         assert_eq!(read_ply(&path).expect("read"), points);
         let bytes = std::fs::read(&path).expect("bytes");
@@ -318,7 +331,13 @@ mod tests {
     fn columns_of_every_kind_are_written_in_order_and_checked() {
         let dir = scratch("columns");
         let path = dir.join("c.ply");
-        write_ply(&path, "two\nlines", &[[1.0, 2.0, 3.0]], &[Column::Float("intensity", &[7.5]), Column::UInt("count", &[9])]).expect("write");
+        write_ply(
+            &path,
+            "two\nlines",
+            &[[1.0, 2.0, 3.0]],
+            &[Column::Float("intensity", &[7.5]), Column::UInt("count", &[9])],
+        )
+        .expect("write");
         let bytes = std::fs::read(&path).expect("bytes");
         let head = b"ply\nformat binary_little_endian 1.0\ncomment two\ncomment lines\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nproperty float intensity\nproperty uint count\nend_header\n";
         assert_eq!(&bytes[..head.len()], head);
@@ -347,10 +366,15 @@ mod tests {
     fn bad_files_are_errors_not_panics() {
         let dir = scratch("bad");
         let path = dir.join("c.ply");
-        std::fs::write(&path, "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nend_header\n1 2\n").expect("write");
+        std::fs::write(
+            &path,
+            "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nend_header\n1 2\n",
+        )
+        .expect("write");
         assert!(read_ply(&path).is_err());
         let vtk = dir.join("d.vtk");
-        std::fs::write(&vtk, "# vtk DataFile Version 3.0\nx\nASCII\nDATASET POLYDATA\nPOINTS 3 float\n1 2 3 4 5\n").expect("write");
+        std::fs::write(&vtk, "# vtk DataFile Version 3.0\nx\nASCII\nDATASET POLYDATA\nPOINTS 3 float\n1 2 3 4 5\n")
+            .expect("write");
         let err = read_vtk(&vtk).expect_err("short").to_string();
         assert!(err.contains("point 1 of 3"), "{err}");
         assert!(read_cloud(&dir.join("e.xyz")).is_err());
@@ -358,7 +382,8 @@ mod tests {
 
     #[test]
     fn libpointmatcher_vtk_reads() {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/libpointmatcher_icp/cloud.00000.vtk");
+        let path =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/libpointmatcher_icp/cloud.00000.vtk");
         let points = read_vtk(&path).expect("read");
         assert_eq!(points.len(), 24_989);
         assert_eq!(points[0], [-3.79521, 0.0131325, -0.95763]);

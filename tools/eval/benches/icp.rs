@@ -11,7 +11,9 @@ use nalgebra::Isometry3;
 
 fn icp(c: &mut Criterion) {
     let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/libpointmatcher_icp");
-    let (Ok(reading), Ok(reference)) = (read_vtk(&data.join("cloud.00001.vtk")), read_vtk(&data.join("cloud.00000.vtk"))) else {
+    let (Ok(reading), Ok(reference)) =
+        (read_vtk(&data.join("cloud.00001.vtk")), read_vtk(&data.join("cloud.00000.vtk")))
+    else {
         eprintln!("libpointmatcher data missing under {}", data.display());
         return;
     };
@@ -25,7 +27,9 @@ fn icp(c: &mut Criterion) {
         })
     });
     if let Ok(tree) = Tree::new(&reference) {
-        group.bench_function("nearest-neighbour deviations of 25k points", |b| b.iter(|| nearest_distances(&reading, &Isometry3::identity(), &tree).len()));
+        group.bench_function("nearest-neighbour deviations of 25k points", |b| {
+            b.iter(|| nearest_distances(&reading, &Isometry3::identity(), &tree).len())
+        });
     }
     group.finish();
 }

@@ -53,7 +53,12 @@ impl Percentiles {
     pub fn of(deviations: &[f64]) -> Self {
         let mut sorted = deviations.to_vec();
         sorted.sort_by(f64::total_cmp);
-        Self { p50: quantile(&sorted, 0.5), p70: quantile(&sorted, 0.7), p90: quantile(&sorted, 0.9), p95: quantile(&sorted, 0.95) }
+        Self {
+            p50: quantile(&sorted, 0.5),
+            p70: quantile(&sorted, 0.7),
+            p90: quantile(&sorted, 0.9),
+            p95: quantile(&sorted, 0.95),
+        }
     }
 }
 

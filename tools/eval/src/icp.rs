@@ -145,7 +145,12 @@ pub struct Registration {
 }
 
 /// Registers `cloud` onto `reference`, starting from `initial`.
-pub fn register(cloud: &[[f64; 3]], reference: &mut Reference, initial: Isometry3<f64>, settings: &IcpSettings) -> Registration {
+pub fn register(
+    cloud: &[[f64; 3]],
+    reference: &mut Reference,
+    initial: Isometry3<f64>,
+    settings: &IcpSettings,
+) -> Registration {
     let stride = cloud.len().div_ceil(settings.max_points.max(1)).max(1);
     let source: Vec<Point3<f64>> = cloud.iter().step_by(stride).map(|p| Point3::from(*p)).collect();
     let mut transform = initial;
@@ -189,9 +194,11 @@ pub fn register(cloud: &[[f64; 3]], reference: &mut Reference, initial: Isometry
             };
             let rotation = Vector3::new(step[0], step[1], step[2]);
             let translation = Vector3::new(step[3], step[4], step[5]);
-            let delta = Isometry3::from_parts(Translation3::from(translation), UnitQuaternion::from_scaled_axis(rotation));
+            let delta =
+                Isometry3::from_parts(Translation3::from(translation), UnitQuaternion::from_scaled_axis(rotation));
             transform = delta * transform;
-            if rotation.norm() < settings.min_rotation_step_rad && translation.norm() < settings.min_translation_step_m {
+            if rotation.norm() < settings.min_rotation_step_rad && translation.norm() < settings.min_translation_step_m
+            {
                 break;
             }
         }
@@ -230,7 +237,8 @@ mod tests {
     fn recovers_a_known_motion() {
         let truth = room();
         let moved_by = Isometry3::new(Vector3::new(0.3, -0.2, 0.1), Vector3::new(0.02, -0.03, 0.08));
-        let cloud: Vec<[f64; 3]> = truth.iter().map(|p| (moved_by * Point3::from(*p)).coords.into()).collect::<Vec<[f64; 3]>>();
+        let cloud: Vec<[f64; 3]> =
+            truth.iter().map(|p| (moved_by * Point3::from(*p)).coords.into()).collect::<Vec<[f64; 3]>>();
         let mut reference = Reference::new(&truth, 0.0, 10).expect("reference");
         let settings = IcpSettings { trim_ratio: 1.0, ..IcpSettings::default() };
         let r = register(&cloud, &mut reference, Isometry3::identity(), &settings);

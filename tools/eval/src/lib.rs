@@ -58,7 +58,8 @@ pub const MIN_POINTS: usize = 100;
 const MIN_PAIRS: usize = 12;
 
 /// The files [`evaluate`] writes into its output directory.
-pub const OUTPUT_FILES: [&str; 5] = ["eval.md", "eval.json", "deviation_histogram.png", "cloud_deviation.ply", "trajectories.png"];
+pub const OUTPUT_FILES: [&str; 5] =
+    ["eval.md", "eval.json", "deviation_histogram.png", "cloud_deviation.ply", "trajectories.png"];
 
 /// Why an evaluation could not be done.
 #[derive(Debug, thiserror::Error)]
@@ -107,7 +108,12 @@ pub enum EvalError {
 }
 
 fn figures(c: &trajectory::TrajectoryComparison) -> TrajectoryFigures {
-    TrajectoryFigures { ate_rmse_m: c.ate_rmse_m, end_drift_m: c.end_drift_m, truth_length_m: c.truth_length_m, matched: c.matched }
+    TrajectoryFigures {
+        ate_rmse_m: c.ate_rmse_m,
+        end_drift_m: c.end_drift_m,
+        truth_length_m: c.truth_length_m,
+        matched: c.matched,
+    }
 }
 
 /// Registers the cloud onto the truth from the identity, measures its deviations, compares
@@ -121,7 +127,8 @@ pub fn evaluate(inputs: &EvalInputs, out_dir: &Path) -> Result<EvalReport, EvalE
         }
     }
     let tree_error = |source| EvalError::Tree { path: inputs.truth.clone(), source };
-    let mut reference = icp::Reference::new(&truth, inputs.icp.reference_voxel_m, inputs.icp.normal_neighbours).map_err(tree_error)?;
+    let mut reference =
+        icp::Reference::new(&truth, inputs.icp.reference_voxel_m, inputs.icp.normal_neighbours).map_err(tree_error)?;
     let registration = icp::register(&cloud, &mut reference, Isometry3::identity(), &inputs.icp);
     drop(reference);
     if !(registration.rmse_m.is_finite() && registration.pairs >= MIN_PAIRS) {

@@ -15,7 +15,12 @@ pub fn estimate(points: &[[f64; 3]], tree: &Tree, k: NonZeroUsize) -> Vec<(Vecto
 }
 
 /// [`estimate`] at `queries` only, from neighbourhoods in `points` (indexed by `tree`).
-pub fn estimate_at(points: &[[f64; 3]], tree: &Tree, queries: &[[f64; 3]], k: NonZeroUsize) -> Vec<(Vector3<f64>, f64)> {
+pub fn estimate_at(
+    points: &[[f64; 3]],
+    tree: &Tree,
+    queries: &[[f64; 3]],
+    k: NonZeroUsize,
+) -> Vec<(Vector3<f64>, f64)> {
     let chunks = std::thread::available_parallelism().map_or(1, |n| n.get()).max(1);
     let per = queries.len().div_ceil(chunks).max(1);
     let mut out = vec![(Vector3::z(), 0.0); queries.len()];

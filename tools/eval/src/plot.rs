@@ -31,7 +31,8 @@ fn fonts() -> Result<(), String> {
     static REGISTERED: OnceLock<Result<(), String>> = OnceLock::new();
     REGISTERED
         .get_or_init(|| {
-            plotters::style::register_font("sans-serif", FontStyle::Normal, FONT).map_err(|_| "the built-in font is invalid".to_string())
+            plotters::style::register_font("sans-serif", FontStyle::Normal, FONT)
+                .map_err(|_| "the built-in font is invalid".to_string())
         })
         .clone()
 }
@@ -42,8 +43,14 @@ fn rgb(c: [u8; 3]) -> RGBColor {
 
 /// Fig. 7: the histogram of deviations (cm) with bars in the colour scale, the percentile
 /// marks, and the colour bar under it.
-pub fn deviation_histogram(path: &Path, deviations: &[f64], percentiles: &Percentiles, title: &str) -> Result<(), PlotError> {
-    draw_histogram(path, deviations, percentiles, title).map_err(|reason| PlotError { path: path.display().to_string(), reason })
+pub fn deviation_histogram(
+    path: &Path,
+    deviations: &[f64],
+    percentiles: &Percentiles,
+    title: &str,
+) -> Result<(), PlotError> {
+    draw_histogram(path, deviations, percentiles, title)
+        .map_err(|reason| PlotError { path: path.display().to_string(), reason })
 }
 
 fn draw_histogram(path: &Path, deviations: &[f64], p: &Percentiles, title: &str) -> Result<(), String> {
@@ -103,7 +110,9 @@ fn draw_histogram(path: &Path, deviations: &[f64], p: &Percentiles, title: &str)
     let (left, right) = (12 + 70, w as i32 - 12);
     for x in left..right {
         let d = (x - left) as f64 / (right - left) as f64 * max_m;
-        lower.draw(&Rectangle::new([(x, 8), (x + 1, 38)], rgb(colormap::colour(d, max_m)).filled())).map_err(|e| e.to_string())?;
+        lower
+            .draw(&Rectangle::new([(x, 8), (x + 1, 38)], rgb(colormap::colour(d, max_m)).filled()))
+            .map_err(|e| e.to_string())?;
     }
     lower
         .draw(&Text::new(format!("0 cm … {max_cm:.0} cm"), (left, 48), ("sans-serif", 15).into_font()))
@@ -142,11 +151,24 @@ fn xy(t: &Trajectory) -> Vec<(f64, f64)> {
 /// Fig. 4/5: the trajectories seen from above, each placed at the true start pose: left
 /// the truth and the estimate with drift removal, right the same with the estimate without
 /// drift removal added (on its own, usually much larger, scale).
-pub fn trajectories(path: &Path, truth: &Trajectory, corrected: &Trajectory, raw: Option<&Trajectory>, title: &str) -> Result<(), PlotError> {
-    draw_trajectories(path, truth, corrected, raw, title).map_err(|reason| PlotError { path: path.display().to_string(), reason })
+pub fn trajectories(
+    path: &Path,
+    truth: &Trajectory,
+    corrected: &Trajectory,
+    raw: Option<&Trajectory>,
+    title: &str,
+) -> Result<(), PlotError> {
+    draw_trajectories(path, truth, corrected, raw, title)
+        .map_err(|reason| PlotError { path: path.display().to_string(), reason })
 }
 
-fn draw_trajectories(path: &Path, truth: &Trajectory, corrected: &Trajectory, raw: Option<&Trajectory>, title: &str) -> Result<(), String> {
+fn draw_trajectories(
+    path: &Path,
+    truth: &Trajectory,
+    corrected: &Trajectory,
+    raw: Option<&Trajectory>,
+    title: &str,
+) -> Result<(), String> {
     fonts()?;
     let panels = if raw.is_some() { 2 } else { 1 };
     let root = BitMapBackend::new(path, (700 * panels, 700)).into_drawing_area();
@@ -186,7 +208,12 @@ fn draw_trajectories(path: &Path, truth: &Trajectory, corrected: &Trajectory, ra
                 .label(name)
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
             if let (Some(first), Some(last)) = (points.first(), points.last()) {
-                chart.draw_series([Circle::new(*first, 5, colour.filled()), Circle::new(*last, 5, colour.stroke_width(2))]).map_err(|e| e.to_string())?;
+                chart
+                    .draw_series([
+                        Circle::new(*first, 5, colour.filled()),
+                        Circle::new(*last, 5, colour.stroke_width(2)),
+                    ])
+                    .map_err(|e| e.to_string())?;
             }
         }
         chart

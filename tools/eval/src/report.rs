@@ -90,7 +90,12 @@ impl EvalReport {
         let b = &self.percentiles_before_icp;
         let mut s = String::new();
         s.push_str("| deviation from the ground truth | after ICP | as given |\n| --- | --- | --- |\n");
-        for (name, a, g) in [("50 % below", p.p50, b.p50), ("70 % below", p.p70, b.p70), ("90 % below", p.p90, b.p90), ("95 % below", p.p95, b.p95)] {
+        for (name, a, g) in [
+            ("50 % below", p.p50, b.p50),
+            ("70 % below", p.p70, b.p70),
+            ("90 % below", p.p90, b.p90),
+            ("95 % below", p.p95, b.p95),
+        ] {
             s.push_str(&format!("| {name} | {} | {} |\n", cm(a), cm(g)));
         }
         s.push_str(&format!("| points | {} | |\n", self.points));

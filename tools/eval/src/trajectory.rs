@@ -45,7 +45,8 @@ pub struct Trajectory {
 
 /// Reads a trajectory CSV; a header line is optional.
 pub fn read_trajectory(path: &Path) -> Result<Trajectory, TrajectoryError> {
-    let text = std::fs::read_to_string(path).map_err(|source| TrajectoryError::Io { path: path.to_path_buf(), source })?;
+    let text =
+        std::fs::read_to_string(path).map_err(|source| TrajectoryError::Io { path: path.to_path_buf(), source })?;
     let mut out = Trajectory::default();
     for (i, line) in text.lines().enumerate() {
         let line_no = i + 1;
@@ -221,7 +222,8 @@ pub fn compare(estimate: &Trajectory, truth: &Trajectory) -> Result<TrajectoryCo
         )));
     }
     let fit = best_fit(&est, &tru);
-    let sq: f64 = est.iter().zip(&tru).map(|(e, g)| (fit.rotation * e + fit.translation.vector - g).norm_squared()).sum();
+    let sq: f64 =
+        est.iter().zip(&tru).map(|(e, g)| (fit.rotation * e + fit.translation.vector - g).norm_squared()).sum();
     let ate_rmse_m = (sq / est.len() as f64).sqrt();
     let start = start_alignment(&kept, truth)?;
     let start_aligned = kept.transformed(&start);
@@ -230,7 +232,14 @@ pub fn compare(estimate: &Trajectory, truth: &Trajectory) -> Result<TrajectoryCo
         _ => f64::NAN,
     };
     let truth_length_m = tru.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
-    Ok(TrajectoryComparison { ate_rmse_m, end_drift_m, matched: est.len(), truth_length_m, start_aligned, best_aligned: kept.transformed(&fit) })
+    Ok(TrajectoryComparison {
+        ate_rmse_m,
+        end_drift_m,
+        matched: est.len(),
+        truth_length_m,
+        start_aligned,
+        best_aligned: kept.transformed(&fit),
+    })
 }
 
 #[cfg(test)]

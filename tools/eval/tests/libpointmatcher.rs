@@ -26,7 +26,8 @@ fn icp_from_identity_reaches_the_reference_figures() {
     let reading = read_vtk(&data().join("cloud.00001.vtk")).expect("reading");
     let reference_points = read_vtk(&data().join("cloud.00000.vtk")).expect("reference");
     let settings = IcpSettings::default();
-    let mut reference = Reference::new(&reference_points, settings.reference_voxel_m, settings.normal_neighbours).expect("tree");
+    let mut reference =
+        Reference::new(&reference_points, settings.reference_voxel_m, settings.normal_neighbours).expect("tree");
     let result = register(&reading, &mut reference, Isometry3::identity(), &settings);
     let full = Tree::new(&reference_points).expect("tree");
     let ours = Percentiles::of(&nearest_distances(&reading, &result.reference_from_cloud, &full));
@@ -58,16 +59,27 @@ fn sweep_icp_settings() {
     let reading = read_vtk(&data().join("cloud.00001.vtk")).expect("reading");
     let reference_points = read_vtk(&data().join("cloud.00000.vtk")).expect("reference");
     let full = Tree::new(&reference_points).expect("tree");
-    let schedules: [&[f64]; 4] = [&[f64::INFINITY], &[f64::INFINITY, 1.0, 0.5], &[2.0, 1.0, 0.5], &[f64::INFINITY, 0.5, 0.25]];
+    let schedules: [&[f64]; 4] =
+        [&[f64::INFINITY], &[f64::INFINITY, 1.0, 0.5], &[2.0, 1.0, 0.5], &[f64::INFINITY, 0.5, 0.25]];
     let starts = [
         ("identity", Isometry3::identity()),
-        ("+0.5 m x, +10° yaw", Isometry3::new(nalgebra::Vector3::new(0.5, 0.0, 0.0), nalgebra::Vector3::new(0.0, 0.0, 0.17))),
-        ("-0.5 m y, -10° yaw", Isometry3::new(nalgebra::Vector3::new(0.0, -0.5, 0.0), nalgebra::Vector3::new(0.0, 0.0, -0.17))),
+        (
+            "+0.5 m x, +10° yaw",
+            Isometry3::new(nalgebra::Vector3::new(0.5, 0.0, 0.0), nalgebra::Vector3::new(0.0, 0.0, 0.17)),
+        ),
+        (
+            "-0.5 m y, -10° yaw",
+            Isometry3::new(nalgebra::Vector3::new(0.0, -0.5, 0.0), nalgebra::Vector3::new(0.0, 0.0, -0.17)),
+        ),
     ];
     for trim in [0.6, 0.7, 0.75, 0.8, 0.9] {
         for schedule in schedules {
             for (name, start) in &starts {
-                let settings = IcpSettings { trim_ratio: trim, max_distance_schedule_m: schedule.to_vec(), ..IcpSettings::default() };
+                let settings = IcpSettings {
+                    trim_ratio: trim,
+                    max_distance_schedule_m: schedule.to_vec(),
+                    ..IcpSettings::default()
+                };
                 let mut reference = Reference::new(&reference_points, settings.reference_voxel_m, 10).expect("tree");
                 let r = register(&reading, &mut reference, *start, &settings);
                 let p = Percentiles::of(&nearest_distances(&reading, &r.reference_from_cloud, &full));

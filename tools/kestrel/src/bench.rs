@@ -137,7 +137,8 @@ fn iceoryx2_mode(args: &Args, mode: WaitMode, dir: &Path) -> Result<Figures> {
     let consumer = {
         let (prefix, done, ready) = (prefix.clone(), Arc::clone(&done), Arc::clone(&ready));
         std::thread::spawn(move || -> Result<Vec<f64>> {
-            let bus = Bus::new(&format!("kestrel-bench-consumer-{}", std::process::id()), &prefix)?.with_wait_mode(mode);
+            let bus =
+                Bus::new(&format!("kestrel-bench-consumer-{}", std::process::id()), &prefix)?.with_wait_mode(mode);
             let poses = bus.subscriber::<Pose>(Topic::PoseLive)?;
             ready.store(true, Ordering::SeqCst);
             let mut latencies = Vec::with_capacity(n as usize);
@@ -158,7 +159,8 @@ fn iceoryx2_mode(args: &Args, mode: WaitMode, dir: &Path) -> Result<Figures> {
     let publisher = bus.publisher::<ImuSample>(Topic::ImuRaw, Delivery::Lossy)?;
     // Wait for the estimator's and the consumer's subscriptions.
     let deadline = Instant::now() + Duration::from_secs(20);
-    while !(ready.load(Ordering::SeqCst) && bus.port_counts(Topic::ImuRaw)?.is_some_and(|c| c.subscribers >= 1)
+    while !(ready.load(Ordering::SeqCst)
+        && bus.port_counts(Topic::ImuRaw)?.is_some_and(|c| c.subscribers >= 1)
         && bus.port_counts(Topic::PoseLive)?.is_some_and(|c| c.subscribers >= 1 && c.publishers >= 1))
     {
         if Instant::now() > deadline {
@@ -296,7 +298,10 @@ pub fn run(args: Args) -> Result<()> {
             );
         }
     } else {
-        println!("IMU publish -> kestrel-estimator -> pose/live at a consumer, {} samples at {} Hz:\n", args.samples, args.rate);
+        println!(
+            "IMU publish -> kestrel-estimator -> pose/live at a consumer, {} samples at {} Hz:\n",
+            args.samples, args.rate
+        );
         println!("| transport | poses | p50 | p99 | max | estimator CPU |");
         println!("| --- | --- | --- | --- | --- | --- |");
         for r in &results {

@@ -14,19 +14,16 @@ pub fn bus_config(path: Option<&Path>) -> Result<BusConfig> {
     let Some(path) = path else {
         return Ok(BusConfig::default());
     };
-    let text = std::fs::read_to_string(path)
-        .map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
-    let table: toml::Table = toml::from_str(&text)
-        .map_err(|e| ConfigError::Parse { path: path.to_path_buf(), message: e.to_string() })?;
+    let text =
+        std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
+    let table: toml::Table =
+        toml::from_str(&text).map_err(|e| ConfigError::Parse { path: path.to_path_buf(), message: e.to_string() })?;
     let bus: BusConfig = match table.get("bus") {
         None => BusConfig::default(),
-        Some(value) => value
-            .clone()
-            .try_into()
-            .map_err(|e: toml::de::Error| ConfigError::Parse {
-                path: PathBuf::from(path),
-                message: format!("in [bus]: {e}"),
-            })?,
+        Some(value) => value.clone().try_into().map_err(|e: toml::de::Error| ConfigError::Parse {
+            path: PathBuf::from(path),
+            message: format!("in [bus]: {e}"),
+        })?,
     };
     bus.validate().map_err(|i| ConfigError::Invalid { path: path.to_path_buf(), key: i.key, message: i.message })?;
     Ok(bus)
@@ -35,7 +32,9 @@ pub fn bus_config(path: Option<&Path>) -> Result<BusConfig> {
 /// A node named `kestrel-<command>-<pid>` on the configured prefix.
 pub fn open(command: &str, config: &BusConfig) -> Result<Bus> {
     let name = format!("kestrel-{command}-{}", std::process::id());
-    Bus::new(&name, &config.prefix).map(|b| b.with_wait_mode(config.wait)).with_context(|| format!("opening the bus for `kestrel {command}`"))
+    Bus::new(&name, &config.prefix)
+        .map(|b| b.with_wait_mode(config.wait))
+        .with_context(|| format!("opening the bus for `kestrel {command}`"))
 }
 
 /// The topic a user named, as `imu/raw` or `kestrel/imu/raw`.

@@ -8,7 +8,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use kestrel_method::calibration::{calibrate, CalibrationInput, CalibrationReport, CalibrationSettings};
+use kestrel_method::calibration::{CalibrationInput, CalibrationReport, CalibrationSettings, calibrate};
 use nalgebra::Vector3;
 
 use crate::imu_files;
@@ -135,7 +135,12 @@ pub fn run(args: Args, _config: Option<&Path>) -> Result<()> {
         optimise_gyro_bias: args.optimise_gyro_bias,
         ..CalibrationSettings::default()
     };
-    let input = CalibrationInput { accel_t_s: &series.accel_t, accel: &series.accel, gyro_t_s: &series.gyro_t, gyro: &series.gyro };
+    let input = CalibrationInput {
+        accel_t_s: &series.accel_t,
+        accel: &series.accel,
+        gyro_t_s: &series.gyro_t,
+        gyro: &series.gyro,
+    };
     let report = calibrate(input, &settings).context("calibration failed")?;
     let toml = report.calibration.to_toml();
     match &args.out {

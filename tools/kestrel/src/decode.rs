@@ -201,7 +201,8 @@ pub fn run(args: Args) -> Result<()> {
             (s, n, b, "revolutions")
         }
         Format::Ld06 => {
-            let (s, n, b) = decode_all(Ld06Decoder::new(Ld06Config::default(), clock), &mut input, &mut out, scan_json)?;
+            let (s, n, b) =
+                decode_all(Ld06Decoder::new(Ld06Config::default(), clock), &mut input, &mut out, scan_json)?;
             (s, n, b, "revolutions")
         }
         Format::Witmotion => {

@@ -44,14 +44,23 @@ pub struct Args {
 /// log's tail when the command fails.
 fn kestrel(out: &Path, name: &str, args: &[&str]) -> Result<String> {
     let exe = std::env::current_exe()?;
-    let output = Command::new(&exe).args(args).stdin(Stdio::null()).output().with_context(|| format!("running kestrel {name}"))?;
+    let output = Command::new(&exe)
+        .args(args)
+        .stdin(Stdio::null())
+        .output()
+        .with_context(|| format!("running kestrel {name}"))?;
     let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
     let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
     let log = out.join("logs").join(format!("{name}.log"));
     std::fs::write(&log, format!("$ kestrel {}\n{stdout}{stderr}", args.join(" ")))?;
     if !output.status.success() {
         let tail: Vec<&str> = stderr.lines().rev().take(15).collect();
-        bail!("`kestrel {}` failed ({}):\n{}", args.join(" "), output.status, tail.into_iter().rev().collect::<Vec<_>>().join("\n"));
+        bail!(
+            "`kestrel {}` failed ({}):\n{}",
+            args.join(" "),
+            output.status,
+            tail.into_iter().rev().collect::<Vec<_>>().join("\n")
+        );
     }
     Ok(stdout)
 }
@@ -72,7 +81,9 @@ fn write_pipeline_configs(dir: &Path, prefix: &str, calibration: &Path, map: &Pa
     let bus = format!("[bus]\nprefix = \"{prefix}\"\n");
     std::fs::write(
         dir.join("kestrel.toml"),
-        format!("{bus}\n[run]\ndaemons = [\"recorder\", \"mapper\", \"estimator\"]\n# A demo that fails should fail, not retry.\nrestart_initial_ms = 600000\nrestart_max_ms = 600000\n"),
+        format!(
+            "{bus}\n[run]\ndaemons = [\"recorder\", \"mapper\", \"estimator\"]\n# A demo that fails should fail, not retry.\nrestart_initial_ms = 600000\nrestart_max_ms = 600000\n"
+        ),
     )?;
     std::fs::write(
         dir.join("estimator.toml"),
@@ -101,7 +112,12 @@ fn wait_for_pipeline(prefix: &str, daemons: &mut Child) -> Result<()> {
         Ok(bus.port_counts(topic)?.is_some_and(|c| c.subscribers >= subscribers))
     };
     loop {
-        if ready(Topic::ImuRaw, 1)? && ready(Topic::LidarScan, 1)? && ready(Topic::Points, 2)? && ready(Topic::PoseCorrected, 1)? && ready(Topic::PoseLive, 1)? {
+        if ready(Topic::ImuRaw, 1)?
+            && ready(Topic::LidarScan, 1)?
+            && ready(Topic::Points, 2)?
+            && ready(Topic::PoseCorrected, 1)?
+            && ready(Topic::PoseLive, 1)?
+        {
             return Ok(());
         }
         if let Some(status) = daemons.try_wait()? {
@@ -140,7 +156,9 @@ fn read_pipeline_recording(dir: &Path) -> Result<PipelineOutput> {
                 Sample::Pose(_) => out.live_poses += 1,
                 Sample::Poses(_, poses) => out.corrected.extend_from_slice(&poses),
                 Sample::Points(h, points) => out.cloud.extend(points.iter().map(|p| (*p, h.scan_seq))),
-                Sample::Motion(e) if e.event_kind() == Some(kestrel_types::MotionEventKind::StandstillBegan) => out.standstills += 1,
+                Sample::Motion(e) if e.event_kind() == Some(kestrel_types::MotionEventKind::StandstillBegan) => {
+                    out.standstills += 1
+                }
                 _ => {}
             }
         }
@@ -170,13 +188,25 @@ pub fn run(args: Args) -> Result<()> {
     let step = |n: u32, what: &str| eprintln!("kestrel demo [{n}/6] {what} ({:.1} s)", started.elapsed().as_secs_f64());
 
     step(1, "simulating the IMU in 24 still orientations and calibrating it");
-    kestrel(out, "sim-static-poses", &["sim", "--scenario", "static-poses", "--out", &path("calibration_run"), "--seed", &seed, "--device", "1"])?;
-    let report = kestrel(out, "calibrate", &["calibrate", "--recording", &path("calibration_run/recording.mcap"), "--out", &path("calibration.toml")])?;
+    kestrel(
+        out,
+        "sim-static-poses",
+        &["sim", "--scenario", "static-poses", "--out", &path("calibration_run"), "--seed", &seed, "--device", "1"],
+    )?;
+    let report = kestrel(
+        out,
+        "calibrate",
+        &["calibrate", "--recording", &path("calibration_run/recording.mcap"), "--out", &path("calibration.toml")],
+    )?;
     let before = figure(&report, "|a| before:");
     let after = figure(&report, "|a| after:");
 
     step(2, &format!("simulating the {} walk (IMU + 2D LiDAR)", args.scenario));
-    kestrel(out, "sim-walk", &["sim", "--scenario", &args.scenario, "--out", &path("sim"), "--seed", &walk_seed, "--device", "1"])?;
+    kestrel(
+        out,
+        "sim-walk",
+        &["sim", "--scenario", &args.scenario, "--out", &path("sim"), "--seed", &walk_seed, "--device", "1"],
+    )?;
 
     step(3, "playing it through kestrel-estimator, kestrel-mapper and kestrel-recorder in shared memory");
     let prefix = format!("kestrel_demo_{}", std::process::id());
@@ -194,7 +224,21 @@ pub fn run(args: Args) -> Result<()> {
         .context("starting kestrel run")?;
     let played = wait_for_pipeline(&prefix, &mut daemons).and_then(|()| {
         let config = pipeline.join("kestrel.toml").display().to_string();
-        kestrel(out, "replay", &["--config", &config, "replay", &path("sim/recording.mcap"), "--max", "--topics", "imu/raw,lidar/scan", "--give-up-s", "30"])
+        kestrel(
+            out,
+            "replay",
+            &[
+                "--config",
+                &config,
+                "replay",
+                &path("sim/recording.mcap"),
+                "--max",
+                "--topics",
+                "imu/raw,lidar/scan",
+                "--give-up-s",
+                "30",
+            ],
+        )
     });
     // SIGINT, as Ctrl-C would: the supervisor stops the estimator (which flushes its last
     // phase), then the mapper (which writes map.ply), then the recorder.
@@ -212,8 +256,36 @@ pub fn run(args: Args) -> Result<()> {
     crate::process_recording::write_cloud(&out.join("cloud.ply"), &live.cloud)?;
     let calibration = path("calibration.toml");
     let estimator_config = pipeline.join("estimator.toml").display().to_string();
-    kestrel(out, "process", &["--config", &estimator_config, "process", &path("sim/recording.mcap"), "--standstill", "lidar", "--calibration", &calibration, "--out", &path("offline")])?;
-    kestrel(out, "process-uncalibrated", &["--config", &estimator_config, "process", &path("sim/recording.mcap"), "--standstill", "lidar", "--out", &path("uncalibrated")])?;
+    kestrel(
+        out,
+        "process",
+        &[
+            "--config",
+            &estimator_config,
+            "process",
+            &path("sim/recording.mcap"),
+            "--standstill",
+            "lidar",
+            "--calibration",
+            &calibration,
+            "--out",
+            &path("offline"),
+        ],
+    )?;
+    kestrel(
+        out,
+        "process-uncalibrated",
+        &[
+            "--config",
+            &estimator_config,
+            "process",
+            &path("sim/recording.mcap"),
+            "--standstill",
+            "lidar",
+            "--out",
+            &path("uncalibrated"),
+        ],
+    )?;
     std::fs::copy(out.join("offline/trajectory_raw.csv"), out.join("trajectory_raw.csv"))?;
     let offline = std::fs::read_to_string(out.join("offline/trajectory.csv"))?;
     let identical = offline == std::fs::read_to_string(out.join("trajectory.csv"))?;
@@ -226,12 +298,66 @@ pub fn run(args: Args) -> Result<()> {
 
     step(5, "evaluating against the ground truth");
     let truth = |p: &str| path(&format!("sim/{p}"));
-    kestrel(out, "eval", &["eval", "--cloud", &path("cloud.ply"), "--truth", &truth("truth_cloud.ply"), "--trajectory", &path("trajectory.csv"), "--truth-trajectory", &truth("truth_trajectory.csv"), "--trajectory-raw", &path("trajectory_raw.csv"), "--out", &path(".")])?;
-    kestrel(out, "eval-uncalibrated", &["eval", "--cloud", &path("uncalibrated/cloud.ply"), "--truth", &truth("truth_cloud.ply"), "--trajectory", &path("uncalibrated/trajectory.csv"), "--truth-trajectory", &truth("truth_trajectory.csv"), "--out", &path("uncalibrated/eval")])?;
+    kestrel(
+        out,
+        "eval",
+        &[
+            "eval",
+            "--cloud",
+            &path("cloud.ply"),
+            "--truth",
+            &truth("truth_cloud.ply"),
+            "--trajectory",
+            &path("trajectory.csv"),
+            "--truth-trajectory",
+            &truth("truth_trajectory.csv"),
+            "--trajectory-raw",
+            &path("trajectory_raw.csv"),
+            "--out",
+            &path("."),
+        ],
+    )?;
+    kestrel(
+        out,
+        "eval-uncalibrated",
+        &[
+            "eval",
+            "--cloud",
+            &path("uncalibrated/cloud.ply"),
+            "--truth",
+            &truth("truth_cloud.ply"),
+            "--trajectory",
+            &path("uncalibrated/trajectory.csv"),
+            "--truth-trajectory",
+            &truth("truth_trajectory.csv"),
+            "--out",
+            &path("uncalibrated/eval"),
+        ],
+    )?;
     let eval: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("eval.json"))?)?;
-    let uncal: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("uncalibrated/eval/eval.json"))?)?;
-    let raw_eval = kestrel(out, "eval-raw", &["eval", "--cloud", &path("cloud.ply"), "--truth", &truth("truth_cloud.ply"), "--trajectory", &path("trajectory_raw.csv"), "--truth-trajectory", &truth("truth_trajectory.csv"), "--out", &path("raw_eval")]);
-    let raw: Option<serde_json::Value> = raw_eval.ok().and_then(|_| std::fs::read_to_string(out.join("raw_eval/eval.json")).ok()).and_then(|t| serde_json::from_str(&t).ok());
+    let uncal: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("uncalibrated/eval/eval.json"))?)?;
+    let raw_eval = kestrel(
+        out,
+        "eval-raw",
+        &[
+            "eval",
+            "--cloud",
+            &path("cloud.ply"),
+            "--truth",
+            &truth("truth_cloud.ply"),
+            "--trajectory",
+            &path("trajectory_raw.csv"),
+            "--truth-trajectory",
+            &truth("truth_trajectory.csv"),
+            "--out",
+            &path("raw_eval"),
+        ],
+    );
+    let raw: Option<serde_json::Value> = raw_eval
+        .ok()
+        .and_then(|_| std::fs::read_to_string(out.join("raw_eval/eval.json")).ok())
+        .and_then(|t| serde_json::from_str(&t).ok());
     let f = |v: &serde_json::Value, k: &str| v.get(k).and_then(serde_json::Value::as_f64);
 
     step(6, "done");
@@ -239,22 +365,48 @@ pub fn run(args: Args) -> Result<()> {
     let _ = writeln!(t, "# kestrel demo: the paper's experiment, simulated\n");
     let _ = writeln!(t, "| | kestrel (this run) | without calibration | paper |");
     let _ = writeln!(t, "| --- | --- | --- | --- |");
-    for (label, key, paper) in [("50 % of points deviate less than", "p50", "–"), ("70 %", "p70", "9.77 cm"), ("90 %", "p90", "21.46 cm"), ("95 %", "p95", "–")] {
+    for (label, key, paper) in [
+        ("50 % of points deviate less than", "p50", "–"),
+        ("70 %", "p70", "9.77 cm"),
+        ("90 %", "p90", "21.46 cm"),
+        ("95 %", "p95", "–"),
+    ] {
         let _ = writeln!(t, "| {label} | {} | {} | {paper} |", cm(f(&eval, key)), cm(f(&uncal, key)));
     }
-    let _ = writeln!(t, "| end-point drift, with LiDAR drift removal | {} | {} | – |", m(f(&eval, "end_drift")), m(f(&uncal, "end_drift")));
-    let _ = writeln!(t, "| end-point drift, without drift removal | {} | – | – |", m(raw.as_ref().and_then(|r| f(r, "end_drift"))));
-    let _ = writeln!(t, "| trajectory error (ATE RMSE), with drift removal | {} | {} | – |", m(f(&eval, "ate_rmse")), m(f(&uncal, "ate_rmse")));
+    let _ = writeln!(
+        t,
+        "| end-point drift, with LiDAR drift removal | {} | {} | – |",
+        m(f(&eval, "end_drift")),
+        m(f(&uncal, "end_drift"))
+    );
+    let _ = writeln!(
+        t,
+        "| end-point drift, without drift removal | {} | – | – |",
+        m(raw.as_ref().and_then(|r| f(r, "end_drift")))
+    );
+    let _ = writeln!(
+        t,
+        "| trajectory error (ATE RMSE), with drift removal | {} | {} | – |",
+        m(f(&eval, "ate_rmse")),
+        m(f(&uncal, "ate_rmse"))
+    );
     let fig = |v: Option<(f64, f64)>| v.map_or_else(|| "–".into(), |(a, b)| format!("{a:.3} ± {b:.3} m/s²"));
     let _ = writeln!(t, "| \\|a\\| at rest, before calibration | {} | | 9.846 ± 0.509 m/s² |", fig(before));
     let _ = writeln!(t, "| \\|a\\| at rest, after calibration | {} | | 9.808 ± 0.017 m/s² |", fig(after));
-    let _ = writeln!(t, "\nPipeline: {imu_samples} IMU samples replayed through shared memory, {} live poses and {} corrected poses recorded, {} standstills, {} world points; live pipeline and `kestrel process` {}.",
+    let _ = writeln!(
+        t,
+        "\nPipeline: {imu_samples} IMU samples replayed through shared memory, {} live poses and {} corrected poses recorded, {} standstills, {} world points; live pipeline and `kestrel process` {}.",
         live.live_poses,
         live.corrected.len(),
         live.standstills,
         live.cloud.len(),
-        if identical { "gave identical trajectories" } else { "DIFFER (see offline/trajectory.csv)" });
-    let _ = writeln!(t, "\nFiles in {}: cloud.ply, map.ply, trajectory.csv, trajectory_raw.csv, eval.json, eval.md, deviation_histogram.png, trajectories.png, cloud_deviation.ply; logs/ has every command's output.", out.display());
+        if identical { "gave identical trajectories" } else { "DIFFER (see offline/trajectory.csv)" }
+    );
+    let _ = writeln!(
+        t,
+        "\nFiles in {}: cloud.ply, map.ply, trajectory.csv, trajectory_raw.csv, eval.json, eval.md, deviation_histogram.png, trajectories.png, cloud_deviation.ply; logs/ has every command's output.",
+        out.display()
+    );
     std::fs::write(out.join("demo.md"), &t)?;
     print!("{t}");
     eprintln!("kestrel demo: {:.1} s", started.elapsed().as_secs_f64());
@@ -273,7 +425,8 @@ mod tests {
 
     #[test]
     fn reads_the_calibration_figures_of_the_calibrate_report() {
-        let report = "static intervals: 26\n|a| before: 10.0517 ± 0.1630 (input units)\n|a| after:  9.8066 ± 0.0027 m/s²\n";
+        let report =
+            "static intervals: 26\n|a| before: 10.0517 ± 0.1630 (input units)\n|a| after:  9.8066 ± 0.0027 m/s²\n";
         assert_eq!(figure(report, "|a| before:"), Some((10.0517, 0.1630)));
         assert_eq!(figure(report, "|a| after:"), Some((9.8066, 0.0027)));
         assert_eq!(figure(report, "|g|:"), None);

@@ -43,11 +43,8 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
                 }
             };
         };
-        let written = if args.json {
-            writeln!(out, "{}", item.json(args.full))
-        } else {
-            writeln!(out, "{}", item.line())
-        };
+        let written =
+            if args.json { writeln!(out, "{}", item.json(args.full)) } else { writeln!(out, "{}", item.line()) };
         if let Err(e) = written {
             // A closed pipe (`kestrel echo ... | head`) ends the command quietly.
             write_error = Some(e);

@@ -76,7 +76,12 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
                 w.count
             );
         }
-        *w = Window { start: Instant::now(), count: 0, latencies_us: std::mem::take(&mut w.latencies_us), missed_before: missed_total };
+        *w = Window {
+            start: Instant::now(),
+            count: 0,
+            latencies_us: std::mem::take(&mut w.latencies_us),
+            missed_before: missed_total,
+        };
         w.latencies_us.clear();
     };
     let tick = bus_config.tick().min(Duration::from_millis(100));

@@ -103,8 +103,15 @@ pub fn read_imu_csv(path: &Path) -> Result<ImuCsv> {
         let values: Result<Vec<f64>, _> = fields(line).take(7).map(str::parse::<f64>).collect();
         match values {
             Ok(v) if v.len() == 7 && !v.iter().all(|x| x.is_finite()) => out.non_finite.note(number + 1),
-            Ok(v) if v.len() == 7 => out.rows.push(ImuRow { t_s: v[0], gyro: [v[1], v[2], v[3]], accel: [v[4], v[5], v[6]] }),
-            Ok(v) => bail!("{}:{}: expected 7 columns (t_s,gx,gy,gz,ax,ay,az), found {}", path.display(), number + 1, v.len()),
+            Ok(v) if v.len() == 7 => {
+                out.rows.push(ImuRow { t_s: v[0], gyro: [v[1], v[2], v[3]], accel: [v[4], v[5], v[6]] })
+            }
+            Ok(v) => bail!(
+                "{}:{}: expected 7 columns (t_s,gx,gy,gz,ax,ay,az), found {}",
+                path.display(),
+                number + 1,
+                v.len()
+            ),
             Err(_) if out.rows.is_empty() => {
                 let lower = line.to_ascii_lowercase();
                 out.header_deg_s = lower.contains("deg/s") || lower.contains("dps");
@@ -245,7 +252,10 @@ mod tests {
     #[test]
     fn rows_with_nan_or_inf_are_skipped_counted_and_named() {
         // Regression: `NaN` parses as a number, and one made the calibration's bias NaN.
-        let p = temp("nan.csv", "t_s,gx,gy,gz,ax,ay,az\n0,0,0,0,0,0,9.8\n0.01,NaN,0,0,0,0,9.8\n0.02,0,0,0,inf,0,9.8\n0.03,0,0,0,0,0,9.8\n");
+        let p = temp(
+            "nan.csv",
+            "t_s,gx,gy,gz,ax,ay,az\n0,0,0,0,0,0,9.8\n0.01,NaN,0,0,0,0,9.8\n0.02,0,0,0,inf,0,9.8\n0.03,0,0,0,0,0,9.8\n",
+        );
         let csv = read_imu_csv(&p).expect("reads");
         assert_eq!(csv.rows.len(), 2);
         assert_eq!(csv.non_finite, NonFinite { rows: 2, first_line: Some(3) });

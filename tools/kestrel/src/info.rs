@@ -58,9 +58,18 @@ pub fn run(args: Args) -> Result<()> {
             })
         );
     } else {
-        println!("file:      {} ({:.1} MiB, {})", args.file.display(), info.file_bytes as f64 / (1024.0 * 1024.0),
-            if info.finished { "finished" } else { "not finished: no summary" });
-        println!("duration:  {:.3} s (log time {:.6} .. {:.6} s)", info.duration_s(), info.start_ns as f64 * 1e-9, info.end_ns as f64 * 1e-9);
+        println!(
+            "file:      {} ({:.1} MiB, {})",
+            args.file.display(),
+            info.file_bytes as f64 / (1024.0 * 1024.0),
+            if info.finished { "finished" } else { "not finished: no summary" }
+        );
+        println!(
+            "duration:  {:.3} s (log time {:.6} .. {:.6} s)",
+            info.duration_s(),
+            info.start_ns as f64 * 1e-9,
+            info.end_ns as f64 * 1e-9
+        );
         println!("messages:  {}", info.messages);
         println!("{:<24} {:<15} {:<50} {:>9} {:>9}  seq gaps", "channel", "encoding", "schema", "messages", "rate Hz");
         for c in info.channels.values() {
@@ -69,8 +78,14 @@ pub fn run(args: Args) -> Result<()> {
                 Some(g) => format!("{} missed in {} gaps, {} restarts", g.missed, g.gaps, g.restarts),
                 None => "-".to_string(),
             };
-            println!("{:<24} {:<15} {:<50} {:>9} {:>9.2}  {gaps}", c.topic, c.message_encoding, c.schema, c.messages,
-                rate_hz(c.messages, c.first_log_ns, c.last_log_ns));
+            println!(
+                "{:<24} {:<15} {:<50} {:>9} {:>9.2}  {gaps}",
+                c.topic,
+                c.message_encoding,
+                c.schema,
+                c.messages,
+                rate_hz(c.messages, c.first_log_ns, c.last_log_ns)
+            );
         }
     }
     match error {

@@ -45,7 +45,9 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
     let bus = bus_cli::open("map", &bus_config)?;
     let client = RequestClient::<MapSaveRequest, MapSaveResponse>::new(&bus, RequestService::MapSave)?;
     match client.call(request, Duration::from_secs_f64(timeout))? {
-        None => bail!("no answer from kestrel-mapper within {timeout} s (is it running under prefix `{}`?)", bus.prefix()),
+        None => {
+            bail!("no answer from kestrel-mapper within {timeout} s (is it running under prefix `{}`?)", bus.prefix())
+        }
         Some(r) if r.ok == 1 => {
             println!("{}", r.message());
             Ok(())

@@ -15,7 +15,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use kestrel_method::estimator::{replay, EstimatorStats};
+use kestrel_method::estimator::{EstimatorStats, replay};
 use kestrel_method::filter::GainScaling;
 use kestrel_method::standstill::StandstillMode;
 use kestrel_method::{Calibration, Estimator, EstimatorConfig, EstimatorSink};
@@ -117,7 +117,8 @@ fn estimator_config(path: Option<&Path>) -> Result<EstimatorConfig> {
         None => Ok(EstimatorConfig::default()),
         Some(section) => {
             let text = toml::to_string(section).context("re-serialising [estimator]")?;
-            EstimatorConfig::from_toml(&text).with_context(|| format!("configuration file {}, [estimator]", path.display()))
+            EstimatorConfig::from_toml(&text)
+                .with_context(|| format!("configuration file {}, [estimator]", path.display()))
         }
     }
 }
@@ -196,16 +197,29 @@ impl EstimatorSink for Outcome {
 
 /// Drives one estimator over samples and scans in time order (the loop every offline input
 /// shares).
-pub fn estimate(config: EstimatorConfig, calibration: &Calibration, imu: Vec<ImuSample>, scans: Vec<Box<LidarScan>>) -> Result<Outcome> {
+pub fn estimate(
+    config: EstimatorConfig,
+    calibration: &Calibration,
+    imu: Vec<ImuSample>,
+    scans: Vec<Box<LidarScan>>,
+) -> Result<Outcome> {
     let n = imu.len();
     let mut estimator = Estimator::new(config, calibration)?;
-    let mut outcome = Outcome { raw: Vec::with_capacity(imu.len()), corrected: Vec::with_capacity(imu.len()), ..Outcome::default() };
+    let mut outcome =
+        Outcome { raw: Vec::with_capacity(imu.len()), corrected: Vec::with_capacity(imu.len()), ..Outcome::default() };
     let mut raw = Vec::with_capacity(imu.len());
     let mut rejected = (0u64, None);
-    replay(&mut estimator, imu, scans, &mut outcome, |_, r| raw.push(*r), |e| {
-        rejected.0 += 1;
-        rejected.1.get_or_insert_with(|| e.to_string());
-    });
+    replay(
+        &mut estimator,
+        imu,
+        scans,
+        &mut outcome,
+        |_, r| raw.push(*r),
+        |e| {
+            rejected.0 += 1;
+            rejected.1.get_or_insert_with(|| e.to_string());
+        },
+    );
     outcome.raw = raw;
     outcome.rejected = rejected;
     outcome.stats = estimator.stats();
@@ -219,7 +233,9 @@ pub fn estimate(config: EstimatorConfig, calibration: &Calibration, imu: Vec<Imu
 fn enough_data(given: usize, outcome: &Outcome) -> Result<()> {
     let (refused, first) = (outcome.rejected.0, outcome.rejected.1.as_deref().unwrap_or(""));
     if refused as usize * 2 > given {
-        bail!("the estimator refused {refused} of {given} IMU samples (first: {first}): no result is written from the rest");
+        bail!(
+            "the estimator refused {refused} of {given} IMU samples (first: {first}): no result is written from the rest"
+        );
     }
     if outcome.stats.imu_samples < 2 {
         bail!("only {} of {given} IMU samples have distinct stamps: no trajectory to write", outcome.stats.imu_samples);
@@ -241,7 +257,12 @@ fn enough_rows(path: &Path, kept: usize, skipped: u64) -> Result<()> {
 /// Writes `t_s,x,y,z,qw,qx,qy,qz`; a pose that is not finite is an error, never a row.
 pub fn write_trajectory(path: &Path, poses: &[Pose]) -> Result<()> {
     if let Some(p) = poses.iter().find(|p| !p.position_m.iter().chain(&p.world_from_body).all(|v| v.is_finite())) {
-        bail!("{}: the pose at {} ns (IMU seq {}) is not finite: no trajectory is written", path.display(), p.stamp_ns, p.imu_seq);
+        bail!(
+            "{}: the pose at {} ns (IMU seq {}) is not finite: no trajectory is written",
+            path.display(),
+            p.stamp_ns,
+            p.imu_seq
+        );
     }
     let file = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
     let mut w = std::io::BufWriter::new(file);
@@ -279,13 +300,21 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
     };
     let imu_csv = match (&args.recording, &args.imu_csv) {
         (Some(recording), _) => {
-            return crate::process_recording::run(recording, &args.out, args.allow_truncated, estimator_config, &calibration);
+            return crate::process_recording::run(
+                recording,
+                &args.out,
+                args.allow_truncated,
+                estimator_config,
+                &calibration,
+            );
         }
         (None, Some(csv)) => csv,
         (None, None) => bail!("give a recording FILE.mcap or --imu-csv FILE"),
     };
     if args.standstill != Standstill::Imu {
-        bail!("--standstill lidar and both need LiDAR scans, and an IMU CSV has none: use --standstill imu, or process a recording with scans");
+        bail!(
+            "--standstill lidar and both need LiDAR scans, and an IMU CSV has none: use --standstill imu, or process a recording with scans"
+        );
     }
     let csv = imu_files::read_imu_csv(imu_csv)?;
     csv.non_finite.warn(imu_csv);
@@ -301,14 +330,21 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
     let (path, end) = path_and_end(&outcome.corrected);
     let (raw_path, raw_end) = path_and_end(&outcome.raw);
     let stops = outcome.events.iter().filter(|e| e.event_kind() == Some(MotionEventKind::StandstillBegan)).count();
-    println!("samples: {n} read, {} used, {} repeated stamps skipped", outcome.stats.imu_samples, outcome.stats.duplicate_stamps);
+    println!(
+        "samples: {n} read, {} used, {} repeated stamps skipped",
+        outcome.stats.imu_samples, outcome.stats.duplicate_stamps
+    );
     if outcome.rejected.0 > 0 {
         println!("rejected: {} samples (first: {})", outcome.rejected.0, outcome.rejected.1.as_deref().unwrap_or(""));
     }
     println!("standstills: {stops}");
     println!("corrected: path length {path:.3} m, end {end:.3} m from start");
     println!("raw:       path length {raw_path:.3} m, end {raw_end:.3} m from start");
-    println!("wrote {} and {}", args.out.join("trajectory.csv").display(), args.out.join("trajectory_raw.csv").display());
+    println!(
+        "wrote {} and {}",
+        args.out.join("trajectory.csv").display(),
+        args.out.join("trajectory_raw.csv").display()
+    );
     Ok(())
 }
 
@@ -373,10 +409,12 @@ mod tests {
             let text = std::fs::read_to_string(out.join(name)).expect("written");
             let mut lines = text.lines();
             assert_eq!(lines.next(), Some("t_s,x,y,z,qw,qx,qy,qz"));
-            let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|v| v.parse().expect("number")).collect()).collect();
+            let rows: Vec<Vec<f64>> =
+                lines.map(|l| l.split(',').map(|v| v.parse().expect("number")).collect()).collect();
             assert_eq!(rows.len(), 16_334, "{name}: every distinct stamp once");
             let (first, last) = (&rows[0], &rows[rows.len() - 1]);
-            let end = ((last[1] - first[1]).powi(2) + (last[2] - first[2]).powi(2) + (last[3] - first[3]).powi(2)).sqrt();
+            let end =
+                ((last[1] - first[1]).powi(2) + (last[2] - first[2]).powi(2) + (last[3] - first[3]).powi(2)).sqrt();
             if name == "trajectory.csv" {
                 assert!(end < 0.15, "corrected end {end}");
             } else {

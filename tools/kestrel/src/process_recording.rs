@@ -59,7 +59,13 @@ fn read(path: &Path, allow_truncated: bool) -> Result<(Vec<ImuSample>, Vec<Box<L
 }
 
 /// Runs the estimator over `recording` and writes everything into `out`.
-pub fn run(recording: &Path, out: &Path, allow_truncated: bool, config: EstimatorConfig, calibration: &Calibration) -> Result<()> {
+pub fn run(
+    recording: &Path,
+    out: &Path,
+    allow_truncated: bool,
+    config: EstimatorConfig,
+    calibration: &Calibration,
+) -> Result<()> {
     let (imu, scans, other) = read(recording, allow_truncated)?;
     let (n_imu, n_scans) = (imu.len(), scans.len());
     if n_imu == 0 {
@@ -86,16 +92,35 @@ pub fn run(recording: &Path, out: &Path, allow_truncated: bool, config: Estimato
     let mut summary = String::new();
     let _ = writeln!(summary, "recording: {}", recording.display());
     let _ = writeln!(summary, "input: {n_imu} IMU samples, {n_scans} scans, {other} other samples; {span_s:.3} s");
-    let _ = writeln!(summary, "estimator: {:.3} s, {:.0}x real time", elapsed.as_secs_f64(), span_s / elapsed.as_secs_f64().max(1e-9));
+    let _ = writeln!(
+        summary,
+        "estimator: {:.3} s, {:.0}x real time",
+        elapsed.as_secs_f64(),
+        span_s / elapsed.as_secs_f64().max(1e-9)
+    );
     if outcome.rejected.0 > 0 {
-        let _ = writeln!(summary, "rejected: {} samples (first: {})", outcome.rejected.0, outcome.rejected.1.as_deref().unwrap_or(""));
+        let _ = writeln!(
+            summary,
+            "rejected: {} samples (first: {})",
+            outcome.rejected.0,
+            outcome.rejected.1.as_deref().unwrap_or("")
+        );
     }
     let _ = writeln!(summary, "standstills: {stops}");
-    let _ = writeln!(summary, "corrected: {} poses, path length {path:.3} m, end {end:.3} m from start", outcome.corrected.len());
-    let _ = writeln!(summary, "raw:       {} poses, path length {raw_path:.3} m, end {raw_end:.3} m from start", outcome.raw.len());
+    let _ = writeln!(
+        summary,
+        "corrected: {} poses, path length {path:.3} m, end {end:.3} m from start",
+        outcome.corrected.len()
+    );
+    let _ = writeln!(
+        summary,
+        "raw:       {} poses, path length {raw_path:.3} m, end {raw_end:.3} m from start",
+        outcome.raw.len()
+    );
     let _ = writeln!(summary, "cloud: {} points", outcome.cloud.len());
     let _ = writeln!(summary, "wrote trajectory.csv, trajectory_raw.csv, cloud.ply, summary.txt in {}", out.display());
-    std::fs::write(out.join("summary.txt"), &summary).with_context(|| format!("writing {}", out.join("summary.txt").display()))?;
+    std::fs::write(out.join("summary.txt"), &summary)
+        .with_context(|| format!("writing {}", out.join("summary.txt").display()))?;
     print!("{summary}");
     Ok(())
 }

@@ -48,7 +48,15 @@ fn room_range_m(yaw: f64) -> f64 {
     tx.min(ty)
 }
 
-fn fill_scan(scan: &mut LidarScan, seq: u64, stamp_ns: u64, period_s: f64, points: usize, yaw_rate: f64, t0_s: f64) -> &mut LidarScan {
+fn fill_scan(
+    scan: &mut LidarScan,
+    seq: u64,
+    stamp_ns: u64,
+    period_s: f64,
+    points: usize,
+    yaw_rate: f64,
+    t0_s: f64,
+) -> &mut LidarScan {
     scan.seq = seq;
     scan.stamp_ns = stamp_ns;
     scan.duration_ns = clock::s_to_ns(period_s * (points.saturating_sub(1)) as f64 / points as f64);

@@ -97,7 +97,6 @@ impl Pub {
     }
 }
 
-
 fn index(topic: Topic) -> usize {
     Topic::ALL.iter().position(|&t| t == topic).unwrap_or(0)
 }
@@ -123,7 +122,13 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
     // (and --wait-subscribers can wait for them) before the first sample.
     let listed: Vec<Topic> = rec
         .summary()
-        .map(|s| s.channels.values().filter_map(|c| kestrel_recorder::reader::kestrel_topic(c)).filter(|&t| wanted(t)).collect())
+        .map(|s| {
+            s.channels
+                .values()
+                .filter_map(|c| kestrel_recorder::reader::kestrel_topic(c))
+                .filter(|&t| wanted(t))
+                .collect()
+        })
         .unwrap_or_default();
     for &t in &listed {
         if pubs[index(t)].is_none() {
@@ -191,7 +196,9 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
     bar.finish_and_clear();
     let dropped: u64 = pubs.iter().flatten().map(Pub::dropped).sum();
     let interrupted = if shutdown::requested() { " (interrupted)" } else { "" };
-    eprintln!("kestrel replay: {published} samples published{interrupted}, {dropped} skipped for a subscriber that stopped taking them");
+    eprintln!(
+        "kestrel replay: {published} samples published{interrupted}, {dropped} skipped for a subscriber that stopped taking them"
+    );
     match end {
         Some(e) => recording_cli::stream_ended(e, false),
         None => Ok(()),

@@ -106,7 +106,10 @@ impl Validate for RunConfig {
         let r = &self.run;
         for d in &r.daemons {
             if !DAEMONS.contains(&d.as_str()) {
-                return Err(Invalid::new("run.daemons", format!("`{d}` is not a kestrel daemon ({})", DAEMONS.join(", "))));
+                return Err(Invalid::new(
+                    "run.daemons",
+                    format!("`{d}` is not a kestrel daemon ({})", DAEMONS.join(", ")),
+                ));
             }
         }
         check_range("run.restart_initial_ms", r.restart_initial_ms, 10, 600_000)?;
@@ -141,7 +144,8 @@ struct Notified {
 impl NotifySocket {
     fn bind(path: PathBuf) -> Result<Self> {
         let _ = std::fs::remove_file(&path);
-        let socket = UnixDatagram::bind(&path).with_context(|| format!("binding the notify socket {}", path.display()))?;
+        let socket =
+            UnixDatagram::bind(&path).with_context(|| format!("binding the notify socket {}", path.display()))?;
         socket.set_nonblocking(true)?;
         Ok(Self { socket, path })
     }
@@ -319,9 +323,12 @@ fn spawn(d: &mut Supervised, watchdog: Option<Duration>) -> Result<()> {
     }
     cmd.stdin(Stdio::null()).stdout(Stdio::piped()).stderr(Stdio::piped());
     let mut child = cmd.spawn().with_context(|| format!("starting {}", d.program.display()))?;
-    for stream in [child.stdout.take().map(|s| Box::new(s) as Box<dyn std::io::Read + Send>), child.stderr.take().map(|s| Box::new(s) as _)]
-        .into_iter()
-        .flatten()
+    for stream in [
+        child.stdout.take().map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
+        child.stderr.take().map(|s| Box::new(s) as _),
+    ]
+    .into_iter()
+    .flatten()
     {
         let name = d.name.clone();
         std::thread::spawn(move || {
@@ -332,7 +339,15 @@ fn spawn(d: &mut Supervised, watchdog: Option<Duration>) -> Result<()> {
         });
     }
     let now = Instant::now();
-    d.run = Some(Running { child, started: now, ready: false, last_ping: now, stopping: false, status: None, aborted_at: None });
+    d.run = Some(Running {
+        child,
+        started: now,
+        ready: false,
+        last_ping: now,
+        stopping: false,
+        status: None,
+        aborted_at: None,
+    });
     Ok(())
 }
 
@@ -404,7 +419,11 @@ impl Timings {
 /// ready in time or has stopped pinging its watchdog.
 fn supervise(d: &mut Supervised, t: &Timings) -> Option<String> {
     if d.listen() {
-        eprintln!("kestrel run: kestrel-{} ready ({:.2} s)", d.name, d.run.as_ref().map_or(0.0, |r| r.started.elapsed().as_secs_f64()));
+        eprintln!(
+            "kestrel run: kestrel-{} ready ({:.2} s)",
+            d.name,
+            d.run.as_ref().map_or(0.0, |r| r.started.elapsed().as_secs_f64())
+        );
     }
     let Some(r) = &mut d.run else {
         if d.restart_at.is_some_and(|at| Instant::now() >= at) {
@@ -423,7 +442,11 @@ fn supervise(d: &mut Supervised, t: &Timings) -> Option<String> {
             // Exit code 2: a configuration error, or another pipeline on the prefix;
             // restarting cannot help.
             if status.code() == Some(2) {
-                return Some(format!("kestrel-{} {}: it cannot run as configured (see its message above)", d.name, describe(status)));
+                return Some(format!(
+                    "kestrel-{} {}: it cannot run as configured (see its message above)",
+                    d.name,
+                    describe(status)
+                ));
             }
             if ran >= t.stable {
                 d.backoff = t.initial;
@@ -451,7 +474,10 @@ fn supervise(d: &mut Supervised, t: &Timings) -> Option<String> {
                 && !r.stopping
                 && r.last_ping.elapsed() >= w
             {
-                r.abort(&d.name, &format!("sent no watchdog ping for {:.1} s (hung?)", r.last_ping.elapsed().as_secs_f64()));
+                r.abort(
+                    &d.name,
+                    &format!("sent no watchdog ping for {:.1} s (hung?)", r.last_ping.elapsed().as_secs_f64()),
+                );
             }
         }
         Err(e) => eprintln!("kestrel run: cannot wait for kestrel-{}: {e}", d.name),
@@ -596,7 +622,16 @@ mod tests {
         let c: RunConfig = config::parse(&text, &path).expect("parses");
         let d = RunSection::default();
         assert_eq!(c.run.daemons, d.daemons);
-        let timings = |r: &RunSection| (r.restart_initial_ms, r.restart_max_ms, r.stable_after_ms, r.stop_timeout_ms, r.ready_timeout_ms, r.watchdog_ms);
+        let timings = |r: &RunSection| {
+            (
+                r.restart_initial_ms,
+                r.restart_max_ms,
+                r.stable_after_ms,
+                r.stop_timeout_ms,
+                r.ready_timeout_ms,
+                r.watchdog_ms,
+            )
+        };
         assert_eq!(timings(&c.run), timings(&d));
     }
 
@@ -609,20 +644,27 @@ mod tests {
         for m in ["READY=1\nSTATUS=starting", "WATCHDOG=1", "STATUS=fine=yes\nX=1", "WATCHDOG=trigger"] {
             to.send_to(m.as_bytes(), &n.path).expect("send");
         }
-        assert_eq!(n.take(), Notified { ready: true, watchdog: true, stopping: false, status: Some("fine=yes".into()) });
+        assert_eq!(
+            n.take(),
+            Notified { ready: true, watchdog: true, stopping: false, status: Some("fine=yes".into()) }
+        );
         assert_eq!(n.take(), Notified::default());
     }
 
     #[test]
     fn a_watchdog_shorter_than_the_daemons_can_ping_is_refused() {
-        let e = config::parse::<RunConfig>("[run]\nwatchdog_ms = 100\n", Path::new("k.toml")).expect_err("too short").to_string();
+        let e = config::parse::<RunConfig>("[run]\nwatchdog_ms = 100\n", Path::new("k.toml"))
+            .expect_err("too short")
+            .to_string();
         assert!(e.contains("run.watchdog_ms"), "{e}");
         assert!(config::parse::<RunConfig>("[run]\nwatchdog_ms = 0\n", Path::new("k.toml")).is_ok());
     }
 
     #[test]
     fn an_unknown_daemon_is_named() {
-        let e = config::parse::<RunConfig>("[run]\ndaemons = [\"imu\", \"gps\"]\n", Path::new("k.toml")).expect_err("unknown").to_string();
+        let e = config::parse::<RunConfig>("[run]\ndaemons = [\"imu\", \"gps\"]\n", Path::new("k.toml"))
+            .expect_err("unknown")
+            .to_string();
         assert!(e.contains("gps") && e.contains("run.daemons"), "{e}");
     }
 }

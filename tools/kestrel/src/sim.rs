@@ -49,17 +49,22 @@ fn settings(path: Option<&Path>) -> Result<SimSettings, ConfigError> {
     let Some(path) = path else {
         return Ok(SimSettings::default());
     };
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
+    let text =
+        std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
     let table: toml::Table =
         toml::from_str(&text).map_err(|e| ConfigError::Parse { path: path.to_path_buf(), message: e.to_string() })?;
     let settings: SimSettings = match table.get("sim") {
         None => SimSettings::default(),
-        Some(value) => value
-            .clone()
-            .try_into()
-            .map_err(|e: toml::de::Error| ConfigError::Parse { path: path.to_path_buf(), message: format!("in [sim]: {e}") })?,
+        Some(value) => value.clone().try_into().map_err(|e: toml::de::Error| ConfigError::Parse {
+            path: path.to_path_buf(),
+            message: format!("in [sim]: {e}"),
+        })?,
     };
-    settings.validate().map_err(|i| ConfigError::Invalid { path: path.to_path_buf(), key: i.key, message: i.message })?;
+    settings.validate().map_err(|i| ConfigError::Invalid {
+        path: path.to_path_buf(),
+        key: i.key,
+        message: i.message,
+    })?;
     Ok(settings)
 }
 

@@ -32,7 +32,10 @@ impl Describe for Item<'_> {
         match self {
             Item::Imu(s) => format!(
                 "seq {} t {t:.6} gyro_rad_s {} accel_m_s2 {} flags {:#06x}",
-                s.seq, v3(s.gyro_rad_s), v3(s.accel_m_s2), s.flags
+                s.seq,
+                v3(s.gyro_rad_s),
+                v3(s.accel_m_s2),
+                s.flags
             ),
             Item::Scan(s) => {
                 let ranges: Vec<f32> = s.returns().map(|p| p.2).collect();

@@ -59,7 +59,9 @@ mod tests {
     #[test]
     fn defaults_validate_and_partial_tables_keep_the_other_defaults() {
         assert_eq!(SimSettings::default().validate(), Ok(()));
-        let s: SimSettings = parse("[imu.gyro]\nnoise = [0.002, 0.002, 0.002]\n[lidar]\nrotation_hz = 10.0\n", Path::new("t.toml")).expect("parses");
+        let s: SimSettings =
+            parse("[imu.gyro]\nnoise = [0.002, 0.002, 0.002]\n[lidar]\nrotation_hz = 10.0\n", Path::new("t.toml"))
+                .expect("parses");
         assert_eq!(s.imu.gyro.noise, [0.002; 3]);
         assert_eq!(s.imu.gyro.range, PHIDGETS_1044_GYRO.range);
         assert_eq!(s.lidar.rotation_hz, 10.0);
@@ -68,11 +70,16 @@ mod tests {
 
     #[test]
     fn unknown_keys_and_bad_values_are_named() {
-        let e = parse::<SimSettings>("[lidar]\nrotaton_hz = 10.0\n", Path::new("t.toml")).expect_err("typo").to_string();
+        let e =
+            parse::<SimSettings>("[lidar]\nrotaton_hz = 10.0\n", Path::new("t.toml")).expect_err("typo").to_string();
         assert!(e.contains("rotaton_hz"), "{e}");
-        let e = parse::<SimSettings>("[imu.accel]\nnoise = [-1.0, 0.0, 0.0]\n", Path::new("t.toml")).expect_err("negative").to_string();
+        let e = parse::<SimSettings>("[imu.accel]\nnoise = [-1.0, 0.0, 0.0]\n", Path::new("t.toml"))
+            .expect_err("negative")
+            .to_string();
         assert!(e.contains("sim.imu.accel.noise"), "{e}");
-        let e = parse::<SimSettings>("[scenario.walk]\nspeed_m_s = 50.0\n", Path::new("t.toml")).expect_err("fast").to_string();
+        let e = parse::<SimSettings>("[scenario.walk]\nspeed_m_s = 50.0\n", Path::new("t.toml"))
+            .expect_err("fast")
+            .to_string();
         assert!(e.contains("sim.scenario.walk.speed_m_s"), "{e}");
     }
 }

@@ -53,7 +53,16 @@ impl Quad {
     /// A rectangle from a corner and two perpendicular edges.
     pub fn new(origin: Point3<f64>, u: Vector3<f64>, v: Vector3<f64>, material: Material) -> Self {
         debug_assert!(u.dot(&v).abs() < 1e-9 * u.norm() * v.norm(), "edges must be perpendicular");
-        Self { origin, u, v, material, solid: None, normal: u.cross(&v).normalize(), uu: u.norm_squared(), vv: v.norm_squared() }
+        Self {
+            origin,
+            u,
+            v,
+            material,
+            solid: None,
+            normal: u.cross(&v).normalize(),
+            uu: u.norm_squared(),
+            vv: v.norm_squared(),
+        }
     }
 
     /// Area, m².
@@ -102,12 +111,12 @@ impl Solid {
         let d = b - a;
         let (x, y, z) = (Vector3::new(d.x, 0.0, 0.0), Vector3::new(0.0, d.y, 0.0), Vector3::new(0.0, 0.0, d.z));
         let mut faces = [
-            Quad::new(a, y, x, Material::Opaque),                           // bottom, −z
-            Quad::new(a + z, x, y, Material::Opaque),                       // top, +z
-            Quad::new(a, x, z, Material::Opaque),                           // −y
-            Quad::new(a + y, z, x, Material::Opaque),                       // +y
-            Quad::new(a, z, y, Material::Opaque),                           // −x
-            Quad::new(a + x, y, z, Material::Opaque),                       // +x
+            Quad::new(a, y, x, Material::Opaque),     // bottom, −z
+            Quad::new(a + z, x, y, Material::Opaque), // top, +z
+            Quad::new(a, x, z, Material::Opaque),     // −y
+            Quad::new(a + y, z, x, Material::Opaque), // +y
+            Quad::new(a, z, y, Material::Opaque),     // −x
+            Quad::new(a + x, y, z, Material::Opaque), // +x
         ];
         for f in &mut faces {
             f.solid = Some(solid);
@@ -122,7 +131,12 @@ mod tests {
 
     #[test]
     fn ray_hits_rectangle_inside_and_misses_outside() {
-        let q = Quad::new(Point3::new(2.0, -1.0, -1.0), Vector3::new(0.0, 2.0, 0.0), Vector3::new(0.0, 0.0, 2.0), Material::Opaque);
+        let q = Quad::new(
+            Point3::new(2.0, -1.0, -1.0),
+            Vector3::new(0.0, 2.0, 0.0),
+            Vector3::new(0.0, 0.0, 2.0),
+            Material::Opaque,
+        );
         let o = Point3::origin();
         let t = q.intersect(&o, &Vector3::x(), 0.0, f64::INFINITY).expect("hit");
         assert!((t - 2.0).abs() < 1e-12);

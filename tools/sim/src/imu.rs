@@ -114,7 +114,15 @@ macro_rules! channel_section {
 
         impl From<ChannelParams> for $name {
             fn from(c: ChannelParams) -> Self {
-                let ChannelParams { noise, resolution, precise_range, backup_noise, backup_resolution, range, bias_walk } = c;
+                let ChannelParams {
+                    noise,
+                    resolution,
+                    precise_range,
+                    backup_noise,
+                    backup_resolution,
+                    range,
+                    bias_walk,
+                } = c;
                 Self { noise, resolution, precise_range, backup_noise, backup_resolution, range, bias_walk }
             }
         }
@@ -122,7 +130,8 @@ macro_rules! channel_section {
         impl $name {
             /// The values as the sensor model uses them.
             pub fn channel(&self) -> ChannelParams {
-                let Self { noise, resolution, precise_range, backup_noise, backup_resolution, range, bias_walk } = *self;
+                let Self { noise, resolution, precise_range, backup_noise, backup_resolution, range, bias_walk } =
+                    *self;
                 ChannelParams { noise, resolution, precise_range, backup_noise, backup_resolution, range, bias_walk }
             }
         }
@@ -153,7 +162,11 @@ pub const PHIDGETS_1044_GYRO: ChannelParams = ChannelParams {
     bias_walk: 0.0042 * DEG / 50.803_543_183_522_15,
 };
 
-channel_section!(AccelParams, "The accelerometer, m/s² (`[sim.imu.accel]`); defaults: the Phidgets 1044.", PHIDGETS_1044_ACCEL);
+channel_section!(
+    AccelParams,
+    "The accelerometer, m/s² (`[sim.imu.accel]`); defaults: the Phidgets 1044.",
+    PHIDGETS_1044_ACCEL
+);
 channel_section!(GyroParams, "The gyro, rad/s (`[sim.imu.gyro]`); defaults: the Phidgets 1044.", PHIDGETS_1044_GYRO);
 
 /// The IMU's sampling and noise (`[sim.imu]`).
@@ -276,7 +289,11 @@ impl ImuDevice {
 
     /// A device without systematic errors.
     pub fn ideal() -> Self {
-        Self { calibration: Calibration::identity(), raw_from_accel: Matrix3::identity(), raw_from_gyro: Matrix3::identity() }
+        Self {
+            calibration: Calibration::identity(),
+            raw_from_accel: Matrix3::identity(),
+            raw_from_gyro: Matrix3::identity(),
+        }
     }
 
     /// The device that `calibration` corrects exactly.
@@ -309,8 +326,11 @@ fn measure(ideal: &Vector3<f64>, drift: &Vector3<f64>, p: &ChannelParams, rand: 
     let mut saturated = false;
     for k in 0..3 {
         let x = ideal[k] + drift[k];
-        let (sigma, step) =
-            if x.abs() <= p.precise_range[k] { (p.noise[k], p.resolution[k]) } else { (p.backup_noise, p.backup_resolution) };
+        let (sigma, step) = if x.abs() <= p.precise_range[k] {
+            (p.noise[k], p.resolution[k])
+        } else {
+            (p.backup_noise, p.backup_resolution)
+        };
         let noisy = if sigma > 0.0 { x + sigma * rand.normal() } else { x };
         let quantised = if step > 0.0 { (noisy / step).round() * step } else { noisy };
         if quantised.abs() > p.range {

@@ -91,7 +91,10 @@ impl LidarParams {
     pub fn body_from_lidar(&self) -> Isometry3<f64> {
         let [w, x, y, z] = self.body_from_lidar_wxyz;
         let [px, py, pz] = self.lidar_in_body_m;
-        Isometry3::from_parts(Translation3::new(px, py, pz), UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)))
+        Isometry3::from_parts(
+            Translation3::new(px, py, pz),
+            UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+        )
     }
 
     /// The first value out of range, with its key under `sim.lidar`.
@@ -115,7 +118,10 @@ impl LidarParams {
         let q = self.body_from_lidar_wxyz;
         let norm = q.iter().map(|x| x * x).sum::<f64>().sqrt();
         if norm.is_nan() || norm <= 1e-6 || !self.lidar_in_body_m.iter().all(|x| x.is_finite()) {
-            return Err(Invalid::new("sim.lidar.body_from_lidar_wxyz", "must be a non-zero quaternion (and lidar_in_body_m finite)"));
+            return Err(Invalid::new(
+                "sim.lidar.body_from_lidar_wxyz",
+                "must be a non-zero quaternion (and lidar_in_body_m finite)",
+            ));
         }
         Ok(())
     }
@@ -171,7 +177,18 @@ impl LidarStream {
         let mut rand = Rand::new(seed, Stream::LidarNoise);
         let rev_rate_hz = params.rotation_hz * (1.0 + params.rotation_jitter * rand.normal());
         let body_from_lidar = params.body_from_lidar();
-        Self { motion, world, params, body_from_lidar, rand, base_stamp_ns, sample: 0, head_rad: 0.0, rev_rate_hz, seq: 0 }
+        Self {
+            motion,
+            world,
+            params,
+            body_from_lidar,
+            rand,
+            base_stamp_ns,
+            sample: 0,
+            head_rad: 0.0,
+            rev_rate_hz,
+            seq: 0,
+        }
     }
 
     fn sample_time_s(&self, sample: u64) -> f64 {
@@ -212,8 +229,8 @@ impl LidarStream {
                 return false;
             }
             let state = self.motion.state(t);
-            let world_from_lidar = nalgebra::Isometry3::from_parts(state.position_m.into(), state.world_from_body)
-                * self.body_from_lidar;
+            let world_from_lidar =
+                nalgebra::Isometry3::from_parts(state.position_m.into(), state.world_from_body) * self.body_from_lidar;
             let bearing = self.head_rad;
             let dir = world_from_lidar.rotation * Vector3::new(bearing.cos(), bearing.sin(), 0.0);
             let origin = Point3::from(world_from_lidar.translation.vector);

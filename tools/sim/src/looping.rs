@@ -153,7 +153,9 @@ mod tests {
         let deadline = clock::monotonic_ns() + 60_000_000;
         while clock::monotonic_ns() < deadline {
             let next = live.poll(&mut |s| got.push(*s));
-            std::thread::sleep(std::time::Duration::from_nanos(next.saturating_sub(clock::monotonic_ns()).min(5_000_000)));
+            std::thread::sleep(std::time::Duration::from_nanos(
+                next.saturating_sub(clock::monotonic_ns()).min(5_000_000),
+            ));
         }
         assert!(got.len() >= 10, "{} samples in 60 ms at 250 Hz", got.len());
         let start = looping.repetition_start_ns(got[0].stamp_ns);
@@ -188,6 +190,9 @@ impl LiveSimConfig {
     /// The looping scenario; an unknown scenario name is an error naming the known ones.
     pub fn looping(&self) -> Result<Looping, crate::scenario::UnknownScenario> {
         let name: crate::ScenarioName = self.scenario.parse()?;
-        Ok(Looping::new(Scenario::new(name), SimConfig { seed: self.seed, device: self.device, ..SimConfig::default() }))
+        Ok(Looping::new(
+            Scenario::new(name),
+            SimConfig { seed: self.seed, device: self.device, ..SimConfig::default() },
+        ))
     }
 }

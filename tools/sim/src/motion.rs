@@ -80,11 +80,7 @@ pub(crate) fn orientation_zyx(yaw: Jet, pitch: Jet, roll: Jet) -> (UnitQuaternio
     let (sp, cp) = pitch.v.sin_cos();
     let (sr, cr) = roll.v.sin_cos();
     // ω_body = Rxᵀ (Ryᵀ (0, 0, ψ') + (0, θ', 0)) + (φ', 0, 0).
-    let rate = Vector3::new(
-        roll.d1 - yaw.d1 * sp,
-        pitch.d1 * cr + yaw.d1 * cp * sr,
-        -pitch.d1 * sr + yaw.d1 * cp * cr,
-    );
+    let rate = Vector3::new(roll.d1 - yaw.d1 * sp, pitch.d1 * cr + yaw.d1 * cp * sr, -pitch.d1 * sr + yaw.d1 * cp * cr);
     (q, rate)
 }
 

@@ -51,7 +51,8 @@ pub fn write_truth_trajectory(sim: &Simulation, path: &Path) -> Result<(), Outpu
     for (stamp_ns, s) in sim.truth() {
         let p = s.position_m;
         let q = s.world_from_body.quaternion();
-        writeln!(out, "{},{},{},{},{},{},{},{}", seconds(stamp_ns), p.x, p.y, p.z, q.w, q.i, q.j, q.k).map_err(io(path))?;
+        writeln!(out, "{},{},{},{},{},{},{},{}", seconds(stamp_ns), p.x, p.y, p.z, q.w, q.i, q.j, q.k)
+            .map_err(io(path))?;
     }
     out.flush().map_err(io(path))
 }
@@ -91,8 +92,11 @@ pub struct RecordingCounts {
 /// logged when it became available (an IMU sample at its stamp, a scan at its last point).
 /// `path` must not exist.
 pub fn write_recording(sim: &Simulation, path: &Path) -> Result<RecordingCounts, OutputError> {
-    let fail = |e: kestrel_recorder::WriteError| OutputError::Recording { path: path.to_path_buf(), reason: e.to_string() };
-    let mut writer = RecordingWriter::new(path, WriterOptions { wall_clock_metadata: false, ..WriterOptions::default() }).map_err(fail)?;
+    let fail =
+        |e: kestrel_recorder::WriteError| OutputError::Recording { path: path.to_path_buf(), reason: e.to_string() };
+    let mut writer =
+        RecordingWriter::new(path, WriterOptions { wall_clock_metadata: false, ..WriterOptions::default() })
+            .map_err(fail)?;
     let mut counts = RecordingCounts::default();
     sim.run(|event| match event {
         SimEvent::Imu(s) => {

@@ -56,9 +56,18 @@ mod tests {
 
     #[test]
     fn streams_are_reproducible_and_distinct() {
-        let a: Vec<f64> = { let mut r = Rand::new(7, Stream::ImuNoise); (0..4).map(|_| r.normal()).collect() };
-        let b: Vec<f64> = { let mut r = Rand::new(7, Stream::ImuNoise); (0..4).map(|_| r.normal()).collect() };
-        let c: Vec<f64> = { let mut r = Rand::new(7, Stream::LidarNoise); (0..4).map(|_| r.normal()).collect() };
+        let a: Vec<f64> = {
+            let mut r = Rand::new(7, Stream::ImuNoise);
+            (0..4).map(|_| r.normal()).collect()
+        };
+        let b: Vec<f64> = {
+            let mut r = Rand::new(7, Stream::ImuNoise);
+            (0..4).map(|_| r.normal()).collect()
+        };
+        let c: Vec<f64> = {
+            let mut r = Rand::new(7, Stream::LidarNoise);
+            (0..4).map(|_| r.normal()).collect()
+        };
         assert_eq!(a, b);
         assert_ne!(a, c);
     }

@@ -133,7 +133,8 @@ impl WalkMotion {
         let mut s = 0.0;
         phases.push(Phase::Still { t0: t, t1: initial_still_s, s });
         t = initial_still_s;
-        let ends = stops.iter().map(|st| (st.at_m, st.duration_s)).chain(std::iter::once((path.length(), final_still_s)));
+        let ends =
+            stops.iter().map(|st| (st.at_m, st.duration_s)).chain(std::iter::once((path.length(), final_still_s)));
         for (s1, hold) in ends {
             let distance = s1 - s;
             if distance <= 1e-9 {
@@ -208,8 +209,10 @@ impl WalkMotion {
         let y = on_path.y + heading.cos() * sway;
         let z = osc(step, std::f64::consts::FRAC_PI_2, p.bob_m);
         let yaw = heading + osc(half, 0.7, p.wobble_yaw_rad) + osc(step.scale(1.5), 2.2, p.wobble_harmonic_rad);
-        let pitch = osc(step, 1.9, p.wobble_pitch_rad).offset(p.mount_pitch_rad) + osc(step.scale(2.0), 0.3, p.wobble_harmonic_rad);
-        let roll = osc(half, 2.6, p.wobble_roll_rad).offset(p.mount_roll_rad) + osc(step.scale(1.5), 1.1, p.wobble_harmonic_rad);
+        let pitch = osc(step, 1.9, p.wobble_pitch_rad).offset(p.mount_pitch_rad)
+            + osc(step.scale(2.0), 0.3, p.wobble_harmonic_rad);
+        let roll = osc(half, 2.6, p.wobble_roll_rad).offset(p.mount_roll_rad)
+            + osc(step.scale(1.5), 1.1, p.wobble_harmonic_rad);
         let (world_from_body, rate_body_rad_s) = orientation_zyx(yaw, pitch, roll);
         BodyState {
             t_s: t,
@@ -229,7 +232,8 @@ mod tests {
     use super::*;
 
     fn walk() -> WalkMotion {
-        let path = Path::rounded_polyline(&[Vector2::new(0.0, 0.0), Vector2::new(8.0, 0.0), Vector2::new(8.0, 6.0)], 1.0);
+        let path =
+            Path::rounded_polyline(&[Vector2::new(0.0, 0.0), Vector2::new(8.0, 0.0), Vector2::new(8.0, 6.0)], 1.0);
         let stops = [Stop { at_m: 4.0, duration_s: 3.0 }, Stop { at_m: 9.0, duration_s: 2.0 }];
         WalkMotion::new(path, WalkParams::default(), 2.0, &stops, 2.0)
     }

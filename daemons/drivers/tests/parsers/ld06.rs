@@ -1,7 +1,7 @@
+use kestrel_drivers::ArrivalClock;
 use kestrel_drivers::deframe::Examine;
 use kestrel_drivers::encode::{self, Corrupt};
 use kestrel_drivers::ld06::{self, Ld06Config, Ld06Decoder};
-use kestrel_drivers::ArrivalClock;
 use kestrel_types::LidarScan;
 
 use crate::vector;
@@ -49,7 +49,14 @@ fn revolutions_end_where_the_angle_wraps_and_faults_are_counted() {
     let mut c = Corrupt::new();
     let rev = encode::ld06_revolution(38, 0, |a| 1000.0 + a);
     let frame = encode::ld06_frame(3600, 100, &[(500, 10); 12], 1000, 5);
-    c.frame(&rev).frame(&rev).bad_checksum(&frame).garbage(20, 3, &[0x54]).frame(&rev).truncated(&frame, 30).frame(&rev).frame(&rev);
+    c.frame(&rev)
+        .frame(&rev)
+        .bad_checksum(&frame)
+        .garbage(20, 3, &[0x54])
+        .frame(&rev)
+        .truncated(&frame, 30)
+        .frame(&rev)
+        .frame(&rev);
     let (revs, d) = decode(&c.bytes, 11);
     let s = d.stats();
     assert_eq!(s.frames_ok, 5 * 38);

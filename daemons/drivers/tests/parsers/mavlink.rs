@@ -1,6 +1,6 @@
-use kestrel_drivers::encode::{self, Corrupt};
-use kestrel_drivers::mavlink_imu::{ImuMessage, MavlinkConfig, MavlinkImuDecoder, G0};
 use kestrel_drivers::ArrivalClock;
+use kestrel_drivers::encode::{self, Corrupt};
+use kestrel_drivers::mavlink_imu::{G0, ImuMessage, MavlinkConfig, MavlinkImuDecoder};
 use kestrel_types::{ImuFlags, ImuSample};
 use mavlink::dialects::ardupilotmega::{self as apm, MavMessage};
 
@@ -71,14 +71,22 @@ fn highres_imu_is_si_already() {
 
 #[test]
 fn scaled_and_raw_imu_use_milli_units() {
-    let (got, _) = decode(MavlinkConfig { message: ImuMessage::ScaledImu, ..Default::default() }, &encode::mavlink_v2(&scaled(1500), 3), 4);
+    let (got, _) = decode(
+        MavlinkConfig { message: ImuMessage::ScaledImu, ..Default::default() },
+        &encode::mavlink_v2(&scaled(1500), 3),
+        4,
+    );
     let s = got[0];
     assert!((s.accel_m_s2[2] + G0).abs() < 1e-9);
     assert!((s.gyro_rad_s[0] - 0.1).abs() < 1e-12);
     assert!((s.mag_ut[0] - 25.0).abs() < 1e-9);
     assert!((s.temperature_c - 25.0).abs() < 1e-12);
     assert_eq!(s.device_stamp_ns, 1_500_000_000);
-    let (got, _) = decode(MavlinkConfig { message: ImuMessage::RawImu, ..Default::default() }, &encode::mavlink_v2(&raw(10), 3), 4);
+    let (got, _) = decode(
+        MavlinkConfig { message: ImuMessage::RawImu, ..Default::default() },
+        &encode::mavlink_v2(&raw(10), 3),
+        4,
+    );
     assert!((got[0].accel_m_s2[2] + G0).abs() < 1e-9);
     assert!((got[0].gyro_rad_s[0] - 0.02).abs() < 1e-12);
 }

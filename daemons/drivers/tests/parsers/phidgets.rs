@@ -1,5 +1,5 @@
 use kestrel_drivers::encode;
-use kestrel_drivers::phidgets::{Firmware, PhidgetsDecoder, ReportError, G0};
+use kestrel_drivers::phidgets::{Firmware, G0, PhidgetsDecoder, ReportError};
 use kestrel_types::{ImuFlags, ImuSample};
 
 fn decode(d: &mut PhidgetsDecoder, report: &[u8], t_ns: u64) -> (Result<usize, ReportError>, Vec<ImuSample>) {

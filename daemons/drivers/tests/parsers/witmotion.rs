@@ -1,6 +1,6 @@
+use kestrel_drivers::ArrivalClock;
 use kestrel_drivers::encode::{self, Corrupt};
 use kestrel_drivers::witmotion::{self, WitmotionConfig, WitmotionDecoder};
-use kestrel_drivers::ArrivalClock;
 use kestrel_types::{ImuFlags, ImuSample};
 
 fn decode(bytes: &[u8], chunk: usize) -> (Vec<ImuSample>, WitmotionDecoder) {
@@ -44,6 +44,7 @@ fn unpaired_frames_are_handed_out_alone_and_faults_counted() {
     let s = d.stats();
     assert_eq!(s.frames_other, 1);
     assert_eq!(s.checksum_errors, 2, "{s:?}");
-    let kinds: Vec<(bool, bool)> = got.iter().map(|s| (s.has(ImuFlags::ACCEL_VALID), s.has(ImuFlags::GYRO_VALID))).collect();
+    let kinds: Vec<(bool, bool)> =
+        got.iter().map(|s| (s.has(ImuFlags::ACCEL_VALID), s.has(ImuFlags::GYRO_VALID))).collect();
     assert_eq!(kinds, vec![(true, true), (true, false), (false, true), (true, false), (true, true)]);
 }

@@ -55,13 +55,16 @@ fn sdk_zero_packet_checksum_is_0x54ab() {
 
 #[test]
 fn tmini_pro_packets_with_intensity_bytes_pass_their_checksums() {
-    for (name, len, lsn) in [("tier4_tminipro_checksum_pkt1.hex", 127, 39), ("tier4_tminipro_checksum_pkt2.hex", 130, 40)] {
+    for (name, len, lsn) in
+        [("tier4_tminipro_checksum_pkt1.hex", 127, 39), ("tier4_tminipro_checksum_pkt2.hex", 130, 40)]
+    {
         let p = vector(name);
         assert_eq!(p.len(), len);
         assert_eq!(ydlidar::examine(&p, SampleFormat::IntensityDistance), Examine::Frame(len), "{name}");
         // Read as 2-byte samples the length is wrong: the checksum cannot pass.
         assert_ne!(ydlidar::examine(&p, SampleFormat::Distance), Examine::Frame(len));
-        let config = YdlidarConfig { format: SampleFormat::IntensityDistance, angle_correction: false, ..Default::default() };
+        let config =
+            YdlidarConfig { format: SampleFormat::IntensityDistance, angle_correction: false, ..Default::default() };
         let (revs, d) = decode(config, &p, 7);
         assert_eq!(d.stats().frames_ok, 1, "{name}");
         assert_eq!(d.stats().checksum_errors, 0);
@@ -71,7 +74,8 @@ fn tmini_pro_packets_with_intensity_bytes_pass_their_checksums() {
     }
     // pkt1 sample 0: intensity 0x79, word 0x05B6 → 0x05B6 >> 2 = 365 mm, at FSA 81.77°.
     let p = vector("tier4_tminipro_checksum_pkt1.hex");
-    let config = YdlidarConfig { format: SampleFormat::IntensityDistance, angle_correction: false, ..Default::default() };
+    let config =
+        YdlidarConfig { format: SampleFormat::IntensityDistance, angle_correction: false, ..Default::default() };
     let (revs, _) = decode(config, &p, 200);
     let r = &revs[0];
     assert_eq!(r.intensity[0], 0x79);

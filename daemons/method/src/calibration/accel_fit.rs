@@ -5,7 +5,7 @@
 use nalgebra::{DVector, Matrix3, Vector3};
 
 use super::lm::{self, LmOptions};
-use super::model::{accel_misalignment, AccelCalibration};
+use super::model::{AccelCalibration, accel_misalignment};
 
 /// Initial guess from the data: per axis, the largest and smallest static mean are `+g` and
 /// `−g`, so scale = 2g / (max − min) and bias = (max + min) / 2. An axis that never pointed
@@ -70,7 +70,8 @@ pub fn fit(samples: &[Vector3<f64>], guess: &AccelCalibration, gravity: f64) -> 
         LmOptions::default(),
     );
     let p = &result.params;
-    let calibration = AccelCalibration { misalignment: [p[0], p[1], p[2]], scale: [p[3], p[4], p[5]], bias: [p[6], p[7], p[8]] };
+    let calibration =
+        AccelCalibration { misalignment: [p[0], p[1], p[2]], scale: [p[3], p[4], p[5]], bias: [p[6], p[7], p[8]] };
     let rms_m_s2 = (2.0 * result.cost / samples.len().max(1) as f64).sqrt();
     AccelFit { calibration, rms_m_s2 }
 }

@@ -5,7 +5,7 @@
 use nalgebra::{DVector, Matrix3, Quaternion, UnitQuaternion, Vector3};
 
 use super::lm::{self, LmOptions};
-use super::model::{gyro_misalignment, GyroCalibration};
+use super::model::{GyroCalibration, gyro_misalignment};
 
 /// One motion between two static intervals: gravity directions before and after (unit,
 /// body frame, from the calibrated accelerometer) and the gyro samples in between.

@@ -113,8 +113,13 @@ fn damped_diag(a: &DMatrix<f64>, h: &DVector<f64>) -> DVector<f64> {
 }
 
 /// Central-difference Jacobian.
-fn jacobian<F>(x: &DVector<f64>, typical: &DVector<f64>, residuals: &mut F, jac: &mut DMatrix<f64>, scratch: &mut DVector<f64>)
-where
+fn jacobian<F>(
+    x: &DVector<f64>,
+    typical: &DVector<f64>,
+    residuals: &mut F,
+    jac: &mut DMatrix<f64>,
+    scratch: &mut DVector<f64>,
+) where
     F: FnMut(&DVector<f64>, &mut DVector<f64>),
 {
     let mut xp = x.clone();

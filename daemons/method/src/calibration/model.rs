@@ -195,7 +195,11 @@ mod tests {
 
     fn sample() -> Calibration {
         Calibration {
-            accel: AccelCalibration { misalignment: [0.01, -0.02, 1e-20], scale: [1.0, 0.99, 1.01], bias: [0.1, -0.2, 0.3] },
+            accel: AccelCalibration {
+                misalignment: [0.01, -0.02, 1e-20],
+                scale: [1.0, 0.99, 1.01],
+                bias: [0.1, -0.2, 0.3],
+            },
             gyro: GyroCalibration {
                 misalignment: [0.001, 0.002, 0.003, -0.004, 0.005, -0.006],
                 scale: [1.1, 0.9, 1.0],

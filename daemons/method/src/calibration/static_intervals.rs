@@ -138,7 +138,8 @@ mod tests {
 
     #[test]
     fn counts_distinct_directions() {
-        let dirs = [Vector3::z(), Vector3::z(), Vector3::x(), Vector3::new(0.999, 0.01, 0.0).normalize(), -Vector3::z()];
+        let dirs =
+            [Vector3::z(), Vector3::z(), Vector3::x(), Vector3::new(0.999, 0.01, 0.0).normalize(), -Vector3::z()];
         assert_eq!(distinct_directions(&dirs, 10f64.to_radians()), 3);
     }
 }

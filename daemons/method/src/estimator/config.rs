@@ -148,7 +148,8 @@ mod tests {
         assert_eq!(err, ConfigError::Invalid { key: "standstill.lidar.threshold".into(), reason: "must be in [0, 1)" });
         let err = EstimatorConfig::from_toml("gravity_m_s2 = -1.0\n").expect_err("range");
         assert!(err.to_string().contains("`gravity_m_s2`"), "{err}");
-        let c = EstimatorConfig::from_toml("[standstill]\nmode = \"both\"\n[filter]\ngain_scaling = \"per_sample\"\n").expect("ok");
+        let c = EstimatorConfig::from_toml("[standstill]\nmode = \"both\"\n[filter]\ngain_scaling = \"per_sample\"\n")
+            .expect("ok");
         assert_eq!(c.standstill.mode, crate::standstill::StandstillMode::Both);
     }
 }

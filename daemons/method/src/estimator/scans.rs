@@ -1,7 +1,7 @@
 //! The scans of the current motion phase, held until the trajectory under them is final,
 //! then projected into the world point by point at each point's own time.
 
-use kestrel_types::{Frame, LidarScan, PointChunkHeader, WorldPoint, LIDAR_SCAN_CAPACITY};
+use kestrel_types::{Frame, LIDAR_SCAN_CAPACITY, LidarScan, PointChunkHeader, WorldPoint};
 use nalgebra::Isometry3;
 
 use super::config::ScanBufferConfig;
@@ -75,13 +75,18 @@ impl ScanBuffer {
 
     /// Holds the returns of `scan`, dropping the oldest scans when full. Allocation-free.
     pub fn push(&mut self, scan: &LidarScan) {
-        let returns = scan.returns().filter(|r| r.2.is_finite() && r.2 >= self.min_range_m && r.2 <= self.max_range_m).count();
-        while !self.scans.is_empty() && (self.scans.len() == self.scans.capacity() || self.points.len() + returns > self.points.capacity()) {
+        let returns =
+            scan.returns().filter(|r| r.2.is_finite() && r.2 >= self.min_range_m && r.2 <= self.max_range_m).count();
+        while !self.scans.is_empty()
+            && (self.scans.len() == self.scans.capacity() || self.points.len() + returns > self.points.capacity())
+        {
             self.drop_oldest();
         }
         let first = self.points.len();
         for (dt, angle_rad, range_m, intensity) in scan.returns() {
-            if !(range_m.is_finite() && range_m >= self.min_range_m && range_m <= self.max_range_m) || self.points.len() == self.points.capacity() {
+            if !(range_m.is_finite() && range_m >= self.min_range_m && range_m <= self.max_range_m)
+                || self.points.len() == self.points.capacity()
+            {
                 continue;
             }
             self.points.push(PendingPoint { t_ns: scan.stamp_ns + u64::from(dt), angle_rad, range_m, intensity });
@@ -128,7 +133,10 @@ impl ScanBuffer {
                 };
                 let in_lidar = projection::point_in_lidar(f64::from(p.angle_rad), f64::from(p.range_m));
                 let w = projection::point_in_world(&world_from_body, body_from_lidar, &in_lidar);
-                self.chunk.push(WorldPoint { position_m: [w.x as f32, w.y as f32, w.z as f32], intensity: f32::from(p.intensity) });
+                self.chunk.push(WorldPoint {
+                    position_m: [w.x as f32, w.y as f32, w.z as f32],
+                    intensity: f32::from(p.intensity),
+                });
                 lo = lo.min(p.t_ns);
                 hi = hi.max(p.t_ns);
             }

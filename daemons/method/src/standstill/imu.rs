@@ -100,7 +100,14 @@ pub struct ImuStandstill {
 impl ImuStandstill {
     /// A detector with nothing seen yet.
     pub fn new(config: ImuStandstillConfig, gravity_m_s2: f64) -> Self {
-        Self { ring: vec![Entry::default(); config.window_capacity], head: 0, len: 0, still: false, gravity_m_s2, config }
+        Self {
+            ring: vec![Entry::default(); config.window_capacity],
+            head: 0,
+            len: 0,
+            still: false,
+            gravity_m_s2,
+            config,
+        }
     }
 
     /// The current decision.
@@ -165,7 +172,10 @@ mod tests {
 
     #[test]
     fn still_once_a_full_window_is_quiet_and_moving_at_the_first_jolt() {
-        let mut d = ImuStandstill::new(ImuStandstillConfig { pre_motion_margin_s: 0.0, ..ImuStandstillConfig::default() }, 9.81);
+        let mut d = ImuStandstill::new(
+            ImuStandstillConfig { pre_motion_margin_s: 0.0, ..ImuStandstillConfig::default() },
+            9.81,
+        );
         let g = Vector3::new(0.0, 0.0, 9.81);
         let dt = 2_500_000u64; // 400 Hz
         let mut first_still = None;

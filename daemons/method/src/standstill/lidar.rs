@@ -201,8 +201,20 @@ mod tests {
             let a = i as f32 * std::f32::consts::TAU / 720.0;
             // A 10 × 6 m room seen from a point that moves diagonally by `shift_m`.
             let (c, sn) = (a.cos(), a.sin());
-            let rx = if c > 0.0 { (5.0 - shift_m) / c } else if c < 0.0 { (-5.0 - shift_m) / c } else { f32::INFINITY };
-            let ry = if sn > 0.0 { (3.0 - shift_m) / sn } else if sn < 0.0 { (-3.0 - shift_m) / sn } else { f32::INFINITY };
+            let rx = if c > 0.0 {
+                (5.0 - shift_m) / c
+            } else if c < 0.0 {
+                (-5.0 - shift_m) / c
+            } else {
+                f32::INFINITY
+            };
+            let ry = if sn > 0.0 {
+                (3.0 - shift_m) / sn
+            } else if sn < 0.0 {
+                (-3.0 - shift_m) / sn
+            } else {
+                f32::INFINITY
+            };
             let r = if i % 50 == 7 { 0.0 } else { rx.min(ry) };
             s.push(i * 100_000_000 / 720, a, r, 0);
         }

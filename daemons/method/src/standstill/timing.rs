@@ -52,7 +52,14 @@ pub struct TimingConfig {
 
 impl Default for TimingConfig {
     fn default() -> Self {
-        Self { refine: true, reference_s: 0.2, lookback_s: 1.0, noise_factor: 6.0, min_accel_m_s2: 0.05, min_gyro_rad_s: 0.02 }
+        Self {
+            refine: true,
+            reference_s: 0.2,
+            lookback_s: 1.0,
+            noise_factor: 6.0,
+            min_accel_m_s2: 0.05,
+            min_gyro_rad_s: 0.02,
+        }
     }
 }
 
@@ -103,7 +110,8 @@ impl Reference {
     }
 
     fn departs(&self, s: &TrajectorySample) -> bool {
-        (s.accel_body_m_s2 - self.accel).norm() > self.accel_limit || (s.gyro_body_rad_s - self.gyro).norm() > self.gyro_limit
+        (s.accel_body_m_s2 - self.accel).norm() > self.accel_limit
+            || (s.gyro_body_rad_s - self.gyro).norm() > self.gyro_limit
     }
 }
 

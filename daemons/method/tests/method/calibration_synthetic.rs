@@ -3,7 +3,7 @@
 //! generated from known misalignment, scale and bias, in SI units and in raw counts.
 
 use kestrel_method::calibration::{
-    accel_misalignment, calibrate, gyro_misalignment, CalibrationError, CalibrationInput, CalibrationSettings,
+    CalibrationError, CalibrationInput, CalibrationSettings, accel_misalignment, calibrate, gyro_misalignment,
 };
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
@@ -96,7 +96,13 @@ pub struct Sequence {
 
 /// Still for `init_s`, then each orientation held `hold_s` and reached by a smooth turn of
 /// `turn_s` about a body-fixed axis; noise in SI units before conversion to raw.
-pub fn sequence(truth: &Truth, poses: &[UnitQuaternion<f64>], init_s: f64, accel_sigma: f64, gyro_sigma: f64) -> Sequence {
+pub fn sequence(
+    truth: &Truth,
+    poses: &[UnitQuaternion<f64>],
+    init_s: f64,
+    accel_sigma: f64,
+    gyro_sigma: f64,
+) -> Sequence {
     let (hold_s, turn_s) = (3.0, 2.0);
     let dt = 1.0 / RATE_HZ;
     let accel_raw_from_true = truth.accel_tk().try_inverse().expect("invertible");
@@ -133,14 +139,24 @@ pub fn sequence(truth: &Truth, poses: &[UnitQuaternion<f64>], init_s: f64, accel
     out
 }
 
-fn run(seq: &Sequence, settings: &CalibrationSettings) -> Result<kestrel_method::calibration::CalibrationReport, CalibrationError> {
-    calibrate(CalibrationInput { accel_t_s: &seq.t_s, accel: &seq.accel, gyro_t_s: &seq.t_s, gyro: &seq.gyro }, settings)
+fn run(
+    seq: &Sequence,
+    settings: &CalibrationSettings,
+) -> Result<kestrel_method::calibration::CalibrationReport, CalibrationError> {
+    calibrate(
+        CalibrationInput { accel_t_s: &seq.t_s, accel: &seq.accel, gyro_t_s: &seq.t_s, gyro: &seq.gyro },
+        settings,
+    )
 }
 
 fn assert_recovered(truth: &Truth, report: &kestrel_method::calibration::CalibrationReport, tol: f64) {
     let c = &report.calibration;
     for i in 0..3 {
-        assert!((c.accel.misalignment[i] - truth.accel_misalignment[i]).abs() < tol, "accel misalignment {i}: {:?}", c.accel.misalignment);
+        assert!(
+            (c.accel.misalignment[i] - truth.accel_misalignment[i]).abs() < tol,
+            "accel misalignment {i}: {:?}",
+            c.accel.misalignment
+        );
         assert!((c.accel.scale[i] / truth.accel_scale[i] - 1.0).abs() < tol, "accel scale {i}: {:?}", c.accel.scale);
         // Bias in output units (m/s²), relative to g.
         let bias_error = (c.accel.bias[i] - truth.accel_bias[i]) * truth.accel_scale[i];
@@ -150,7 +166,11 @@ fn assert_recovered(truth: &Truth, report: &kestrel_method::calibration::Calibra
         assert!(gyro_bias_error.abs() < tol, "gyro bias {i}: {:?}", c.gyro.bias);
     }
     for i in 0..6 {
-        assert!((c.gyro.misalignment[i] - truth.gyro_misalignment[i]).abs() < tol, "gyro misalignment {i}: {:?}", c.gyro.misalignment);
+        assert!(
+            (c.gyro.misalignment[i] - truth.gyro_misalignment[i]).abs() < tol,
+            "gyro misalignment {i}: {:?}",
+            c.gyro.misalignment
+        );
     }
 }
 
@@ -178,7 +198,8 @@ fn recovers_a_known_imu_in_si_units_to_1e_4() {
 fn recovers_a_known_imu_from_raw_counts_to_1e_4() {
     let truth = counts_truth();
     let seq = sequence(&truth, &orientations(30), 30.0, 0.002, 0.0002);
-    let settings = CalibrationSettings { gyro_scale_guess: (1000.0f64).to_radians() / 32768.0, ..CalibrationSettings::default() };
+    let settings =
+        CalibrationSettings { gyro_scale_guess: (1000.0f64).to_radians() / 32768.0, ..CalibrationSettings::default() };
     let report = run(&seq, &settings).expect("calibrates");
     assert_recovered(&truth, &report, 1e-4);
     // And the TOML carries it.
@@ -195,7 +216,11 @@ fn gives_paper_like_figures_for_a_noisy_low_cost_imu() {
     let report = run(&seq, &CalibrationSettings::default()).expect("calibrates");
     eprintln!(
         "paper-like: |a| {:.3} ± {:.3} -> {:.3} ± {:.3} m/s² over {} static intervals (paper: 9.846 ± 0.509 -> 9.808 ± 0.017)",
-        report.accel_norm_before[0], report.accel_norm_before[1], report.accel_norm_after[0], report.accel_norm_after[1], report.static_intervals
+        report.accel_norm_before[0],
+        report.accel_norm_before[1],
+        report.accel_norm_after[0],
+        report.accel_norm_after[1],
+        report.static_intervals
     );
     assert!(report.accel_norm_before[1] > 0.1);
     assert!((report.accel_norm_after[0] - G).abs() < 0.01);

@@ -66,7 +66,6 @@ pub fn demo_scans() -> Vec<Box<LidarScan>> {
         .collect()
 }
 
-
 /// The real demo scans with a synthetic 400 Hz IMU on the same clock: at rest while the
 /// scans are (0–30, 334–359), accelerating back and forth along x in between, with a little
 /// deterministic noise. For pipeline tests that need both sensors.

@@ -36,7 +36,8 @@ fn lidar_mode_corrects_between_real_standstills_and_places_every_scan() {
     let n_imu = imu.len();
     let stop_ns = scans[332].stamp_ns + scans[332].duration_ns;
     let moved_from_ns = scans[31].stamp_ns;
-    let mut estimator = Estimator::new(EstimatorConfig::default(), &Calibration::identity()).expect("defaults are valid");
+    let mut estimator =
+        Estimator::new(EstimatorConfig::default(), &Calibration::identity()).expect("defaults are valid");
     let mut sink = Collect::default();
     let mut live = Vec::new();
     replay(&mut estimator, imu, scans.iter(), &mut sink, |l, _| live.push(*l), |e| panic!("{e}"));
@@ -54,7 +55,11 @@ fn lidar_mode_corrects_between_real_standstills_and_places_every_scan() {
     let stop = &sink.events[2];
     let imu_stop_ns = scans[333].stamp_ns + scans[333].duration_ns;
     assert!(stop.event_time_ns.abs_diff(stop_ns) < 300_000_000, "stopped at {} vs {}", stop.event_time_ns, stop_ns);
-    assert!(stop.event_time_ns.abs_diff(imu_stop_ns) < 10_000_000, "IMU stopped at {imu_stop_ns}, dated {}", stop.event_time_ns);
+    assert!(
+        stop.event_time_ns.abs_diff(imu_stop_ns) < 10_000_000,
+        "IMU stopped at {imu_stop_ns}, dated {}",
+        stop.event_time_ns
+    );
     assert!(stop.stamp_ns > stop.event_time_ns + 800_000_000, "decided a window later");
     assert!(stop.phase_samples > 10_000, "k = {}", stop.phase_samples);
 
@@ -83,7 +88,10 @@ fn both_mode_stops_only_where_the_lidar_agrees() {
     let mut sink = Collect::default();
     replay(&mut estimator, imu, scans.iter(), &mut sink, |_, _| {}, |e| panic!("{e}"));
     let kinds: Vec<_> = sink.events.iter().filter_map(|e| e.event_kind()).collect();
-    assert_eq!(kinds, [MotionEventKind::StandstillBegan, MotionEventKind::StandstillEnded, MotionEventKind::StandstillBegan]);
+    assert_eq!(
+        kinds,
+        [MotionEventKind::StandstillBegan, MotionEventKind::StandstillEnded, MotionEventKind::StandstillBegan]
+    );
     assert!(sink.events.iter().all(|e| e.source == kestrel_types::StandstillSource::Both as u32));
     let moved = sink.events[1].event_time_ns;
     assert!(moved.abs_diff(scans[31].stamp_ns) < 500_000_000);

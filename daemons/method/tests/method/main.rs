@@ -4,7 +4,7 @@
 mod data;
 
 mod calibration_synthetic;
+mod estimator_pipeline;
+mod scan_standstill;
 mod valenti_ros;
 mod xio_drift;
-mod scan_standstill;
-mod estimator_pipeline;

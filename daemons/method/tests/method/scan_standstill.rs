@@ -1,8 +1,8 @@
 //! The LiDAR standstill detector (eq. 8–9) on real scans: a Hokuyo-class laser at rest for
 //! scans 0–30 and 334–359, moving in between (CCNY scan_tools demo bag).
 
-use kestrel_method::standstill::{LidarStandstill, LidarStandstillConfig};
 use crate::data::demo_scans;
+use kestrel_method::standstill::{LidarStandstill, LidarStandstillConfig};
 
 #[test]
 fn real_scans_are_still_at_both_ends_and_moving_between() {
@@ -25,7 +25,10 @@ fn real_scans_are_still_at_both_ends_and_moving_between() {
     assert!(onset <= 36, "motion seen only at scan {onset}: {}", show(28..40));
     let false_stills: Vec<usize> = (onset..334).filter(|&k| still[k]).collect();
     assert!(false_stills.is_empty(), "standstill reported while moving at scans {false_stills:?}");
-    eprintln!("motion seen from scan {onset}; max m while moving {:.2}", m[onset..334].iter().cloned().fold(0.0, f64::max));
+    eprintln!(
+        "motion seen from scan {onset}; max m while moving {:.2}",
+        m[onset..334].iter().cloned().fold(0.0, f64::max)
+    );
 
     // The stop time at the end is the end of the oldest revolution of the full window,
     // not the scan that filled it.

@@ -55,7 +55,14 @@ pub fn run(config: EstimatorConfig) -> Outcome {
     let mut estimator = Estimator::new(config, &Calibration::identity()).expect("valid config");
     let mut sink = Collect::default();
     let mut raw = Vec::new();
-    replay(&mut estimator, samples, std::iter::empty::<Box<LidarScan>>(), &mut sink, |_, r| raw.push(*r), |e| panic!("{e}"));
+    replay(
+        &mut estimator,
+        samples,
+        std::iter::empty::<Box<LidarScan>>(),
+        &mut sink,
+        |_, r| raw.push(*r),
+        |e| panic!("{e}"),
+    );
     let p = |pose: &Pose| Vector3::from(pose.position_m);
     let start = p(&sink.corrected[0]);
     let corrected_end_m = (p(sink.corrected.last().expect("poses")) - start).norm();

@@ -11,7 +11,10 @@ fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
 
 #[test]
 fn calibration_on_static_poses_recovers_the_true_calibration() {
-    let sim = Simulation::new(Scenario::new(ScenarioName::StaticPoses), SimConfig { seed: 3, device: 1, ..SimConfig::default() });
+    let sim = Simulation::new(
+        Scenario::new(ScenarioName::StaticPoses),
+        SimConfig { seed: 3, device: 1, ..SimConfig::default() },
+    );
     let samples: Vec<_> = sim.imu().collect();
     let t: Vec<f64> = samples.iter().map(|s| s.stamp_ns as f64 * 1e-9).collect();
     let accel: Vec<Vector3<f64>> = samples.iter().map(|s| Vector3::from(s.accel_m_s2)).collect();

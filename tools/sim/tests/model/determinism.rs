@@ -2,7 +2,6 @@
 
 use std::path::{Path, PathBuf};
 
-
 use kestrel_sim::output;
 use kestrel_sim::{Scenario, ScenarioName, SimConfig, Simulation};
 
@@ -29,9 +28,14 @@ fn the_same_seed_gives_the_same_bytes() {
     run(&c, 8);
     for f in ["truth_trajectory.csv", "truth_cloud.ply", "truth_calibration.toml"] {
         assert_eq!(std::fs::read(a.join(f)).expect("a"), std::fs::read(b.join(f)).expect("b"), "{f}");
-        assert_eq!(std::fs::read(a.join(f)).expect("a"), std::fs::read(c.join(f)).expect("c"), "{f} does not depend on the seed");
+        assert_eq!(
+            std::fs::read(a.join(f)).expect("a"),
+            std::fs::read(c.join(f)).expect("c"),
+            "{f} does not depend on the seed"
+        );
     }
-    let (ra, rb) = (std::fs::read(a.join("recording.mcap")).expect("a"), std::fs::read(b.join("recording.mcap")).expect("b"));
+    let (ra, rb) =
+        (std::fs::read(a.join("recording.mcap")).expect("a"), std::fs::read(b.join("recording.mcap")).expect("b"));
     let rc = std::fs::read(c.join("recording.mcap")).expect("c");
     // The simulator writes no wall-clock time into its recordings: byte for byte the same.
     assert!(ra == rb, "recordings of the same seed differ");

@@ -86,7 +86,11 @@ fn run(sim: &Simulation, calibration: &Calibration, config: EstimatorConfig) -> 
         .map(|e| onsets.iter().map(|o| (t(e.event_time_ns) - o).abs()).fold(f64::INFINITY, f64::min))
         .fold(0.0, f64::max);
     Outcome {
-        max_tilt_deg: sink.corrected.iter().map(|p| tilt_deg(&orientation(p), &truth(p).world_from_body)).fold(0.0, f64::max),
+        max_tilt_deg: sink
+            .corrected
+            .iter()
+            .map(|p| tilt_deg(&orientation(p), &truth(p).world_from_body))
+            .fold(0.0, f64::max),
         end_drift_m: error(last),
         ate_m: (sink.corrected.iter().map(|p| error(p).powi(2)).sum::<f64>() / n).sqrt(),
         raw_end_drift_m: (truth_from_estimate * raw_end - truth(last).position_m).norm(),

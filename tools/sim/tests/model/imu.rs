@@ -87,8 +87,12 @@ fn at_rest_the_imu_reads_gravity_through_its_errors_plus_its_biases() {
     let model = device.calibration().model();
     let params = &sim.config().imu;
     for [a, b] in sim.scenario().motion.still_intervals() {
-        let held: Vec<_> = samples.iter().filter(|s| (s.stamp_ns as f64 - 1e9) * 1e-9 > a && (s.stamp_ns as f64 - 1e9) * 1e-9 < b).collect();
-        let up_in_body = sim.scenario().motion.state(0.5 * (a + b)).world_from_body.inverse() * Vector3::new(0.0, 0.0, STANDARD_GRAVITY_M_S2);
+        let held: Vec<_> = samples
+            .iter()
+            .filter(|s| (s.stamp_ns as f64 - 1e9) * 1e-9 > a && (s.stamp_ns as f64 - 1e9) * 1e-9 < b)
+            .collect();
+        let up_in_body = sim.scenario().motion.state(0.5 * (a + b)).world_from_body.inverse()
+            * Vector3::new(0.0, 0.0, STANDARD_GRAVITY_M_S2);
         let expected = device.raw_accel(&up_in_body);
         for k in 0..3 {
             let (m, sd) = mean_std(&held.iter().map(|s| s.accel_m_s2[k]).collect::<Vec<_>>());
@@ -101,7 +105,8 @@ fn at_rest_the_imu_reads_gravity_through_its_errors_plus_its_biases() {
             assert!((sdg / params.gyro.noise[k] - 1.0).abs() < 0.15, "gyro axis {k}: σ {sdg}");
         }
         // Through the true calibration the reading is gravity, whatever the orientation.
-        let mean: Vector3<f64> = held.iter().map(|s| Vector3::from(s.accel_m_s2)).sum::<Vector3<f64>>() / held.len() as f64;
+        let mean: Vector3<f64> =
+            held.iter().map(|s| Vector3::from(s.accel_m_s2)).sum::<Vector3<f64>>() / held.len() as f64;
         assert!((model.accel(&mean).norm() - STANDARD_GRAVITY_M_S2).abs() < 2e-3);
     }
 }
@@ -118,7 +123,8 @@ fn the_uncalibrated_device_misreads_gravity_as_the_paper_s_did() {
         .still_intervals()
         .iter()
         .map(|[a, b]| {
-            let up = sim.scenario().motion.state(0.5 * (a + b)).world_from_body.inverse() * Vector3::new(0.0, 0.0, STANDARD_GRAVITY_M_S2);
+            let up = sim.scenario().motion.state(0.5 * (a + b)).world_from_body.inverse()
+                * Vector3::new(0.0, 0.0, STANDARD_GRAVITY_M_S2);
             device.raw_accel(&up).norm()
         })
         .collect();

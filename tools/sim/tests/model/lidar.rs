@@ -67,7 +67,11 @@ fn in_the_calibration_room_the_ranges_are_the_room_s() {
     let near = |target: f64| {
         (0..scan.len())
             .min_by(|&a, &b| {
-                let d = |i: usize| (f64::from(scan.angle_rad[i]) - target).rem_euclid(std::f64::consts::TAU).min((target - f64::from(scan.angle_rad[i])).rem_euclid(std::f64::consts::TAU));
+                let d = |i: usize| {
+                    (f64::from(scan.angle_rad[i]) - target)
+                        .rem_euclid(std::f64::consts::TAU)
+                        .min((target - f64::from(scan.angle_rad[i])).rem_euclid(std::f64::consts::TAU))
+                };
                 d(a).total_cmp(&d(b))
             })
             .map(|i| (f64::from(scan.angle_rad[i]), f64::from(scan.range_m[i])))
@@ -125,7 +129,11 @@ fn range_noise_grows_with_the_square_of_the_range() {
     // 400 revolutions: the still start and the first held poses, where the table is close.
     let d = differences(&sim, 400);
     for (lo, hi) in [(0.2, 1.5), (2.0, 3.5)] {
-        let band: Vec<f64> = d.iter().filter(|x| x.2 >= lo && x.2 < hi).map(|x| x.0 / (x2.range_noise_m + x2.range_noise_per_m2 * x.2 * x.2)).collect();
+        let band: Vec<f64> = d
+            .iter()
+            .filter(|x| x.2 >= lo && x.2 < hi)
+            .map(|x| x.0 / (x2.range_noise_m + x2.range_noise_per_m2 * x.2 * x.2))
+            .collect();
         let n = band.len() as f64;
         let rms = (band.iter().map(|e| e * e).sum::<f64>() / n).sqrt();
         assert!(n > 500.0 && (rms - 1.0).abs() < 0.1, "{lo}–{hi} m: normalised σ {rms} over {n}");
