@@ -1,4 +1,4 @@
-use iceoryx2::prelude::ZeroCopySend;
+use crate::payload::ZeroCopySend;
 
 use crate::assert_layout;
 
@@ -85,6 +85,8 @@ pub struct Health {
     pub source: [u8; HEALTH_SOURCE_LEN],
 }
 assert_layout!(Health, size = 128, align = 8);
+crate::layout!(Health { stamp_ns, seq, frames_ok, checksum_errors, resyncs, reconnects, dropped, state, reserved, source as "char" });
+crate::payload::copy_sample!(Health);
 
 impl Health {
     /// A report for `source` in state `Starting`, all counters zero.

@@ -1,4 +1,4 @@
-use iceoryx2::prelude::ZeroCopySend;
+use crate::payload::ZeroCopySend;
 
 use crate::assert_layout;
 
@@ -44,6 +44,18 @@ pub struct ImuSample {
     pub reserved: u32,
 }
 assert_layout!(ImuSample, size = 112, align = 8);
+crate::layout!(ImuSample {
+    stamp_ns,
+    device_stamp_ns,
+    seq,
+    gyro_rad_s,
+    accel_m_s2,
+    mag_ut,
+    temperature_c,
+    flags,
+    reserved
+});
+crate::payload::copy_sample!(ImuSample);
 
 /// The bits of [`ImuSample::flags`].
 pub struct ImuFlags;
@@ -115,7 +127,7 @@ mod tests {
 
     #[test]
     fn type_name_is_versioned() {
-        use iceoryx2::prelude::ZeroCopySend;
+        use crate::payload::ZeroCopySend;
         // SAFETY: type_name only returns a static string.
         assert_eq!(unsafe { ImuSample::type_name() }, "kestrel.ImuSample.v1");
     }

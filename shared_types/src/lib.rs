@@ -16,30 +16,41 @@
 //! - the world frame is z-up: gravity is `[0, 0, -g]` in it;
 //! - SI units, and the unit is in each field's name (`accel_m_s2`, `range_m`).
 //!
-//! This crate does no I/O and knows nothing of the bus; `kestrel-runtime` moves these types.
+//! The topics are one table ([`topics`](crate::topics)): each topic's path, payload type
+//! and settings class, as typed constants ([`IMU_RAW`], [`POINTS`], …) that the bus opens
+//! ports with, so a wrong type on a topic does not compile.
+//!
+//! This crate does no I/O and knows nothing of the bus (it links only iceoryx2's two small
+//! crates for the `ZeroCopySend` derive); `kestrel-runtime` moves these types.
 
 pub mod clock;
 mod health;
 mod imu;
 mod lidar;
 mod motion;
+pub mod payload;
 mod points;
 mod pose;
 mod requests;
 mod stamped;
-mod topics;
+pub mod topics;
 
 pub use health::{HEALTH_SOURCE_LEN, Health, HealthState};
 pub use imu::{ImuFlags, ImuSample};
 pub use lidar::{LIDAR_SCAN_CAPACITY, LidarScan};
 pub use motion::{MotionEvent, MotionEventKind, StandstillSource};
+pub use payload::{ChunkElement, ChunkHeader, Field, Packing, Payload, SamplePayload, ZeroCopySend};
 pub use points::{Frame, PointChunkHeader, WorldPoint};
 pub use pose::{MotionState, Pose, PoseChunkHeader};
 pub use requests::{
     MAP_SAVE_MESSAGE_LEN, MAP_SAVE_PATH_LEN, MapSaveRequest, MapSaveResponse, RequestService, request_service_name,
 };
 pub use stamped::Stamped;
-pub use topics::{DEFAULT_PREFIX, Topic, TopicKind, service_name};
+pub use topics::{
+    Chunk, ChunkRef, ChunkTopic, DEFAULT_PREFIX, IMU_HEALTH, IMU_RAW, LIDAR_HEALTH, LIDAR_SCAN, MAP, MOTION, POINTS,
+    POSE_CORRECTED, POSE_LIVE, Sample, SampleRef, SampleTopic, SampleVisitor, ServiceClass, Topic, TopicKind,
+    TopicVisitor, service_name,
+};
 
 /// Compile-time layout check: the size and alignment that foreign mirrors must reproduce.
 macro_rules! assert_layout {

@@ -1,6 +1,6 @@
 use core::mem::MaybeUninit;
 
-use iceoryx2::prelude::ZeroCopySend;
+use crate::payload::ZeroCopySend;
 
 use crate::assert_layout;
 
@@ -56,6 +56,52 @@ pub struct LidarScan {
     pub intensity: [u16; LIDAR_SCAN_CAPACITY],
 }
 assert_layout!(LidarScan, size = 57_384, align = 8);
+crate::layout!(LidarScan { stamp_ns, device_stamp_ns, seq, duration_ns, point_count, flags, time_offset_ns, angle_rad, range_m, intensity }
+packing: crate::Packing {
+    header_len: core::mem::offset_of!(LidarScan, time_offset_ns),
+    count_offset: core::mem::offset_of!(LidarScan, point_count),
+    capacity: LIDAR_SCAN_CAPACITY,
+    // time_offset_ns, angle_rad, range_m, intensity.
+    arrays: <LidarScan as crate::Payload>::FIELDS.split_at(6).1,
+});
+
+impl crate::SamplePayload for LidarScan {
+    type Owned = Box<LidarScan>;
+
+    fn to_owned_sample(&self) -> Box<LidarScan> {
+        let mut scan = LidarScan::boxed();
+        scan.copy_from(self);
+        scan
+    }
+
+    fn zeroed() -> Box<LidarScan> {
+        LidarScan::boxed()
+    }
+
+    fn write_into<'a>(&self, slot: &'a mut MaybeUninit<Self>) -> &'a mut Self {
+        let scan = LidarScan::init_in(slot);
+        scan.copy_from(self);
+        scan
+    }
+}
+
+/// Header and the first `point_count` points equal (floats bit for bit); the unused tail
+/// is not part of a scan.
+impl PartialEq for LidarScan {
+    fn eq(&self, other: &Self) -> bool {
+        let n = self.len();
+        self.stamp_ns == other.stamp_ns
+            && self.device_stamp_ns == other.device_stamp_ns
+            && self.seq == other.seq
+            && self.duration_ns == other.duration_ns
+            && self.point_count == other.point_count
+            && self.flags == other.flags
+            && self.time_offset_ns[..n] == other.time_offset_ns[..n]
+            && self.angle_rad[..n].iter().map(|x| x.to_bits()).eq(other.angle_rad[..n].iter().map(|x| x.to_bits()))
+            && self.range_m[..n].iter().map(|x| x.to_bits()).eq(other.range_m[..n].iter().map(|x| x.to_bits()))
+            && self.intensity[..n] == other.intensity[..n]
+    }
+}
 
 impl LidarScan {
     /// `intensity` holds the sensor's return strength.

@@ -1,4 +1,4 @@
-use iceoryx2::prelude::ZeroCopySend;
+use crate::payload::ZeroCopySend;
 
 use crate::assert_layout;
 
@@ -109,6 +109,19 @@ pub struct MotionEvent {
     pub reserved: u64,
 }
 assert_layout!(MotionEvent, size = 80, align = 8);
+crate::layout!(MotionEvent {
+    stamp_ns,
+    seq,
+    event_time_ns,
+    phase_start_ns,
+    velocity_removed_m_s,
+    kind,
+    source,
+    correction_epoch,
+    phase_samples,
+    reserved
+});
+crate::payload::copy_sample!(MotionEvent);
 
 impl MotionEvent {
     /// The kind, `None` for an unknown value.

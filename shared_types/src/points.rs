@@ -1,4 +1,4 @@
-use iceoryx2::prelude::ZeroCopySend;
+use crate::payload::ZeroCopySend;
 
 use crate::assert_layout;
 
@@ -40,6 +40,8 @@ pub struct WorldPoint {
     pub intensity: f32,
 }
 assert_layout!(WorldPoint, size = 16, align = 4);
+crate::layout!(WorldPoint { position_m, intensity });
+impl crate::ChunkElement for WorldPoint {}
 
 /// User header of a point chunk: a slice of [`WorldPoint`] follows as the payload.
 ///
@@ -80,6 +82,22 @@ pub struct PointChunkHeader {
     pub reserved: u32,
 }
 assert_layout!(PointChunkHeader, size = 48, align = 8);
+crate::layout!(PointChunkHeader {
+    seq,
+    first_stamp_ns,
+    last_stamp_ns,
+    scan_seq,
+    frame,
+    point_count,
+    correction_epoch,
+    reserved
+});
+
+impl crate::ChunkHeader for PointChunkHeader {
+    fn element_count(&self) -> u32 {
+        self.point_count
+    }
+}
 
 #[cfg(test)]
 mod tests {

@@ -1,4 +1,4 @@
-use iceoryx2::prelude::ZeroCopySend;
+use crate::payload::ZeroCopySend;
 
 use crate::assert_layout;
 
@@ -80,6 +80,19 @@ pub struct Pose {
     pub correction_epoch: u32,
 }
 assert_layout!(Pose, size = 120, align = 8);
+crate::layout!(Pose {
+    stamp_ns,
+    seq,
+    imu_seq,
+    world_from_body,
+    position_m,
+    velocity_m_s,
+    source_stamp_ns,
+    motion_state,
+    correction_epoch
+});
+crate::payload::copy_sample!(Pose);
+impl crate::ChunkElement for Pose {}
 
 impl Pose {
     /// The motion state, `None` when the field holds an unknown value.
@@ -122,6 +135,21 @@ pub struct PoseChunkHeader {
     pub chunk_count: u32,
 }
 assert_layout!(PoseChunkHeader, size = 40, align = 8);
+crate::layout!(PoseChunkHeader {
+    seq,
+    first_stamp_ns,
+    last_stamp_ns,
+    pose_count,
+    correction_epoch,
+    chunk_index,
+    chunk_count
+});
+
+impl crate::ChunkHeader for PoseChunkHeader {
+    fn element_count(&self) -> u32 {
+        self.pose_count
+    }
+}
 
 #[cfg(test)]
 mod tests {

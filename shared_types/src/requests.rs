@@ -1,6 +1,6 @@
 //! Request-response services: commands a tool sends to a daemon and waits for an answer.
 
-use iceoryx2::prelude::ZeroCopySend;
+use crate::payload::ZeroCopySend;
 
 use crate::assert_layout;
 

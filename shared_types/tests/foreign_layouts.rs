@@ -16,83 +16,38 @@ macro_rules! fields {
     };
 }
 
+/// Size, alignment and every field's offset of a payload, from its one field table; a type
+/// already in `out` is not added twice.
+fn payload<T: Payload>(out: &mut Vec<(String, usize)>) {
+    let c = format!("kestrel_{}", T::versioned_name().trim_start_matches("kestrel.").trim_end_matches(".v1"));
+    if out.iter().any(|(k, _)| *k == format!("{c}.size")) {
+        return;
+    }
+    out.push((format!("{c}.size"), size_of::<T>()));
+    out.push((format!("{c}.align"), align_of::<T>()));
+    for f in T::FIELDS {
+        out.push((format!("{c}.{}", f.name), f.offset));
+    }
+}
+
+/// Every payload type the topic table names, then the request-response payloads.
 fn rust_layout() -> Vec<(String, usize)> {
+    struct Layouts<'a>(&'a mut Vec<(String, usize)>);
+    impl TopicVisitor for Layouts<'_> {
+        type Output = ();
+        fn sample<T: SamplePayload>(self, _: SampleTopic<T>) {
+            payload::<T>(self.0);
+        }
+        fn chunk<H: ChunkHeader, E: ChunkElement>(self, _: ChunkTopic<H, E>) {
+            payload::<H>(self.0);
+            payload::<E>(self.0);
+        }
+    }
     let mut v = Vec::new();
-    fields!(
-        v,
-        ImuSample,
-        "kestrel_ImuSample",
-        [stamp_ns, device_stamp_ns, seq, gyro_rad_s, accel_m_s2, mag_ut, temperature_c, flags, reserved]
-    );
-    fields!(
-        v,
-        LidarScan,
-        "kestrel_LidarScan",
-        [
-            stamp_ns,
-            device_stamp_ns,
-            seq,
-            duration_ns,
-            point_count,
-            flags,
-            time_offset_ns,
-            angle_rad,
-            range_m,
-            intensity
-        ]
-    );
-    fields!(
-        v,
-        Pose,
-        "kestrel_Pose",
-        [
-            stamp_ns,
-            seq,
-            imu_seq,
-            world_from_body,
-            position_m,
-            velocity_m_s,
-            source_stamp_ns,
-            motion_state,
-            correction_epoch
-        ]
-    );
-    fields!(
-        v,
-        PoseChunkHeader,
-        "kestrel_PoseChunkHeader",
-        [seq, first_stamp_ns, last_stamp_ns, pose_count, correction_epoch, chunk_index, chunk_count]
-    );
-    fields!(
-        v,
-        MotionEvent,
-        "kestrel_MotionEvent",
-        [
-            stamp_ns,
-            seq,
-            event_time_ns,
-            phase_start_ns,
-            velocity_removed_m_s,
-            kind,
-            source,
-            correction_epoch,
-            phase_samples,
-            reserved
-        ]
-    );
-    fields!(v, WorldPoint, "kestrel_WorldPoint", [position_m, intensity]);
-    fields!(
-        v,
-        PointChunkHeader,
-        "kestrel_PointChunkHeader",
-        [seq, first_stamp_ns, last_stamp_ns, scan_seq, frame, point_count, correction_epoch, reserved]
-    );
-    fields!(
-        v,
-        Health,
-        "kestrel_Health",
-        [stamp_ns, seq, frames_ok, checksum_errors, resyncs, reconnects, dropped, state, reserved, source]
-    );
+    for t in Topic::ALL {
+        t.visit(Layouts(&mut v));
+    }
+    // The request-response payloads are no topic's.
     fields!(v, MapSaveRequest, "kestrel_MapSaveRequest", [path]);
     fields!(v, MapSaveResponse, "kestrel_MapSaveResponse", [ok, reserved, points, message]);
     v
@@ -181,28 +136,23 @@ for key in sys.argv[2:]:
 }
 
 #[test]
-fn python_type_names_match_rust() {
-    use iceoryx2::prelude::ZeroCopySend;
+fn python_type_names_and_topics_match_rust() {
     let python_dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/python");
     let script = "import sys; sys.path.insert(0, sys.argv[1]); import kestrel.types as t\n\
-for n in ['ImuSample','LidarScan','Pose','PoseChunkHeader','MotionEvent','WorldPoint','PointChunkHeader','Health','MapSaveRequest','MapSaveResponse']: print(getattr(t, n).type_name())";
+for path, (payload, header) in t.TOPICS.items(): print(path, payload.type_name(), header.type_name() if header else '-')\n\
+for n in ['MapSaveRequest','MapSaveResponse']: print(getattr(t, n).type_name())";
     let out = Command::new("python3").arg("-c").arg(script).arg(&python_dir).output().expect("python3");
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let mut rust: Vec<String> = Topic::ALL
+        .iter()
+        .map(|t| format!("{} {} {}", t.path(), t.payload_type_name(), t.header_type_name().unwrap_or("-")))
+        .collect();
     // SAFETY: type_name only returns a static string.
-    let rust = unsafe {
-        [
-            ImuSample::type_name(),
-            LidarScan::type_name(),
-            Pose::type_name(),
-            PoseChunkHeader::type_name(),
-            MotionEvent::type_name(),
-            WorldPoint::type_name(),
-            PointChunkHeader::type_name(),
-            Health::type_name(),
-            MapSaveRequest::type_name(),
-            MapSaveResponse::type_name(),
-        ]
-    };
+    rust.extend(unsafe { [MapSaveRequest::type_name(), MapSaveResponse::type_name()] }.map(String::from));
     let printed = String::from_utf8_lossy(&out.stdout);
-    assert_eq!(printed.lines().collect::<Vec<_>>(), rust);
+    assert_eq!(
+        printed.lines().collect::<Vec<_>>(),
+        rust,
+        "tools/python/kestrel/types.py TOPICS follows the topic table"
+    );
 }

@@ -16,7 +16,7 @@ use kestrel_drivers::witmotion;
 use kestrel_drivers::ydlidar::{self, SampleFormat};
 use kestrel_runtime::{Bus, Subscriber};
 use kestrel_tests::*;
-use kestrel_types::{Health, HealthState, ImuFlags, ImuSample, LidarScan, Topic};
+use kestrel_types::{Health, HealthState, ImuFlags, LidarScan};
 
 /// A pseudo-terminal pair: the test writes the master, the daemon opens the slave by path.
 struct Pty {
@@ -129,8 +129,8 @@ fn ydlidar_revolutions_through_a_pty_arrive_whole_with_faults_counted() {
     let prefix = unique_prefix("ydlidar_pty");
     let config = bus_config(&dir, &prefix, "[health]\nperiod_ms = 100\n");
     let bus = Bus::new(&format!("test-ydlidar-{}", std::process::id()), &prefix).expect("bus");
-    let scans = bus.subscriber::<LidarScan>(Topic::LidarScan).expect("scan subscriber");
-    let health = bus.subscriber::<Health>(Topic::LidarHealth).expect("health subscriber");
+    let scans = bus.subscriber(kestrel_types::LIDAR_SCAN).expect("scan subscriber");
+    let health = bus.subscriber(kestrel_types::LIDAR_HEALTH).expect("health subscriber");
     let mut pty = openpty();
     let lidar = daemon("kestrel-lidar", &config, "ydlidar", &pty.path);
     health_where(&health, &lidar, Duration::from_secs(20), "with the port open", |h| {
@@ -208,8 +208,8 @@ fn the_lidar_daemon_survives_its_port_vanishing_and_reconnects_when_it_returns()
     let prefix = unique_prefix("vanish");
     let config = bus_config(&dir, &prefix, "[health]\nperiod_ms = 100\n");
     let bus = Bus::new(&format!("test-vanish-{}", std::process::id()), &prefix).expect("bus");
-    let scans = bus.subscriber::<LidarScan>(Topic::LidarScan).expect("scan subscriber");
-    let health = bus.subscriber::<Health>(Topic::LidarHealth).expect("health subscriber");
+    let scans = bus.subscriber(kestrel_types::LIDAR_SCAN).expect("scan subscriber");
+    let health = bus.subscriber(kestrel_types::LIDAR_HEALTH).expect("health subscriber");
     // The daemon opens a stable name, as /dev/serial/by-id links are, that points at
     // whichever pty is the device now.
     let link = dir.join("ttyLIDAR");
@@ -289,8 +289,8 @@ fn witmotion_samples_through_a_pty_arrive_paired_in_si_units_with_faults_counted
     let prefix = unique_prefix("witmotion_pty");
     let config = bus_config(&dir, &prefix, "[health]\nperiod_ms = 100\n");
     let bus = Bus::new(&format!("test-witmotion-{}", std::process::id()), &prefix).expect("bus");
-    let samples = bus.subscriber::<ImuSample>(Topic::ImuRaw).expect("imu subscriber");
-    let health = bus.subscriber::<Health>(Topic::ImuHealth).expect("health subscriber");
+    let samples = bus.subscriber(kestrel_types::IMU_RAW).expect("imu subscriber");
+    let health = bus.subscriber(kestrel_types::IMU_HEALTH).expect("health subscriber");
     let mut pty = openpty();
     let imu = daemon("kestrel-imu", &config, "witmotion", &pty.path);
     health_where(&health, &imu, Duration::from_secs(20), "with the port open", |h| {
@@ -360,8 +360,8 @@ fn ld06_revolutions_through_a_pty_end_at_the_angle_wrap() {
     let prefix = unique_prefix("ld06_pty");
     let config = bus_config(&dir, &prefix, "[health]\nperiod_ms = 100\n");
     let bus = Bus::new(&format!("test-ld06-{}", std::process::id()), &prefix).expect("bus");
-    let scans = bus.subscriber::<LidarScan>(Topic::LidarScan).expect("scan subscriber");
-    let health = bus.subscriber::<Health>(Topic::LidarHealth).expect("health subscriber");
+    let scans = bus.subscriber(kestrel_types::LIDAR_SCAN).expect("scan subscriber");
+    let health = bus.subscriber(kestrel_types::LIDAR_HEALTH).expect("health subscriber");
     let mut pty = openpty();
     let lidar = daemon("kestrel-lidar", &config, "ld06", &pty.path);
     health_where(&health, &lidar, Duration::from_secs(20), "with the port open", |h| {
@@ -410,8 +410,8 @@ fn mavlink_highres_imu_through_a_pty_among_other_messages() {
     let prefix = unique_prefix("mavlink_pty");
     let config = bus_config(&dir, &prefix, "[health]\nperiod_ms = 100\n");
     let bus = Bus::new(&format!("test-mavlink-{}", std::process::id()), &prefix).expect("bus");
-    let samples = bus.subscriber::<ImuSample>(Topic::ImuRaw).expect("imu subscriber");
-    let health = bus.subscriber::<Health>(Topic::ImuHealth).expect("health subscriber");
+    let samples = bus.subscriber(kestrel_types::IMU_RAW).expect("imu subscriber");
+    let health = bus.subscriber(kestrel_types::IMU_HEALTH).expect("health subscriber");
     let mut pty = openpty();
     let imu = daemon("kestrel-imu", &config, "mavlink", &pty.path);
     health_where(&health, &imu, Duration::from_secs(20), "with the port open", |h| {
@@ -465,7 +465,7 @@ fn a_missing_phidgets_board_is_reported_disconnected_and_the_daemon_keeps_runnin
     let prefix = unique_prefix("phidgets_absent");
     let config = bus_config(&dir, &prefix, "[health]\nperiod_ms = 100\n");
     let bus = Bus::new(&format!("test-phidgets-{}", std::process::id()), &prefix).expect("bus");
-    let health = bus.subscriber::<Health>(Topic::ImuHealth).expect("health subscriber");
+    let health = bus.subscriber(kestrel_types::IMU_HEALTH).expect("health subscriber");
     // No Spatial 1044 is attached to a test machine: the daemon must wait for one.
     let mut imu = daemon("kestrel-imu", &config, "phidgets", Path::new("/dev/null"));
     let h = health_where(&health, &imu, Duration::from_secs(20), "disconnected", |h| {

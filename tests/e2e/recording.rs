@@ -213,16 +213,16 @@ fn the_python_readers_decode_imu_scan_pose_and_cloud_with_the_written_values() {
     let file = dir.join("values.mcap");
     let mut w = RecordingWriter::new(&file, WriterOptions::default()).expect("create");
     let imu = ImuSample::new(4_000_000_123, 7, [0.125, -0.5, 2.0], [1.5, -9.75, 0.25]);
-    w.write_imu(&imu).expect("imu");
+    w.write_sample(kestrel_types::IMU_RAW, &imu).expect("imu");
     let mut scan = LidarScan::boxed();
     scan.seq = 3;
     scan.stamp_ns = 4_100_000_000;
     scan.push(0, 0.0, 2.0, 10);
     scan.push(1_000, std::f32::consts::FRAC_PI_2, 0.0, 0);
     scan.push(2_000, std::f32::consts::PI, 1.5, 30);
-    w.write_scan(&scan).expect("scan");
+    w.write_sample(kestrel_types::LIDAR_SCAN, &scan).expect("scan");
     let p = pose(3);
-    w.write_pose(&p).expect("pose");
+    w.write_sample(kestrel_types::POSE_LIVE, &p).expect("pose");
     let points = [
         WorldPoint { position_m: [1.0, 2.0, 3.0], intensity: 4.0 },
         WorldPoint { position_m: [-1.5, 0.5, 8.25], intensity: 0.0 },
@@ -237,7 +237,7 @@ fn the_python_readers_decode_imu_scan_pose_and_cloud_with_the_written_values() {
         correction_epoch: 1,
         reserved: 0,
     };
-    w.write_points(Topic::Points, &header, &points).expect("points");
+    w.write_chunk(kestrel_types::POINTS, &header, &points).expect("points");
     w.finish().expect("finish");
 
     let decoded = python_json_lines(&["decode"], &file);
@@ -473,7 +473,11 @@ fn damaged_copies(dir: &Path) -> Vec<(String, PathBuf)> {
     let mut w =
         RecordingWriter::new(&good, WriterOptions { chunk_bytes: 16 * 1024, ..Default::default() }).expect("create");
     for i in 0..3000u64 {
-        w.write_imu(&ImuSample::new(1_000_000_000 + i * 1_000_000, i, [0.0; 3], [0.0, 0.0, 9.81])).expect("imu");
+        w.write_sample(
+            kestrel_types::IMU_RAW,
+            &ImuSample::new(1_000_000_000 + i * 1_000_000, i, [0.0; 3], [0.0, 0.0, 9.81]),
+        )
+        .expect("imu");
         if i % 100 == 0 {
             let mut scan = LidarScan::boxed();
             scan.seq = i / 100;
@@ -481,7 +485,7 @@ fn damaged_copies(dir: &Path) -> Vec<(String, PathBuf)> {
             for k in 0..400 {
                 scan.push(k * 100, k as f32 * 0.0157, 3.0, 1);
             }
-            w.write_scan(&scan).expect("scan");
+            w.write_sample(kestrel_types::LIDAR_SCAN, &scan).expect("scan");
         }
     }
     w.finish().expect("finish");

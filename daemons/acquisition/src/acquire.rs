@@ -1,43 +1,33 @@
 //! The acquisition loop both daemons run.
 
-use std::fmt::Debug;
 use std::time::{Duration, Instant};
 
-use iceoryx2::prelude::ZeroCopySend;
 use kestrel_drivers::link::{HealthEvent, HealthTracker};
 use kestrel_runtime::daemon::{BodyResult, Context, DaemonConfig};
-use kestrel_runtime::{BusError, Delivery, Publisher, shutdown};
-use kestrel_types::{Health, ImuSample, LidarScan, Stamped, Topic, clock};
+use kestrel_runtime::{Delivery, shutdown};
+use kestrel_types::{Health, ImuSample, LidarScan, SamplePayload, SampleTopic, clock};
 
 use crate::Source;
 
-/// A sample kind the loop publishes, with how it goes into shared memory.
-pub trait Acquired: Debug + ZeroCopySend + Stamped + 'static {
+/// A sample kind the loop publishes.
+pub trait Acquired: SamplePayload {
     /// What one sample is called in logs ("samples", "revolutions").
     const UNIT: &'static str;
-    /// Publishes `sample` with `seq`.
-    fn publish(publisher: &Publisher<Self>, sample: &Self, seq: u64) -> Result<usize, BusError>
-    where
-        Self: Sized;
+    /// Sets the sequence number the publishing process gives it.
+    fn set_seq(&mut self, seq: u64);
 }
 
 impl Acquired for ImuSample {
     const UNIT: &'static str = "samples";
-    fn publish(publisher: &Publisher<Self>, sample: &Self, seq: u64) -> Result<usize, BusError> {
-        publisher.publish(ImuSample { seq, ..*sample })
+    fn set_seq(&mut self, seq: u64) {
+        self.seq = seq;
     }
 }
 
 impl Acquired for LidarScan {
     const UNIT: &'static str = "revolutions";
-    fn publish(publisher: &Publisher<Self>, scan: &Self, seq: u64) -> Result<usize, BusError> {
-        // 57 KB: written straight into shared memory, never through the stack.
-        publisher.publish_in_place(|slot| {
-            let out = LidarScan::init_in(slot);
-            out.copy_from(scan);
-            out.seq = seq;
-            out
-        })
+    fn set_seq(&mut self, seq: u64) {
+        self.seq = seq;
     }
 }
 
@@ -65,13 +55,13 @@ fn log_event(source: &str, event: Option<HealthEvent>) {
 pub fn acquire<T: Acquired, C: DaemonConfig>(
     ctx: &mut Context<C>,
     source: &mut dyn Source<T>,
-    data: Topic,
-    health: Topic,
+    data: SampleTopic<T>,
+    health: SampleTopic<Health>,
     health_period: Duration,
 ) -> BodyResult {
     ctx.bus.claim(data)?;
-    let samples = ctx.bus.publisher::<T>(data, Delivery::Lossy)?;
-    let health_out = ctx.bus.publisher::<Health>(health, Delivery::Lossy)?;
+    let samples = ctx.bus.publisher(data, Delivery::Lossy)?;
+    let health_out = ctx.bus.publisher(health, Delivery::Lossy)?;
     let mut tracker = HealthTracker::new(source.name());
     let mut next_health = Instant::now() + health_period;
     tracing::info!(source = source.name(), service = samples.service(), "acquiring");
@@ -83,7 +73,13 @@ pub fn acquire<T: Acquired, C: DaemonConfig>(
             if publish_error.is_some() {
                 return;
             }
-            match T::publish(&samples, sample, seq) {
+            // Written straight into shared memory (a scan is 57 KB), never through the stack.
+            let published = samples.publish_in_place(|slot| {
+                let out = sample.write_into(slot);
+                out.set_seq(seq);
+                out
+            });
+            match published {
                 Ok(_) => seq += 1,
                 Err(e) => publish_error = Some(e),
             }
@@ -98,7 +94,7 @@ pub fn acquire<T: Acquired, C: DaemonConfig>(
             let (report, event) =
                 tracker.report(clock::monotonic_ns(), status.link, &status.stats, status.reconnects, samples.dropped());
             log_event(source.name(), event);
-            health_out.publish(report)?;
+            health_out.publish(&report)?;
             ctx.systemd.status(&format!("{seq} {}, state {:?}", T::UNIT, report.health_state()));
         }
     }

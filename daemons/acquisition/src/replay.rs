@@ -6,37 +6,23 @@ use std::time::Duration;
 use kestrel_drivers::ParseStats;
 use kestrel_drivers::link::LinkState;
 pub use kestrel_recorder::player::ReplayConfig;
-use kestrel_recorder::{Next, Player, Sample};
-use kestrel_types::{ImuSample, LidarScan, Topic};
+use kestrel_recorder::{Next, Player};
+use kestrel_types::{IMU_RAW, ImuSample, LIDAR_SCAN, LidarScan, SamplePayload, SampleTopic};
 
 use crate::{Source, SourceStatus};
 
 /// Which recorded samples a source of `Self` plays.
-pub trait Replayed {
+pub trait Replayed: SamplePayload {
     /// The topic played.
-    const TOPIC: Topic;
-    /// The sample, when `sample` is one of ours.
-    fn from_sample(sample: &Sample) -> Option<&Self>;
+    const TOPIC: SampleTopic<Self>;
 }
 
 impl Replayed for ImuSample {
-    const TOPIC: Topic = Topic::ImuRaw;
-    fn from_sample(sample: &Sample) -> Option<&Self> {
-        match sample {
-            Sample::Imu(s) => Some(s),
-            _ => None,
-        }
-    }
+    const TOPIC: SampleTopic<Self> = IMU_RAW;
 }
 
 impl Replayed for LidarScan {
-    const TOPIC: Topic = Topic::LidarScan;
-    fn from_sample(sample: &Sample) -> Option<&Self> {
-        match sample {
-            Sample::Scan(s) => Some(s),
-            _ => None,
-        }
-    }
+    const TOPIC: SampleTopic<Self> = LIDAR_SCAN;
 }
 
 /// A recording played at its recorded pace.
@@ -51,7 +37,7 @@ impl ReplaySource {
     /// the source stays idle (the daemon keeps running and says so in its health).
     pub fn new<T: Replayed>(config: &ReplayConfig) -> Self {
         let name = format!("replay:{}", config.file.display());
-        let player = match Player::open(&config.file, T::TOPIC, config.rate) {
+        let player = match Player::open(&config.file, T::TOPIC.topic(), config.rate) {
             Ok(p) => Some(p),
             Err(e) => {
                 tracing::error!("cannot replay: {e}");
@@ -70,7 +56,7 @@ impl<T: Replayed> Source<T> for ReplaySource {
         };
         let mut n = 0;
         let next = player.poll(&mut |s| {
-            if let Some(sample) = T::from_sample(s) {
+            if let Some(sample) = T::TOPIC.get(s.as_ref()) {
                 out(sample);
                 n += 1;
             }

@@ -118,8 +118,8 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
     };
     let mut estimator = Estimator::new(config.estimator.clone(), &calibration)?;
     let bus = &ctx.bus;
-    let imu = bus.subscriber::<ImuSample>(Topic::ImuRaw)?;
-    let scans = bus.subscriber::<LidarScan>(Topic::LidarScan)?;
+    let imu = bus.subscriber(kestrel_types::IMU_RAW)?;
+    let scans = bus.subscriber(kestrel_types::LIDAR_SCAN)?;
     let mut outputs = Outputs::new(bus, config.outputs.delivery())?;
     let mut queue = ScanQueue::new(config.outputs.scan_queue);
 

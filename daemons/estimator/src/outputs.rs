@@ -10,8 +10,8 @@ use kestrel_types::{MotionEvent, PointChunkHeader, Pose, PoseChunkHeader, Topic,
 pub struct Outputs {
     live: Publisher<Pose>,
     motion: Publisher<MotionEvent>,
-    corrected: ChunkPublisher<Pose, PoseChunkHeader>,
-    points: ChunkPublisher<WorldPoint, PointChunkHeader>,
+    corrected: ChunkPublisher<PoseChunkHeader, Pose>,
+    points: ChunkPublisher<PointChunkHeader, WorldPoint>,
     pending: Vec<Pose>,
     live_seq: u64,
     motion_seq: u64,
@@ -27,10 +27,10 @@ impl Outputs {
             bus.claim(topic)?;
         }
         Ok(Self {
-            live: bus.publisher(Topic::PoseLive, delivery)?,
-            motion: bus.publisher(Topic::Motion, delivery)?,
-            corrected: bus.chunk_publisher(Topic::PoseCorrected, delivery)?,
-            points: bus.chunk_publisher(Topic::Points, delivery)?,
+            live: bus.publisher(kestrel_types::POSE_LIVE, delivery)?,
+            motion: bus.publisher(kestrel_types::MOTION, delivery)?,
+            corrected: bus.chunk_publisher(kestrel_types::POSE_CORRECTED, delivery)?,
+            points: bus.chunk_publisher(kestrel_types::POINTS, delivery)?,
             // A whole phase buffer could arrive at once; room for a few chunks suffices,
             // full chunks are published as soon as they are complete.
             pending: Vec::with_capacity(4 * POSE_CHUNK),
@@ -49,7 +49,7 @@ impl Outputs {
         pose.seq = self.live_seq;
         self.live_seq += 1;
         pose.source_stamp_ns = clock::monotonic_ns();
-        self.live.publish(pose)?;
+        self.live.publish(&pose)?;
         self.take_error()
     }
 
@@ -85,7 +85,7 @@ impl Outputs {
                 chunk_count: count as u32,
             };
             self.corrected_seq += 1;
-            self.corrected.publish(header, chunk)?;
+            self.corrected.publish(&header, chunk)?;
             published = end;
         }
         self.pending.drain(..published);
@@ -109,7 +109,7 @@ impl EstimatorSink for Outputs {
     fn motion(&mut self, event: &MotionEvent) {
         let event = MotionEvent { seq: self.motion_seq, ..*event };
         self.motion_seq += 1;
-        if let Err(e) = self.motion.publish(event) {
+        if let Err(e) = self.motion.publish(&event) {
             self.error.get_or_insert(e);
         }
     }
@@ -126,7 +126,7 @@ impl EstimatorSink for Outputs {
     fn points(&mut self, header: &PointChunkHeader, points: &[WorldPoint]) {
         let header = PointChunkHeader { seq: self.points_seq, ..*header };
         self.points_seq += 1;
-        if let Err(e) = self.points.publish(header, points) {
+        if let Err(e) = self.points.publish(&header, points) {
             self.error.get_or_insert(e);
         }
     }

@@ -25,7 +25,6 @@ pub use source::open_source;
 use std::time::Duration;
 
 use kestrel_runtime::daemon::{BodyResult, Context};
-use kestrel_types::Topic;
 
 /// The daemon body: applies the command line, opens the source and runs the acquisition
 /// loop until SIGINT/SIGTERM.
@@ -33,5 +32,5 @@ pub fn run(ctx: &mut Context<LidarConfig>, cli: Cli) -> BodyResult {
     cli.apply(&mut ctx.config);
     let mut source = open_source(&ctx.config)?;
     let period = Duration::from_millis(ctx.config.health.period_ms);
-    kestrel_acquisition::acquire(ctx, source.as_mut(), Topic::LidarScan, Topic::LidarHealth, period)
+    kestrel_acquisition::acquire(ctx, source.as_mut(), kestrel_types::LIDAR_SCAN, kestrel_types::LIDAR_HEALTH, period)
 }

@@ -104,9 +104,9 @@ fn add(map: &mut VoxelMap, epoch: &mut u32, header: &PointChunkHeader, chunk: &[
 pub fn run(ctx: &mut Context<MapperConfig>) -> Result<(), BoxError> {
     let cfg = ctx.config.mapper.clone();
     let bus = &ctx.bus;
-    let points = bus.chunk_subscriber::<WorldPoint, PointChunkHeader>(Topic::Points)?;
+    let points = bus.chunk_subscriber(kestrel_types::POINTS)?;
     bus.claim(Topic::Map)?;
-    let updates = bus.chunk_publisher::<WorldPoint, PointChunkHeader>(Topic::Map, Delivery::Lossy)?;
+    let updates = bus.chunk_publisher(kestrel_types::MAP, Delivery::Lossy)?;
     let server = RequestServer::<MapSaveRequest, MapSaveResponse>::new(bus, RequestService::MapSave)?;
     let mut map = VoxelMap::new(cfg.voxel_m, cfg.max_voxels);
     let mut scratch = Vec::with_capacity(cfg.update_chunk);
@@ -122,7 +122,7 @@ pub fn run(ctx: &mut Context<MapperConfig>) -> Result<(), BoxError> {
     receive::run::<BoxError>(&sources, ctx.config.bus.wait, tick, |wake| {
         match wake {
             Wake::Data => {
-                points.drain(|header, chunk| add(&mut map, &mut epoch, header, chunk))?;
+                points.drain(|c| add(&mut map, &mut epoch, c.header, c.elements))?;
             }
             Wake::PublisherDied => tracing::warn!("a publisher of points died"),
             Wake::Tick => {
@@ -144,7 +144,7 @@ pub fn run(ctx: &mut Context<MapperConfig>) -> Result<(), BoxError> {
                             reserved: 0,
                         };
                         update_seq += 1;
-                        if let Err(e) = updates.publish(header, chunk) {
+                        if let Err(e) = updates.publish(&header, chunk) {
                             publish_error.get_or_insert(e);
                         }
                     });
@@ -158,7 +158,7 @@ pub fn run(ctx: &mut Context<MapperConfig>) -> Result<(), BoxError> {
     })?;
 
     // Points already delivered when the stop came belong in the map.
-    points.drain(|header, chunk| add(&mut map, &mut epoch, header, chunk))?;
+    points.drain(|c| add(&mut map, &mut epoch, c.header, c.elements))?;
     let stats = map.stats();
     let gaps = points.gap_stats();
     tracing::info!(

@@ -34,7 +34,7 @@ fn one_second(w: &mut RecordingWriter, scans: &[Box<LidarScan>], second: u64, po
         let mut s =
             ImuSample::new(t, second * 1000 + i, [1e-3 * i as f64, -2e-3, 0.2], [0.01, -0.02, 9.81 + 1e-4 * i as f64]);
         s.temperature_c = 25.0;
-        w.write_imu(&s).expect("imu");
+        w.write_sample(kestrel_types::IMU_RAW, &s).expect("imu");
         if poses {
             let p = Pose {
                 stamp_ns: t,
@@ -47,13 +47,13 @@ fn one_second(w: &mut RecordingWriter, scans: &[Box<LidarScan>], second: u64, po
                 motion_state: 1,
                 correction_epoch: 0,
             };
-            w.write_pose(&p).expect("pose");
+            w.write_sample(kestrel_types::POSE_LIVE, &p).expect("pose");
         }
         if i % 100 == 0 {
             let mut scan = scans[(i / 100) as usize].clone();
             scan.stamp_ns = t;
             scan.seq = second * 10 + i / 100;
-            w.write_scan(&scan).expect("scan");
+            w.write_sample(kestrel_types::LIDAR_SCAN, &scan).expect("scan");
         }
     }
 }

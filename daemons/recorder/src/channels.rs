@@ -30,14 +30,10 @@ pub fn ros2_channel(topic: Topic) -> String {
     format!("/{}", topic.path())
 }
 
-/// The ROS 2 type `topic` is mirrored as, if it has one.
+/// The ROS 2 type `topic` is mirrored as, if it has one (by its payload type, see
+/// [`crate::ros2`]).
 pub fn ros2_type(topic: Topic) -> Option<RosType> {
-    match topic {
-        Topic::ImuRaw => Some(RosType::Imu),
-        Topic::LidarScan | Topic::Points | Topic::Map => Some(RosType::PointCloud2),
-        Topic::PoseLive | Topic::PoseCorrected => Some(RosType::PoseStamped),
-        Topic::Motion | Topic::ImuHealth | Topic::LidarHealth => None,
-    }
+    crate::ros2::mirror_type(topic)
 }
 
 /// The metadata of `topic`'s lossless channel.
@@ -103,6 +99,24 @@ mod tests {
             assert!(all.insert(lossless_channel(t)));
             assert!(all.insert(ros2_channel(t)));
         }
+    }
+
+    #[test]
+    fn ros2_mirrors_follow_the_payload_types() {
+        use RosType::*;
+        let mirrors = Topic::ALL.map(ros2_type);
+        let expected = [
+            Some(Imu),
+            Some(PointCloud2),
+            Some(PoseStamped),
+            Some(PoseStamped),
+            None,
+            Some(PointCloud2),
+            Some(PointCloud2),
+            None,
+            None,
+        ];
+        assert_eq!(mirrors, expected);
     }
 
     #[test]

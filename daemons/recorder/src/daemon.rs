@@ -7,80 +7,14 @@ pub mod segments;
 use std::time::{Duration, Instant};
 
 use kestrel_runtime::daemon::Context;
-use kestrel_runtime::gaps::GapStats;
 use kestrel_runtime::receive::{self, Exit, Flow, Wake};
 use kestrel_runtime::settings::settings;
 use kestrel_runtime::systemd::Systemd;
-use kestrel_runtime::{Bus, BusError, ChunkSubscriber, Subscriber, Wakeable, shutdown};
-use kestrel_types::{
-    Health, ImuSample, LidarScan, MotionEvent, PointChunkHeader, Pose, PoseChunkHeader, Topic, WorldPoint, clock,
-};
+use kestrel_runtime::{AnySubscriber, BusError, Wakeable, shutdown};
+use kestrel_types::clock;
 
-use crate::sample::SampleRef;
 use config::RecorderConfig;
 use segments::Segments;
-
-/// A subscriber of one topic, whatever its type.
-enum Sub {
-    Imu(Subscriber<ImuSample>),
-    Scan(Subscriber<LidarScan>),
-    Pose(Subscriber<Pose>),
-    Motion(Subscriber<MotionEvent>),
-    Health(Subscriber<Health>),
-    Poses(ChunkSubscriber<Pose, PoseChunkHeader>),
-    Points(ChunkSubscriber<WorldPoint, PointChunkHeader>),
-}
-
-impl Sub {
-    fn open(bus: &Bus, topic: Topic) -> Result<Self, BusError> {
-        Ok(match topic {
-            Topic::ImuRaw => Sub::Imu(bus.subscriber(topic)?),
-            Topic::LidarScan => Sub::Scan(bus.subscriber(topic)?),
-            Topic::PoseLive => Sub::Pose(bus.subscriber(topic)?),
-            Topic::Motion => Sub::Motion(bus.subscriber(topic)?),
-            Topic::ImuHealth | Topic::LidarHealth => Sub::Health(bus.subscriber(topic)?),
-            Topic::PoseCorrected => Sub::Poses(bus.chunk_subscriber(topic)?),
-            Topic::Points | Topic::Map => Sub::Points(bus.chunk_subscriber(topic)?),
-        })
-    }
-
-    fn wakeable(&self) -> &dyn Wakeable {
-        match self {
-            Sub::Imu(s) => s,
-            Sub::Scan(s) => s,
-            Sub::Pose(s) => s,
-            Sub::Motion(s) => s,
-            Sub::Health(s) => s,
-            Sub::Poses(s) => s,
-            Sub::Points(s) => s,
-        }
-    }
-
-    /// Hands at most `max` waiting samples to `f` with their receive time; returns how many.
-    fn drain(&self, max: usize, mut f: impl FnMut(u64, SampleRef<'_>)) -> Result<usize, BusError> {
-        match self {
-            Sub::Imu(s) => s.drain_up_to(max, |v| f(clock::monotonic_ns(), SampleRef::Imu(v))),
-            Sub::Scan(s) => s.drain_up_to(max, |v| f(clock::monotonic_ns(), SampleRef::Scan(v))),
-            Sub::Pose(s) => s.drain_up_to(max, |v| f(clock::monotonic_ns(), SampleRef::Pose(v))),
-            Sub::Motion(s) => s.drain_up_to(max, |v| f(clock::monotonic_ns(), SampleRef::Motion(v))),
-            Sub::Health(s) => s.drain_up_to(max, |v| f(clock::monotonic_ns(), SampleRef::Health(v))),
-            Sub::Poses(s) => s.drain_up_to(max, |h, p| f(clock::monotonic_ns(), SampleRef::Poses(h, p))),
-            Sub::Points(s) => s.drain_up_to(max, |h, p| f(clock::monotonic_ns(), SampleRef::Points(h, p))),
-        }
-    }
-
-    fn gap_stats(&self) -> GapStats {
-        match self {
-            Sub::Imu(s) => s.gap_stats(),
-            Sub::Scan(s) => s.gap_stats(),
-            Sub::Pose(s) => s.gap_stats(),
-            Sub::Motion(s) => s.gap_stats(),
-            Sub::Health(s) => s.gap_stats(),
-            Sub::Poses(s) => s.gap_stats(),
-            Sub::Points(s) => s.gap_stats(),
-        }
-    }
-}
 
 /// Why the recorder stopped with an error.
 #[derive(Debug, thiserror::Error)]
@@ -97,19 +31,25 @@ pub enum RecorderError {
 /// in rounds, with the watchdog pinged and the segments' timers run between them.
 const DRAIN_BATCH: usize = 1024;
 
-/// Writes up to `max(topic)` waiting samples of every topic; true when a topic may have
-/// more.
-fn drain_round(subs: &[(Topic, Sub)], segments: &mut Segments, max: impl Fn(Topic) -> usize) -> Result<bool, BusError> {
+type Subs = [Box<dyn AnySubscriber>];
+
+/// Writes up to `max(subscriber)` waiting samples of every topic, each logged at the time it
+/// was received; true when a topic may have more.
+fn drain_round(
+    subs: &Subs,
+    segments: &mut Segments,
+    max: impl Fn(&dyn AnySubscriber) -> usize,
+) -> Result<bool, BusError> {
     let mut more = false;
-    for (topic, sub) in subs {
-        let m = max(*topic);
-        more |= sub.drain(m, |received_ns, sample| segments.write(*topic, received_ns, sample))? == m;
+    for sub in subs {
+        let m = max(sub.as_ref());
+        more |= sub.drain_any(m, &mut |sample| segments.write(clock::monotonic_ns(), sample))? == m;
     }
     Ok(more)
 }
 
 /// Writes everything waiting, round by round, until none is left or a stop is requested.
-fn drain_all(subs: &[(Topic, Sub)], segments: &mut Segments, systemd: &mut Systemd) -> Result<(), BusError> {
+fn drain_all(subs: &Subs, segments: &mut Segments, systemd: &mut Systemd) -> Result<(), BusError> {
     while drain_round(subs, segments, |_| DRAIN_BATCH)? && !shutdown::requested() {
         segments.tick(Instant::now());
         systemd.tick();
@@ -123,8 +63,8 @@ const STATUS_EVERY: Duration = Duration::from_secs(30);
 /// The daemon body: records until SIGINT/SIGTERM, then finishes the open file.
 pub fn run(ctx: &mut Context<RecorderConfig>) -> Result<(), RecorderError> {
     let topics = ctx.config.topics();
-    let subs: Vec<(Topic, Sub)> =
-        topics.iter().map(|&t| Sub::open(&ctx.bus, t).map(|s| (t, s))).collect::<Result<_, _>>()?;
+    let subs: Vec<Box<dyn AnySubscriber>> =
+        topics.iter().map(|&t| ctx.bus.any_subscriber(t)).collect::<Result<_, _>>()?;
     // Files a crash left get their summary back, in the background: recording starts now.
     let leftovers =
         if ctx.config.output.recover { crate::recover::unfinished_in(&ctx.config.output.dir) } else { Vec::new() };
@@ -132,7 +72,7 @@ pub fn run(ctx: &mut Context<RecorderConfig>) -> Result<(), RecorderError> {
     if !leftovers.is_empty() {
         crate::recover::spawn_recovery(leftovers);
     }
-    let sources: Vec<&dyn Wakeable> = subs.iter().map(|(_, s)| s.wakeable()).collect();
+    let sources: Vec<&dyn Wakeable> = subs.iter().map(|s| s.as_wakeable()).collect();
     let tick = ctx.systemd.suggested_tick(ctx.config.bus.tick());
     let names: Vec<&str> = topics.iter().map(|t| t.path()).collect();
     tracing::info!(topics = %names.join(","), dir = %ctx.config.output.dir.display(), "recorder ready");
@@ -151,7 +91,7 @@ pub fn run(ctx: &mut Context<RecorderConfig>) -> Result<(), RecorderError> {
                 if now.duration_since(last_status) >= STATUS_EVERY {
                     last_status = now;
                     let s = segments.stats();
-                    let missed: u64 = subs.iter().map(|(_, sub)| sub.gap_stats().missed).sum();
+                    let missed: u64 = subs.iter().map(|sub| sub.gap_stats().missed).sum();
                     let file =
                         segments.current_path().map(|p| p.display().to_string()).unwrap_or_else(|| "none".into());
                     tracing::info!(recorded = s.recorded, dropped = s.dropped, missed_on_bus = missed, file = %file, "status");
@@ -164,14 +104,14 @@ pub fn run(ctx: &mut Context<RecorderConfig>) -> Result<(), RecorderError> {
     })?;
     // Whatever was delivered by the stop is part of the run (at most a full buffer of each
     // topic: not a publisher that goes on publishing).
-    drain_round(&subs, &mut segments, |t| settings(t).subscriber_buffer)?;
+    drain_round(&subs, &mut segments, |sub| settings(sub.topic()).subscriber_buffer)?;
     segments.finish();
     let s = segments.stats();
-    for (topic, sub) in &subs {
+    for sub in &subs {
         let g = sub.gap_stats();
         if g.received > 0 || g.missed > 0 {
             tracing::info!(
-                topic = topic.path(),
+                topic = sub.topic().path(),
                 received = g.received,
                 missed = g.missed,
                 gaps = g.gaps,

@@ -23,14 +23,14 @@
 //! # Writing, offline
 //! ```no_run
 //! use kestrel_recorder::{RecordingWriter, WriterOptions};
-//! use kestrel_types::{ImuSample, LidarScan};
+//! use kestrel_types::{IMU_RAW, ImuSample, LIDAR_SCAN, LidarScan};
 //! # fn main() -> Result<(), kestrel_recorder::WriteError> {
 //! let mut rec = RecordingWriter::new("run.mcap", WriterOptions::default())?;
-//! rec.write_imu(&ImuSample::new(1_000_000, 0, [0.0; 3], [0.0, 0.0, 9.81]))?;
+//! rec.write_sample(IMU_RAW, &ImuSample::new(1_000_000, 0, [0.0; 3], [0.0, 0.0, 9.81]))?;
 //! let scan = LidarScan::boxed();
-//! rec.write_scan(&scan)?;            // also write_pose, write_motion, write_health,
-//! rec.flush()?;                       // write_corrected, write_points, or
-//! rec.finish()?;                      // write(topic, log_time_ns, SampleRef)
+//! rec.write_sample(LIDAR_SCAN, &scan)?; // write_chunk(POINTS, &header, &points) for chunks,
+//! rec.flush()?;                         // write(log_time_ns, SampleRef) at another time
+//! rec.finish()?;
 //! # Ok(()) }
 //! ```
 //! [`RecordingWriter::flush`] closes the open chunk, so a crash after it loses nothing
@@ -47,8 +47,8 @@
 //! for message in rec.messages()? {
 //!     let message = message?;        // a cut or damaged file ends in a ReadError
 //!     match message.sample {
-//!         Sample::Imu(imu) => println!("{} {:?}", message.log_time_ns, imu.gyro_rad_s),
-//!         Sample::Scan(scan) => println!("scan of {} points", scan.len()),
+//!         Sample::ImuRaw(imu) => println!("{} {:?}", message.log_time_ns, imu.gyro_rad_s),
+//!         Sample::LidarScan(scan) => println!("scan of {} points", scan.len()),
 //!         _ => {}
 //!     }
 //! }
@@ -65,14 +65,13 @@ pub mod player;
 pub mod reader;
 pub mod recover;
 pub mod ros2;
-pub mod sample;
 mod sink;
 pub mod writer;
 
 pub use channels::ChannelSelection;
 pub use info::{ChannelInfo, RecordingInfo, SeqGaps};
+pub use kestrel_types::{Sample, SampleRef};
 pub use player::{Next, Player};
 pub use reader::{Message, RawMessage, ReadError, Recording};
-pub use sample::{Sample, SampleRef};
 pub use sink::free_bytes;
 pub use writer::{Compression, RecordingWriter, WriteError, WriterOptions, WriterStats};

@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use kestrel_types::{Topic, clock};
 
 use crate::reader::{Messages, ReadError, Recording};
-use crate::sample::Sample;
+use kestrel_types::Sample;
 
 /// One topic of a recording, played at its recorded pace.
 pub struct Player {

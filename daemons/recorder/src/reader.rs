@@ -21,7 +21,7 @@ use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryRead
 
 use crate::channels::META_TOPIC;
 use crate::lossless::{self, DecodeError};
-use crate::sample::Sample;
+use kestrel_types::Sample;
 
 /// A recording that cannot be read (further); every variant names the file.
 #[derive(Debug, thiserror::Error)]

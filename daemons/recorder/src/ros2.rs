@@ -18,7 +18,12 @@
 //!
 //! Header stamps are the samples' `CLOCK_MONOTONIC` stamps (time since boot, not UTC).
 
-use kestrel_types::{ImuFlags, ImuSample, LidarScan, PointChunkHeader, Pose, WorldPoint};
+use core::any::{Any, TypeId};
+
+use kestrel_types::{
+    ChunkElement, ChunkHeader, ChunkRef, ChunkTopic, ImuFlags, ImuSample, LidarScan, PointChunkHeader, Pose,
+    SamplePayload, SampleRef, SampleTopic, SampleVisitor, Stamped, Topic, TopicVisitor, WorldPoint,
+};
 use serde::Serialize;
 
 /// MCAP message encoding of the ROS 2 channels.
@@ -205,6 +210,43 @@ const WORLD_FIELDS: [PointField; 4] = [
 ];
 const _: () = assert!(core::mem::size_of::<WorldPoint>() == 16);
 
+/// The ROS 2 type a topic is mirrored as, decided by its payload type (the table in the
+/// module doc): a new topic of one of these payloads is mirrored too, a new payload type is
+/// not until it is added here.
+pub fn mirror_type(topic: Topic) -> Option<RosType> {
+    struct Mirror;
+    impl TopicVisitor for Mirror {
+        type Output = Option<RosType>;
+        fn sample<T: SamplePayload>(self, _: SampleTopic<T>) -> Self::Output {
+            let t = TypeId::of::<T>();
+            [
+                (TypeId::of::<ImuSample>(), RosType::Imu),
+                (TypeId::of::<LidarScan>(), RosType::PointCloud2),
+                (TypeId::of::<Pose>(), RosType::PoseStamped),
+            ]
+            .into_iter()
+            .find_map(|(id, ros)| (id == t).then_some(ros))
+        }
+        fn chunk<H: ChunkHeader, E: ChunkElement>(self, _: ChunkTopic<H, E>) -> Self::Output {
+            if TypeId::of::<E>() == TypeId::of::<Pose>() {
+                Some(RosType::PoseStamped)
+            } else if TypeId::of::<(H, E)>() == TypeId::of::<(PointChunkHeader, WorldPoint)>() {
+                Some(RosType::PointCloud2)
+            } else {
+                None
+            }
+        }
+    }
+    topic.visit(Mirror)
+}
+
+/// `elements` as a slice of `T`, when `E` is `T`.
+fn slice_as<E: 'static, T: 'static>(elements: &[E]) -> Option<&[T]> {
+    // SAFETY: E and T are the same type when their TypeIds are equal.
+    (TypeId::of::<E>() == TypeId::of::<T>())
+        .then(|| unsafe { core::slice::from_raw_parts(elements.as_ptr().cast::<T>(), elements.len()) })
+}
+
 /// Serialises kestrel samples as ROS 2 CDR messages into reused buffers: after the first
 /// few samples nothing is allocated.
 #[derive(Debug, Default)]
@@ -229,6 +271,60 @@ impl RosEncoder {
     /// An encoder with empty buffers.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// Message `index` of `sample`'s ROS 2 mirror into `out`, with the `seq` and stamp it is
+    /// recorded with; `None` past the last one (a chunk of poses gives one message per pose,
+    /// everything else one, a payload without mirror none).
+    pub fn encode(
+        &mut self,
+        sample: SampleRef<'_>,
+        index: usize,
+        out: &mut Vec<u8>,
+    ) -> Result<Option<(u64, u64)>, EncodeError> {
+        struct Encode<'e> {
+            encoder: &'e mut RosEncoder,
+            index: usize,
+            out: &'e mut Vec<u8>,
+        }
+        impl<'a> SampleVisitor<'a> for Encode<'_> {
+            type Output = Result<Option<(u64, u64)>, EncodeError>;
+            fn sample<T: SamplePayload>(self, _: SampleTopic<T>, value: &'a T) -> Self::Output {
+                let any = value as &dyn Any;
+                if self.index > 0 {
+                    return Ok(None);
+                } else if let Some(s) = any.downcast_ref::<ImuSample>() {
+                    self.encoder.imu(s, self.out)?;
+                } else if let Some(s) = any.downcast_ref::<LidarScan>() {
+                    self.encoder.scan(s, self.out)?;
+                } else if let Some(p) = any.downcast_ref::<Pose>() {
+                    self.encoder.pose(p, self.out)?;
+                } else {
+                    return Ok(None);
+                }
+                Ok(Some((value.seq(), value.stamp_ns())))
+            }
+            fn chunk<H: ChunkHeader, E: ChunkElement>(
+                self,
+                _: ChunkTopic<H, E>,
+                chunk: ChunkRef<'a, H, E>,
+            ) -> Self::Output {
+                if let Some(poses) = slice_as::<E, Pose>(chunk.elements) {
+                    let Some(p) = poses.get(self.index) else { return Ok(None) };
+                    self.encoder.pose(p, self.out)?;
+                    return Ok(Some((p.seq, p.stamp_ns)));
+                }
+                let header = (chunk.header as &dyn Any).downcast_ref::<PointChunkHeader>();
+                match (header, slice_as::<E, WorldPoint>(chunk.elements)) {
+                    (Some(h), Some(points)) if self.index == 0 => {
+                        self.encoder.points(h, points, self.out)?;
+                        Ok(Some((h.seq, h.stamp_ns())))
+                    }
+                    _ => Ok(None),
+                }
+            }
+        }
+        sample.visit(Encode { encoder: self, index, out })
     }
 
     /// `sensor_msgs/msg/Imu` of a raw sample: no orientation (covariance[0] = -1), an

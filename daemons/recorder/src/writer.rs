@@ -6,16 +6,13 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use kestrel_types::{
-    Health, ImuSample, LidarScan, MotionEvent, PointChunkHeader, Pose, PoseChunkHeader, Topic, WorldPoint,
-};
+use kestrel_types::{ChunkElement, ChunkHeader, ChunkTopic, SamplePayload, SampleRef, SampleTopic, Topic};
 use mcap::records::MessageHeader;
 use serde::Deserialize;
 
 use crate::channels::{self, ChannelSelection};
 use crate::lossless;
 use crate::ros2::{self, RosEncoder};
-use crate::sample::SampleRef;
 use crate::sink::{self, Sink};
 
 /// How chunks are compressed.
@@ -86,9 +83,6 @@ pub enum WriteError {
     /// An earlier write failed; nothing more can be written to this file.
     #[error("recording {} failed earlier and takes no more samples", path.display())]
     Failed { path: PathBuf },
-    /// The sample is not of the topic's type.
-    #[error("a {kind} is not a sample of {}", topic.path())]
-    TopicMismatch { topic: Topic, kind: &'static str },
     /// A ROS 2 message could not be serialised.
     #[error("recording {}: {source}", path.display())]
     Encode { path: PathBuf, source: ros2::EncodeError },
@@ -150,10 +144,6 @@ pub struct RecordingWriter {
     /// File length after the last flush that succeeded: everything before is complete.
     durable_bytes: u64,
     failed: bool,
-}
-
-fn topic_index(topic: Topic) -> usize {
-    Topic::ALL.iter().position(|&t| t == topic).unwrap_or(0)
 }
 
 impl RecordingWriter {
@@ -233,7 +223,7 @@ impl RecordingWriter {
     }
 
     fn lossless_channel(&mut self, topic: Topic) -> Result<u16, WriteError> {
-        if let Some(id) = self.lossless_ids[topic_index(topic)] {
+        if let Some(id) = self.lossless_ids[topic.index()] {
             return Ok(id);
         }
         let schema = lossless::schema(topic);
@@ -242,12 +232,12 @@ impl RecordingWriter {
         let meta = channels::lossless_metadata(topic, &self.options.prefix);
         let r = self.mcap.add_channel(schema_id, &channels::lossless_channel(topic), lossless::MESSAGE_ENCODING, &meta);
         let id = self.io(r)?;
-        self.lossless_ids[topic_index(topic)] = Some(id);
+        self.lossless_ids[topic.index()] = Some(id);
         Ok(id)
     }
 
     fn ros2_channel(&mut self, topic: Topic, ty: ros2::RosType) -> Result<u16, WriteError> {
-        if let Some(id) = self.ros2_ids[topic_index(topic)] {
+        if let Some(id) = self.ros2_ids[topic.index()] {
             return Ok(id);
         }
         let r = self.mcap.add_schema(ty.name(), ros2::SCHEMA_ENCODING, ty.schema().as_bytes());
@@ -255,7 +245,7 @@ impl RecordingWriter {
         let r =
             self.mcap.add_channel(schema_id, &channels::ros2_channel(topic), ros2::MESSAGE_ENCODING, &BTreeMap::new());
         let id = self.io(r)?;
-        self.ros2_ids[topic_index(topic)] = Some(id);
+        self.ros2_ids[topic.index()] = Some(id);
         Ok(id)
     }
 
@@ -281,16 +271,14 @@ impl RecordingWriter {
         Ok(())
     }
 
-    /// Writes `sample` of `topic`, logged at `log_time_ns` (the daemon passes the time it
-    /// received the sample; offline writers usually pass the sample's stamp). Messages are
-    /// read back in log-time order.
-    pub fn write(&mut self, topic: Topic, log_time_ns: u64, sample: SampleRef<'_>) -> Result<(), WriteError> {
+    /// Writes `sample`, logged at `log_time_ns` (the daemon passes the time it received the
+    /// sample; offline writers usually pass the sample's stamp, see
+    /// [`write_sample`](Self::write_sample)). Messages are read back in log-time order.
+    pub fn write(&mut self, log_time_ns: u64, sample: SampleRef<'_>) -> Result<(), WriteError> {
         if self.failed {
             return Err(WriteError::Failed { path: self.path.clone() });
         }
-        if !sample.fits(topic) {
-            return Err(WriteError::TopicMismatch { topic, kind: sample.kind_name() });
-        }
+        let topic = sample.topic();
         let (seq, stamp) = (sample.seq(), sample.stamp_ns());
         if self.options.channels.lossless.contains(&topic) {
             let id = self.lossless_channel(topic)?;
@@ -301,23 +289,12 @@ impl RecordingWriter {
             && let Some(ty) = channels::ros2_type(topic)
         {
             let id = self.ros2_channel(topic, ty)?;
-            let encoded = match sample {
-                SampleRef::Imu(s) => self.ros.imu(s, &mut self.ros_buf),
-                SampleRef::Scan(s) => self.ros.scan(s, &mut self.ros_buf),
-                SampleRef::Pose(p) => self.ros.pose(p, &mut self.ros_buf),
-                SampleRef::Points(h, p) => self.ros.points(h, p, &mut self.ros_buf),
-                SampleRef::Poses(_, poses) => {
-                    for p in poses {
-                        self.ros.pose(p, &mut self.ros_buf).map_err(|source| self.encode_err(source))?;
-                        self.put(id, p.seq, log_time_ns, p.stamp_ns, true)?;
-                    }
-                    Ok(())
-                }
-                SampleRef::Motion(_) | SampleRef::Health(_) => Ok(()),
-            };
-            encoded.map_err(|source| self.encode_err(source))?;
-            if !matches!(sample, SampleRef::Poses(..) | SampleRef::Motion(_) | SampleRef::Health(_)) {
+            let mut index = 0;
+            while let Some((seq, stamp)) =
+                self.ros.encode(sample, index, &mut self.ros_buf).map_err(|source| self.encode_err(source))?
+            {
                 self.put(id, seq, log_time_ns, stamp, true)?;
+                index += 1;
             }
         }
         self.stats.samples += 1;
@@ -325,44 +302,19 @@ impl RecordingWriter {
         Ok(())
     }
 
-    /// An IMU sample, logged at its stamp.
-    pub fn write_imu(&mut self, s: &ImuSample) -> Result<(), WriteError> {
-        self.write(Topic::ImuRaw, s.stamp_ns, SampleRef::Imu(s))
+    /// A sample of `topic`, logged at its stamp.
+    pub fn write_sample<T: SamplePayload>(&mut self, topic: SampleTopic<T>, value: &T) -> Result<(), WriteError> {
+        self.write(value.stamp_ns(), topic.wrap(value))
     }
 
-    /// A scan, logged at its stamp.
-    pub fn write_scan(&mut self, s: &LidarScan) -> Result<(), WriteError> {
-        self.write(Topic::LidarScan, s.stamp_ns, SampleRef::Scan(s))
-    }
-
-    /// A live pose, logged at its stamp.
-    pub fn write_pose(&mut self, p: &Pose) -> Result<(), WriteError> {
-        self.write(Topic::PoseLive, p.stamp_ns, SampleRef::Pose(p))
-    }
-
-    /// A motion event, logged at its stamp.
-    pub fn write_motion(&mut self, m: &MotionEvent) -> Result<(), WriteError> {
-        self.write(Topic::Motion, m.stamp_ns, SampleRef::Motion(m))
-    }
-
-    /// A health report of `topic` (`ImuHealth` or `LidarHealth`), logged at its stamp.
-    pub fn write_health(&mut self, topic: Topic, h: &Health) -> Result<(), WriteError> {
-        self.write(topic, h.stamp_ns, SampleRef::Health(h))
-    }
-
-    /// A chunk of corrected poses, logged at its last stamp.
-    pub fn write_corrected(&mut self, header: &PoseChunkHeader, poses: &[Pose]) -> Result<(), WriteError> {
-        self.write(Topic::PoseCorrected, header.last_stamp_ns, SampleRef::Poses(header, poses))
-    }
-
-    /// A chunk of world points of `topic` (`Points` or `Map`), logged at its last stamp.
-    pub fn write_points(
+    /// A chunk of `topic`, logged at its header's (last) stamp.
+    pub fn write_chunk<H: ChunkHeader, E: ChunkElement>(
         &mut self,
-        topic: Topic,
-        header: &PointChunkHeader,
-        points: &[WorldPoint],
+        topic: ChunkTopic<H, E>,
+        header: &H,
+        elements: &[E],
     ) -> Result<(), WriteError> {
-        self.write(topic, header.last_stamp_ns, SampleRef::Points(header, points))
+        self.write(header.stamp_ns(), topic.wrap(header, elements))
     }
 
     /// An MCAP metadata record (closes the current chunk first).

@@ -36,8 +36,8 @@ fn write_all(path: &PathBuf, options: WriterOptions) -> Vec<(Topic, Sample)> {
     let mut written = Vec::new();
     for i in 0..2000u64 {
         let s = imu(i);
-        w.write_imu(&s).expect("imu");
-        written.push((Topic::ImuRaw, Sample::Imu(s)));
+        w.write_sample(kestrel_types::IMU_RAW, &s).expect("imu");
+        written.push((Topic::ImuRaw, Sample::ImuRaw(s)));
         let pose = Pose {
             stamp_ns: s.stamp_ns,
             seq: i,
@@ -49,12 +49,12 @@ fn write_all(path: &PathBuf, options: WriterOptions) -> Vec<(Topic, Sample)> {
             motion_state: 1,
             correction_epoch: 0,
         };
-        w.write_pose(&pose).expect("pose");
-        written.push((Topic::PoseLive, Sample::Pose(pose)));
+        w.write_sample(kestrel_types::POSE_LIVE, &pose).expect("pose");
+        written.push((Topic::PoseLive, Sample::PoseLive(pose)));
         if i % 100 == 0 {
             let sc = scan(i / 100);
-            w.write_scan(&sc).expect("scan");
-            written.push((Topic::LidarScan, Sample::Scan(sc)));
+            w.write_sample(kestrel_types::LIDAR_SCAN, &sc).expect("scan");
+            written.push((Topic::LidarScan, Sample::LidarScan(sc)));
         }
     }
     let poses: Vec<Pose> = (0..5)
@@ -74,8 +74,8 @@ fn write_all(path: &PathBuf, options: WriterOptions) -> Vec<(Topic, Sample)> {
         chunk_index: 0,
         chunk_count: 1,
     };
-    w.write_corrected(&header, &poses).expect("corrected");
-    written.push((Topic::PoseCorrected, Sample::Poses(header, poses)));
+    w.write_chunk(kestrel_types::POSE_CORRECTED, &header, &poses).expect("corrected");
+    written.push((Topic::PoseCorrected, kestrel_types::POSE_CORRECTED.own(header, poses)));
     let points: Vec<WorldPoint> =
         (0..100).map(|k| WorldPoint { position_m: [k as f32, 1.0, 2.0], intensity: 3.0 }).collect();
     let ph = PointChunkHeader {
@@ -88,12 +88,12 @@ fn write_all(path: &PathBuf, options: WriterOptions) -> Vec<(Topic, Sample)> {
         correction_epoch: 1,
         reserved: 0,
     };
-    w.write_points(Topic::Points, &ph, &points).expect("points");
-    written.push((Topic::Points, Sample::Points(ph, points)));
+    w.write_chunk(kestrel_types::POINTS, &ph, &points).expect("points");
+    written.push((Topic::Points, kestrel_types::POINTS.own(ph, points)));
     let mut health = Health::new("ydlidar:/dev/ttyUSB0");
     health.stamp_ns = 2_999_000_002;
-    w.write_health(Topic::LidarHealth, &health).expect("health");
-    written.push((Topic::LidarHealth, Sample::Health(health)));
+    w.write_sample(kestrel_types::LIDAR_HEALTH, &health).expect("health");
+    written.push((Topic::LidarHealth, Sample::LidarHealth(health)));
     w.finish().expect("finish");
     written
 }
@@ -146,7 +146,7 @@ fn messages_written_out_of_order_come_back_in_log_time_order() {
     let path = scratch("order");
     let mut w = RecordingWriter::new(&path, WriterOptions { chunk_bytes: 4096, ..Default::default() }).expect("create");
     for i in (0..500u64).rev() {
-        w.write_imu(&imu(i)).expect("imu");
+        w.write_sample(kestrel_types::IMU_RAW, &imu(i)).expect("imu");
     }
     w.finish().expect("finish");
     let rec = Recording::open(&path).expect("open");
@@ -160,7 +160,7 @@ fn a_crashed_writer_leaves_every_flushed_sample_readable() {
     let options = WriterOptions { channels: ChannelSelection::lossless_only(), ..Default::default() };
     let mut w = RecordingWriter::new(&path, options).expect("create");
     for i in 0..1500 {
-        w.write_imu(&imu(i)).expect("imu");
+        w.write_sample(kestrel_types::IMU_RAW, &imu(i)).expect("imu");
         if i == 999 {
             w.flush().expect("flush");
         }
@@ -223,12 +223,10 @@ fn cut_and_damaged_files_give_errors_not_panics() {
 }
 
 #[test]
-fn the_writer_refuses_a_sample_on_the_wrong_topic_and_an_existing_file() {
+fn the_writer_never_overwrites_a_recording() {
     let path = scratch("mismatch");
     let mut w = RecordingWriter::new(&path, WriterOptions::default()).expect("create");
-    let s = imu(0);
-    let e = w.write(Topic::LidarScan, 0, kestrel_recorder::SampleRef::Imu(&s)).expect_err("mismatch");
-    assert!(e.to_string().contains("lidar/scan"), "{e}");
+    w.write_sample(kestrel_types::IMU_RAW, &imu(0)).expect("imu");
     w.finish().expect("finish");
     assert!(RecordingWriter::new(&path, WriterOptions::default()).is_err(), "never overwrites a recording");
 }
@@ -240,7 +238,7 @@ fn a_file_smaller_than_its_uncompressed_chunk_reads() {
     let path = scratch("small");
     let mut w = RecordingWriter::new(&path, WriterOptions::default()).expect("create");
     for i in 0..3000 {
-        w.write_imu(&imu(i)).expect("imu");
+        w.write_sample(kestrel_types::IMU_RAW, &imu(i)).expect("imu");
     }
     w.finish().expect("finish");
     let rec = Recording::open(&path).expect("open");
@@ -252,7 +250,7 @@ fn a_crashed_file_is_recovered_with_its_summary_and_every_complete_message() {
     let path = scratch("recover");
     let mut w = RecordingWriter::new(&path, WriterOptions::default()).expect("create");
     for i in 0..1200 {
-        w.write_imu(&imu(i)).expect("imu");
+        w.write_sample(kestrel_types::IMU_RAW, &imu(i)).expect("imu");
         if i == 999 {
             w.flush().expect("flush");
         }
@@ -285,7 +283,7 @@ fn a_recording_being_written_is_never_recovered_under_its_writer() {
     let path = scratch("inuse");
     let mut w = RecordingWriter::new(&path, WriterOptions::default()).expect("create");
     for i in 0..500 {
-        w.write_imu(&imu(i)).expect("imu");
+        w.write_sample(kestrel_types::IMU_RAW, &imu(i)).expect("imu");
     }
     w.flush().expect("flush");
     let dir = path.parent().expect("dir").to_path_buf();
@@ -293,7 +291,7 @@ fn a_recording_being_written_is_never_recovered_under_its_writer() {
     let e = kestrel_recorder::recover::recover(&path).expect_err("in use");
     assert!(matches!(e, kestrel_recorder::recover::RecoverError::InUse { .. }), "{e}");
     for i in 500..1000 {
-        w.write_imu(&imu(i)).expect("imu");
+        w.write_sample(kestrel_types::IMU_RAW, &imu(i)).expect("imu");
     }
     w.finish().expect("finish");
     let rec = Recording::open(&path).expect("open");

@@ -15,7 +15,7 @@ use std::time::Duration;
 use clap::Parser;
 use kestrel_runtime::bus::{Bus, BusError};
 use kestrel_runtime::receive::{self, Flow, WaitMode, Wake};
-use kestrel_types::{Pose, Topic, clock};
+use kestrel_types::clock;
 
 #[derive(Parser)]
 struct Args {
@@ -38,7 +38,7 @@ fn main() -> Result<(), BusError> {
     kestrel_runtime::shutdown::install();
     let mode = if args.busy_poll { WaitMode::BusyPoll } else { WaitMode::Waitset };
     let bus = Bus::new(&format!("print-pose-{}", std::process::id()), &args.prefix)?.with_wait_mode(mode);
-    let poses = bus.subscriber::<Pose>(Topic::PoseLive)?;
+    let poses = bus.subscriber(kestrel_types::POSE_LIVE)?;
     let mut printed = 0u64;
     receive::run::<BusError>(&[&poses], mode, Duration::from_millis(200), |wake| {
         if wake == Wake::PublisherDied {

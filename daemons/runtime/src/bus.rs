@@ -1,13 +1,20 @@
 //! The node and the typed ports every kestrel process talks through.
 //!
 //! A [`Bus`] is one iceoryx2 node plus the service prefix. Its ports open each topic with
-//! the settings of [`crate::settings`], pair it with the event service of the same name
-//! (a publish wakes the subscribers' wait sets) and check that the Rust type matches the
-//! topic's versioned type name, so a wrong type is an error at start-up, not garbage.
+//! the settings of [`crate::settings`] and pair it with the event service of the same name
+//! (a publish wakes the subscribers' wait sets). A port is opened with the topic's typed
+//! constant (`bus.publisher(IMU_RAW, …)` gives a `Publisher<ImuSample>`), so a wrong type on
+//! a topic does not compile; [`Bus::any_subscriber`] and [`Bus::any_publisher`] open a topic
+//! chosen at run time.
+
+mod any;
+mod ports;
+
+pub use any::{AnyPublisher, AnySubscriber};
+pub use ports::{ATTACH_GRACE, ChunkPublisher, ChunkSubscriber, Publisher, Subscriber};
 
 use core::cell::RefCell;
 use core::fmt::Debug;
-use core::mem::MaybeUninit;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
@@ -17,52 +24,87 @@ use iceoryx2::node::NodeView;
 use iceoryx2::port::BackpressureAction;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher as IoxPublisher;
-use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
 use iceoryx2::prelude::*;
-use iceoryx2::sample::Sample;
 use iceoryx2::service::builder::publish_subscribe::Builder as PubSubBuilder;
 use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
-use kestrel_types::{Stamped, Topic, TopicKind, service_name};
+use kestrel_types::{
+    ChunkElement, ChunkHeader, ChunkTopic, SamplePayload, SampleTopic, Topic, TopicVisitor, service_name,
+};
 
-use crate::gaps::{GapStats, SeqTracker};
-use crate::receive::WaitMode;
+pub use crate::Ipc;
+use crate::gaps::SeqTracker;
 use crate::settings::{EVENT_DATA, EVENT_ID_MAX, EVENT_NOTIFIER_DEAD, settings};
 use crate::shutdown;
+use crate::wake::WaitMode;
+use ports::{AttachGrace, PublisherParts, SubscriberParts};
 
-/// The iceoryx2 service flavour kestrel uses: inter-process, single-threaded ports.
-pub type Ipc = ipc::Service;
+/// The cause of a bus error: iceoryx2's own error.
+pub type Cause = Box<dyn std::error::Error + Send + Sync>;
 
 /// What went wrong on the bus; every variant names the service.
 #[derive(Debug, thiserror::Error)]
 pub enum BusError {
     /// The node could not be created (shared memory or /tmp/iceoryx2 unusable).
-    #[error("cannot create the iceoryx2 node `{node}`: {detail}")]
-    Node { node: String, detail: String },
+    #[error("cannot create the iceoryx2 node `{node}`")]
+    Node {
+        /// The node's name.
+        node: String,
+        /// iceoryx2's error.
+        #[source]
+        source: Cause,
+    },
     /// The name is not a valid iceoryx2 service name.
-    #[error("`{service}` is not a valid service name: {detail}")]
-    Name { service: String, detail: String },
-    /// The Rust type does not carry the topic's type name.
-    #[error("service {service} carries {expected}, not {actual}")]
-    TypeMismatch { service: String, expected: &'static str, actual: &'static str },
-    /// The topic is a chunk topic used as a sample topic or the other way round.
-    #[error("service {service} is a {kind:?} topic")]
-    KindMismatch { service: String, kind: TopicKind },
+    #[error("`{service}` is not a valid service name")]
+    Name {
+        /// The name.
+        service: String,
+        /// iceoryx2's error.
+        #[source]
+        source: Cause,
+    },
     /// iceoryx2 refused an operation.
-    #[error("{what} on service {service} failed: {detail}")]
-    Port { what: &'static str, service: String, detail: String },
+    #[error("{what} on service {service} failed")]
+    Port {
+        /// The operation.
+        what: &'static str,
+        /// The service.
+        service: String,
+        /// iceoryx2's error.
+        #[source]
+        source: Cause,
+    },
+    /// A WaitSet was asked to wait on a subscriber opened for busy-polling.
+    #[error("a subscriber opened for busy-polling (Bus::with_wait_mode) cannot be waited on with a WaitSet")]
+    NotWaitable,
+    /// A publisher of one topic was given a sample of another.
+    #[error("a sample of {topic} cannot be published on {service}")]
+    WrongTopic {
+        /// The publisher's service.
+        service: String,
+        /// The sample's topic.
+        topic: Topic,
+    },
     /// Another live process publishes what this one is about to: the subscribers would get
     /// both streams mixed into one.
     #[error(
         "{service} is already published by the live process(es) {by}: a second publisher would mix its samples into theirs. \
          Is another kestrel pipeline running on this prefix (`kestrel list`)? Stop it, or give this one another [bus] prefix"
     )]
-    AlreadyPublished { service: String, by: String },
+    AlreadyPublished {
+        /// The service.
+        service: String,
+        /// The other processes' node names.
+        by: String,
+    },
 }
 
-fn port_err(what: &'static str, service: &str, e: impl Debug) -> BusError {
-    BusError::Port { what, service: service.to_string(), detail: format!("{e:?}") }
+pub(crate) fn port_err<E: std::error::Error + Send + Sync + 'static>(
+    what: &'static str,
+    service: &str,
+    e: E,
+) -> BusError {
+    BusError::Port { what, service: service.to_string(), source: Box::new(e) }
 }
 
 /// Who is on a service right now.
@@ -208,8 +250,8 @@ impl Bus {
     /// and installs the SIGINT/SIGTERM handler of [`crate::shutdown`].
     pub fn new(name: &str, prefix: &str) -> Result<Self, BusError> {
         shutdown::install();
-        let node_err = |detail: String| BusError::Node { node: name.to_string(), detail };
-        let node_name = NodeName::new(name).map_err(|e| node_err(format!("{e:?}")))?;
+        let node_err = |source: Cause| BusError::Node { node: name.to_string(), source };
+        let node_name = NodeName::new(name).map_err(|e| node_err(Box::new(e)))?;
         // kestrel handles signals itself (see `shutdown`), so that every wait in every
         // process ends the same way and the latch is never consumed twice.
         let node = NodeBuilder::new()
@@ -217,7 +259,7 @@ impl Bus {
             .config(iceoryx2_config())
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Ipc>()
-            .map_err(|e| node_err(format!("{e:?}")))?;
+            .map_err(|e| node_err(Box::new(e)))?;
         // Creation already removed what it could; a second pass reports what is left.
         let cleanup = node.try_cleanup_dead_nodes();
         if cleanup.cleanups > 0 || cleanup.failed_cleanups > 0 {
@@ -254,33 +296,13 @@ impl Bus {
     }
 
     /// The full service name of `topic`.
-    pub fn service_name(&self, topic: Topic) -> String {
+    pub fn service_name(&self, topic: impl Into<Topic>) -> String {
         service_name(&self.prefix, topic)
     }
 
     fn iox_name(&self, topic: Topic) -> Result<ServiceName, BusError> {
         let service = self.service_name(topic);
-        ServiceName::new(&service).map_err(|e| BusError::Name { service, detail: format!("{e:?}") })
-    }
-
-    fn check_topic<T: ZeroCopySend, H: ZeroCopySend>(&self, topic: Topic, kind: TopicKind) -> Result<(), BusError> {
-        let service = self.service_name(topic);
-        if topic.kind() != kind {
-            return Err(BusError::KindMismatch { service, kind: topic.kind() });
-        }
-        // SAFETY: type_name only returns a static string.
-        let actual = unsafe { <T as ZeroCopySend>::type_name() };
-        if actual != topic.payload_type_name() {
-            return Err(BusError::TypeMismatch { service, expected: topic.payload_type_name(), actual });
-        }
-        if let Some(expected) = topic.header_type_name() {
-            // SAFETY: as above.
-            let actual = unsafe { <H as ZeroCopySend>::type_name() };
-            if actual != expected {
-                return Err(BusError::TypeMismatch { service, expected, actual });
-            }
-        }
-        Ok(())
+        ServiceName::new(&service).map_err(|e| BusError::Name { service, source: Box::new(e) })
     }
 
     /// The publish-subscribe builder of `topic` with the settings of [`settings`] applied.
@@ -357,15 +379,16 @@ impl Bus {
 
     /// Publishers, subscribers and nodes on `topic` right now; `None` when the service
     /// does not exist. Opens the service for a moment without taking a port.
-    pub fn port_counts(&self, topic: Topic) -> Result<Option<PortCounts>, BusError> {
-        Ok(self.inspect(topic)?.map(|v| v.counts))
+    pub fn port_counts(&self, topic: impl Into<Topic>) -> Result<Option<PortCounts>, BusError> {
+        Ok(self.inspect(topic.into())?.map(|v| v.counts))
     }
 
     /// Makes sure no other live process publishes on `topic`, before this one starts to:
     /// a daemon's output has one source (two estimators or two IMU daemons on one prefix
     /// would interleave their streams, and every consumer would take the mix for one).
     /// A crashed predecessor's leftover publisher does not count.
-    pub fn claim(&self, topic: Topic) -> Result<(), BusError> {
+    pub fn claim(&self, topic: impl Into<Topic>) -> Result<(), BusError> {
+        let topic = topic.into();
         match self.inspect(topic)? {
             Some(v) if !v.live_publishers.is_empty() => {
                 Err(BusError::AlreadyPublished { service: self.service_name(topic), by: v.live_publishers.join(", ") })
@@ -375,16 +398,17 @@ impl Bus {
     }
 
     fn inspect(&self, topic: Topic) -> Result<Option<ServiceView>, BusError> {
-        use kestrel_types::*;
-        match topic {
-            Topic::ImuRaw => self.inspect_as::<ImuSample, ()>(topic, false),
-            Topic::LidarScan => self.inspect_as::<LidarScan, ()>(topic, false),
-            Topic::PoseLive => self.inspect_as::<Pose, ()>(topic, false),
-            Topic::Motion => self.inspect_as::<MotionEvent, ()>(topic, false),
-            Topic::ImuHealth | Topic::LidarHealth => self.inspect_as::<Health, ()>(topic, false),
-            Topic::PoseCorrected => self.inspect_as::<Pose, PoseChunkHeader>(topic, true),
-            Topic::Points | Topic::Map => self.inspect_as::<WorldPoint, PointChunkHeader>(topic, true),
+        struct Inspect<'a>(&'a Bus);
+        impl TopicVisitor for Inspect<'_> {
+            type Output = Result<Option<ServiceView>, BusError>;
+            fn sample<T: SamplePayload>(self, topic: SampleTopic<T>) -> Self::Output {
+                self.0.inspect_as::<T, ()>(topic.topic(), false)
+            }
+            fn chunk<H: ChunkHeader, E: ChunkElement>(self, topic: ChunkTopic<H, E>) -> Self::Output {
+                self.0.inspect_as::<E, H>(topic.topic(), true)
+            }
         }
+        topic.visit(Inspect(self))
     }
 
     fn inspect_as<T: Debug + ZeroCopySend + 'static, H: Debug + ZeroCopySend + 'static>(
@@ -411,341 +435,94 @@ impl Bus {
         Ok(Some(view))
     }
 
-    /// A publisher of fixed-size samples on `topic`.
-    pub fn publisher<T>(&self, topic: Topic, delivery: Delivery) -> Result<Publisher<T>, BusError>
-    where
-        T: Debug + ZeroCopySend + Stamped + 'static,
-    {
-        self.check_topic::<T, ()>(topic, TopicKind::Sample)?;
+    fn publisher_parts(
+        &self,
+        topic: Topic,
+        delivery: Delivery,
+        dropped: Arc<AtomicU64>,
+    ) -> Result<PublisherParts, BusError> {
+        Ok(PublisherParts {
+            notifier: self.notifier(topic)?,
+            dropped,
+            service: self.service_name(topic),
+            attach: AttachGrace::for_delivery(delivery),
+        })
+    }
+
+    fn subscriber_parts(&self, topic: Topic) -> Result<SubscriberParts, BusError> {
         let service = self.service_name(topic);
+        Ok(SubscriberParts { listener: self.listener(topic)?, gaps: RefCell::new(SeqTracker::new(&service)), service })
+    }
+
+    /// A publisher of `topic`'s samples.
+    pub fn publisher<T: SamplePayload>(
+        &self,
+        topic: SampleTopic<T>,
+        delivery: Delivery,
+    ) -> Result<Publisher<T>, BusError> {
+        let t = topic.topic();
+        let service = self.service_name(t);
         let dropped = Arc::new(AtomicU64::new(0));
-        let factory = self.sample_service::<T>(topic)?;
+        let factory = self.sample_service::<T>(t)?;
         let builder = factory.publisher_builder();
         let port = with_delivery!(builder, delivery, dropped)
             .create()
             .map_err(|e| port_err("creating the publisher", &service, e))?;
-        Ok(Publisher {
-            port,
-            notifier: self.notifier(topic)?,
-            dropped,
-            service,
-            attach: AttachGrace::for_delivery(delivery),
-        })
+        Ok(Publisher { topic, port, parts: self.publisher_parts(t, delivery, dropped)? })
     }
 
-    /// A subscriber of fixed-size samples on `topic`.
-    pub fn subscriber<T>(&self, topic: Topic) -> Result<Subscriber<T>, BusError>
-    where
-        T: Debug + ZeroCopySend + Stamped + 'static,
-    {
-        self.check_topic::<T, ()>(topic, TopicKind::Sample)?;
-        let service = self.service_name(topic);
+    /// A subscriber of `topic`'s samples.
+    pub fn subscriber<T: SamplePayload>(&self, topic: SampleTopic<T>) -> Result<Subscriber<T>, BusError> {
+        let t = topic.topic();
         let port = self
-            .sample_service::<T>(topic)?
+            .sample_service::<T>(t)?
             .subscriber_builder()
             .create()
-            .map_err(|e| port_err("creating the subscriber", &service, e))?;
-        Ok(Subscriber { port, listener: self.listener(topic)?, gaps: RefCell::new(SeqTracker::new(&service)), service })
+            .map_err(|e| port_err("creating the subscriber", &self.service_name(t), e))?;
+        Ok(Subscriber { topic, port, parts: self.subscriber_parts(t)? })
     }
 
-    /// A publisher of chunks (header `H` plus a slice of `T`) on `topic`.
-    pub fn chunk_publisher<T, H>(&self, topic: Topic, delivery: Delivery) -> Result<ChunkPublisher<T, H>, BusError>
-    where
-        T: Debug + ZeroCopySend + Copy + 'static,
-        H: Debug + ZeroCopySend + Stamped + Default + 'static,
-    {
-        self.check_topic::<T, H>(topic, TopicKind::Chunk)?;
-        let service = self.service_name(topic);
+    /// A publisher of `topic`'s chunks (header `H` plus a slice of `E`).
+    pub fn chunk_publisher<H: ChunkHeader, E: ChunkElement>(
+        &self,
+        topic: ChunkTopic<H, E>,
+        delivery: Delivery,
+    ) -> Result<ChunkPublisher<H, E>, BusError> {
+        let t = topic.topic();
+        let service = self.service_name(t);
         let dropped = Arc::new(AtomicU64::new(0));
-        let factory = self.chunk_service::<T, H>(topic)?;
+        let factory = self.chunk_service::<E, H>(t)?;
         let builder = factory
             .publisher_builder()
-            .initial_max_slice_len(settings(topic).initial_chunk_len)
+            .initial_max_slice_len(settings(t).initial_chunk_len)
             .allocation_strategy(AllocationStrategy::PowerOfTwo);
         let port = with_delivery!(builder, delivery, dropped)
             .create()
             .map_err(|e| port_err("creating the chunk publisher", &service, e))?;
-        Ok(ChunkPublisher {
-            port,
-            notifier: self.notifier(topic)?,
-            dropped,
-            service,
-            attach: AttachGrace::for_delivery(delivery),
-        })
+        Ok(ChunkPublisher { topic, port, parts: self.publisher_parts(t, delivery, dropped)? })
     }
 
-    /// A subscriber of chunks (header `H` plus a slice of `T`) on `topic`.
-    pub fn chunk_subscriber<T, H>(&self, topic: Topic) -> Result<ChunkSubscriber<T, H>, BusError>
-    where
-        T: Debug + ZeroCopySend + 'static,
-        H: Debug + ZeroCopySend + Stamped + 'static,
-    {
-        self.check_topic::<T, H>(topic, TopicKind::Chunk)?;
-        let service = self.service_name(topic);
+    /// A subscriber of `topic`'s chunks (header `H` plus a slice of `E`).
+    pub fn chunk_subscriber<H: ChunkHeader, E: ChunkElement>(
+        &self,
+        topic: ChunkTopic<H, E>,
+    ) -> Result<ChunkSubscriber<H, E>, BusError> {
+        let t = topic.topic();
         let port = self
-            .chunk_service::<T, H>(topic)?
+            .chunk_service::<E, H>(t)?
             .subscriber_builder()
             .create()
-            .map_err(|e| port_err("creating the chunk subscriber", &service, e))?;
-        Ok(ChunkSubscriber {
-            port,
-            listener: self.listener(topic)?,
-            gaps: RefCell::new(SeqTracker::new(&service)),
-            service,
-        })
-    }
-}
-
-/// How long a blocking publisher waits after its first sample for the subscribers that
-/// existed before it to attach.
-///
-/// iceoryx2 0.10 drops a sample silently, without asking the back-pressure handler, when a
-/// subscriber's buffer is full and that subscriber has not yet connected to a new
-/// publisher (`NoConnectedReceiverAndBufferIsFull`): a subscriber connects on its next
-/// receive. A blocking publisher that goes as fast as it can (a replay with `--max`) fills
-/// a 2048-sample buffer in milliseconds, before a sleeping subscriber has woken. So after
-/// its first sample, which wakes them, it gives them this long. Subscribers created later
-/// connect to the publisher when they are created, so once is enough.
-pub const ATTACH_GRACE: Duration = Duration::from_millis(300);
-
-/// The once-per-publisher attach wait of blocking publishers.
-#[derive(Debug)]
-struct AttachGrace(core::cell::Cell<bool>);
-
-impl AttachGrace {
-    fn for_delivery(delivery: Delivery) -> Self {
-        Self(core::cell::Cell::new(matches!(delivery, Delivery::Blocking { .. })))
+            .map_err(|e| port_err("creating the chunk subscriber", &self.service_name(t), e))?;
+        Ok(ChunkSubscriber { topic, port, parts: self.subscriber_parts(t)? })
     }
 
-    fn after_send(&self) {
-        if self.0.replace(false) {
-            // In slices, with the watchdog told: a daemon's four outputs can each wait
-            // once, back to back, longer than a short watchdog interval.
-            let until = std::time::Instant::now() + ATTACH_GRACE;
-            while let Some(left) = until.checked_duration_since(std::time::Instant::now()).filter(|d| !d.is_zero()) {
-                std::thread::sleep(left.min(Duration::from_millis(50)));
-                crate::systemd::keepalive();
-            }
-        }
-    }
-}
-
-/// Publishes fixed-size samples of `T` and wakes the subscribers.
-pub struct Publisher<T: Debug + ZeroCopySend + 'static> {
-    port: IoxPublisher<Ipc, T, ()>,
-    notifier: Notifier<Ipc>,
-    dropped: Arc<AtomicU64>,
-    service: String,
-    attach: AttachGrace,
-}
-
-impl<T: Debug + ZeroCopySend + 'static> Publisher<T> {
-    /// Publishes a copy of `value`; returns the number of subscribers it reached.
-    pub fn publish(&self, value: T) -> Result<usize, BusError> {
-        self.publish_in_place(|slot| slot.write(value))
+    /// A subscriber of `topic`, whatever its types.
+    pub fn any_subscriber(&self, topic: Topic) -> Result<Box<dyn AnySubscriber>, BusError> {
+        topic.visit(any::OpenSubscriber(self))
     }
 
-    /// Publishes a sample written straight into shared memory: `init` must initialise the
-    /// slot and return it (large payloads such as scans are never built on the stack).
-    pub fn publish_in_place(&self, init: impl FnOnce(&mut MaybeUninit<T>) -> &mut T) -> Result<usize, BusError> {
-        let mut sample = self.port.loan_uninit().map_err(|e| port_err("loaning a sample", &self.service, e))?;
-        let slot = sample.payload_mut();
-        let slot_ptr = slot.as_ptr();
-        let written: *const T = init(slot);
-        assert!(core::ptr::eq(written, slot_ptr), "publish_in_place: init must return the slot it was given");
-        // SAFETY: `init` returned a `&mut T` to this very slot, so it is initialised.
-        let sample = unsafe { sample.assume_init() };
-        let reached = sample.send().map_err(|e| port_err("sending a sample", &self.service, e))?;
-        self.wake()?;
-        Ok(reached)
-    }
-
-    fn wake(&self) -> Result<(), BusError> {
-        self.notifier.notify().map(|_| ()).map_err(|e| port_err("notifying", &self.service, e))?;
-        self.attach.after_send();
-        Ok(())
-    }
-
-    /// Samples not delivered to some subscriber because its buffer was full.
-    pub fn dropped(&self) -> u64 {
-        self.dropped.load(Ordering::Relaxed)
-    }
-
-    /// The service this publisher writes to.
-    pub fn service(&self) -> &str {
-        &self.service
-    }
-}
-
-/// Publishes chunks: a header `H` and a slice of `T` of any length.
-pub struct ChunkPublisher<T: Debug + ZeroCopySend + 'static, H: Debug + ZeroCopySend + 'static> {
-    port: IoxPublisher<Ipc, [T], H>,
-    notifier: Notifier<Ipc>,
-    dropped: Arc<AtomicU64>,
-    service: String,
-    attach: AttachGrace,
-}
-
-impl<T, H> ChunkPublisher<T, H>
-where
-    T: Debug + ZeroCopySend + Copy + 'static,
-    H: Debug + ZeroCopySend + Default + 'static,
-{
-    /// Publishes `header` and a copy of `items`; returns the subscribers reached.
-    pub fn publish(&self, header: H, items: &[T]) -> Result<usize, BusError> {
-        let mut sample =
-            self.port.loan_slice_uninit(items.len()).map_err(|e| port_err("loaning a chunk", &self.service, e))?;
-        *sample.user_header_mut() = header;
-        let sample = sample.write_from_slice(items);
-        let reached = sample.send().map_err(|e| port_err("sending a chunk", &self.service, e))?;
-        self.notifier.notify().map_err(|e| port_err("notifying", &self.service, e))?;
-        self.attach.after_send();
-        Ok(reached)
-    }
-
-    /// Chunks not delivered to some subscriber because its buffer was full.
-    pub fn dropped(&self) -> u64 {
-        self.dropped.load(Ordering::Relaxed)
-    }
-
-    /// The service this publisher writes to.
-    pub fn service(&self) -> &str {
-        &self.service
-    }
-}
-
-/// Anything the receive loop can wait on: a subscriber with its paired listener.
-pub trait Wakeable {
-    /// The listener of the paired event service (none when opened for busy-polling).
-    fn listener(&self) -> Option<&Listener<Ipc>>;
-    /// True when at least one sample waits.
-    fn has_samples(&self) -> bool;
-    /// Consumes pending wake-ups; returns true when a publisher's process died.
-    fn clear_wakeups(&self) -> bool {
-        let mut publisher_died = false;
-        if let Some(listener) = self.listener() {
-            // A failing listener only means no wake-up to consume; the samples are read anyway.
-            let _ = listener.try_wait(|event| {
-                if event.id.as_value() == EVENT_NOTIFIER_DEAD {
-                    publisher_died = true;
-                }
-            });
-        }
-        publisher_died
-    }
-}
-
-/// Receives fixed-size samples of `T`, counting `seq` gaps per publisher.
-pub struct Subscriber<T: Debug + ZeroCopySend + 'static> {
-    port: IoxSubscriber<Ipc, T, ()>,
-    listener: Option<Listener<Ipc>>,
-    gaps: RefCell<SeqTracker>,
-    service: String,
-}
-
-impl<T: Debug + ZeroCopySend + Stamped + 'static> Subscriber<T> {
-    /// The next sample, if one waits.
-    pub fn receive(&self) -> Result<Option<Sample<Ipc, T, ()>>, BusError> {
-        let sample = self.port.receive().map_err(|e| port_err("receiving", &self.service, e))?;
-        if let Some(s) = &sample {
-            self.gaps.borrow_mut().record(s.header().publisher_id(), s.payload().seq());
-        }
-        Ok(sample)
-    }
-
-    /// Hands every waiting sample to `f`; returns how many there were.
-    pub fn drain(&self, f: impl FnMut(&T)) -> Result<usize, BusError> {
-        self.drain_up_to(usize::MAX, f)
-    }
-
-    /// Hands at most `max` waiting samples to `f`; returns how many. A loop that must
-    /// also do other things (ping its watchdog) takes a flood in slices this way.
-    pub fn drain_up_to(&self, max: usize, mut f: impl FnMut(&T)) -> Result<usize, BusError> {
-        let mut n = 0;
-        while n < max
-            && let Some(sample) = self.receive()?
-        {
-            f(sample.payload());
-            n += 1;
-        }
-        Ok(n)
-    }
-
-    /// Received and missed totals.
-    pub fn gap_stats(&self) -> GapStats {
-        self.gaps.borrow().stats()
-    }
-
-    /// The service this subscriber reads.
-    pub fn service(&self) -> &str {
-        &self.service
-    }
-}
-
-impl<T: Debug + ZeroCopySend + 'static> Wakeable for Subscriber<T> {
-    fn listener(&self) -> Option<&Listener<Ipc>> {
-        self.listener.as_ref()
-    }
-    fn has_samples(&self) -> bool {
-        self.port.has_samples().unwrap_or(false)
-    }
-}
-
-/// Receives chunks (header `H` plus a slice of `T`), counting `seq` gaps per publisher.
-pub struct ChunkSubscriber<T: Debug + ZeroCopySend + 'static, H: Debug + ZeroCopySend + 'static> {
-    port: IoxSubscriber<Ipc, [T], H>,
-    listener: Option<Listener<Ipc>>,
-    gaps: RefCell<SeqTracker>,
-    service: String,
-}
-
-impl<T, H> ChunkSubscriber<T, H>
-where
-    T: Debug + ZeroCopySend + 'static,
-    H: Debug + ZeroCopySend + Stamped + 'static,
-{
-    /// The next chunk, if one waits.
-    pub fn receive(&self) -> Result<Option<Sample<Ipc, [T], H>>, BusError> {
-        let sample = self.port.receive().map_err(|e| port_err("receiving", &self.service, e))?;
-        if let Some(s) = &sample {
-            self.gaps.borrow_mut().record(s.header().publisher_id(), s.user_header().seq());
-        }
-        Ok(sample)
-    }
-
-    /// Hands every waiting chunk to `f`; returns how many there were.
-    pub fn drain(&self, f: impl FnMut(&H, &[T])) -> Result<usize, BusError> {
-        self.drain_up_to(usize::MAX, f)
-    }
-
-    /// Hands at most `max` waiting chunks to `f`; returns how many.
-    pub fn drain_up_to(&self, max: usize, mut f: impl FnMut(&H, &[T])) -> Result<usize, BusError> {
-        let mut n = 0;
-        while n < max
-            && let Some(sample) = self.receive()?
-        {
-            f(sample.user_header(), sample.payload());
-            n += 1;
-        }
-        Ok(n)
-    }
-
-    /// Received and missed totals.
-    pub fn gap_stats(&self) -> GapStats {
-        self.gaps.borrow().stats()
-    }
-
-    /// The service this subscriber reads.
-    pub fn service(&self) -> &str {
-        &self.service
-    }
-}
-
-impl<T: Debug + ZeroCopySend + 'static, H: Debug + ZeroCopySend + 'static> Wakeable for ChunkSubscriber<T, H> {
-    fn listener(&self) -> Option<&Listener<Ipc>> {
-        self.listener.as_ref()
-    }
-    fn has_samples(&self) -> bool {
-        self.port.has_samples().unwrap_or(false)
+    /// A publisher of `topic`, whatever its types.
+    pub fn any_publisher(&self, topic: Topic, delivery: Delivery) -> Result<Box<dyn AnyPublisher>, BusError> {
+        topic.visit(any::OpenPublisher(self, delivery))
     }
 }

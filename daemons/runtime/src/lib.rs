@@ -18,10 +18,17 @@ pub mod requests;
 pub mod settings;
 pub mod shutdown;
 pub mod systemd;
+pub mod wake;
 
-pub use bus::{Bus, BusError, ChunkPublisher, ChunkSubscriber, Delivery, Publisher, Subscriber, Wakeable};
+pub use bus::{
+    AnyPublisher, AnySubscriber, Bus, BusError, ChunkPublisher, ChunkSubscriber, Delivery, Publisher, Subscriber,
+};
 pub use config::{BusConfig, ConfigError, Invalid, Validate};
-pub use receive::{Exit, Flow, WaitMode, Wake};
+pub use receive::{Exit, Flow, Wake};
+pub use wake::{WaitMode, Wakeable};
+
+/// The iceoryx2 service flavour kestrel uses: inter-process, single-threaded ports.
+pub type Ipc = iceoryx2::prelude::ipc::Service;
 
 /// The command-line arguments every daemon binary takes.
 #[derive(Debug, Clone, clap::Args)]

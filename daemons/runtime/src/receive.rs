@@ -3,24 +3,13 @@
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
-use serde::Deserialize;
 
-use crate::bus::{BusError, Ipc, Wakeable};
+use crate::Ipc;
+use crate::bus::BusError;
 use crate::shutdown;
+use crate::wake::Wakeable;
 
-/// How the loop waits for samples.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum WaitMode {
-    /// Sleep on a WaitSet until a publisher's notification wakes the process: no CPU while
-    /// idle, tens of µs of wake-up latency.
-    #[default]
-    Waitset,
-    /// Spin over the subscribers (yielding the CPU on every empty poll): lowest latency, one
-    /// core fully busy unless other threads want it. Subscribers opened
-    /// for it take no wake-ups, so a dead publisher is not announced.
-    BusyPoll,
-}
+pub use crate::wake::WaitMode;
 
 /// Why the callback is called.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -51,8 +40,8 @@ pub enum Exit {
     Stopped,
 }
 
-fn waitset_err(what: &'static str, e: impl core::fmt::Debug) -> BusError {
-    BusError::Port { what, service: "(wait set)".to_string(), detail: format!("{e:?}") }
+fn waitset_err<E: std::error::Error + Send + Sync + 'static>(what: &'static str, e: E) -> BusError {
+    BusError::Port { what, service: "(wait set)".to_string(), source: Box::new(e) }
 }
 
 /// Waits for samples on `sources` and calls `on_wake` until a shutdown request or
@@ -88,12 +77,7 @@ fn run_waitset<E: From<BusError>>(
     let mut guards = Vec::with_capacity(sources.len());
     for s in sources {
         let Some(listener) = s.listener() else {
-            return Err(BusError::Port {
-                what: "waiting on a WaitSet",
-                service: "(wait set)".to_string(),
-                detail: "a subscriber was opened for busy-polling (Bus::with_wait_mode)".to_string(),
-            }
-            .into());
+            return Err(BusError::NotWaitable.into());
         };
         guards.push(waitset.attach_notification(listener).map_err(|e| waitset_err("attaching a listener", e))?);
     }

@@ -35,9 +35,7 @@ pub fn request_settings(service: RequestService) -> RequestSettings {
     }
 }
 
-fn err(what: &'static str, service: &str, e: impl Debug) -> BusError {
-    BusError::Port { what, service: service.to_string(), detail: format!("{e:?}") }
-}
+use crate::bus::port_err as err;
 
 type Factory<Req, Resp> = iceoryx2::service::port_factory::request_response::PortFactory<Ipc, Req, (), Resp, ()>;
 
@@ -49,7 +47,7 @@ where
     let s = request_settings(service);
     let name = request_service_name(bus.prefix(), service);
     let iox_name =
-        ServiceName::new(&name).map_err(|e| BusError::Name { service: name.clone(), detail: format!("{e:?}") })?;
+        ServiceName::new(&name).map_err(|e| BusError::Name { service: name.clone(), source: Box::new(e) })?;
     let factory = bus
         .node()
         .service_builder(&iox_name)

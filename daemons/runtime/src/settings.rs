@@ -5,7 +5,7 @@
 //! settings live here, per topic, and nowhere else: every process that opens a topic asks
 //! this table and gets the same answer.
 
-use kestrel_types::Topic;
+use kestrel_types::{ServiceClass, Topic};
 
 /// The settings of one publish-subscribe service and its paired event service.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -35,12 +35,17 @@ pub const EVENT_NOTIFIER_DEAD: usize = 1;
 /// Largest event id in use.
 pub const EVENT_ID_MAX: usize = 1;
 
-/// The settings for `topic`.
+/// The settings for `topic`: those of its [`ServiceClass`].
+pub fn settings(topic: impl Into<Topic>) -> ServiceSettings {
+    class_settings(topic.into().class())
+}
+
+/// The settings of a class of topics.
 ///
 /// Buffers hold about two seconds at the highest rate a topic runs at (IMU 1 kHz, scans
 /// 10–12 Hz); corrected poses and points arrive in bursts after each standstill, so their
 /// buffers hold a whole burst of a long motion phase.
-pub fn settings(topic: Topic) -> ServiceSettings {
+pub fn class_settings(class: ServiceClass) -> ServiceSettings {
     let base = ServiceSettings {
         subscriber_buffer: 64,
         history: 0,
@@ -50,21 +55,21 @@ pub fn settings(topic: Topic) -> ServiceSettings {
         max_borrowed: 2,
         initial_chunk_len: 0,
     };
-    match topic {
-        Topic::ImuRaw | Topic::PoseLive => ServiceSettings { subscriber_buffer: 2048, ..base },
+    match class {
+        ServiceClass::Fast => ServiceSettings { subscriber_buffer: 2048, ..base },
         // 57 KB a scan: keep the preallocated worst case (buffer × subscribers) near 30 MB.
-        Topic::LidarScan => ServiceSettings { subscriber_buffer: 48, max_subscribers: 10, ..base },
-        Topic::PoseCorrected => {
+        ServiceClass::Scans => ServiceSettings { subscriber_buffer: 48, max_subscribers: 10, ..base },
+        ServiceClass::CorrectedPoses => {
             ServiceSettings { subscriber_buffer: 256, max_subscribers: 8, initial_chunk_len: 1024, ..base }
         }
-        Topic::Points => {
+        ServiceClass::PointBursts => {
             ServiceSettings { subscriber_buffer: 1024, max_subscribers: 8, initial_chunk_len: 1024, ..base }
         }
-        Topic::Map => {
+        ServiceClass::MapUpdates => {
             ServiceSettings { subscriber_buffer: 256, max_subscribers: 8, history: 0, initial_chunk_len: 4096, ..base }
         }
-        Topic::Motion => ServiceSettings { subscriber_buffer: 256, ..base },
-        Topic::ImuHealth | Topic::LidarHealth => ServiceSettings { subscriber_buffer: 16, ..base },
+        ServiceClass::Events => ServiceSettings { subscriber_buffer: 256, ..base },
+        ServiceClass::Status => ServiceSettings { subscriber_buffer: 16, ..base },
     }
 }
 

@@ -4,7 +4,7 @@
 //! kill daemons with SIGKILL and SIGABRT and their restarts claim the same topics.)
 
 use kestrel_runtime::bus::{Bus, BusError, Delivery};
-use kestrel_types::{ImuSample, Topic};
+use kestrel_types::Topic;
 
 #[test]
 fn a_topic_published_by_another_live_node_cannot_be_claimed() {
@@ -13,10 +13,10 @@ fn a_topic_published_by_another_live_node_cannot_be_claimed() {
     let second = Bus::new("kt-claim-second", &prefix).expect("bus");
     // Nobody yet, and a service with only subscribers: free.
     second.claim(Topic::ImuRaw).expect("no service yet");
-    let _sub = second.subscriber::<ImuSample>(Topic::ImuRaw).expect("subscriber");
+    let _sub = second.subscriber(kestrel_types::IMU_RAW).expect("subscriber");
     first.claim(Topic::ImuRaw).expect("only a subscriber");
 
-    let publisher = first.publisher::<ImuSample>(Topic::ImuRaw, Delivery::Lossy).expect("publisher");
+    let publisher = first.publisher(kestrel_types::IMU_RAW, Delivery::Lossy).expect("publisher");
     first.claim(Topic::ImuRaw).expect("its own publisher is no rival");
     match second.claim(Topic::ImuRaw) {
         Err(BusError::AlreadyPublished { service, by }) => {

@@ -33,7 +33,7 @@ fn a_stop_request_neither_drops_what_a_live_subscriber_takes_nor_waits_for_a_stu
     // lets its buffer fill, and after the stop request takes samples for a while.
     let reader = std::thread::spawn(move || -> Vec<u64> {
         let bus = Bus::new("kt-stopdrain-reader", &reader_prefix).expect("bus");
-        let sub = bus.subscriber::<ImuSample>(Topic::ImuRaw).expect("subscriber");
+        let sub = bus.subscriber(kestrel_types::IMU_RAW).expect("subscriber");
         let mut seqs = Vec::new();
         replies.send(0).expect("reply");
         commands.recv().expect("attach");
@@ -53,20 +53,20 @@ fn a_stop_request_neither_drops_what_a_live_subscriber_takes_nor_waits_for_a_stu
 
     let bus = Bus::new("kt-stopdrain-writer", &prefix).expect("bus");
     let publisher = bus
-        .publisher::<ImuSample>(Topic::ImuRaw, Delivery::Blocking { give_up_after: Duration::from_secs(600) })
+        .publisher(kestrel_types::IMU_RAW, Delivery::Blocking { give_up_after: Duration::from_secs(600) })
         .expect("publisher");
-    publisher.publish(sample(0)).expect("publish");
+    publisher.publish(&sample(0)).expect("publish");
     to_reader.send(()).expect("attach");
     assert_eq!(from_reader.recv().expect("attached"), 1);
     for seq in 1..=buffer {
-        publisher.publish(sample(seq)).expect("publish");
+        publisher.publish(&sample(seq)).expect("publish");
     }
     // The buffer is full; the stop comes, and only then does the subscriber read on.
     shutdown::request();
     to_reader.send(()).expect("go");
     let extra = 200;
     for seq in buffer + 1..=buffer + extra {
-        assert_eq!(publisher.publish(sample(seq)).expect("publish"), 1, "sample {seq} reached nobody");
+        assert_eq!(publisher.publish(&sample(seq)).expect("publish"), 1, "sample {seq} reached nobody");
     }
     assert_eq!(publisher.dropped(), 0, "publishes after the stop request were given up");
     let seqs = reader.join().expect("reader");
@@ -82,12 +82,12 @@ fn a_stop_request_neither_drops_what_a_live_subscriber_takes_nor_waits_for_a_stu
 
     // A subscriber that takes nothing after attaching: with a 600 s give-up this would hang;
     // once the stop drain is over, the publish gives up instead, and counts it.
-    let stuck = bus.subscriber::<ImuSample>(Topic::ImuRaw).expect("subscriber");
+    let stuck = bus.subscriber(kestrel_types::IMU_RAW).expect("subscriber");
     let next = buffer + extra + 1;
-    publisher.publish(sample(next)).expect("publish");
+    publisher.publish(&sample(next)).expect("publish");
     assert!(stuck.receive().expect("receive").is_some_and(|s| s.seq == next));
     for seq in next + 1..=next + buffer + 3 {
-        publisher.publish(sample(seq)).expect("publish");
+        publisher.publish(&sample(seq)).expect("publish");
     }
     assert_eq!(publisher.dropped(), 3);
     assert!(shutdown::stopping_for().is_some_and(|t| t >= STOP_DRAIN));

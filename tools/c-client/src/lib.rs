@@ -20,13 +20,11 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::time::Duration;
 
 use iceoryx2::port::listener::ListenerWaitError;
-use iceoryx2::prelude::ZeroCopySend;
 use iceoryx2::sample::Sample;
-use kestrel_runtime::bus::{Bus, BusError, ChunkSubscriber, Ipc, Subscriber, Wakeable};
+use kestrel_runtime::bus::{Bus, ChunkSubscriber, Ipc, Subscriber};
 use kestrel_runtime::gaps::GapStats;
-use kestrel_types::{
-    Health, ImuSample, LidarScan, MotionEvent, PointChunkHeader, Pose, PoseChunkHeader, Stamped, Topic, WorldPoint,
-};
+use kestrel_runtime::wake::Wakeable;
+use kestrel_types::{ChunkElement, ChunkHeader, ChunkTopic, SamplePayload, SampleTopic, Topic, TopicVisitor};
 
 thread_local! {
     static LAST_ERROR: RefCell<CString> = RefCell::new(CString::default());
@@ -52,70 +50,150 @@ fn guarded<R>(fallback: R, f: impl FnOnce() -> Result<R, String>) -> R {
     }
 }
 
-/// A chunk subscriber and the chunk that did not fit the caller's buffer, if any.
-struct Chunks<T: std::fmt::Debug + ZeroCopySend + 'static, H: std::fmt::Debug + ZeroCopySend + 'static> {
-    // Drops before the subscriber it was received from.
-    held: Option<Sample<Ipc, [T], H>>,
-    sub: ChunkSubscriber<T, H>,
-}
-
-enum Port {
-    Imu(Subscriber<ImuSample>),
-    Scan(Subscriber<LidarScan>),
-    Pose(Subscriber<Pose>),
-    Motion(Subscriber<MotionEvent>),
-    Health(Subscriber<Health>),
-    Poses(Chunks<Pose, PoseChunkHeader>),
-    Points(Chunks<WorldPoint, PointChunkHeader>),
-}
-
-impl Port {
-    /// The subscriber to wait on, its gap counts, and whether a chunk is held back.
-    fn parts(&self) -> (&dyn Wakeable, GapStats, bool) {
-        match self {
-            Port::Imu(s) => (s, s.gap_stats(), false),
-            Port::Scan(s) => (s, s.gap_stats(), false),
-            Port::Pose(s) => (s, s.gap_stats(), false),
-            Port::Motion(s) => (s, s.gap_stats(), false),
-            Port::Health(s) => (s, s.gap_stats(), false),
-            Port::Poses(c) => (&c.sub, c.sub.gap_stats(), c.held.is_some()),
-            Port::Points(c) => (&c.sub, c.sub.gap_stats(), c.held.is_some()),
-        }
-    }
-
+/// A subscription of one topic, whatever its types: what the C functions work on.
+trait Port {
+    /// The subscriber to wait on.
+    fn wakeable(&self) -> &dyn Wakeable;
+    /// Its gap counts.
+    fn gap_stats(&self) -> GapStats;
+    /// True when a chunk too big for the caller's last buffer is held back.
+    fn holds_chunk(&self) -> bool;
     /// A fixed-size topic's sample size; 0 for a chunk topic.
+    fn payload_size(&self) -> usize;
+    /// A chunk topic's header and element sizes; zeros for a fixed-size topic.
+    fn chunk_sizes(&self) -> (usize, usize);
+    /// Copies the oldest waiting sample into `out`; 1 when one was taken, 0 when none.
+    fn take(&mut self, out: *mut u8) -> Result<c_int, String>;
+    /// Copies the oldest waiting chunk (or the one held back) into `header` and `elements`;
+    /// its element count goes to `len`. 1 copied, 0 none waits, -2 more elements than
+    /// `capacity` (the chunk is held back for the next call).
+    fn take_chunk(
+        &mut self,
+        header: *mut u8,
+        elements: *mut u8,
+        capacity: usize,
+        len: &mut usize,
+    ) -> Result<c_int, String>;
+}
+
+impl<T: SamplePayload> Port for Subscriber<T> {
+    fn wakeable(&self) -> &dyn Wakeable {
+        self
+    }
+    fn gap_stats(&self) -> GapStats {
+        Subscriber::gap_stats(self)
+    }
+    fn holds_chunk(&self) -> bool {
+        false
+    }
     fn payload_size(&self) -> usize {
-        fn of<T: std::fmt::Debug + ZeroCopySend + 'static>(_: &Subscriber<T>) -> usize {
-            size_of::<T>()
-        }
-        match self {
-            Port::Imu(s) => of(s),
-            Port::Scan(s) => of(s),
-            Port::Pose(s) => of(s),
-            Port::Motion(s) => of(s),
-            Port::Health(s) => of(s),
-            Port::Poses(_) | Port::Points(_) => 0,
+        size_of::<T>()
+    }
+    fn chunk_sizes(&self) -> (usize, usize) {
+        (0, 0)
+    }
+    fn take(&mut self, out: *mut u8) -> Result<c_int, String> {
+        match self.receive().map_err(|e| e.to_string())? {
+            Some(sample) => {
+                // SAFETY: the caller guarantees `out` points to `size_of::<T>()` writable
+                // bytes (checked against `out_size` before); a byte copy, so any alignment
+                // will do.
+                unsafe {
+                    std::ptr::copy_nonoverlapping((sample.payload() as *const T).cast::<u8>(), out, size_of::<T>())
+                };
+                Ok(1)
+            }
+            None => Ok(0),
         }
     }
+    fn take_chunk(&mut self, _: *mut u8, _: *mut u8, _: usize, _: &mut usize) -> Result<c_int, String> {
+        Err("a fixed-size topic: use kestrel_subscriber_take".into())
+    }
+}
 
-    /// A chunk topic's header and element sizes; zeros for a fixed-size topic.
+/// A chunk subscriber and the chunk that did not fit the caller's buffer, if any.
+struct Chunks<H: ChunkHeader, E: ChunkElement> {
+    // Drops before the subscriber it was received from.
+    held: Option<Sample<Ipc, [E], H>>,
+    sub: ChunkSubscriber<H, E>,
+}
+
+impl<H: ChunkHeader, E: ChunkElement> Port for Chunks<H, E> {
+    fn wakeable(&self) -> &dyn Wakeable {
+        &self.sub
+    }
+    fn gap_stats(&self) -> GapStats {
+        self.sub.gap_stats()
+    }
+    fn holds_chunk(&self) -> bool {
+        self.held.is_some()
+    }
+    fn payload_size(&self) -> usize {
+        0
+    }
     fn chunk_sizes(&self) -> (usize, usize) {
-        fn of<T: std::fmt::Debug + ZeroCopySend + 'static, H: std::fmt::Debug + ZeroCopySend + 'static>(
-            _: &Chunks<T, H>,
-        ) -> (usize, usize) {
-            (size_of::<H>(), size_of::<T>())
+        (size_of::<H>(), size_of::<E>())
+    }
+    fn take(&mut self, _: *mut u8) -> Result<c_int, String> {
+        Err("a chunk topic: use kestrel_subscriber_take_chunk".into())
+    }
+    fn take_chunk(
+        &mut self,
+        header: *mut u8,
+        elements: *mut u8,
+        capacity: usize,
+        len: &mut usize,
+    ) -> Result<c_int, String> {
+        let chunk = match self.held.take() {
+            Some(held) => held,
+            None => match self.sub.receive().map_err(|e| e.to_string())? {
+                Some(chunk) => chunk,
+                None => return Ok(0),
+            },
+        };
+        let n = chunk.payload().len();
+        *len = n;
+        if n > capacity {
+            self.held = Some(chunk);
+            return Ok(-2);
         }
-        match self {
-            Port::Poses(c) => of(c),
-            Port::Points(c) => of(c),
-            _ => (0, 0),
+        if n > 0 && elements.is_null() {
+            self.held = Some(chunk);
+            return Err(format!("elements is NULL and the chunk has {n}"));
         }
+        // SAFETY: the caller guarantees `header` holds `size_of::<H>()` bytes (checked against
+        // header_size before) and `elements` `capacity` elements (n <= capacity); byte copies,
+        // so any alignment will do.
+        unsafe {
+            std::ptr::copy_nonoverlapping((chunk.user_header() as *const H).cast::<u8>(), header, size_of::<H>());
+            if n > 0 {
+                std::ptr::copy_nonoverlapping(
+                    chunk.payload().as_ptr().cast::<u8>(),
+                    elements,
+                    size_of_val(chunk.payload()),
+                );
+            }
+        }
+        Ok(1)
+    }
+}
+
+/// Opens the port of the visited topic.
+struct OpenPort<'a>(&'a Bus);
+
+impl TopicVisitor for OpenPort<'_> {
+    type Output = Result<Box<dyn Port>, String>;
+    fn sample<T: SamplePayload>(self, topic: SampleTopic<T>) -> Self::Output {
+        Ok(Box::new(self.0.subscriber(topic).map_err(|e| e.to_string())?))
+    }
+    fn chunk<H: ChunkHeader, E: ChunkElement>(self, topic: ChunkTopic<H, E>) -> Self::Output {
+        Ok(Box::new(Chunks { held: None, sub: self.0.chunk_subscriber(topic).map_err(|e| e.to_string())? }))
     }
 }
 
 /// An open subscription (`kestrel_subscriber` in C).
 pub struct KestrelSubscriber {
-    port: Port,
+    port: Box<dyn Port>,
     // The node must outlive its ports: fields drop in declaration order.
     _bus: Bus,
 }
@@ -123,82 +201,8 @@ pub struct KestrelSubscriber {
 fn open(prefix: &str, topic_name: &str) -> Result<KestrelSubscriber, String> {
     let topic = Topic::from_name(prefix, topic_name).ok_or_else(|| format!("unknown topic `{topic_name}`"))?;
     let bus = Bus::new(&format!("kestrel-client-{}", std::process::id()), prefix).map_err(|e| e.to_string())?;
-    let err = |e: BusError| e.to_string();
-    let port = match topic {
-        Topic::ImuRaw => Port::Imu(bus.subscriber(topic).map_err(err)?),
-        Topic::LidarScan => Port::Scan(bus.subscriber(topic).map_err(err)?),
-        Topic::PoseLive => Port::Pose(bus.subscriber(topic).map_err(err)?),
-        Topic::Motion => Port::Motion(bus.subscriber(topic).map_err(err)?),
-        Topic::ImuHealth | Topic::LidarHealth => Port::Health(bus.subscriber(topic).map_err(err)?),
-        Topic::PoseCorrected => Port::Poses(Chunks { held: None, sub: bus.chunk_subscriber(topic).map_err(err)? }),
-        Topic::Points | Topic::Map => {
-            Port::Points(Chunks { held: None, sub: bus.chunk_subscriber(topic).map_err(err)? })
-        }
-    };
+    let port = topic.visit(OpenPort(&bus))?;
     Ok(KestrelSubscriber { port, _bus: bus })
-}
-
-/// Copies the oldest waiting sample of `sub` into `out`; 1 when one was taken, 0 when none.
-fn take<T: std::fmt::Debug + ZeroCopySend + Stamped + 'static>(
-    sub: &Subscriber<T>,
-    out: *mut u8,
-) -> Result<c_int, String> {
-    match sub.receive().map_err(|e| e.to_string())? {
-        Some(sample) => {
-            // SAFETY: the caller guarantees `out` points to `size_of::<T>()` writable bytes
-            // (checked against `out_size` before); a byte copy, so any alignment will do.
-            unsafe { std::ptr::copy_nonoverlapping((sample.payload() as *const T).cast::<u8>(), out, size_of::<T>()) };
-            Ok(1)
-        }
-        None => Ok(0),
-    }
-}
-
-/// Copies the oldest waiting chunk (or the one held back) into `header` and `elements`;
-/// its element count goes to `len`. 1 copied, 0 none waits, -2 more elements than
-/// `capacity` (the chunk is held back for the next call).
-fn take_chunk<T, H>(
-    c: &mut Chunks<T, H>,
-    header: *mut u8,
-    elements: *mut u8,
-    capacity: usize,
-    len: &mut usize,
-) -> Result<c_int, String>
-where
-    T: std::fmt::Debug + ZeroCopySend + 'static,
-    H: std::fmt::Debug + ZeroCopySend + Stamped + 'static,
-{
-    let chunk = match c.held.take() {
-        Some(held) => held,
-        None => match c.sub.receive().map_err(|e| e.to_string())? {
-            Some(chunk) => chunk,
-            None => return Ok(0),
-        },
-    };
-    let n = chunk.payload().len();
-    *len = n;
-    if n > capacity {
-        c.held = Some(chunk);
-        return Ok(-2);
-    }
-    if n > 0 && elements.is_null() {
-        c.held = Some(chunk);
-        return Err(format!("elements is NULL and the chunk has {n}"));
-    }
-    // SAFETY: the caller guarantees `header` holds `size_of::<H>()` bytes (checked against
-    // header_size before) and `elements` `capacity` elements (n <= capacity); byte copies,
-    // so any alignment will do.
-    unsafe {
-        std::ptr::copy_nonoverlapping((chunk.user_header() as *const H).cast::<u8>(), header, size_of::<H>());
-        if n > 0 {
-            std::ptr::copy_nonoverlapping(
-                chunk.payload().as_ptr().cast::<u8>(),
-                elements,
-                size_of_val(chunk.payload()),
-            );
-        }
-    }
-    Ok(1)
 }
 
 fn c_str<'a>(p: *const c_char, what: &str) -> Result<&'a str, String> {
@@ -292,11 +296,7 @@ pub unsafe extern "C" fn kestrel_subscriber_take_chunk(
         }
         // SAFETY: as documented.
         let len = unsafe { len.as_mut() }.ok_or("len is NULL")?;
-        match &mut sub.port {
-            Port::Poses(c) => take_chunk(c, header, elements, capacity, len),
-            Port::Points(c) => take_chunk(c, header, elements, capacity, len),
-            _ => Err("a fixed-size topic: use kestrel_subscriber_take".into()),
-        }
+        sub.port.take_chunk(header, elements, capacity, len)
     })
 }
 
@@ -313,14 +313,7 @@ pub unsafe extern "C" fn kestrel_subscriber_take(sub: *mut KestrelSubscriber, ou
         if out.is_null() || out_size != size {
             return Err(format!("out must point to {size} bytes (the payload's size), got {out_size}"));
         }
-        match &sub.port {
-            Port::Imu(s) => take(s, out),
-            Port::Scan(s) => take(s, out),
-            Port::Pose(s) => take(s, out),
-            Port::Motion(s) => take(s, out),
-            Port::Health(s) => take(s, out),
-            Port::Poses(_) | Port::Points(_) => Err("a chunk topic: use kestrel_subscriber_take_chunk".into()),
-        }
+        sub.port.take(out)
     })
 }
 
@@ -334,7 +327,7 @@ pub unsafe extern "C" fn kestrel_subscriber_take(sub: *mut KestrelSubscriber, ou
 pub unsafe extern "C" fn kestrel_subscriber_wait(sub: *mut KestrelSubscriber, timeout_ms: u32) -> c_int {
     guarded(-1, || {
         let sub = handle(sub)?;
-        let (s, _, held) = sub.port.parts();
+        let (s, held) = (sub.port.wakeable(), sub.port.holds_chunk());
         if held || s.has_samples() {
             return Ok(1);
         }
@@ -356,7 +349,7 @@ pub unsafe extern "C" fn kestrel_subscriber_wait(sub: *mut KestrelSubscriber, ti
 #[unsafe(no_mangle)]
 pub unsafe extern "C" fn kestrel_subscriber_missed(sub: *const KestrelSubscriber) -> u64 {
     // SAFETY: as documented.
-    unsafe { sub.as_ref() }.map_or(0, |s| s.port.parts().1.missed)
+    unsafe { sub.as_ref() }.map_or(0, |s| s.port.gap_stats().missed)
 }
 
 /// Closes the subscriber (NULL is allowed).
@@ -381,6 +374,7 @@ pub extern "C" fn kestrel_last_error() -> *const c_char {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use kestrel_types::{PointChunkHeader, Pose, PoseChunkHeader, WorldPoint};
 
     fn last_error() -> String {
         // SAFETY: kestrel_last_error returns a valid NUL-terminated string.
@@ -418,13 +412,13 @@ mod tests {
 
             let bus = Bus::new("kt-client-pub", &prefix).expect("bus");
             let publisher =
-                bus.publisher::<Pose>(Topic::PoseLive, kestrel_runtime::bus::Delivery::Lossy).expect("publisher");
+                bus.publisher(kestrel_types::POSE_LIVE, kestrel_runtime::bus::Delivery::Lossy).expect("publisher");
             for seq in 0..3u64 {
                 let mut p: Pose = bytemuck_zeroed();
                 p.seq = seq;
                 p.imu_seq = 100 + seq;
                 p.world_from_body = [1.0, 0.0, 0.0, 0.0];
-                publisher.publish(p).expect("publish");
+                publisher.publish(&p).expect("publish");
             }
             assert_eq!(kestrel_subscriber_wait(sub, 1000), 1);
             let mut got = Vec::new();
@@ -467,9 +461,8 @@ mod tests {
             assert!(last_error().contains("kestrel_subscriber_take_chunk"), "{}", last_error());
 
             let bus = Bus::new("kt-client-chunk-pub", &prefix).expect("bus");
-            let publisher = bus
-                .chunk_publisher::<WorldPoint, PointChunkHeader>(Topic::Points, kestrel_runtime::bus::Delivery::Lossy)
-                .expect("publisher");
+            let publisher =
+                bus.chunk_publisher(kestrel_types::POINTS, kestrel_runtime::bus::Delivery::Lossy).expect("publisher");
             let chunk = |n: usize| -> Vec<WorldPoint> {
                 (0..n).map(|i| WorldPoint { position_m: [i as f32, 2.0, 3.0], intensity: 0.5 }).collect()
             };
@@ -477,7 +470,7 @@ mod tests {
                 let mut h: PointChunkHeader = std::mem::zeroed();
                 h.seq = seq;
                 h.point_count = n as u32;
-                publisher.publish(h, &chunk(n)).expect("publish");
+                publisher.publish(&h, &chunk(n)).expect("publish");
             }
             assert_eq!(kestrel_subscriber_wait(sub, 1000), 1);
             assert_eq!(

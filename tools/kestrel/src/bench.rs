@@ -139,7 +139,7 @@ fn iceoryx2_mode(args: &Args, mode: WaitMode, dir: &Path) -> Result<Figures> {
         std::thread::spawn(move || -> Result<Vec<f64>> {
             let bus =
                 Bus::new(&format!("kestrel-bench-consumer-{}", std::process::id()), &prefix)?.with_wait_mode(mode);
-            let poses = bus.subscriber::<Pose>(Topic::PoseLive)?;
+            let poses = bus.subscriber(kestrel_types::POSE_LIVE)?;
             ready.store(true, Ordering::SeqCst);
             let mut latencies = Vec::with_capacity(n as usize);
             let sources: [&dyn Wakeable; 1] = [&poses];
@@ -156,7 +156,7 @@ fn iceoryx2_mode(args: &Args, mode: WaitMode, dir: &Path) -> Result<Figures> {
     };
 
     let bus = Bus::new(&format!("kestrel-bench-{}", std::process::id()), &prefix)?;
-    let publisher = bus.publisher::<ImuSample>(Topic::ImuRaw, Delivery::Lossy)?;
+    let publisher = bus.publisher(kestrel_types::IMU_RAW, Delivery::Lossy)?;
     // Wait for the estimator's and the consumer's subscriptions.
     let deadline = Instant::now() + Duration::from_secs(20);
     while !(ready.load(Ordering::SeqCst)
@@ -175,7 +175,7 @@ fn iceoryx2_mode(args: &Args, mode: WaitMode, dir: &Path) -> Result<Figures> {
     std::thread::sleep(Duration::from_millis(200));
     let cpu_before = cpu_seconds(estimator.0.id())?;
     let started = Instant::now();
-    pace(n, args.rate, |seq| publisher.publish(sample(seq)).map(drop).map_err(Into::into))?;
+    pace(n, args.rate, |seq| publisher.publish(&sample(seq)).map(drop).map_err(Into::into))?;
     let elapsed = started.elapsed().as_secs_f64();
     let cpu = cpu_seconds(estimator.0.id())? - cpu_before;
     std::thread::sleep(Duration::from_millis(200));

@@ -153,9 +153,9 @@ fn read_pipeline_recording(dir: &Path) -> Result<PipelineOutput> {
         let rec = Recording::open(&file)?;
         for m in rec.messages()? {
             match m?.sample {
-                Sample::Pose(_) => out.live_poses += 1,
-                Sample::Poses(_, poses) => out.corrected.extend_from_slice(&poses),
-                Sample::Points(h, points) => out.cloud.extend(points.iter().map(|p| (*p, h.scan_seq))),
+                Sample::PoseLive(_) => out.live_poses += 1,
+                Sample::PoseCorrected(c) => out.corrected.extend_from_slice(&c.elements),
+                Sample::Points(c) => out.cloud.extend(c.elements.iter().map(|p| (*p, c.header.scan_seq))),
                 Sample::Motion(e) if e.event_kind() == Some(kestrel_types::MotionEventKind::StandstillBegan) => {
                     out.standstills += 1
                 }

@@ -38,8 +38,8 @@ fn read(path: &Path, allow_truncated: bool) -> Result<(Vec<ImuSample>, Vec<Box<L
         bar.inc(1);
         match m {
             Ok(m) => match m.sample {
-                Sample::Imu(s) => imu.push(s),
-                Sample::Scan(s) => scans.push(s),
+                Sample::ImuRaw(s) => imu.push(s),
+                Sample::LidarScan(s) => scans.push(s),
                 _ => other += 1,
             },
             Err(e) => {

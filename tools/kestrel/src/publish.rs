@@ -89,12 +89,14 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
     enum Source {
         Imu(kestrel_runtime::Publisher<ImuSample>),
         Scan(kestrel_runtime::Publisher<LidarScan>),
-        Points(kestrel_runtime::ChunkPublisher<WorldPoint, PointChunkHeader>, Vec<WorldPoint>),
+        Points(kestrel_runtime::ChunkPublisher<PointChunkHeader, WorldPoint>, Vec<WorldPoint>),
     }
     let mut source = match topic {
-        Topic::ImuRaw => Source::Imu(bus.publisher(topic, delivery)?),
-        Topic::LidarScan => Source::Scan(bus.publisher(topic, delivery)?),
-        Topic::Points => Source::Points(bus.chunk_publisher(topic, delivery)?, Vec::with_capacity(args.points)),
+        Topic::ImuRaw => Source::Imu(bus.publisher(kestrel_types::IMU_RAW, delivery)?),
+        Topic::LidarScan => Source::Scan(bus.publisher(kestrel_types::LIDAR_SCAN, delivery)?),
+        Topic::Points => {
+            Source::Points(bus.chunk_publisher(kestrel_types::POINTS, delivery)?, Vec::with_capacity(args.points))
+        }
         other => bail!("`kestrel pub` makes imu/raw, lidar/scan and points signals, not {}", other.path()),
     };
 
@@ -118,7 +120,7 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
         let t_s = clock::ns_to_s(stamp_ns - t0_ns);
         match &mut source {
             Source::Imu(p) => {
-                p.publish(ImuSample::new(stamp_ns, seq, [0.0, 0.0, args.yaw_rate], [0.0, 0.0, GRAVITY_M_S2]))?;
+                p.publish(&ImuSample::new(stamp_ns, seq, [0.0, 0.0, args.yaw_rate], [0.0, 0.0, GRAVITY_M_S2]))?;
             }
             Source::Scan(p) => {
                 p.publish_in_place(|slot| {
@@ -144,7 +146,7 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
                     correction_epoch: 0,
                     reserved: 0,
                 };
-                p.publish(header, ring)?;
+                p.publish(&header, ring)?;
             }
         }
         seq += 1;

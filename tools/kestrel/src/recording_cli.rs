@@ -94,13 +94,13 @@ pub fn read_imu(path: &Path, allow_truncated: bool) -> Result<Vec<kestrel_types:
     for m in rec.messages()? {
         bar.inc(1);
         match m {
-            Ok(kestrel_recorder::Message { sample: kestrel_recorder::Sample::Imu(s), .. })
+            Ok(kestrel_recorder::Message { sample: kestrel_recorder::Sample::ImuRaw(s), .. })
                 if !s.gyro_rad_s.iter().chain(&s.accel_m_s2).all(|v| v.is_finite()) =>
             {
                 non_finite += 1;
                 first_seq.get_or_insert(s.seq);
             }
-            Ok(kestrel_recorder::Message { sample: kestrel_recorder::Sample::Imu(s), .. }) => imu.push(s),
+            Ok(kestrel_recorder::Message { sample: kestrel_recorder::Sample::ImuRaw(s), .. }) => imu.push(s),
             Ok(_) => {}
             Err(e) => {
                 end = Some(e);

@@ -7,9 +7,8 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use anyhow::{Result, bail};
-use kestrel_recorder::Sample;
-use kestrel_runtime::{Bus, ChunkPublisher, Delivery, Publisher, shutdown};
-use kestrel_types::*;
+use kestrel_runtime::{AnyPublisher, Bus, Delivery, shutdown};
+use kestrel_types::Topic;
 
 use crate::{bus_cli, recording_cli};
 
@@ -38,67 +37,11 @@ pub struct Args {
     allow_truncated: bool,
 }
 
-/// A publisher of one topic, whatever its type.
-enum Pub {
-    Imu(Publisher<ImuSample>),
-    Scan(Publisher<LidarScan>),
-    Pose(Publisher<Pose>),
-    Motion(Publisher<MotionEvent>),
-    Health(Publisher<Health>),
-    Poses(ChunkPublisher<Pose, PoseChunkHeader>),
-    Points(ChunkPublisher<WorldPoint, PointChunkHeader>),
-}
-
-impl Pub {
-    fn open(bus: &Bus, topic: Topic, delivery: Delivery) -> Result<Self> {
-        // Replayed samples mixed into a live daemon's would be nonsense to every consumer.
-        bus.claim(topic)?;
-        Ok(match topic {
-            Topic::ImuRaw => Pub::Imu(bus.publisher(topic, delivery)?),
-            Topic::LidarScan => Pub::Scan(bus.publisher(topic, delivery)?),
-            Topic::PoseLive => Pub::Pose(bus.publisher(topic, delivery)?),
-            Topic::Motion => Pub::Motion(bus.publisher(topic, delivery)?),
-            Topic::ImuHealth | Topic::LidarHealth => Pub::Health(bus.publisher(topic, delivery)?),
-            Topic::PoseCorrected => Pub::Poses(bus.chunk_publisher(topic, delivery)?),
-            Topic::Points | Topic::Map => Pub::Points(bus.chunk_publisher(topic, delivery)?),
-        })
-    }
-
-    fn publish(&self, sample: &Sample) -> Result<()> {
-        match (self, sample) {
-            (Pub::Imu(p), Sample::Imu(s)) => p.publish(*s).map(drop)?,
-            (Pub::Scan(p), Sample::Scan(s)) => p
-                .publish_in_place(|slot| {
-                    let scan = LidarScan::init_in(slot);
-                    scan.copy_from(s);
-                    scan
-                })
-                .map(drop)?,
-            (Pub::Pose(p), Sample::Pose(s)) => p.publish(*s).map(drop)?,
-            (Pub::Motion(p), Sample::Motion(s)) => p.publish(*s).map(drop)?,
-            (Pub::Health(p), Sample::Health(s)) => p.publish(*s).map(drop)?,
-            (Pub::Poses(p), Sample::Poses(h, v)) => p.publish(*h, v).map(drop)?,
-            (Pub::Points(p), Sample::Points(h, v)) => p.publish(*h, v).map(drop)?,
-            _ => bail!("a recorded sample does not match its topic's type"),
-        }
-        Ok(())
-    }
-
-    fn dropped(&self) -> u64 {
-        match self {
-            Pub::Imu(p) => p.dropped(),
-            Pub::Scan(p) => p.dropped(),
-            Pub::Pose(p) => p.dropped(),
-            Pub::Motion(p) => p.dropped(),
-            Pub::Health(p) => p.dropped(),
-            Pub::Poses(p) => p.dropped(),
-            Pub::Points(p) => p.dropped(),
-        }
-    }
-}
-
-fn index(topic: Topic) -> usize {
-    Topic::ALL.iter().position(|&t| t == topic).unwrap_or(0)
+/// Opens the publisher of `topic` for a replay, after making sure no live process publishes
+/// it: replayed samples mixed into a live daemon's would be nonsense to every consumer.
+fn open(bus: &Bus, topic: Topic, delivery: Delivery) -> Result<Box<dyn AnyPublisher>> {
+    bus.claim(topic)?;
+    Ok(bus.any_publisher(topic, delivery)?)
 }
 
 pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
@@ -116,7 +59,7 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
     let bus = bus_cli::open("replay", &bus_config)?;
     let delivery = Delivery::Blocking { give_up_after: Duration::from_secs_f64(args.give_up_s) };
     let wanted = |t: Topic| only.is_empty() || only.contains(&t);
-    let mut pubs: [Option<Pub>; Topic::ALL.len()] = Default::default();
+    let mut pubs: [Option<Box<dyn AnyPublisher>>; Topic::ALL.len()] = Default::default();
 
     // Topics the summary lists get their publishers up front, so subscribers can connect
     // (and --wait-subscribers can wait for them) before the first sample.
@@ -131,8 +74,8 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
         })
         .unwrap_or_default();
     for &t in &listed {
-        if pubs[index(t)].is_none() {
-            pubs[index(t)] = Some(Pub::open(&bus, t, delivery)?);
+        if pubs[t.index()].is_none() {
+            pubs[t.index()] = Some(open(&bus, t, delivery)?);
         }
     }
     while args.wait_subscribers > 0 && !shutdown::requested() {
@@ -175,17 +118,17 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
                 std::thread::sleep(wait);
             }
         }
-        let slot = &mut pubs[index(m.topic)];
+        let slot = &mut pubs[m.topic.index()];
         if slot.is_none() {
-            *slot = Some(Pub::open(&bus, m.topic, delivery)?);
+            *slot = Some(open(&bus, m.topic, delivery)?);
         }
         if let Some(p) = slot {
             let t = Instant::now();
-            p.publish(&m.sample)?;
+            p.publish_any(m.sample.as_ref())?;
             // A topic's first publish waits for the subscribers to attach (see
             // kestrel_runtime::bus::ATTACH_GRACE): the recorded timing resumes after it.
-            if !started[index(m.topic)] {
-                started[index(m.topic)] = true;
+            if !started[m.topic.index()] {
+                started[m.topic.index()] = true;
                 if let Some((_, start)) = first.as_mut() {
                     *start += t.elapsed();
                 }
@@ -194,7 +137,7 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
         published += 1;
     }
     bar.finish_and_clear();
-    let dropped: u64 = pubs.iter().flatten().map(Pub::dropped).sum();
+    let dropped: u64 = pubs.iter().flatten().map(|p| p.dropped()).sum();
     let interrupted = if shutdown::requested() { " (interrupted)" } else { "" };
     eprintln!(
         "kestrel replay: {published} samples published{interrupted}, {dropped} skipped for a subscriber that stopped taking them"

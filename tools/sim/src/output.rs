@@ -5,8 +5,8 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use kestrel_recorder::{RecordingWriter, SampleRef, WriterOptions};
-use kestrel_types::Topic;
+use kestrel_recorder::{RecordingWriter, WriterOptions};
+use kestrel_types::{IMU_RAW, LIDAR_SCAN};
 
 use crate::simulation::{SimEvent, Simulation};
 
@@ -101,12 +101,12 @@ pub fn write_recording(sim: &Simulation, path: &Path) -> Result<RecordingCounts,
     sim.run(|event| match event {
         SimEvent::Imu(s) => {
             counts.imu_samples += 1;
-            writer.write(Topic::ImuRaw, s.stamp_ns, SampleRef::Imu(s))
+            writer.write(s.stamp_ns, IMU_RAW.wrap(s))
         }
         SimEvent::Scan(scan) => {
             counts.scans += 1;
             counts.points += scan.len() as u64;
-            writer.write(Topic::LidarScan, scan.stamp_ns + scan.duration_ns, SampleRef::Scan(scan))
+            writer.write(scan.stamp_ns + scan.duration_ns, LIDAR_SCAN.wrap(scan))
         }
     })
     .map_err(fail)?;

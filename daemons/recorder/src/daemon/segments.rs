@@ -22,11 +22,10 @@ use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use kestrel_types::Topic;
+use kestrel_types::SampleRef;
 
 use crate::daemon::config::RecorderConfig;
 use crate::recover::spawn_recovery;
-use crate::sample::SampleRef;
 use crate::sink::free_bytes;
 use crate::writer::{RecordingWriter, WriteError, WriterOptions};
 
@@ -298,12 +297,12 @@ impl Segments {
     }
 
     /// Writes one sample, or counts it as dropped while no file can be written.
-    pub fn write(&mut self, topic: Topic, log_time_ns: u64, sample: SampleRef<'_>) {
+    pub fn write(&mut self, log_time_ns: u64, sample: SampleRef<'_>) {
         let Some(open) = self.current.as_mut() else {
             self.stats.dropped += 1;
             return;
         };
-        match open.writer.write(topic, log_time_ns, sample) {
+        match open.writer.write(log_time_ns, sample) {
             Ok(()) => {
                 self.stats.recorded += 1;
                 if self.rotate_bytes.is_some_and(|limit| open.writer.stats().bytes >= limit) {
@@ -311,7 +310,6 @@ impl Segments {
                     self.rotate(now);
                 }
             }
-            Err(WriteError::TopicMismatch { .. }) => self.stats.dropped += 1,
             Err(e) => {
                 self.stats.dropped += 1;
                 self.fail(Instant::now(), e);
