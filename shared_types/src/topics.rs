@@ -15,7 +15,7 @@
 //! # Adding a topic
 //! A line in the table below (its payload type, if new, declared with
 //! [`layout!`](crate::layout) beside its struct and mirrored in `include/kestrel_types.h` and
-//! `tools/python/kestrel/types.py`, which tests compare with the Rust layout), then the code
+//! `tools/clients/python/kestrel/types.py`, which tests compare with the Rust layout), then the code
 //! that publishes it and the code that consumes it. A new settings class is a variant of
 //! [`ServiceClass`] and its row in the runtime's settings table.
 

@@ -1,6 +1,6 @@
 //! The foreign mirrors of the payloads must describe exactly the Rust layout: the C header
 //! `include/kestrel_types.h` (compiled by a real C compiler) and the Python ctypes module
-//! `tools/python/kestrel/types.py` (run by a real Python) print every size and offset.
+//! `tools/clients/python/kestrel/types.py` (run by a real Python) print every size and offset.
 
 use std::mem::{align_of, offset_of, size_of};
 use std::path::Path;
@@ -100,7 +100,7 @@ fn c_header_matches_rust_layout() {
 #[test]
 fn python_ctypes_mirrors_match_rust_layout() {
     let expected = rust_layout();
-    let python_dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/python");
+    let python_dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/clients/python");
     let script = r#"
 import ctypes, sys
 sys.path.insert(0, sys.argv[1])
@@ -137,7 +137,7 @@ for key in sys.argv[2:]:
 
 #[test]
 fn python_type_names_and_topics_match_rust() {
-    let python_dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/python");
+    let python_dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/clients/python");
     let script = "import sys; sys.path.insert(0, sys.argv[1]); import kestrel.types as t\n\
 for path, (payload, header) in t.TOPICS.items(): print(path, payload.type_name(), header.type_name() if header else '-')\n\
 for n in ['MapSaveRequest','MapSaveResponse']: print(getattr(t, n).type_name())";
@@ -153,6 +153,6 @@ for n in ['MapSaveRequest','MapSaveResponse']: print(getattr(t, n).type_name())"
     assert_eq!(
         printed.lines().collect::<Vec<_>>(),
         rust,
-        "tools/python/kestrel/types.py TOPICS follows the topic table"
+        "tools/clients/python/kestrel/types.py TOPICS follows the topic table"
     );
 }

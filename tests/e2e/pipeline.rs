@@ -445,7 +445,7 @@ fn the_demo_runs_the_live_pipeline_identically_to_kestrel_process() {
 
 #[test]
 fn a_python_consumer_receives_the_live_pose_of_every_imu_sample() {
-    let example = repo_root().join("tools/python/examples/print_pose.py");
+    let example = repo_root().join("tools/clients/python/examples/print_pose.py");
     live_pose_consumer("python_pose", "print_pose.py", |prefix| {
         let mut c = Command::new(python());
         c.arg(&example).args(["--prefix", prefix, "--csv", "--count", "400"]);
@@ -487,7 +487,7 @@ fn the_c_example_consumer_receives_the_live_pose_of_every_imu_sample() {
     assert_eq!(idle.stderr().trim(), "0 poses printed; 0 missed");
 }
 
-/// tools/c-client/examples/`name`.c against libkestrel_client.so and the two headers,
+/// tools/clients/c-client/examples/`name`.c against libkestrel_client.so and the two headers,
 /// compiled as C and as C++ (warnings are errors) the way a user's program would be.
 fn build_c_example(name: &str) -> Vec<PathBuf> {
     let lib = bin("libkestrel_client.so");
@@ -499,11 +499,11 @@ fn build_c_example(name: &str) -> Vec<PathBuf> {
         let exe = dir.join(format!("{name}_{lang}"));
         let (status, out, err) = run(Command::new(compiler)
             .args(["-O2", "-Wall", "-Wextra", "-Werror", "-x", lang])
-            .arg(root.join(format!("tools/c-client/examples/{name}.c")))
+            .arg(root.join(format!("tools/clients/c-client/examples/{name}.c")))
             .arg("-I")
             .arg(root.join("shared_types/include"))
             .arg("-I")
-            .arg(root.join("tools/c-client/include"))
+            .arg(root.join("tools/clients/c-client/include"))
             .arg("-L")
             .arg(&lib_dir)
             .arg("-lkestrel_client")

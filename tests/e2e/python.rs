@@ -11,7 +11,7 @@ fn the_python_example_receives_every_imu_sample_in_order() {
     let dir = scratch_dir("python_imu");
     let prefix = unique_prefix("python_imu");
     let config = bus_config(&dir, &prefix, "");
-    let example = repo_root().join("tools/python/examples/print_pose.py");
+    let example = repo_root().join("tools/clients/python/examples/print_pose.py");
     let consumer = Proc::spawn(
         "print_pose.py",
         Command::new(python()).arg(&example).args(["--prefix", &prefix, "--topic", "imu/raw", "--count", "300"]),

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 
-use kestrel_recorder::{Recording, RecordingWriter, WriterOptions};
+use kestrel_recording::{Recording, RecordingWriter, WriterOptions};
 use kestrel_tests::*;
 use kestrel_types::*;
 use serde_json::Value;

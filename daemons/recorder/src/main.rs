@@ -1,9 +1,0 @@
-//! `kestrel-recorder`: records kestrel services to MCAP (see `config/recorder.toml`).
-
-use std::process::ExitCode;
-
-use kestrel_recorder::daemon::{self, config::RecorderConfig};
-
-fn main() -> ExitCode {
-    kestrel_runtime::daemon::main::<RecorderConfig>("kestrel-recorder", |ctx| Ok(daemon::run(ctx)?))
-}

@@ -1,0 +1,426 @@
+//! `kestrel process`: the estimator run offline over recorded data, with the very code the
+//! live estimator daemon runs. Writes `trajectory.csv` (corrected) and `trajectory_raw.csv`
+//! (no drift removal), `t_s,x,y,z,qw,qx,qy,qz`, and prints path length and end-point
+//! distance from the start.
+//!
+//! Input is a kestrel recording (`kestrel process FILE.mcap`: IMU samples and scans, see
+//! `process_recording`, which also writes `cloud.ply` and `summary.txt`) or an IMU CSV
+//! (`--imu-csv`: IMU-only dead reckoning, e.g. a foot-mounted IMU). Both hand their samples
+//! to [`estimate`], which drives the estimator for any source.
+//!
+//! Estimator settings come from the `[estimator]` section of `--config` (the same table the
+//! daemon reads), then the flags below override single keys.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use kestrel_method::estimator::{EstimatorStats, replay};
+use kestrel_method::filter::GainScaling;
+use kestrel_method::standstill::StandstillMode;
+use kestrel_method::{Calibration, Estimator, EstimatorConfig, EstimatorSink};
+use kestrel_types::{ImuSample, LidarScan, MotionEvent, MotionEventKind, PointChunkHeader, Pose, WorldPoint};
+use nalgebra::Vector3;
+
+use crate::imu_files::{self, AccelUnit, GyroUnit};
+
+/// Which detector decides standstills.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Standstill {
+    /// Gyro and accelerometer variance (no LiDAR needed).
+    Imu,
+    /// LiDAR scans (eq. 8–9).
+    Lidar,
+    /// Both must agree.
+    Both,
+}
+
+/// Run the estimator offline and write the trajectories.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// A kestrel MCAP recording (its lossless IMU and scan channels).
+    #[arg(value_name = "FILE.mcap", required_unless_present = "imu_csv")]
+    recording: Option<PathBuf>,
+    /// IMU CSV `t_s,gx,gy,gz,ax,ay,az` (rad/s, m/s²; degrees and g when the header says so
+    /// or the unit flags do), instead of a recording.
+    #[arg(long = "imu-csv", value_name = "FILE", conflicts_with = "recording")]
+    imu_csv: Option<PathBuf>,
+    /// Use the complete part of a recording that is cut short (recorder killed).
+    #[arg(long)]
+    allow_truncated: bool,
+    /// Standstill detector.
+    #[arg(long, value_enum)]
+    standstill: Standstill,
+    /// Output directory (created if missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Calibration TOML from `kestrel calibrate` (else none is applied).
+    #[arg(long, value_name = "FILE")]
+    calibration: Option<PathBuf>,
+    /// Unit of the gyro columns.
+    #[arg(long = "gyro-unit", value_enum, default_value = "auto")]
+    gyro_unit: GyroUnit,
+    /// Unit of the accelerometer columns.
+    #[arg(long = "accel-unit", value_enum, default_value = "auto")]
+    accel_unit: AccelUnit,
+    /// Valenti accelerometer gain, per sample at the reference rate (100 Hz).
+    #[arg(long = "gain-acc", value_name = "GAIN")]
+    gain_acc: Option<f64>,
+    /// Use the gain per sample whatever the rate (as ROS does) instead of scaling it by dt.
+    #[arg(long = "per-sample-gain")]
+    per_sample_gain: bool,
+    /// Adaptive accelerometer gain (true/false).
+    #[arg(long = "adaptive-gain", value_name = "BOOL")]
+    adaptive_gain: Option<bool>,
+    /// The filter's steady-state gyro-bias estimation (true/false).
+    #[arg(long = "bias-estimation", value_name = "BOOL")]
+    bias_estimation: Option<bool>,
+    /// Factor on the accelerometer gain while moving (0: gyro only between standstills).
+    #[arg(long = "moving-gain-factor", value_name = "F")]
+    moving_gain_factor: Option<f64>,
+    /// IMU standstill: window length, s.
+    #[arg(long = "imu-window", value_name = "SECONDS")]
+    imu_window: Option<f64>,
+    /// IMU standstill: accelerometer spread threshold, m/s².
+    #[arg(long = "accel-std", value_name = "M_S2")]
+    accel_std: Option<f64>,
+    /// IMU standstill: RMS rate threshold, rad/s.
+    #[arg(long = "gyro-rms", value_name = "RAD_S")]
+    gyro_rms: Option<f64>,
+    /// LiDAR standstill: ε, m.
+    #[arg(long = "lidar-epsilon", value_name = "M")]
+    lidar_epsilon: Option<f64>,
+    /// LiDAR standstill: threshold on m.
+    #[arg(long = "lidar-threshold", value_name = "M")]
+    lidar_threshold: Option<f64>,
+    /// LiDAR standstill: revolutions i.
+    #[arg(long = "lidar-revolutions", value_name = "I")]
+    lidar_revolutions: Option<usize>,
+    /// Date the LiDAR's standstill begin and end with the IMU (true/false; false: the
+    /// detector's own times, as in the paper).
+    #[arg(long = "refine-timing", value_name = "BOOL")]
+    refine_timing: Option<bool>,
+    /// Filter the samples since a transition's time again with the new state's gains
+    /// (true/false; false: as in the paper).
+    #[arg(long = "refilter", value_name = "BOOL")]
+    refilter: Option<bool>,
+}
+
+/// The `[estimator]` section of `path`, or the defaults.
+fn estimator_config(path: Option<&Path>) -> Result<EstimatorConfig> {
+    let Some(path) = path else {
+        return Ok(EstimatorConfig::default());
+    };
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let table: toml::Table = toml::from_str(&text).with_context(|| format!("configuration file {}", path.display()))?;
+    match table.get("estimator") {
+        None => Ok(EstimatorConfig::default()),
+        Some(section) => {
+            let text = toml::to_string(section).context("re-serialising [estimator]")?;
+            EstimatorConfig::from_toml(&text)
+                .with_context(|| format!("configuration file {}, [estimator]", path.display()))
+        }
+    }
+}
+
+impl Args {
+    fn apply(&self, c: &mut EstimatorConfig) {
+        c.standstill.mode = match self.standstill {
+            Standstill::Imu => StandstillMode::Imu,
+            Standstill::Lidar => StandstillMode::Lidar,
+            Standstill::Both => StandstillMode::Both,
+        };
+        let set = |slot: &mut f64, v: Option<f64>| {
+            if let Some(v) = v {
+                *slot = v;
+            }
+        };
+        set(&mut c.filter.gain_acc, self.gain_acc);
+        if self.per_sample_gain {
+            c.filter.gain_scaling = GainScaling::PerSample;
+        }
+        if let Some(v) = self.adaptive_gain {
+            c.filter.adaptive_gain = v;
+        }
+        if let Some(v) = self.bias_estimation {
+            c.filter.bias_estimation = v;
+        }
+        set(&mut c.filter.moving_gain_factor, self.moving_gain_factor);
+        set(&mut c.standstill.imu.window_s, self.imu_window);
+        set(&mut c.standstill.imu.accel_std_m_s2, self.accel_std);
+        set(&mut c.standstill.imu.gyro_rms_rad_s, self.gyro_rms);
+        set(&mut c.standstill.lidar.epsilon_m, self.lidar_epsilon);
+        set(&mut c.standstill.lidar.threshold, self.lidar_threshold);
+        if let Some(v) = self.lidar_revolutions {
+            c.standstill.lidar.revolutions = v;
+        }
+        if let Some(v) = self.refine_timing {
+            c.standstill.timing.refine = v;
+        }
+        if let Some(v) = self.refilter {
+            c.filter.refilter_transitions = v;
+        }
+    }
+}
+
+/// What a run produced.
+#[derive(Debug, Default)]
+pub struct Outcome {
+    /// The corrected trajectory, every accepted IMU sample once.
+    pub corrected: Vec<Pose>,
+    /// The raw trajectory (no drift removal), one pose per accepted IMU sample.
+    pub raw: Vec<Pose>,
+    /// Standstill events.
+    pub events: Vec<MotionEvent>,
+    /// World points placed.
+    pub points: u64,
+    /// The world points with the `seq` of the scan each came from.
+    pub cloud: Vec<(WorldPoint, u64)>,
+    /// IMU samples the estimator refused, with the first reason.
+    pub rejected: (u64, Option<String>),
+    /// The estimator's counters.
+    pub stats: EstimatorStats,
+}
+
+impl EstimatorSink for Outcome {
+    fn motion(&mut self, event: &MotionEvent) {
+        self.events.push(*event);
+    }
+    fn corrected(&mut self, poses: &[Pose]) {
+        self.corrected.extend_from_slice(poses);
+    }
+    fn points(&mut self, header: &PointChunkHeader, points: &[WorldPoint]) {
+        self.points += points.len() as u64;
+        self.cloud.extend(points.iter().map(|p| (*p, header.scan_seq)));
+    }
+}
+
+/// Drives one estimator over samples and scans in time order (the loop every offline input
+/// shares).
+pub fn estimate(
+    config: EstimatorConfig,
+    calibration: &Calibration,
+    imu: Vec<ImuSample>,
+    scans: Vec<Box<LidarScan>>,
+) -> Result<Outcome> {
+    let n = imu.len();
+    let mut estimator = Estimator::new(config, calibration)?;
+    let mut outcome =
+        Outcome { raw: Vec::with_capacity(imu.len()), corrected: Vec::with_capacity(imu.len()), ..Outcome::default() };
+    let mut raw = Vec::with_capacity(imu.len());
+    let mut rejected = (0u64, None);
+    replay(
+        &mut estimator,
+        imu,
+        scans,
+        &mut outcome,
+        |_, r| raw.push(*r),
+        |e| {
+            rejected.0 += 1;
+            rejected.1.get_or_insert_with(|| e.to_string());
+        },
+    );
+    outcome.raw = raw;
+    outcome.rejected = rejected;
+    outcome.stats = estimator.stats();
+    enough_data(n, &outcome)?;
+    Ok(outcome)
+}
+
+/// A trajectory is only worth writing when most of the input went into it: more than half
+/// of the IMU samples refused (NaN values, time going back) means the input is not what
+/// the user thinks it is, and a path built on the rest would look like a result.
+fn enough_data(given: usize, outcome: &Outcome) -> Result<()> {
+    let (refused, first) = (outcome.rejected.0, outcome.rejected.1.as_deref().unwrap_or(""));
+    if refused as usize * 2 > given {
+        bail!(
+            "the estimator refused {refused} of {given} IMU samples (first: {first}): no result is written from the rest"
+        );
+    }
+    if outcome.stats.imu_samples < 2 {
+        bail!("only {} of {given} IMU samples have distinct stamps: no trajectory to write", outcome.stats.imu_samples);
+    }
+    Ok(())
+}
+
+/// The reader's part of the same rule: rows skipped for NaN or inf count against the input.
+fn enough_rows(path: &Path, kept: usize, skipped: u64) -> Result<()> {
+    if skipped as usize >= kept {
+        bail!(
+            "{}: {skipped} rows skipped because a value is not a finite number, {kept} left: no result is written from so little",
+            path.display()
+        );
+    }
+    Ok(())
+}
+
+/// Writes `t_s,x,y,z,qw,qx,qy,qz`; a pose that is not finite is an error, never a row.
+pub fn write_trajectory(path: &Path, poses: &[Pose]) -> Result<()> {
+    if let Some(p) = poses.iter().find(|p| !p.position_m.iter().chain(&p.world_from_body).all(|v| v.is_finite())) {
+        bail!(
+            "{}: the pose at {} ns (IMU seq {}) is not finite: no trajectory is written",
+            path.display(),
+            p.stamp_ns,
+            p.imu_seq
+        );
+    }
+    let file = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut w = std::io::BufWriter::new(file);
+    writeln!(w, "t_s,x,y,z,qw,qx,qy,qz")?;
+    for p in poses {
+        let [x, y, z] = p.position_m;
+        let [qw, qx, qy, qz] = p.world_from_body;
+        writeln!(w, "{:.9},{x:.6},{y:.6},{z:.6},{qw:.9},{qx:.9},{qy:.9},{qz:.9}", p.stamp_ns as f64 * 1e-9)?;
+    }
+    w.flush().with_context(|| format!("writing {}", path.display()))
+}
+
+/// Path length and end-point distance from the start, m.
+pub fn path_and_end(poses: &[Pose]) -> (f64, f64) {
+    let p = |pose: &Pose| Vector3::from(pose.position_m);
+    let path = poses.windows(2).map(|w| (p(&w[1]) - p(&w[0])).norm()).sum();
+    let end = match (poses.first(), poses.last()) {
+        (Some(a), Some(b)) => (p(b) - p(a)).norm(),
+        _ => 0.0,
+    };
+    (path, end)
+}
+
+/// Runs `kestrel process`.
+pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
+    let mut estimator_config = estimator_config(config)?;
+    args.apply(&mut estimator_config);
+    estimator_config.validate()?;
+    let calibration = match &args.calibration {
+        Some(path) => {
+            let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+            Calibration::from_toml(&text).with_context(|| format!("calibration {}", path.display()))?
+        }
+        None => Calibration::identity(),
+    };
+    let imu_csv = match (&args.recording, &args.imu_csv) {
+        (Some(recording), _) => {
+            return crate::process_recording::run(
+                recording,
+                &args.out,
+                args.allow_truncated,
+                estimator_config,
+                &calibration,
+            );
+        }
+        (None, Some(csv)) => csv,
+        (None, None) => bail!("give a recording FILE.mcap or --imu-csv FILE"),
+    };
+    if args.standstill != Standstill::Imu {
+        bail!(
+            "--standstill lidar and both need LiDAR scans, and an IMU CSV has none: use --standstill imu, or process a recording with scans"
+        );
+    }
+    let csv = imu_files::read_imu_csv(imu_csv)?;
+    csv.non_finite.warn(imu_csv);
+    enough_rows(imu_csv, csv.rows.len(), csv.non_finite.rows)?;
+    let samples = csv.samples(args.gyro_unit, args.accel_unit).with_context(|| format!("{}", imu_csv.display()))?;
+    let n = samples.len();
+    let outcome = estimate(estimator_config, &calibration, samples, Vec::new())?;
+
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    write_trajectory(&args.out.join("trajectory.csv"), &outcome.corrected)?;
+    write_trajectory(&args.out.join("trajectory_raw.csv"), &outcome.raw)?;
+
+    let (path, end) = path_and_end(&outcome.corrected);
+    let (raw_path, raw_end) = path_and_end(&outcome.raw);
+    let stops = outcome.events.iter().filter(|e| e.event_kind() == Some(MotionEventKind::StandstillBegan)).count();
+    println!(
+        "samples: {n} read, {} used, {} repeated stamps skipped",
+        outcome.stats.imu_samples, outcome.stats.duplicate_stamps
+    );
+    if outcome.rejected.0 > 0 {
+        println!("rejected: {} samples (first: {})", outcome.rejected.0, outcome.rejected.1.as_deref().unwrap_or(""));
+    }
+    println!("standstills: {stops}");
+    println!("corrected: path length {path:.3} m, end {end:.3} m from start");
+    println!("raw:       path length {raw_path:.3} m, end {raw_end:.3} m from start");
+    println!(
+        "wrote {} and {}",
+        args.out.join("trajectory.csv").display(),
+        args.out.join("trajectory_raw.csv").display()
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn shared(rel: &str) -> PathBuf {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../../shared/data").join(rel)
+    }
+
+    #[test]
+    fn a_trajectory_with_a_non_finite_pose_is_not_written() {
+        let path = std::env::temp_dir().join(format!("kestrel-nan-trajectory-{}.csv", std::process::id()));
+        let pose = Pose {
+            stamp_ns: 0,
+            seq: 0,
+            imu_seq: 0,
+            world_from_body: [1.0, 0.0, 0.0, 0.0],
+            position_m: [0.0; 3],
+            velocity_m_s: [0.0; 3],
+            source_stamp_ns: 0,
+            motion_state: 0,
+            correction_epoch: 0,
+        };
+        let mut poses = vec![pose; 3];
+        poses[2].position_m[1] = f64::NAN;
+        poses[2].imu_seq = 2;
+        let e = write_trajectory(&path, &poses).expect_err("nan");
+        assert!(e.to_string().contains("IMU seq 2"), "{e}");
+        assert!(!path.exists());
+    }
+
+    #[test]
+    fn processes_the_foot_mounted_walk_into_two_trajectories() {
+        let out = std::env::temp_dir().join(format!("kestrel-process-{}", std::process::id()));
+        let args = Args {
+            recording: None,
+            imu_csv: Some(shared("xio_gait_short/short_walk.csv")),
+            allow_truncated: false,
+            standstill: Standstill::Imu,
+            out: out.clone(),
+            calibration: None,
+            gyro_unit: GyroUnit::Auto,
+            accel_unit: AccelUnit::Auto,
+            gain_acc: None,
+            per_sample_gain: false,
+            adaptive_gain: None,
+            bias_estimation: None,
+            moving_gain_factor: None,
+            imu_window: None,
+            accel_std: None,
+            gyro_rms: None,
+            lidar_epsilon: None,
+            lidar_threshold: None,
+            lidar_revolutions: None,
+            refine_timing: None,
+            refilter: None,
+        };
+        run(args, None).expect("processes");
+        for name in ["trajectory.csv", "trajectory_raw.csv"] {
+            let text = std::fs::read_to_string(out.join(name)).expect("written");
+            let mut lines = text.lines();
+            assert_eq!(lines.next(), Some("t_s,x,y,z,qw,qx,qy,qz"));
+            let rows: Vec<Vec<f64>> =
+                lines.map(|l| l.split(',').map(|v| v.parse().expect("number")).collect()).collect();
+            assert_eq!(rows.len(), 16_334, "{name}: every distinct stamp once");
+            let (first, last) = (&rows[0], &rows[rows.len() - 1]);
+            let end =
+                ((last[1] - first[1]).powi(2) + (last[2] - first[2]).powi(2) + (last[3] - first[3]).powi(2)).sqrt();
+            if name == "trajectory.csv" {
+                assert!(end < 0.15, "corrected end {end}");
+            } else {
+                assert!(end > 5.0, "raw end {end}");
+            }
+        }
+        let _ = std::fs::remove_dir_all(out);
+    }
+}

@@ -1,0 +1,126 @@
+//! `kestrel process FILE.mcap`: the estimator over a recording's IMU samples and scans, in
+//! one process, as fast as the CPU allows; writes the trajectories, the corrected cloud
+//! (`cloud.ply`) and `summary.txt`.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use kestrel_method::{Calibration, EstimatorConfig};
+use kestrel_recording::Sample;
+use kestrel_types::{ImuSample, LidarScan, MotionEventKind, WorldPoint};
+
+use crate::process::{self, Outcome};
+use crate::recording_cli;
+
+/// Binary little-endian PLY: float32 `x y z intensity` and uint32 `scan` (the `seq` of the
+/// scan the point came from, so one revolution can be picked out).
+pub fn write_cloud(path: &Path, cloud: &[(WorldPoint, u64)]) -> Result<()> {
+    let xyz: Vec<[f32; 3]> = cloud.iter().map(|(p, _)| p.position_m).collect();
+    let intensity: Vec<f32> = cloud.iter().map(|(p, _)| p.intensity).collect();
+    let scan: Vec<u32> = cloud.iter().map(|&(_, s)| s as u32).collect();
+    kestrel_cloud::write_ply(
+        path,
+        "kestrel process: corrected world-frame points, z up, metres",
+        &xyz,
+        &[kestrel_cloud::Column::Float("intensity", &intensity), kestrel_cloud::Column::UInt("scan", &scan)],
+    )
+    .with_context(|| format!("writing {}", path.display()))
+}
+
+/// Reads the recording's IMU samples and scans, sorted by stamp (the estimator's order).
+fn read(path: &Path, allow_truncated: bool) -> Result<(Vec<ImuSample>, Vec<Box<LidarScan>>, u64)> {
+    let rec = recording_cli::open(path)?;
+    let bar = recording_cli::progress(recording_cli::lossless_messages(&rec), "reading");
+    let (mut imu, mut scans, mut other) = (Vec::new(), Vec::new(), 0u64);
+    let mut end = None;
+    for m in rec.messages()? {
+        bar.inc(1);
+        match m {
+            Ok(m) => match m.sample {
+                Sample::ImuRaw(s) => imu.push(s),
+                Sample::LidarScan(s) => scans.push(s),
+                _ => other += 1,
+            },
+            Err(e) => {
+                end = Some(e);
+                break;
+            }
+        }
+    }
+    bar.finish_and_clear();
+    if let Some(e) = end {
+        recording_cli::stream_ended(e, allow_truncated)?;
+    }
+    // The recorder writes in receive order; the estimator wants stamp order.
+    imu.sort_by_key(|s| s.stamp_ns);
+    scans.sort_by_key(|s| s.stamp_ns);
+    Ok((imu, scans, other))
+}
+
+/// Runs the estimator over `recording` and writes everything into `out`.
+pub fn run(
+    recording: &Path,
+    out: &Path,
+    allow_truncated: bool,
+    config: EstimatorConfig,
+    calibration: &Calibration,
+) -> Result<()> {
+    let (imu, scans, other) = read(recording, allow_truncated)?;
+    let (n_imu, n_scans) = (imu.len(), scans.len());
+    if n_imu == 0 {
+        anyhow::bail!("{} has no IMU samples on its lossless channel /kestrel/imu/raw", recording.display());
+    }
+    let spinner = recording_cli::progress(None, "estimating");
+    let started = std::time::Instant::now();
+    let outcome: Outcome = process::estimate(config, calibration, imu, scans)?;
+    let elapsed = started.elapsed();
+    spinner.finish_and_clear();
+
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    process::write_trajectory(&out.join("trajectory.csv"), &outcome.corrected)?;
+    process::write_trajectory(&out.join("trajectory_raw.csv"), &outcome.raw)?;
+    write_cloud(&out.join("cloud.ply"), &outcome.cloud)?;
+
+    let (path, end) = process::path_and_end(&outcome.corrected);
+    let (raw_path, raw_end) = process::path_and_end(&outcome.raw);
+    let stops = outcome.events.iter().filter(|e| e.event_kind() == Some(MotionEventKind::StandstillBegan)).count();
+    let span_s = match (outcome.raw.first(), outcome.raw.last()) {
+        (Some(a), Some(b)) => (b.stamp_ns - a.stamp_ns) as f64 * 1e-9,
+        _ => 0.0,
+    };
+    let mut summary = String::new();
+    let _ = writeln!(summary, "recording: {}", recording.display());
+    let _ = writeln!(summary, "input: {n_imu} IMU samples, {n_scans} scans, {other} other samples; {span_s:.3} s");
+    let _ = writeln!(
+        summary,
+        "estimator: {:.3} s, {:.0}x real time",
+        elapsed.as_secs_f64(),
+        span_s / elapsed.as_secs_f64().max(1e-9)
+    );
+    if outcome.rejected.0 > 0 {
+        let _ = writeln!(
+            summary,
+            "rejected: {} samples (first: {})",
+            outcome.rejected.0,
+            outcome.rejected.1.as_deref().unwrap_or("")
+        );
+    }
+    let _ = writeln!(summary, "standstills: {stops}");
+    let _ = writeln!(
+        summary,
+        "corrected: {} poses, path length {path:.3} m, end {end:.3} m from start",
+        outcome.corrected.len()
+    );
+    let _ = writeln!(
+        summary,
+        "raw:       {} poses, path length {raw_path:.3} m, end {raw_end:.3} m from start",
+        outcome.raw.len()
+    );
+    let _ = writeln!(summary, "cloud: {} points", outcome.cloud.len());
+    let _ = writeln!(summary, "wrote trajectory.csv, trajectory_raw.csv, cloud.ply, summary.txt in {}", out.display());
+    std::fs::write(out.join("summary.txt"), &summary)
+        .with_context(|| format!("writing {}", out.join("summary.txt").display()))?;
+    print!("{summary}");
+    Ok(())
+}
