@@ -22,6 +22,19 @@
 //!
 //! This crate does no I/O and knows nothing of the bus (it links only iceoryx2's two small
 //! crates for the `ZeroCopySend` derive); `kestrel-runtime` moves these types.
+//!
+//! ## Adding a topic
+//! 1. Its payload type, if it is a new one: a `#[repr(C)]` struct with `ZeroCopySend`, its
+//!    fields declared once with `layout!` (offsets and C types, no padding, checked at
+//!    compile time), a `versioned_name` bumped whenever the layout changes.
+//! 2. One line in the `topics!` table ([`topics`](crate::topics)): variant, constant, path,
+//!    settings class, `(sample T)` or `(chunk H, E)`.
+//! 3. The C struct in `include/kestrel_types.h` and the Python mirror's `TOPICS` in
+//!    `tools/clients/python/kestrel/types.py` for a new payload: `tests/foreign_layouts.rs`
+//!    fails until they match the Rust layout.
+//! 4. The code that publishes and the code that consumes it. The recorder, replay, `kestrel
+//!    echo`/`hz`/`list`/`info`, the MCAP codec and the C client take every topic of the table
+//!    without a change; the ROS 2 mirror takes a known payload type (`kestrel_recording::ros2`).
 
 pub mod clock;
 mod health;

@@ -1,4 +1,4 @@
-//! Recording and replay (issue 4): the real recorder daemon on real shared memory, real
+//! Recording and replay: the real recorder daemon on real shared memory, real
 //! MCAP files read back by the independent Python readers, kill -9, a full disk, and
 //! damaged files given to every command that reads recordings.
 

@@ -1,4 +1,4 @@
-//! Ground truth (issue 5): `kestrel sim` writes a recording that the independent Python MCAP
+//! Ground truth: `kestrel sim` writes a recording that the independent Python MCAP
 //! reader opens, with truth files that match it; runs are reproducible; `kestrel eval`
 //! reproduces the reference figures on real 3D scans and measures known errors.
 

@@ -1,7 +1,6 @@
 //! `config/estimator.toml`.
 
 use kestrel_method::EstimatorConfig;
-use kestrel_method::estimator::ConfigError;
 use kestrel_runtime::Delivery;
 use kestrel_runtime::config::{BusConfig, Invalid, Validate, check_range};
 use kestrel_runtime::daemon::DaemonConfig;
@@ -54,7 +53,11 @@ pub struct OutputSection {
 
 impl Default for OutputSection {
     fn default() -> Self {
-        Self { delivery: DeliveryMode::Lossy, blocking_timeout_ms: 2_000, scan_queue: 16 }
+        Self {
+            delivery: DeliveryMode::Lossy,
+            blocking_timeout_ms: 2_000,
+            scan_queue: kestrel_method::estimator::DEFAULT_SCAN_QUEUE,
+        }
     }
 }
 
@@ -73,10 +76,7 @@ impl OutputSection {
 impl Validate for EstimatorDaemonConfig {
     fn validate(&self) -> Result<(), Invalid> {
         self.bus.validate()?;
-        self.estimator.validate().map_err(|e| match e {
-            ConfigError::Invalid { key, reason } => Invalid::new(format!("estimator.{key}"), reason),
-            ConfigError::Toml(message) => Invalid::new("estimator", message),
-        })?;
+        self.estimator.validate().map_err(|e| e.within("estimator"))?;
         check_range("outputs.blocking_timeout_ms", self.outputs.blocking_timeout_ms, 1, 600_000)?;
         check_range("outputs.scan_queue", self.outputs.scan_queue, 1, 1024)
     }

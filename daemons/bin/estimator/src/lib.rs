@@ -7,17 +7,17 @@
 //!   phase before it);
 //! - `points`, the scans of each corrected phase as world points.
 //!
-//! Scans are handed to the estimator in the order `kestrel process` uses: a scan goes in
-//! just before the first IMU sample stamped at or after its last point. So a recording
-//! replayed in order gives the same outputs as processing it offline.
+//! Samples and scans go through `kestrel-method`'s input stage ([`Input`]), the one
+//! `kestrel process` drives offline: a scan goes in just before the first IMU sample
+//! stamped at or after its last point. So a recording replayed in order gives the same
+//! outputs as processing it offline.
 //!
 //! Not for: the method itself (that is `kestrel-method`), acquisition, mapping.
 
 mod config;
-mod order;
 mod outputs;
 
-use kestrel_method::{Calibration, Estimator};
+use kestrel_method::{Calibration, Estimator, Input, PushError};
 use kestrel_runtime::daemon::Context;
 use kestrel_runtime::receive::{self, Flow, Wake};
 use kestrel_runtime::settings::settings;
@@ -25,42 +25,39 @@ use kestrel_runtime::{BusError, Wakeable, shutdown};
 use kestrel_types::{ImuSample, LidarScan, Topic};
 
 pub use config::EstimatorDaemonConfig;
-use order::ScanQueue;
 use outputs::Outputs;
 
-/// The two subscriptions and the scan queue: what is drained on every wake-up.
-struct Input<'a> {
+/// The two subscriptions, read into the method's input stage on every wake-up.
+struct Feed<'a> {
     imu: &'a kestrel_runtime::Subscriber<ImuSample>,
     scans: &'a kestrel_runtime::Subscriber<LidarScan>,
-    queue: &'a mut ScanQueue,
     rejected: u64,
 }
 
-impl Input<'_> {
-    /// Feeds waiting IMU samples to the estimator, at most [`DRAIN_BATCH`], each preceded
-    /// by the scans that ended by its stamp, and publishes the live pose of each; true when
-    /// more may wait.
-    fn drain(&mut self, estimator: &mut Estimator, outputs: &mut Outputs) -> Result<bool, BusError> {
+impl Feed<'_> {
+    /// Feeds waiting IMU samples to the input stage, at most [`DRAIN_BATCH`], each after
+    /// the scans that were published before it, and publishes the live pose of each; true
+    /// when more may wait.
+    fn drain(&mut self, input: &mut Input, outputs: &mut Outputs) -> Result<bool, BusError> {
         for _ in 0..DRAIN_BATCH {
-            // Scans first: any scan published before the next IMU sample is queued before
-            // that sample is looked at, so replay order is kept. Only as many as the queue
-            // holds: the rest wait, in order, in the subscriber's buffer.
-            while self.queue.has_room() {
+            // Scans first: any scan published before the next IMU sample is in the stage
+            // before that sample is looked at, so replay order is kept. Only as many as the
+            // stage holds: the rest wait, in order, in the subscriber's buffer.
+            while input.has_room() {
                 let Some(scan) = self.scans.receive()? else { break };
-                self.queue.push(scan.payload(), estimator, outputs);
+                input.push_scan(scan.payload(), outputs)?;
             }
             let Some(sample) = self.imu.receive()? else { return Ok(false) };
-            let sample = *sample.payload();
-            self.queue.release_until(sample.stamp_ns, estimator, outputs);
-            match estimator.push_imu(&sample, outputs) {
-                Ok(pose) if pose.imu_seq == sample.seq && pose.stamp_ns == sample.stamp_ns => outputs.live(pose)?,
-                Ok(_) => {} // a repeated stamp: the estimator skipped it
-                Err(e) => {
+            match input.push_imu(sample.payload(), outputs) {
+                Ok(Some(pose)) => outputs.live(pose)?,
+                Ok(None) => {} // a repeated stamp: the estimator skipped it
+                Err(PushError::Refused(e)) => {
                     self.rejected += 1;
                     if self.rejected.is_power_of_two() {
                         tracing::warn!(rejected = self.rejected, "IMU sample refused: {e}");
                     }
                 }
+                Err(PushError::Sink(e)) => return Err(e),
             }
             outputs.flush_full()?;
         }
@@ -71,11 +68,11 @@ impl Input<'_> {
     /// until none waits or a stop is requested.
     fn drain_all(
         &mut self,
-        estimator: &mut Estimator,
+        input: &mut Input,
         outputs: &mut Outputs,
         mut between: impl FnMut(),
     ) -> Result<(), BusError> {
-        while self.drain(estimator, outputs)? && !shutdown::requested() {
+        while self.drain(input, outputs)? && !shutdown::requested() {
             between();
         }
         Ok(())
@@ -83,10 +80,10 @@ impl Input<'_> {
 
     /// At the stop: what was delivered by then (at most a full input buffer), not a
     /// publisher that goes on publishing.
-    fn drain_delivered(&mut self, estimator: &mut Estimator, outputs: &mut Outputs) -> Result<(), BusError> {
+    fn drain_delivered(&mut self, input: &mut Input, outputs: &mut Outputs) -> Result<(), BusError> {
         let batches = settings(Topic::ImuRaw).subscriber_buffer.div_ceil(DRAIN_BATCH);
         for _ in 0..batches {
-            if !self.drain(estimator, outputs)? {
+            if !self.drain(input, outputs)? {
                 break;
             }
         }
@@ -116,27 +113,27 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
             Calibration::from_toml(&text).map_err(|e| format!("calibration file {path}: {e}"))?
         }
     };
-    let mut estimator = Estimator::new(config.estimator.clone(), &calibration)?;
+    let estimator = Estimator::new(config.estimator.clone(), &calibration)?;
+    let mut input = Input::new(estimator, config.outputs.scan_queue);
     let bus = &ctx.bus;
     let imu = bus.subscriber(kestrel_types::IMU_RAW)?;
     let scans = bus.subscriber(kestrel_types::LIDAR_SCAN)?;
     let mut outputs = Outputs::new(bus, config.outputs.delivery())?;
-    let mut queue = ScanQueue::new(config.outputs.scan_queue);
 
     let tick = ctx.systemd.suggested_tick(config.bus.tick());
     ctx.systemd.ready();
     let systemd = &mut ctx.systemd;
     let sources: [&dyn Wakeable; 2] = [&imu, &scans];
     let mut drops = DropLog::default();
-    let mut input = Input { imu: &imu, scans: &scans, queue: &mut queue, rejected: 0 };
+    let mut feed = Feed { imu: &imu, scans: &scans, rejected: 0 };
     let exit = receive::run::<BoxError>(&sources, config.bus.wait, tick, |wake| {
         match wake {
-            Wake::Data => input.drain_all(&mut estimator, &mut outputs, || systemd.tick())?,
+            Wake::Data => feed.drain_all(&mut input, &mut outputs, || systemd.tick())?,
             Wake::PublisherDied => tracing::warn!("a publisher of imu/raw or lidar/scan died"),
             Wake::Tick => {
                 systemd.tick();
                 // A LiDAR without IMU samples: do not hold its scans forever.
-                input.queue.release_stale(&mut estimator, &mut outputs);
+                input.tick(&mut outputs)?;
                 outputs.flush_all()?;
                 drops.check(outputs.dropped());
             }
@@ -145,14 +142,13 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
     })?;
     // What was already delivered when the stop came is part of the run (a replay that
     // just ended has its last samples still queued here).
-    input.drain_delivered(&mut estimator, &mut outputs)?;
-    let rejected = input.rejected;
+    feed.drain_delivered(&mut input, &mut outputs)?;
+    let rejected = feed.rejected;
 
     // Everything held becomes final, so recorder and mapper get the last phase too.
-    queue.release_all(&mut estimator, &mut outputs);
-    estimator.finish(&mut outputs);
-    let flushed = outputs.flush_all();
-    let stats = estimator.stats();
+    let finished = input.finish(&mut outputs);
+    let flushed = finished.and(outputs.flush_all());
+    let stats = input.estimator().stats();
     tracing::info!(
         ?exit,
         imu_samples = stats.imu_samples,
@@ -161,7 +157,7 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
         rejected,
         imu_missed = imu.gap_stats().missed,
         scans_missed = scans.gap_stats().missed,
-        late_scans = queue.late(),
+        late_scans = input.late_scans(),
         "estimator finished"
     );
     let [live, motion, corrected, points] = outputs.dropped();

@@ -17,7 +17,6 @@ pub struct Outputs {
     motion_seq: u64,
     points_seq: u64,
     corrected_seq: u64,
-    error: Option<BusError>,
 }
 
 impl Outputs {
@@ -38,7 +37,6 @@ impl Outputs {
             motion_seq: 0,
             points_seq: 0,
             corrected_seq: 0,
-            error: None,
         })
     }
 
@@ -49,8 +47,7 @@ impl Outputs {
         pose.seq = self.live_seq;
         self.live_seq += 1;
         pose.source_stamp_ns = clock::monotonic_ns();
-        self.live.publish(&pose)?;
-        self.take_error()
+        self.live.publish(&pose).map(drop)
     }
 
     /// Samples not delivered to some subscriber, per output: `[pose/live, motion,
@@ -58,13 +55,6 @@ impl Outputs {
     /// that gave up).
     pub fn dropped(&self) -> [u64; 4] {
         [self.live.dropped(), self.motion.dropped(), self.corrected.dropped(), self.points.dropped()]
-    }
-
-    fn take_error(&mut self) -> Result<(), BusError> {
-        match self.error.take() {
-            Some(e) => Err(e),
-            None => Ok(()),
-        }
     }
 
     fn publish_chunks(&mut self, all: bool) -> Result<(), BusError> {
@@ -94,40 +84,32 @@ impl Outputs {
 
     /// Publishes the complete chunks of corrected poses.
     pub fn flush_full(&mut self) -> Result<(), BusError> {
-        self.publish_chunks(false)?;
-        self.take_error()
+        self.publish_chunks(false)
     }
 
     /// Publishes every pending corrected pose.
     pub fn flush_all(&mut self) -> Result<(), BusError> {
-        self.publish_chunks(true)?;
-        self.take_error()
+        self.publish_chunks(true)
     }
 }
 
 impl EstimatorSink for Outputs {
-    fn motion(&mut self, event: &MotionEvent) {
+    type Error = BusError;
+
+    fn motion(&mut self, event: &MotionEvent) -> Result<(), BusError> {
         let event = MotionEvent { seq: self.motion_seq, ..*event };
         self.motion_seq += 1;
-        if let Err(e) = self.motion.publish(&event) {
-            self.error.get_or_insert(e);
-        }
+        self.motion.publish(&event).map(drop)
     }
 
-    fn corrected(&mut self, poses: &[Pose]) {
+    fn corrected(&mut self, poses: &[Pose]) -> Result<(), BusError> {
         self.pending.extend_from_slice(poses);
-        if self.pending.len() >= 4 * POSE_CHUNK
-            && let Err(e) = self.publish_chunks(false)
-        {
-            self.error.get_or_insert(e);
-        }
+        if self.pending.len() >= 4 * POSE_CHUNK { self.publish_chunks(false) } else { Ok(()) }
     }
 
-    fn points(&mut self, header: &PointChunkHeader, points: &[WorldPoint]) {
+    fn points(&mut self, header: &PointChunkHeader, points: &[WorldPoint]) -> Result<(), BusError> {
         let header = PointChunkHeader { seq: self.points_seq, ..*header };
         self.points_seq += 1;
-        if let Err(e) = self.points.publish(&header, points) {
-            self.error.get_or_insert(e);
-        }
+        self.points.publish(&header, points).map(drop)
     }
 }

@@ -7,7 +7,7 @@ use kestrel_runtime::config::{BusConfig, Invalid, Validate, check_range};
 use kestrel_runtime::daemon::{Context, DaemonConfig};
 use kestrel_runtime::receive::{self, Flow, Wake};
 use kestrel_runtime::requests::RequestServer;
-use kestrel_runtime::{BusError, Delivery, Wakeable};
+use kestrel_runtime::{Delivery, Wakeable};
 use kestrel_types::{
     Frame, MapSaveRequest, MapSaveResponse, PointChunkHeader, RequestService, Topic, WorldPoint, clock,
 };
@@ -131,7 +131,6 @@ pub fn run(ctx: &mut Context<MapperConfig>) -> Result<(), BoxError> {
                 if cfg.update_interval_ms > 0 && last_update.elapsed() >= update_interval {
                     last_update = Instant::now();
                     let now = clock::monotonic_ns();
-                    let mut publish_error: Option<BusError> = None;
                     map.take_updates(cfg.update_chunk, &mut scratch, |chunk| {
                         let header = PointChunkHeader {
                             seq: update_seq,
@@ -144,13 +143,8 @@ pub fn run(ctx: &mut Context<MapperConfig>) -> Result<(), BoxError> {
                             reserved: 0,
                         };
                         update_seq += 1;
-                        if let Err(e) = updates.publish(&header, chunk) {
-                            publish_error.get_or_insert(e);
-                        }
-                    });
-                    if let Some(e) = publish_error {
-                        return Err(e.into());
-                    }
+                        updates.publish(&header, chunk).map(drop)
+                    })?;
                 }
             }
         }

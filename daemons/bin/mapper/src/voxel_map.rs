@@ -148,15 +148,23 @@ impl VoxelMap {
     }
 
     /// The voxels that changed since the last call, handed to `f` in chunks of at most
-    /// `chunk` points; returns the number of voxels.
-    pub fn take_updates(
+    /// `chunk` points; returns the number of voxels. When `f` fails, the voxels are still
+    /// taken (they are no longer changed) and the first failure is returned: the mapper
+    /// stops on it.
+    pub fn take_updates<E>(
         &mut self,
         chunk: usize,
         scratch: &mut Vec<WorldPoint>,
-        mut f: impl FnMut(&[WorldPoint]),
-    ) -> usize {
+        mut f: impl FnMut(&[WorldPoint]) -> Result<(), E>,
+    ) -> Result<usize, E> {
         let chunk = chunk.max(1);
         let mut n = 0;
+        let mut result = Ok(());
+        let mut offer = |points: &[WorldPoint]| {
+            if result.is_ok() {
+                result = f(points);
+            }
+        };
         scratch.clear();
         for key in self.dirty.drain(..) {
             // Evicted voxels are simply gone.
@@ -166,15 +174,15 @@ impl VoxelMap {
             scratch.push(WorldPoint { position_m: p.position_m, intensity: p.intensity });
             n += 1;
             if scratch.len() == chunk {
-                f(scratch);
+                offer(scratch);
                 scratch.clear();
             }
         }
         if !scratch.is_empty() {
-            f(scratch);
+            offer(scratch);
             scratch.clear();
         }
-        n
+        result.map(|()| n)
     }
 
     /// Every voxel, in a stable order (by grid cell), for writing.
@@ -252,11 +260,14 @@ mod tests {
         map.insert(&[wp(0.5, 0.5, 0.5), wp(0.6, 0.5, 0.5), wp(5.5, 0.5, 0.5), wp(9.5, 0.5, 0.5)]);
         let mut scratch = Vec::new();
         let mut chunks = Vec::new();
-        let n = map.take_updates(2, &mut scratch, |c| chunks.push(c.len()));
+        let Ok(n) = map.take_updates(2, &mut scratch, |c| {
+            chunks.push(c.len());
+            Ok::<_, std::convert::Infallible>(())
+        });
         assert_eq!(n, 3);
         assert_eq!(chunks, vec![2, 1]);
-        assert_eq!(map.take_updates(2, &mut scratch, |_| panic!("nothing changed")), 0);
+        assert_eq!(map.take_updates(2, &mut scratch, |_| -> Result<(), ()> { panic!("nothing changed") }), Ok(0));
         map.insert(&[wp(0.5, 0.5, 0.5)]);
-        assert_eq!(map.take_updates(2, &mut scratch, |_| {}), 1);
+        assert_eq!(map.take_updates(2, &mut scratch, |_| Ok::<_, ()>(())), Ok(1));
     }
 }

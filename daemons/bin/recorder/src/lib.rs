@@ -70,8 +70,11 @@ pub fn run(ctx: &mut Context<RecorderConfig>) -> Result<(), RecorderError> {
     let subs: Vec<Box<dyn AnySubscriber>> =
         topics.iter().map(|&t| ctx.bus.any_subscriber(t)).collect::<Result<_, _>>()?;
     // Files a crash left get their summary back, in the background: recording starts now.
-    let leftovers =
-        if ctx.config.output.recover { kestrel_recording::recover::unfinished_in(&ctx.config.output.dir) } else { Vec::new() };
+    let leftovers = if ctx.config.output.recover {
+        kestrel_recording::recover::unfinished_in(&ctx.config.output.dir)
+    } else {
+        Vec::new()
+    };
     let mut segments = Segments::start(&ctx.config)?;
     if !leftovers.is_empty() {
         kestrel_recording::recover::spawn_recovery(leftovers);

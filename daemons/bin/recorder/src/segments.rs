@@ -25,8 +25,8 @@ use std::time::{Duration, Instant};
 use kestrel_types::SampleRef;
 
 use crate::config::RecorderConfig;
-use kestrel_recording::recover::spawn_recovery;
 use kestrel_recording::free_bytes;
+use kestrel_recording::recover::spawn_recovery;
 use kestrel_recording::writer::{RecordingWriter, WriteError, WriterOptions};
 
 /// Free bytes needed to (re)start writing: the reserve, and after the disk ran full room

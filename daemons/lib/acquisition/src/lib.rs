@@ -9,6 +9,12 @@
 //! - [`config`]: the configuration sections and command-line options both daemons have.
 //!
 //! Not for: parsing or device links (`kestrel-drivers`), a sensor's own settings.
+//!
+//! ## Adding a source
+//! An implementation of [`Source`] for the sample type (poll what the device has without
+//! blocking for long, report the link state and counters in its status, reopen on its own),
+//! then a variant and a line in kestrel-imu's or kestrel-lidar's `open_source`. Publishing,
+//! `seq`, health and shutdown stay in [`acquire`].
 
 mod acquire;
 pub mod config;

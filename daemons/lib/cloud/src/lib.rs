@@ -9,6 +9,11 @@
 //!   extension).
 //!
 //! Not for: registration or statistics (`kestrel-eval`), maps (`kestrel-mapper`).
+//!
+//! ## Adding a cloud format
+//! A reader returning the points as `[f32; 3]` (or a writer taking columns, as [`write_ply`]),
+//! and its extension in [`read_cloud`]; a test that reads a file of the format written by
+//! another program.
 
 use std::fs::File;
 use std::io::{BufReader, BufWriter, Write};

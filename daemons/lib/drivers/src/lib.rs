@@ -24,6 +24,13 @@
 //! Not for: publishing (the daemons do that), calibration (`kestrel-method`), or
 //! configuring sensors (the drivers only listen, except where a protocol needs a request
 //! to start streaming).
+//!
+//! ## Adding a sensor protocol
+//! A module with a decoder that takes bytes as they come (`push(&[u8], emit)`, `finish`),
+//! resynchronises after garbage and counts what it skipped (`stats`); allocation-free per
+//! sample (`tests/no_alloc.rs`); protocol vectors from the vendor's documentation or a real
+//! capture in the parser tests; a fuzz target in `tools/fuzz`. Then a source in kestrel-imu or
+//! kestrel-lidar that reads a [`serial`] or [`usb`] link into it.
 
 pub mod arrival;
 mod decoder;

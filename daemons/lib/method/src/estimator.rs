@@ -24,16 +24,17 @@
 //! and [`crate::integrator`] for what happens when a phase outlasts the buffer).
 
 mod config;
-mod replay;
+pub mod input;
 mod scans;
 
+use kestrel_config::{Invalid, Validate};
 use kestrel_types::{
     ImuFlags, ImuSample, LidarScan, MotionEvent, MotionEventKind, MotionState, PointChunkHeader, Pose, WorldPoint,
 };
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
 pub use config::{ConfigError, EstimatorConfig, ScanBufferConfig};
-pub use replay::replay;
+pub use input::{DEFAULT_SCAN_QUEUE, Input, replay};
 
 use crate::calibration::{Calibration, CalibrationModel};
 use crate::filter::ValentiFilter;
@@ -44,18 +45,83 @@ use scans::ScanBuffer;
 /// Corrected poses are handed to the sink in chunks of at most this many.
 pub const POSE_CHUNK: usize = 1024;
 
-/// Where the estimator's final results go. Every method has an empty default.
+/// Where the estimator's final results go. Every method has a default that takes the
+/// output and does nothing with it.
+///
+/// A sink may fail (a publisher whose service went away). The estimator never leaves a
+/// step half done because of it: every output of the step is still offered, its state
+/// moves on, and the step returns the first failure, so the caller decides once what a
+/// failed output means (the daemon stops; an offline run cannot fail).
 pub trait EstimatorSink {
+    /// Why an output could not be taken.
+    type Error;
     /// A standstill began (with the correction it caused) or ended.
-    fn motion(&mut self, _event: &MotionEvent) {}
+    fn motion(&mut self, _event: &MotionEvent) -> Result<(), Self::Error> {
+        Ok(())
+    }
     /// A run of consecutive final poses of the corrected trajectory.
-    fn corrected(&mut self, _poses: &[Pose]) {}
+    fn corrected(&mut self, _poses: &[Pose]) -> Result<(), Self::Error> {
+        Ok(())
+    }
     /// The world points of (part of) one scan, placed with the corrected trajectory.
-    fn points(&mut self, _header: &PointChunkHeader, _points: &[WorldPoint]) {}
+    fn points(&mut self, _header: &PointChunkHeader, _points: &[WorldPoint]) -> Result<(), Self::Error> {
+        Ok(())
+    }
 }
 
 /// A sink that ignores everything.
-impl EstimatorSink for () {}
+impl EstimatorSink for () {
+    type Error = std::convert::Infallible;
+}
+
+/// Offers the step's outputs to a sink and keeps the first failure: the rest are offered
+/// all the same (another topic may still take them).
+struct Offer<'a, S: EstimatorSink> {
+    sink: &'a mut S,
+    failed: Option<S::Error>,
+}
+
+impl<'a, S: EstimatorSink> Offer<'a, S> {
+    fn new(sink: &'a mut S) -> Self {
+        Self { sink, failed: None }
+    }
+
+    fn keep(&mut self, r: Result<(), S::Error>) {
+        if let Err(e) = r {
+            self.failed.get_or_insert(e);
+        }
+    }
+
+    fn motion(&mut self, event: &MotionEvent) {
+        let r = self.sink.motion(event);
+        self.keep(r);
+    }
+
+    fn corrected(&mut self, poses: &[Pose]) {
+        let r = self.sink.corrected(poses);
+        self.keep(r);
+    }
+
+    fn points(&mut self, header: &PointChunkHeader, points: &[WorldPoint]) {
+        let r = self.sink.points(header, points);
+        self.keep(r);
+    }
+
+    fn done(self) -> Result<(), S::Error> {
+        self.failed.map_or(Ok(()), Err)
+    }
+}
+
+/// Why an IMU sample gave no live pose.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PushError<E> {
+    /// The sample was refused: nothing changed.
+    #[error(transparent)]
+    Refused(EstimatorError),
+    /// The sample went in, but the sink failed to take one of its outputs.
+    #[error("the estimator's output failed")]
+    Sink(#[source] E),
+}
 
 /// What the estimator refuses.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -143,10 +209,9 @@ fn wxyz(q: &UnitQuaternion<f64>) -> [f64; 4] {
 impl Estimator {
     /// Validates the configuration and allocates every buffer.
     pub fn new(config: EstimatorConfig, calibration: &Calibration) -> Result<Self, EstimatorError> {
-        config.validate()?;
-        let body_from_lidar = config.projection.body_from_lidar().ok_or_else(|| ConfigError::Invalid {
-            key: "projection.body_from_lidar_wxyz".into(),
-            reason: "must be a finite, non-zero quaternion",
+        config.validate().map_err(ConfigError::from)?;
+        let body_from_lidar = config.projection.body_from_lidar().ok_or_else(|| {
+            ConfigError::from(Invalid::new("projection.body_from_lidar_wxyz", "must be a finite, non-zero quaternion"))
         })?;
         Ok(Self {
             calibration: calibration.model(),
@@ -212,19 +277,39 @@ impl Estimator {
 
     /// One IMU sample: returns the live pose for it. A sample with the same stamp as the
     /// previous one is ignored (the previous live pose is returned). Allocation-free.
-    pub fn push_imu(&mut self, sample: &ImuSample, sink: &mut impl EstimatorSink) -> Result<Pose, EstimatorError> {
+    pub fn push_imu<S: EstimatorSink>(
+        &mut self,
+        sample: &ImuSample,
+        sink: &mut S,
+    ) -> Result<Pose, PushError<S::Error>> {
+        self.check(sample).map_err(PushError::Refused)?;
+        let mut offer = Offer::new(sink);
+        let pose = self.update(sample, &mut offer);
+        offer.done().map_err(PushError::Sink)?;
+        Ok(pose)
+    }
+
+    /// Refuses a sample the estimator cannot use, before anything changes.
+    fn check(&self, sample: &ImuSample) -> Result<(), EstimatorError> {
         let finite = sample.gyro_rad_s.iter().chain(&sample.accel_m_s2).all(|v| v.is_finite());
         if !finite || !sample.has(ImuFlags::GYRO_VALID | ImuFlags::ACCEL_VALID) {
             return Err(EstimatorError::BadSample { seq: sample.seq });
         }
+        match self.last_stamp_ns {
+            Some(prev) if sample.stamp_ns < prev => {
+                Err(EstimatorError::TimeWentBack { seq: sample.seq, stamp_ns: sample.stamp_ns, previous_ns: prev })
+            }
+            _ => Ok(()),
+        }
+    }
+
+    /// A checked sample through the filter, the detector and the integrator.
+    fn update<S: EstimatorSink>(&mut self, sample: &ImuSample, sink: &mut Offer<'_, S>) -> Pose {
         let t_ns = sample.stamp_ns;
         let dt_s = match self.last_stamp_ns {
-            Some(prev) if t_ns < prev => {
-                return Err(EstimatorError::TimeWentBack { seq: sample.seq, stamp_ns: t_ns, previous_ns: prev });
-            }
             Some(prev) if t_ns == prev => {
                 self.stats.duplicate_stamps += 1;
-                return Ok(self.live);
+                return self.live;
             }
             Some(prev) => (t_ns - prev) as f64 * 1e-9,
             None => 0.0,
@@ -281,12 +366,14 @@ impl Estimator {
             correction_epoch: 0,
             ..self.live
         };
-        Ok(self.live)
+        self.live
     }
 
     /// One LiDAR revolution: held for projection, and fed to the LiDAR detector (which in
     /// `lidar` and `both` mode may begin or end a standstill). Allocation-free.
-    pub fn push_scan(&mut self, scan: &LidarScan, sink: &mut impl EstimatorSink) {
+    pub fn push_scan<S: EstimatorSink>(&mut self, scan: &LidarScan, sink: &mut S) -> Result<(), S::Error> {
+        let mut offer = Offer::new(sink);
+        let sink = &mut offer;
         self.stats.scans += 1;
         self.scans.push(scan);
         let transition = self.detector.push_scan(scan);
@@ -295,16 +382,19 @@ impl Estimator {
         {
             self.apply(tr, scan.stamp_ns + scan.duration_ns, sink);
         }
+        offer.done()
     }
 
     /// End of data: everything held becomes final (the last motion phase uncorrected) and
     /// goes to the sink.
-    pub fn finish(&mut self, sink: &mut impl EstimatorSink) {
+    pub fn finish<S: EstimatorSink>(&mut self, sink: &mut S) -> Result<(), S::Error> {
+        let mut offer = Offer::new(sink);
         self.integrator.finish();
-        self.emit_ready(sink);
+        self.emit_ready(&mut offer);
+        offer.done()
     }
 
-    fn apply(&mut self, transition: Transition, decided_ns: u64, sink: &mut impl EstimatorSink) {
+    fn apply<S: EstimatorSink>(&mut self, transition: Transition, decided_ns: u64, sink: &mut Offer<'_, S>) {
         let source = self.detector.mode().source() as u32;
         match transition {
             Transition::Began { at_ns } => {
@@ -389,7 +479,7 @@ impl Estimator {
     }
 
     /// Hands the final samples to the sink, then the scan points up to their end.
-    fn emit_ready(&mut self, sink: &mut impl EstimatorSink) {
+    fn emit_ready<S: EstimatorSink>(&mut self, sink: &mut Offer<'_, S>) {
         let ready = self.integrator.ready();
         if ready.is_empty() {
             return;

@@ -18,6 +18,7 @@
 //! per second: `gain(dt) = 1 − (1 − gain_ref)^(dt · rate_ref)`. [`GainScaling::PerSample`]
 //! uses the gain as given, exactly as ROS does.
 
+use kestrel_config::{Invalid, Validate};
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -117,30 +118,32 @@ impl FilterConfig {
             ..Self::default()
         }
     }
+}
 
+impl Validate for FilterConfig {
     /// The first key that is out of range, with the reason.
-    pub fn invalid_key(&self) -> Option<(&'static str, &'static str)> {
+    fn validate(&self) -> Result<(), Invalid> {
         let unit = |v: f64| (0.0..=1.0).contains(&v);
         if !unit(self.gain_acc) {
-            return Some(("gain_acc", "must be in [0, 1]"));
+            return Err(Invalid::new("gain_acc", "must be in [0, 1]"));
         }
         if !unit(self.gain_mag) {
-            return Some(("gain_mag", "must be in [0, 1]"));
+            return Err(Invalid::new("gain_mag", "must be in [0, 1]"));
         }
         if !unit(self.bias_alpha) {
-            return Some(("bias_alpha", "must be in [0, 1]"));
+            return Err(Invalid::new("bias_alpha", "must be in [0, 1]"));
         }
         if !(self.reference_rate_hz.is_finite() && self.reference_rate_hz > 0.0) {
-            return Some(("reference_rate_hz", "must be a positive number"));
+            return Err(Invalid::new("reference_rate_hz", "must be a positive number"));
         }
         if !(0.0..=1.0).contains(&self.moving_gain_factor) {
-            return Some(("moving_gain_factor", "must be in [0, 1]"));
+            return Err(Invalid::new("moving_gain_factor", "must be in [0, 1]"));
         }
         if !(-1.0..=1.0).contains(&self.slerp_threshold) {
-            return Some(("slerp_threshold", "must be in [-1, 1]"));
+            return Err(Invalid::new("slerp_threshold", "must be in [-1, 1]"));
         }
         if !(self.gravity_m_s2.is_finite() && self.gravity_m_s2 > 0.0) {
-            return Some(("gravity_m_s2", "must be a positive number"));
+            return Err(Invalid::new("gravity_m_s2", "must be a positive number"));
         }
         for (key, v) in [
             ("steady_accel_tolerance_m_s2", self.steady_accel_tolerance_m_s2),
@@ -148,10 +151,10 @@ impl FilterConfig {
             ("steady_gyro_rad_s", self.steady_gyro_rad_s),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Some((key, "must be a non-negative number"));
+                return Err(Invalid::new(key, "must be a non-negative number"));
             }
         }
-        None
+        Ok(())
     }
 }
 
@@ -578,7 +581,7 @@ mod tests {
     #[test]
     fn invalid_gain_is_named() {
         let c = FilterConfig { gain_acc: 1.5, ..FilterConfig::default() };
-        assert_eq!(c.invalid_key().map(|k| k.0), Some("gain_acc"));
-        assert_eq!(FilterConfig::default().invalid_key(), None);
+        assert_eq!(c.validate().map_err(|e| e.key), Err("gain_acc".to_string()));
+        assert_eq!(FilterConfig::default().validate(), Ok(()));
     }
 }

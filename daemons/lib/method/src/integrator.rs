@@ -22,6 +22,7 @@
 //! the correction at the next stop is spread over the samples still held, which still brings
 //! the velocity at the stop to zero.
 
+use kestrel_config::{Invalid, Validate};
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -56,19 +57,19 @@ impl Default for IntegratorConfig {
     }
 }
 
-impl IntegratorConfig {
+impl Validate for IntegratorConfig {
     /// The first key that is out of range, with the reason.
-    pub fn invalid_key(&self) -> Option<(&'static str, &'static str)> {
+    fn validate(&self) -> Result<(), Invalid> {
         if !(16..=100_000_000).contains(&self.max_phase_samples) {
-            return Some(("max_phase_samples", "must be between 16 and 100000000"));
+            return Err(Invalid::new("max_phase_samples", "must be between 16 and 100000000"));
         }
         if !(self.bias_min_still_s.is_finite() && self.bias_min_still_s >= 0.0) {
-            return Some(("bias_min_still_s", "must be a non-negative number"));
+            return Err(Invalid::new("bias_min_still_s", "must be a non-negative number"));
         }
         if !(self.still_final_after_s.is_finite() && self.still_final_after_s >= 0.0) {
-            return Some(("still_final_after_s", "must be a non-negative number"));
+            return Err(Invalid::new("still_final_after_s", "must be a non-negative number"));
         }
-        None
+        Ok(())
     }
 }
 

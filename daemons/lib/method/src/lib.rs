@@ -15,6 +15,13 @@
 //!
 //! What this crate is not for: reading files or devices, talking to the bus, timing. Those
 //! live at the edges (daemons, the CLI) and hand this crate typed values.
+//!
+//! ## Adding a configuration key
+//! A field in the stage's config struct (`FilterConfig`, `LidarStandstillConfig`, …) with its
+//! default and its range in the struct's `kestrel_config::Validate`, which
+//! [`EstimatorConfig`] calls with the section's name; the same key in `config/estimator.toml`;
+//! and, where `kestrel process` should offer it, a flag in the CLI's `process` module. The
+//! estimator daemon and `kestrel process` read the same `[estimator]` table.
 
 // `!(x > 0.0)` is meant: it also rejects NaN, which `x <= 0.0` would let through.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -29,4 +36,4 @@ pub mod projection;
 pub mod standstill;
 
 pub use calibration::Calibration;
-pub use estimator::{Estimator, EstimatorConfig, EstimatorError, EstimatorSink};
+pub use estimator::{Estimator, EstimatorConfig, EstimatorError, EstimatorSink, Input, PushError};

@@ -7,6 +7,7 @@
 //! [`kestrel_types::LidarScan`] gives each point's angle counter-clockwise from +x, so the
 //! point is `(r cos a, r sin a, 0)`.
 
+use kestrel_config::{Invalid, Validate};
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -49,22 +50,24 @@ impl ProjectionConfig {
         let t = Translation3::from(Vector3::from(self.lidar_in_body_m));
         Some(Isometry3::from_parts(t, UnitQuaternion::from_quaternion(q)))
     }
+}
 
+impl Validate for ProjectionConfig {
     /// The first key that is out of range, with the reason.
-    pub fn invalid_key(&self) -> Option<(&'static str, &'static str)> {
+    fn validate(&self) -> Result<(), Invalid> {
         if self.body_from_lidar().is_none() {
-            return Some((
+            return Err(Invalid::new(
                 "body_from_lidar_wxyz",
                 "must be a finite, non-zero quaternion (and lidar_in_body_m finite)",
             ));
         }
         if !(self.min_range_m >= 0.0) {
-            return Some(("min_range_m", "must be a non-negative number"));
+            return Err(Invalid::new("min_range_m", "must be a non-negative number"));
         }
         if !(self.max_range_m > self.min_range_m) {
-            return Some(("max_range_m", "must be above min_range_m"));
+            return Err(Invalid::new("max_range_m", "must be above min_range_m"));
         }
-        None
+        Ok(())
     }
 }
 
@@ -186,6 +189,6 @@ mod tests {
     #[test]
     fn bad_mounting_is_named() {
         let c = ProjectionConfig { body_from_lidar_wxyz: [0.0; 4], ..ProjectionConfig::default() };
-        assert_eq!(c.invalid_key().map(|k| k.0), Some("body_from_lidar_wxyz"));
+        assert_eq!(c.validate().map_err(|e| e.key), Err("body_from_lidar_wxyz".to_string()));
     }
 }

@@ -5,6 +5,7 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
+use kestrel_method::estimator::{DEFAULT_SCAN_QUEUE, Input, replay};
 use kestrel_method::{Calibration, Estimator, EstimatorConfig, EstimatorSink};
 use kestrel_types::{MotionEvent, PointChunkHeader, Pose, WorldPoint};
 
@@ -57,14 +58,18 @@ struct Tally {
 }
 
 impl EstimatorSink for Tally {
-    fn motion(&mut self, _: &MotionEvent) {
+    type Error = std::convert::Infallible;
+    fn motion(&mut self, _: &MotionEvent) -> Result<(), Self::Error> {
         self.events += 1;
+        Ok(())
     }
-    fn corrected(&mut self, p: &[Pose]) {
+    fn corrected(&mut self, p: &[Pose]) -> Result<(), Self::Error> {
         self.poses += p.len();
+        Ok(())
     }
-    fn points(&mut self, _: &PointChunkHeader, p: &[WorldPoint]) {
+    fn points(&mut self, _: &PointChunkHeader, p: &[WorldPoint]) -> Result<(), Self::Error> {
         self.points += p.len();
+        Ok(())
     }
 }
 
@@ -78,20 +83,12 @@ fn watched<R>(f: impl FnOnce() -> R) -> (R, u64) {
 
 fn run_watched(config: EstimatorConfig) -> (Tally, u64) {
     let (imu, scans) = data::lidar_scenario();
-    let mut estimator = Estimator::new(config, &Calibration::identity()).expect("valid");
+    let estimator = Estimator::new(config, &Calibration::identity()).expect("valid");
+    // The input stage the daemon and `kestrel process` drive, with its boxes made here.
+    let mut input = Input::new(estimator, DEFAULT_SCAN_QUEUE);
     let mut sink = Tally::default();
-    let ((), allocations) = watched(|| {
-        let mut next_scan = 0;
-        for sample in &imu {
-            while next_scan < scans.len() && scans[next_scan].stamp_ns + scans[next_scan].duration_ns <= sample.stamp_ns
-            {
-                estimator.push_scan(&scans[next_scan], &mut sink);
-                next_scan += 1;
-            }
-            let _ = estimator.push_imu(sample, &mut sink);
-        }
-        estimator.finish(&mut sink);
-    });
+    let (Ok(()), allocations) =
+        watched(|| replay(&mut input, imu.iter().copied(), scans.iter(), &mut sink, |_, _| {}, |_| {}));
     (sink, allocations)
 }
 

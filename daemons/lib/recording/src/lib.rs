@@ -55,6 +55,12 @@
 //! let info = kestrel_recording::RecordingInfo::scan(&rec)?; // channels, counts, seq gaps
 //! # let _ = info; Ok(()) }
 //! ```
+//!
+//! ## Adding a topic to recordings
+//! Nothing here: the writer, the reader, the lossless codec and recovery take every topic of
+//! `kestrel_types`' topic table through its visitors. A new payload *type* that should also
+//! appear as a ROS 2 message needs its mapping in [`ros2`]; a changed layout needs a new
+//! versioned schema name, so old files still read as what they are.
 
 pub mod channels;
 pub mod info;

@@ -6,9 +6,18 @@
 //!
 //! Not for: the method (that is `kestrel-method`), payload definitions (`kestrel-types`),
 //! or anything a single daemon alone needs.
+//!
+//! ## Adding a daemon
+//! 1. A crate under `daemons/bin/<name>` with a `lib.rs` whose `run(ctx: &mut Context<Config>)`
+//!    is the body, and a `main.rs` that hands it to [`daemon::main`]; its configuration
+//!    implements [`Validate`] and `daemon::DaemonConfig` (the `[bus]` section, the tick).
+//! 2. Ports from the typed topic constants (`ctx.bus.publisher(kestrel_types::POSE_LIVE, …)`),
+//!    after `bus.claim` of each topic it is the one publisher of; a receive loop from
+//!    [`receive::run`], which pings the watchdog on every tick.
+//! 3. Its default file `config/<name>.toml` (a test that it equals the defaults), a systemd
+//!    unit in `config/systemd/`, and a line in the supervisor's daemon table.
 
 pub mod bus;
-pub mod config;
 pub mod daemon;
 pub mod gaps;
 pub mod logging;
@@ -23,7 +32,9 @@ pub mod wake;
 pub use bus::{
     AnyPublisher, AnySubscriber, Bus, BusError, ChunkPublisher, ChunkSubscriber, Delivery, Publisher, Subscriber,
 };
-pub use config::{BusConfig, ConfigError, Invalid, Validate};
+/// Configuration loading, re-exported so a daemon needs one dependency for its plumbing.
+pub use kestrel_config as config;
+pub use kestrel_config::{BusConfig, ConfigError, Invalid, Validate};
 pub use receive::{Exit, Flow, Wake};
 pub use wake::{WaitMode, Wakeable};
 

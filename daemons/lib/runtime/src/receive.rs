@@ -143,9 +143,9 @@ fn run_busy_poll<E: From<BusError>>(
         }
         if !any {
             // Not a bare spin: on a companion computer with fewer free cores than spinning
-            // threads, the publisher we wait for must get the CPU. `kestrel bench`, six
-            // alternating runs on 2 cores: p99 196 against 305 µs, max 5.0 against 6.5 ms, for
-            // p50 23 against 18 µs. With a core to spare a sched_yield returns in 0.23 µs here.
+            // threads, the publisher we wait for must get the CPU (its tail latency is what a
+            // bare spin costs; `kestrel bench` measures both), while with a core to spare a
+            // yield returns at once.
             std::thread::yield_now();
         }
     }

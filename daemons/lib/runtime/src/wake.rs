@@ -2,24 +2,10 @@
 //! and how it waits ([`WaitMode`]). The bus's ports implement it; the receive loop uses it.
 
 use iceoryx2::port::listener::Listener;
-use serde::Deserialize;
+pub use kestrel_config::WaitMode;
 
 use crate::Ipc;
 use crate::settings::EVENT_NOTIFIER_DEAD;
-
-/// How the loop waits for samples.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum WaitMode {
-    /// Sleep on a WaitSet until a publisher's notification wakes the process: no CPU while
-    /// idle, tens of µs of wake-up latency.
-    #[default]
-    Waitset,
-    /// Spin over the subscribers (yielding the CPU on every empty poll): lowest latency, one
-    /// core fully busy unless other threads want it. Subscribers opened
-    /// for it take no wake-ups, so a dead publisher is not announced.
-    BusyPoll,
-}
 
 /// Anything the receive loop can wait on: a subscriber with its paired listener.
 pub trait Wakeable {

@@ -1,6 +1,6 @@
 //! The `[sim]` section of a kestrel configuration file: every model and scenario knob,
 //! each defaulted (the Phidgets 1044 and the YDLIDAR X2, the walks of the scenarios), unknown
-//! keys an error that names them. Read with `kestrel_runtime::config`.
+//! keys an error that names them. Read with `kestrel_config`.
 //!
 //! ```toml
 //! [sim.imu]
@@ -17,7 +17,7 @@
 //! speed_m_s = 0.9
 //! ```
 
-use kestrel_runtime::config::{Invalid, Validate};
+use kestrel_config::{Invalid, Validate};
 use serde::{Deserialize, Serialize};
 
 use crate::imu::{DeviceErrorParams, ImuParams};
@@ -51,7 +51,7 @@ impl Validate for SimSettings {
 mod tests {
     use std::path::Path;
 
-    use kestrel_runtime::config::parse;
+    use kestrel_config::parse;
 
     use super::*;
     use crate::imu::PHIDGETS_1044_GYRO;

@@ -15,8 +15,8 @@
 
 use std::sync::Arc;
 
+use kestrel_config::{Invalid, check_range};
 use kestrel_method::calibration::{AccelCalibration, Calibration, GyroCalibration};
-use kestrel_runtime::config::{Invalid, check_range};
 use kestrel_types::{ImuFlags, ImuSample, clock};
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};

@@ -25,7 +25,14 @@
 //! the streams give them).
 //!
 //! [`Calibration`]: kestrel_method::Calibration
+//!
+//! ## Adding a scenario
+//! A variant of [`ScenarioName`] with its world and motion in `scenario` (a path with stops
+//! for [`walk`], orientations for [`poses`]), its truth written by `output`; a test in
+//! `tests/model` that the sensors it makes are consistent with its motion. Everything is
+//! seeded: the same scenario and seed must give the same bytes.
 
+pub mod body;
 pub mod config;
 pub mod geometry;
 pub mod imu;
@@ -44,10 +51,11 @@ pub mod walk;
 pub mod world;
 pub mod worlds;
 
+pub use body::BodyState;
 pub use config::SimSettings;
 pub use imu::{DeviceErrorParams, ImuDevice, ImuParams, ImuStream, STANDARD_GRAVITY_M_S2};
 pub use lidar::{LidarParams, LidarStream};
-pub use motion::{BodyState, Motion};
+pub use motion::Motion;
 pub use scenario::{Scenario, ScenarioName, ScenarioOptions};
 pub use simulation::{DEFAULT_BASE_STAMP_NS, SimConfig, SimEvent, Simulation};
 pub use world::World;

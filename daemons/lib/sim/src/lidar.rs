@@ -20,7 +20,7 @@
 use std::f64::consts::TAU;
 use std::sync::Arc;
 
-use kestrel_runtime::config::{Invalid, check_range};
+use kestrel_config::{Invalid, check_range};
 use kestrel_types::{LidarScan, clock};
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};

@@ -5,8 +5,8 @@
 
 use nalgebra::{Unit, UnitQuaternion, Vector3};
 
+use crate::body::BodyState;
 use crate::jet::{BUMP6, Jet, SMOOTHSTEP5};
-use crate::motion::BodyState;
 
 /// A held orientation.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -4,7 +4,7 @@ use std::fmt;
 use std::str::FromStr;
 use std::sync::Arc;
 
-use kestrel_runtime::config::{Invalid, check_range};
+use kestrel_config::{Invalid, check_range};
 use nalgebra::UnitQuaternion;
 use serde::{Deserialize, Serialize};
 

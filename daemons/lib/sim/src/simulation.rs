@@ -4,9 +4,9 @@
 use kestrel_method::Calibration;
 use kestrel_types::{ImuSample, LidarScan, clock};
 
+use crate::body::BodyState;
 use crate::imu::{DeviceErrorParams, ImuDevice, ImuParams, ImuStream};
 use crate::lidar::{LidarParams, LidarStream};
-use crate::motion::BodyState;
 use crate::scenario::Scenario;
 
 /// Scenario time 0 is this stamp in offline runs (a live run uses the clock's now). Not 0,

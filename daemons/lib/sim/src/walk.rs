@@ -3,12 +3,12 @@
 //! device about its mount. Every oscillation is scaled by the walking speed, so a stop is a
 //! real stop: position, velocity, acceleration and angular rate exactly zero.
 
-use kestrel_runtime::config::{Invalid, check_range};
+use kestrel_config::{Invalid, check_range};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+use crate::body::{BodyState, orientation_zyx};
 use crate::jet::{Jet, SMOOTHSTEP5, SMOOTHSTEP5_INTEGRAL};
-use crate::motion::{BodyState, orientation_zyx};
 use crate::path::Path;
 
 /// How the person walks and how the device sits on them (`[sim.scenario.walk]`).

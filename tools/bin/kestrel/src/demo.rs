@@ -252,8 +252,8 @@ pub fn run(args: Args) -> Result<()> {
 
     step(4, "reading what the recorder wrote and checking it against `kestrel process`");
     let live = read_pipeline_recording(&pipeline.join("recordings"))?;
-    process::write_trajectory(&out.join("trajectory.csv"), &live.corrected)?;
-    crate::process_recording::write_cloud(&out.join("cloud.ply"), &live.cloud)?;
+    process::estimate::write_trajectory(&out.join("trajectory.csv"), &live.corrected)?;
+    crate::process::recording::write_cloud(&out.join("cloud.ply"), &live.cloud)?;
     let calibration = path("calibration.toml");
     let estimator_config = pipeline.join("estimator.toml").display().to_string();
     kestrel(

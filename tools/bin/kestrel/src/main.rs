@@ -22,7 +22,6 @@ mod info;
 mod list;
 mod map;
 mod process;
-mod process_recording;
 mod publish;
 mod recording_cli;
 mod replay;

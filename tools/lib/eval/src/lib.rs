@@ -14,6 +14,11 @@
 //!
 //! Not for: producing clouds or trajectories (the estimator and `kestrel process` do), or
 //! simulating ground truth (`kestrel-sim`).
+//!
+//! ## Adding a metric
+//! A function over clouds or trajectories in its module, tested against an independent
+//! oracle (a published figure or a Python package in `.venv`), a field in [`EvalReport`] and
+//! its line in the Markdown and JSON forms.
 
 /// Point-cloud files (the shared `kestrel-cloud` crate).
 pub use kestrel_cloud as cloud_io;

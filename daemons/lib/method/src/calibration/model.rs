@@ -129,7 +129,7 @@ impl Calibration {
         checks.into_iter().find_map(|(key, ok)| (!ok).then_some(key))
     }
 
-    /// The TOML form of issue 3: `[accel]`, `[gyro]`, and `[fit]` when known.
+    /// The calibration file format: `[accel]`, `[gyro]`, and `[fit]` when known.
     pub fn to_toml(&self) -> String {
         fn arr(v: &[f64]) -> String {
             let items: Vec<String> = v.iter().map(|x| format!("{x:?}")).collect();

@@ -1,6 +1,7 @@
 //! The estimator's configuration: one TOML table with every key defaulted, unknown keys an
-//! error that names them, and [`EstimatorConfig::validate`] naming the first bad value.
+//! error that names them, and its [`Validate`] naming the first bad value.
 
+use kestrel_config::{Invalid, Validate};
 use serde::{Deserialize, Serialize};
 
 use crate::filter::FilterConfig;
@@ -63,14 +64,9 @@ pub enum ConfigError {
     /// Not TOML, or a key this version does not know (the message names it).
     #[error("estimator configuration: {0}")]
     Toml(String),
-    /// A value out of range.
-    #[error("estimator configuration key `{key}`: {reason}")]
-    Invalid {
-        /// Dotted key, e.g. `filter.gain_acc`.
-        key: String,
-        /// What is wrong.
-        reason: &'static str,
-    },
+    /// A value out of range; its key is dotted, e.g. `filter.gain_acc`.
+    #[error("estimator configuration key {0}")]
+    Invalid(#[from] Invalid),
 }
 
 impl EstimatorConfig {
@@ -86,39 +82,25 @@ impl EstimatorConfig {
     pub fn to_toml(&self) -> Result<String, ConfigError> {
         toml::to_string(self).map_err(|e| ConfigError::Toml(e.to_string()))
     }
+}
 
-    /// Checks every value; the error names the first bad key.
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        let bad = |section: &str, (key, reason): (&str, &'static str)| ConfigError::Invalid {
-            key: if section.is_empty() { key.to_string() } else { format!("{section}.{key}") },
-            reason,
-        };
+impl Validate for EstimatorConfig {
+    /// Checks every value; the error names the first bad key, dotted from the table's root.
+    fn validate(&self) -> Result<(), Invalid> {
         if !(self.gravity_m_s2.is_finite() && self.gravity_m_s2 > 0.0) {
-            return Err(bad("", ("gravity_m_s2", "must be a positive number")));
+            return Err(Invalid::new("gravity_m_s2", "must be a positive number"));
         }
-        if let Some(k) = self.filter.invalid_key() {
-            return Err(bad("filter", k));
-        }
-        if let Some(k) = self.standstill.lidar.invalid_key() {
-            return Err(bad("standstill.lidar", k));
-        }
-        if let Some(k) = self.standstill.imu.invalid_key() {
-            return Err(bad("standstill.imu", k));
-        }
-        if let Some(k) = self.standstill.timing.invalid_key() {
-            return Err(bad("standstill.timing", k));
-        }
-        if let Some(k) = self.integrator.invalid_key() {
-            return Err(bad("integrator", k));
-        }
-        if let Some(k) = self.projection.invalid_key() {
-            return Err(bad("projection", k));
-        }
+        self.filter.validate().map_err(|e| e.within("filter"))?;
+        self.standstill.lidar.validate().map_err(|e| e.within("standstill.lidar"))?;
+        self.standstill.imu.validate().map_err(|e| e.within("standstill.imu"))?;
+        self.standstill.timing.validate().map_err(|e| e.within("standstill.timing"))?;
+        self.integrator.validate().map_err(|e| e.within("integrator"))?;
+        self.projection.validate().map_err(|e| e.within("projection"))?;
         if !(1..=1_000_000).contains(&self.scans.max_scans) {
-            return Err(bad("scans", ("max_scans", "must be between 1 and 1000000")));
+            return Err(Invalid::new("scans.max_scans", "must be between 1 and 1000000"));
         }
         if !(kestrel_types::LIDAR_SCAN_CAPACITY..=1_000_000_000).contains(&self.scans.max_points) {
-            return Err(bad("scans", ("max_points", "must hold at least one full scan (4096 points)")));
+            return Err(Invalid::new("scans.max_points", "must hold at least one full scan (4096 points)"));
         }
         Ok(())
     }
@@ -145,7 +127,7 @@ mod tests {
     #[test]
     fn bad_values_name_their_dotted_key() {
         let err = EstimatorConfig::from_toml("[standstill.lidar]\nthreshold = 1.5\n").expect_err("range");
-        assert_eq!(err, ConfigError::Invalid { key: "standstill.lidar.threshold".into(), reason: "must be in [0, 1)" });
+        assert_eq!(err, ConfigError::Invalid(Invalid::new("standstill.lidar.threshold", "must be in [0, 1)")));
         let err = EstimatorConfig::from_toml("gravity_m_s2 = -1.0\n").expect_err("range");
         assert!(err.to_string().contains("`gravity_m_s2`"), "{err}");
         let c = EstimatorConfig::from_toml("[standstill]\nmode = \"both\"\n[filter]\ngain_scaling = \"per_sample\"\n")

@@ -18,6 +18,7 @@
 //! device had stopped by the end of the oldest revolution in the window, and that is the
 //! reported stop time. Motion is reported from the start of the last unchanged revolution.
 
+use kestrel_config::{Invalid, Validate};
 use kestrel_types::LidarScan;
 use serde::{Deserialize, Serialize};
 
@@ -41,22 +42,22 @@ impl Default for LidarStandstillConfig {
     }
 }
 
-impl LidarStandstillConfig {
+impl Validate for LidarStandstillConfig {
     /// The first key that is out of range, with the reason.
-    pub fn invalid_key(&self) -> Option<(&'static str, &'static str)> {
+    fn validate(&self) -> Result<(), Invalid> {
         if !(8..=100_000).contains(&self.bins) {
-            return Some(("bins", "must be between 8 and 100000"));
+            return Err(Invalid::new("bins", "must be between 8 and 100000"));
         }
         if !(1..=1000).contains(&self.revolutions) {
-            return Some(("revolutions", "must be between 1 and 1000"));
+            return Err(Invalid::new("revolutions", "must be between 1 and 1000"));
         }
         if !(self.epsilon_m.is_finite() && self.epsilon_m > 0.0) {
-            return Some(("epsilon_m", "must be a positive number"));
+            return Err(Invalid::new("epsilon_m", "must be a positive number"));
         }
         if !(0.0..1.0).contains(&self.threshold) {
-            return Some(("threshold", "must be in [0, 1)"));
+            return Err(Invalid::new("threshold", "must be in [0, 1)"));
         }
-        None
+        Ok(())
     }
 }
 

@@ -26,6 +26,7 @@
 //! still, so integrating those samples as motion changes next to nothing); the opposite is
 //! what the detector's own times do.
 
+use kestrel_config::{Invalid, Validate};
 use serde::{Deserialize, Serialize};
 
 use crate::integrator::TrajectorySample;
@@ -63,9 +64,9 @@ impl Default for TimingConfig {
     }
 }
 
-impl TimingConfig {
+impl Validate for TimingConfig {
     /// The first key that is out of range, with the reason.
-    pub fn invalid_key(&self) -> Option<(&'static str, &'static str)> {
+    fn validate(&self) -> Result<(), Invalid> {
         for (key, v) in [
             ("reference_s", self.reference_s),
             ("lookback_s", self.lookback_s),
@@ -74,10 +75,10 @@ impl TimingConfig {
             ("min_gyro_rad_s", self.min_gyro_rad_s),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Some((key, "must be a positive number"));
+                return Err(Invalid::new(key, "must be a positive number"));
             }
         }
-        None
+        Ok(())
     }
 }
 

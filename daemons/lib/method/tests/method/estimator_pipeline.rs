@@ -2,7 +2,7 @@
 //! standstills where the scans are at rest, every IMU sample once in the corrected
 //! trajectory, and every scan's points in the world.
 
-use kestrel_method::estimator::replay;
+use kestrel_method::estimator::{DEFAULT_SCAN_QUEUE, Input, replay};
 use kestrel_method::{Calibration, Estimator, EstimatorConfig, EstimatorSink};
 use kestrel_types::{MotionEvent, MotionEventKind, PointChunkHeader, Pose, WorldPoint};
 
@@ -17,15 +17,19 @@ struct Collect {
 }
 
 impl EstimatorSink for Collect {
-    fn motion(&mut self, e: &MotionEvent) {
+    type Error = std::convert::Infallible;
+    fn motion(&mut self, e: &MotionEvent) -> Result<(), Self::Error> {
         self.events.push(*e);
+        Ok(())
     }
-    fn corrected(&mut self, p: &[Pose]) {
+    fn corrected(&mut self, p: &[Pose]) -> Result<(), Self::Error> {
         self.corrected.extend_from_slice(p);
+        Ok(())
     }
-    fn points(&mut self, h: &PointChunkHeader, p: &[WorldPoint]) {
+    fn points(&mut self, h: &PointChunkHeader, p: &[WorldPoint]) -> Result<(), Self::Error> {
         self.chunks.push(*h);
         self.points.extend_from_slice(p);
+        Ok(())
     }
 }
 
@@ -36,11 +40,11 @@ fn lidar_mode_corrects_between_real_standstills_and_places_every_scan() {
     let n_imu = imu.len();
     let stop_ns = scans[332].stamp_ns + scans[332].duration_ns;
     let moved_from_ns = scans[31].stamp_ns;
-    let mut estimator =
-        Estimator::new(EstimatorConfig::default(), &Calibration::identity()).expect("defaults are valid");
+    let estimator = Estimator::new(EstimatorConfig::default(), &Calibration::identity()).expect("defaults are valid");
+    let mut input = Input::new(estimator, DEFAULT_SCAN_QUEUE);
     let mut sink = Collect::default();
     let mut live = Vec::new();
-    replay(&mut estimator, imu, scans.iter(), &mut sink, |l, _| live.push(*l), |e| panic!("{e}"));
+    let Ok(()) = replay(&mut input, imu, scans.iter(), &mut sink, |l, _| live.push(*l), |e| panic!("{e}"));
 
     let kinds: Vec<_> = sink.events.iter().map(|e| (e.event_kind(), e.event_time_ns)).collect();
     assert_eq!(sink.events.len(), 3, "{kinds:?}");
@@ -73,8 +77,8 @@ fn lidar_mode_corrects_between_real_standstills_and_places_every_scan() {
     // Every return placed once, in scan order.
     assert_eq!(sink.points.len(), total_returns);
     assert!(sink.chunks.windows(2).all(|w| w[1].seq == w[0].seq + 1));
-    assert_eq!(estimator.stats().dropped_points, 0);
-    assert_eq!(estimator.stats().dropped_scans, 0);
+    assert_eq!(input.estimator().stats().dropped_points, 0);
+    assert_eq!(input.estimator().stats().dropped_scans, 0);
 }
 
 #[test]
@@ -84,9 +88,10 @@ fn both_mode_stops_only_where_the_lidar_agrees() {
     let (imu, scans) = lidar_scenario();
     let mut config = EstimatorConfig::default();
     config.standstill.mode = kestrel_method::standstill::StandstillMode::Both;
-    let mut estimator = Estimator::new(config, &Calibration::identity()).expect("valid");
+    let estimator = Estimator::new(config, &Calibration::identity()).expect("valid");
+    let mut input = Input::new(estimator, DEFAULT_SCAN_QUEUE);
     let mut sink = Collect::default();
-    replay(&mut estimator, imu, scans.iter(), &mut sink, |_, _| {}, |e| panic!("{e}"));
+    let Ok(()) = replay(&mut input, imu, scans.iter(), &mut sink, |_, _| {}, |e| panic!("{e}"));
     let kinds: Vec<_> = sink.events.iter().filter_map(|e| e.event_kind()).collect();
     assert_eq!(
         kinds,

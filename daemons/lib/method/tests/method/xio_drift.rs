@@ -3,7 +3,7 @@
 //! stances and the integrator removes the velocity drift of each stride. x-io's own
 //! reference reaches 0.082 m.
 
-use kestrel_method::estimator::replay;
+use kestrel_method::estimator::{DEFAULT_SCAN_QUEUE, Input, replay};
 use kestrel_method::standstill::StandstillMode;
 use kestrel_method::{Calibration, Estimator, EstimatorConfig, EstimatorSink};
 use kestrel_types::{ImuSample, LidarScan, MotionEvent, Pose};
@@ -33,11 +33,14 @@ struct Collect {
 }
 
 impl EstimatorSink for Collect {
-    fn motion(&mut self, event: &MotionEvent) {
+    type Error = std::convert::Infallible;
+    fn motion(&mut self, event: &MotionEvent) -> Result<(), Self::Error> {
         self.events.push(*event);
+        Ok(())
     }
-    fn corrected(&mut self, poses: &[Pose]) {
+    fn corrected(&mut self, poses: &[Pose]) -> Result<(), Self::Error> {
         self.corrected.extend_from_slice(poses);
+        Ok(())
     }
 }
 
@@ -52,11 +55,12 @@ pub struct Outcome {
 
 pub fn run(config: EstimatorConfig) -> Outcome {
     let samples = walk();
-    let mut estimator = Estimator::new(config, &Calibration::identity()).expect("valid config");
+    let estimator = Estimator::new(config, &Calibration::identity()).expect("valid config");
+    let mut input = Input::new(estimator, DEFAULT_SCAN_QUEUE);
     let mut sink = Collect::default();
     let mut raw = Vec::new();
-    replay(
-        &mut estimator,
+    let Ok(()) = replay(
+        &mut input,
         samples,
         std::iter::empty::<Box<LidarScan>>(),
         &mut sink,

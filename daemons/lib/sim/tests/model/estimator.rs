@@ -4,7 +4,10 @@
 //! detector's late motion onset alone once cost 4° and metres (standstill.timing and
 //! filter.refilter_transitions in kestrel-method).
 
-use kestrel_method::{Calibration, Estimator, EstimatorConfig, EstimatorSink};
+use std::convert::Infallible;
+
+use kestrel_method::estimator::{DEFAULT_SCAN_QUEUE, Input};
+use kestrel_method::{Calibration, Estimator, EstimatorConfig, EstimatorSink, PushError};
 use kestrel_sim::imu::{ImuDevice, ImuParams};
 use kestrel_sim::{Motion, Scenario, ScenarioName, SimConfig, SimEvent, Simulation};
 use kestrel_types::{MotionEvent, MotionEventKind, Pose};
@@ -17,11 +20,14 @@ struct Collect {
 }
 
 impl EstimatorSink for Collect {
-    fn motion(&mut self, e: &MotionEvent) {
+    type Error = std::convert::Infallible;
+    fn motion(&mut self, e: &MotionEvent) -> Result<(), Self::Error> {
         self.events.push(*e);
+        Ok(())
     }
-    fn corrected(&mut self, p: &[Pose]) {
+    fn corrected(&mut self, p: &[Pose]) -> Result<(), Self::Error> {
         self.corrected.extend_from_slice(p);
+        Ok(())
     }
 }
 
@@ -54,21 +60,25 @@ struct Outcome {
 fn run(sim: &Simulation, calibration: &Calibration, config: EstimatorConfig) -> Outcome {
     let base = sim.config().base_stamp_ns;
     let motion: &Motion = &sim.scenario().motion;
-    let mut estimator = Estimator::new(config, calibration).expect("valid configuration");
+    let estimator = Estimator::new(config, calibration).expect("valid configuration");
+    // The input stage the estimator daemon drives, fed in the simulator's live order.
+    let mut input = Input::new(estimator, DEFAULT_SCAN_QUEUE);
     let mut sink = Collect::default();
     let mut raw_end = Vector3::zeros();
-    sim.run(|e| -> Result<(), kestrel_method::EstimatorError> {
+    sim.run(|e| -> Result<(), PushError<Infallible>> {
         match e {
             SimEvent::Imu(s) => {
-                estimator.push_imu(s, &mut sink)?;
-                raw_end = Vector3::from(estimator.raw_pose().position_m);
+                input.push_imu(s, &mut sink)?;
+                raw_end = Vector3::from(input.estimator().raw_pose().position_m);
             }
-            SimEvent::Scan(s) => estimator.push_scan(s, &mut sink),
+            SimEvent::Scan(s) => {
+                let Ok(()) = input.push_scan(s, &mut sink);
+            }
         }
         Ok(())
     })
     .expect("the simulator's samples are valid");
-    estimator.finish(&mut sink);
+    let Ok(()) = input.finish(&mut sink);
 
     let t = |ns: u64| (ns - base) as f64 * 1e-9;
     let truth = |p: &Pose| motion.state(t(p.stamp_ns));

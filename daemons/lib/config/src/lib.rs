@@ -1,15 +1,23 @@
-//! The one configuration loader: TOML, serde, every key defaulted, unknown keys and
-//! out-of-range values rejected with the key and the file named.
+//! The one configuration idiom of kestrel: TOML, serde, every key defaulted, unknown keys
+//! and out-of-range values rejected with the dotted key and the file named.
 //!
-//! A daemon's configuration is a struct with `#[serde(deny_unknown_fields, default)]` on
-//! it and on every section, implementing [`Validate`] for the ranges serde cannot express.
+//! A configuration is a struct with `#[serde(deny_unknown_fields, default)]` on it and on
+//! every section, implementing [`Validate`] for the ranges serde cannot express. Sections
+//! validate themselves with keys relative to the section; the struct that holds them
+//! prefixes the section's name with [`Invalid::within`]. Pure libraries (the method, the
+//! simulator) use this crate as the daemons do, without linking the transport.
+//!
+//! ## Adding a key
+//! 1. A field with a doc comment (the unit in its name, `_ms`, `_m_s2`) and its default in
+//!    the section's `Default`.
+//! 2. Its range in the section's [`Validate`] (`check_range` for numbers).
+//! 3. The same key with its default value in the daemon's file under `config/`: each
+//!    daemon has a test that its shipped file equals its defaults.
 
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 use serde::de::DeserializeOwned;
-
-use crate::receive::WaitMode;
 
 /// A configuration that cannot be used.
 #[derive(Debug, thiserror::Error)]
@@ -46,6 +54,14 @@ impl Invalid {
         self
     }
 }
+
+impl std::fmt::Display for Invalid {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "`{}` {}", self.key, self.message)
+    }
+}
+
+impl std::error::Error for Invalid {}
 
 /// Range checks serde cannot express.
 pub trait Validate {
@@ -88,6 +104,20 @@ pub fn load<T: DeserializeOwned + Default + Validate>(path: Option<&Path>) -> Re
             parse(&text, path)
         }
     }
+}
+
+/// How a receive loop waits for samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WaitMode {
+    /// Sleep on a WaitSet until a publisher's notification wakes the process: no CPU while
+    /// idle, tens of µs of wake-up latency.
+    #[default]
+    Waitset,
+    /// Spin over the subscribers (yielding the CPU on every empty poll): lowest latency, one
+    /// core fully busy unless other threads want it. Subscribers opened
+    /// for it take no wake-ups, so a dead publisher is not announced.
+    BusyPoll,
 }
 
 /// The `[bus]` section every configuration file has.

@@ -6,23 +6,24 @@
 //! Input is a kestrel recording (`kestrel process FILE.mcap`: IMU samples and scans, see
 //! `process_recording`, which also writes `cloud.ply` and `summary.txt`) or an IMU CSV
 //! (`--imu-csv`: IMU-only dead reckoning, e.g. a foot-mounted IMU). Both hand their samples
-//! to [`estimate`], which drives the estimator for any source.
+//! to [`estimate::estimate`], which drives the method's input stage for any source.
 //!
 //! Estimator settings come from the `[estimator]` section of `--config` (the same table the
 //! daemon reads), then the flags below override single keys.
 
-use std::io::Write;
+mod csv;
+pub mod estimate;
+pub mod recording;
+
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use kestrel_method::estimator::{EstimatorStats, replay};
+use kestrel_config::Validate;
 use kestrel_method::filter::GainScaling;
 use kestrel_method::standstill::StandstillMode;
-use kestrel_method::{Calibration, Estimator, EstimatorConfig, EstimatorSink};
-use kestrel_types::{ImuSample, LidarScan, MotionEvent, MotionEventKind, PointChunkHeader, Pose, WorldPoint};
-use nalgebra::Vector3;
+use kestrel_method::{Calibration, EstimatorConfig};
 
-use crate::imu_files::{self, AccelUnit, GyroUnit};
+use crate::imu_files::{AccelUnit, GyroUnit};
 
 /// Which detector decides standstills.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -163,134 +164,11 @@ impl Args {
     }
 }
 
-/// What a run produced.
-#[derive(Debug, Default)]
-pub struct Outcome {
-    /// The corrected trajectory, every accepted IMU sample once.
-    pub corrected: Vec<Pose>,
-    /// The raw trajectory (no drift removal), one pose per accepted IMU sample.
-    pub raw: Vec<Pose>,
-    /// Standstill events.
-    pub events: Vec<MotionEvent>,
-    /// World points placed.
-    pub points: u64,
-    /// The world points with the `seq` of the scan each came from.
-    pub cloud: Vec<(WorldPoint, u64)>,
-    /// IMU samples the estimator refused, with the first reason.
-    pub rejected: (u64, Option<String>),
-    /// The estimator's counters.
-    pub stats: EstimatorStats,
-}
-
-impl EstimatorSink for Outcome {
-    fn motion(&mut self, event: &MotionEvent) {
-        self.events.push(*event);
-    }
-    fn corrected(&mut self, poses: &[Pose]) {
-        self.corrected.extend_from_slice(poses);
-    }
-    fn points(&mut self, header: &PointChunkHeader, points: &[WorldPoint]) {
-        self.points += points.len() as u64;
-        self.cloud.extend(points.iter().map(|p| (*p, header.scan_seq)));
-    }
-}
-
-/// Drives one estimator over samples and scans in time order (the loop every offline input
-/// shares).
-pub fn estimate(
-    config: EstimatorConfig,
-    calibration: &Calibration,
-    imu: Vec<ImuSample>,
-    scans: Vec<Box<LidarScan>>,
-) -> Result<Outcome> {
-    let n = imu.len();
-    let mut estimator = Estimator::new(config, calibration)?;
-    let mut outcome =
-        Outcome { raw: Vec::with_capacity(imu.len()), corrected: Vec::with_capacity(imu.len()), ..Outcome::default() };
-    let mut raw = Vec::with_capacity(imu.len());
-    let mut rejected = (0u64, None);
-    replay(
-        &mut estimator,
-        imu,
-        scans,
-        &mut outcome,
-        |_, r| raw.push(*r),
-        |e| {
-            rejected.0 += 1;
-            rejected.1.get_or_insert_with(|| e.to_string());
-        },
-    );
-    outcome.raw = raw;
-    outcome.rejected = rejected;
-    outcome.stats = estimator.stats();
-    enough_data(n, &outcome)?;
-    Ok(outcome)
-}
-
-/// A trajectory is only worth writing when most of the input went into it: more than half
-/// of the IMU samples refused (NaN values, time going back) means the input is not what
-/// the user thinks it is, and a path built on the rest would look like a result.
-fn enough_data(given: usize, outcome: &Outcome) -> Result<()> {
-    let (refused, first) = (outcome.rejected.0, outcome.rejected.1.as_deref().unwrap_or(""));
-    if refused as usize * 2 > given {
-        bail!(
-            "the estimator refused {refused} of {given} IMU samples (first: {first}): no result is written from the rest"
-        );
-    }
-    if outcome.stats.imu_samples < 2 {
-        bail!("only {} of {given} IMU samples have distinct stamps: no trajectory to write", outcome.stats.imu_samples);
-    }
-    Ok(())
-}
-
-/// The reader's part of the same rule: rows skipped for NaN or inf count against the input.
-fn enough_rows(path: &Path, kept: usize, skipped: u64) -> Result<()> {
-    if skipped as usize >= kept {
-        bail!(
-            "{}: {skipped} rows skipped because a value is not a finite number, {kept} left: no result is written from so little",
-            path.display()
-        );
-    }
-    Ok(())
-}
-
-/// Writes `t_s,x,y,z,qw,qx,qy,qz`; a pose that is not finite is an error, never a row.
-pub fn write_trajectory(path: &Path, poses: &[Pose]) -> Result<()> {
-    if let Some(p) = poses.iter().find(|p| !p.position_m.iter().chain(&p.world_from_body).all(|v| v.is_finite())) {
-        bail!(
-            "{}: the pose at {} ns (IMU seq {}) is not finite: no trajectory is written",
-            path.display(),
-            p.stamp_ns,
-            p.imu_seq
-        );
-    }
-    let file = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
-    let mut w = std::io::BufWriter::new(file);
-    writeln!(w, "t_s,x,y,z,qw,qx,qy,qz")?;
-    for p in poses {
-        let [x, y, z] = p.position_m;
-        let [qw, qx, qy, qz] = p.world_from_body;
-        writeln!(w, "{:.9},{x:.6},{y:.6},{z:.6},{qw:.9},{qx:.9},{qy:.9},{qz:.9}", p.stamp_ns as f64 * 1e-9)?;
-    }
-    w.flush().with_context(|| format!("writing {}", path.display()))
-}
-
-/// Path length and end-point distance from the start, m.
-pub fn path_and_end(poses: &[Pose]) -> (f64, f64) {
-    let p = |pose: &Pose| Vector3::from(pose.position_m);
-    let path = poses.windows(2).map(|w| (p(&w[1]) - p(&w[0])).norm()).sum();
-    let end = match (poses.first(), poses.last()) {
-        (Some(a), Some(b)) => (p(b) - p(a)).norm(),
-        _ => 0.0,
-    };
-    (path, end)
-}
-
 /// Runs `kestrel process`.
 pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
     let mut estimator_config = estimator_config(config)?;
     args.apply(&mut estimator_config);
-    estimator_config.validate()?;
+    estimator_config.validate().map_err(kestrel_method::estimator::ConfigError::from)?;
     let calibration = match &args.calibration {
         Some(path) => {
             let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
@@ -298,59 +176,20 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
         }
         None => Calibration::identity(),
     };
-    let imu_csv = match (&args.recording, &args.imu_csv) {
+    match (&args.recording, &args.imu_csv) {
         (Some(recording), _) => {
-            return crate::process_recording::run(
-                recording,
-                &args.out,
-                args.allow_truncated,
-                estimator_config,
-                &calibration,
-            );
+            recording::run(recording, &args.out, args.allow_truncated, estimator_config, &calibration)
         }
-        (None, Some(csv)) => csv,
+        (None, Some(csv)) => csv::run(&args, csv, estimator_config, &calibration),
         (None, None) => bail!("give a recording FILE.mcap or --imu-csv FILE"),
-    };
-    if args.standstill != Standstill::Imu {
-        bail!(
-            "--standstill lidar and both need LiDAR scans, and an IMU CSV has none: use --standstill imu, or process a recording with scans"
-        );
     }
-    let csv = imu_files::read_imu_csv(imu_csv)?;
-    csv.non_finite.warn(imu_csv);
-    enough_rows(imu_csv, csv.rows.len(), csv.non_finite.rows)?;
-    let samples = csv.samples(args.gyro_unit, args.accel_unit).with_context(|| format!("{}", imu_csv.display()))?;
-    let n = samples.len();
-    let outcome = estimate(estimator_config, &calibration, samples, Vec::new())?;
-
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
-    write_trajectory(&args.out.join("trajectory.csv"), &outcome.corrected)?;
-    write_trajectory(&args.out.join("trajectory_raw.csv"), &outcome.raw)?;
-
-    let (path, end) = path_and_end(&outcome.corrected);
-    let (raw_path, raw_end) = path_and_end(&outcome.raw);
-    let stops = outcome.events.iter().filter(|e| e.event_kind() == Some(MotionEventKind::StandstillBegan)).count();
-    println!(
-        "samples: {n} read, {} used, {} repeated stamps skipped",
-        outcome.stats.imu_samples, outcome.stats.duplicate_stamps
-    );
-    if outcome.rejected.0 > 0 {
-        println!("rejected: {} samples (first: {})", outcome.rejected.0, outcome.rejected.1.as_deref().unwrap_or(""));
-    }
-    println!("standstills: {stops}");
-    println!("corrected: path length {path:.3} m, end {end:.3} m from start");
-    println!("raw:       path length {raw_path:.3} m, end {raw_end:.3} m from start");
-    println!(
-        "wrote {} and {}",
-        args.out.join("trajectory.csv").display(),
-        args.out.join("trajectory_raw.csv").display()
-    );
-    Ok(())
 }
 
 #[cfg(test)]
 mod tests {
+    use super::estimate::write_trajectory;
     use super::*;
+    use kestrel_types::Pose;
 
     fn shared(rel: &str) -> PathBuf {
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../../shared/data").join(rel)

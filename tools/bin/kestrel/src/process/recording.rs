@@ -10,7 +10,7 @@ use kestrel_method::{Calibration, EstimatorConfig};
 use kestrel_recording::Sample;
 use kestrel_types::{ImuSample, LidarScan, MotionEventKind, WorldPoint};
 
-use crate::process::{self, Outcome};
+use super::estimate::{self, Outcome};
 use crate::recording_cli;
 
 /// Binary little-endian PLY: float32 `x y z intensity` and uint32 `scan` (the `seq` of the
@@ -73,17 +73,17 @@ pub fn run(
     }
     let spinner = recording_cli::progress(None, "estimating");
     let started = std::time::Instant::now();
-    let outcome: Outcome = process::estimate(config, calibration, imu, scans)?;
+    let outcome: Outcome = estimate::estimate(config, calibration, imu, scans)?;
     let elapsed = started.elapsed();
     spinner.finish_and_clear();
 
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    process::write_trajectory(&out.join("trajectory.csv"), &outcome.corrected)?;
-    process::write_trajectory(&out.join("trajectory_raw.csv"), &outcome.raw)?;
+    estimate::write_trajectory(&out.join("trajectory.csv"), &outcome.corrected)?;
+    estimate::write_trajectory(&out.join("trajectory_raw.csv"), &outcome.raw)?;
     write_cloud(&out.join("cloud.ply"), &outcome.cloud)?;
 
-    let (path, end) = process::path_and_end(&outcome.corrected);
-    let (raw_path, raw_end) = process::path_and_end(&outcome.raw);
+    let (path, end) = estimate::path_and_end(&outcome.corrected);
+    let (raw_path, raw_end) = estimate::path_and_end(&outcome.raw);
     let stops = outcome.events.iter().filter(|e| e.event_kind() == Some(MotionEventKind::StandstillBegan)).count();
     let span_s = match (outcome.raw.first(), outcome.raw.last()) {
         (Some(a), Some(b)) => (b.stamp_ns - a.stamp_ns) as f64 * 1e-9,

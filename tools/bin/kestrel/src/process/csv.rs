@@ -1,0 +1,62 @@
+//! `kestrel process --imu-csv FILE`: IMU-only dead reckoning from a CSV file (e.g. a
+//! foot-mounted IMU).
+
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use kestrel_method::{Calibration, EstimatorConfig};
+use kestrel_types::MotionEventKind;
+
+use super::estimate::{estimate, path_and_end, write_trajectory};
+use super::{Args, Standstill};
+use crate::imu_files;
+
+/// The reader's part of the same rule: rows skipped for NaN or inf count against the input.
+fn enough_rows(path: &Path, kept: usize, skipped: u64) -> Result<()> {
+    if skipped as usize >= kept {
+        bail!(
+            "{}: {skipped} rows skipped because a value is not a finite number, {kept} left: no result is written from so little",
+            path.display()
+        );
+    }
+    Ok(())
+}
+
+/// Runs the estimator over the CSV file `imu_csv` and writes the trajectories.
+pub fn run(args: &Args, imu_csv: &Path, estimator_config: EstimatorConfig, calibration: &Calibration) -> Result<()> {
+    if args.standstill != Standstill::Imu {
+        bail!(
+            "--standstill lidar and both need LiDAR scans, and an IMU CSV has none: use --standstill imu, or process a recording with scans"
+        );
+    }
+    let csv = imu_files::read_imu_csv(imu_csv)?;
+    csv.non_finite.warn(imu_csv);
+    enough_rows(imu_csv, csv.rows.len(), csv.non_finite.rows)?;
+    let samples = csv.samples(args.gyro_unit, args.accel_unit).with_context(|| format!("{}", imu_csv.display()))?;
+    let n = samples.len();
+    let outcome = estimate(estimator_config, &calibration, samples, Vec::new())?;
+
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    write_trajectory(&args.out.join("trajectory.csv"), &outcome.corrected)?;
+    write_trajectory(&args.out.join("trajectory_raw.csv"), &outcome.raw)?;
+
+    let (path, end) = path_and_end(&outcome.corrected);
+    let (raw_path, raw_end) = path_and_end(&outcome.raw);
+    let stops = outcome.events.iter().filter(|e| e.event_kind() == Some(MotionEventKind::StandstillBegan)).count();
+    println!(
+        "samples: {n} read, {} used, {} repeated stamps skipped",
+        outcome.stats.imu_samples, outcome.stats.duplicate_stamps
+    );
+    if outcome.rejected.0 > 0 {
+        println!("rejected: {} samples (first: {})", outcome.rejected.0, outcome.rejected.1.as_deref().unwrap_or(""));
+    }
+    println!("standstills: {stops}");
+    println!("corrected: path length {path:.3} m, end {end:.3} m from start");
+    println!("raw:       path length {raw_path:.3} m, end {raw_end:.3} m from start");
+    println!(
+        "wrote {} and {}",
+        args.out.join("trajectory.csv").display(),
+        args.out.join("trajectory_raw.csv").display()
+    );
+    Ok(())
+}

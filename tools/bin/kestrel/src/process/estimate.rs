@@ -1,0 +1,128 @@
+//! The one path of `kestrel process` for every source: the samples and scans through the
+//! method's input stage (as the live daemon does), the rule that a result needs most of
+//! the input, and the trajectory files.
+
+use std::io::Write;
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use kestrel_method::estimator::{DEFAULT_SCAN_QUEUE, EstimatorStats, replay};
+use kestrel_method::{Calibration, Estimator, EstimatorConfig, EstimatorSink, Input};
+use kestrel_types::{ImuSample, LidarScan, MotionEvent, PointChunkHeader, Pose, WorldPoint};
+use nalgebra::Vector3;
+
+/// What a run produced.
+#[derive(Debug, Default)]
+pub struct Outcome {
+    /// The corrected trajectory, every accepted IMU sample once.
+    pub corrected: Vec<Pose>,
+    /// The raw trajectory (no drift removal), one pose per accepted IMU sample.
+    pub raw: Vec<Pose>,
+    /// Standstill events.
+    pub events: Vec<MotionEvent>,
+    /// World points placed.
+    pub points: u64,
+    /// The world points with the `seq` of the scan each came from.
+    pub cloud: Vec<(WorldPoint, u64)>,
+    /// IMU samples the estimator refused, with the first reason.
+    pub rejected: (u64, Option<String>),
+    /// The estimator's counters.
+    pub stats: EstimatorStats,
+}
+
+impl EstimatorSink for Outcome {
+    type Error = std::convert::Infallible;
+    fn motion(&mut self, event: &MotionEvent) -> Result<(), Self::Error> {
+        self.events.push(*event);
+        Ok(())
+    }
+    fn corrected(&mut self, poses: &[Pose]) -> Result<(), Self::Error> {
+        self.corrected.extend_from_slice(poses);
+        Ok(())
+    }
+    fn points(&mut self, header: &PointChunkHeader, points: &[WorldPoint]) -> Result<(), Self::Error> {
+        self.points += points.len() as u64;
+        self.cloud.extend(points.iter().map(|p| (*p, header.scan_seq)));
+        Ok(())
+    }
+}
+
+/// Drives one estimator over samples and scans in time order (the loop every offline input
+/// shares).
+pub fn estimate(
+    config: EstimatorConfig,
+    calibration: &Calibration,
+    imu: Vec<ImuSample>,
+    scans: Vec<Box<LidarScan>>,
+) -> Result<Outcome> {
+    let n = imu.len();
+    let mut input = Input::new(Estimator::new(config, calibration)?, DEFAULT_SCAN_QUEUE);
+    let mut outcome =
+        Outcome { raw: Vec::with_capacity(imu.len()), corrected: Vec::with_capacity(imu.len()), ..Outcome::default() };
+    let mut raw = Vec::with_capacity(imu.len());
+    let mut rejected = (0u64, None);
+    let Ok(()) = replay(
+        &mut input,
+        imu,
+        scans,
+        &mut outcome,
+        |_, r| raw.push(*r),
+        |e| {
+            rejected.0 += 1;
+            rejected.1.get_or_insert_with(|| e.to_string());
+        },
+    );
+    outcome.raw = raw;
+    outcome.rejected = rejected;
+    outcome.stats = input.estimator().stats();
+    enough_data(n, &outcome)?;
+    Ok(outcome)
+}
+
+/// A trajectory is only worth writing when most of the input went into it: more than half
+/// of the IMU samples refused (NaN values, time going back) means the input is not what
+/// the user thinks it is, and a path built on the rest would look like a result.
+fn enough_data(given: usize, outcome: &Outcome) -> Result<()> {
+    let (refused, first) = (outcome.rejected.0, outcome.rejected.1.as_deref().unwrap_or(""));
+    if refused as usize * 2 > given {
+        bail!(
+            "the estimator refused {refused} of {given} IMU samples (first: {first}): no result is written from the rest"
+        );
+    }
+    if outcome.stats.imu_samples < 2 {
+        bail!("only {} of {given} IMU samples have distinct stamps: no trajectory to write", outcome.stats.imu_samples);
+    }
+    Ok(())
+}
+
+/// Writes `t_s,x,y,z,qw,qx,qy,qz`; a pose that is not finite is an error, never a row.
+pub fn write_trajectory(path: &Path, poses: &[Pose]) -> Result<()> {
+    if let Some(p) = poses.iter().find(|p| !p.position_m.iter().chain(&p.world_from_body).all(|v| v.is_finite())) {
+        bail!(
+            "{}: the pose at {} ns (IMU seq {}) is not finite: no trajectory is written",
+            path.display(),
+            p.stamp_ns,
+            p.imu_seq
+        );
+    }
+    let file = std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?;
+    let mut w = std::io::BufWriter::new(file);
+    writeln!(w, "t_s,x,y,z,qw,qx,qy,qz")?;
+    for p in poses {
+        let [x, y, z] = p.position_m;
+        let [qw, qx, qy, qz] = p.world_from_body;
+        writeln!(w, "{:.9},{x:.6},{y:.6},{z:.6},{qw:.9},{qx:.9},{qy:.9},{qz:.9}", p.stamp_ns as f64 * 1e-9)?;
+    }
+    w.flush().with_context(|| format!("writing {}", path.display()))
+}
+
+/// Path length and end-point distance from the start, m.
+pub fn path_and_end(poses: &[Pose]) -> (f64, f64) {
+    let p = |pose: &Pose| Vector3::from(pose.position_m);
+    let path = poses.windows(2).map(|w| (p(&w[1]) - p(&w[0])).norm()).sum();
+    let end = match (poses.first(), poses.last()) {
+        (Some(a), Some(b)) => (p(b) - p(a)).norm(),
+        _ => 0.0,
+    };
+    (path, end)
+}
