@@ -26,6 +26,7 @@ use kestrel_types::{ImuSample, LidarScan, Topic};
 
 pub use config::EstimatorDaemonConfig;
 use order::ScanQueue;
+pub use outputs::CLAIMS;
 use outputs::Outputs;
 
 /// The two subscriptions and the scan queue: what is drained on every wake-up.

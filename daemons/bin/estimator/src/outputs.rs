@@ -5,6 +5,10 @@ use kestrel_method::estimator::POSE_CHUNK;
 use kestrel_runtime::{Bus, BusError, ChunkPublisher, Delivery, Publisher};
 use kestrel_types::{MotionEvent, PointChunkHeader, Pose, PoseChunkHeader, Topic, WorldPoint, clock};
 
+/// The topics the estimator is the one publisher of, claimed before it publishes, and by
+/// `kestrel run` before it starts anything: the four publishers of [`Outputs`].
+pub const CLAIMS: &[Topic] = &[Topic::PoseLive, Topic::Motion, Topic::PoseCorrected, Topic::Points];
+
 /// Corrected poses wait here until a chunk is full or a tick flushes them: one message per
 /// 1024 poses rather than one per sample while standing still.
 pub struct Outputs {
@@ -23,7 +27,7 @@ pub struct Outputs {
 impl Outputs {
     /// Opens the four publishers, once no other live estimator publishes on them.
     pub fn new(bus: &Bus, delivery: Delivery) -> Result<Self, BusError> {
-        for topic in [Topic::PoseLive, Topic::Motion, Topic::PoseCorrected, Topic::Points] {
+        for &topic in CLAIMS {
             bus.claim(topic)?;
         }
         Ok(Self {
@@ -128,6 +132,22 @@ impl EstimatorSink for Outputs {
         self.points_seq += 1;
         if let Err(e) = self.points.publish(&header, points) {
             self.error.get_or_insert(e);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_estimator_publishes_exactly_the_topics_it_claims() {
+        let prefix = format!("kt_estimator_claims_{}", std::process::id());
+        let bus = Bus::new("kt-estimator-claims", &prefix).expect("bus");
+        let _outputs = Outputs::new(&bus, Delivery::Lossy).expect("outputs");
+        for topic in Topic::ALL {
+            let publishers = bus.port_counts(topic).expect("inspect").map_or(0, |c| c.publishers);
+            assert_eq!(publishers > 0, CLAIMS.contains(&topic), "{topic}: {publishers} publisher(s)");
         }
     }
 }

@@ -32,5 +32,5 @@ pub fn run(ctx: &mut Context<LidarConfig>, cli: Cli) -> BodyResult {
     cli.apply(&mut ctx.config);
     let mut source = open_source(&ctx.config)?;
     let period = Duration::from_millis(ctx.config.health.period_ms);
-    kestrel_acquisition::acquire(ctx, source.as_mut(), kestrel_types::LIDAR_SCAN, kestrel_types::LIDAR_HEALTH, period)
+    kestrel_acquisition::acquire(ctx, source.as_mut(), period)
 }

@@ -100,12 +100,18 @@ fn add(map: &mut VoxelMap, epoch: &mut u32, header: &PointChunkHeader, chunk: &[
     }
 }
 
+/// The topics the mapper is the one publisher of, claimed before it publishes, and by
+/// `kestrel run` before it starts anything.
+pub const CLAIMS: &[Topic] = &[Topic::Map];
+
 /// The daemon body.
 pub fn run(ctx: &mut Context<MapperConfig>) -> Result<(), BoxError> {
     let cfg = ctx.config.mapper.clone();
     let bus = &ctx.bus;
     let points = bus.chunk_subscriber(kestrel_types::POINTS)?;
-    bus.claim(Topic::Map)?;
+    for &topic in CLAIMS {
+        bus.claim(topic)?;
+    }
     let updates = bus.chunk_publisher(kestrel_types::MAP, Delivery::Lossy)?;
     let server = RequestServer::<MapSaveRequest, MapSaveResponse>::new(bus, RequestService::MapSave)?;
     let mut map = VoxelMap::new(cfg.voxel_m, cfg.max_voxels);

@@ -5,20 +5,31 @@ use std::time::{Duration, Instant};
 use kestrel_drivers::link::{HealthEvent, HealthTracker};
 use kestrel_runtime::daemon::{BodyResult, Context, DaemonConfig};
 use kestrel_runtime::{Delivery, shutdown};
-use kestrel_types::{Health, ImuSample, LidarScan, SamplePayload, SampleTopic, clock};
+use kestrel_types::{Health, ImuSample, LidarScan, SamplePayload, SampleTopic, Topic, clock};
 
 use crate::Source;
 
-/// A sample kind the loop publishes.
+/// A sample kind the loop publishes, and the topics it goes out on: the kind decides the
+/// topics, so `kestrel-imu` cannot publish IMU samples anywhere but `imu/raw`.
 pub trait Acquired: SamplePayload {
     /// What one sample is called in logs ("samples", "revolutions").
     const UNIT: &'static str;
+    /// Where the samples are published.
+    const DATA: SampleTopic<Self>;
+    /// Where the source's health is published.
+    const HEALTH: SampleTopic<Health>;
+    /// The topics [`acquire`] claims before it publishes, which `kestrel run` claims too
+    /// before it starts anything. The data alone: a second daemon of the kind is refused on
+    /// it, so its health needs no claim of its own.
+    const CLAIMS: &'static [Topic] = &[Self::DATA.topic()];
     /// Sets the sequence number the publishing process gives it.
     fn set_seq(&mut self, seq: u64);
 }
 
 impl Acquired for ImuSample {
     const UNIT: &'static str = "samples";
+    const DATA: SampleTopic<Self> = kestrel_types::IMU_RAW;
+    const HEALTH: SampleTopic<Health> = kestrel_types::IMU_HEALTH;
     fn set_seq(&mut self, seq: u64) {
         self.seq = seq;
     }
@@ -26,6 +37,8 @@ impl Acquired for ImuSample {
 
 impl Acquired for LidarScan {
     const UNIT: &'static str = "revolutions";
+    const DATA: SampleTopic<Self> = kestrel_types::LIDAR_SCAN;
+    const HEALTH: SampleTopic<Health> = kestrel_types::LIDAR_HEALTH;
     fn set_seq(&mut self, seq: u64) {
         self.seq = seq;
     }
@@ -49,19 +62,19 @@ fn log_event(source: &str, event: Option<HealthEvent>) {
     }
 }
 
-/// Publishes what `source` yields on `data` and its health on `health` every
-/// `health_period`, until SIGINT/SIGTERM. Sequence numbers count what this process
-/// published, from 0.
+/// Publishes what `source` yields on [`Acquired::DATA`] and its health on
+/// [`Acquired::HEALTH`] every `health_period`, until SIGINT/SIGTERM. Sequence numbers count
+/// what this process published, from 0.
 pub fn acquire<T: Acquired, C: DaemonConfig>(
     ctx: &mut Context<C>,
     source: &mut dyn Source<T>,
-    data: SampleTopic<T>,
-    health: SampleTopic<Health>,
     health_period: Duration,
 ) -> BodyResult {
-    ctx.bus.claim(data)?;
-    let samples = ctx.bus.publisher(data, Delivery::Lossy)?;
-    let health_out = ctx.bus.publisher(health, Delivery::Lossy)?;
+    for &topic in T::CLAIMS {
+        ctx.bus.claim(topic)?;
+    }
+    let samples = ctx.bus.publisher(T::DATA, Delivery::Lossy)?;
+    let health_out = ctx.bus.publisher(T::HEALTH, Delivery::Lossy)?;
     let mut tracker = HealthTracker::new(source.name());
     let mut next_health = Instant::now() + health_period;
     tracing::info!(source = source.name(), service = samples.service(), "acquiring");
