@@ -25,6 +25,7 @@ use kestrel_runtime::{BusError, Wakeable, shutdown};
 use kestrel_types::{ImuSample, LidarScan, Topic};
 
 pub use config::EstimatorDaemonConfig;
+pub use outputs::CLAIMS;
 use outputs::Outputs;
 
 /// The two subscriptions, read into the method's input stage on every wake-up.
