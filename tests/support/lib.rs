@@ -64,7 +64,9 @@ pub fn bus_config(dir: &Path, prefix: &str, extra: &str) -> PathBuf {
 /// A child process whose stdout lines and stderr arrive through channels; killed and
 /// reaped on drop.
 pub struct Proc {
+    /// The process.
     pub child: Child,
+    /// The program name, for messages.
     pub name: String,
     stdout: mpsc::Receiver<String>,
     stderr: std::sync::Arc<std::sync::Mutex<String>>,

@@ -136,6 +136,7 @@ impl DaemonConfig for ImuConfig {
 /// imu/health. The options below override the configuration file.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct Cli {
+    /// `--source`, `--port` and the other options every acquisition daemon takes.
     #[command(flatten)]
     pub overrides: SourceOverrides<SourceKind>,
 }

@@ -100,6 +100,7 @@ impl DaemonConfig for LidarConfig {
 /// health on lidar/health. The options below override the configuration file.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct Cli {
+    /// `--source`, `--port` and the other options every acquisition daemon takes.
     #[command(flatten)]
     pub overrides: SourceOverrides<SourceKind>,
 }

@@ -1,5 +1,8 @@
 //! Insertion speed of the voxel map: points per second for a scan-sized batch.
 
+// criterion_group! and criterion_main! generate undocumented public functions.
+#![allow(missing_docs)]
+
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use kestrel_mapper::voxel_map::VoxelMap;
 use kestrel_types::WorldPoint;

@@ -132,7 +132,12 @@ pub struct Segments {
 pub enum StartError {
     /// The output directory cannot be created.
     #[error("cannot create the recording directory {}: {source}", dir.display())]
-    Dir { dir: PathBuf, source: std::io::Error },
+    Dir {
+        /// The directory.
+        dir: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
     /// The first file cannot be created for a reason other than a full disk.
     #[error(transparent)]
     Create(WriteError),

@@ -24,13 +24,30 @@ use serde::de::DeserializeOwned;
 pub enum ConfigError {
     /// The file could not be read.
     #[error("cannot read configuration file {}: {source}", path.display())]
-    Read { path: PathBuf, source: std::io::Error },
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
     /// The file is not valid TOML for this program, e.g. an unknown key or a wrong type.
     #[error("configuration file {}: {message}", path.display())]
-    Parse { path: PathBuf, message: String },
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
     /// A value is out of its range.
     #[error("configuration file {}: `{key}` {message}", path.display())]
-    Invalid { path: PathBuf, key: String, message: String },
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// The dotted key.
+        key: String,
+        /// What is wrong.
+        message: String,
+    },
 }
 
 /// A value out of range: the dotted key (`estimator.filter.gain`) and what is wrong.

@@ -1,6 +1,9 @@
 //! Parser throughput: bytes per second and frames per second for each protocol, from
 //! encoder streams with a few faults mixed in. `cargo bench -p kestrel-drivers`.
 
+// criterion_group! and criterion_main! generate undocumented public functions.
+#![allow(missing_docs)]
+
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use kestrel_drivers::encode::{self, Corrupt};
 use kestrel_drivers::ld06::{Ld06Config, Ld06Decoder};

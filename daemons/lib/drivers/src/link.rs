@@ -61,9 +61,23 @@ pub enum LinkState {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum HealthEvent {
     /// Faults began in this period after a clean one (log once per burst).
-    FaultsBegan { checksum_errors: u64, resyncs: u64, malformed: u64 },
+    FaultsBegan {
+        /// Frames with a bad checksum, in total.
+        checksum_errors: u64,
+        /// Resynchronisations, in total.
+        resyncs: u64,
+        /// Malformed frames, in total.
+        malformed: u64,
+    },
     /// A period without faults after a burst.
-    FaultsEnded { checksum_errors: u64, resyncs: u64, malformed: u64 },
+    FaultsEnded {
+        /// Frames with a bad checksum, in total.
+        checksum_errors: u64,
+        /// Resynchronisations, in total.
+        resyncs: u64,
+        /// Malformed frames, in total.
+        malformed: u64,
+    },
 }
 
 /// Turns link state and parser counters into the published [`Health`], once per period.

@@ -69,10 +69,18 @@ impl Firmware {
 pub enum ReportError {
     /// Shorter than its layout needs.
     #[error("report of {len} bytes is too short for its layout ({need} needed)")]
-    TooShort { len: usize, need: usize },
+    TooShort {
+        /// Bytes received.
+        len: usize,
+        /// Bytes the report needs.
+        need: usize,
+    },
     /// A 4xx report claiming more samples than fit.
     #[error("report claims {count} samples, at most 2 fit")]
-    BadCount { count: u8 },
+    BadCount {
+        /// The sample count the report gave.
+        count: u8,
+    },
     /// A 5xx report whose acceleration or angular rate is NaN or infinite.
     #[error("report holds a non-finite acceleration or angular rate")]
     NotFinite,

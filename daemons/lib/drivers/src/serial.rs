@@ -35,7 +35,12 @@ impl Default for SerialConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Received {
     /// `n` bytes, the last of which arrived at about host time `t_ns`.
-    Data { n: usize, t_ns: u64 },
+    Data {
+        /// Bytes read.
+        n: usize,
+        /// When they arrived (monotonic clock), ns.
+        t_ns: u64,
+    },
     /// Nothing within the wait.
     Idle,
     /// The link just closed (the caller marks partial data incomplete).

@@ -16,7 +16,14 @@ use crate::phidgets::{self, Firmware};
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Report {
     /// A report of `n` bytes, read at host time `t_ns`, from a device with `firmware`.
-    Data { n: usize, t_ns: u64, firmware: Firmware },
+    Data {
+        /// Bytes read.
+        n: usize,
+        /// When they arrived (monotonic clock), ns.
+        t_ns: u64,
+        /// The firmware the device reported.
+        firmware: Firmware,
+    },
     /// Nothing within the wait.
     Idle,
     /// The device just went away.

@@ -6,6 +6,9 @@
 //!
 //! `CARGO_TARGET_DIR=... cargo bench -p kestrel-method`
 
+// criterion_group! and criterion_main! generate undocumented public functions.
+#![allow(missing_docs)]
+
 use std::hint::black_box;
 use std::path::PathBuf;
 

@@ -5,6 +5,9 @@
 //! `cargo bench -p kestrel-recorder --bench writer`; criterion reports the time per simulated
 //! second, samples/s (elements) and MiB/s of kestrel payload (bytes).
 
+// criterion_group! and criterion_main! generate undocumented public functions.
+#![allow(missing_docs)]
+
 use std::time::Duration;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};

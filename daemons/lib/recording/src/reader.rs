@@ -28,10 +28,18 @@ use kestrel_types::Sample;
 pub enum ReadError {
     /// The file cannot be opened or read.
     #[error("cannot read {}: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
     /// The file does not start with the MCAP magic.
     #[error("{} is not an MCAP file (no MCAP magic at its start)", path.display())]
-    NotMcap { path: PathBuf },
+    NotMcap {
+        /// The file.
+        path: PathBuf,
+    },
     /// The file ends in the middle of a record or without its summary and footer: the
     /// recorder was killed, the disk filled up, or the file was cut. Everything before
     /// (`messages` messages) was read.
@@ -39,14 +47,37 @@ pub enum ReadError {
         "{} is cut short after {messages} messages ({detail}): the recording was not finished (recorder killed, power loss or disk full) or the file was truncated",
         path.display()
     )]
-    Truncated { path: PathBuf, messages: u64, detail: String },
+    Truncated {
+        /// The file.
+        path: PathBuf,
+        /// Messages read before it.
+        messages: u64,
+        /// What is wrong.
+        detail: String,
+    },
     /// A record is damaged: a checksum does not match, a chunk does not decompress, a
     /// record does not parse.
     #[error("{} is corrupt after {messages} messages: {detail}", path.display())]
-    Corrupt { path: PathBuf, messages: u64, detail: String },
+    Corrupt {
+        /// The file.
+        path: PathBuf,
+        /// Messages read before it.
+        messages: u64,
+        /// What is wrong.
+        detail: String,
+    },
     /// A lossless message does not decode as its kestrel type.
     #[error("{}: message on {} at log time {log_time_ns} ns does not decode: {source}", path.display(), topic.path())]
-    Decode { path: PathBuf, topic: Topic, log_time_ns: u64, source: DecodeError },
+    Decode {
+        /// The file.
+        path: PathBuf,
+        /// The topic of the message.
+        topic: Topic,
+        /// Its log time, ns.
+        log_time_ns: u64,
+        /// The underlying error.
+        source: DecodeError,
+    },
 }
 
 impl ReadError {

@@ -20,13 +20,28 @@ pub enum RecoverError {
     Read(#[from] ReadError),
     /// The recovered copy cannot be written.
     #[error("writing the recovered copy {}: {detail}", path.display())]
-    Write { path: PathBuf, detail: String },
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        detail: String,
+    },
     /// The copy does not read back with every message.
     #[error("the recovered copy {} reads back {got} messages, not {expected}", path.display())]
-    Verify { path: PathBuf, expected: u64, got: u64 },
+    Verify {
+        /// The file.
+        path: PathBuf,
+        /// Messages the file should hold.
+        expected: u64,
+        /// Messages it holds.
+        got: u64,
+    },
     /// A live process holds the file's lock: it is being written (or recovered) right now.
     #[error("{} is being written by a live process; it is left alone", path.display())]
-    InUse { path: PathBuf },
+    InUse {
+        /// The file.
+        path: PathBuf,
+    },
 }
 
 /// Opens `path` and takes its lock, or says who holds it.

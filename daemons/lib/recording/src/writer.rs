@@ -72,20 +72,43 @@ impl Default for WriterOptions {
 pub enum WriteError {
     /// The file could not be created.
     #[error("cannot create recording {}: {source}", path.display())]
-    Create { path: PathBuf, source: std::io::Error },
+    Create {
+        /// The file.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
     /// Writing failed (disk full, I/O error). The writer is unusable afterwards; what was
     /// flushed before stays readable.
     #[error("writing recording {} failed: {}", .path.display(), describe(.source))]
-    Write { path: PathBuf, source: mcap::McapError },
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The underlying error.
+        source: mcap::McapError,
+    },
     /// Syncing the file to the disk failed.
     #[error("syncing recording {} failed: {source}", path.display())]
-    Sync { path: PathBuf, source: std::io::Error },
+    Sync {
+        /// The file.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
     /// An earlier write failed; nothing more can be written to this file.
     #[error("recording {} failed earlier and takes no more samples", path.display())]
-    Failed { path: PathBuf },
+    Failed {
+        /// The file.
+        path: PathBuf,
+    },
     /// A ROS 2 message could not be serialised.
     #[error("recording {}: {source}", path.display())]
-    Encode { path: PathBuf, source: ros2::EncodeError },
+    Encode {
+        /// The file.
+        path: PathBuf,
+        /// The underlying error.
+        source: ros2::EncodeError,
+    },
 }
 
 /// The MCAP error with the OS error inside it spelled out ("No space left on device").

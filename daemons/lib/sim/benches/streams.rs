@@ -1,6 +1,9 @@
 //! What a live `sim` source costs: one IMU sample, one LiDAR revolution (500 ray casts in
 //! the corridor world, ~180 surfaces), and the whole corridor scenario offline.
 
+// criterion_group! and criterion_main! generate undocumented public functions.
+#![allow(missing_docs)]
+
 use criterion::{Criterion, criterion_group, criterion_main};
 use kestrel_sim::{Scenario, ScenarioName, SimConfig, Simulation};
 use kestrel_types::LidarScan;

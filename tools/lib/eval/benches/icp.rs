@@ -1,5 +1,8 @@
 //! ICP and deviation cost on the real libpointmatcher scans (25 000 points each).
 
+// criterion_group! and criterion_main! generate undocumented public functions.
+#![allow(missing_docs)]
+
 use std::path::Path;
 
 use criterion::{Criterion, criterion_group, criterion_main};

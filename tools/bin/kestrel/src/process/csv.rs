@@ -34,7 +34,7 @@ pub fn run(args: &Args, imu_csv: &Path, estimator_config: EstimatorConfig, calib
     enough_rows(imu_csv, csv.rows.len(), csv.non_finite.rows)?;
     let samples = csv.samples(args.gyro_unit, args.accel_unit).with_context(|| format!("{}", imu_csv.display()))?;
     let n = samples.len();
-    let outcome = estimate(estimator_config, &calibration, samples, Vec::new())?;
+    let outcome = estimate(estimator_config, calibration, samples, Vec::new())?;
 
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     write_trajectory(&args.out.join("trajectory.csv"), &outcome.corrected)?;
