@@ -65,8 +65,8 @@ pub fn main_with_args<C: DaemonConfig, A: clap::Args>(
     let config: C = match config::load(cli.daemon.config.as_deref()) {
         Ok(c) => c,
         Err(e) => {
-            tracing::error!("{e}");
-            eprintln!("{name}: {e}");
+            // The log is stderr: one line, not a log line and a print of the same error.
+            tracing::error!(daemon = name, "{e}");
             return ExitCode::from(2);
         }
     };
