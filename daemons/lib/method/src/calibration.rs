@@ -228,7 +228,10 @@ pub fn calibrate(
         let intervals =
             static_intervals::central_parts(&static_intervals::detect(&var_norm, k * init_variance), interval_n);
         let means: Vec<Vector3<f64>> = intervals.iter().map(|iv| mean(&acc[iv.start..iv.end])).collect();
-        let directions: Vec<Vector3<f64>> = means.iter().map(|m| m.normalize()).collect();
+        // Orientations are told apart after the guess: raw readings may sit on an offset
+        // (unsigned counts near 32 768) that makes every raw mean point the same way.
+        let guess = accel_fit::initial_guess(&means, g);
+        let directions: Vec<Vector3<f64>> = means.iter().map(|m| accel_fit::guessed_direction(&guess, m)).collect();
         let distinct = static_intervals::distinct_directions(&directions, settings.distinct_angle_rad);
         most_distinct = most_distinct.max(distinct);
         if distinct < MIN_ORIENTATIONS {
@@ -236,7 +239,6 @@ pub fn calibrate(
         }
         let samples: Vec<Vector3<f64>> =
             intervals.iter().flat_map(|iv| acc[iv.start..iv.end].iter().copied()).collect();
-        let guess = accel_fit::initial_guess(&means, g);
         let fit = accel_fit::fit(&samples, &guess, g);
         if best.as_ref().is_none_or(|b| fit.rms_m_s2 < b.fit.rms_m_s2) {
             best = Some(Best { k, intervals, distinct, fit });

@@ -71,6 +71,14 @@ pub fn counts_truth() -> Truth {
     }
 }
 
+/// The same sensor read out as unsigned 16-bit counts, zero at 32 768, as imu_tk's own data
+/// (Xsens raw ADC values) and many ADCs give them.
+pub fn offset_counts_truth() -> Truth {
+    let t = counts_truth();
+    let offset = |b: [f64; 3]| [32768.0 + b[0], 32768.0 + b[1], 32768.0 + b[2]];
+    Truth { accel_bias: offset(t.accel_bias), gyro_bias: offset(t.gyro_bias), ..t }
+}
+
 /// Orientations spread over the sphere (deterministic).
 pub fn orientations(n: usize) -> Vec<UnitQuaternion<f64>> {
     let mut noise = Noise(7);
@@ -206,6 +214,18 @@ fn recovers_a_known_imu_from_raw_counts_to_1e_4() {
     let text = report.calibration.to_toml();
     let back = kestrel_method::Calibration::from_toml(&text).expect("parses");
     assert_eq!(back, report.calibration);
+}
+
+#[test]
+fn recovers_a_known_imu_from_offset_counts_to_1e_4() {
+    // Regression: every static mean lies near (32768, 32768, 32768), so their raw directions
+    // were all one orientation ("only 1 distinct static orientations found").
+    let truth = offset_counts_truth();
+    let seq = sequence(&truth, &orientations(30), 30.0, 0.002, 0.0002);
+    let settings =
+        CalibrationSettings { gyro_scale_guess: (1000.0f64).to_radians() / 32768.0, ..CalibrationSettings::default() };
+    let report = run(&seq, &settings).expect("calibrates");
+    assert_recovered(&truth, &report, 1e-4);
 }
 
 #[test]
