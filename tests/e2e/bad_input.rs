@@ -140,3 +140,27 @@ fn an_error_says_its_cause_once() {
     assert!(!ok);
     assert_eq!(err.matches("No such file or directory").count(), 1, "{err}");
 }
+
+#[test]
+fn a_missing_calibration_file_is_a_configuration_error_that_names_its_key() {
+    // Regression: the estimator exited 1 ("calibration file …: No such file"), so kestrel run
+    // and systemd restarted it forever; a restart cannot make the file appear.
+    let dir = scratch_dir("missing_calibration");
+    let config = dir.join("estimator.toml");
+    let missing = dir.join("no-such-calibration.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "[bus]\nprefix = \"kestrel_missing_cal_{}\"\n[calibration]\nfile = \"{}\"\n",
+            std::process::id(),
+            s(&missing)
+        ),
+    )
+    .expect("write");
+    let (status, _, err) = run(Command::new(bin("kestrel-estimator")).arg("--config").arg(&config));
+    assert_eq!(status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("calibration.file") && err.contains("estimator.toml") && err.contains("no-such-calibration.toml"),
+        "{err}"
+    );
+}

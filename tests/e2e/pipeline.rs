@@ -154,6 +154,9 @@ fn a_killed_lidar_daemon_is_restarted_and_the_pose_never_stops() {
 
     // Watch pose/live across the kill.
     let watcher = Proc::spawn("hz pose/live", kestrel(&config).args(["hz", "pose/live", "--json", "--duration", "6"]));
+    // And the scans: their publisher's restart is counted, not hidden (its seq starts at 0).
+    let scan_watcher =
+        Proc::spawn("hz lidar/scan", kestrel(&config).args(["hz", "lidar/scan", "--json", "--duration", "6"]));
     std::thread::sleep(Duration::from_millis(1500));
     // SAFETY: kill(2) on the daemon's pid.
     unsafe { libc::kill(first, libc::SIGKILL) };
@@ -169,6 +172,13 @@ fn a_killed_lidar_daemon_is_restarted_and_the_pose_never_stops() {
     assert!(rates.len() >= 4 && rates.iter().all(|&r| r > 125.0), "pose/live while the LiDAR was down: {rates:?}");
     let mean = rates.iter().sum::<f64>() / rates.len() as f64;
     assert!(mean > 225.0, "pose/live while the LiDAR was down: {rates:?}");
+    let scan_lines = scan_watcher.lines_until_eof(Duration::from_secs(20));
+    let summary: Value = scan_lines
+        .iter()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .find(|v| v.get("total").is_some())
+        .expect("kestrel hz prints a summary");
+    assert_eq!(summary["restarts"], 1, "{summary}");
 
     // Scans flow again from the restarted daemon (a new publisher: seq from 0).
     let (status, out, err) = run(kestrel(&config).args(["echo", "lidar/scan", "--json", "-n", "2"]));

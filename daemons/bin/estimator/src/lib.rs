@@ -110,8 +110,9 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
             Calibration::identity()
         }
         path => {
-            let text = std::fs::read_to_string(path).map_err(|e| format!("calibration file {path}: {e}"))?;
-            Calibration::from_toml(&text).map_err(|e| format!("calibration file {path}: {e}"))?
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| ctx.invalid("calibration.file", format!("cannot read {path}: {e}")))?;
+            Calibration::from_toml(&text).map_err(|e| ctx.invalid("calibration.file", format!("{path}: {e}")))?
         }
     };
     let estimator = Estimator::new(config.estimator.clone(), &calibration)?;

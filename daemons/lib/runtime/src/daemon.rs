@@ -26,6 +26,21 @@ pub struct Context<C> {
     pub bus: Bus,
     /// READY / WATCHDOG / STOPPING.
     pub systemd: Systemd,
+    /// The file the configuration came from (`None`: the defaults).
+    pub config_file: Option<std::path::PathBuf>,
+}
+
+impl<C> Context<C> {
+    /// A value of the configuration that is well formed but cannot be used (a file it
+    /// names is missing or unreadable): a configuration error, which the daemon's exit
+    /// code 2 tells systemd and `kestrel run` restarting cannot mend.
+    pub fn invalid(&self, key: &str, message: impl Into<String>) -> config::ConfigError {
+        config::ConfigError::Invalid {
+            path: self.config_file.clone().unwrap_or_else(|| "(defaults)".into()),
+            key: key.to_string(),
+            message: message.into(),
+        }
+    }
 }
 
 #[derive(Parser)]
@@ -46,8 +61,9 @@ pub type BodyResult = Result<(), Box<dyn std::error::Error + Send + Sync>>;
 /// Runs a daemon: parses `--config`, sets up logging, loads and validates the
 /// configuration, creates the node `name`, calls `body`, and reports STOPPING. Errors are
 /// reported once, here, and give exit code 1; an error a restart cannot mend gives exit
-/// code 2: a configuration error, or another live process already publishing this
-/// daemon's output (a second pipeline on the prefix).
+/// code 2: a configuration error (also one the body finds, [`Context::invalid`]), or
+/// another live process already publishing this daemon's output (a second pipeline on the
+/// prefix).
 pub fn main<C: DaemonConfig>(name: &str, body: impl FnOnce(&mut Context<C>) -> BodyResult) -> ExitCode {
     main_with_args::<C, NoArgs>(name, |ctx, _| body(ctx))
 }
@@ -79,7 +95,7 @@ pub fn main_with_args<C: DaemonConfig, A: clap::Args>(
             return ExitCode::FAILURE;
         }
     };
-    let mut ctx = Context { config, bus, systemd: Systemd::from_env() };
+    let mut ctx = Context { config, bus, systemd: Systemd::from_env(), config_file: cli.daemon.config.clone() };
     tracing::info!(daemon = name, prefix = %ctx.bus.prefix(), "starting");
     let result = body(&mut ctx, cli.extra);
     ctx.systemd.stopping();
@@ -90,7 +106,9 @@ pub fn main_with_args<C: DaemonConfig, A: clap::Args>(
         }
         Err(e) => {
             tracing::error!(daemon = name, "{e}");
-            if matches!(e.downcast_ref::<crate::bus::BusError>(), Some(crate::bus::BusError::AlreadyPublished { .. })) {
+            let already_published =
+                matches!(e.downcast_ref::<crate::bus::BusError>(), Some(crate::bus::BusError::AlreadyPublished { .. }));
+            if already_published || e.downcast_ref::<config::ConfigError>().is_some() {
                 ExitCode::from(2)
             } else {
                 ExitCode::FAILURE

@@ -18,6 +18,9 @@ pub struct GapStats {
     pub gaps: u64,
     /// Samples whose `seq` was not above the previous one from the same publisher.
     pub out_of_order: u64,
+    /// Publishers heard after the first: a restarted publisher is a new one (its `seq`
+    /// starts again at 0), as is a second publisher of a topic that allows two.
+    pub new_publishers: u64,
 }
 
 /// Tracks the last `seq` per publisher, counts gaps and logs them at most once a second.
@@ -76,6 +79,9 @@ impl<I: Copy + PartialEq> SeqTracker<I> {
                 // A publisher we have not seen: its first sample starts the count. Evict
                 // the least recently heard publisher when the table is full.
                 let i = self.last.iter().position(|e| e.0.is_none()).unwrap_or(oldest);
+                if self.stats.received > 1 {
+                    self.stats.new_publishers += 1;
+                }
                 self.last[i] = (Some(publisher), seq, tick + 1);
                 0
             }
@@ -120,7 +126,7 @@ mod tests {
         for seq in 0..100 {
             assert_eq!(t.record(1, seq), 0);
         }
-        assert_eq!(t.stats(), GapStats { received: 100, missed: 0, gaps: 0, out_of_order: 0 });
+        assert_eq!(t.stats(), GapStats { received: 100, missed: 0, gaps: 0, out_of_order: 0, new_publishers: 0 });
     }
 
     #[test]
@@ -144,6 +150,9 @@ mod tests {
         // Publisher 3 is publisher 1 restarted: its seq starts again at 0.
         assert_eq!(t.record(3, 0), 0);
         assert_eq!(t.stats().missed, 0);
+        // Two publishers after the first: the second of the topic and the restart, which
+        // `kestrel hz` reports.
+        assert_eq!(t.stats().new_publishers, 2);
     }
 
     #[test]

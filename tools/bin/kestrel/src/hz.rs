@@ -110,10 +110,13 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
     if json {
         println!(
             "{}",
-            serde_json::json!({"service": service, "total": total, "missed": gaps.missed, "gaps": gaps.gaps, "out_of_order": gaps.out_of_order})
+            serde_json::json!({"service": service, "total": total, "missed": gaps.missed, "gaps": gaps.gaps, "out_of_order": gaps.out_of_order, "restarts": gaps.new_publishers})
         );
     } else {
-        println!("{service}: {total} samples received, {} missed in {} gaps", gaps.missed, gaps.gaps);
+        println!(
+            "{service}: {total} samples received, {} missed in {} gaps, {} publisher restarts",
+            gaps.missed, gaps.gaps, gaps.new_publishers
+        );
     }
     Ok(())
 }
