@@ -122,6 +122,13 @@ impl Validate for RecorderConfig {
         if self.record.topics.is_empty() {
             return Err(Invalid::new("record.topics", "names no topic: nothing would be recorded"));
         }
+        let r = &self.record;
+        if !r.lossless && !r.ros2.iter().any(|t| r.topics.iter().any(|u| u.0 == t.0)) {
+            return Err(Invalid::new(
+                "record.lossless",
+                "is false and record.ros2 names none of the recorded topics: nothing would be written",
+            ));
+        }
         let o = &self.output;
         let name_ok = !o.name.is_empty() && o.name.chars().all(|c| c.is_ascii_alphanumeric() || "_-.".contains(c));
         if !name_ok {
@@ -193,6 +200,12 @@ mod tests {
         assert!(e.contains("output.flush_ms"), "{e}");
         let e = load("[record]\ntopics = []\n").expect_err("empty");
         assert!(e.contains("record.topics"), "{e}");
+    }
+
+    #[test]
+    fn a_recording_without_any_channel_is_refused() {
+        let e = load("[record]\nlossless = false\nros2 = []\n").expect_err("nothing to write");
+        assert!(e.contains("record.lossless"), "{e}");
     }
 
     #[test]

@@ -53,6 +53,8 @@ struct Cli<A: clap::Args> {
 
 /// The extra arguments of a daemon that takes none besides `--config`.
 #[derive(Debug, Clone, Copy, Default, clap::Args)]
+// Without this, clap takes the doc comment above for the daemon's `--help` text.
+#[command(about = None, long_about = None)]
 pub struct NoArgs {}
 
 /// What a daemon body returns.
