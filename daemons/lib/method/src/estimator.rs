@@ -217,7 +217,7 @@ impl Estimator {
             calibration: calibration.model(),
             body_from_lidar,
             filter: ValentiFilter::new(config.filter.clone()),
-            detector: StandstillDetector::new(&config.standstill, config.gravity_m_s2),
+            detector: StandstillDetector::new(&config.standstill, config.gravity_m_s2, None),
             integrator: Integrator::new(config.integrator.clone(), config.gravity_m_s2),
             scans: ScanBuffer::new(&config.scans, &config.projection),
             last_stamp_ns: None,

@@ -6,14 +6,16 @@
 
 pub mod imu;
 pub mod lidar;
+pub mod shoe;
 pub mod timing;
 
 use kestrel_types::{LidarScan, StandstillSource};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-pub use imu::{ImuStandstill, ImuStandstillConfig};
+pub use imu::{ImuStandstill, ImuStandstillConfig, ImuTest};
 pub use lidar::{LidarStandstill, LidarStandstillConfig};
+pub use shoe::ShoeConfig;
 pub use timing::TimingConfig;
 
 /// Which detector decides.
@@ -92,11 +94,12 @@ pub struct StandstillDetector {
 }
 
 impl StandstillDetector {
-    /// Both detectors, preallocated.
-    pub fn new(config: &StandstillConfig, gravity_m_s2: f64) -> Self {
+    /// Both detectors, preallocated; `imu_noise_density` is the accelerometer's and gyro's
+    /// white-noise density (m/s²/√Hz, rad/s/√Hz) when the calibration knows it.
+    pub fn new(config: &StandstillConfig, gravity_m_s2: f64, imu_noise_density: Option<(f64, f64)>) -> Self {
         Self {
             mode: config.mode,
-            imu: ImuStandstill::new(config.imu.clone(), gravity_m_s2),
+            imu: ImuStandstill::new(config.imu.clone(), gravity_m_s2, imu_noise_density),
             lidar: LidarStandstill::new(config.lidar.clone()),
             imu_state: (false, 0),
             lidar_state: (false, 0),
@@ -165,7 +168,7 @@ mod tests {
     #[test]
     fn both_mode_needs_both_and_stops_at_the_later_stop() {
         let config = StandstillConfig { mode: StandstillMode::Both, ..StandstillConfig::default() };
-        let mut d = StandstillDetector::new(&config, 9.81);
+        let mut d = StandstillDetector::new(&config, 9.81, None);
         d.imu_state = (true, 100);
         assert_eq!(d.combine(), None);
         d.lidar_state = (true, 250);
@@ -178,10 +181,10 @@ mod tests {
     #[test]
     fn imu_mode_reports_the_imu_stop_time() {
         let config = StandstillConfig { mode: StandstillMode::Imu, ..StandstillConfig::default() };
-        let mut d = StandstillDetector::new(&config, 9.81);
+        let mut d = StandstillDetector::new(&config, 9.81, None);
         let g = Vector3::new(0.0, 0.0, 9.81);
         let mut began = None;
-        for k in 0..100u64 {
+        for k in 0..200u64 {
             if let Some(t) = d.push_imu(1_000 + k * 2_500_000, &g, &Vector3::zeros()) {
                 began = Some(t);
             }

@@ -80,6 +80,10 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    // A closed pipe (`kestrel echo imu/raw | head`) ends the program quietly, as it does for
+    // any Unix tool, instead of a panic in the next print.
+    // SAFETY: setting a signal's disposition to the default before any thread starts.
+    unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
     kestrel_runtime::logging::init("warn");
     let cli = Cli::parse();
     let config = cli.config.as_deref();

@@ -1,9 +1,19 @@
 //! Standstill from the IMU alone, for setups and data without a LiDAR (a foot-mounted IMU
-//! stands still at every step): over a sliding window of the last `window_s`, the device is
-//! still while the accelerometer's spread (square root of the summed per-axis variance) and
-//! the gyro's RMS rate stay below their thresholds and the mean specific force is about g.
+//! stands still at every step). Two tests, and their union:
+//! - `variance`: over a sliding window of the last `window_s` (0.1 s), the device is still
+//!   while the accelerometer's spread (square root of the summed per-axis variance) and the
+//!   gyro's RMS rate stay below their thresholds and the mean specific force is about g. The
+//!   gyro uses RMS rather than variance: a steady turn has no variance but is motion. It finds
+//!   the whole stance of a walk, but a run's stance is shorter than its window.
+//! - `shoe`: the stance hypothesis optimal detector of the foot-mounted literature over a
+//!   few samples (20 ms), scaled by the sensor's noise, with a threshold that follows the
+//!   stance level of the last strides ([`super::shoe`]). It finds a run's stances, but only
+//!   their quietest part.
+//! - `either` (the default): still while either says so. On the real foot-mounted walks of
+//!   `../shared/data` it is the only one that misses no walk's stances (docs/imu-standstill.md
+//!   has the figures).
 //!
-//! The gyro uses RMS rather than variance: a steady turn has no variance but is motion.
+//! `gyro_rms_rad_s` and `gravity_tolerance_m_s2` bound every test.
 //!
 //! Times: a standstill is decided when the window is full of still samples; the device
 //! stopped at the window's first sample, which is the reported stop time. Motion is
@@ -14,15 +24,34 @@ use kestrel_config::{Invalid, Validate};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+use super::shoe::{Limits, Noise, Shoe, ShoeConfig};
+
+/// Which test decides.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ImuTest {
+    /// The stance hypothesis optimal detector with a data-driven threshold.
+    Shoe,
+    /// The windowed variance and RMS-rate thresholds.
+    Variance,
+    /// Still while either test says so.
+    Either,
+}
+
 /// Settings of the IMU detector.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ImuStandstillConfig {
-    /// Window length, s.
+    /// Which test decides.
+    pub test: ImuTest,
+    /// The SHOE test.
+    pub shoe: ShoeConfig,
+    /// Variance test: window length, s.
     pub window_s: f64,
-    /// Most samples a window holds (preallocated); a faster IMU gets a shorter window.
+    /// Variance test: most samples a window holds (preallocated); a faster IMU gets a
+    /// shorter window.
     pub window_capacity: usize,
-    /// Still while the accelerometer spread stays below this, m/s².
+    /// Variance test: still while the accelerometer spread stays below this, m/s².
     pub accel_std_m_s2: f64,
     /// Still while the RMS angular rate stays below this, rad/s.
     pub gyro_rms_rad_s: f64,
@@ -35,6 +64,8 @@ pub struct ImuStandstillConfig {
 impl Default for ImuStandstillConfig {
     fn default() -> Self {
         Self {
+            test: ImuTest::Either,
+            shoe: ShoeConfig::default(),
             window_s: 0.1,
             window_capacity: 256,
             accel_std_m_s2: 0.4,
@@ -66,7 +97,7 @@ impl Validate for ImuStandstillConfig {
         if !(self.pre_motion_margin_s.is_finite() && self.pre_motion_margin_s >= 0.0) {
             return Err(Invalid::new("pre_motion_margin_s", "must be a non-negative number"));
         }
-        Ok(())
+        self.shoe.validate().map_err(|e| e.within("shoe"))
     }
 }
 
@@ -87,7 +118,7 @@ pub struct ImuVerdict {
     pub since_ns: u64,
 }
 
-/// The windowed variance detector. Allocates its ring once, at construction.
+/// The IMU detector. Allocates its ring once, at construction.
 #[derive(Debug, Clone)]
 pub struct ImuStandstill {
     config: ImuStandstillConfig,
@@ -96,17 +127,29 @@ pub struct ImuStandstill {
     head: usize,
     len: usize,
     still: bool,
+    variance_still: bool,
+    shoe_still: bool,
+    shoe: Box<Shoe>,
 }
 
 impl ImuStandstill {
-    /// A detector with nothing seen yet.
-    pub fn new(config: ImuStandstillConfig, gravity_m_s2: f64) -> Self {
+    /// A detector with nothing seen yet; `noise_density` is the accelerometer's and the
+    /// gyro's white-noise density (m/s²/√Hz, rad/s/√Hz) when the calibration knows it.
+    pub fn new(config: ImuStandstillConfig, gravity_m_s2: f64, noise_density: Option<(f64, f64)>) -> Self {
+        let limits = Limits {
+            gyro_rms_rad_s: config.gyro_rms_rad_s,
+            gravity_tolerance_m_s2: config.gravity_tolerance_m_s2,
+            gravity_m_s2,
+        };
         Self {
             ring: vec![Entry::default(); config.window_capacity],
             head: 0,
             len: 0,
             still: false,
+            variance_still: false,
+            shoe_still: false,
             gravity_m_s2,
+            shoe: Box::new(Shoe::new(config.shoe.clone(), limits, noise_density)),
             config,
         }
     }
@@ -114,6 +157,11 @@ impl ImuStandstill {
     /// The current decision.
     pub fn is_still(&self) -> bool {
         self.still
+    }
+
+    /// The noise the SHOE test is scaled by, once known.
+    pub fn noise(&self) -> Option<Noise> {
+        self.shoe.noise()
     }
 
     fn entry(&self, i: usize) -> &Entry {
@@ -124,6 +172,51 @@ impl ImuStandstill {
 
     /// Feeds one calibrated sample (body frame, m/s² and rad/s). Allocation-free.
     pub fn push(&mut self, t_ns: u64, accel_m_s2: &Vector3<f64>, gyro_rad_s: &Vector3<f64>) -> ImuVerdict {
+        let v = match self.config.test {
+            ImuTest::Shoe => self.push_shoe(t_ns, accel_m_s2, gyro_rad_s),
+            ImuTest::Variance => self.push_variance(t_ns, accel_m_s2, gyro_rad_s),
+            ImuTest::Either => {
+                let (was_v, was_s) = (self.variance_still, self.shoe_still);
+                let v = self.push_variance(t_ns, accel_m_s2, gyro_rad_s);
+                let s = self.push_shoe(t_ns, accel_m_s2, gyro_rad_s);
+                let still = v.still || s.still;
+                let since_ns = if still && !self.still {
+                    // The test that turned still.
+                    if v.still && !was_v { v.since_ns } else { s.since_ns }
+                } else if !still && self.still {
+                    // The later of the two starts.
+                    let mut at = t_ns;
+                    if was_v {
+                        at = v.since_ns;
+                    }
+                    if was_s {
+                        at = if was_v { at.max(s.since_ns) } else { s.since_ns };
+                    }
+                    at
+                } else {
+                    t_ns
+                };
+                ImuVerdict { still, since_ns }
+            }
+        };
+        self.still = v.still;
+        v
+    }
+
+    fn push_shoe(&mut self, t_ns: u64, accel_m_s2: &Vector3<f64>, gyro_rad_s: &Vector3<f64>) -> ImuVerdict {
+        let v = self.shoe.push(t_ns, accel_m_s2, gyro_rad_s);
+        let since_ns = if v.still && !self.shoe_still {
+            v.window_start_ns
+        } else if !v.still && self.shoe_still {
+            v.previous_ns.saturating_sub((self.config.pre_motion_margin_s * 1e9) as u64)
+        } else {
+            t_ns
+        };
+        self.shoe_still = v.still;
+        ImuVerdict { still: v.still, since_ns }
+    }
+
+    fn push_variance(&mut self, t_ns: u64, accel_m_s2: &Vector3<f64>, gyro_rad_s: &Vector3<f64>) -> ImuVerdict {
         let cap = self.ring.len();
         self.ring[self.head] = Entry { t_ns, accel: *accel_m_s2, gyro: *gyro_rad_s };
         self.head = (self.head + 1) % cap;
@@ -153,16 +246,16 @@ impl ImuStandstill {
             && gyro_rms < self.config.gyro_rms_rad_s
             && (mean_a.norm() - self.gravity_m_s2).abs() < self.config.gravity_tolerance_m_s2;
         let still = full && sample_still;
-        let since_ns = if still && !self.still {
+        let since_ns = if still && !self.variance_still {
             self.entry(0).t_ns
-        } else if !still && self.still {
+        } else if !still && self.variance_still {
             let margin_ns = (self.config.pre_motion_margin_s * 1e9) as u64;
             let previous = if self.len >= 2 { self.entry(self.len - 2).t_ns } else { t_ns };
             previous.saturating_sub(margin_ns)
         } else {
             t_ns
         };
-        self.still = still;
+        self.variance_still = still;
         ImuVerdict { still, since_ns }
     }
 }
@@ -174,8 +267,9 @@ mod tests {
     #[test]
     fn still_once_a_full_window_is_quiet_and_moving_at_the_first_jolt() {
         let mut d = ImuStandstill::new(
-            ImuStandstillConfig { pre_motion_margin_s: 0.0, ..ImuStandstillConfig::default() },
+            ImuStandstillConfig { test: ImuTest::Variance, pre_motion_margin_s: 0.0, ..ImuStandstillConfig::default() },
             9.81,
+            None,
         );
         let g = Vector3::new(0.0, 0.0, 9.81);
         let dt = 2_500_000u64; // 400 Hz
@@ -196,9 +290,11 @@ mod tests {
 
     #[test]
     fn a_steady_turn_is_not_a_standstill() {
-        let mut d = ImuStandstill::new(ImuStandstillConfig::default(), 9.81);
-        let g = Vector3::new(0.0, 0.0, 9.81);
-        let v = (0..400u64).map(|k| d.push(k * 2_500_000, &g, &Vector3::new(0.0, 0.0, 1.5))).last();
-        assert!(!v.expect("pushed").still);
+        for test in [ImuTest::Shoe, ImuTest::Variance] {
+            let mut d = ImuStandstill::new(ImuStandstillConfig { test, ..ImuStandstillConfig::default() }, 9.81, None);
+            let g = Vector3::new(0.0, 0.0, 9.81);
+            let v = (0..400u64).map(|k| d.push(k * 2_500_000, &g, &Vector3::new(0.0, 0.0, 1.5))).last();
+            assert!(!v.expect("pushed").still, "{test:?}");
+        }
     }
 }

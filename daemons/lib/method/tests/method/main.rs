@@ -5,6 +5,6 @@ mod data;
 
 mod calibration_synthetic;
 mod estimator_pipeline;
+mod foot_walks;
 mod scan_standstill;
 mod valenti_ros;
-mod xio_drift;

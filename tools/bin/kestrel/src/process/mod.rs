@@ -20,7 +20,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use kestrel_config::Validate;
 use kestrel_method::filter::GainScaling;
-use kestrel_method::standstill::StandstillMode;
+use kestrel_method::standstill::{ImuTest, StandstillMode};
 use kestrel_method::{Calibration, EstimatorConfig};
 
 use crate::imu_files::{AccelUnit, GyroUnit};
@@ -34,6 +34,17 @@ pub enum Standstill {
     Lidar,
     /// Both must agree.
     Both,
+}
+
+/// The IMU standstill test.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ImuTestArg {
+    /// The stance hypothesis optimal detector over a few samples.
+    Shoe,
+    /// Spread over a 0.1 s window.
+    Variance,
+    /// Still while either says so.
+    Either,
 }
 
 /// Run the estimator offline and write the trajectories.
@@ -79,13 +90,17 @@ pub struct Args {
     /// Factor on the accelerometer gain while moving (0: gyro only between standstills).
     #[arg(long = "moving-gain-factor", value_name = "F")]
     moving_gain_factor: Option<f64>,
-    /// IMU standstill: window length, s.
+    /// IMU standstill: the test (shoe: a few samples, for a run's short stances; variance: a
+    /// 0.1 s window; either: still while either says so).
+    #[arg(long = "imu-test", value_enum)]
+    imu_test: Option<ImuTestArg>,
+    /// IMU standstill, variance test: window length, s.
     #[arg(long = "imu-window", value_name = "SECONDS")]
     imu_window: Option<f64>,
-    /// IMU standstill: accelerometer spread threshold, m/s².
+    /// IMU standstill, variance test: accelerometer spread threshold, m/s².
     #[arg(long = "accel-std", value_name = "M_S2")]
     accel_std: Option<f64>,
-    /// IMU standstill: RMS rate threshold, rad/s.
+    /// IMU standstill, every test: RMS rate threshold, rad/s.
     #[arg(long = "gyro-rms", value_name = "RAD_S")]
     gyro_rms: Option<f64>,
     /// LiDAR standstill: ε, m.
@@ -147,6 +162,13 @@ impl Args {
             c.filter.bias_estimation = v;
         }
         set(&mut c.filter.moving_gain_factor, self.moving_gain_factor);
+        if let Some(test) = self.imu_test {
+            c.standstill.imu.test = match test {
+                ImuTestArg::Shoe => ImuTest::Shoe,
+                ImuTestArg::Variance => ImuTest::Variance,
+                ImuTestArg::Either => ImuTest::Either,
+            };
+        }
         set(&mut c.standstill.imu.window_s, self.imu_window);
         set(&mut c.standstill.imu.accel_std_m_s2, self.accel_std);
         set(&mut c.standstill.imu.gyro_rms_rad_s, self.gyro_rms);
@@ -234,6 +256,7 @@ mod tests {
             adaptive_gain: None,
             bias_estimation: None,
             moving_gain_factor: None,
+            imu_test: None,
             imu_window: None,
             accel_std: None,
             gyro_rms: None,
