@@ -1,0 +1,477 @@
+//! The few ROS message types kestrel reads, decoded from either wire format into one set of
+//! structs: ROS 2's CDR with the `cdr-encoding` crate (serde, already used for the
+//! recordings' ROS 2 mirror), ROS 1's serialization by [`Ros1Reader`] (little-endian
+//! fields back to back, `uint32` lengths before strings and arrays, no padding).
+//!
+//! Why no crate for ROS 1: the one serde crate for it, `serde_rosmsg` 0.2, was last
+//! released in 2017 on `error-chain` 0.10 and expects the TCPROS length prefix that bag
+//! records do not have; the format of these five types is a few dozen lines.
+
+use serde::Deserialize;
+
+/// The types kestrel reads, by the names ROS 1 (`sensor_msgs/Imu`) and ROS 2
+/// (`sensor_msgs/msg/Imu`) give them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MsgType {
+    /// `sensor_msgs/Imu`.
+    Imu,
+    /// `sensor_msgs/LaserScan`.
+    LaserScan,
+    /// `sensor_msgs/MultiEchoLaserScan` (kestrel takes each beam's first echo).
+    MultiEchoLaserScan,
+    /// `tf2_msgs/TFMessage` (read on `/tf_static` for the LiDAR's mounting).
+    TfMessage,
+}
+
+impl MsgType {
+    /// The type of a connection or channel named `name` in either ROS version.
+    pub fn from_name(name: &str) -> Option<Self> {
+        match name.replace("/msg/", "/").as_str() {
+            "sensor_msgs/Imu" => Some(Self::Imu),
+            "sensor_msgs/LaserScan" => Some(Self::LaserScan),
+            "sensor_msgs/MultiEchoLaserScan" => Some(Self::MultiEchoLaserScan),
+            "tf2_msgs/TFMessage" => Some(Self::TfMessage),
+            _ => None,
+        }
+    }
+
+    /// True for the two scan types.
+    pub fn is_scan(self) -> bool {
+        matches!(self, Self::LaserScan | Self::MultiEchoLaserScan)
+    }
+}
+
+/// `std_msgs/Header` without ROS 1's `seq` (ROS 2 has none, and bags often carry 0).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Header {
+    /// `stamp`, ns since the epoch of its clock; `None` when negative.
+    pub stamp_ns: Option<u64>,
+    /// `frame_id`.
+    pub frame_id: String,
+}
+
+/// `sensor_msgs/Imu`, the fields kestrel uses.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImuMsg {
+    /// The header.
+    pub header: Header,
+    /// `angular_velocity`, as in the bag (rad/s by REP 103).
+    pub angular_velocity: [f64; 3],
+    /// `angular_velocity_covariance[0]`: −1 says the field holds no measurement.
+    pub angular_velocity_cov0: f64,
+    /// `linear_acceleration`, as in the bag (m/s² by REP 103).
+    pub linear_acceleration: [f64; 3],
+    /// `linear_acceleration_covariance[0]`: −1 says the field holds no measurement.
+    pub linear_acceleration_cov0: f64,
+}
+
+/// `sensor_msgs/LaserScan`, or a `MultiEchoLaserScan`'s first echoes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScanMsg {
+    /// The header; its stamp is the first beam's time.
+    pub header: Header,
+    /// Angle of the first beam, rad, counter-clockwise about the frame's z.
+    pub angle_min: f32,
+    /// Angle between beams, rad.
+    pub angle_increment: f32,
+    /// Time between beams, s.
+    pub time_increment: f32,
+    /// Time between scans, s.
+    pub scan_time: f32,
+    /// Shortest valid range, m.
+    pub range_min: f32,
+    /// Longest valid range, m.
+    pub range_max: f32,
+    /// One range per beam, m; a multi-echo beam without echo is NaN.
+    pub ranges: Vec<f32>,
+    /// One intensity per beam (or none), in the sensor's scale.
+    pub intensities: Vec<f32>,
+}
+
+/// One `geometry_msgs/TransformStamped`: `parent_from_child`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TransformMsg {
+    /// `header.frame_id`: the parent.
+    pub parent: String,
+    /// `child_frame_id`.
+    pub child: String,
+    /// `transform.translation`, m.
+    pub translation: [f64; 3],
+    /// `transform.rotation`, Hamilton `[w, x, y, z]`.
+    pub rotation_wxyz: [f64; 4],
+}
+
+/// A decoded message.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Msg {
+    /// An IMU sample.
+    Imu(ImuMsg),
+    /// A scan.
+    Scan(ScanMsg),
+    /// Transforms.
+    Tf(Vec<TransformMsg>),
+}
+
+/// A ROS 1 field reader over one message's bytes.
+pub struct Ros1Reader<'a> {
+    buf: &'a [u8],
+    pos: usize,
+}
+
+/// Why bytes do not decode.
+pub type DecodeError = String;
+
+impl<'a> Ros1Reader<'a> {
+    /// A reader at the start of `buf`.
+    pub fn new(buf: &'a [u8]) -> Self {
+        Self { buf, pos: 0 }
+    }
+
+    fn take(&mut self, n: usize) -> Result<&'a [u8], DecodeError> {
+        let end = self.pos.checked_add(n).filter(|&e| e <= self.buf.len()).ok_or_else(|| {
+            format!("the message ends at byte {} where {n} more bytes were expected at {}", self.buf.len(), self.pos)
+        })?;
+        let bytes = &self.buf[self.pos..end];
+        self.pos = end;
+        Ok(bytes)
+    }
+
+    fn u32(&mut self) -> Result<u32, DecodeError> {
+        let b = self.take(4)?;
+        Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+    }
+
+    fn f32(&mut self) -> Result<f32, DecodeError> {
+        Ok(f32::from_bits(self.u32()?))
+    }
+
+    fn f64(&mut self) -> Result<f64, DecodeError> {
+        let b = self.take(8)?;
+        Ok(f64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]))
+    }
+
+    fn f64s<const N: usize>(&mut self) -> Result<[f64; N], DecodeError> {
+        let mut out = [0.0; N];
+        for v in &mut out {
+            *v = self.f64()?;
+        }
+        Ok(out)
+    }
+
+    fn len(&mut self) -> Result<usize, DecodeError> {
+        let n = self.u32()? as usize;
+        // A damaged length must not allocate without bound: each element takes a byte.
+        if n > self.buf.len() - self.pos {
+            return Err(format!("a length of {n} at byte {} runs past the message's end", self.pos - 4));
+        }
+        Ok(n)
+    }
+
+    fn string(&mut self) -> Result<String, DecodeError> {
+        let n = self.len()?;
+        let bytes = self.take(n)?;
+        String::from_utf8(bytes.to_vec()).map_err(|e| format!("a string is not UTF-8: {e}"))
+    }
+
+    fn f32s(&mut self) -> Result<Vec<f32>, DecodeError> {
+        let n = self.len()?;
+        (0..n).map(|_| self.f32()).collect()
+    }
+
+    fn header(&mut self) -> Result<Header, DecodeError> {
+        let _seq = self.u32()?;
+        let (secs, nsecs) = (self.u32()?, self.u32()?);
+        Ok(Header { stamp_ns: Some(u64::from(secs) * 1_000_000_000 + u64::from(nsecs)), frame_id: self.string()? })
+    }
+
+    fn quaternion_wxyz(&mut self) -> Result<[f64; 4], DecodeError> {
+        let [x, y, z, w] = self.f64s::<4>()?;
+        Ok([w, x, y, z])
+    }
+
+    fn done<T>(&self, value: T) -> Result<T, DecodeError> {
+        if self.pos != self.buf.len() {
+            return Err(format!("{} bytes left over after the message", self.buf.len() - self.pos));
+        }
+        Ok(value)
+    }
+}
+
+/// Decodes a ROS 1 message of type `ty`.
+pub fn decode_ros1(ty: MsgType, data: &[u8]) -> Result<Msg, DecodeError> {
+    let mut r = Ros1Reader::new(data);
+    match ty {
+        MsgType::Imu => {
+            let header = r.header()?;
+            let _orientation = r.f64s::<4>()?;
+            let _orientation_cov = r.f64s::<9>()?;
+            let angular_velocity = r.f64s::<3>()?;
+            let av_cov = r.f64s::<9>()?;
+            let linear_acceleration = r.f64s::<3>()?;
+            let la_cov = r.f64s::<9>()?;
+            r.done(Msg::Imu(ImuMsg {
+                header,
+                angular_velocity,
+                angular_velocity_cov0: av_cov[0],
+                linear_acceleration,
+                linear_acceleration_cov0: la_cov[0],
+            }))
+        }
+        MsgType::LaserScan | MsgType::MultiEchoLaserScan => {
+            let header = r.header()?;
+            let angle_min = r.f32()?;
+            let _angle_max = r.f32()?;
+            let angle_increment = r.f32()?;
+            let time_increment = r.f32()?;
+            let scan_time = r.f32()?;
+            let range_min = r.f32()?;
+            let range_max = r.f32()?;
+            let (ranges, intensities) = if ty == MsgType::LaserScan {
+                (r.f32s()?, r.f32s()?)
+            } else {
+                let mut first_echoes = || -> Result<Vec<f32>, DecodeError> {
+                    let n = r.len()?;
+                    (0..n).map(|_| Ok(r.f32s()?.first().copied().unwrap_or(f32::NAN))).collect()
+                };
+                (first_echoes()?, first_echoes()?)
+            };
+            r.done(Msg::Scan(ScanMsg {
+                header,
+                angle_min,
+                angle_increment,
+                time_increment,
+                scan_time,
+                range_min,
+                range_max,
+                ranges,
+                intensities,
+            }))
+        }
+        MsgType::TfMessage => {
+            let n = r.len()?;
+            let mut transforms = Vec::with_capacity(n);
+            for _ in 0..n {
+                let header = r.header()?;
+                let child = r.string()?;
+                let translation = r.f64s::<3>()?;
+                let rotation_wxyz = r.quaternion_wxyz()?;
+                transforms.push(TransformMsg { parent: header.frame_id, child, translation, rotation_wxyz });
+            }
+            r.done(Msg::Tf(transforms))
+        }
+    }
+}
+
+/// The serde mirrors of the ROS 2 types, for `cdr-encoding`.
+mod cdr {
+    use serde::Deserialize;
+
+    #[derive(Deserialize)]
+    pub struct Time {
+        pub sec: i32,
+        pub nanosec: u32,
+    }
+
+    #[derive(Deserialize)]
+    pub struct Header {
+        pub stamp: Time,
+        pub frame_id: String,
+    }
+
+    #[derive(Deserialize)]
+    pub struct Vector3 {
+        pub x: f64,
+        pub y: f64,
+        pub z: f64,
+    }
+
+    #[derive(Deserialize)]
+    pub struct Quaternion {
+        pub x: f64,
+        pub y: f64,
+        pub z: f64,
+        pub w: f64,
+    }
+
+    #[derive(Deserialize)]
+    pub struct Imu {
+        pub header: Header,
+        pub _orientation: Quaternion,
+        pub _orientation_covariance: [f64; 9],
+        pub angular_velocity: Vector3,
+        pub angular_velocity_covariance: [f64; 9],
+        pub linear_acceleration: Vector3,
+        pub linear_acceleration_covariance: [f64; 9],
+    }
+
+    #[derive(Deserialize)]
+    pub struct LaserScan<R> {
+        pub header: Header,
+        pub angle_min: f32,
+        pub _angle_max: f32,
+        pub angle_increment: f32,
+        pub time_increment: f32,
+        pub scan_time: f32,
+        pub range_min: f32,
+        pub range_max: f32,
+        pub ranges: Vec<R>,
+        pub intensities: Vec<R>,
+    }
+
+    #[derive(Deserialize)]
+    pub struct LaserEcho {
+        pub echoes: Vec<f32>,
+    }
+
+    #[derive(Deserialize)]
+    pub struct Transform {
+        pub translation: Vector3,
+        pub rotation: Quaternion,
+    }
+
+    #[derive(Deserialize)]
+    pub struct TransformStamped {
+        pub header: Header,
+        pub child_frame_id: String,
+        pub transform: Transform,
+    }
+
+    #[derive(Deserialize)]
+    pub struct TfMessage {
+        pub transforms: Vec<TransformStamped>,
+    }
+}
+
+impl From<cdr::Header> for Header {
+    fn from(h: cdr::Header) -> Self {
+        let stamp_ns = u64::try_from(h.stamp.sec).ok().map(|s| s * 1_000_000_000 + u64::from(h.stamp.nanosec));
+        Header { stamp_ns, frame_id: h.frame_id }
+    }
+}
+
+fn scan<R>(s: cdr::LaserScan<R>, value: impl Fn(&R) -> f32) -> ScanMsg {
+    ScanMsg {
+        header: s.header.into(),
+        angle_min: s.angle_min,
+        angle_increment: s.angle_increment,
+        time_increment: s.time_increment,
+        scan_time: s.scan_time,
+        range_min: s.range_min,
+        range_max: s.range_max,
+        ranges: s.ranges.iter().map(&value).collect(),
+        intensities: s.intensities.iter().map(&value).collect(),
+    }
+}
+
+fn from_cdr<'de, T: Deserialize<'de>>(data: &'de [u8]) -> Result<T, DecodeError> {
+    // The 4-byte encapsulation header: representation (CDR_BE 0x0000, CDR_LE 0x0001), options.
+    let (head, body) = data.split_at_checked(4).ok_or("shorter than the CDR encapsulation header")?;
+    let (value, used) = match head[..2] {
+        [0, 1] => cdr_encoding::from_bytes::<T, byteorder::LittleEndian>(body),
+        [0, 0] => cdr_encoding::from_bytes::<T, byteorder::BigEndian>(body),
+        _ => return Err(format!("encapsulation {:02x}{:02x} is not plain CDR", head[0], head[1])),
+    }
+    .map_err(|e| e.to_string())?;
+    // Up to 3 bytes of padding may end a CDR message.
+    if body.len() - used > 3 {
+        return Err(format!("{} bytes left over after the message", body.len() - used));
+    }
+    Ok(value)
+}
+
+/// Decodes a ROS 2 (CDR) message of type `ty`.
+pub fn decode_cdr(ty: MsgType, data: &[u8]) -> Result<Msg, DecodeError> {
+    let v = |v: cdr::Vector3| [v.x, v.y, v.z];
+    Ok(match ty {
+        MsgType::Imu => {
+            let m: cdr::Imu = from_cdr(data)?;
+            Msg::Imu(ImuMsg {
+                header: m.header.into(),
+                angular_velocity: v(m.angular_velocity),
+                angular_velocity_cov0: m.angular_velocity_covariance[0],
+                linear_acceleration: v(m.linear_acceleration),
+                linear_acceleration_cov0: m.linear_acceleration_covariance[0],
+            })
+        }
+        MsgType::LaserScan => Msg::Scan(scan(from_cdr::<cdr::LaserScan<f32>>(data)?, |r| *r)),
+        MsgType::MultiEchoLaserScan => Msg::Scan(scan(from_cdr::<cdr::LaserScan<cdr::LaserEcho>>(data)?, |e| {
+            e.echoes.first().copied().unwrap_or(f32::NAN)
+        })),
+        MsgType::TfMessage => {
+            let m: cdr::TfMessage = from_cdr(data)?;
+            Msg::Tf(
+                m.transforms
+                    .into_iter()
+                    .map(|t| TransformMsg {
+                        parent: t.header.frame_id,
+                        child: t.child_frame_id,
+                        translation: v(t.transform.translation),
+                        rotation_wxyz: [
+                            t.transform.rotation.w,
+                            t.transform.rotation.x,
+                            t.transform.rotation.y,
+                            t.transform.rotation.z,
+                        ],
+                    })
+                    .collect(),
+            )
+        }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ros1_header(out: &mut Vec<u8>, secs: u32, nsecs: u32, frame: &str) {
+        out.extend(7u32.to_le_bytes());
+        out.extend(secs.to_le_bytes());
+        out.extend(nsecs.to_le_bytes());
+        out.extend((frame.len() as u32).to_le_bytes());
+        out.extend(frame.as_bytes());
+    }
+
+    #[test]
+    fn a_ros1_multi_echo_scan_keeps_the_first_echo_and_marks_a_beam_without_one() {
+        let mut b = Vec::new();
+        ros1_header(&mut b, 3, 500, "laser");
+        for v in [-1.0f32, 1.0, 0.5, 0.001, 0.025, 0.1, 30.0] {
+            b.extend(v.to_le_bytes());
+        }
+        // ranges: [2.0, 9.0], [], [4.0]; intensities: [7], [], [8].
+        for beams in [[&[2.0f32, 9.0][..], &[], &[4.0]], [&[7.0], &[], &[8.0]]] {
+            b.extend((beams.len() as u32).to_le_bytes());
+            for echoes in beams {
+                b.extend((echoes.len() as u32).to_le_bytes());
+                echoes.iter().for_each(|e| b.extend(e.to_le_bytes()));
+            }
+        }
+        let Msg::Scan(s) = decode_ros1(MsgType::MultiEchoLaserScan, &b).expect("decodes") else { panic!("a scan") };
+        assert_eq!(s.header, Header { stamp_ns: Some(3_000_000_500), frame_id: "laser".into() });
+        assert_eq!((s.angle_min, s.angle_increment, s.range_max), (-1.0, 0.5, 30.0));
+        assert_eq!(s.ranges[0], 2.0);
+        assert!(s.ranges[1].is_nan());
+        assert_eq!(s.ranges[2], 4.0);
+        assert_eq!(s.intensities[2], 8.0);
+    }
+
+    #[test]
+    fn a_cut_ros1_message_is_an_error_naming_the_byte() {
+        let mut b = Vec::new();
+        ros1_header(&mut b, 1, 0, "imu");
+        b.extend([0u8; 10]);
+        let e = decode_ros1(MsgType::Imu, &b).expect_err("short");
+        assert!(e.contains("ends at byte"), "{e}");
+        // A length field that claims more than the message holds.
+        let mut b = Vec::new();
+        b.extend(u32::MAX.to_le_bytes());
+        assert!(decode_ros1(MsgType::TfMessage, &b).expect_err("long").contains("runs past"));
+    }
+
+    #[test]
+    fn types_are_known_by_their_ros1_and_ros2_names() {
+        assert_eq!(MsgType::from_name("sensor_msgs/msg/Imu"), Some(MsgType::Imu));
+        assert_eq!(MsgType::from_name("sensor_msgs/MultiEchoLaserScan"), Some(MsgType::MultiEchoLaserScan));
+        assert_eq!(MsgType::from_name("sensor_msgs/msg/PointCloud2"), None);
+    }
+}
