@@ -214,6 +214,23 @@ impl Recording {
         Ok(RawMessages { path: self.path.clone(), backend, topics: HashMap::new(), count: 0, done: false })
     }
 
+    /// The key-value pairs of the first metadata record named `name`, by the summary's
+    /// index (a file without summary has none to find).
+    pub fn metadata(&self, name: &str) -> Result<Option<std::collections::BTreeMap<String, String>>, ReadError> {
+        let Some(index) = self.summary.as_ref().and_then(|s| s.metadata_indexes.iter().find(|m| m.name == name)) else {
+            return Ok(None);
+        };
+        let io_err = |source| ReadError::Io { path: self.path.clone(), source };
+        let mut file = File::open(&self.path).map_err(io_err)?;
+        file.seek(SeekFrom::Start(index.offset)).map_err(io_err)?;
+        let len = usize::try_from(index.length).unwrap_or(usize::MAX).min(record_limit(self.len));
+        let mut record = vec![0u8; len];
+        file.read_exact(&mut record).map_err(io_err)?;
+        let at_start = mcap::records::MetadataIndex { offset: 0, length: len as u64, name: index.name.clone() };
+        let metadata = mcap::read::metadata(&record, &at_start).map_err(|e| classify(&self.path, 0, e))?;
+        Ok(Some(metadata.metadata))
+    }
+
     /// The lossless messages decoded into kestrel types, in log-time order; other channels
     /// (ROS 2) are skipped.
     pub fn messages(&self) -> Result<Messages, ReadError> {

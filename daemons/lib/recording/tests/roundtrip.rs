@@ -302,3 +302,18 @@ fn a_recording_being_written_is_never_recovered_under_its_writer() {
         "every sample in the file on disk"
     );
 }
+
+#[test]
+fn a_metadata_record_is_found_by_its_name() {
+    let path = scratch("metadata");
+    let mut w = RecordingWriter::new(&path, WriterOptions::default()).expect("create");
+    w.write_sample(kestrel_types::IMU_RAW, &imu(0)).expect("imu");
+    let meta: std::collections::BTreeMap<String, String> = [("a".to_string(), "1".to_string())].into();
+    w.write_metadata("kestrel.test", meta.clone()).expect("metadata");
+    w.write_sample(kestrel_types::IMU_RAW, &imu(1)).expect("imu");
+    w.finish().expect("finish");
+    let rec = Recording::open(&path).expect("open");
+    assert_eq!(rec.metadata("kestrel.test").expect("reads"), Some(meta));
+    assert_eq!(rec.metadata("kestrel.other").expect("reads"), None);
+    assert!(rec.metadata("kestrel").expect("reads").is_some_and(|m| m.contains_key("started_utc")));
+}

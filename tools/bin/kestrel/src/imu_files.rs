@@ -29,6 +29,31 @@ pub enum AccelUnit {
     MS2,
     /// Standard gravities (9.80665 m/s²).
     G,
+    /// Centimetres per second squared (gal).
+    CmS2,
+}
+
+impl GyroUnit {
+    /// rad/s per unit; `None` for `Auto` (the file decides).
+    pub fn rad_s(self) -> Option<f64> {
+        match self {
+            Self::Auto => None,
+            Self::RadS => Some(1.0),
+            Self::DegS => Some(1f64.to_radians()),
+        }
+    }
+}
+
+impl AccelUnit {
+    /// m/s² per unit; `None` for `Auto` (the file decides).
+    pub fn m_s2(self) -> Option<f64> {
+        match self {
+            Self::Auto => None,
+            Self::MS2 => Some(1.0),
+            Self::G => Some(STANDARD_GRAVITY),
+            Self::CmS2 => Some(0.01),
+        }
+    }
 }
 
 /// Standard gravity, for files in g.
@@ -130,18 +155,8 @@ impl ImuCsv {
     /// The rows as kestrel samples in SI units, stamped `t_s` after time zero; `seq` is the
     /// row index.
     pub fn samples(&self, gyro: GyroUnit, accel: AccelUnit) -> Result<Vec<ImuSample>> {
-        let gyro_scale = match gyro {
-            GyroUnit::RadS => 1.0,
-            GyroUnit::DegS => 1f64.to_radians(),
-            GyroUnit::Auto if self.header_deg_s => 1f64.to_radians(),
-            GyroUnit::Auto => 1.0,
-        };
-        let accel_scale = match accel {
-            AccelUnit::MS2 => 1.0,
-            AccelUnit::G => STANDARD_GRAVITY,
-            AccelUnit::Auto if self.header_g => STANDARD_GRAVITY,
-            AccelUnit::Auto => 1.0,
-        };
+        let gyro_scale = gyro.rad_s().unwrap_or(if self.header_deg_s { 1f64.to_radians() } else { 1.0 });
+        let accel_scale = accel.m_s2().unwrap_or(if self.header_g { STANDARD_GRAVITY } else { 1.0 });
         self.rows
             .iter()
             .enumerate()

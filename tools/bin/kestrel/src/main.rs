@@ -9,6 +9,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+mod bag_cli;
 mod bench;
 mod bus_cli;
 mod calibrate;
@@ -17,6 +18,7 @@ mod demo;
 mod echo;
 mod eval;
 mod hz;
+mod import;
 mod imu_files;
 mod info;
 mod list;
@@ -71,8 +73,11 @@ enum Command {
     Replay(replay::Args),
     /// Channels, message counts, rates, duration and seq gaps of a recording.
     Info(info::Args),
-    /// Run the estimator offline over recorded data and write the trajectories.
+    /// Run the estimator offline over recorded data (a kestrel recording, a ROS bag, an IMU
+    /// CSV) and write the trajectories.
     Process(process::Args),
+    /// Write a ROS bag (ROS 1 `.bag`, rosbag2 MCAP) as a kestrel recording, for `replay`.
+    Import(import::Args),
     /// Simulate a run with ground truth: recording, true trajectory, cloud and calibration.
     Sim(sim::Args),
     /// Compare a cloud (and trajectories) with ground truth: ICP, deviations, drift, plots.
@@ -94,6 +99,7 @@ fn main() -> ExitCode {
         Command::Calibrate(args) => calibrate::run(args, config),
         Command::Decode(args) => decode::run(args),
         Command::Process(args) => process::run(args, config),
+        Command::Import(args) => import::run(args),
         Command::Replay(args) => replay::run(args, config),
         Command::Info(args) => info::run(args),
         Command::Map(args) => map::run(args, config),

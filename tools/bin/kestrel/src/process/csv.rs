@@ -23,8 +23,13 @@ fn enough_rows(path: &Path, kept: usize, skipped: u64) -> Result<()> {
 }
 
 /// Runs the estimator over the CSV file `imu_csv` and writes the trajectories.
-pub fn run(args: &Args, imu_csv: &Path, estimator_config: EstimatorConfig, calibration: &Calibration) -> Result<()> {
-    if args.standstill != Standstill::Imu {
+pub fn run(
+    args: &Args,
+    imu_csv: &Path,
+    mut estimator_config: EstimatorConfig,
+    calibration: &Calibration,
+) -> Result<()> {
+    if args.standstill.is_some_and(|s| s != Standstill::Imu) {
         bail!(
             "--standstill lidar and both need LiDAR scans, and an IMU CSV has none: use --standstill imu, or process a recording with scans"
         );
@@ -32,7 +37,9 @@ pub fn run(args: &Args, imu_csv: &Path, estimator_config: EstimatorConfig, calib
     let csv = imu_files::read_imu_csv(imu_csv)?;
     csv.non_finite.warn(imu_csv);
     enough_rows(imu_csv, csv.rows.len(), csv.non_finite.rows)?;
-    let samples = csv.samples(args.gyro_unit, args.accel_unit).with_context(|| format!("{}", imu_csv.display()))?;
+    super::choose_standstill(Some(Standstill::Imu), 0, &mut estimator_config);
+    let samples =
+        csv.samples(args.bag.gyro_unit, args.bag.accel_unit).with_context(|| format!("{}", imu_csv.display()))?;
     let n = samples.len();
     let outcome = estimate(estimator_config, calibration, samples, Vec::new())?;
 

@@ -8,7 +8,7 @@ use std::path::Path;
 use anyhow::{Context, Result, bail};
 use kestrel_method::estimator::{DEFAULT_SCAN_QUEUE, EstimatorStats, replay};
 use kestrel_method::{Calibration, Estimator, EstimatorConfig, EstimatorSink, Input};
-use kestrel_types::{ImuSample, LidarScan, MotionEvent, PointChunkHeader, Pose, WorldPoint};
+use kestrel_types::{ImuSample, LidarScan, MotionEvent, MotionEventKind, PointChunkHeader, Pose, WorldPoint};
 use nalgebra::Vector3;
 
 /// What a run produced.
@@ -125,4 +125,40 @@ pub fn path_and_end(poses: &[Pose]) -> (f64, f64) {
         _ => 0.0,
     };
     (path, end)
+}
+
+/// The standstills of `events` as `(began, ended)` in seconds after `t0_ns` (the first IMU
+/// sample); `ended` is `None` for one still going at the end.
+pub fn standstills(events: &[MotionEvent], t0_ns: u64) -> Vec<(f64, Option<f64>)> {
+    let s = |ns: u64| ns.saturating_sub(t0_ns) as f64 * 1e-9;
+    let mut out: Vec<(f64, Option<f64>)> = Vec::new();
+    for e in events {
+        match e.event_kind() {
+            Some(MotionEventKind::StandstillBegan) => out.push((s(e.event_time_ns), None)),
+            Some(MotionEventKind::StandstillEnded) => {
+                if let Some(last) = out.last_mut().filter(|l| l.1.is_none()) {
+                    last.1 = Some(s(e.event_time_ns));
+                }
+            }
+            None => {}
+        }
+    }
+    out
+}
+
+/// The standstills as the summary prints them: `0.000–2.135 s, 4.200 s–end`, the first
+/// eight.
+pub fn standstills_line(intervals: &[(f64, Option<f64>)]) -> String {
+    let mut parts: Vec<String> = intervals
+        .iter()
+        .take(8)
+        .map(|(a, b)| match b {
+            Some(b) => format!("{a:.3}–{b:.3} s"),
+            None => format!("{a:.3} s–end"),
+        })
+        .collect();
+    if intervals.len() > 8 {
+        parts.push(format!("{} more", intervals.len() - 8));
+    }
+    if parts.is_empty() { String::new() } else { format!(" ({} after the first IMU sample)", parts.join(", ")) }
 }

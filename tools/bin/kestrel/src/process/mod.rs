@@ -4,13 +4,19 @@
 //! distance from the start.
 //!
 //! Input is a kestrel recording (`kestrel process FILE.mcap`: IMU samples and scans, see
-//! `process_recording`, which also writes `cloud.ply` and `summary.txt`) or an IMU CSV
-//! (`--imu-csv`: IMU-only dead reckoning, e.g. a foot-mounted IMU). Both hand their samples
-//! to [`estimate::estimate`], which drives the method's input stage for any source.
+//! [`recording`], which also writes `cloud.ply` and `summary.txt`), a ROS bag
+//! (`kestrel process BAG`: a ROS 1 `.bag`, a rosbag2 MCAP or its directory, see [`bag`],
+//! read by `kestrel-bags`, then as a recording) or an IMU CSV (`--imu-csv`: IMU-only dead
+//! reckoning, e.g. a foot-mounted IMU). All hand their samples to [`estimate::estimate`],
+//! which drives the method's input stage for any source.
+//!
+//! Without `--standstill` the LiDAR decides when the input has scans, else the IMU; the
+//! summary says which.
 //!
 //! Estimator settings come from the `[estimator]` section of `--config` (the same table the
 //! daemon reads), then the flags below override single keys.
 
+pub mod bag;
 mod csv;
 pub mod estimate;
 pub mod recording;
@@ -23,7 +29,7 @@ use kestrel_method::filter::GainScaling;
 use kestrel_method::standstill::StandstillMode;
 use kestrel_method::{Calibration, EstimatorConfig};
 
-use crate::imu_files::{AccelUnit, GyroUnit};
+use crate::bag_cli::BagArgs;
 
 /// Which detector decides standstills.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -39,8 +45,10 @@ pub enum Standstill {
 /// Run the estimator offline and write the trajectories.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// A kestrel MCAP recording (its lossless IMU and scan channels).
-    #[arg(value_name = "FILE.mcap", required_unless_present = "imu_csv")]
+    /// A kestrel MCAP recording (its lossless IMU and scan channels), or a ROS bag: a ROS 1
+    /// `.bag`, a rosbag2 MCAP file or a rosbag2 directory (`sensor_msgs/Imu`, `LaserScan`
+    /// or `MultiEchoLaserScan`).
+    #[arg(value_name = "FILE|DIR", required_unless_present = "imu_csv")]
     recording: Option<PathBuf>,
     /// IMU CSV `t_s,gx,gy,gz,ax,ay,az` (rad/s, m/s²; degrees and g when the header says so
     /// or the unit flags do), instead of a recording.
@@ -49,21 +57,18 @@ pub struct Args {
     /// Use the complete part of a recording that is cut short (recorder killed).
     #[arg(long)]
     allow_truncated: bool,
-    /// Standstill detector.
+    /// Standstill detector (default: lidar when the input has scans, else imu).
     #[arg(long, value_enum)]
-    standstill: Standstill,
+    standstill: Option<Standstill>,
     /// Output directory (created if missing).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
     /// Calibration TOML from `kestrel calibrate` (else none is applied).
     #[arg(long, value_name = "FILE")]
     calibration: Option<PathBuf>,
-    /// Unit of the gyro columns.
-    #[arg(long = "gyro-unit", value_enum, default_value = "auto")]
-    gyro_unit: GyroUnit,
-    /// Unit of the accelerometer columns.
-    #[arg(long = "accel-unit", value_enum, default_value = "auto")]
-    accel_unit: AccelUnit,
+    /// How to read a ROS bag (and the units of a CSV).
+    #[command(flatten)]
+    bag: BagArgs,
     /// Valenti accelerometer gain, per sample at the reference rate (100 Hz).
     #[arg(long = "gain-acc", value_name = "GAIN")]
     gain_acc: Option<f64>,
@@ -126,11 +131,6 @@ fn estimator_config(path: Option<&Path>) -> Result<EstimatorConfig> {
 
 impl Args {
     fn apply(&self, c: &mut EstimatorConfig) {
-        c.standstill.mode = match self.standstill {
-            Standstill::Imu => StandstillMode::Imu,
-            Standstill::Lidar => StandstillMode::Lidar,
-            Standstill::Both => StandstillMode::Both,
-        };
         let set = |slot: &mut f64, v: Option<f64>| {
             if let Some(v) = v {
                 *slot = v;
@@ -164,6 +164,38 @@ impl Args {
     }
 }
 
+impl Standstill {
+    fn mode(self) -> StandstillMode {
+        match self {
+            Standstill::Imu => StandstillMode::Imu,
+            Standstill::Lidar => StandstillMode::Lidar,
+            Standstill::Both => StandstillMode::Both,
+        }
+    }
+
+    fn name(self) -> &'static str {
+        match self {
+            Standstill::Imu => "imu",
+            Standstill::Lidar => "lidar",
+            Standstill::Both => "both",
+        }
+    }
+}
+
+/// Sets the standstill detector: the one chosen, else the LiDAR's when the input has
+/// scans, else the IMU's. Returns the summary's line.
+pub fn choose_standstill(chosen: Option<Standstill>, scans: usize, config: &mut EstimatorConfig) -> String {
+    let (s, why) = match chosen {
+        Some(s) => (s, "--standstill"),
+        None if scans > 0 => {
+            (Standstill::Lidar, "the default: the input has scans; --standstill imu|lidar|both chooses")
+        }
+        None => (Standstill::Imu, "the default: the input has no scans; --standstill chooses"),
+    };
+    config.standstill.mode = s.mode();
+    format!("standstill: {} ({why})", s.name())
+}
+
 /// Runs `kestrel process`.
 pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
     let mut estimator_config = estimator_config(config)?;
@@ -177,9 +209,8 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
         None => Calibration::identity(),
     };
     match (&args.recording, &args.imu_csv) {
-        (Some(recording), _) => {
-            recording::run(recording, &args.out, args.allow_truncated, estimator_config, &calibration)
-        }
+        (Some(input), _) if bag::is_bag(input) => bag::run(&args, input, estimator_config, &calibration),
+        (Some(recording), _) => recording::run(&args, recording, estimator_config, &calibration),
         (None, Some(csv)) => csv::run(&args, csv, estimator_config, &calibration),
         (None, None) => bail!("give a recording FILE.mcap or --imu-csv FILE"),
     }
@@ -224,11 +255,19 @@ mod tests {
             recording: None,
             imu_csv: Some(shared("xio_gait_short/short_walk.csv")),
             allow_truncated: false,
-            standstill: Standstill::Imu,
+            standstill: Some(Standstill::Imu),
             out: out.clone(),
             calibration: None,
-            gyro_unit: GyroUnit::Auto,
-            accel_unit: AccelUnit::Auto,
+            bag: BagArgs {
+                imu_topic: None,
+                scan_topic: None,
+                urdf: None,
+                imu_frame: None,
+                scan_frame: None,
+                lidar_time_offset: None,
+                gyro_unit: crate::imu_files::GyroUnit::Auto,
+                accel_unit: crate::imu_files::AccelUnit::Auto,
+            },
             gain_acc: None,
             per_sample_gain: false,
             adaptive_gain: None,

@@ -10,8 +10,9 @@ use kestrel_method::{Calibration, EstimatorConfig};
 use kestrel_recording::Sample;
 use kestrel_types::{ImuSample, LidarScan, MotionEventKind, WorldPoint};
 
+use super::Args;
 use super::estimate::{self, Outcome};
-use crate::recording_cli;
+use crate::{bag_cli, recording_cli};
 
 /// Binary little-endian PLY: float32 `x y z intensity` and uint32 `scan` (the `seq` of the
 /// scan the point came from, so one revolution can be picked out).
@@ -59,18 +60,33 @@ fn read(path: &Path, allow_truncated: bool) -> Result<(Vec<ImuSample>, Vec<Box<L
 }
 
 /// Runs the estimator over `recording` and writes everything into `out`.
-pub fn run(
-    recording: &Path,
+pub fn run(args: &Args, recording: &Path, mut config: EstimatorConfig, calibration: &Calibration) -> Result<()> {
+    let (imu, scans, other) = read(recording, args.allow_truncated)?;
+    if imu.is_empty() {
+        anyhow::bail!("{} has no IMU samples on its lossless channel /kestrel/imu/raw", recording.display());
+    }
+    let mut header = vec![format!("recording: {}", recording.display())];
+    // An imported bag carries its LiDAR mounting, so that it processes as the bag does.
+    let imported = recording_cli::open(recording)?.metadata(bag_cli::IMPORT_METADATA)?;
+    if let Some(line) = imported.map(|m| bag_cli::apply_imported_mounting(&m, &mut config)).transpose()?.flatten() {
+        header.push(line);
+    }
+    header.push(super::choose_standstill(args.standstill, scans.len(), &mut config));
+    process(&header.join("\n"), imu, scans, other, &args.out, config, calibration)
+}
+
+/// The estimator over samples and scans from any file, with everything written into `out`
+/// and `header` (what was read, which mounting and detector) at the top of the summary.
+pub fn process(
+    header: &str,
+    imu: Vec<ImuSample>,
+    scans: Vec<Box<LidarScan>>,
+    other: u64,
     out: &Path,
-    allow_truncated: bool,
     config: EstimatorConfig,
     calibration: &Calibration,
 ) -> Result<()> {
-    let (imu, scans, other) = read(recording, allow_truncated)?;
     let (n_imu, n_scans) = (imu.len(), scans.len());
-    if n_imu == 0 {
-        anyhow::bail!("{} has no IMU samples on its lossless channel /kestrel/imu/raw", recording.display());
-    }
     let spinner = recording_cli::progress(None, "estimating");
     let started = std::time::Instant::now();
     let outcome: Outcome = estimate::estimate(config, calibration, imu, scans)?;
@@ -90,7 +106,7 @@ pub fn run(
         _ => 0.0,
     };
     let mut summary = String::new();
-    let _ = writeln!(summary, "recording: {}", recording.display());
+    let _ = writeln!(summary, "{header}");
     let _ = writeln!(summary, "input: {n_imu} IMU samples, {n_scans} scans, {other} other samples; {span_s:.3} s");
     let _ = writeln!(
         summary,
@@ -106,7 +122,9 @@ pub fn run(
             outcome.rejected.1.as_deref().unwrap_or("")
         );
     }
-    let _ = writeln!(summary, "standstills: {stops}");
+    let t0 = outcome.raw.first().map_or(0, |p| p.stamp_ns);
+    let intervals = estimate::standstills_line(&estimate::standstills(&outcome.events, t0));
+    let _ = writeln!(summary, "standstills: {stops}{intervals}");
     let _ = writeln!(
         summary,
         "corrected: {} poses, path length {path:.3} m, end {end:.3} m from start",
