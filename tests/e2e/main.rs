@@ -2,6 +2,7 @@
 //! shared memory. Each area is a module; each test uses its own service prefix.
 
 mod bad_input;
+mod bags;
 mod bus;
 mod drivers;
 mod mapper;

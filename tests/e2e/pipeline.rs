@@ -14,7 +14,7 @@ const DAEMONS: [&str; 5] = ["imu", "lidar", "estimator", "mapper", "recorder"];
 
 /// The shipped config/ files with the prefix, the recorder's directory and the mapper's
 /// exit file moved into `dir`.
-fn pipeline_configs(dir: &Path, prefix: &str) -> PathBuf {
+pub(crate) fn pipeline_configs(dir: &Path, prefix: &str) -> PathBuf {
     for name in DAEMONS.iter().map(|d| format!("{d}.toml")).chain(["kestrel.toml".to_string()]) {
         let text = std::fs::read_to_string(repo_root().join("config").join(&name)).expect("shipped config");
         let mut text = text.replace("prefix = \"kestrel\"", &format!("prefix = \"{prefix}\""));
@@ -30,13 +30,13 @@ fn pipeline_configs(dir: &Path, prefix: &str) -> PathBuf {
     dir.join("kestrel.toml")
 }
 
-fn kestrel(config: &Path) -> Command {
+pub(crate) fn kestrel(config: &Path) -> Command {
     let mut c = Command::new(bin("kestrel"));
     c.arg("--config").arg(config);
     c
 }
 
-fn recordings(dir: &Path) -> Vec<PathBuf> {
+pub(crate) fn recordings(dir: &Path) -> Vec<PathBuf> {
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir.join("recordings"))
         .map(|d| {
             d.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|x| x == "mcap")).collect()
@@ -47,13 +47,13 @@ fn recordings(dir: &Path) -> Vec<PathBuf> {
 }
 
 /// `kestrel info --json` of a recording: channel topic -> (messages, seq gaps missed).
-fn info(file: &Path) -> Value {
+pub(crate) fn info(file: &Path) -> Value {
     let (status, out, err) = run(Command::new(bin("kestrel")).arg("info").arg("--json").arg(file));
     assert!(status.success(), "kestrel info: {err}");
     serde_json::from_str(&out).unwrap_or_else(|e| panic!("info JSON: {e}\n{out}"))
 }
 
-fn channel<'a>(info: &'a Value, topic: &str) -> &'a Value {
+pub(crate) fn channel<'a>(info: &'a Value, topic: &str) -> &'a Value {
     info["channels"]
         .as_array()
         .and_then(|cs| cs.iter().find(|c| c["topic"] == topic))
@@ -70,7 +70,7 @@ fn vertex_count(ply: &Path) -> usize {
 }
 
 /// Changes `[run]` settings of the run file `config`: each (from, to) line replaced.
-fn edit_run_file(config: &Path, edits: &[(&str, &str)]) {
+pub(crate) fn edit_run_file(config: &Path, edits: &[(&str, &str)]) {
     let mut text = std::fs::read_to_string(config).expect("run file");
     for (from, to) in edits {
         assert!(text.contains(from), "`{from}` not in the run file");
@@ -88,7 +88,7 @@ fn daemon_pid(dir: &Path, daemon: &str) -> Option<i32> {
 }
 
 /// `kestrel run` on the run file `config`, once it says all its daemons were started.
-fn ready_pipeline(config: &Path) -> Proc {
+pub(crate) fn ready_pipeline(config: &Path) -> Proc {
     let supervisor = Proc::spawn("kestrel run", kestrel(config).arg("run"));
     let ready = wait_for(Duration::from_secs(30), || supervisor.stderr().contains("daemons ready").then_some(()));
     assert!(ready.is_some(), "kestrel run not ready:\n{}", supervisor.stderr());
@@ -102,7 +102,7 @@ fn assert_pose_flows(config: &Path, supervisor: &Proc) {
 }
 
 /// Ctrl-C, and the supervisor stops everything and exits 0.
-fn stop_cleanly(mut supervisor: Proc) {
+pub(crate) fn stop_cleanly(mut supervisor: Proc) {
     supervisor.signal(libc::SIGINT);
     assert!(supervisor.wait_timeout(Duration::from_secs(30)).is_some_and(|s| s.success()), "{}", supervisor.stderr());
 }

@@ -1,6 +1,6 @@
 //! The crate graph runs one way, checked over `cargo metadata`:
 //! - the pure libraries (payload types, configuration, the method, the drivers' parsers, the
-//!   simulator, the recording format, clouds, the evaluation) never reach the transport
+//!   simulator, the recording format, clouds, the evaluation, the ROS bag reader) never reach the transport
 //!   (iceoryx2 in full), signal handling or argument parsing: they run offline, in tests and
 //!   in other people's programs without shared memory;
 //! - nothing under `daemons/` depends on a crate under `tools/`, in any kind of dependency:
@@ -15,7 +15,7 @@ use std::sync::OnceLock;
 use serde_json::Value;
 
 /// Crates that must stay free of the transport and of process plumbing.
-const PURE: [&str; 8] = [
+const PURE: [&str; 9] = [
     "kestrel-types",
     "kestrel-config",
     "kestrel-method",
@@ -24,6 +24,7 @@ const PURE: [&str; 8] = [
     "kestrel-recording",
     "kestrel-cloud",
     "kestrel-eval",
+    "kestrel-bags",
 ];
 
 /// What a pure library must not reach: iceoryx2 itself (its `-bb-` trait and derive crates

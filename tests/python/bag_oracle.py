@@ -1,0 +1,103 @@
+#!/usr/bin/env python3
+"""The independent reader of ROS bags (PyPI `rosbags`) for the Rust end-to-end tests.
+
+  bag_oracle.py read BAG
+      Reads BAG (ROS 1 .bag, rosbag2 directory or MCAP file) with rosbags' AnyReader and
+      prints one JSON object: per topic of sensor_msgs/Imu the count and the first and last
+      message (header stamp in ns, angular velocity, linear acceleration); per scan topic
+      the count and scan 100 (stamp, angle_min, angle_increment, first-echo ranges). Floats
+      are strings of their exact repr().
+  bag_oracle.py skew SRC.bag DST.bag
+      Writes a ROS 1 bag with SRC's messages as a badly configured driver would give them:
+      gyro in deg/s, accelerations in g, the scans' header stamps 0.5 s behind their
+      receive times (another clock), and IMU message 10's angular_velocity.x NaN.
+"""
+
+import copy
+import json
+import math
+import sys
+from pathlib import Path
+
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag1 import Reader as Reader1
+from rosbags.rosbag1 import Writer as Writer1
+from rosbags.typesys import Stores, get_typestore
+
+G = 9.80665
+
+
+def stamp(header):
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+
+
+def exact(x):
+    # As text: JSON readers may round a number's last digit, repr() gives the exact double.
+    return None if x is None else repr(float(x))
+
+
+def vec(v):
+    return [exact(v.x), exact(v.y), exact(v.z)]
+
+
+def first_echo(beam):
+    # LaserScan: a float; MultiEchoLaserScan: a LaserEcho whose first echo counts.
+    if hasattr(beam, "echoes"):
+        return float(beam.echoes[0]) if len(beam.echoes) else None
+    return float(beam)
+
+
+def read(path):
+    out = {}
+    with AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+        for conn in reader.connections:
+            msgs = [reader.deserialize(raw, conn.msgtype) for _, _, raw in reader.messages(connections=[conn])]
+            if conn.msgtype.endswith("/Imu"):
+                out[conn.topic] = {
+                    "count": len(msgs),
+                    "first": [stamp(msgs[0].header), vec(msgs[0].angular_velocity), vec(msgs[0].linear_acceleration)],
+                    "last": [stamp(msgs[-1].header), vec(msgs[-1].angular_velocity), vec(msgs[-1].linear_acceleration)],
+                }
+            elif conn.msgtype.endswith("LaserScan"):
+                m = msgs[100]
+                out[conn.topic] = {
+                    "count": len(msgs),
+                    "scan100": {
+                        "stamp": stamp(m.header),
+                        "angle_min": exact(m.angle_min),
+                        "angle_increment": exact(m.angle_increment),
+                        "ranges": [exact(first_echo(b)) for b in m.ranges],
+                    },
+                }
+    print(json.dumps(out))
+
+
+def skew(src, dst):
+    store = get_typestore(Stores.ROS1_NOETIC)
+    with Reader1(Path(src)) as reader, Writer1(Path(dst)) as writer:
+        conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=store) for c in reader.connections}
+        index = 0
+        for conn, t, raw in reader.messages():
+            m = store.deserialize_ros1(raw, conn.msgtype)
+            if conn.msgtype.endswith("/Imu"):
+                m = copy.deepcopy(m)
+                for v in (m.angular_velocity,):
+                    v.x, v.y, v.z = (math.degrees(x) for x in (v.x, v.y, v.z))
+                a = m.linear_acceleration
+                a.x, a.y, a.z = (x / G for x in (a.x, a.y, a.z))
+                if index == 10:
+                    m.angular_velocity.x = math.nan
+                index += 1
+            else:
+                s = stamp(m.header) - 500_000_000
+                m.header.stamp.sec, m.header.stamp.nanosec = divmod(s, 1_000_000_000)
+            writer.write(conns[conn.id], t, store.serialize_ros1(m, conn.msgtype))
+
+
+if __name__ == "__main__":
+    if sys.argv[1] == "read":
+        read(sys.argv[2])
+    elif sys.argv[1] == "skew":
+        skew(sys.argv[2], sys.argv[3])
+    else:
+        sys.exit(f"unknown command {sys.argv[1]}")
