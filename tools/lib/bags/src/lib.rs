@@ -56,7 +56,7 @@ impl std::fmt::Display for Format {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {
             Self::Ros1 => "ROS 1 bag",
-            Self::Rosbag2Mcap => "rosbag2 (MCAP)",
+            Self::Rosbag2Mcap => "rosbag2 MCAP",
         })
     }
 }
