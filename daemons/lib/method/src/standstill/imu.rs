@@ -129,6 +129,8 @@ pub struct ImuStandstill {
     still: bool,
     variance_still: bool,
     shoe_still: bool,
+    /// A standstill has ended.
+    moved: bool,
     shoe: Box<Shoe>,
 }
 
@@ -148,6 +150,7 @@ impl ImuStandstill {
             still: false,
             variance_still: false,
             shoe_still: false,
+            moved: false,
             gravity_m_s2,
             shoe: Box::new(Shoe::new(config.shoe.clone(), limits, noise_density)),
             config,
@@ -179,26 +182,32 @@ impl ImuStandstill {
                 let (was_v, was_s) = (self.variance_still, self.shoe_still);
                 let v = self.push_variance(t_ns, accel_m_s2, gyro_rad_s);
                 let s = self.push_shoe(t_ns, accel_m_s2, gyro_rad_s);
-                let still = v.still || s.still;
+                // The variance test's limits are a foot's stance: they count in a gait, and for
+                // the still start (before any motion nothing tells a foot from a body, and the
+                // long window dates the start's end, which the whole walk's biases rest on).
+                let variance_counts = self.shoe.in_gait() || !self.moved;
+                let still = (v.still && variance_counts) || s.still;
                 let since_ns = if still && !self.still {
-                    // The test that turned still.
-                    if v.still && !was_v { v.since_ns } else { s.since_ns }
+                    // The test that turned still dates the stop.
+                    if v.still && !was_v {
+                        v.since_ns
+                    } else if s.still && !was_s {
+                        s.since_ns
+                    } else {
+                        t_ns
+                    }
                 } else if !still && self.still {
-                    // The later of the two starts.
-                    let mut at = t_ns;
-                    if was_v {
-                        at = v.since_ns;
-                    }
-                    if was_s {
-                        at = if was_v { at.max(s.since_ns) } else { s.since_ns };
-                    }
-                    at
+                    // The later start of the tests that were still until now.
+                    let v_start = (was_v && !v.still).then_some(v.since_ns);
+                    let s_start = (was_s && !s.still).then_some(s.since_ns);
+                    v_start.into_iter().chain(s_start).max().unwrap_or(t_ns)
                 } else {
                     t_ns
                 };
                 ImuVerdict { still, since_ns }
             }
         };
+        self.moved |= self.still && !v.still;
         self.still = v.still;
         v
     }

@@ -25,7 +25,11 @@
 //! varies slowly with the gait. So a sample is still while
 //! - `T < max(floor, relative · m)`, with `m` the lowest `T` of the last `history_s` (about
 //!   two strides): at rest the noise floor decides (`floor` in units of the noise, a χ²-like
-//!   margin), in a gait the stance level of the last strides does; and
+//!   margin), in a gait the stance level of the last strides does. A gait is a swing (a
+//!   window turning at `swing_rad_s` or more) in the last `history_s`, not counting the time
+//!   within the limits (a walker who stops is still on foot); without one only the floor
+//!   counts, so a body-mounted IMU walking smoothly (a backpack, a vehicle) is not
+//!   taken as standing at its quietest moments; and
 //! - the window's RMS rate stays below `gyro_rms_rad_s`, the RMS deviation of the specific
 //!   force from gravity below `accel_dev_m_s2`, and `| |ā| − g |` below the gravity tolerance:
 //!   absolute limits no stance exceeds, so a slow phase of continuous motion is not a stance.
@@ -65,6 +69,10 @@ pub struct ShoeConfig {
     pub relative: f64,
     /// The history the stance level is taken from, s.
     pub history_s: f64,
+    /// The stance level counts only while a swing was seen in the history: a window's RMS
+    /// rate of at least this, rad/s (a foot swings at 3–10 rad/s every stride; a body, a
+    /// vehicle at walking pace, does not).
+    pub swing_rad_s: f64,
     /// Still only while the RMS deviation of the specific force from gravity stays below
     /// this, m/s².
     pub accel_dev_m_s2: f64,
@@ -84,6 +92,7 @@ impl Default for ShoeConfig {
             floor: 20.0,
             relative: 4.0,
             history_s: 2.0,
+            swing_rad_s: 2.0,
             accel_dev_m_s2: 2.0,
             noise_window_s: 0.3,
             accel_noise_m_s2: None,
@@ -99,6 +108,7 @@ impl Validate for ShoeConfig {
             ("window_s", self.window_s),
             ("floor", self.floor),
             ("history_s", self.history_s),
+            ("swing_rad_s", self.swing_rad_s),
             ("accel_dev_m_s2", self.accel_dev_m_s2),
             ("noise_window_s", self.noise_window_s),
         ] {
@@ -200,6 +210,8 @@ pub struct Shoe {
     current_min: f64,
     block_start_ns: u64,
     last_t_ns: u64,
+    /// When a window last turned at least `swing_rad_s`, ns.
+    last_swing_ns: Option<u64>,
 }
 
 impl Shoe {
@@ -222,7 +234,15 @@ impl Shoe {
             current_min: f64::INFINITY,
             block_start_ns: 0,
             last_t_ns: 0,
+            last_swing_ns: None,
         }
+    }
+
+    /// A swing was seen in the last `history_s` of motion: the device is on a foot (or moves
+    /// like one), and its stances are judged by their level in the last strides.
+    pub fn in_gait(&self) -> bool {
+        let history_ns = (self.config.history_s * 1e9) as u64;
+        self.last_swing_ns.is_some_and(|t| self.last_t_ns.saturating_sub(t) <= history_ns)
     }
 
     /// The noise given by the configuration, else by the calibration's densities at this
@@ -352,6 +372,11 @@ impl Shoe {
         let full = self.window > 0 && self.len == self.window;
         let (gyro_rms, accel_dev, mean_a) = self.window_stats();
         let in_limits = self.within_limits(gyro_rms, accel_dev, &mean_a);
+        // A gait lasts while the foot stands (within the limits) and for `history_s` of
+        // motion without a swing.
+        if gyro_rms >= self.config.swing_rad_s || (in_limits && self.in_gait()) {
+            self.last_swing_ns = Some(t_ns);
+        }
         let mut window_start_ns = self.entry(0).t_ns;
         if self.noise.is_none() && self.window > 0 {
             self.measure(t_ns, accel_m_s2, gyro_rad_s, in_limits);
@@ -365,7 +390,8 @@ impl Shoe {
         };
         let stat = self.statistic(&noise, &mean_a);
         let level = self.history_min(t_ns, stat);
-        let threshold = self.config.floor.max(self.config.relative * level);
+        let threshold =
+            if self.in_gait() { self.config.floor.max(self.config.relative * level) } else { self.config.floor };
         ShoeVerdict { still: in_limits && stat < threshold, window_start_ns, previous_ns }
     }
 }
@@ -436,6 +462,21 @@ mod tests {
             was_still = v.still;
         }
         assert!(stances >= 18, "a stance in nearly every stride: {stances}");
+    }
+
+    #[test]
+    fn without_a_swing_the_quietest_moments_of_a_smooth_motion_are_not_stances() {
+        // A body-mounted IMU walking: rates between 0.1 and 0.5 rad/s, far above the
+        // noise, within the limits, never a foot's swing.
+        let config =
+            ShoeConfig { gyro_noise_rad_s: Some(0.005), accel_noise_m_s2: Some(0.03), ..ShoeConfig::default() };
+        let mut d = Shoe::new(config, limits(), None);
+        for k in 0..2000u64 {
+            let rate = 0.3 + 0.2 * (k as f64 * 0.03).sin();
+            let v = d.push(k * 5_000_000, &Vector3::new(0.0, 0.0, 9.81), &Vector3::new(0.0, rate, 0.0));
+            assert!(!v.still, "sample {k}");
+        }
+        assert!(!d.in_gait());
     }
 
     #[test]
