@@ -286,6 +286,7 @@ pub fn calibrate(
         accel: accel_cal,
         gyro: gyro.calibration,
         fit: Some(FitSummary { static_intervals: static_count, accel_norm_after }),
+        noise: None,
     };
     if let Some(key) = calibration.invalid_key() {
         return Err(CalibrationError::Diverged { key });

@@ -39,6 +39,7 @@ pub use input::{DEFAULT_SCAN_QUEUE, Input, replay};
 use crate::calibration::{Calibration, CalibrationModel};
 use crate::filter::ValentiFilter;
 use crate::integrator::{Integrator, TrajectorySample};
+use crate::noise::NoiseModel;
 use crate::standstill::{StandstillDetector, StandstillMode, Transition, timing};
 use scans::ScanBuffer;
 
@@ -171,6 +172,7 @@ pub struct EstimatorStats {
 pub struct Estimator {
     config: EstimatorConfig,
     calibration: CalibrationModel,
+    noise: Option<NoiseModel>,
     body_from_lidar: Isometry3<f64>,
     filter: ValentiFilter,
     detector: StandstillDetector,
@@ -215,6 +217,7 @@ impl Estimator {
         })?;
         Ok(Self {
             calibration: calibration.model(),
+            noise: calibration.noise.clone(),
             body_from_lidar,
             filter: ValentiFilter::new(config.filter.clone()),
             detector: StandstillDetector::new(&config.standstill, config.gravity_m_s2),
@@ -237,6 +240,14 @@ impl Estimator {
     /// The configuration in use.
     pub fn config(&self) -> &EstimatorConfig {
         &self.config
+    }
+
+    /// The IMU's noise model from the calibration (`[noise]`, from `kestrel calibrate
+    /// --noise`), if it has one: the white-noise densities, bias instabilities and random
+    /// walks an uncertainty of the pose is to be propagated from. The estimator reports no
+    /// uncertainty yet; this is where that computation (and the autopilot link) takes them.
+    pub fn noise_model(&self) -> Option<&NoiseModel> {
+        self.noise.as_ref()
     }
 
     /// The latest live pose.

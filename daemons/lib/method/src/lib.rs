@@ -3,6 +3,8 @@
 //!
 //! - [`calibration`]: Tedaldi et al. 2014 / imu_tk IMU calibration, and the [`Calibration`]
 //!   that turns raw IMU readings into calibrated ones (TOML in, TOML out as strings).
+//! - [`noise`]: the IMU's noise model from a static recording (overlapping Allan deviation,
+//!   white noise, bias instability, random walk), the calibration's `[noise]` section.
 //! - [`filter`]: the Valenti et al. 2015 complementary orientation filter, numerically the
 //!   ROS `imu_complementary_filter`.
 //! - [`standstill`]: when the device is at rest, from LiDAR scans (eq. 8–9), from the IMU, or
@@ -32,6 +34,7 @@ pub mod calibration;
 pub mod estimator;
 pub mod filter;
 pub mod integrator;
+pub mod noise;
 pub mod projection;
 pub mod standstill;
 

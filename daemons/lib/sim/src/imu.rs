@@ -284,7 +284,7 @@ impl ImuDevice {
             bias: [(); 3].map(|_| draw(spread.gyro_bias_rad_s)),
         };
         // Scales near 1 and misalignments of a few hundredths keep T K well conditioned.
-        Self::from_calibration(Calibration { accel, gyro, fit: None }).unwrap_or_else(|_| Self::ideal())
+        Self::from_calibration(Calibration { accel, gyro, fit: None, noise: None }).unwrap_or_else(|_| Self::ideal())
     }
 
     /// A device without systematic errors.

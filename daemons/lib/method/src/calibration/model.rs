@@ -4,6 +4,8 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
+use crate::noise::NoiseModel;
+
 /// Accelerometer calibration. The orthogonalised accelerometer frame is the body frame, so
 /// `T_a = [[1, −yz, zy], [0, 1, −zx], [0, 0, 1]]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -51,6 +53,9 @@ pub struct Calibration {
     /// Fit figures; absent in hand-written files.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fit: Option<FitSummary>,
+    /// The noise model from a static recording (`kestrel calibrate --noise`), if measured.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise: Option<NoiseModel>,
 }
 
 /// A calibration TOML that could not be read.
@@ -82,6 +87,7 @@ impl Calibration {
             accel: AccelCalibration { misalignment: [0.0; 3], scale: [1.0; 3], bias: [0.0; 3] },
             gyro: GyroCalibration { misalignment: [0.0; 6], scale: [1.0; 3], bias: [0.0; 3] },
             fit: None,
+            noise: None,
         }
     }
 
@@ -109,6 +115,9 @@ impl Calibration {
     pub fn from_toml(text: &str) -> Result<Self, CalibrationParseError> {
         let c: Calibration = toml::from_str(text)?;
         match c.invalid_key() {
+            Some(key) if key.starts_with("noise.") => {
+                Err(CalibrationParseError::Invalid { key, reason: "must be finite and positive" })
+            }
             Some(key) => Err(CalibrationParseError::Invalid { key, reason: "must be finite (and scales non-zero)" }),
             None => Ok(c),
         }
@@ -126,10 +135,13 @@ impl Calibration {
             ("gyro.scale", finite(&self.gyro.scale) && self.gyro.scale.iter().all(|s| *s != 0.0)),
             ("gyro.bias", finite(&self.gyro.bias)),
         ];
-        checks.into_iter().find_map(|(key, ok)| (!ok).then_some(key))
+        checks
+            .into_iter()
+            .find_map(|(key, ok)| (!ok).then_some(key))
+            .or_else(|| self.noise.as_ref().and_then(NoiseModel::invalid_key))
     }
 
-    /// The calibration file format: `[accel]`, `[gyro]`, and `[fit]` when known.
+    /// The calibration file format: `[accel]`, `[gyro]`, and `[fit]` and `[noise]` when known.
     pub fn to_toml(&self) -> String {
         fn arr(v: &[f64]) -> String {
             let items: Vec<String> = v.iter().map(|x| format!("{x:?}")).collect();
@@ -151,6 +163,9 @@ impl Calibration {
                 "accel_norm_after = {}   # |a| over the static samples used, calibrated, m/s²\n",
                 arr(&fit.accel_norm_after)
             ));
+        }
+        if let Some(noise) = &self.noise {
+            s.push_str(&noise.to_toml());
         }
         s
     }
@@ -206,6 +221,7 @@ mod tests {
                 bias: [0.01, 0.02, -0.03],
             },
             fit: Some(FitSummary { static_intervals: 38, accel_norm_after: [9.808, 0.017] }),
+            noise: None,
         }
     }
 
@@ -216,6 +232,32 @@ mod tests {
         assert!(text.contains("[accel]\nmisalignment = [0.01, -0.02, 1e-20]"), "{text}");
         assert!(text.contains("static_intervals = 38"));
         assert_eq!(Calibration::from_toml(&text).expect("parses"), c);
+    }
+
+    #[test]
+    fn noise_is_optional_round_trips_and_keeps_unknown_keys_out() {
+        // A file without [noise] (every calibration before it existed) still parses.
+        let before = sample().to_toml();
+        assert!(!before.contains("[noise]"));
+        assert_eq!(Calibration::from_toml(&before).expect("parses").noise, None);
+        let c = Calibration {
+            noise: Some(NoiseModel {
+                gyro_white_rad_s_sqrt_hz: Some([1.5e-4, 1.6e-4, 1.4e-4]),
+                accel_bias_instability_m_s2: Some([3e-4, 2e-4, 5e-4]),
+                ..NoiseModel::default()
+            }),
+            ..sample()
+        };
+        let text = c.to_toml();
+        assert!(text.contains("[noise]\ngyro_white_rad_s_sqrt_hz = [0.00015, 0.00016, 0.00014]"), "{text}");
+        assert!(!text.contains("gyro_random_walk"), "a value not reached is left out: {text}");
+        assert_eq!(Calibration::from_toml(&text).expect("parses"), c);
+        let typo = text.replace("gyro_white_rad_s_sqrt_hz", "gyro_white_rad_s");
+        let err = Calibration::from_toml(&typo).expect_err("unknown key").to_string();
+        assert!(err.contains("gyro_white_rad_s"), "{err}");
+        let negative = text.replace("[0.00015, ", "[-0.00015, ");
+        let err = Calibration::from_toml(&negative).expect_err("negative").to_string();
+        assert!(err.contains("noise.gyro_white_rad_s_sqrt_hz"), "{err}");
     }
 
     #[test]

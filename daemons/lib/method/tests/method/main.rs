@@ -5,6 +5,7 @@ mod data;
 
 mod calibration_synthetic;
 mod estimator_pipeline;
+mod noise_synthetic;
 mod scan_standstill;
 mod valenti_ros;
 mod xio_drift;
