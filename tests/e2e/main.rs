@@ -5,6 +5,7 @@ mod bad_input;
 mod bus;
 mod drivers;
 mod mapper;
+mod noise;
 mod pipeline;
 mod python;
 mod recording;

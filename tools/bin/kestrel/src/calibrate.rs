@@ -4,16 +4,24 @@
 //!
 //! Input: the IMU channel of a kestrel recording (`--recording FILE.mcap`), a kestrel IMU
 //! CSV (`--csv`) or imu_tk's two ASCII files (`--imu-tk ACC GYRO`, raw counts).
+//!
+//! With `--noise` it measures the IMU's noise model from a static recording instead
+//! ([`noise`]): the `[noise]` section of the same file, and the Allan deviation figure.
+
+mod allan_plot;
+mod noise;
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
+use kestrel_method::Calibration;
 use kestrel_method::calibration::{CalibrationInput, CalibrationReport, CalibrationSettings, calibrate};
 use nalgebra::Vector3;
 
-use crate::imu_files;
+use crate::imu_files::{self, AccelUnit, GyroUnit};
 
-/// Calibrate an IMU (accelerometer and gyro misalignment, scale, bias).
+/// Calibrate an IMU (accelerometer and gyro misalignment, scale, bias), or with --noise
+/// measure its noise model (Allan deviation) from a static recording.
 #[derive(Debug, clap::Args)]
 #[command(group(clap::ArgGroup::new("input").required(true).args(["csv", "imu_tk", "recording"])))]
 pub struct Args {
@@ -41,9 +49,35 @@ pub struct Args {
     /// Also refine the gyro bias (else the mean of the initial still period).
     #[arg(long = "optimise-gyro-bias")]
     optimise_gyro_bias: bool,
-    /// Write the calibration TOML here (else it is printed).
+    /// Write the calibration TOML here (else it is printed). A [noise] section the file
+    /// already has is kept.
     #[arg(long, value_name = "FILE")]
     out: Option<PathBuf>,
+    /// Measure the noise model instead, from a static recording (the IMU lying still,
+    /// minutes to hours; an hour or more shows the bias instability and random walk): the
+    /// overlapping Allan deviation of every axis, and the white noise (τ = 1 s on the −½
+    /// line), bias instability (the minimum / 0.664) and random walk (τ = 3 s on the +½
+    /// line) read off it, as the calibration's [noise] section; a value the curve does not
+    /// reach is left out and the printout says why. With --out, an existing calibration
+    /// keeps its other sections and gets the new [noise] (so calibrate first, then add the
+    /// noise); a missing file is created with an identity [accel] and [gyro]. Without
+    /// --out the [noise] section is printed. Input in rad/s and m/s² (--gyro-unit,
+    /// --accel-unit for a CSV in deg/s or g).
+    #[arg(long, conflicts_with_all = ["imu_tk", "optimise_gyro_bias", "init_static", "gyro_scale_guess"])]
+    noise: bool,
+    /// With --noise: unit of the CSV's gyro columns.
+    #[arg(long = "gyro-unit", value_enum, default_value = "auto", requires = "noise")]
+    gyro_unit: GyroUnit,
+    /// With --noise: unit of the CSV's accelerometer columns.
+    #[arg(long = "accel-unit", value_enum, default_value = "auto", requires = "noise")]
+    accel_unit: AccelUnit,
+    /// With --noise: the log-log Allan deviation figure with the fitted lines (PNG); by
+    /// default `<out stem>-allan.png` beside --out, none without --out.
+    #[arg(long, value_name = "FILE.png", requires = "noise")]
+    plot: Option<PathBuf>,
+    /// With --noise: the curves as CSV, `tau_s` and the deviation of each axis (rad/s, m/s²).
+    #[arg(long, value_name = "FILE.csv", requires = "noise")]
+    curve: Option<PathBuf>,
 }
 
 /// Accelerometer and gyro series as read from the input.
@@ -125,8 +159,20 @@ pub fn figures(report: &CalibrationReport) -> String {
     )
 }
 
+/// The calibration already at `path`, if there is a file: `Ok(None)` when there is none.
+fn existing_calibration(path: &Path) -> Result<Option<Calibration>> {
+    match std::fs::read_to_string(path) {
+        Ok(text) => Calibration::from_toml(&text).map(Some).with_context(|| format!("reading {}", path.display())),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
+    }
+}
+
 /// Runs `kestrel calibrate`.
 pub fn run(args: Args, _config: Option<&Path>) -> Result<()> {
+    if args.noise {
+        return noise::run(&args);
+    }
     let series = read(&args)?;
     let settings = CalibrationSettings {
         gravity_m_s2: args.gravity,
@@ -141,7 +187,14 @@ pub fn run(args: Args, _config: Option<&Path>) -> Result<()> {
         gyro_t_s: &series.gyro_t,
         gyro: &series.gyro,
     };
-    let report = calibrate(input, &settings).context("calibration failed")?;
+    let mut report = calibrate(input, &settings).context("calibration failed")?;
+    // A calibration describes one IMU: its noise model, measured apart, stays with it. A file
+    // that is not a calibration is replaced, as it always was.
+    if let Some(path) = &args.out
+        && let Ok(Some(old)) = existing_calibration(path)
+    {
+        report.calibration.noise = old.noise;
+    }
     let toml = report.calibration.to_toml();
     match &args.out {
         Some(path) => {
@@ -184,6 +237,11 @@ mod tests {
             gyro_scale_guess: 1.0,
             optimise_gyro_bias: false,
             out: Some(dir.join("cal.toml")),
+            noise: false,
+            gyro_unit: GyroUnit::Auto,
+            accel_unit: AccelUnit::Auto,
+            plot: None,
+            curve: None,
         };
         let err = format!("{:#}", run(args, None).expect_err("one orientation"));
         assert!(err.contains("only 1 distinct static orientations"), "{err}");

@@ -83,9 +83,34 @@ pub fn check_whole(rec: &Recording, allow_truncated: bool) -> Result<u64> {
     Ok(n)
 }
 
+/// The IMU samples of a recording's lossless `imu/raw` channel, sorted by stamp, and those
+/// left out because a value is not finite.
+#[derive(Debug)]
+pub struct ImuChannel {
+    /// The samples with finite values, sorted by stamp.
+    pub samples: Vec<kestrel_types::ImuSample>,
+    /// Samples left out for a NaN or infinite value.
+    pub non_finite: u64,
+    /// The `seq` of the first of them.
+    pub first_non_finite_seq: Option<u64>,
+}
+
 /// The IMU samples of a recording's lossless `imu/raw` channel, sorted by stamp, with a
-/// progress bar.
+/// progress bar; samples with a value that is not finite are skipped with a warning.
 pub fn read_imu(path: &Path, allow_truncated: bool) -> Result<Vec<kestrel_types::ImuSample>> {
+    let channel = read_imu_channel(path, allow_truncated)?;
+    if let Some(seq) = channel.first_non_finite_seq {
+        eprintln!(
+            "kestrel: warning: {}: {} IMU samples skipped because a value is not a finite number (first: seq {seq})",
+            path.display(),
+            channel.non_finite
+        );
+    }
+    Ok(channel.samples)
+}
+
+/// [`read_imu`] that leaves what to do about non-finite samples to the caller.
+pub fn read_imu_channel(path: &Path, allow_truncated: bool) -> Result<ImuChannel> {
     let rec = open(path)?;
     let bar = progress(lossless_messages(&rec), "reading");
     let mut imu = Vec::new();
@@ -112,12 +137,6 @@ pub fn read_imu(path: &Path, allow_truncated: bool) -> Result<Vec<kestrel_types:
     if let Some(e) = end {
         stream_ended(e, allow_truncated)?;
     }
-    if let Some(seq) = first_seq {
-        eprintln!(
-            "kestrel: warning: {}: {non_finite} IMU samples skipped because a value is not a finite number (first: seq {seq})",
-            path.display()
-        );
-    }
     imu.sort_by_key(|s| s.stamp_ns);
-    Ok(imu)
+    Ok(ImuChannel { samples: imu, non_finite, first_non_finite_seq: first_seq })
 }

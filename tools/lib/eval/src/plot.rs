@@ -27,7 +27,10 @@ pub struct PlotError {
     pub reason: String,
 }
 
-fn fonts() -> Result<(), String> {
+/// Registers the built-in DejaVu Sans as plotters' `"sans-serif"` (once; later calls return
+/// the first call's result). Every kestrel figure calls it before it draws text, so that no
+/// system font is looked for.
+pub fn register_font() -> Result<(), String> {
     static REGISTERED: OnceLock<Result<(), String>> = OnceLock::new();
     REGISTERED
         .get_or_init(|| {
@@ -54,7 +57,7 @@ pub fn deviation_histogram(
 }
 
 fn draw_histogram(path: &Path, deviations: &[f64], p: &Percentiles, title: &str) -> Result<(), String> {
-    fonts()?;
+    register_font()?;
     let max_m = colormap::scale_max(p.p95);
     let bins = 60;
     let counts = histogram(deviations, max_m, bins);
@@ -169,7 +172,7 @@ fn draw_trajectories(
     raw: Option<&Trajectory>,
     title: &str,
 ) -> Result<(), String> {
-    fonts()?;
+    register_font()?;
     let panels = if raw.is_some() { 2 } else { 1 };
     let root = BitMapBackend::new(path, (700 * panels, 700)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
