@@ -240,3 +240,32 @@ fn noise_model_refuses_a_non_finite_sample_and_names_its_line() {
     assert!(!out.exists(), "nothing written");
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn calibrate_then_noise_then_calibrate_again_keeps_both_in_one_file() {
+    let dir = scratch_dir("noise_merge");
+    let poses = data_dir().join("mpu9150_multipos/imu0.csv");
+    let out = dir.join("imu.toml");
+    let calibrate = |out: &Path| {
+        let (status, _, err) = run(Command::new(bin("kestrel"))
+            .args(["calibrate", "--init-static", "5", "--csv"])
+            .arg(&poses)
+            .arg("--out")
+            .arg(out));
+        assert!(status.success(), "{err}");
+    };
+    calibrate(&out);
+    let first = Calibration::from_toml(&std::fs::read_to_string(&out).expect("toml")).expect("parses");
+    assert_eq!(first.noise, None);
+    let still = dir.join("still.csv");
+    write_csv(&still, &read_rows("fusion/sensor_data_si.csv", 12.5));
+    noise(&["--csv".as_ref(), still.as_os_str(), "--out".as_ref(), out.as_os_str()]);
+    let with_noise = Calibration::from_toml(&std::fs::read_to_string(&out).expect("toml")).expect("parses");
+    assert_eq!((&with_noise.accel, &with_noise.gyro, &with_noise.fit), (&first.accel, &first.gyro, &first.fit));
+    assert!(with_noise.noise.as_ref().is_some_and(|n| n.gyro_white_rad_s_sqrt_hz.is_some()));
+    calibrate(&out);
+    let again = Calibration::from_toml(&std::fs::read_to_string(&out).expect("toml")).expect("parses");
+    assert_eq!(again.noise, with_noise.noise, "the noise model stays with the IMU's calibration");
+    assert_eq!(again.accel, first.accel);
+    let _ = std::fs::remove_dir_all(dir);
+}
