@@ -63,7 +63,8 @@ enum Command {
     Map(map::Args),
     /// Publish a synthetic test signal on a service (IMU at rest, a rotating room scan).
     Pub(publish::Args),
-    /// Calibrate an IMU from a still-then-many-orientations recording (Tedaldi / imu_tk).
+    /// Calibrate an IMU from a still-then-many-orientations recording (Tedaldi / imu_tk), or
+    /// with --noise measure its noise model (Allan deviation) from a static one.
     Calibrate(calibrate::Args),
     /// Decode a raw byte capture of a sensor (YDLIDAR, LD06, WitMotion, MAVLink) to JSON lines.
     Decode(decode::Args),
