@@ -6,6 +6,7 @@ mod bags;
 mod bus;
 mod drivers;
 mod mapper;
+mod noise;
 mod pipeline;
 mod python;
 mod recording;

@@ -6,5 +6,6 @@ mod data;
 mod calibration_synthetic;
 mod estimator_pipeline;
 mod foot_walks;
+mod noise_synthetic;
 mod scan_standstill;
 mod valenti_ros;
