@@ -220,7 +220,11 @@ impl Estimator {
             noise: calibration.noise.clone(),
             body_from_lidar,
             filter: ValentiFilter::new(config.filter.clone()),
-            detector: StandstillDetector::new(&config.standstill, config.gravity_m_s2, None),
+            detector: StandstillDetector::new(
+                &config.standstill,
+                config.gravity_m_s2,
+                calibration.noise.as_ref().and_then(NoiseModel::white_densities),
+            ),
             integrator: Integrator::new(config.integrator.clone(), config.gravity_m_s2),
             scans: ScanBuffer::new(&config.scans, &config.projection),
             last_stamp_ns: None,

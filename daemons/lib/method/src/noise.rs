@@ -133,6 +133,14 @@ pub struct NoiseModel {
 }
 
 impl NoiseModel {
+    /// The accelerometer's and the gyro's white-noise density, each the RMS over its three
+    /// axes (m/s²/√Hz, rad/s/√Hz), when both are known: what the IMU standstill test scales
+    /// its statistic by.
+    pub fn white_densities(&self) -> Option<(f64, f64)> {
+        let rms = |v: &[f64; 3]| (v.iter().map(|x| x * x).sum::<f64>() / 3.0).sqrt();
+        Some((rms(self.accel_white_m_s2_sqrt_hz.as_ref()?), rms(self.gyro_white_rad_s_sqrt_hz.as_ref()?)))
+    }
+
     /// The keys with their values, in the order of the file.
     pub fn entries(&self) -> [(&'static str, Option<[f64; 3]>); 6] {
         [

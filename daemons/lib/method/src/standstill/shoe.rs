@@ -431,6 +431,19 @@ mod tests {
     }
 
     #[test]
+    fn the_calibrations_densities_give_the_noise_at_the_sample_rate() {
+        let mut d = Shoe::new(ShoeConfig::default(), limits(), Some((0.003, 0.0002)));
+        let g = Vector3::new(0.0, 0.0, 9.81);
+        d.push(0, &g, &Vector3::zeros());
+        d.push(5_000_000, &g, &Vector3::zeros());
+        let n = d.noise().expect("given");
+        assert_eq!(n.source, NoiseSource::Given);
+        // σ = N / √dt at 200 Hz.
+        assert!((n.accel_m_s2 - 0.003 * 200f64.sqrt()).abs() < 1e-12, "{n:?}");
+        assert!((n.gyro_rad_s - 0.0002 * 200f64.sqrt()).abs() < 1e-12, "{n:?}");
+    }
+
+    #[test]
     fn a_start_in_motion_falls_back_to_typical_noise() {
         let mut d = Shoe::new(ShoeConfig::default(), limits(), None);
         for k in 0..100u64 {
