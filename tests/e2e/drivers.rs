@@ -521,3 +521,27 @@ fn kestrel_decode_turns_a_garbled_capture_into_revolutions_and_counts() {
     let summary: serde_json::Value = serde_json::from_str(stdout.lines().last().expect("summary")).expect("JSON");
     assert_eq!((summary["bytes_skipped"].as_u64(), summary["revolutions"].as_u64()), (Some(10_000), Some(0)));
 }
+
+/// Regression: a telemetry log decoded as `--format mavlink` reported 268 checksum errors
+/// and 287 611 skipped bytes (the records' 8-byte receive times taken for garbage);
+/// `--format tlog` reads every record and stamps the samples with those times.
+#[test]
+fn decode_reads_a_real_telemetry_log_record_by_record() {
+    let log = kestrel_tests::data_dir().join("mavlink_tlog/ardusub_bluerov2_small.tlog");
+    let (status, stdout, stderr) = run(Command::new(bin("kestrel")).args(["decode", "--format", "tlog"]).arg(&log));
+    assert!(status.success(), "{stderr}");
+    let lines: Vec<serde_json::Value> = stdout.lines().map(|l| serde_json::from_str(l).expect("JSON line")).collect();
+    let summary = lines.last().expect("summary");
+    assert_eq!(summary["records"], 35_912);
+    assert_eq!((summary["bytes_skipped"].as_u64(), summary["checksum_errors"].as_u64()), (Some(315), Some(4)));
+    assert_eq!(summary["samples"], 528);
+    assert_eq!(lines[0]["stamp_ns"], 1_683_220_541_055_000_000u64);
+    // And as a recording, stamped with the same times.
+    let out = scratch_dir("tlog").join("rov.mcap");
+    let (status, stdout, stderr) = run(Command::new(bin("kestrel")).arg("import").arg(&log).arg(&out));
+    assert!(status.success(), "{stderr}");
+    assert!(stdout.contains("35912 records") && stdout.contains("528 IMU samples"), "{stdout}");
+    let (status, stdout, stderr) = run(Command::new(bin("kestrel")).arg("info").arg(&out));
+    assert!(status.success(), "{stderr}");
+    assert!(stdout.contains("log time 1683220541.055000"), "{stdout}");
+}

@@ -17,6 +17,7 @@
 //! | WitMotion WT901 family | [`witmotion::WitmotionDecoder`] | serial 9600/115200 |
 //! | MAVLink HIGHRES_IMU, SCALED_IMU(2,3), RAW_IMU | [`mavlink_imu::MavlinkImuDecoder`] | serial 57600–921600 |
 //! | Phidgets Spatial 1044 HID reports | [`phidgets::PhidgetsDecoder`] | USB |
+//! | MAVLink telemetry logs (`.tlog`) | [`tlog::TlogDecoder`] | file (ground station) |
 //!
 //! Device I/O ([`serial`], [`usb`], feature `devices`, on by default) opens, reads,
 //! reopens with backoff and tracks link health; it never decodes.
@@ -41,6 +42,7 @@ pub mod mavlink_imu;
 pub mod phidgets;
 pub mod revolution;
 mod stats;
+pub mod tlog;
 pub mod witmotion;
 pub mod ydlidar;
 

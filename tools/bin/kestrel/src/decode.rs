@@ -9,6 +9,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use kestrel_drivers::ld06::{Ld06Config, Ld06Decoder};
 use kestrel_drivers::mavlink_imu::{ImuMessage, MavlinkConfig, MavlinkImuDecoder};
+use kestrel_drivers::tlog::TlogDecoder;
 use kestrel_drivers::witmotion::{WitmotionConfig, WitmotionDecoder};
 use kestrel_drivers::ydlidar::{SampleFormat, YdlidarConfig, YdlidarDecoder};
 use kestrel_drivers::{ArrivalClock, ParseStats, StreamDecoder};
@@ -26,6 +27,9 @@ pub enum Format {
     Witmotion,
     /// MAVLink IMU messages (HIGHRES_IMU, SCALED_IMU*, RAW_IMU).
     Mavlink,
+    /// A MAVLink telemetry log (.tlog of QGroundControl, Mission Planner, MAVProxy): each
+    /// frame after its 8-byte receive time, which stamps the samples.
+    Tlog,
 }
 
 /// MAVLink message choice on the command line.
@@ -101,6 +105,9 @@ fn scan_json(seq: u64, s: &LidarScan) -> String {
 #[derive(Serialize)]
 struct SampleLine {
     seq: u64,
+    /// The receive time a telemetry log gives, ns since the epoch (0 for a raw capture).
+    #[serde(skip_serializing_if = "is_zero")]
+    stamp_ns: u64,
     device_stamp_ns: u64,
     #[serde(skip_serializing_if = "Option::is_none")]
     gyro_rad_s: Option<[f64; 3]>,
@@ -113,9 +120,14 @@ struct SampleLine {
     flags: u32,
 }
 
+fn is_zero(v: &u64) -> bool {
+    *v == 0
+}
+
 fn sample_json(seq: u64, s: &ImuSample) -> String {
     let line = SampleLine {
         seq,
+        stamp_ns: s.stamp_ns,
         device_stamp_ns: s.device_stamp_ns,
         gyro_rad_s: s.has(ImuFlags::GYRO_VALID).then_some(s.gyro_rad_s),
         accel_m_s2: s.has(ImuFlags::ACCEL_VALID).then_some(s.accel_m_s2),
@@ -141,6 +153,12 @@ struct Summary {
     resyncs: u64,
     bytes_skipped: u64,
     malformed: u64,
+    /// Telemetry logs: records with a valid frame.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    records: Option<u64>,
+    /// Telemetry logs: records whose time went back.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    stamps_back: Option<u64>,
 }
 
 /// Feeds `input` through `decoder`, printing each item with `to_json`; returns the
@@ -211,18 +229,11 @@ pub fn run(args: Args) -> Result<()> {
             (s, n, b, "samples")
         }
         Format::Mavlink => {
-            let message = match args.message {
-                Message::Auto => ImuMessage::Auto,
-                Message::HighresImu => ImuMessage::HighresImu,
-                Message::ScaledImu => ImuMessage::ScaledImu,
-                Message::ScaledImu2 => ImuMessage::ScaledImu2,
-                Message::ScaledImu3 => ImuMessage::ScaledImu3,
-                Message::RawImu => ImuMessage::RawImu,
-            };
-            let config = MavlinkConfig { message, ..MavlinkConfig::default() };
+            let config = MavlinkConfig { message: imu_message(args.message), ..MavlinkConfig::default() };
             let (s, n, b) = decode_all(MavlinkImuDecoder::new(config, clock), &mut input, &mut out, sample_json)?;
             (s, n, b, "samples")
         }
+        Format::Tlog => return decode_tlog(args.message, &mut input, &mut out),
     };
     let summary = Summary {
         summary: true,
@@ -235,9 +246,71 @@ pub fn run(args: Args) -> Result<()> {
         resyncs: stats.resyncs,
         bytes_skipped: stats.bytes_skipped,
         malformed: stats.malformed,
+        records: None,
+        stamps_back: None,
     };
     let summary = serde_json::to_string(&summary).context("formatting the summary")?;
     writeln!(out, "{summary}").context("writing the output")?;
     out.flush().context("writing the output")?;
     Ok(())
+}
+
+fn imu_message(m: Message) -> ImuMessage {
+    match m {
+        Message::Auto => ImuMessage::Auto,
+        Message::HighresImu => ImuMessage::HighresImu,
+        Message::ScaledImu => ImuMessage::ScaledImu,
+        Message::ScaledImu2 => ImuMessage::ScaledImu2,
+        Message::ScaledImu3 => ImuMessage::ScaledImu3,
+        Message::RawImu => ImuMessage::RawImu,
+    }
+}
+
+/// A telemetry log: its records' frames through the MAVLink decoder, stamped with their
+/// receive times.
+fn decode_tlog(message: Message, input: &mut dyn Read, out: &mut dyn Write) -> Result<()> {
+    let mut decoder = TlogDecoder::new(MavlinkConfig { message: imu_message(message), ..MavlinkConfig::default() });
+    let mut buf = vec![0u8; 64 * 1024];
+    let (mut seq, mut bytes) = (0u64, 0u64);
+    let mut write_error = None;
+    let mut emit = |s: &ImuSample| {
+        if write_error.is_none()
+            && let Err(e) = writeln!(out, "{}", sample_json(seq, s))
+        {
+            write_error = Some(e);
+        }
+        seq += 1;
+    };
+    loop {
+        let n = match input.read(&mut buf) {
+            Ok(0) => break,
+            Ok(n) => n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(e).context("reading the log"),
+        };
+        bytes += n as u64;
+        decoder.push(&buf[..n], &mut emit);
+    }
+    decoder.finish(&mut emit);
+    if let Some(e) = write_error {
+        return Err(e).context("writing the output");
+    }
+    let (log, frames) = (decoder.stats(), decoder.frame_stats());
+    let summary = Summary {
+        summary: true,
+        bytes,
+        revolutions: None,
+        samples: Some(seq),
+        packets: frames.frames_ok,
+        other_frames: frames.frames_other,
+        checksum_errors: log.checksum_errors,
+        resyncs: frames.resyncs,
+        bytes_skipped: log.bytes_skipped,
+        malformed: frames.malformed,
+        records: Some(log.records),
+        stamps_back: Some(log.stamps_back),
+    };
+    writeln!(out, "{}", serde_json::to_string(&summary).context("formatting the summary")?)
+        .context("writing the output")?;
+    out.flush().context("writing the output")
 }

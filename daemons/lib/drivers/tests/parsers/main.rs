@@ -4,6 +4,7 @@
 mod ld06;
 mod mavlink;
 mod phidgets;
+mod tlog;
 mod witmotion;
 mod ydlidar;
 
