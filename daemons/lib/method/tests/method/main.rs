@@ -3,6 +3,7 @@
 
 mod data;
 
+mod calibration_real;
 mod calibration_synthetic;
 mod estimator_pipeline;
 mod foot_walks;
