@@ -5,6 +5,7 @@ use kestrel_types::{ImuSample, LidarScan};
 use crate::ld06::Ld06Decoder;
 use crate::mavlink_imu::MavlinkImuDecoder;
 use crate::stats::ParseStats;
+use crate::tlog::TlogDecoder;
 use crate::witmotion::WitmotionDecoder;
 use crate::ydlidar::YdlidarDecoder;
 
@@ -84,5 +85,24 @@ impl StreamDecoder for MavlinkImuDecoder {
     }
     fn finish(&mut self, _out: &mut dyn FnMut(&ImuSample)) {
         MavlinkImuDecoder::finish(self);
+    }
+}
+
+/// A telemetry log is a file, not a link: `t_ns` is ignored (the records carry their times)
+/// and the counters are the MAVLink decoder's frames (the log's own are
+/// [`TlogDecoder::stats`]).
+impl StreamDecoder for TlogDecoder {
+    type Item = ImuSample;
+    fn push(&mut self, bytes: &[u8], _t_ns: u64, out: &mut dyn FnMut(&ImuSample)) {
+        TlogDecoder::push(self, bytes, out);
+    }
+    fn stats(&self) -> ParseStats {
+        self.frame_stats()
+    }
+    fn link_lost(&mut self, out: &mut dyn FnMut(&ImuSample)) {
+        TlogDecoder::finish(self, out);
+    }
+    fn finish(&mut self, out: &mut dyn FnMut(&ImuSample)) {
+        TlogDecoder::finish(self, out);
     }
 }

@@ -164,7 +164,7 @@ struct Summary {
 /// Feeds `input` through `decoder`, printing each item with `to_json`; returns the
 /// counters, the items and the bytes read.
 fn decode_all<D: StreamDecoder>(
-    mut decoder: D,
+    decoder: &mut D,
     input: &mut dyn Read,
     out: &mut dyn Write,
     to_json: fn(u64, &D::Item) -> String,
@@ -215,22 +215,22 @@ pub fn run(args: Args) -> Result<()> {
                 angle_correction: !args.no_angle_correction,
                 ..YdlidarConfig::default()
             };
-            let (s, n, b) = decode_all(YdlidarDecoder::new(config, clock), &mut input, &mut out, scan_json)?;
+            let (s, n, b) = decode_all(&mut YdlidarDecoder::new(config, clock), &mut input, &mut out, scan_json)?;
             (s, n, b, "revolutions")
         }
         Format::Ld06 => {
             let (s, n, b) =
-                decode_all(Ld06Decoder::new(Ld06Config::default(), clock), &mut input, &mut out, scan_json)?;
+                decode_all(&mut Ld06Decoder::new(Ld06Config::default(), clock), &mut input, &mut out, scan_json)?;
             (s, n, b, "revolutions")
         }
         Format::Witmotion => {
             let config = WitmotionConfig { accel_range_g: args.accel_range_g, gyro_range_dps: args.gyro_range_dps };
-            let (s, n, b) = decode_all(WitmotionDecoder::new(config, clock), &mut input, &mut out, sample_json)?;
+            let (s, n, b) = decode_all(&mut WitmotionDecoder::new(config, clock), &mut input, &mut out, sample_json)?;
             (s, n, b, "samples")
         }
         Format::Mavlink => {
             let config = MavlinkConfig { message: imu_message(args.message), ..MavlinkConfig::default() };
-            let (s, n, b) = decode_all(MavlinkImuDecoder::new(config, clock), &mut input, &mut out, sample_json)?;
+            let (s, n, b) = decode_all(&mut MavlinkImuDecoder::new(config, clock), &mut input, &mut out, sample_json)?;
             (s, n, b, "samples")
         }
         Format::Tlog => return decode_tlog(args.message, &mut input, &mut out),
@@ -270,37 +270,13 @@ fn imu_message(m: Message) -> ImuMessage {
 /// receive times.
 fn decode_tlog(message: Message, input: &mut dyn Read, out: &mut dyn Write) -> Result<()> {
     let mut decoder = TlogDecoder::new(MavlinkConfig { message: imu_message(message), ..MavlinkConfig::default() });
-    let mut buf = vec![0u8; 64 * 1024];
-    let (mut seq, mut bytes) = (0u64, 0u64);
-    let mut write_error = None;
-    let mut emit = |s: &ImuSample| {
-        if write_error.is_none()
-            && let Err(e) = writeln!(out, "{}", sample_json(seq, s))
-        {
-            write_error = Some(e);
-        }
-        seq += 1;
-    };
-    loop {
-        let n = match input.read(&mut buf) {
-            Ok(0) => break,
-            Ok(n) => n,
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
-            Err(e) => return Err(e).context("reading the log"),
-        };
-        bytes += n as u64;
-        decoder.push(&buf[..n], &mut emit);
-    }
-    decoder.finish(&mut emit);
-    if let Some(e) = write_error {
-        return Err(e).context("writing the output");
-    }
-    let (log, frames) = (decoder.stats(), decoder.frame_stats());
+    let (frames, samples, bytes) = decode_all(&mut decoder, input, out, sample_json)?;
+    let log = decoder.stats();
     let summary = Summary {
         summary: true,
         bytes,
         revolutions: None,
-        samples: Some(seq),
+        samples: Some(samples),
         packets: frames.frames_ok,
         other_frames: frames.frames_other,
         checksum_errors: log.checksum_errors,
