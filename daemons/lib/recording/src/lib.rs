@@ -17,6 +17,9 @@
 //!   `sensor_msgs/msg/Imu`, `sensor_msgs/msg/PointCloud2` (scans and world points),
 //!   `geometry_msgs/msg/PoseStamped` ([`ros2`]), for Foxglove and ROS 2 tools.
 //!
+//! `kestrel export --rosbag2` converts the lossless channels into a rosbag2 directory
+//! ([`rosbag2`]) for tools that want a bag of only ROS 2 messages (`rosbags`, `ros2 bag`).
+//!
 //! Log time is when the recorder received a sample (offline writers: its stamp); publish
 //! time is the sample's stamp; the MCAP sequence is the low 32 bits of its `seq`.
 //!
@@ -70,6 +73,7 @@ pub mod player;
 pub mod reader;
 pub mod recover;
 pub mod ros2;
+pub mod rosbag2;
 mod sink;
 pub mod writer;
 

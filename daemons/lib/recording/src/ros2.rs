@@ -11,7 +11,10 @@
 //! | `points`, `map` | `sensor_msgs/msg/PointCloud2` (`x y z intensity`, float32) | `world` |
 //!
 //! Scans are `PointCloud2`, not `LaserScan`: `LaserScan` needs evenly spaced angles, and
-//! triangulation LiDARs such as the YDLIDAR X2 are not evenly spaced. Each scan point has
+//! triangulation LiDARs such as the YDLIDAR X2 are not evenly spaced. A scan whose angles
+//! are evenly spaced ([`even_angles`]) can also be written as `sensor_msgs/msg/LaserScan`
+//! ([`RosEncoder::laser_scan`]); `kestrel export --rosbag2` does so, the mirror does not, so
+//! that a topic's type never depends on the data. Each scan point has
 //! the fields `x y z intensity range angle` (float32) and `t` (uint32, ns after the header
 //! stamp, the convention LiDAR-inertial tools read); a point without a return has
 //! `x = y = z = NaN` and `range = 0`, so indices still match the kestrel scan.
@@ -68,6 +71,8 @@ pub enum RosType {
     PointCloud2,
     /// `geometry_msgs/msg/PoseStamped`.
     PoseStamped,
+    /// `sensor_msgs/msg/LaserScan` (never a mirror's type: see [`even_angles`]).
+    LaserScan,
 }
 
 impl RosType {
@@ -77,6 +82,7 @@ impl RosType {
             RosType::Imu => "sensor_msgs/msg/Imu",
             RosType::PointCloud2 => "sensor_msgs/msg/PointCloud2",
             RosType::PoseStamped => "geometry_msgs/msg/PoseStamped",
+            RosType::LaserScan => "sensor_msgs/msg/LaserScan",
         }
     }
 
@@ -97,6 +103,12 @@ uint32 point_step\nuint32 row_step\nuint8[] data\nbool is_dense\n",
             RosType::PoseStamped => with_dependencies(
                 "std_msgs/Header header\ngeometry_msgs/Pose pose\n",
                 &[HEADER, TIME, POSE, POINT, QUATERNION],
+            ),
+            RosType::LaserScan => with_dependencies(
+                "std_msgs/Header header\nfloat32 angle_min\nfloat32 angle_max\nfloat32 angle_increment\n\
+float32 time_increment\nfloat32 scan_time\nfloat32 range_min\nfloat32 range_max\nfloat32[] ranges\n\
+float32[] intensities\n",
+                &[HEADER, TIME],
             ),
         }
     }
@@ -190,6 +202,75 @@ struct PointCloud2<'a> {
     is_dense: bool,
 }
 
+#[derive(Serialize)]
+struct LaserScanMsg<'a> {
+    header: Header<'a>,
+    angle_min: f32,
+    angle_max: f32,
+    angle_increment: f32,
+    time_increment: f32,
+    scan_time: f32,
+    range_min: f32,
+    range_max: f32,
+    ranges: &'a [f32],
+    intensities: &'a [f32],
+}
+
+/// The angles of a scan whose points are evenly spaced: point `i` is at
+/// `angle_min_rad + i · angle_increment_rad`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EvenAngles {
+    /// Angle of the first point, rad.
+    pub angle_min_rad: f32,
+    /// Angle from one point to the next, rad (0 for a scan of fewer than two points).
+    pub angle_increment_rad: f32,
+    /// Largest distance of a point's angle from its place on the even grid, rad.
+    pub max_deviation_rad: f32,
+}
+
+/// How far a point's angle may be from the even grid for [`even_angles`] to accept the
+/// scan: 10 µrad, a hundred times the rounding of an `f32` angle near ±π, and far below the
+/// spacing of any 2D LiDAR (a 0.25° scanner: 4.4 mrad).
+pub const EVEN_ANGLE_TOLERANCE_RAD: f32 = 1e-5;
+
+/// The scan's angles as `angle_min + i · increment` when every point is within `tolerance_rad`
+/// of that grid (the increment from the first and last point); `None` when one is not, or
+/// when the angles do not change. A scan of fewer than two points is even.
+pub fn even_angles(scan: &LidarScan, tolerance_rad: f32) -> Option<EvenAngles> {
+    let angles = &scan.angle_rad[..scan.len()];
+    let (Some(&first), Some(&last)) = (angles.first(), angles.last()) else {
+        return Some(EvenAngles { angle_min_rad: 0.0, angle_increment_rad: 0.0, max_deviation_rad: 0.0 });
+    };
+    if angles.len() == 1 {
+        return Some(EvenAngles { angle_min_rad: first, angle_increment_rad: 0.0, max_deviation_rad: 0.0 });
+    }
+    let increment = (f64::from(last) - f64::from(first)) / (angles.len() - 1) as f64;
+    if increment == 0.0 || !increment.is_finite() {
+        return None;
+    }
+    let mut max_deviation = 0.0f64;
+    for (i, &a) in angles.iter().enumerate() {
+        max_deviation = max_deviation.max((f64::from(a) - (f64::from(first) + i as f64 * increment)).abs());
+    }
+    (max_deviation <= f64::from(tolerance_rad)).then_some(EvenAngles {
+        angle_min_rad: first,
+        angle_increment_rad: increment as f32,
+        max_deviation_rad: max_deviation as f32,
+    })
+}
+
+/// What a `LaserScan` needs that a kestrel scan does not carry: the scanner's period and
+/// range limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LaserScanLimits {
+    /// Time between scans, s.
+    pub scan_time_s: f32,
+    /// Shortest range the scanner reports, m.
+    pub range_min_m: f32,
+    /// Longest range the scanner reports, m.
+    pub range_max_m: f32,
+}
+
 const SCAN_FIELDS: [PointField; 7] = [
     PointField { name: "x", offset: 0, datatype: FLOAT32, count: 1 },
     PointField { name: "y", offset: 4, datatype: FLOAT32, count: 1 },
@@ -252,6 +333,8 @@ fn slice_as<E: 'static, T: 'static>(elements: &[E]) -> Option<&[T]> {
 #[derive(Debug, Default)]
 pub struct RosEncoder {
     cloud: Vec<u8>,
+    ranges: Vec<f32>,
+    intensities: Vec<f32>,
 }
 
 fn serialize<T: Serialize>(value: &T, out: &mut Vec<u8>) -> Result<(), EncodeError> {
@@ -380,6 +463,44 @@ impl RosEncoder {
         serialize(&msg, out)
     }
 
+    /// `sensor_msgs/msg/LaserScan` of a scan whose angles are `angles` (from
+    /// [`even_angles`]) in the LiDAR frame, stamped at its first point. A point without a
+    /// return (range 0) is `+inf`, REP 117's "no return within range"; `time_increment` is
+    /// the mean time from one point to the next; intensities are the raw values as float32,
+    /// empty when the scan has none (all 0).
+    pub fn laser_scan(
+        &mut self,
+        scan: &LidarScan,
+        angles: EvenAngles,
+        limits: LaserScanLimits,
+        out: &mut Vec<u8>,
+    ) -> Result<(), EncodeError> {
+        let n = scan.len();
+        self.ranges.clear();
+        self.ranges.extend(scan.range_m[..n].iter().map(|&r| if r > 0.0 { r } else { f32::INFINITY }));
+        self.intensities.clear();
+        if scan.intensity[..n].iter().any(|&i| i != 0) {
+            self.intensities.extend(scan.intensity[..n].iter().map(|&i| f32::from(i)));
+        }
+        let time_increment_s = match (scan.time_offset_ns[..n].first(), scan.time_offset_ns[..n].last()) {
+            (Some(&t0), Some(&t1)) if n > 1 => (f64::from(t1) - f64::from(t0)) / (n - 1) as f64 * 1e-9,
+            _ => 0.0,
+        };
+        let msg = LaserScanMsg {
+            header: Header { stamp: Time::from_ns(scan.stamp_ns), frame_id: LIDAR_FRAME },
+            angle_min: angles.angle_min_rad,
+            angle_max: angles.angle_min_rad + n.saturating_sub(1) as f32 * angles.angle_increment_rad,
+            angle_increment: angles.angle_increment_rad,
+            time_increment: time_increment_s as f32,
+            scan_time: limits.scan_time_s,
+            range_min: limits.range_min_m,
+            range_max: limits.range_max_m,
+            ranges: &self.ranges,
+            intensities: &self.intensities,
+        };
+        serialize(&msg, out)
+    }
+
     /// `geometry_msgs/msg/PoseStamped` of a pose in the world frame.
     pub fn pose(&mut self, p: &Pose, out: &mut Vec<u8>) -> Result<(), EncodeError> {
         let msg = PoseStamped {
@@ -468,6 +589,32 @@ mod tests {
         let tail = &out[out.len() - 1 - enc.cloud.len()..out.len() - 1];
         assert_eq!(tail, &enc.cloud[..]);
         assert_eq!(out[out.len() - 1], 0, "not dense: a point has no return");
+    }
+
+    #[test]
+    fn an_even_scan_is_a_laser_scan_with_inf_for_no_return() {
+        let mut scan = LidarScan::boxed();
+        for i in 0..5u32 {
+            let range = if i == 2 { 0.0 } else { 1.0 + i as f32 };
+            scan.push(i * 1000, -1.0 + 0.25 * i as f32, range, 0);
+        }
+        let angles = even_angles(&scan, EVEN_ANGLE_TOLERANCE_RAD).expect("even");
+        assert_eq!(angles.angle_min_rad, -1.0);
+        assert_eq!(angles.angle_increment_rad, 0.25);
+        let limits = LaserScanLimits { scan_time_s: 0.1, range_min_m: 0.1, range_max_m: 8.0 };
+        let mut enc = RosEncoder::new();
+        let mut out = Vec::new();
+        enc.laser_scan(&scan, angles, limits, &mut out).expect("encodes");
+        assert_eq!(enc.ranges, [1.0, 2.0, f32::INFINITY, 4.0, 5.0]);
+        // Header: 4 encapsulation + 8 stamp + 4 length + "lidar\0" = 22, floats align to 4.
+        let f = |at: usize| f32::from_le_bytes([out[at], out[at + 1], out[at + 2], out[at + 3]]);
+        assert_eq!([f(24), f(28), f(32)], [-1.0, 0.0, 0.25], "angle_min, angle_max, angle_increment");
+        assert_eq!(f(36), 1e-6, "time_increment: 1000 ns per point");
+        assert_eq!(&out[52..56], &5u32.to_le_bytes(), "5 ranges");
+        assert_eq!(&out[out.len() - 4..], &0u32.to_le_bytes(), "no intensities");
+
+        scan.angle_rad[3] += 1e-3;
+        assert_eq!(even_angles(&scan, EVEN_ANGLE_TOLERANCE_RAD), None, "one point off the grid");
     }
 
     #[test]
