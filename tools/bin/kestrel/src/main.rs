@@ -17,6 +17,7 @@ mod decode;
 mod demo;
 mod echo;
 mod eval;
+mod export;
 mod hz;
 mod import;
 mod imu_files;
@@ -77,6 +78,9 @@ enum Command {
     /// Run the estimator offline over recorded data (a kestrel recording, a ROS bag, an IMU
     /// CSV) and write the trajectories.
     Process(process::Args),
+    /// Write a recording as a rosbag2 of ROS 2 messages (`--rosbag2`), for `rosbags` and
+    /// `ros2 bag`.
+    Export(export::Args),
     /// Write a ROS bag (ROS 1 `.bag`, rosbag2 MCAP) as a kestrel recording, for `replay`.
     Import(import::Args),
     /// Simulate a run with ground truth: recording, true trajectory, cloud and calibration.
@@ -105,6 +109,7 @@ fn main() -> ExitCode {
         Command::Decode(args) => decode::run(args),
         Command::Process(args) => process::run(args, config),
         Command::Import(args) => import::run(args),
+        Command::Export(args) => export::run(args),
         Command::Replay(args) => replay::run(args, config),
         Command::Info(args) => info::run(args),
         Command::Map(args) => map::run(args, config),
