@@ -5,6 +5,7 @@ mod bad_input;
 mod bags;
 mod bus;
 mod drivers;
+mod export;
 mod mapper;
 mod noise;
 mod pipeline;

@@ -119,10 +119,12 @@ impl Rosbag2Writer {
     /// file.
     pub fn create(dir: impl AsRef<Path>) -> Result<Self, Rosbag2Error> {
         let dir = dir.as_ref().to_path_buf();
-        let name = dir.file_name().and_then(|n| n.to_str()).ok_or_else(|| Rosbag2Error::NoName { path: dir.clone() })?;
+        let name =
+            dir.file_name().and_then(|n| n.to_str()).ok_or_else(|| Rosbag2Error::NoName { path: dir.clone() })?;
         let file = dir.join(format!("{name}_0.mcap"));
         if let Some(parent) = dir.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent).map_err(|source| Rosbag2Error::Io { path: parent.to_path_buf(), source })?;
+            std::fs::create_dir_all(parent)
+                .map_err(|source| Rosbag2Error::Io { path: parent.to_path_buf(), source })?;
         }
         match std::fs::create_dir(&dir) {
             Ok(()) => {}
@@ -165,7 +167,8 @@ impl Rosbag2Writer {
         cdr: &[u8],
     ) -> Result<(), Rosbag2Error> {
         let (entry, channel_id) = &mut self.topics[topic.0];
-        let header = MessageHeader { channel_id: *channel_id, sequence, log_time: log_time_ns, publish_time: publish_time_ns };
+        let header =
+            MessageHeader { channel_id: *channel_id, sequence, log_time: log_time_ns, publish_time: publish_time_ns };
         entry.messages += 1;
         self.first_ns = Some(self.first_ns.map_or(log_time_ns, |t| t.min(log_time_ns)));
         self.last_ns = self.last_ns.max(log_time_ns);
