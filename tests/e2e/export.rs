@@ -11,13 +11,13 @@ use kestrel_tests::*;
 use serde_json::Value;
 
 /// `kestrel export --rosbag2 RECORDING DIR`: its status, stdout and stderr.
-fn export(recording: &Path, dir: &Path) -> (bool, String, String) {
+pub(crate) fn export(recording: &Path, dir: &Path) -> (bool, String, String) {
     let (status, out, err) = run(Command::new(bin("kestrel")).args(["export", "--rosbag2"]).arg(recording).arg(dir));
     (status.success(), out, err)
 }
 
 /// What `rosbags` reads from the bag `dir`.
-fn oracle(dir: &Path) -> Value {
+pub(crate) fn oracle(dir: &Path) -> Value {
     let script = repo_root().join("tests/python/rosbag2_oracle.py");
     let (status, out, err) = run(Command::new(python()).arg(script).arg("read").arg(dir));
     assert!(status.success(), "rosbag2_oracle.py read {}: {err}", dir.display());
@@ -29,7 +29,7 @@ fn exact(v: &Value) -> f64 {
 }
 
 /// The lossless samples of a recording, per topic path.
-fn samples(recording: &Path) -> BTreeMap<String, Vec<Sample>> {
+pub(crate) fn samples(recording: &Path) -> BTreeMap<String, Vec<Sample>> {
     let mut by_topic: BTreeMap<String, Vec<Sample>> = BTreeMap::new();
     for m in Recording::open(recording).expect("opens").messages().expect("reads") {
         let m = m.expect("a message");
@@ -123,4 +123,39 @@ fn a_simulated_run_exports_its_uneven_scans_as_point_clouds() {
         Some(scan.len() as u64),
         "a point per measurement"
     );
+}
+
+/// A recording of the whole live pipeline (the demo's): its poses and points as `rosbags`
+/// reads them, one `PoseStamped` per pose (live, and each pose of a corrected chunk) and one
+/// `PointCloud2` per point chunk; motion events are left out (no ROS 2 type).
+pub(crate) fn check_pipeline_export(recording: &Path, dir: &Path) {
+    let (ok, out, err) = export(recording, dir);
+    assert!(ok, "{out}{err}");
+    assert!(out.contains("left out: motion"), "{out}");
+    let ours = samples(recording);
+    let bag = oracle(dir);
+    assert_eq!(bag["profile"], "ros2");
+    let topics = bag["topics"].as_object().expect("topics");
+    let poses = |topic: &str| -> u64 {
+        ours[topic]
+            .iter()
+            .map(|s| match s {
+                Sample::PoseLive(_) => 1,
+                Sample::PoseCorrected(c) => c.elements.len() as u64,
+                other => panic!("{topic}: {other:?}"),
+            })
+            .sum()
+    };
+    for (name, ty, n) in [
+        ("/pose/live", "geometry_msgs/msg/PoseStamped", poses("pose/live")),
+        ("/pose/corrected", "geometry_msgs/msg/PoseStamped", poses("pose/corrected")),
+        ("/points", "sensor_msgs/msg/PointCloud2", ours["points"].len() as u64),
+    ] {
+        let t = &topics[name];
+        assert_eq!(t["type"], ty, "{name}");
+        assert!(n > 0, "{name}: nothing recorded");
+        assert_eq!((t["count"].as_u64(), t["read"].as_u64()), (Some(n), Some(n)), "{name}");
+    }
+    let Sample::Points(first) = &ours["points"][0] else { panic!("not points") };
+    assert_eq!(topics["/points"]["first_width"].as_u64(), Some(first.elements.len() as u64));
 }

@@ -451,6 +451,13 @@ fn the_demo_runs_the_live_pipeline_identically_to_kestrel_process() {
     assert!(eval["end_drift"].as_f64().is_some_and(|v| v < 0.5), "{eval}");
     assert!(eval["ate_rmse"].as_f64().is_some_and(|v| v < 0.2), "{eval}");
     eprintln!("kestrel demo took {:.1} s", started.elapsed().as_secs_f64());
+    // The live pipeline's recording, with every output topic, exports to a rosbag2.
+    let recording = std::fs::read_dir(out.join("pipeline/recordings"))
+        .expect("the pipeline's recordings")
+        .map(|e| e.expect("entry").path())
+        .find(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .expect("a recording");
+    crate::export::check_pipeline_export(&recording, &dir.join("pipeline_bag"));
 }
 
 #[test]
