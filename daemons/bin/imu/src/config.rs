@@ -4,7 +4,7 @@ use kestrel_acquisition::{HealthConfig, SharedSections, SourceOverrides};
 use kestrel_drivers::mavlink_imu::MavlinkConfig;
 use kestrel_drivers::serial::SerialConfig;
 use kestrel_drivers::witmotion::WitmotionConfig;
-use kestrel_runtime::config::{BusConfig, Invalid, Validate, check_range};
+use kestrel_runtime::config::{BusConfig, Invalid, Validate, check_range, positive};
 use kestrel_runtime::daemon::DaemonConfig;
 use serde::Deserialize;
 
@@ -111,15 +111,11 @@ impl Validate for ImuConfig {
         .validate()?;
         check_range("witmotion.accel_range_g", self.witmotion.accel_range_g, 0.5, 64.0)?;
         check_range("witmotion.gyro_range_dps", self.witmotion.gyro_range_dps, 10.0, 10_000.0)?;
-        for (key, v) in [
+        positive(&[
             ("mavlink.raw.accel_m_s2_per_count", self.mavlink.raw.accel_m_s2_per_count),
             ("mavlink.raw.gyro_rad_s_per_count", self.mavlink.raw.gyro_rad_s_per_count),
             ("mavlink.raw.mag_ut_per_count", self.mavlink.raw.mag_ut_per_count),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(Invalid::new(key, format!("must be a positive number, got {v}")));
-            }
-        }
+        ])?;
         check_range("phidgets.sample_period_ms", self.phidgets.sample_period_ms, 0.5, 1000.0)?;
         check_range("phidgets.silence_timeout_ms", self.phidgets.silence_timeout_ms, 100, 600_000)?;
         Ok(())

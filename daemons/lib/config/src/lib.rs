@@ -95,6 +95,14 @@ pub fn check_range<T: PartialOrd + std::fmt::Display>(key: &str, value: T, lo: T
     }
 }
 
+/// `Ok` when every value is a finite number above zero; else names the first that is not.
+pub fn positive(values: &[(&str, f64)]) -> Result<(), Invalid> {
+    match values.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+        None => Ok(()),
+        Some((key, v)) => Err(Invalid::new(*key, format!("must be a positive number, got {v}"))),
+    }
+}
+
 /// Parses `text` (from `path`, for messages) and validates it.
 pub fn parse<T: DeserializeOwned + Validate>(text: &str, path: &Path) -> Result<T, ConfigError> {
     let config: T =
@@ -182,6 +190,16 @@ impl BusConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn positive_names_the_first_value_that_is_not() {
+        assert!(positive(&[("a", 1.0), ("b", 1e-300)]).is_ok());
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            let e = positive(&[("a", 1.0), ("b", bad), ("c", -2.0)]).expect_err("refused");
+            assert_eq!(e.key, "b", "{bad}");
+            assert!(e.to_string().contains("must be a positive number"), "{e}");
+        }
+    }
 
     #[derive(Debug, Default, Deserialize)]
     #[serde(deny_unknown_fields, default)]

@@ -18,7 +18,7 @@
 //! per second: `gain(dt) = 1 − (1 − gain_ref)^(dt · rate_ref)`. [`GainScaling::PerSample`]
 //! uses the gain as given, exactly as ROS does.
 
-use kestrel_config::{Invalid, Validate};
+use kestrel_config::{Invalid, Validate, positive};
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -133,18 +133,14 @@ impl Validate for FilterConfig {
         if !unit(self.bias_alpha) {
             return Err(Invalid::new("bias_alpha", "must be in [0, 1]"));
         }
-        if !(self.reference_rate_hz.is_finite() && self.reference_rate_hz > 0.0) {
-            return Err(Invalid::new("reference_rate_hz", "must be a positive number"));
-        }
+        positive(&[("reference_rate_hz", self.reference_rate_hz)])?;
         if !(0.0..=1.0).contains(&self.moving_gain_factor) {
             return Err(Invalid::new("moving_gain_factor", "must be in [0, 1]"));
         }
         if !(-1.0..=1.0).contains(&self.slerp_threshold) {
             return Err(Invalid::new("slerp_threshold", "must be in [-1, 1]"));
         }
-        if !(self.gravity_m_s2.is_finite() && self.gravity_m_s2 > 0.0) {
-            return Err(Invalid::new("gravity_m_s2", "must be a positive number"));
-        }
+        positive(&[("gravity_m_s2", self.gravity_m_s2)])?;
         for (key, v) in [
             ("steady_accel_tolerance_m_s2", self.steady_accel_tolerance_m_s2),
             ("steady_gyro_delta_rad_s", self.steady_gyro_delta_rad_s),

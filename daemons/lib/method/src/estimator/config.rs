@@ -1,7 +1,7 @@
 //! The estimator's configuration: one TOML table with every key defaulted, unknown keys an
 //! error that names them, and its [`Validate`] naming the first bad value.
 
-use kestrel_config::{Invalid, Validate};
+use kestrel_config::{Invalid, Validate, positive};
 use serde::{Deserialize, Serialize};
 
 use crate::filter::FilterConfig;
@@ -87,9 +87,7 @@ impl EstimatorConfig {
 impl Validate for EstimatorConfig {
     /// Checks every value; the error names the first bad key, dotted from the table's root.
     fn validate(&self) -> Result<(), Invalid> {
-        if !(self.gravity_m_s2.is_finite() && self.gravity_m_s2 > 0.0) {
-            return Err(Invalid::new("gravity_m_s2", "must be a positive number"));
-        }
+        positive(&[("gravity_m_s2", self.gravity_m_s2)])?;
         self.filter.validate().map_err(|e| e.within("filter"))?;
         self.standstill.lidar.validate().map_err(|e| e.within("standstill.lidar"))?;
         self.standstill.imu.validate().map_err(|e| e.within("standstill.imu"))?;

@@ -20,7 +20,7 @@
 //! reported `pre_motion_margin_s` before the first moving sample: the last instants before a
 //! foot lifts off already move, below what the window resolves.
 
-use kestrel_config::{Invalid, Validate};
+use kestrel_config::{Invalid, Validate, positive};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
@@ -79,21 +79,15 @@ impl Default for ImuStandstillConfig {
 impl Validate for ImuStandstillConfig {
     /// The first key that is out of range, with the reason.
     fn validate(&self) -> Result<(), Invalid> {
-        if !(self.window_s.is_finite() && self.window_s > 0.0) {
-            return Err(Invalid::new("window_s", "must be a positive number"));
-        }
+        positive(&[("window_s", self.window_s)])?;
         if !(2..=1_000_000).contains(&self.window_capacity) {
             return Err(Invalid::new("window_capacity", "must be between 2 and 1000000"));
         }
-        for (key, v) in [
+        positive(&[
             ("accel_std_m_s2", self.accel_std_m_s2),
             ("gyro_rms_rad_s", self.gyro_rms_rad_s),
             ("gravity_tolerance_m_s2", self.gravity_tolerance_m_s2),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(Invalid::new(key, "must be a positive number"));
-            }
-        }
+        ])?;
         if !(self.pre_motion_margin_s.is_finite() && self.pre_motion_margin_s >= 0.0) {
             return Err(Invalid::new("pre_motion_margin_s", "must be a non-negative number"));
         }

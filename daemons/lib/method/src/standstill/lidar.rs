@@ -18,7 +18,7 @@
 //! device had stopped by the end of the oldest revolution in the window, and that is the
 //! reported stop time. Motion is reported from the start of the last unchanged revolution.
 
-use kestrel_config::{Invalid, Validate};
+use kestrel_config::{Invalid, Validate, positive};
 use kestrel_types::LidarScan;
 use serde::{Deserialize, Serialize};
 
@@ -51,9 +51,7 @@ impl Validate for LidarStandstillConfig {
         if !(1..=1000).contains(&self.revolutions) {
             return Err(Invalid::new("revolutions", "must be between 1 and 1000"));
         }
-        if !(self.epsilon_m.is_finite() && self.epsilon_m > 0.0) {
-            return Err(Invalid::new("epsilon_m", "must be a positive number"));
-        }
+        positive(&[("epsilon_m", self.epsilon_m)])?;
         if !(0.0..1.0).contains(&self.threshold) {
             return Err(Invalid::new("threshold", "must be in [0, 1)"));
         }

@@ -37,7 +37,7 @@
 //! Per sample the window is summed once (`W` ≤ 64) and the history's minimum kept as the
 //! minima of `HISTORY_BLOCKS` blocks, so the cost is constant and nothing is allocated.
 
-use kestrel_config::{Invalid, Validate};
+use kestrel_config::{Invalid, Validate, positive};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
@@ -104,24 +104,20 @@ impl Default for ShoeConfig {
 impl Validate for ShoeConfig {
     /// The first key that is out of range, with the reason.
     fn validate(&self) -> Result<(), Invalid> {
-        for (key, v) in [
+        positive(&[
             ("window_s", self.window_s),
             ("floor", self.floor),
             ("history_s", self.history_s),
             ("swing_rad_s", self.swing_rad_s),
             ("accel_dev_m_s2", self.accel_dev_m_s2),
             ("noise_window_s", self.noise_window_s),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(Invalid::new(key, "must be a positive number"));
-            }
-        }
+        ])?;
         if !(self.relative.is_finite() && self.relative >= 1.0) {
             return Err(Invalid::new("relative", "must be a number of at least 1"));
         }
         for (key, v) in [("accel_noise_m_s2", self.accel_noise_m_s2), ("gyro_noise_rad_s", self.gyro_noise_rad_s)] {
-            if v.is_some_and(|v| !(v.is_finite() && v > 0.0)) {
-                return Err(Invalid::new(key, "must be a positive number"));
+            if let Some(v) = v {
+                positive(&[(key, v)])?;
             }
         }
         Ok(())

@@ -26,7 +26,7 @@
 //! still, so integrating those samples as motion changes next to nothing); the opposite is
 //! what the detector's own times do.
 
-use kestrel_config::{Invalid, Validate};
+use kestrel_config::{Invalid, Validate, positive};
 use serde::{Deserialize, Serialize};
 
 use crate::integrator::TrajectorySample;
@@ -67,17 +67,13 @@ impl Default for TimingConfig {
 impl Validate for TimingConfig {
     /// The first key that is out of range, with the reason.
     fn validate(&self) -> Result<(), Invalid> {
-        for (key, v) in [
+        positive(&[
             ("reference_s", self.reference_s),
             ("lookback_s", self.lookback_s),
             ("noise_factor", self.noise_factor),
             ("min_accel_m_s2", self.min_accel_m_s2),
             ("min_gyro_rad_s", self.min_gyro_rad_s),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(Invalid::new(key, "must be a positive number"));
-            }
-        }
+        ])?;
         Ok(())
     }
 }
