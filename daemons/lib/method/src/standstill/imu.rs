@@ -24,7 +24,7 @@ use kestrel_config::{Invalid, Validate, positive};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use super::shoe::{Limits, Noise, Shoe, ShoeConfig};
+use super::shoe::{Limits, Shoe, ShoeConfig};
 
 /// Which test decides.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -154,11 +154,6 @@ impl ImuStandstill {
     /// The current decision.
     pub fn is_still(&self) -> bool {
         self.still
-    }
-
-    /// The noise the SHOE test is scaled by, once known.
-    pub fn noise(&self) -> Option<Noise> {
-        self.shoe.noise()
     }
 
     fn entry(&self, i: usize) -> &Entry {

@@ -174,6 +174,16 @@ struct NoiseSums {
     sum_w2: f64,
 }
 
+/// Sums over the SHOE window.
+struct WindowStats {
+    /// Mean squared rate, (rad/s)².
+    rate2: f64,
+    /// Mean squared deviation of the specific force from gravity along `mean_a`, (m/s²)².
+    dev2: f64,
+    /// Mean specific force, m/s².
+    mean_a: Vector3<f64>,
+}
+
 /// What one sample showed: the test and, when decided, the verdict.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ShoeVerdict {
@@ -264,9 +274,9 @@ impl Shoe {
         &self.ring[(self.head + MAX_WINDOW - self.len + i) % MAX_WINDOW]
     }
 
-    /// The window's RMS rate, RMS deviation from gravity along its mean direction and mean
-    /// specific force.
-    fn window_stats(&self) -> (f64, f64, Vector3<f64>) {
+    /// The window's mean squared rate and squared deviation of the specific force from
+    /// gravity along its mean direction, and its mean specific force.
+    fn window_stats(&self) -> WindowStats {
         let n = self.len as f64;
         let (mut sum_a, mut sum_w2) = (Vector3::zeros(), 0.0);
         for i in 0..self.len {
@@ -280,16 +290,16 @@ impl Shoe {
         for i in 0..self.len {
             dev2 += (self.entry(i).accel - g_vec).norm_squared();
         }
-        ((sum_w2 / n).sqrt(), (dev2 / n).sqrt(), mean_a)
+        WindowStats { rate2: sum_w2 / n, dev2: dev2 / n, mean_a }
     }
 
-    fn within_limits(&self, gyro_rms: f64, accel_dev: f64, mean_a: &Vector3<f64>) -> bool {
-        gyro_rms < self.limits.gyro_rms_rad_s
-            && accel_dev < self.config.accel_dev_m_s2
-            && (mean_a.norm() - self.limits.gravity_m_s2).abs() < self.limits.gravity_tolerance_m_s2
+    fn within_limits(&self, w: &WindowStats) -> bool {
+        w.rate2.sqrt() < self.limits.gyro_rms_rad_s
+            && w.dev2.sqrt() < self.config.accel_dev_m_s2
+            && (w.mean_a.norm() - self.limits.gravity_m_s2).abs() < self.limits.gravity_tolerance_m_s2
     }
 
-    /// Measures the noise on the first stretch; `Some` once decided.
+    /// Measures the noise on the first stretch; sets it once the stretch is complete.
     fn measure(&mut self, t_ns: u64, accel: &Vector3<f64>, gyro: &Vector3<f64>, in_limits: bool) {
         let s = &mut self.sums;
         if s.n == 0.0 {
@@ -322,15 +332,8 @@ impl Shoe {
     }
 
     /// The statistic over the window, with the given noise.
-    fn statistic(&self, noise: &Noise, mean_a: &Vector3<f64>) -> f64 {
-        let g_vec = mean_a.normalize() * self.limits.gravity_m_s2;
-        let (inv_a, inv_w) = (1.0 / (3.0 * noise.accel_m_s2.powi(2)), 1.0 / (3.0 * noise.gyro_rad_s.powi(2)));
-        let mut sum = 0.0;
-        for i in 0..self.len {
-            let e = self.entry(i);
-            sum += (e.accel - g_vec).norm_squared() * inv_a + e.gyro.norm_squared() * inv_w;
-        }
-        sum / (2.0 * self.len as f64)
+    fn statistic(noise: &Noise, w: &WindowStats) -> f64 {
+        (w.dev2 / (3.0 * noise.accel_m_s2.powi(2)) + w.rate2 / (3.0 * noise.gyro_rad_s.powi(2))) / 2.0
     }
 
     /// The lowest statistic of the history, with `t` in it.
@@ -366,11 +369,11 @@ impl Shoe {
         self.head = (self.head + 1) % MAX_WINDOW;
         self.len = (self.len + 1).min(self.window.max(1));
         let full = self.window > 0 && self.len == self.window;
-        let (gyro_rms, accel_dev, mean_a) = self.window_stats();
-        let in_limits = self.within_limits(gyro_rms, accel_dev, &mean_a);
+        let stats = self.window_stats();
+        let in_limits = self.within_limits(&stats);
         // A gait lasts while the foot stands (within the limits) and for `history_s` of
         // motion without a swing.
-        if gyro_rms >= self.config.swing_rad_s || (in_limits && self.in_gait()) {
+        if stats.rate2.sqrt() >= self.config.swing_rad_s || (in_limits && self.in_gait()) {
             self.last_swing_ns = Some(t_ns);
         }
         let mut window_start_ns = self.entry(0).t_ns;
@@ -384,7 +387,7 @@ impl Shoe {
         let (Some(noise), true) = (self.noise, full) else {
             return ShoeVerdict { still: false, window_start_ns, previous_ns };
         };
-        let stat = self.statistic(&noise, &mean_a);
+        let stat = Self::statistic(&noise, &stats);
         let level = self.history_min(t_ns, stat);
         let threshold =
             if self.in_gait() { self.config.floor.max(self.config.relative * level) } else { self.config.floor };
