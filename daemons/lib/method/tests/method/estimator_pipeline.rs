@@ -3,35 +3,11 @@
 //! trajectory, and every scan's points in the world.
 
 use kestrel_method::estimator::{DEFAULT_SCAN_QUEUE, Input, replay};
-use kestrel_method::{Calibration, Estimator, EstimatorConfig, EstimatorSink};
-use kestrel_types::{MotionEvent, MotionEventKind, PointChunkHeader, Pose, WorldPoint};
+use kestrel_method::{Calibration, Estimator, EstimatorConfig};
+use kestrel_types::MotionEventKind;
 
 use crate::data::lidar_scenario;
-
-#[derive(Default)]
-struct Collect {
-    events: Vec<MotionEvent>,
-    corrected: Vec<Pose>,
-    chunks: Vec<PointChunkHeader>,
-    points: Vec<WorldPoint>,
-}
-
-impl EstimatorSink for Collect {
-    type Error = std::convert::Infallible;
-    fn motion(&mut self, e: &MotionEvent) -> Result<(), Self::Error> {
-        self.events.push(*e);
-        Ok(())
-    }
-    fn corrected(&mut self, p: &[Pose]) -> Result<(), Self::Error> {
-        self.corrected.extend_from_slice(p);
-        Ok(())
-    }
-    fn points(&mut self, h: &PointChunkHeader, p: &[WorldPoint]) -> Result<(), Self::Error> {
-        self.chunks.push(*h);
-        self.points.extend_from_slice(p);
-        Ok(())
-    }
-}
+use crate::sink::Collect;
 
 #[test]
 fn lidar_mode_corrects_between_real_standstills_and_places_every_scan() {

@@ -13,11 +13,12 @@
 
 use kestrel_method::estimator::{DEFAULT_SCAN_QUEUE, Input, replay};
 use kestrel_method::standstill::StandstillMode;
-use kestrel_method::{Calibration, Estimator, EstimatorConfig, EstimatorSink};
-use kestrel_types::{ImuSample, LidarScan, MotionEvent, Pose};
+use kestrel_method::{Calibration, Estimator, EstimatorConfig};
+use kestrel_types::{ImuSample, LidarScan, MotionEventKind, Pose};
 use nalgebra::{Matrix2, Vector2, Vector3};
 
 use crate::data;
+use crate::sink::Collect;
 
 const G: f64 = 9.80665;
 
@@ -40,31 +41,14 @@ pub fn xio_walk() -> Vec<ImuSample> {
     samples("xio_gait_short/short_walk.csv", true)
 }
 
-#[derive(Default)]
-struct Collect {
-    corrected: Vec<Pose>,
-    events: Vec<MotionEvent>,
-}
-
-impl EstimatorSink for Collect {
-    type Error = std::convert::Infallible;
-    fn motion(&mut self, event: &MotionEvent) -> Result<(), Self::Error> {
-        self.events.push(*event);
-        Ok(())
-    }
-    fn corrected(&mut self, poses: &[Pose]) -> Result<(), Self::Error> {
-        self.corrected.extend_from_slice(poses);
-        Ok(())
-    }
-}
-
 pub struct Outcome {
     pub corrected_end_m: f64,
     pub raw_end_m: f64,
     pub path_m: f64,
     pub corrected: Vec<Pose>,
     pub raw: Vec<Pose>,
-    /// Standstills as (began, ended) stamps, ns; the last may still be open (`u64::MAX`).
+    /// Standstills as (stopped, started) event times, ns; the last may still be open
+    /// (`u64::MAX`).
     pub stances: Vec<(u64, u64)>,
 }
 
@@ -88,13 +72,14 @@ pub fn run(samples: Vec<ImuSample>, config: EstimatorConfig) -> Outcome {
     let path_m = sink.corrected.windows(2).map(|w| (p(&w[1]) - p(&w[0])).norm()).sum();
     let mut stances = Vec::new();
     for e in &sink.events {
-        match e.kind {
-            1 => stances.push((e.stamp_ns, u64::MAX)),
-            _ => {
+        match e.event_kind() {
+            Some(MotionEventKind::StandstillBegan) => stances.push((e.event_time_ns, u64::MAX)),
+            Some(MotionEventKind::StandstillEnded) => {
                 if let Some(last) = stances.last_mut() {
-                    last.1 = e.stamp_ns;
+                    last.1 = e.event_time_ns;
                 }
             }
+            _ => {}
         }
     }
     Outcome { corrected_end_m, raw_end_m, path_m, corrected: sink.corrected, raw, stances }

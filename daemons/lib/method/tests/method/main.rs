@@ -2,6 +2,7 @@
 //! answer. One test target, so the crate links once.
 
 mod data;
+mod sink;
 
 mod calibration_real;
 mod calibration_synthetic;
