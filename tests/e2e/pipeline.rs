@@ -169,9 +169,9 @@ fn a_killed_lidar_daemon_is_restarted_and_the_pose_never_stops() {
     // (CI runs the other e2e tests beside this one on two cores: a window has dipped to 196
     // Hz there), and over the whole watch at least 90 % arrived.
     let rates: Vec<f64> = reports.iter().filter_map(|r| r["rate_hz"].as_f64()).collect();
-    assert!(rates.len() >= 4 && rates.iter().all(|&r| r > 125.0), "pose/live while the LiDAR was down: {rates:?}");
+    assert!(rates.len() >= 4 && rates.iter().all(|&r| r > 125.0), "pose/live while the LiDAR was down: {reports:?}");
     let mean = rates.iter().sum::<f64>() / rates.len() as f64;
-    assert!(mean > 225.0, "pose/live while the LiDAR was down: {rates:?}");
+    assert!(mean > 225.0, "pose/live while the LiDAR was down: {reports:?}");
     let scan_lines = scan_watcher.lines_until_eof(Duration::from_secs(20));
     let summary: Value = scan_lines
         .iter()

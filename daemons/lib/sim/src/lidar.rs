@@ -202,6 +202,37 @@ impl LidarStream {
         self.sample_time_s(self.sample) + left
     }
 
+    /// Stamp the next revolution will carry (its first point), ns.
+    pub fn next_scan_stamp_ns(&self) -> u64 {
+        self.base_stamp_ns + clock::s_to_ns(self.sample_time_s(self.sample))
+    }
+
+    /// Passes over the next revolution without measuring it: the same random numbers are
+    /// drawn as [`Self::next_scan`] draws, so the revolutions after it are the ones a full
+    /// run makes, but no ray is cast. A sensor switched on mid-run (a restarted simulated
+    /// LiDAR) catches up to now this way instead of tracing every revolution it missed.
+    /// False when the scenario ends first.
+    pub fn skip_scan(&mut self) -> bool {
+        let duration = self.motion.duration_s();
+        let step_rad = TAU * self.rev_rate_hz / self.params.sample_rate_hz;
+        loop {
+            if self.sample_time_s(self.sample) > duration {
+                return false;
+            }
+            // `measure` draws these three for every sample.
+            let _ = (self.rand.normal(), self.rand.normal(), self.rand.uniform());
+            self.sample += 1;
+            self.head_rad += step_rad;
+            if self.head_rad >= TAU {
+                self.head_rad -= TAU;
+                self.rev_rate_hz = self.params.rotation_hz * (1.0 + self.params.rotation_jitter * self.rand.normal());
+                break;
+            }
+        }
+        self.seq += 1;
+        true
+    }
+
     /// The range the scanner measures along the unit `dir_world` from `origin`, 0 for no
     /// return, before noise.
     fn true_range(&self, origin: &Point3<f64>, dir_world: &Vector3<f64>) -> f64 {

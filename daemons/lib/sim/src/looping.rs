@@ -19,9 +19,15 @@ pub struct Looping {
 
 impl Looping {
     /// `scenario` with `config` (its `base_stamp_ns` is replaced per repetition). The period
-    /// is the scenario's length rounded up to a whole second.
+    /// is the scenario's IMU samples and one sample interval more: the first sample of a
+    /// repetition comes one interval after the last of the one before, as from a sensor
+    /// that never stopped. (It was the length rounded up to a whole second, which left the
+    /// live IMU silent for up to a second at every repetition: 0.996 s every 105 s of the
+    /// `loop` scenario, seen as a pose/live rate of 127 Hz in the LiDAR-restart test.)
     pub fn new(scenario: Scenario, config: SimConfig) -> Self {
-        let period_ns = (scenario.duration_s().ceil().max(1.0) as u64) * 1_000_000_000;
+        let rate_hz = config.imu.rate_hz;
+        let samples = (scenario.duration_s() * rate_hz).floor() + 1.0;
+        let period_ns = kestrel_types::clock::s_to_ns(samples / rate_hz).max(1);
         Self { scenario, config, period_ns }
     }
 
@@ -111,6 +117,15 @@ impl LiveLidar {
         let now = clock::monotonic_ns();
         loop {
             if !self.ready {
+                // A revolution begun before this sensor was switched on is not published:
+                // pass over it without tracing its rays.
+                if self.stream.next_scan_stamp_ns() < self.not_before_ns {
+                    if !self.stream.skip_scan() {
+                        self.start_ns += self.looping.period_ns;
+                        self.stream = self.looping.simulation(self.start_ns).lidar();
+                    }
+                    continue;
+                }
                 if self.stream.next_scan(&mut self.scan) {
                     self.ready = true;
                 } else {
@@ -140,9 +155,21 @@ mod tests {
     fn processes_agree_on_the_repetition() {
         let looping = Looping::new(Scenario::new(ScenarioName::Loop), SimConfig::default());
         let p = looping.period_ns();
-        assert_eq!(p % 1_000_000_000, 0);
         assert_eq!(looping.repetition_start_ns(5 * p + 17), 5 * p);
         assert_eq!(looping.repetition_start_ns(5 * p), 5 * p);
+    }
+
+    #[test]
+    fn the_imu_goes_on_at_its_rate_across_a_repetition() {
+        for name in ScenarioName::ALL {
+            let looping = Looping::new(Scenario::new(name), SimConfig::default());
+            let interval_ns = clock::s_to_ns(1.0 / SimConfig::default().imu.rate_hz);
+            let p = looping.period_ns();
+            let last = looping.simulation(p).imu().last().expect("samples");
+            let next = looping.simulation(2 * p).imu().next().expect("samples");
+            assert!(last.stamp_ns < 2 * p, "{name:?}: a repetition ends inside its period");
+            assert_eq!(next.stamp_ns - last.stamp_ns, interval_ns, "{name:?}: the interval across the boundary");
+        }
     }
 
     #[test]
@@ -165,6 +192,25 @@ mod tests {
             assert_eq!(same, s);
         }
         assert!(got.windows(2).all(|w| w[1].stamp_ns > w[0].stamp_ns));
+    }
+
+    #[test]
+    fn a_skipped_revolution_leaves_the_later_ones_as_a_full_run_makes_them() {
+        let sim = Looping::new(Scenario::new(ScenarioName::Loop), SimConfig::default()).simulation(1_000_000_000);
+        let (mut full, mut skipping) = (sim.lidar(), sim.lidar());
+        let (mut a, mut b) = (LidarScan::boxed(), LidarScan::boxed());
+        for _ in 0..3 {
+            assert!(full.next_scan(&mut a));
+            let stamp = skipping.next_scan_stamp_ns();
+            assert_eq!(stamp, a.stamp_ns, "the stamp of the revolution to come");
+            assert!(skipping.skip_scan());
+        }
+        for _ in 0..5 {
+            assert!(full.next_scan(&mut a));
+            assert!(skipping.next_scan(&mut b));
+            assert_eq!((a.seq, a.stamp_ns, a.duration_ns), (b.seq, b.stamp_ns, b.duration_ns));
+            assert_eq!(a.returns().collect::<Vec<_>>(), b.returns().collect::<Vec<_>>());
+        }
     }
 }
 
