@@ -37,6 +37,8 @@ extern "C" {
 #define KESTREL_MOTION_INITIALISING 0u
 #define KESTREL_MOTION_MOVING 1u
 #define KESTREL_MOTION_STANDSTILL 2u
+/* moving after a gap in the IMU data: position and heading not to be trusted until the next standstill */
+#define KESTREL_MOTION_DEGRADED 3u
 
 /* MotionEvent.kind and .source */
 #define KESTREL_EVENT_STANDSTILL_BEGAN 1u

@@ -12,6 +12,10 @@ pub enum MotionState {
     Moving = 1,
     /// The device stands still; velocity is held at zero.
     Standstill = 2,
+    /// The device moves, and the IMU's data had a gap since the last standstill: the motion
+    /// during the gap is unknown (not extrapolated), so position and heading are not to be
+    /// trusted until the next standstill, when velocity is known again.
+    Degraded = 3,
 }
 
 impl MotionState {
@@ -21,6 +25,7 @@ impl MotionState {
             0 => Some(Self::Initialising),
             1 => Some(Self::Moving),
             2 => Some(Self::Standstill),
+            3 => Some(Self::Degraded),
             _ => None,
         }
     }
@@ -31,6 +36,7 @@ impl MotionState {
             Self::Initialising => "initialising",
             Self::Moving => "moving",
             Self::Standstill => "standstill",
+            Self::Degraded => "degraded",
         }
     }
 }
@@ -171,7 +177,7 @@ mod tests {
 
     #[test]
     fn motion_state_round_trips_and_rejects_unknown() {
-        for s in [MotionState::Initialising, MotionState::Moving, MotionState::Standstill] {
+        for s in [MotionState::Initialising, MotionState::Moving, MotionState::Standstill, MotionState::Degraded] {
             assert_eq!(MotionState::from_u32(s as u32), Some(s));
         }
         assert_eq!(MotionState::from_u32(7), None);

@@ -127,6 +127,7 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
     let systemd = &mut ctx.systemd;
     let sources: [&dyn Wakeable; 2] = [&imu, &scans];
     let mut drops = DropLog::default();
+    let mut gaps_logged = 0;
     let mut feed = Feed { imu: &imu, scans: &scans, rejected: 0 };
     let exit = receive::run::<BoxError>(&sources, config.bus.wait, tick, |wake| {
         match wake {
@@ -138,6 +139,15 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
                 input.tick(&mut outputs)?;
                 outputs.flush_all()?;
                 drops.check(outputs.dropped());
+                let stats = input.estimator().stats();
+                if stats.imu_gaps > gaps_logged {
+                    gaps_logged = stats.imu_gaps;
+                    tracing::warn!(
+                        gaps = stats.imu_gaps,
+                        longest_ms = stats.longest_imu_gap_ns as f64 * 1e-6,
+                        "a gap in the IMU data: not integrated across; pose/live is degraded until the next standstill"
+                    );
+                }
             }
         }
         Ok(Flow::Continue)
@@ -156,6 +166,7 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
         imu_samples = stats.imu_samples,
         scans = stats.scans,
         standstills = stats.standstills,
+        imu_gaps = stats.imu_gaps,
         rejected,
         imu_missed = imu.gap_stats().missed,
         scans_missed = scans.gap_stats().missed,

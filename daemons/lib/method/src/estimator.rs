@@ -165,6 +165,10 @@ pub struct EstimatorStats {
     pub dropped_points: u64,
     /// Trajectory samples lost because the phase buffer overflowed unreleased.
     pub dropped_samples: u64,
+    /// Gaps in the IMU's time (`integrator.max_gap_s`), each integrated as one interval.
+    pub imu_gaps: u64,
+    /// The longest of them, ns.
+    pub longest_imu_gap_ns: u64,
 }
 
 /// The streaming estimator. See the module documentation.
@@ -186,6 +190,10 @@ pub struct Estimator {
     chunk_seq: u64,
     epoch: u32,
     seen_standstill: bool,
+    /// The typical IMU sample interval (a slow running mean of the steps that are not gaps), s.
+    interval_s: Option<f64>,
+    /// A gap in the IMU's time since the last standstill.
+    degraded: bool,
     pose_scratch: Vec<Pose>,
     stats: EstimatorStats,
 }
@@ -235,6 +243,8 @@ impl Estimator {
             chunk_seq: 0,
             epoch: 0,
             seen_standstill: false,
+            interval_s: None,
+            degraded: false,
             pose_scratch: Vec::with_capacity(POSE_CHUNK),
             stats: EstimatorStats::default(),
             config,
@@ -285,6 +295,8 @@ impl Estimator {
             MotionState::Initialising
         } else if self.integrator.is_still() {
             MotionState::Standstill
+        } else if self.degraded {
+            MotionState::Degraded
         } else {
             MotionState::Moving
         }
@@ -318,6 +330,31 @@ impl Estimator {
         }
     }
 
+    /// The time step to integrate a sample `step_ns` after the previous one over, s. A gap
+    /// (longer than `integrator.max_gap_s` and five typical intervals: an unplugged or
+    /// restarted IMU) counts as one typical interval: what the device did in it is unknown,
+    /// and integrating the last velocity and acceleration over it moved a killed IMU
+    /// daemon's 0.52 s hole into a 0.45 m jump in one step. It is counted and flags the
+    /// pose degraded until the next standstill.
+    fn step_s(&mut self, step_ns: u64) -> f64 {
+        /// Weight of one step in the running mean of the interval.
+        const RATE: f64 = 0.01;
+        /// A gap is longer than this many typical intervals too (a 2 Hz telemetry IMU's
+        /// every step is longer than 50 ms).
+        const GAP_INTERVALS: f64 = 5.0;
+        let dt_s = step_ns as f64 * 1e-9;
+        let typical = *self.interval_s.get_or_insert(dt_s);
+        if dt_s > self.config.integrator.max_gap_s.max(GAP_INTERVALS * typical) {
+            self.stats.imu_gaps += 1;
+            self.stats.longest_imu_gap_ns = self.stats.longest_imu_gap_ns.max(step_ns);
+            self.degraded |= self.seen_standstill;
+            self.detector.imu_gap();
+            return typical;
+        }
+        self.interval_s = Some(typical + RATE * (dt_s - typical));
+        dt_s
+    }
+
     /// A checked sample through the filter, the detector and the integrator.
     fn update<S: EstimatorSink>(&mut self, sample: &ImuSample, sink: &mut Offer<'_, S>) -> Pose {
         let t_ns = sample.stamp_ns;
@@ -326,7 +363,7 @@ impl Estimator {
                 self.stats.duplicate_stamps += 1;
                 return self.live;
             }
-            Some(prev) => (t_ns - prev) as f64 * 1e-9,
+            Some(prev) => self.step_s(t_ns - prev),
             None => 0.0,
         };
         self.last_stamp_ns = Some(t_ns);
@@ -424,6 +461,7 @@ impl Estimator {
                 }
                 self.epoch += 1;
                 self.seen_standstill = true;
+                self.degraded = false;
                 self.stats.standstills += 1;
                 self.event_seq += 1;
                 sink.motion(&MotionEvent {

@@ -43,6 +43,10 @@ pub struct IntegratorConfig {
     /// Still samples this much older than the newest are final, s. Until then a start
     /// decided late can still be dated among them.
     pub still_final_after_s: f64,
+    /// A step in IMU time longer than this (and than five typical sample intervals) is a
+    /// gap, s: it is integrated as one typical interval, not at the last velocity for its
+    /// whole length, and the pose is flagged degraded until the next standstill.
+    pub max_gap_s: f64,
 }
 
 impl Default for IntegratorConfig {
@@ -53,6 +57,7 @@ impl Default for IntegratorConfig {
             reestimate_accel_bias: true,
             bias_min_still_s: 1.0,
             still_final_after_s: 2.0,
+            max_gap_s: 0.05,
         }
     }
 }
@@ -69,7 +74,7 @@ impl Validate for IntegratorConfig {
         if !(self.still_final_after_s.is_finite() && self.still_final_after_s >= 0.0) {
             return Err(Invalid::new("still_final_after_s", "must be a non-negative number"));
         }
-        Ok(())
+        kestrel_config::positive(&[("max_gap_s", self.max_gap_s)])
     }
 }
 

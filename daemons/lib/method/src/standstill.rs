@@ -117,6 +117,11 @@ impl StandstillDetector {
         self.mode
     }
 
+    /// A gap in the IMU's data before the next sample (see [`ImuStandstill::gap`]).
+    pub fn imu_gap(&mut self) {
+        self.imu.gap();
+    }
+
     /// Feeds a calibrated IMU sample (the IMU detector runs in every mode, so `Both` can
     /// switch over without a warm-up). Allocation-free.
     pub fn push_imu(&mut self, t_ns: u64, accel_m_s2: &Vector3<f64>, gyro_rad_s: &Vector3<f64>) -> Option<Transition> {

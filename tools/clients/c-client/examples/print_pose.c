@@ -35,6 +35,7 @@ static const char *state_name(uint32_t s) {
     case KESTREL_MOTION_INITIALISING: return "initialising";
     case KESTREL_MOTION_MOVING: return "moving";
     case KESTREL_MOTION_STANDSTILL: return "standstill";
+    case KESTREL_MOTION_DEGRADED: return "degraded";
     default: return "unknown";
     }
 }

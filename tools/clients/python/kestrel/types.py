@@ -11,7 +11,7 @@ import ctypes
 LIDAR_SCAN_CAPACITY = 4096
 HEALTH_SOURCE_LEN = 64
 
-MOTION_STATES = {0: "initialising", 1: "moving", 2: "standstill"}
+MOTION_STATES = {0: "initialising", 1: "moving", 2: "standstill", 3: "degraded"}
 EVENT_KINDS = {1: "standstill_began", 2: "standstill_ended"}
 
 

@@ -162,6 +162,14 @@ impl ImuStandstill {
         &self.ring[(self.head + cap - self.len + i) % cap]
     }
 
+    /// A gap in the IMU's data: the windows start again with the next sample, so no
+    /// decision rests on samples from both sides of the gap (two samples that happen to
+    /// agree across it looked like rest).
+    pub fn gap(&mut self) {
+        self.len = 0;
+        self.shoe.gap();
+    }
+
     /// Feeds one calibrated sample (body frame, m/s² and rad/s). Allocation-free.
     pub fn push(&mut self, t_ns: u64, accel_m_s2: &Vector3<f64>, gyro_rad_s: &Vector3<f64>) -> ImuVerdict {
         let v = match self.config.test {

@@ -349,6 +349,12 @@ impl Shoe {
         self.block_min.iter().fold(self.current_min, |m, &b| m.min(b))
     }
 
+    /// A gap in the data: the window fills again from the next sample (rate, noise and
+    /// history are kept).
+    pub fn gap(&mut self) {
+        self.len = 0;
+    }
+
     /// Feeds one calibrated sample (body frame, m/s² and rad/s). Allocation-free.
     pub fn push(&mut self, t_ns: u64, accel_m_s2: &Vector3<f64>, gyro_rad_s: &Vector3<f64>) -> ShoeVerdict {
         let previous_ns = if self.len > 0 { self.last_t_ns } else { t_ns };

@@ -8,6 +8,7 @@ mod calibration_real;
 mod calibration_synthetic;
 mod estimator_pipeline;
 mod foot_walks;
+mod imu_gaps;
 mod noise_synthetic;
 mod scan_standstill;
 mod valenti_ros;

@@ -57,6 +57,9 @@ pub fn run(
     if outcome.rejected.0 > 0 {
         println!("rejected: {} samples (first: {})", outcome.rejected.0, outcome.rejected.1.as_deref().unwrap_or(""));
     }
+    if let Some(line) = super::estimate::gaps_line(&outcome.stats) {
+        println!("{line}");
+    }
     println!("standstills: {stops}");
     println!("corrected: path length {path:.3} m, end {end:.3} m from start");
     println!("raw:       path length {raw_path:.3} m, end {raw_end:.3} m from start");

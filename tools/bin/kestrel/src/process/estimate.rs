@@ -146,6 +146,17 @@ pub fn standstills(events: &[MotionEvent], t0_ns: u64) -> Vec<(f64, Option<f64>)
     out
 }
 
+/// The summary's line about gaps in the IMU's time (`integrator.max_gap_s`), if there were any.
+pub fn gaps_line(stats: &EstimatorStats) -> Option<String> {
+    (stats.imu_gaps > 0).then(|| {
+        format!(
+            "IMU gaps: {} (longest {:.3} s), each integrated as one sample interval, not at the last velocity",
+            stats.imu_gaps,
+            stats.longest_imu_gap_ns as f64 * 1e-9
+        )
+    })
+}
+
 /// The standstills as the summary prints them: `0.000–2.135 s, 4.200 s–end`, the first
 /// eight.
 pub fn standstills_line(intervals: &[(f64, Option<f64>)]) -> String {

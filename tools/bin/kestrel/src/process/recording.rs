@@ -122,6 +122,9 @@ pub fn process(
             outcome.rejected.1.as_deref().unwrap_or("")
         );
     }
+    if let Some(line) = estimate::gaps_line(&outcome.stats) {
+        let _ = writeln!(summary, "{line}");
+    }
     let t0 = outcome.raw.first().map_or(0, |p| p.stamp_ns);
     let intervals = estimate::standstills_line(&estimate::standstills(&outcome.events, t0));
     let _ = writeln!(summary, "standstills: {stops}{intervals}");

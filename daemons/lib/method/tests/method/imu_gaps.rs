@@ -1,0 +1,85 @@
+//! A gap in the IMU's time (an unplugged or restarted sensor) is not integrated at the last
+//! velocity: the pose does not jump across it, it is counted, and the poses after it say
+//! `degraded` until the next standstill.
+
+use kestrel_method::standstill::{ImuTest, StandstillMode};
+use kestrel_method::{Calibration, Estimator, EstimatorConfig};
+use kestrel_types::{ImuSample, MotionState, Pose};
+
+use crate::sink::Collect;
+
+const G: f64 = 9.80665;
+
+/// A noiseless IMU at `rate_hz`, level and not turning: still 3 s, 1 m/s² forward for 1 s,
+/// 1 m/s for 3 s, −1 m/s² for 1 s, still 3 s; while it moves it also sways sideways at 4 Hz
+/// (2 m/s², so the IMU can tell motion from rest; whole periods, so it ends where a straight
+/// walk would). Samples stamped in `hole_s` are left out.
+fn walk(rate_hz: f64, hole_s: std::ops::Range<f64>) -> Vec<ImuSample> {
+    let n = (11.0 * rate_hz) as u64;
+    (0..n)
+        .map(|k| (k, k as f64 / rate_hz))
+        .filter(|(_, t)| !hole_s.contains(t))
+        .map(|(k, t)| {
+            let ax = if (3.0..4.0).contains(&t) {
+                1.0
+            } else if (7.0..8.0).contains(&t) {
+                -1.0
+            } else {
+                0.0
+            };
+            let ay = if (3.0..8.0).contains(&t) { 2.0 * (8.0 * std::f64::consts::PI * (t - 3.0)).cos() } else { 0.0 };
+            ImuSample::new(1_000_000_000 + (t * 1e9).round() as u64, k, [0.0; 3], [ax, ay, G])
+        })
+        .collect()
+}
+
+fn run(samples: &[ImuSample]) -> (Vec<Pose>, Estimator) {
+    let mut config = EstimatorConfig { gravity_m_s2: G, ..EstimatorConfig::default() };
+    config.standstill.mode = StandstillMode::Imu;
+    config.standstill.imu.test = ImuTest::Variance;
+    let mut estimator = Estimator::new(config, &Calibration::identity()).expect("valid");
+    let mut sink = Collect::default();
+    let live = samples.iter().map(|s| estimator.push_imu(s, &mut sink).expect("accepted")).collect();
+    (live, estimator)
+}
+
+#[test]
+fn a_hole_in_the_imu_data_is_not_extrapolated_and_flags_the_pose_until_the_next_standstill() {
+    // Half a second missing at 1 m/s, as when kestrel-imu was killed (0.52 s).
+    let samples = walk(200.0, 5.0..5.5);
+    let (live, estimator) = run(&samples);
+    let after = samples.iter().position(|s| s.stamp_ns >= 1_000_000_000 + 5_500_000_000).expect("after the hole");
+    let (before, first) = (&live[after - 1], &live[after]);
+    let step = (0..3).map(|i| (first.position_m[i] - before.position_m[i]).powi(2)).sum::<f64>().sqrt();
+    // One 5 ms interval at 1 m/s, not 0.5 s of it.
+    assert!(step < 0.02, "the pose moved {step} m across the hole");
+    assert_eq!(before.state(), Some(MotionState::Moving));
+    assert_eq!(first.state(), Some(MotionState::Degraded));
+    let stats = estimator.stats();
+    assert_eq!(stats.imu_gaps, 1);
+    assert!(stats.longest_imu_gap_ns.abs_diff(505_000_000) < 1_000_000, "{}", stats.longest_imu_gap_ns);
+    // Degraded through the rest of the motion, and no more once the device stands still.
+    let stop = live.iter().rposition(|p| p.state() != Some(MotionState::Standstill)).expect("moves");
+    assert!(live[after..=stop].iter().all(|p| p.state() == Some(MotionState::Degraded)));
+    assert_eq!(live.last().and_then(Pose::state), Some(MotionState::Standstill));
+
+    // The same walk without the hole: no gap, never degraded, and it ends 4 m ahead (the
+    // holed walk ends 0.5 m short of that: the half second it did not see).
+    let (whole, estimator) = run(&walk(200.0, 0.0..0.0));
+    assert_eq!(estimator.stats().imu_gaps, 0);
+    assert!(whole.iter().all(|p| p.state() != Some(MotionState::Degraded)));
+    let end = whole.last().expect("poses").position_m[0];
+    assert!((end - 4.0).abs() < 0.05, "ends at x = {end}");
+    let holed_end = live.last().expect("poses").position_m[0];
+    assert!((end - holed_end - 0.5).abs() < 0.05, "{end} against {holed_end}");
+}
+
+#[test]
+fn a_slow_imu_is_not_a_string_of_gaps() {
+    // Telemetry-rate IMUs (a flight controller's RAW_IMU at 2–10 Hz) step by more than 50 ms
+    // every sample: each step is its rate's, not a gap.
+    for rate_hz in [2.0, 10.0] {
+        let (_, estimator) = run(&walk(rate_hz, 0.0..0.0));
+        assert_eq!(estimator.stats().imu_gaps, 0, "{rate_hz} Hz");
+    }
+}
