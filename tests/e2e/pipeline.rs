@@ -21,6 +21,9 @@ pub(crate) fn pipeline_configs(dir: &Path, prefix: &str) -> PathBuf {
         if name == "recorder.toml" {
             text = text.replace("dir = \"recordings\"", &format!("dir = \"{}\"", dir.join("recordings").display()));
         }
+        if name == "estimator.toml" {
+            text = text.replace("dir = \"\"", &format!("dir = \"{}\"", dir.display()));
+        }
         if name == "mapper.toml" {
             text =
                 text.replace("save_on_exit = \"\"", &format!("save_on_exit = \"{}\"", dir.join("map.ply").display()));
@@ -187,6 +190,50 @@ fn a_killed_lidar_daemon_is_restarted_and_the_pose_never_stops() {
     assert!(scan["seq"].as_u64().is_some_and(|s| s < 100), "{scan}");
     let log = supervisor.stderr();
     assert!(log.contains("kestrel-lidar was killed by signal 9; restarting"), "{log}");
+    stop_cleanly(supervisor);
+}
+
+#[test]
+fn a_killed_estimator_goes_on_from_its_checkpoint_not_from_the_origin() {
+    let _cores = cores();
+    let dir = scratch_dir("pipeline_resume");
+    let prefix = unique_prefix("pipeline_resume");
+    let config = pipeline_configs(&dir, &prefix);
+    edit_run_file(&config, &[("restart_initial_ms = 500", "restart_initial_ms = 300")]);
+    let supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run"));
+    let file = dir.join(format!("kestrel-estimator.{prefix}.checkpoint"));
+    let read = || -> Option<Value> { serde_json::from_str(&std::fs::read_to_string(&file).ok()?).ok() };
+    // A checkpoint exists once the estimator has seen a standstill; kill it while walking.
+    let walking = wait_for(Duration::from_secs(60), || {
+        let c = read()?;
+        let v = &c["checkpoint"]["velocity_m_s"];
+        let speed = (0..3).map(|i| v[i].as_f64().unwrap_or(0.0).powi(2)).sum::<f64>().sqrt();
+        (speed > 0.3).then_some(())
+    });
+    assert!(walking.is_some(), "no checkpoint under motion in 60 s:\n{}", supervisor.stderr());
+    let first = daemon_pid(&dir, "estimator").expect("kestrel-estimator is running");
+    // SAFETY: kill(2) on the daemon's pid.
+    unsafe { libc::kill(first, libc::SIGKILL) };
+    let left = read().expect("the checkpoint the killed estimator left");
+    let restarted = wait_for(Duration::from_secs(20), || daemon_pid(&dir, "estimator").filter(|&p| p != first));
+    assert!(restarted.is_some(), "kestrel-estimator was not restarted:\n{}", supervisor.stderr());
+
+    let (status, out, err) = run(kestrel(&config).args(["echo", "pose/live", "--json", "-n", "1"]));
+    assert!(status.success(), "{err}");
+    let pose: Value = serde_json::from_str(out.lines().next().expect("a pose")).expect("JSON");
+    assert_eq!(pose["motion_state"], "degraded", "{pose}\n{}", supervisor.stderr());
+    let apart = (0..3)
+        .map(|i| {
+            (pose["position_m"][i].as_f64().unwrap() - left["checkpoint"]["position_m"][i].as_f64().unwrap()).powi(2)
+        })
+        .sum::<f64>()
+        .sqrt();
+    // The IMU went on while no estimator ran (about half a second at walking speed), and
+    // the restarted one does not extrapolate across that; it is not back at the origin.
+    assert!(apart < 1.0, "restarted {apart} m from where it was killed: {pose} / {left}");
+    assert_eq!(pose["correction_epoch"], left["checkpoint"]["correction_epoch"], "{pose}");
+    let log = supervisor.stderr();
+    assert!(log.contains("resumed from the last checkpoint"), "{log}");
     stop_cleanly(supervisor);
 }
 

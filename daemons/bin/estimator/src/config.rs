@@ -18,6 +18,27 @@ pub struct EstimatorDaemonConfig {
     pub calibration: CalibrationSection,
     /// How results are published.
     pub outputs: OutputSection,
+    /// The state a restarted estimator goes on from.
+    pub checkpoint: CheckpointSection,
+}
+
+/// `[checkpoint]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CheckpointSection {
+    /// Directory of the checkpoint file; empty: the unit's state directory, else
+    /// `$XDG_RUNTIME_DIR`, else the temporary directory.
+    pub dir: String,
+    /// How often the state is written, ms; 0: never (a restart starts at the origin).
+    pub interval_ms: u64,
+    /// A checkpoint older than this is not resumed, s.
+    pub max_age_s: f64,
+}
+
+impl Default for CheckpointSection {
+    fn default() -> Self {
+        Self { dir: String::new(), interval_ms: 20, max_age_s: 3.0 }
+    }
 }
 
 /// `[calibration]`.
@@ -78,7 +99,9 @@ impl Validate for EstimatorDaemonConfig {
         self.bus.validate()?;
         self.estimator.validate().map_err(|e| e.within("estimator"))?;
         check_range("outputs.blocking_timeout_ms", self.outputs.blocking_timeout_ms, 1, 600_000)?;
-        check_range("outputs.scan_queue", self.outputs.scan_queue, 1, 1024)
+        check_range("outputs.scan_queue", self.outputs.scan_queue, 1, 1024)?;
+        check_range("checkpoint.interval_ms", self.checkpoint.interval_ms, 0, 60_000)?;
+        kestrel_runtime::config::positive(&[("checkpoint.max_age_s", self.checkpoint.max_age_s)])
     }
 }
 
@@ -102,6 +125,7 @@ mod tests {
         assert_eq!(c.bus, BusConfig::default());
         assert_eq!(c.calibration.file, "");
         assert_eq!(c.outputs.delivery, DeliveryMode::Lossy);
+        assert_eq!(c.checkpoint, CheckpointSection::default());
     }
 
     #[test]

@@ -14,6 +14,7 @@
 //!
 //! Not for: the method itself (that is `kestrel-method`), acquisition, mapping.
 
+mod checkpoint;
 mod config;
 mod outputs;
 
@@ -115,7 +116,12 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
             Calibration::from_toml(&text).map_err(|e| ctx.invalid("calibration.file", format!("{path}: {e}")))?
         }
     };
-    let estimator = Estimator::new(config.estimator.clone(), &calibration)?;
+    let mut estimator = Estimator::new(config.estimator.clone(), &calibration)?;
+    let checkpoint_path = checkpoint::path(&config.checkpoint, &config.bus.prefix);
+    if config.checkpoint.interval_ms > 0 {
+        checkpoint::resume(&mut estimator, &checkpoint_path, config.checkpoint.max_age_s);
+    }
+    let mut checkpoints = checkpoint::Writer::start(checkpoint_path, config.checkpoint.interval_ms);
     let mut input = Input::new(estimator, config.outputs.scan_queue);
     let bus = &ctx.bus;
     let imu = bus.subscriber(kestrel_types::IMU_RAW)?;
@@ -131,7 +137,10 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
     let mut feed = Feed { imu: &imu, scans: &scans, rejected: 0 };
     let exit = receive::run::<BoxError>(&sources, config.bus.wait, tick, |wake| {
         match wake {
-            Wake::Data => feed.drain_all(&mut input, &mut outputs, || systemd.tick())?,
+            Wake::Data => {
+                feed.drain_all(&mut input, &mut outputs, || systemd.tick())?;
+                checkpoints.offer(input.estimator());
+            }
             Wake::PublisherDied => tracing::warn!("a publisher of imu/raw or lidar/scan died"),
             Wake::Tick => {
                 systemd.tick();
@@ -139,6 +148,7 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
                 input.tick(&mut outputs)?;
                 outputs.flush_all()?;
                 drops.check(outputs.dropped());
+                checkpoints.offer(input.estimator());
                 let stats = input.estimator().stats();
                 if stats.imu_gaps > gaps_logged {
                     gaps_logged = stats.imu_gaps;
@@ -158,6 +168,7 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
     let rejected = feed.rejected;
 
     // Everything held becomes final, so recorder and mapper get the last phase too.
+    checkpoints.finish(input.estimator());
     let finished = input.finish(&mut outputs);
     let flushed = finished.and(outputs.flush_all());
     let stats = input.estimator().stats();

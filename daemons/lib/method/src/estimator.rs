@@ -169,6 +169,42 @@ pub struct EstimatorStats {
     pub imu_gaps: u64,
     /// The longest of them, ns.
     pub longest_imu_gap_ns: u64,
+    /// Went on from a [`Checkpoint`].
+    pub resumed: bool,
+}
+
+/// The state a restarted estimator resumes from: what the one before it knew after its
+/// last sample. Small and plain (the daemon writes it to a file every few milliseconds).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Checkpoint {
+    /// Stamp of the last sample, `CLOCK_MONOTONIC` ns.
+    pub stamp_ns: u64,
+    /// Orientation then (Hamilton w, x, y, z).
+    pub world_from_body: [f64; 4],
+    /// Position then, m.
+    pub position_m: [f64; 3],
+    /// Velocity then, m/s.
+    pub velocity_m_s: [f64; 3],
+    /// The gyro bias being removed, rad/s.
+    pub gyro_bias_rad_s: [f64; 3],
+    /// The accelerometer bias along gravity in use, m/s².
+    pub accel_bias_up_m_s2: f64,
+    /// The typical IMU sample interval, s.
+    pub interval_s: f64,
+    /// Corrections applied so far.
+    pub correction_epoch: u32,
+}
+
+impl Checkpoint {
+    /// True when every number is finite and the quaternion is a rotation.
+    pub fn is_sane(&self) -> bool {
+        let q = self.world_from_body;
+        let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let numbers = q.iter().chain(&self.position_m).chain(&self.velocity_m_s).chain(&self.gyro_bias_rad_s);
+        numbers.chain([&self.accel_bias_up_m_s2, &self.interval_s]).all(|v| v.is_finite())
+            && (norm - 1.0).abs() < 1e-6
+            && self.interval_s > 0.0
+    }
 }
 
 /// The streaming estimator. See the module documentation.
@@ -262,6 +298,49 @@ impl Estimator {
     /// uncertainty yet; this is where that computation (and the autopilot link) takes them.
     pub fn noise_model(&self) -> Option<&NoiseModel> {
         self.noise.as_ref()
+    }
+
+    /// The state to resume from after a restart, once there is one worth resuming: after
+    /// the first standstill (before it the position means nothing yet).
+    pub fn checkpoint(&self) -> Option<Checkpoint> {
+        let (stamp_ns, interval_s) = (self.last_stamp_ns?, self.interval_s?);
+        let latest = self.integrator.latest()?;
+        self.seen_standstill.then(|| Checkpoint {
+            stamp_ns,
+            world_from_body: wxyz(&latest.world_from_body),
+            position_m: latest.position_m.into(),
+            velocity_m_s: latest.velocity_m_s.into(),
+            gyro_bias_rad_s: self.filter.gyro_bias_rad_s().into(),
+            accel_bias_up_m_s2: self.integrator.accel_bias_up_m_s2(),
+            interval_s,
+            correction_epoch: self.epoch,
+        })
+    }
+
+    /// Goes on from `checkpoint` instead of from rest at the origin: a fresh estimator (no
+    /// sample yet) takes its orientation, position, velocity and biases. The IMU's silence
+    /// while no estimator ran is a gap like any other (integrated as one interval), so the
+    /// poses say `degraded` until the next standstill. False when samples were already
+    /// pushed or the checkpoint is not sane (then nothing changes).
+    pub fn resume(&mut self, checkpoint: &Checkpoint) -> bool {
+        if self.last_stamp_ns.is_some() || !checkpoint.is_sane() {
+            return false;
+        }
+        let [w, x, y, z] = checkpoint.world_from_body;
+        let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+        let (p, v) = (Vector3::from(checkpoint.position_m), Vector3::from(checkpoint.velocity_m_s));
+        if !self.integrator.resume(checkpoint.stamp_ns, q, p, v, checkpoint.accel_bias_up_m_s2) {
+            return false;
+        }
+        self.filter.restore(&q, &Vector3::zeros());
+        self.filter.set_gyro_bias_rad_s(Vector3::from(checkpoint.gyro_bias_rad_s));
+        self.last_stamp_ns = Some(checkpoint.stamp_ns);
+        self.interval_s = Some(checkpoint.interval_s);
+        self.seen_standstill = true;
+        self.degraded = true;
+        self.epoch = checkpoint.correction_epoch;
+        self.stats.resumed = true;
+        true
     }
 
     /// The latest live pose.

@@ -210,6 +210,39 @@ impl Integrator {
         }
     }
 
+    /// Starts a fresh integrator from a state a previous one left (a restarted estimator):
+    /// one sample at `t_ns` with that pose and velocity, already handed out, that the next
+    /// sample integrates from. False (and nothing changed) when samples are already held.
+    pub fn resume(
+        &mut self,
+        t_ns: u64,
+        world_from_body: UnitQuaternion<f64>,
+        position_m: Vector3<f64>,
+        velocity_m_s: Vector3<f64>,
+        accel_bias_up_m_s2: f64,
+    ) -> bool {
+        if !self.buf.is_empty() {
+            return false;
+        }
+        self.buf.push(TrajectorySample {
+            t_ns,
+            imu_seq: 0,
+            dt_s: 0.0,
+            world_from_body,
+            accel_world_m_s2: Vector3::zeros(),
+            accel_body_m_s2: world_from_body.inverse() * Vector3::new(0.0, 0.0, self.gravity_m_s2),
+            gyro_body_rad_s: Vector3::zeros(),
+            mag_body_ut: None,
+            velocity_m_s,
+            position_m,
+            still: false,
+        });
+        (self.released, self.ready_end, self.anchor) = (1, 1, 0);
+        self.accel_bias_up_m_s2 = accel_bias_up_m_s2;
+        (self.raw_position_m, self.raw_velocity_m_s) = (position_m, velocity_m_s);
+        true
+    }
+
     /// True while held still.
     pub fn is_still(&self) -> bool {
         self.still

@@ -83,3 +83,51 @@ fn a_slow_imu_is_not_a_string_of_gaps() {
         assert_eq!(estimator.stats().imu_gaps, 0, "{rate_hz} Hz");
     }
 }
+
+#[test]
+fn a_restarted_estimator_goes_on_from_its_checkpoint_not_from_the_origin() {
+    use kestrel_method::estimator::Checkpoint;
+    // The first estimator stops (is killed) at 5.0 s, mid-walk at 1 m/s; the next one starts
+    // on the samples from 5.5 s.
+    let samples = walk(200.0, 5.0..5.5);
+    let split = samples.iter().position(|s| s.stamp_ns >= 1_000_000_000 + 5_000_000_000).expect("split");
+    let (before, first) = run(&samples[..split]);
+    let checkpoint: Checkpoint = first.checkpoint().expect("a checkpoint after the first standstill");
+    // It survives its text form (what the daemon writes), to the last few bits.
+    let text = serde_json::to_string(&checkpoint).expect("JSON");
+    let back: Checkpoint = serde_json::from_str(&text).expect("JSON");
+    assert_eq!((back.stamp_ns, back.correction_epoch), (checkpoint.stamp_ns, checkpoint.correction_epoch));
+    let near = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-12 * x.abs().max(1.0));
+    assert!(near(&back.position_m, &checkpoint.position_m) && near(&back.velocity_m_s, &checkpoint.velocity_m_s));
+    assert!(near(&back.world_from_body, &checkpoint.world_from_body), "{text}");
+
+    let mut config = EstimatorConfig { gravity_m_s2: G, ..EstimatorConfig::default() };
+    config.standstill.mode = StandstillMode::Imu;
+    config.standstill.imu.test = ImuTest::Variance;
+    let mut second = Estimator::new(config, &Calibration::identity()).expect("valid");
+    assert!(second.resume(&checkpoint));
+    let mut sink = Collect::default();
+    let after: Vec<Pose> = samples[split..].iter().map(|s| second.push_imu(s, &mut sink).expect("accepted")).collect();
+
+    let last = before.last().expect("poses");
+    let step = (0..3).map(|i| (after[0].position_m[i] - last.position_m[i]).powi(2)).sum::<f64>().sqrt();
+    assert!(step < 0.02, "the pose moved {step} m across the restart");
+    assert_eq!(after[0].state(), Some(MotionState::Degraded));
+    assert_eq!(after[0].correction_epoch, last.correction_epoch);
+    assert!(second.stats().resumed && second.stats().imu_gaps == 1);
+    // It ends where one estimator that saw the same hole ends.
+    let (one, _) = run(&samples);
+    let (a, b) = (after.last().expect("poses").position_m, one.last().expect("poses").position_m);
+    let apart = (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt();
+    assert!(apart < 0.05, "resumed {a:?}, uninterrupted {b:?}");
+    assert_eq!(after.last().and_then(Pose::state), Some(MotionState::Standstill));
+
+    // A checkpoint is taken only by a fresh estimator, and only a sane one.
+    assert!(!second.resume(&checkpoint), "samples were pushed already");
+    let mut third = Estimator::new(EstimatorConfig::default(), &Calibration::identity()).expect("valid");
+    assert!(!third.resume(&Checkpoint { position_m: [f64::NAN, 0.0, 0.0], ..checkpoint }));
+    assert!(!third.resume(&Checkpoint { world_from_body: [2.0, 0.0, 0.0, 0.0], ..checkpoint }));
+    // Before the first standstill there is nothing worth resuming.
+    let (_, early) = run(&samples[..10]);
+    assert_eq!(early.checkpoint(), None);
+}
