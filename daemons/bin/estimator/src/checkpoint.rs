@@ -13,8 +13,8 @@ use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use std::time::{Duration, Instant};
 
-use kestrel_method::Estimator;
 use kestrel_method::estimator::Checkpoint;
+use kestrel_method::{Estimator, Input};
 use kestrel_types::clock;
 use serde::{Deserialize, Serialize};
 
@@ -74,21 +74,30 @@ fn refuse(path: &Path, max_age_s: f64) -> Result<Checkpoint, String> {
     Ok(c)
 }
 
-/// Resumes `estimator` from the checkpoint at `path` if there is a usable one; says which.
-pub fn resume(estimator: &mut Estimator, path: &Path, max_age_s: f64) {
-    match refuse(path, max_age_s) {
-        Ok(c) if estimator.resume(&c) => {
-            let age_ms = clock::monotonic_ns().saturating_sub(c.stamp_ns) as f64 * 1e-6;
-            tracing::info!(
-                file = %path.display(),
-                age_ms,
-                position_m = ?c.position_m,
-                correction_epoch = c.correction_epoch,
-                "resumed from the last checkpoint; pose/live is degraded until the next standstill"
-            );
-        }
-        Ok(_) => tracing::warn!(file = %path.display(), "checkpoint not resumed: the estimator has already started"),
-        Err(why) => tracing::info!(file = %path.display(), "starting at the origin: checkpoint {why}"),
+/// The checkpoint at `path` if there is a usable one (else says why not).
+pub fn load(path: &Path, max_age_s: f64) -> Option<Checkpoint> {
+    refuse(path, max_age_s)
+        .map_err(|why| tracing::info!(file = %path.display(), "starting at the origin: checkpoint {why}"))
+        .ok()
+}
+
+/// Resumes from `checkpoint` when the first IMU sample, stamped `first_ns`, continues it:
+/// later than its stamp, by at most `max_age_s` (a replay of an older recording, or a
+/// sensor whose clock restarted, begins afresh instead of being refused as going back in
+/// time). Says which.
+pub fn resume(input: &mut Input, checkpoint: &Checkpoint, first_ns: u64, max_age_s: f64) {
+    let after_s = first_ns as f64 * 1e-9 - checkpoint.stamp_ns as f64 * 1e-9;
+    if !(after_s > 0.0 && after_s <= max_age_s) {
+        tracing::info!(after_s, "starting at the origin: the first IMU sample does not continue the checkpoint");
+        return;
+    }
+    if input.resume(checkpoint) {
+        tracing::info!(
+            gap_ms = after_s * 1e3,
+            position_m = ?checkpoint.position_m,
+            correction_epoch = checkpoint.correction_epoch,
+            "resumed from the last checkpoint; pose/live is degraded until the next standstill"
+        );
     }
 }
 

@@ -34,6 +34,8 @@ struct Feed<'a> {
     imu: &'a kestrel_runtime::Subscriber<ImuSample>,
     scans: &'a kestrel_runtime::Subscriber<LidarScan>,
     rejected: u64,
+    /// A checkpoint to go on from, with its age limit, until the first IMU sample.
+    resume_from: Option<(kestrel_method::estimator::Checkpoint, f64)>,
 }
 
 impl Feed<'_> {
@@ -50,6 +52,9 @@ impl Feed<'_> {
                 input.push_scan(scan.payload(), outputs)?;
             }
             let Some(sample) = self.imu.receive()? else { return Ok(false) };
+            if let Some((c, max_age_s)) = self.resume_from.take() {
+                checkpoint::resume(input, &c, sample.payload().stamp_ns, max_age_s);
+            }
             match input.push_imu(sample.payload(), outputs) {
                 Ok(Some(pose)) => outputs.live(pose)?,
                 Ok(None) => {} // a repeated stamp: the estimator skipped it
@@ -116,11 +121,12 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
             Calibration::from_toml(&text).map_err(|e| ctx.invalid("calibration.file", format!("{path}: {e}")))?
         }
     };
-    let mut estimator = Estimator::new(config.estimator.clone(), &calibration)?;
+    let estimator = Estimator::new(config.estimator.clone(), &calibration)?;
     let checkpoint_path = checkpoint::path(&config.checkpoint, &config.bus.prefix);
-    if config.checkpoint.interval_ms > 0 {
-        checkpoint::resume(&mut estimator, &checkpoint_path, config.checkpoint.max_age_s);
-    }
+    let resume_from = (config.checkpoint.interval_ms > 0)
+        .then(|| checkpoint::load(&checkpoint_path, config.checkpoint.max_age_s))
+        .flatten()
+        .map(|c| (c, config.checkpoint.max_age_s));
     let mut checkpoints = checkpoint::Writer::start(checkpoint_path, config.checkpoint.interval_ms);
     let mut input = Input::new(estimator, config.outputs.scan_queue);
     let bus = &ctx.bus;
@@ -134,7 +140,7 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
     let sources: [&dyn Wakeable; 2] = [&imu, &scans];
     let mut drops = DropLog::default();
     let mut gaps_logged = 0;
-    let mut feed = Feed { imu: &imu, scans: &scans, rejected: 0 };
+    let mut feed = Feed { imu: &imu, scans: &scans, rejected: 0, resume_from };
     let exit = receive::run::<BoxError>(&sources, config.bus.wait, tick, |wake| {
         match wake {
             Wake::Data => {

@@ -56,6 +56,11 @@ impl Input {
         &self.estimator
     }
 
+    /// [`Estimator::resume`] on the estimator inside.
+    pub fn resume(&mut self, checkpoint: &crate::estimator::Checkpoint) -> bool {
+        self.estimator.resume(checkpoint)
+    }
+
     /// True while a scan can be held without handing an older one to the estimator early.
     pub fn has_room(&self) -> bool {
         !self.free.is_empty()
