@@ -626,7 +626,8 @@ fn the_c_chunk_example_reads_points_and_the_live_mappers_map() {
 fn live_pose_consumer(test: &str, name: &str, consumer: impl FnOnce(&str) -> Command) {
     let dir = scratch_dir(test);
     let prefix = unique_prefix(test);
-    let config = bus_config(&dir, &prefix, "[estimator.standstill]\nmode = \"imu\"\n");
+    let extra = format!("[estimator.standstill]\nmode = \"imu\"\n[checkpoint]\ndir = \"{}\"\n", dir.display());
+    let config = bus_config(&dir, &prefix, &extra);
     let _estimator = Proc::spawn("estimator", Command::new(bin("kestrel-estimator")).arg("--config").arg(&config));
     let consumer = Proc::spawn(name, &mut consumer(&prefix));
     // The consumer and the estimator are both subscribed before the first sample.

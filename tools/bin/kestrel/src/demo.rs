@@ -88,7 +88,7 @@ fn write_pipeline_configs(dir: &Path, prefix: &str, calibration: &Path, map: &Pa
     std::fs::write(
         dir.join("estimator.toml"),
         format!(
-            "{bus}\n[calibration]\nfile = \"{}\"\n\n[outputs]\n# Replayed as fast as it goes: wait for slow consumers instead of dropping.\ndelivery = \"blocking\"\nblocking_timeout_ms = 30000\n\n[estimator.standstill]\nmode = \"lidar\"\n",
+            "{bus}\n[calibration]\nfile = \"{}\"\n\n[outputs]\n# Replayed as fast as it goes: wait for slow consumers instead of dropping.\ndelivery = \"blocking\"\nblocking_timeout_ms = 30000\n\n[estimator.standstill]\nmode = \"lidar\"\n\n[checkpoint]\n# One replay, nothing to go on from.\ninterval_ms = 0\n",
             calibration.display()
         ),
     )?;
