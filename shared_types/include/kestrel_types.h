@@ -56,6 +56,10 @@ extern "C" {
 #define KESTREL_HEALTH_DEGRADED 2u
 #define KESTREL_HEALTH_DISCONNECTED 3u
 
+/* LinkHealth.time_base */
+#define KESTREL_TIME_BASE_COMPANION 0u
+#define KESTREL_TIME_BASE_AUTOPILOT 1u
+
 /* "kestrel.ImuSample.v1" on <prefix>/imu/raw; 112 bytes. */
 typedef struct kestrel_ImuSample {
     uint64_t stamp_ns;
@@ -152,6 +156,29 @@ typedef struct kestrel_Health {
     uint32_t reserved;
     char source[KESTREL_HEALTH_SOURCE_LEN]; /* UTF-8, NUL-padded */
 } kestrel_Health;
+
+/* "kestrel.LinkHealth.v1" on <prefix>/mavlink/health; 184 bytes. */
+typedef struct kestrel_LinkHealth {
+    uint64_t stamp_ns;
+    uint64_t seq;
+    uint64_t sent;
+    uint64_t odometry_sent;
+    uint64_t dropped;
+    uint64_t write_errors;
+    uint64_t frames_received;
+    uint64_t checksum_errors;
+    uint64_t autopilot_losses;
+    uint64_t poses_refused;
+    int64_t time_offset_ns;
+    uint64_t timesync_rtt_ns;
+    uint32_t state; /* KESTREL_HEALTH_* */
+    uint32_t time_base; /* KESTREL_TIME_BASE_* */
+    uint32_t reset_counter;
+    int32_t quality;
+    uint32_t autopilot_system_id;
+    uint32_t reserved;
+    char link[KESTREL_HEALTH_SOURCE_LEN]; /* UTF-8, NUL-padded */
+} kestrel_LinkHealth;
 
 #define KESTREL_MAP_SAVE_PATH_LEN 512
 #define KESTREL_MAP_SAVE_MESSAGE_LEN 240

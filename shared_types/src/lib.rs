@@ -40,6 +40,7 @@ pub mod clock;
 mod health;
 mod imu;
 mod lidar;
+mod link_health;
 mod motion;
 pub mod payload;
 mod points;
@@ -51,6 +52,7 @@ pub mod topics;
 pub use health::{HEALTH_SOURCE_LEN, Health, HealthState};
 pub use imu::{ImuFlags, ImuSample};
 pub use lidar::{LIDAR_SCAN_CAPACITY, LidarScan};
+pub use link_health::{LinkHealth, TimeBase};
 pub use motion::{MotionEvent, MotionEventKind, StandstillSource};
 pub use payload::{ChunkElement, ChunkHeader, Field, Packing, Payload, SamplePayload, ZeroCopySend};
 pub use points::{Frame, PointChunkHeader, WorldPoint};
@@ -60,7 +62,7 @@ pub use requests::{
 };
 pub use stamped::Stamped;
 pub use topics::{
-    Chunk, ChunkRef, ChunkTopic, DEFAULT_PREFIX, IMU_HEALTH, IMU_RAW, LIDAR_HEALTH, LIDAR_SCAN, MAP, MOTION, POINTS,
+    Chunk, ChunkRef, ChunkTopic, DEFAULT_PREFIX, IMU_HEALTH, IMU_RAW, LIDAR_HEALTH, LIDAR_SCAN, MAP, MAVLINK_HEALTH, MOTION, POINTS,
     POSE_CORRECTED, POSE_LIVE, Sample, SampleRef, SampleTopic, SampleVisitor, ServiceClass, Topic, TopicKind,
     TopicVisitor, service_name,
 };

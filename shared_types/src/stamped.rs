@@ -1,4 +1,4 @@
-use crate::{Health, ImuSample, LidarScan, MotionEvent, PointChunkHeader, Pose, PoseChunkHeader};
+use crate::{Health, ImuSample, LidarScan, LinkHealth, MotionEvent, PointChunkHeader, Pose, PoseChunkHeader};
 
 /// The two fields every payload (or chunk header) carries: its sequence number and its
 /// stamp. Lets generic code count gaps and measure latency without knowing the type.
@@ -27,5 +27,6 @@ stamped!(LidarScan, stamp_ns);
 stamped!(Pose, stamp_ns);
 stamped!(MotionEvent, stamp_ns);
 stamped!(Health, stamp_ns);
+stamped!(LinkHealth, stamp_ns);
 stamped!(PoseChunkHeader, last_stamp_ns);
 stamped!(PointChunkHeader, last_stamp_ns);

@@ -23,7 +23,7 @@ use core::fmt;
 use core::marker::PhantomData;
 
 use crate::{
-    ChunkElement, ChunkHeader, Health, ImuSample, LidarScan, MotionEvent, Payload, PointChunkHeader, Pose,
+    ChunkElement, ChunkHeader, Health, ImuSample, LidarScan, LinkHealth, MotionEvent, Payload, PointChunkHeader, Pose,
     PoseChunkHeader, SamplePayload, Stamped, WorldPoint,
 };
 
@@ -372,6 +372,8 @@ topics! {
     ImuHealth IMU_HEALTH "imu/health" Status (sample Health);
     /// `lidar/health`: status of the LiDAR source.
     LidarHealth LIDAR_HEALTH "lidar/health" Status (sample Health);
+    /// `mavlink/health`: status of kestrel-mavlink's link to the autopilot.
+    MavlinkHealth MAVLINK_HEALTH "mavlink/health" Status (sample LinkHealth);
 }
 
 impl Topic {
@@ -462,6 +464,7 @@ mod tests {
                 ("map", "kestrel.WorldPoint.v1", Some("kestrel.PointChunkHeader.v1")),
                 ("imu/health", "kestrel.Health.v1", None),
                 ("lidar/health", "kestrel.Health.v1", None),
+                ("mavlink/health", "kestrel.LinkHealth.v1", None),
             ]
         );
         for (i, t) in Topic::ALL.iter().enumerate() {

@@ -105,6 +105,25 @@ impl<'a> SampleVisitor<'a> for Line {
                 h.reconnects,
                 h.dropped
             )
+        } else if let Some(h) = any.downcast_ref::<LinkHealth>() {
+            format!(
+                "seq {} t {t:.6} {} {} sent {} odometry {} dropped {} write_errors {} received {} checksum_errors {} autopilot_losses {} offset_ms {:.3} rtt_ms {:.3} time_base {} reset_counter {} quality {}",
+                h.seq,
+                h.link_name(),
+                h.health_state().map_or("unknown", HealthState::name),
+                h.sent,
+                h.odometry_sent,
+                h.dropped,
+                h.write_errors,
+                h.frames_received,
+                h.checksum_errors,
+                h.autopilot_losses,
+                h.time_offset_ns as f64 * 1e-6,
+                h.timesync_rtt_ns as f64 * 1e-6,
+                h.base().map_or("unknown", TimeBase::name),
+                h.reset_counter,
+                h.quality
+            )
         } else {
             format!("seq {} t {t:.6} {}", value.seq(), fields_json(value))
         }
@@ -183,6 +202,19 @@ impl<'a> SampleVisitor<'a> for Json {
                 "state": h.health_state().map_or("unknown", HealthState::name),
                 "frames_ok": h.frames_ok, "checksum_errors": h.checksum_errors,
                 "resyncs": h.resyncs, "reconnects": h.reconnects, "dropped": h.dropped,
+            })
+        } else if let Some(h) = any.downcast_ref::<LinkHealth>() {
+            json!({
+                "seq": h.seq, "stamp_ns": h.stamp_ns, "link": h.link_name(),
+                "state": h.health_state().map_or("unknown", HealthState::name),
+                "sent": h.sent, "odometry_sent": h.odometry_sent, "dropped": h.dropped,
+                "write_errors": h.write_errors, "frames_received": h.frames_received,
+                "checksum_errors": h.checksum_errors, "autopilot_losses": h.autopilot_losses,
+                "poses_refused": h.poses_refused, "time_offset_ns": h.time_offset_ns,
+                "timesync_rtt_ns": h.timesync_rtt_ns,
+                "time_base": h.base().map_or("unknown", TimeBase::name),
+                "reset_counter": h.reset_counter, "quality": h.quality,
+                "autopilot_system_id": h.autopilot_system_id,
             })
         } else {
             fields_json(value)

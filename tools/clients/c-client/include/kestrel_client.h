@@ -17,7 +17,8 @@
  *
  * Fixed-size topics, read with kestrel_subscriber_take: "imu/raw" (kestrel_ImuSample),
  * "lidar/scan" (kestrel_LidarScan), "pose/live" (kestrel_Pose), "motion"
- * (kestrel_MotionEvent), "imu/health" and "lidar/health" (kestrel_Health).
+ * (kestrel_MotionEvent), "imu/health" and "lidar/health" (kestrel_Health), "mavlink/health"
+ * (kestrel_LinkHealth).
  * Chunk topics, a header plus a run of elements, read with kestrel_subscriber_take_chunk:
  * "pose/corrected" (kestrel_PoseChunkHeader + kestrel_Pose), "points" and "map"
  * (kestrel_PointChunkHeader + kestrel_WorldPoint).

@@ -152,6 +152,33 @@ class Health(_Payload):
     ]
 
 
+class LinkHealth(_Payload):
+    """`kestrel.LinkHealth.v1` on `<prefix>/mavlink/health`."""
+
+    _iox2_type_name = "kestrel.LinkHealth.v1"
+    _fields_ = [
+        ("stamp_ns", ctypes.c_uint64),
+        ("seq", ctypes.c_uint64),
+        ("sent", ctypes.c_uint64),
+        ("odometry_sent", ctypes.c_uint64),
+        ("dropped", ctypes.c_uint64),
+        ("write_errors", ctypes.c_uint64),
+        ("frames_received", ctypes.c_uint64),
+        ("checksum_errors", ctypes.c_uint64),
+        ("autopilot_losses", ctypes.c_uint64),
+        ("poses_refused", ctypes.c_uint64),
+        ("time_offset_ns", ctypes.c_int64),
+        ("timesync_rtt_ns", ctypes.c_uint64),
+        ("state", ctypes.c_uint32),
+        ("time_base", ctypes.c_uint32),
+        ("reset_counter", ctypes.c_uint32),
+        ("quality", ctypes.c_int32),
+        ("autopilot_system_id", ctypes.c_uint32),
+        ("reserved", ctypes.c_uint32),
+        ("link", ctypes.c_char * HEALTH_SOURCE_LEN),
+    ]
+
+
 MAP_SAVE_PATH_LEN = 512
 MAP_SAVE_MESSAGE_LEN = 240
 
@@ -186,6 +213,7 @@ TOPICS = {
     "map": (WorldPoint, PointChunkHeader),
     "imu/health": (Health, None),
     "lidar/health": (Health, None),
+    "mavlink/health": (LinkHealth, None),
 }
 
 
