@@ -5,7 +5,7 @@ use std::process::Command;
 
 use kestrel_tests::*;
 
-const DAEMONS: [&str; 5] = ["imu", "lidar", "estimator", "mapper", "recorder"];
+const DAEMONS: [&str; 6] = ["imu", "lidar", "estimator", "mavlink", "mapper", "recorder"];
 
 #[test]
 fn units_pass_systemd_analyze_verify_and_are_hardened() {
@@ -38,7 +38,7 @@ fn units_pass_systemd_analyze_verify_and_are_hardened() {
     }
     // Consumers before producers, as `kestrel run` starts them: with Type=notify, After=
     // waits for READY=1, so nothing is published before its consumers subscribe.
-    let start_order = ["recorder", "mapper", "estimator", "lidar", "imu"];
+    let start_order = ["recorder", "mapper", "mavlink", "estimator", "lidar", "imu"];
     for (i, d) in start_order.iter().enumerate() {
         let text = std::fs::read_to_string(units.join(format!("kestrel-{d}.service"))).expect("unit");
         let after: Vec<&str> =

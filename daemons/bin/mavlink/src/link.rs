@@ -560,8 +560,9 @@ impl Io {
             tracing::warn!(system = a.system, losses, "autopilot lost: {why} (logged again once it is heard)");
         }
         self.shared.state.store(HealthState::Disconnected as u32, Ordering::Relaxed);
-        self.shared.synced.store(false, Ordering::Relaxed);
-        self.timesync.forget();
+        // The offset stays: the autopilot's clock runs on while it is out of reach, and
+        // time_usec must not jump back to the companion's clock (a rebooted autopilot
+        // replaces the offset after a few answers, `TimeSync`'s jump rule).
         self.pending_request = None;
         self.origin_confirmed = false;
     }

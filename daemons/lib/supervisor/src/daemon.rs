@@ -13,6 +13,9 @@ pub enum Daemon {
     Recorder,
     /// `kestrel-mapper`: the voxel map of the corrected points.
     Mapper,
+    /// `kestrel-mavlink`: the live pose to the autopilot (started only when the run file
+    /// lists it: it needs an autopilot's address).
+    Mavlink,
     /// `kestrel-estimator`: live and corrected poses, motion events, world points.
     Estimator,
     /// `kestrel-lidar`: LiDAR acquisition.
@@ -24,13 +27,19 @@ pub enum Daemon {
 impl Daemon {
     /// Every daemon, in start order: consumers before producers, so that nothing published
     /// is missed. They stop in the reverse order.
-    pub const ALL: [Daemon; 5] = [Daemon::Recorder, Daemon::Mapper, Daemon::Estimator, Daemon::Lidar, Daemon::Imu];
+    pub const ALL: [Daemon; 6] =
+        [Daemon::Recorder, Daemon::Mapper, Daemon::Mavlink, Daemon::Estimator, Daemon::Lidar, Daemon::Imu];
+
+    /// The daemons a run file without `daemons` starts: all but kestrel-mavlink, which is
+    /// started when configured (listed), since it needs the autopilot's address.
+    pub const DEFAULT: [Daemon; 5] = [Daemon::Recorder, Daemon::Mapper, Daemon::Estimator, Daemon::Lidar, Daemon::Imu];
 
     /// Its name in the run file, in log lines and in `<name>.toml`.
     pub const fn name(self) -> &'static str {
         match self {
             Daemon::Recorder => "recorder",
             Daemon::Mapper => "mapper",
+            Daemon::Mavlink => "mavlink",
             Daemon::Estimator => "estimator",
             Daemon::Lidar => "lidar",
             Daemon::Imu => "imu",
@@ -42,6 +51,7 @@ impl Daemon {
         match self {
             Daemon::Recorder => "kestrel-recorder",
             Daemon::Mapper => "kestrel-mapper",
+            Daemon::Mavlink => "kestrel-mavlink",
             Daemon::Estimator => "kestrel-estimator",
             Daemon::Lidar => "kestrel-lidar",
             Daemon::Imu => "kestrel-imu",
@@ -60,6 +70,7 @@ impl Daemon {
         match self {
             Daemon::Recorder => &[],
             Daemon::Mapper => kestrel_mapper::daemon::CLAIMS,
+            Daemon::Mavlink => kestrel_mavlink::CLAIMS,
             Daemon::Estimator => kestrel_estimator::CLAIMS,
             Daemon::Lidar => <LidarScan as Acquired>::CLAIMS,
             Daemon::Imu => <ImuSample as Acquired>::CLAIMS,
@@ -97,7 +108,7 @@ mod tests {
             assert_eq!(d.binary(), format!("kestrel-{}", d.name()));
         }
         let e = "gps".parse::<Daemon>().expect_err("unknown").to_string();
-        assert_eq!(e, "`gps` is not a kestrel daemon (recorder, mapper, estimator, lidar, imu)");
+        assert_eq!(e, "`gps` is not a kestrel daemon (recorder, mapper, mavlink, estimator, lidar, imu)");
     }
 
     #[test]

@@ -34,7 +34,9 @@
 //! `kestrel_runtime::daemon::main` (the notify protocol, and exit code 2 when restarting
 //! cannot help) and says ready once its ports are open. It gets a `config/<name>.toml` and a
 //! `config/systemd/kestrel-<name>.service`, and `config/kestrel.toml` lists it where
-//! [`Daemon::ALL`] has it (a test compares the two).
+//! [`Daemon::ALL`] has it (a test compares the file with [`Daemon::DEFAULT`]); a daemon that
+//! only runs when configured, as kestrel-mavlink, stays out of `DEFAULT` and the file says
+//! how to add it.
 
 mod config;
 mod daemon;
