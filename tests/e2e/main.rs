@@ -7,6 +7,7 @@ mod bus;
 mod drivers;
 mod export;
 mod mapper;
+mod mavlink;
 mod noise;
 mod pipeline;
 mod python;

@@ -1,0 +1,362 @@
+//! kestrel-mavlink against an independent decoder and a scripted autopilot (pymavlink,
+//! `tests/python/mavlink_oracle.py`): poses published through real shared memory by this
+//! test (a scripted motion whose every axis is known) or by the simulated pipeline under
+//! `kestrel run`; what arrives over UDP or a pseudo-terminal is decoded by pymavlink and
+//! checked here.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use kestrel_runtime::{Bus, Delivery};
+use kestrel_tests::*;
+use kestrel_types::{LinkHealth, MotionState, Pose, clock};
+use serde_json::Value;
+
+/// A UDP port nobody listens on now.
+fn free_udp_port() -> u16 {
+    std::net::UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr()).map(|a| a.port()).expect("free port")
+}
+
+fn oracle(args: &[&str]) -> Proc {
+    let script = repo_root().join("tests/python/mavlink_oracle.py");
+    let p = Proc::spawn("mavlink_oracle", Command::new(python()).arg(script).args(args));
+    let ready = p.line(Duration::from_secs(20));
+    assert!(ready.as_deref().is_some_and(|l| l.starts_with("ready")), "oracle: {ready:?}\n{}", p.stderr());
+    p
+}
+
+fn mavlink_daemon(dir: &Path, prefix: &str, extra: &str, args: &[&str]) -> Proc {
+    let config = dir.join("mavlink.toml");
+    std::fs::write(&config, format!("[bus]\nprefix = \"{prefix}\"\n[link]\nheartbeat_timeout_ms = 1000\n{extra}"))
+        .expect("write config");
+    Proc::spawn("kestrel-mavlink", Command::new(bin("kestrel-mavlink")).arg("--config").arg(&config).args(args))
+}
+
+/// The oracle's JSON lines once it ended: the ODOMETRY messages and the summary.
+fn decoded(p: &Proc, timeout: Duration) -> (Vec<Value>, Value) {
+    let (odometry, summary, _) = decoded_with_events(p, timeout);
+    (odometry, summary)
+}
+
+/// [`decoded`], and the oracle's clock (`CLOCK_MONOTONIC`) when the autopilot vanished and
+/// when it came back.
+fn decoded_with_events(p: &Proc, timeout: Duration) -> (Vec<Value>, Value, Option<(u64, u64)>) {
+    let lines = p.lines_until_eof(timeout);
+    let values: Vec<Value> = lines.iter().filter_map(|l| serde_json::from_str(l).ok()).collect();
+    let when = |kind: &str| values.iter().find(|v| v["type"] == kind).and_then(|v| v["mono_ns"].as_u64());
+    let events = when("vanished").zip(when("reappeared"));
+    let odometry: Vec<Value> = values.iter().filter(|v| v["type"] == "odometry").cloned().collect();
+    let summary = values
+        .iter()
+        .find(|v| v["type"] == "summary")
+        .cloned()
+        .unwrap_or_else(|| panic!("no summary from the oracle:\n{}\n{}", lines.join("\n"), p.stderr()));
+    (odometry, summary, events)
+}
+
+fn f(v: &Value, key: &str) -> f64 {
+    v[key].as_f64().unwrap_or_else(|| panic!("{key} in {v}"))
+}
+
+fn u(v: &Value, key: &str) -> u64 {
+    v[key].as_u64().unwrap_or_else(|| panic!("{key} in {v}"))
+}
+
+/// Messages per second between the first and the last message of `msgs`, by arrival.
+fn rate_hz(msgs: &[&Value]) -> f64 {
+    let (first, last) = (u(msgs[0], "recv_ns"), u(msgs[msgs.len() - 1], "recv_ns"));
+    (msgs.len() - 1) as f64 / ((last - first) as f64 * 1e-9)
+}
+
+/// Every ODOMETRY is one pymavlink accepted (CRC and all), from component 197, in the frames
+/// ArduPilot takes.
+fn assert_wire_format(odometry: &[Value], summary: &Value) {
+    assert_eq!(summary["bad_data"], 0, "frames pymavlink refused: {summary}");
+    assert_eq!(summary["senders"], serde_json::json!([[1, 197]]), "{summary}");
+    for o in odometry {
+        assert_eq!((u(o, "frame_id"), u(o, "child_frame_id"), u(o, "estimator_type")), (20, 12, 3), "{o}");
+    }
+    let hb = &summary["heartbeats"][0];
+    assert_eq!((u(hb, "type"), u(hb, "autopilot"), u(hb, "component")), (18, 8, 197), "{summary}");
+}
+
+/// One phase of the scripted motion: the IMU upright (x forward, z up) in kestrel's NWU
+/// world.
+struct Phase {
+    until_s: f64,
+    state: MotionState,
+    epoch: u32,
+    velocity_world: [f64; 3],
+    /// Yaw rate about world z (negative: to the right) and roll rate about the IMU's x
+    /// (positive: right side down), rad/s.
+    yaw_rate: f64,
+    roll_rate: f64,
+    /// A jump of the position when the phase begins (a correction), m.
+    jump_world: [f64; 3],
+}
+
+const SCRIPT: [Phase; 6] = [
+    Phase { until_s: 1.0, state: MotionState::Initialising, epoch: 0, velocity_world: [0.0; 3], yaw_rate: 0.0, roll_rate: 0.0, jump_world: [0.0; 3] },
+    Phase { until_s: 2.0, state: MotionState::Standstill, epoch: 1, velocity_world: [0.0; 3], yaw_rate: 0.0, roll_rate: 0.0, jump_world: [0.0; 3] },
+    // North at 1 m/s.
+    Phase { until_s: 4.0, state: MotionState::Moving, epoch: 1, velocity_world: [1.0, 0.0, 0.0], yaw_rate: 0.0, roll_rate: 0.0, jump_world: [0.0; 3] },
+    // A correction pulls the position back 0.1 m.
+    Phase { until_s: 5.0, state: MotionState::Standstill, epoch: 2, velocity_world: [0.0; 3], yaw_rate: 0.0, roll_rate: 0.0, jump_world: [-0.1, 0.0, 0.0] },
+    // East (world −y) and up at once, turning right.
+    Phase { until_s: 7.0, state: MotionState::Moving, epoch: 2, velocity_world: [0.0, -1.0, 0.5], yaw_rate: -0.5, roll_rate: 0.0, jump_world: [0.0; 3] },
+    // Rolling right, standing.
+    Phase { until_s: 8.0, state: MotionState::Moving, epoch: 2, velocity_world: [0.0; 3], yaw_rate: 0.0, roll_rate: 0.3, jump_world: [0.0; 3] },
+];
+
+fn phase_at(t_s: f64) -> usize {
+    SCRIPT.iter().position(|p| t_s < p.until_s).unwrap_or(SCRIPT.len() - 1)
+}
+
+/// Publishes the script on `pose/live` at 250 Hz; returns each pose's (stamp, epoch,
+/// phase).
+fn publish_script(prefix: &str) -> Vec<(u64, u32, usize)> {
+    use nalgebra::{UnitQuaternion, Vector3};
+    let bus = Bus::new(&format!("kt-mavlink-poses-{}", std::process::id()), prefix).expect("bus");
+    let out = bus.publisher(kestrel_types::POSE_LIVE, Delivery::Lossy).expect("pose/live publisher");
+    let period = Duration::from_millis(4);
+    let start = Instant::now();
+    let mut q = UnitQuaternion::identity();
+    let mut p = Vector3::zeros();
+    let mut last_phase = 0;
+    let mut published = Vec::new();
+    for seq in 0u32.. {
+        let t = seq as f64 * 0.004;
+        if t >= SCRIPT[SCRIPT.len() - 1].until_s {
+            break;
+        }
+        if let Some(wait) = (start + period * seq).checked_duration_since(Instant::now()) {
+            std::thread::sleep(wait);
+        }
+        let i = phase_at(t);
+        let ph = &SCRIPT[i];
+        if i != last_phase {
+            p += Vector3::from(ph.jump_world);
+            last_phase = i;
+        }
+        p += Vector3::from(ph.velocity_world) * 0.004;
+        q = UnitQuaternion::from_euler_angles(0.0, 0.0, ph.yaw_rate * 0.004)
+            * q
+            * UnitQuaternion::from_euler_angles(ph.roll_rate * 0.004, 0.0, 0.0);
+        let stamp_ns = clock::monotonic_ns();
+        let pose = Pose {
+            stamp_ns,
+            seq: u64::from(seq),
+            imu_seq: u64::from(seq),
+            world_from_body: [q.w, q.i, q.j, q.k],
+            position_m: p.into(),
+            velocity_m_s: ph.velocity_world,
+            source_stamp_ns: stamp_ns,
+            motion_state: ph.state as u32,
+            correction_epoch: ph.epoch,
+        };
+        out.publish(&pose).expect("publish");
+        published.push((stamp_ns, ph.epoch, i));
+    }
+    published
+}
+
+/// The published pose an ODOMETRY message came from (by its time_usec on either clock).
+/// The published pose an ODOMETRY message came from: time_usec is its stamp in µs.
+fn source_pose(published: &[(u64, u32, usize)], time_usec: u64) -> Option<(usize, u32, usize)> {
+    published.iter().enumerate().find_map(|(k, &(stamp, epoch, phase))| (stamp / 1000 == time_usec).then_some((k, epoch, phase)))
+}
+
+#[test]
+fn mavlink_odometry_over_udp_has_the_signs_rate_resets_and_covariance_mavlink_requires() {
+    let _cores = cores();
+    let dir = scratch_dir("mavlink_udp");
+    let prefix = unique_prefix("mavlink_udp");
+    let port = free_udp_port().to_string();
+    // The autopilot's clock, far from ours (a companion up for days would not reach it).
+    let offset_s = 1_000_000.0;
+    // The autopilot vanishes (no heartbeat, no answers) 4 s in, for 2 s.
+    let autopilot = oracle(&["udp", "--port", &port, "--duration", "11", "--clock-offset-s", "1000000", "--vanish-at", "4", "--vanish-for", "2"]);
+    // time_usec on our clock, so that every message names its pose exactly (the autopilot's
+    // clock is checked in the pseudo-terminal test and through the health's offset).
+    let time = "[time]\nbase = \"companion\"\n";
+    let mut daemon = mavlink_daemon(&dir, &prefix, time, &["--udp-out", &format!("127.0.0.1:{port}"), "--rate", "30"]);
+    let bus = Bus::new(&format!("kt-mavlink-health-{}", std::process::id()), &prefix).expect("bus");
+    let health = bus.subscriber(kestrel_types::MAVLINK_HEALTH).expect("health subscriber");
+    let up = wait_for(Duration::from_secs(20), || {
+        bus.port_counts(kestrel_types::Topic::PoseLive).ok().flatten().filter(|c| c.subscribers > 0)
+    });
+    assert!(up.is_some(), "kestrel-mavlink did not subscribe:\n{}", daemon.stderr());
+    let published = publish_script(&prefix);
+    // Health after the autopilot came back.
+    std::thread::sleep(Duration::from_millis(1500));
+    let mut last: Option<LinkHealth> = None;
+    while let Ok(Some(h)) = health.receive() {
+        last = Some(*h.payload());
+    }
+    // The log while the autopilot is still there (it stops at the end of its script).
+    let log = daemon.stderr();
+    let (odometry, summary) = decoded(&autopilot, Duration::from_secs(20));
+    daemon.signal(libc::SIGTERM);
+    assert!(daemon.wait_timeout(Duration::from_secs(10)).is_some_and(|s| s.success()), "{}", daemon.stderr());
+
+    assert_wire_format(&odometry, &summary);
+    assert_eq!(summary["seq_gaps"], 0, "UDP on loopback loses nothing: {summary}");
+    for kind in ["HEARTBEAT", "TIMESYNC", "SET_GPS_GLOBAL_ORIGIN"] {
+        assert!(summary["counts"][kind].as_u64().is_some_and(|n| n > 0), "no {kind}: {summary}");
+    }
+    assert_eq!(summary["origin"]["target_system"], 1, "{summary}");
+
+    // Each message comes from one published pose; the reset counter is the number of epoch
+    // changes up to it, exactly.
+    let offset_ns = (offset_s * 1e9) as i64;
+    let mut by_phase: BTreeMap<usize, Vec<&Value>> = BTreeMap::new();
+    let mut previous_t = 0;
+    for o in &odometry {
+        let t = u(o, "time_usec");
+        assert!(t > previous_t, "time_usec not increasing: {previous_t} then {t}");
+        previous_t = t;
+        let (k, epoch, phase) = source_pose(&published, t).unwrap_or_else(|| panic!("no pose for {o}"));
+        let changes = published[..=k].windows(2).filter(|w| w[0].1 != w[1].1).count() as u64;
+        assert_eq!(u(o, "reset_counter"), changes, "epoch {epoch}: {o}");
+        by_phase.entry(phase).or_default().push(o);
+    }
+    let all: Vec<&Value> = odometry.iter().collect();
+    let rate = rate_hz(&all);
+    assert!((rate - 30.0).abs() < 1.5, "{rate} Hz over {} messages", all.len());
+
+    // Initialising: refused by quality; standing: full quality, the floor's covariance.
+    assert!(by_phase[&0].iter().all(|o| o["quality"] == -1), "initialising");
+    for phase in [1, 3] {
+        for o in &by_phase[&phase] {
+            assert_eq!(o["quality"], 100, "{o}");
+            assert!((o["pose_covariance"][0].as_f64().expect("cov") - 0.0025).abs() < 1e-6, "{o}");
+        }
+    }
+    // Moving: the covariance grows (and the quality falls) from message to message.
+    for phase in [2, 4] {
+        let msgs = &by_phase[&phase];
+        for w in msgs.windows(2) {
+            let (a, b) = (&w[0]["pose_covariance"], &w[1]["pose_covariance"]);
+            for i in [0, 6, 11, 15, 18, 20] {
+                assert!(b[i].as_f64() >= a[i].as_f64(), "pose_covariance[{i}] fell: {a} then {b}");
+            }
+            assert!(b[0].as_f64() > a[0].as_f64() && w[1]["quality"].as_i64() <= w[0]["quality"].as_i64());
+            assert!(w[1]["velocity_covariance"][0].as_f64() > w[0]["velocity_covariance"][0].as_f64());
+        }
+    }
+    // North: +x, forward. East and up, turning right: +y, −z, a positive yaw rate. Rolling
+    // right: a positive roll rate.
+    let mid = |phase: usize| by_phase[&phase][by_phase[&phase].len() / 2];
+    let north = mid(2);
+    assert!(f(north, "x") > 0.5 && f(north, "y").abs() < 1e-3 && (f(north, "vx") - 1.0).abs() < 1e-3, "{north}");
+    let east = by_phase[&4].last().expect("east");
+    let start_east = by_phase[&4][0];
+    assert!(f(east, "y") - f(start_east, "y") > 1.5, "{start_east}\n{east}");
+    assert!(f(east, "z") - f(start_east, "z") < -0.75, "{start_east}\n{east}");
+    assert!((f(east, "yawspeed") - 0.5).abs() < 1e-3 && f(east, "rollspeed").abs() < 1e-3, "{east}");
+    let roll = mid(5);
+    assert!((f(roll, "rollspeed") - 0.3).abs() < 1e-3 && f(roll, "yawspeed").abs() < 1e-3, "{roll}");
+    // The correction's jump is in the first message of the new epoch, with its counter.
+    let before = by_phase[&2].last().expect("before");
+    let after = by_phase[&3][0];
+    assert!(f(after, "x") < f(before, "x") - 0.05, "{before}\n{after}");
+
+    // Time: each pose leaves within a few ms of its IMU sample. kestrel-mavlink's answers to
+    // the autopilot's TIMESYNC requests are on its own clock.
+    for o in &odometry {
+        let age_ms = (u(o, "recv_ns") as f64 - u(o, "time_usec") as f64 * 1e3) * 1e-6;
+        assert!((0.0..100.0).contains(&age_ms), "a pose {age_ms} ms old: {o}");
+    }
+    let answers = summary["timesync_answers"].as_array().expect("answers");
+    assert!(!answers.is_empty(), "{summary}");
+    for a in answers {
+        let ts1 = a["ts1"].as_f64().expect("ts1") - offset_s * 1e9;
+        let mid = (ts1 + a["recv_ap_ns"].as_f64().expect("recv") - offset_s * 1e9) / 2.0;
+        assert!((a["tc1"].as_f64().expect("tc1") - mid).abs() < 5e6, "{a}");
+    }
+
+    // The autopilot vanished once and came back; the link says so.
+    let h = last.expect("a mavlink/health report");
+    assert_eq!(h.autopilot_losses, 1, "{h:?}");
+    assert_eq!(h.health_state(), Some(kestrel_types::HealthState::Ok), "{h:?}");
+    assert_eq!(h.base(), Some(kestrel_types::TimeBase::Companion), "as configured: {h:?}");
+    assert!((h.time_offset_ns - offset_ns).abs() < 2_000_000, "offset {} ns", h.time_offset_ns);
+    assert_eq!((h.poses_refused, h.write_errors), (0, 0), "{h:?}");
+    assert_eq!(log.matches("autopilot lost").count(), 1, "{log}");
+}
+
+#[test]
+fn mavlink_over_a_pseudo_terminal_survives_the_port_vanishing() {
+    let dir = scratch_dir("mavlink_pty");
+    let prefix = unique_prefix("mavlink_pty");
+    let link = dir.join("ttyFC");
+    let link_s = link.display().to_string();
+    // The port itself goes away 3 s in (the terminal closed, the link removed) and comes
+    // back 2 s later behind the same link, as a replugged flight controller's by-id link.
+    // Its clock runs 10⁶ s ahead of ours; with the default time base (`auto`) time_usec is
+    // on it once our TIMESYNC is answered.
+    let autopilot = oracle(&[
+        "pty", "--link", &link_s, "--duration", "10", "--clock-offset-s", "1000000", "--vanish-at", "3", "--vanish-for", "2",
+    ]);
+    let mut daemon = mavlink_daemon(&dir, &prefix, "", &["--serial", &link_s, "--baud", "921600", "--rate", "30"]);
+    let bus = Bus::new(&format!("kt-mavlink-pty-{}", std::process::id()), &prefix).expect("bus");
+    let out = bus.publisher(kestrel_types::POSE_LIVE, Delivery::Lossy).expect("pose/live publisher");
+    let up = wait_for(Duration::from_secs(20), || {
+        bus.port_counts(kestrel_types::Topic::PoseLive).ok().flatten().filter(|c| c.subscribers > 0)
+    });
+    assert!(up.is_some(), "{}", daemon.stderr());
+    // Standing still with a bad pose among the good ones: skipped, counted, no crash.
+    let start = Instant::now();
+    let mut seq = 0u64;
+    while start.elapsed() < Duration::from_secs(9) {
+        let stamp_ns = clock::monotonic_ns();
+        let mut pose = Pose {
+            stamp_ns,
+            seq,
+            imu_seq: seq,
+            world_from_body: [1.0, 0.0, 0.0, 0.0],
+            position_m: [0.0; 3],
+            velocity_m_s: [0.0; 3],
+            source_stamp_ns: stamp_ns,
+            motion_state: MotionState::Standstill as u32,
+            correction_epoch: 1,
+        };
+        if seq == 100 {
+            pose.position_m[0] = f64::NAN;
+        }
+        out.publish(&pose).expect("publish");
+        seq += 1;
+        std::thread::sleep(Duration::from_millis(4));
+    }
+    let (odometry, summary, events) = decoded_with_events(&autopilot, Duration::from_secs(20));
+    daemon.signal(libc::SIGTERM);
+    assert!(daemon.wait_timeout(Duration::from_secs(10)).is_some_and(|s| s.success()), "{}", daemon.stderr());
+    let log = daemon.stderr();
+    assert_wire_format(&odometry, &summary);
+    let (gone, back) = events.expect("the port vanished and came back");
+    let before: Vec<&Value> = odometry.iter().filter(|o| u(o, "recv_ns") < gone).collect();
+    let after: Vec<&Value> = odometry.iter().filter(|o| u(o, "recv_ns") > back).collect();
+    assert!(before.len() > 40 && after.len() > 40, "{} before, {} after the port vanished:\n{log}", before.len(), after.len());
+    for msgs in [&before, &after] {
+        let r = rate_hz(&msgs[5..]);
+        assert!((r - 30.0).abs() < 1.5, "{r} Hz");
+    }
+    assert!(odometry.iter().all(|o| o["quality"] == 100 && o["reset_counter"] == 0), "standing still, one epoch");
+    // On the autopilot's clock after the first exchange, and never back on ours (not even
+    // while the port was gone): time_usec only grows.
+    let on_autopilot_clock = |o: &&Value| u(o, "time_usec") > 1_000_000_000_000;
+    assert!(before[10..].iter().all(on_autopilot_clock) && after.iter().all(on_autopilot_clock), "{:?}", before.first());
+    for w in odometry.windows(2) {
+        assert!(u(&w[1], "time_usec") > u(&w[0], "time_usec"), "{}\n{}", w[0], w[1]);
+    }
+    for o in before[10..].iter().chain(&after) {
+        let age_ms = (u(o, "ap_recv_ns") as f64 - u(o, "time_usec") as f64 * 1e3) * 1e-6;
+        assert!((-10.0..100.0).contains(&age_ms), "a pose {age_ms} ms old on the autopilot's clock: {o}");
+    }
+    assert!(log.contains("reopening with backoff"), "{log}");
+    assert_eq!(log.matches("serial port open").count(), 2, "{log}");
+    assert_eq!(log.matches("pose/live sample skipped").count(), 1, "{log}");
+    assert!(log.contains("autopilot lost"), "{log}");
+}
