@@ -578,7 +578,10 @@ impl Io {
             self.lose(&format!("no heartbeat for {} ms", self.config.link.heartbeat_timeout_ms));
         }
         let Some(a) = self.autopilot else {
-            self.next_timesync = self.next_timesync.max(now);
+            // Nothing to ask of nobody; a heartbeat heard brings both forward (`handle`).
+            let later = now + Duration::from_millis(500);
+            self.next_timesync = later;
+            self.next_origin = later;
             return;
         };
         if self.config.time.timesync_hz > 0.0 && now >= self.next_timesync {

@@ -5,6 +5,10 @@
 //!
 //! The publisher and the consumer are threads of this process, so both ends read the same
 //! clock; the estimator is a separate process, as in a vehicle.
+//!
+//! `--modes mavlink` (only when asked) measures the autopilot link instead: IMU publish →
+//! kestrel-estimator → kestrel-mavlink → the `ODOMETRY` datagram's arrival on a UDP socket of
+//! this process (its `time_usec` is the IMU sample's stamp), with kestrel-mavlink's CPU use.
 
 use std::io::{Read, Write};
 use std::os::unix::net::{UnixListener, UnixStream};
@@ -28,12 +32,16 @@ pub struct Args {
     /// IMU rate, Hz.
     #[arg(long, default_value_t = 1000.0, value_name = "HZ")]
     rate: f64,
-    /// Only these modes: waitset, busy-poll, unix-socket.
+    /// Only these modes: waitset, busy-poll, unix-socket (the default: all three), and
+    /// mavlink (IMU to ODOMETRY on the wire through kestrel-mavlink; only when named).
     #[arg(long, value_delimiter = ',', value_name = "MODES")]
     modes: Vec<String>,
     /// One JSON object per mode instead of a table.
     #[arg(long)]
     json: bool,
+    /// ODOMETRY messages per second in the mavlink mode.
+    #[arg(long, default_value_t = 30.0, value_name = "HZ")]
+    mavlink_rate: f64,
 }
 
 /// The relay process of the UNIX-socket mode (started by `kestrel bench` itself).
@@ -271,6 +279,86 @@ pub fn relay(args: RelayArgs) -> Result<()> {
     }
 }
 
+/// IMU publish → kestrel-estimator → kestrel-mavlink → `ODOMETRY` on a UDP socket here.
+fn mavlink_mode(args: &Args, dir: &Path) -> Result<Figures> {
+    use mavlink::dialects::ardupilotmega::MavMessage;
+    let prefix = format!("kestrel_bench_{}_mavlink", std::process::id());
+    let estimator_config = dir.join("estimator-mavlink.toml");
+    std::fs::write(&estimator_config, format!("[bus]\nprefix = \"{prefix}\"\n\n[estimator.standstill]\nmode = \"imu\"\n"))?;
+    let socket = std::net::UdpSocket::bind("127.0.0.1:0")?;
+    socket.set_read_timeout(Some(Duration::from_millis(100)))?;
+    let port = socket.local_addr()?.port();
+    let mavlink_config = dir.join("mavlink.toml");
+    std::fs::write(
+        &mavlink_config,
+        format!(
+            "[bus]\nprefix = \"{prefix}\"\n\n[link]\ntype = \"udpout\"\nudp_out = \"127.0.0.1:{port}\"\n\n[odometry]\nrate_hz = {}\n",
+            args.mavlink_rate
+        ),
+    )?;
+    let start = |program: &str, config: &Path| -> Result<Estimatord> {
+        Ok(Estimatord(
+            Command::new(sibling(program)?)
+                .arg("--config")
+                .arg(config)
+                .env("RUST_LOG", "warn")
+                .stdin(Stdio::null())
+                .spawn()
+                .with_context(|| format!("starting {program}"))?,
+        ))
+    };
+    let mavlink = start("kestrel-mavlink", &mavlink_config)?;
+    let estimator = start("kestrel-estimator", &estimator_config)?;
+
+    let bus = Bus::new(&format!("kestrel-bench-{}", std::process::id()), &prefix)?;
+    let publisher = bus.publisher(kestrel_types::IMU_RAW, Delivery::Lossy)?;
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !(bus.port_counts(Topic::ImuRaw)?.is_some_and(|c| c.subscribers >= 1)
+        && bus.port_counts(Topic::PoseLive)?.is_some_and(|c| c.subscribers >= 1 && c.publishers >= 1))
+    {
+        if Instant::now() > deadline {
+            bail!("kestrel-estimator and kestrel-mavlink did not come up");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    let done = Arc::new(AtomicBool::new(false));
+    let receiver = {
+        let done = Arc::clone(&done);
+        std::thread::spawn(move || -> Vec<f64> {
+            let mut latencies = Vec::new();
+            let mut buf = [0u8; 512];
+            while !done.load(Ordering::SeqCst) {
+                let Ok(n) = socket.recv(&mut buf) else { continue };
+                let now = clock::monotonic_ns();
+                if let Some((_, MavMessage::ODOMETRY(o))) = kestrel_mavlink::link::parse(&buf[..n]) {
+                    latencies.push((now as f64 - o.time_usec as f64 * 1e3) * 1e-3);
+                }
+            }
+            latencies
+        })
+    };
+    let cpu_before = cpu_seconds(mavlink.0.id())?;
+    let started = Instant::now();
+    pace(args.samples, args.rate, |seq| publisher.publish(&sample(seq)).map(drop).map_err(Into::into))?;
+    let elapsed = started.elapsed().as_secs_f64();
+    let cpu = cpu_seconds(mavlink.0.id())? - cpu_before;
+    std::thread::sleep(Duration::from_millis(200));
+    done.store(true, Ordering::SeqCst);
+    let mut latencies = receiver.join().map_err(|_| anyhow::anyhow!("receiver thread panicked"))?;
+    drop(estimator);
+    drop(mavlink);
+    latencies.sort_by(f64::total_cmp);
+    Ok(Figures {
+        mode: "IMU -> estimator -> kestrel-mavlink -> ODOMETRY on UDP",
+        received: latencies.len(),
+        p50_us: percentile(&latencies, 0.5),
+        p99_us: percentile(&latencies, 0.99),
+        max_us: latencies.last().copied().unwrap_or(f64::NAN),
+        estimator_cpu_percent: 100.0 * cpu / elapsed,
+    })
+}
+
 pub fn run(args: Args) -> Result<()> {
     if !(args.rate > 0.0 && args.rate <= 20_000.0) || args.samples == 0 {
         bail!("--rate must be in (0, 20000] and --samples positive");
@@ -278,6 +366,39 @@ pub fn run(args: Args) -> Result<()> {
     let dir = std::env::temp_dir().join(format!("kestrel-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let wanted = |m: &str| args.modes.is_empty() || args.modes.iter().any(|x| x == m);
+    if let Some(unknown) =
+        args.modes.iter().find(|m| !["waitset", "busy-poll", "unix-socket", "mavlink"].contains(&m.as_str()))
+    {
+        bail!("unknown mode {unknown}: waitset, busy-poll, unix-socket or mavlink");
+    }
+    if args.modes.iter().any(|m| m == "mavlink") {
+        if !(args.mavlink_rate > 0.0 && args.mavlink_rate <= 500.0) {
+            bail!("--mavlink-rate must be in (0, 500]");
+        }
+        let r = mavlink_mode(&args, &dir)?;
+        let expected = (args.samples as f64 / args.rate * args.mavlink_rate) as usize;
+        if args.json {
+            println!(
+                "{}",
+                serde_json::json!({"mode": "mavlink", "messages": r.received, "p50_us": r.p50_us, "p99_us": r.p99_us,
+                    "max_us": r.max_us, "mavlink_cpu_percent": r.estimator_cpu_percent, "imu_rate_hz": args.rate,
+                    "odometry_rate_hz": args.mavlink_rate})
+            );
+        } else {
+            println!(
+                "{}: {} IMU samples at {} Hz, ODOMETRY at {} Hz\n\n| messages | p50 | p99 | max | kestrel-mavlink CPU |\n| --- | --- | --- | --- | --- |\n| {} | {:.1} µs | {:.1} µs | {:.0} µs | {:.1} % |",
+                r.mode, args.samples, args.rate, args.mavlink_rate, r.received, r.p50_us, r.p99_us, r.max_us,
+                r.estimator_cpu_percent
+            );
+        }
+        if r.received + r.received / 20 < expected {
+            bail!("{} ODOMETRY messages arrived, about {expected} expected", r.received);
+        }
+        if args.modes.len() == 1 {
+            let _ = std::fs::remove_dir_all(&dir);
+            return Ok(());
+        }
+    }
     let mut results = Vec::new();
     if wanted("waitset") {
         results.push(iceoryx2_mode(&args, WaitMode::Waitset, &dir)?);
