@@ -98,16 +98,64 @@ struct Phase {
 }
 
 const SCRIPT: [Phase; 6] = [
-    Phase { until_s: 1.0, state: MotionState::Initialising, epoch: 0, velocity_world: [0.0; 3], yaw_rate: 0.0, roll_rate: 0.0, jump_world: [0.0; 3] },
-    Phase { until_s: 2.0, state: MotionState::Standstill, epoch: 1, velocity_world: [0.0; 3], yaw_rate: 0.0, roll_rate: 0.0, jump_world: [0.0; 3] },
+    Phase {
+        until_s: 1.0,
+        state: MotionState::Initialising,
+        epoch: 0,
+        velocity_world: [0.0; 3],
+        yaw_rate: 0.0,
+        roll_rate: 0.0,
+        jump_world: [0.0; 3],
+    },
+    Phase {
+        until_s: 2.0,
+        state: MotionState::Standstill,
+        epoch: 1,
+        velocity_world: [0.0; 3],
+        yaw_rate: 0.0,
+        roll_rate: 0.0,
+        jump_world: [0.0; 3],
+    },
     // North at 1 m/s.
-    Phase { until_s: 4.0, state: MotionState::Moving, epoch: 1, velocity_world: [1.0, 0.0, 0.0], yaw_rate: 0.0, roll_rate: 0.0, jump_world: [0.0; 3] },
+    Phase {
+        until_s: 4.0,
+        state: MotionState::Moving,
+        epoch: 1,
+        velocity_world: [1.0, 0.0, 0.0],
+        yaw_rate: 0.0,
+        roll_rate: 0.0,
+        jump_world: [0.0; 3],
+    },
     // A correction pulls the position back 0.1 m.
-    Phase { until_s: 5.0, state: MotionState::Standstill, epoch: 2, velocity_world: [0.0; 3], yaw_rate: 0.0, roll_rate: 0.0, jump_world: [-0.1, 0.0, 0.0] },
+    Phase {
+        until_s: 5.0,
+        state: MotionState::Standstill,
+        epoch: 2,
+        velocity_world: [0.0; 3],
+        yaw_rate: 0.0,
+        roll_rate: 0.0,
+        jump_world: [-0.1, 0.0, 0.0],
+    },
     // East (world −y) and up at once, turning right.
-    Phase { until_s: 7.0, state: MotionState::Moving, epoch: 2, velocity_world: [0.0, -1.0, 0.5], yaw_rate: -0.5, roll_rate: 0.0, jump_world: [0.0; 3] },
+    Phase {
+        until_s: 7.0,
+        state: MotionState::Moving,
+        epoch: 2,
+        velocity_world: [0.0, -1.0, 0.5],
+        yaw_rate: -0.5,
+        roll_rate: 0.0,
+        jump_world: [0.0; 3],
+    },
     // Rolling right, standing.
-    Phase { until_s: 8.0, state: MotionState::Moving, epoch: 2, velocity_world: [0.0; 3], yaw_rate: 0.0, roll_rate: 0.3, jump_world: [0.0; 3] },
+    Phase {
+        until_s: 8.0,
+        state: MotionState::Moving,
+        epoch: 2,
+        velocity_world: [0.0; 3],
+        yaw_rate: 0.0,
+        roll_rate: 0.3,
+        jump_world: [0.0; 3],
+    },
 ];
 
 fn phase_at(t_s: f64) -> usize {
@@ -165,7 +213,10 @@ fn publish_script(prefix: &str) -> Vec<(u64, u32, usize)> {
 /// The published pose an ODOMETRY message came from (by its time_usec on either clock).
 /// The published pose an ODOMETRY message came from: time_usec is its stamp in µs.
 fn source_pose(published: &[(u64, u32, usize)], time_usec: u64) -> Option<(usize, u32, usize)> {
-    published.iter().enumerate().find_map(|(k, &(stamp, epoch, phase))| (stamp / 1000 == time_usec).then_some((k, epoch, phase)))
+    published
+        .iter()
+        .enumerate()
+        .find_map(|(k, &(stamp, epoch, phase))| (stamp / 1000 == time_usec).then_some((k, epoch, phase)))
 }
 
 #[test]
@@ -177,7 +228,19 @@ fn mavlink_odometry_over_udp_has_the_signs_rate_resets_and_covariance_mavlink_re
     // The autopilot's clock, far from ours (a companion up for days would not reach it).
     let offset_s = 1_000_000.0;
     // The autopilot vanishes (no heartbeat, no answers) 4 s in, for 2 s.
-    let autopilot = oracle(&["udp", "--port", &port, "--duration", "11", "--clock-offset-s", "1000000", "--vanish-at", "4", "--vanish-for", "2"]);
+    let autopilot = oracle(&[
+        "udp",
+        "--port",
+        &port,
+        "--duration",
+        "11",
+        "--clock-offset-s",
+        "1000000",
+        "--vanish-at",
+        "4",
+        "--vanish-for",
+        "2",
+    ]);
     // time_usec on our clock, so that every message names its pose exactly (the autopilot's
     // clock is checked in the pseudo-terminal test and through the health's offset).
     let time = "[time]\nbase = \"companion\"\n";
@@ -298,7 +361,17 @@ fn mavlink_over_a_pseudo_terminal_survives_the_port_vanishing() {
     // Its clock runs 10⁶ s ahead of ours; with the default time base (`auto`) time_usec is
     // on it once our TIMESYNC is answered.
     let autopilot = oracle(&[
-        "pty", "--link", &link_s, "--duration", "10", "--clock-offset-s", "1000000", "--vanish-at", "3", "--vanish-for", "2",
+        "pty",
+        "--link",
+        &link_s,
+        "--duration",
+        "10",
+        "--clock-offset-s",
+        "1000000",
+        "--vanish-at",
+        "3",
+        "--vanish-for",
+        "2",
     ]);
     let mut daemon = mavlink_daemon(&dir, &prefix, "", &["--serial", &link_s, "--baud", "921600", "--rate", "30"]);
     let bus = Bus::new(&format!("kt-mavlink-pty-{}", std::process::id()), &prefix).expect("bus");
@@ -338,7 +411,12 @@ fn mavlink_over_a_pseudo_terminal_survives_the_port_vanishing() {
     let (gone, back) = events.expect("the port vanished and came back");
     let before: Vec<&Value> = odometry.iter().filter(|o| u(o, "recv_ns") < gone).collect();
     let after: Vec<&Value> = odometry.iter().filter(|o| u(o, "recv_ns") > back).collect();
-    assert!(before.len() > 40 && after.len() > 40, "{} before, {} after the port vanished:\n{log}", before.len(), after.len());
+    assert!(
+        before.len() > 40 && after.len() > 40,
+        "{} before, {} after the port vanished:\n{log}",
+        before.len(),
+        after.len()
+    );
     for msgs in [&before, &after] {
         let r = rate_hz(&msgs[5..]);
         assert!((r - 30.0).abs() < 1.5, "{r} Hz");
@@ -347,7 +425,11 @@ fn mavlink_over_a_pseudo_terminal_survives_the_port_vanishing() {
     // On the autopilot's clock after the first exchange, and never back on ours (not even
     // while the port was gone): time_usec only grows.
     let on_autopilot_clock = |o: &&Value| u(o, "time_usec") > 1_000_000_000_000;
-    assert!(before[10..].iter().all(on_autopilot_clock) && after.iter().all(on_autopilot_clock), "{:?}", before.first());
+    assert!(
+        before[10..].iter().all(on_autopilot_clock) && after.iter().all(on_autopilot_clock),
+        "{:?}",
+        before.first()
+    );
     for w in odometry.windows(2) {
         assert!(u(&w[1], "time_usec") > u(&w[0], "time_usec"), "{}\n{}", w[0], w[1]);
     }

@@ -513,8 +513,7 @@ mod tests {
     #[test]
     fn the_command_line_overrides_the_file() {
         let mut c = MavlinkDaemonConfig::default();
-        Cli { serial: Some("/dev/ttyS1".into()), baud: Some(57_600), rate: Some(10.0), ..Cli::default() }
-            .apply(&mut c);
+        Cli { serial: Some("/dev/ttyS1".into()), baud: Some(57_600), rate: Some(10.0), ..Cli::default() }.apply(&mut c);
         assert_eq!((c.link.kind, c.link.baud, c.odometry.rate_hz), (LinkKind::Serial, 57_600, 10.0));
         assert_eq!(c.link.describe(), "serial:/dev/ttyS1@57600");
         Cli { udp_in: Some("0.0.0.0:14551".into()), ..Cli::default() }.apply(&mut c);

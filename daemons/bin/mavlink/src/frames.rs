@@ -81,7 +81,7 @@ impl Frames {
         let [w, x, y, z] = vehicle_from_imu_wxyz;
         let q = Quaternion::new(w, x, y, z);
         let n = q.norm();
-        if !(n.is_finite() && n > 1e-9) || !imu_in_vehicle_m.iter().all(|v| v.is_finite()) {
+        if !(n.is_finite() && n > 1e-9 && imu_in_vehicle_m.iter().all(|v| v.is_finite())) {
             return None;
         }
         Some(Self {

@@ -166,7 +166,10 @@ fn noise_model(ctx: &Context<MavlinkDaemonConfig>) -> Result<Option<kestrel_meth
     let calibration = kestrel_method::Calibration::from_toml(&text)
         .map_err(|e| ctx.invalid("uncertainty.calibration", format!("{path}: {e}")))?;
     if calibration.noise.is_none() {
-        tracing::warn!(path, "the calibration has no [noise] section (kestrel calibrate --noise): the configured [noise] figures are used");
+        tracing::warn!(
+            path,
+            "the calibration has no [noise] section (kestrel calibrate --noise): the configured [noise] figures are used"
+        );
     }
     Ok(calibration.noise)
 }
@@ -293,7 +296,9 @@ mod tests {
         shared.offset_ns.store(2_000_000_000, Ordering::Relaxed);
         assert_eq!(time_usec(TimeBaseChoice::Auto, &shared, 5_000_000), (2_005_000, TimeBase::Autopilot));
         assert_eq!(time_usec(TimeBaseChoice::Companion, &shared, 5_000_000), (5_000, TimeBase::Companion));
-        shared.autopilot_kind.store(mavlink::dialects::ardupilotmega::MavAutopilot::MAV_AUTOPILOT_PX4 as u32, Ordering::Relaxed);
+        shared
+            .autopilot_kind
+            .store(mavlink::dialects::ardupilotmega::MavAutopilot::MAV_AUTOPILOT_PX4 as u32, Ordering::Relaxed);
         assert_eq!(time_usec(TimeBaseChoice::Auto, &shared, 5_000_000), (5_000, TimeBase::Companion));
         assert_eq!(time_usec(TimeBaseChoice::Autopilot, &shared, 5_000_000), (2_005_000, TimeBase::Autopilot));
     }

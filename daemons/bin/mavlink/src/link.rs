@@ -535,7 +535,11 @@ impl Io {
                 match self.timesync.answer(ts.ts1, ts.tc1, t_ns) {
                     Update::Used(o) | Update::Reset(o) => {
                         if !self.shared.synced.swap(true, Ordering::Relaxed) {
-                            tracing::info!(offset_ms = o as f64 * 1e-6, rtt_ms = self.timesync.last_rtt_ns() as f64 * 1e-6, "autopilot clock synced (TIMESYNC)");
+                            tracing::info!(
+                                offset_ms = o as f64 * 1e-6,
+                                rtt_ms = self.timesync.last_rtt_ns() as f64 * 1e-6,
+                                "autopilot clock synced (TIMESYNC)"
+                            );
                         }
                         self.shared.offset_ns.store(o, Ordering::Relaxed);
                         self.shared.rtt_ns.store(self.timesync.last_rtt_ns(), Ordering::Relaxed);
@@ -596,7 +600,13 @@ impl Io {
         let o = &self.config.origin;
         if o.enabled && !self.origin_confirmed && now >= self.next_origin {
             self.next_origin = now + Duration::from_secs_f64(o.repeat_s);
-            let msg = messages::gps_origin(a.system, o.latitude_deg, o.longitude_deg, o.altitude_m, clock::monotonic_ns() / 1000);
+            let msg = messages::gps_origin(
+                a.system,
+                o.latitude_deg,
+                o.longitude_deg,
+                o.altitude_m,
+                clock::monotonic_ns() / 1000,
+            );
             self.write(&msg, false);
         } else if !o.enabled || self.origin_confirmed {
             self.next_origin = self.next_origin.max(now + Duration::from_millis(500));
@@ -645,18 +655,21 @@ impl Io {
     }
 }
 
-/// The header and message of a frame `examine` accepted; `None` for a message the dialect
-/// does not know.
+/// The header and message of the MAVLink frame at the start of `frame`; `None` when no
+/// complete frame with a valid CRC is there, or its message is not in the dialect.
 pub fn parse(frame: &[u8]) -> Option<(MavHeader, MavMessage)> {
-    let (version, header_len, system, component, sequence, id) = match frame.first()? {
-        &mavlink::MAV_STX => (MavlinkVersion::V1, 6, frame[3], frame[4], frame[2], u32::from(frame[5])),
-        &mavlink::MAV_STX_V2 => {
-            (MavlinkVersion::V2, 10, frame[5], frame[6], frame[4], u32::from_le_bytes([frame[7], frame[8], frame[9], 0]))
-        }
-        _ => return None,
+    if frame.is_empty() || !matches!(examine(frame), kestrel_drivers::deframe::Examine::Frame(_)) {
+        return None;
+    }
+    let v2 = frame[0] == mavlink::MAV_STX_V2;
+    let (version, header_len) = if v2 { (MavlinkVersion::V2, 10) } else { (MavlinkVersion::V1, 6) };
+    let head = frame.get(..header_len)?;
+    let (system, component, sequence, id) = if v2 {
+        (head[5], head[6], head[4], u32::from_le_bytes([head[7], head[8], head[9], 0]))
+    } else {
+        (head[3], head[4], head[2], u32::from(head[5]))
     };
-    let len = usize::from(*frame.get(1)?);
-    let payload = frame.get(header_len..header_len + len)?;
+    let payload = frame.get(header_len..header_len + usize::from(head[1]))?;
     let msg = MavMessage::parse(version, id, payload).ok()?;
     Some((MavHeader { system_id: u32::from(system), component_id: component, sequence }, msg))
 }
@@ -674,6 +687,15 @@ mod tests {
         let (h, back) = parse(raw.raw_bytes()).expect("parses");
         assert_eq!((h.system_id, h.component_id, h.sequence), (7, 197, 3));
         assert_eq!(back.message_id(), msg.message_id());
+        // Short, cut or corrupt input is no frame, never a panic.
+        let bytes = raw.raw_bytes();
+        for n in 0..bytes.len() {
+            assert!(parse(&bytes[..n]).is_none(), "{n} bytes");
+        }
+        let mut bad = bytes.to_vec();
+        bad[12] ^= 0x55;
+        assert!(parse(&bad).is_none());
+        assert!(parse(&[0xFD]).is_none() && parse(&[0xFE, 200]).is_none());
     }
 
     #[test]
@@ -683,7 +705,9 @@ mod tests {
         assert!(outbox.put(Slot::Odometry, messages::heartbeat(false)));
         assert!(!outbox.put(Slot::VisionSpeed, messages::heartbeat(false)));
         let taken = outbox.take();
-        assert!(matches!(&taken[0], Some(MavMessage::HEARTBEAT(h)) if h.system_status == mavlink::dialects::ardupilotmega::MavState::MAV_STATE_STANDBY));
+        assert!(
+            matches!(&taken[0], Some(MavMessage::HEARTBEAT(h)) if h.system_status == mavlink::dialects::ardupilotmega::MavState::MAV_STATE_STANDBY)
+        );
         assert!(taken[1].is_none() && taken[2].is_some());
         assert!(outbox.take().iter().all(Option::is_none));
     }

@@ -126,7 +126,8 @@ impl Model {
         let Figures { gyro_white: ng, gyro_bias: bg, accel_white: na, accel_bias: ba } = self.figures;
         let f = &self.floors;
         let angle = ng * ng * t + (bg * t).powi(2);
-        let velocity = na * na * t + (ba * t).powi(2) + G0 * G0 * (ng * ng * t.powi(3) / 3.0 + (bg * t * t / 2.0).powi(2));
+        let velocity =
+            na * na * t + (ba * t).powi(2) + G0 * G0 * (ng * ng * t.powi(3) / 3.0 + (bg * t * t / 2.0).powi(2));
         let position = na * na * t.powi(3) / 3.0
             + (ba * t * t / 2.0).powi(2)
             + G0 * G0 * (ng * ng * t.powi(5) / 20.0 + (bg * t.powi(3) / 6.0).powi(2));
@@ -135,7 +136,12 @@ impl Model {
         let tilt = f.tilt_sigma_rad.powi(2) + angle;
         let yaw = f.yaw_sigma_rad.powi(2) + angle;
         let r = f.rate_sigma_rad_s.powi(2) + ng * ng;
-        Variances { position_m2: [p; 3], attitude_rad2: [tilt, tilt, yaw], velocity_m2_s2: [v; 3], rate_rad2_s2: [r; 3] }
+        Variances {
+            position_m2: [p; 3],
+            attitude_rad2: [tilt, tilt, yaw],
+            velocity_m2_s2: [v; 3],
+            rate_rad2_s2: [r; 3],
+        }
     }
 
     /// MAVLink's `quality` for these variances: 100 at the floor, falling linearly to 1 at

@@ -115,6 +115,7 @@ mod tests {
             Some(PointCloud2),
             None,
             None,
+            None,
         ];
         assert_eq!(mirrors, expected);
     }

@@ -284,7 +284,10 @@ fn mavlink_mode(args: &Args, dir: &Path) -> Result<Figures> {
     use mavlink::dialects::ardupilotmega::MavMessage;
     let prefix = format!("kestrel_bench_{}_mavlink", std::process::id());
     let estimator_config = dir.join("estimator-mavlink.toml");
-    std::fs::write(&estimator_config, format!("[bus]\nprefix = \"{prefix}\"\n\n[estimator.standstill]\nmode = \"imu\"\n"))?;
+    std::fs::write(
+        &estimator_config,
+        format!("[bus]\nprefix = \"{prefix}\"\n\n[estimator.standstill]\nmode = \"imu\"\n"),
+    )?;
     let socket = std::net::UdpSocket::bind("127.0.0.1:0")?;
     socket.set_read_timeout(Some(Duration::from_millis(100)))?;
     let port = socket.local_addr()?.port();
@@ -387,7 +390,14 @@ pub fn run(args: Args) -> Result<()> {
         } else {
             println!(
                 "{}: {} IMU samples at {} Hz, ODOMETRY at {} Hz\n\n| messages | p50 | p99 | max | kestrel-mavlink CPU |\n| --- | --- | --- | --- | --- |\n| {} | {:.1} µs | {:.1} µs | {:.0} µs | {:.1} % |",
-                r.mode, args.samples, args.rate, args.mavlink_rate, r.received, r.p50_us, r.p99_us, r.max_us,
+                r.mode,
+                args.samples,
+                args.rate,
+                args.mavlink_rate,
+                r.received,
+                r.p50_us,
+                r.p99_us,
+                r.max_us,
                 r.estimator_cpu_percent
             );
         }
