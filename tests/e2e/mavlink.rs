@@ -442,3 +442,73 @@ fn mavlink_over_a_pseudo_terminal_survives_the_port_vanishing() {
     assert_eq!(log.matches("pose/live sample skipped").count(), 1, "{log}");
     assert!(log.contains("autopilot lost"), "{log}");
 }
+
+#[test]
+fn mavlink_in_kestrel_run_sends_the_simulated_pipelines_pose_with_a_reset_at_each_correction() {
+    let _cores = cores();
+    let dir = scratch_dir("mavlink_run");
+    let prefix = unique_prefix("mavlink_run");
+    let config = crate::pipeline::pipeline_configs(&dir, &prefix);
+    crate::pipeline::edit_run_file(
+        &config,
+        &[(
+            "daemons = [\"recorder\", \"mapper\", \"estimator\", \"lidar\", \"imu\"]",
+            "daemons = [\"mavlink\", \"estimator\", \"lidar\", \"imu\"]",
+        )],
+    );
+    let port = free_udp_port();
+    let shipped = std::fs::read_to_string(repo_root().join("config/mavlink.toml")).expect("config/mavlink.toml");
+    let text = shipped
+        .replace("prefix = \"kestrel\"", &format!("prefix = \"{prefix}\""))
+        .replace("udp_out = \"127.0.0.1:14550\"", &format!("udp_out = \"127.0.0.1:{port}\""));
+    std::fs::write(dir.join("mavlink.toml"), text).expect("write mavlink.toml");
+    // A passive decoder: no autopilot answers, so time_usec is the companion's clock.
+    let decoder = oracle(&["udp", "--port", &port.to_string(), "--duration", "20", "--autopilot", "none"]);
+    let bus = Bus::new(&format!("kt-mavlink-run-{}", std::process::id()), &prefix).expect("bus");
+    let motion = bus.subscriber(kestrel_types::MOTION).expect("motion subscriber");
+    let supervisor = crate::pipeline::ready_pipeline(&config);
+    let mut corrections = Vec::new();
+    let until = Instant::now() + Duration::from_secs(16);
+    while Instant::now() < until {
+        while let Ok(Some(e)) = motion.receive() {
+            if e.payload().event_kind() == Some(kestrel_types::MotionEventKind::StandstillBegan) {
+                corrections.push(e.payload().stamp_ns);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // Corrections are known up to here; later messages are not checked for them.
+    let watched_until = clock::monotonic_ns() - 100_000_000;
+    let (odometry, summary) = decoded(&decoder, Duration::from_secs(20));
+    let log = supervisor.stderr();
+    crate::pipeline::stop_cleanly(supervisor);
+    assert!(!log.contains("restarting"), "a daemon died:\n{log}");
+    assert_wire_format(&odometry, &summary);
+    assert!(odometry.len() > 300, "{} messages:\n{log}", odometry.len());
+    let all: Vec<&Value> = odometry.iter().collect();
+    // Messages go out with arriving poses: where the simulated pipeline stalls on this loaded
+    // 2-core machine, none are made up. The 5 % rate is the scripted tests'; here the rate
+    // is only never above the configured one.
+    let rate = rate_hz(&all[1..]);
+    assert!(rate > 20.0 && rate < 31.5, "{rate} Hz");
+    for w in odometry.windows(2) {
+        assert!(u(&w[1], "time_usec") > u(&w[0], "time_usec"), "{}\n{}", w[0], w[1]);
+    }
+    // The counter rises between the last message before a correction was decided and the
+    // first after it, and nowhere else.
+    let t = |o: &Value| u(o, "time_usec") * 1000;
+    let (first, last) = (t(&odometry[0]), t(&odometry[odometry.len() - 1]));
+    let inside: Vec<u64> =
+        corrections.iter().copied().filter(|&c| c > first + 100_000_000 && c < last.min(watched_until)).collect();
+    assert!(!inside.is_empty(), "no standstill correction in the run:\n{log}");
+    let mut rises = 0;
+    for w in odometry.windows(2) {
+        let rise = u(&w[1], "reset_counter").wrapping_sub(u(&w[0], "reset_counter")) % 256;
+        let corrected = inside.iter().any(|&c| t(&w[0]) < c && c <= t(&w[1]));
+        if t(&w[0]) > first + 100_000_000 && t(&w[1]) < watched_until {
+            assert_eq!(rise, u64::from(corrected), "{}\n{}\ncorrections at {inside:?}", w[0], w[1]);
+            rises += rise;
+        }
+    }
+    assert_eq!(rises, inside.len() as u64);
+}
