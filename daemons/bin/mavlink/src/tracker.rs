@@ -117,7 +117,9 @@ impl Tracker {
         }
         self.epoch = Some(pose.correction_epoch);
         match state {
-            MotionState::Moving => {
+            // Degraded: moving after a gap in the IMU's data (or a restarted estimator's
+            // silence), dead-reckoned like any motion.
+            MotionState::Moving | MotionState::Degraded => {
                 self.moving_since_ns.get_or_insert(pose.stamp_ns);
             }
             MotionState::Standstill | MotionState::Initialising => self.moving_since_ns = None,
@@ -172,7 +174,16 @@ impl Tracker {
         let variances = self.model.at(dead_reckoning_s);
         let initialising = pose.state() == Some(MotionState::Initialising);
         let too_fast = Vector3::from(pose.velocity_m_s).norm() > self.max_speed_m_s;
-        let quality = if initialising || too_fast { -1 } else { self.model.quality(&variances) };
+        // After a gap the motion in it is unknown, whatever the model says: usable, but the
+        // lowest quality, until the next standstill.
+        let degraded = pose.state() == Some(MotionState::Degraded);
+        let quality = if initialising || too_fast {
+            -1
+        } else if degraded {
+            self.model.quality(&variances).min(1)
+        } else {
+            self.model.quality(&variances)
+        };
         Some(Estimate {
             stamp_ns: pose.stamp_ns,
             vehicle,
@@ -238,6 +249,18 @@ mod tests {
         t.push(&pose(0, 4, MotionState::Initialising, 0)).expect("pose");
         let e = t.estimate().expect("estimate");
         assert_eq!((e.reset_counter, e.quality, e.usable), (2, -1, false));
+    }
+
+    #[test]
+    fn a_degraded_pose_is_sent_at_the_lowest_quality_until_the_next_standstill() {
+        let mut t = tracker();
+        t.push(&pose(1, 0, MotionState::Moving, 1)).expect("pose");
+        assert!(t.estimate().expect("estimate").quality > 1);
+        t.push(&pose(2, 600, MotionState::Degraded, 1)).expect("pose");
+        let e = t.estimate().expect("estimate");
+        assert_eq!((e.quality, e.usable), (1, true));
+        t.push(&pose(3, 900, MotionState::Standstill, 2)).expect("pose");
+        assert_eq!(t.estimate().expect("estimate").quality, 100);
     }
 
     #[test]
