@@ -221,15 +221,24 @@ impl LidarStream {
             }
             // `measure` draws these three for every sample.
             let _ = (self.rand.normal(), self.rand.normal(), self.rand.uniform());
-            self.sample += 1;
-            self.head_rad += step_rad;
-            if self.head_rad >= TAU {
-                self.head_rad -= TAU;
-                self.rev_rate_hz = self.params.rotation_hz * (1.0 + self.params.rotation_jitter * self.rand.normal());
+            if self.advance(step_rad) {
                 break;
             }
         }
         self.seq += 1;
+        true
+    }
+
+    /// The head turns on to the next sample; true when that completes the revolution (and
+    /// the next one's rate is drawn).
+    fn advance(&mut self, step_rad: f64) -> bool {
+        self.sample += 1;
+        self.head_rad += step_rad;
+        if self.head_rad < TAU {
+            return false;
+        }
+        self.head_rad -= TAU;
+        self.rev_rate_hz = self.params.rotation_hz * (1.0 + self.params.rotation_jitter * self.rand.normal());
         true
     }
 
@@ -269,11 +278,7 @@ impl LidarStream {
             let (range_m, angle) = self.measure(range, bearing);
             let offset_ns = clock::s_to_ns(t).saturating_sub(first_ns);
             scan.push(u32::try_from(offset_ns).unwrap_or(u32::MAX), angle as f32, range_m as f32, 0);
-            self.sample += 1;
-            self.head_rad += step_rad;
-            if self.head_rad >= TAU {
-                self.head_rad -= TAU;
-                self.rev_rate_hz = self.params.rotation_hz * (1.0 + self.params.rotation_jitter * self.rand.normal());
+            if self.advance(step_rad) {
                 break;
             }
         }
