@@ -1,0 +1,30 @@
+//! The kestrel-viewer daemon: serves the live pipeline to Foxglove and Lichtblick over
+//! WebSocket (the `foxglove` crate's server, protocol `foxglove.sdk.v1`), on
+//! `ws://127.0.0.1:8765` unless configured otherwise.
+//!
+//! It subscribes to every topic of the table and sends, in Foxglove's own schemas
+//! (protobuf): `/tf` (world → body from `pose/live` at `tf_hz`, body → lidar from the
+//! configuration), `/pose`, `/path` (the corrected trajectory so far), `/scan` (each
+//! revolution in the LiDAR frame), `/points` (each corrected scan in the world), `/map` (the
+//! mapper's voxels: the whole map to a new subscriber, then the updates), `/motion`
+//! (standstills, as log lines) and `/health` (JSON: every topic's rate and gaps, the sources'
+//! reports, each client's drops).
+//!
+//! The pipeline never waits for a viewer: the viewer drains the bus as samples arrive, and
+//! each client has a bounded queue that drops its oldest messages, counted, when the client
+//! falls behind. With no client subscribed, nothing is encoded.
+//!
+//! Not for: recording (kestrel-recorder writes MCAP, which Foxglove opens too), or control:
+//! the viewer advertises no services and takes nothing from its clients.
+//!
+//! # Adding a channel
+//! A channel in `server::Channels` (its topic and Foxglove schema), its conversion in
+//! `convert` (with a test), and what sends it in `View::on_sample`, for the topic of the
+//! table it comes from; a panel for it in `config/foxglove-layout.json`.
+
+pub mod config;
+pub mod convert;
+pub mod daemon;
+pub mod map;
+pub mod server;
+pub mod view;

@@ -1,0 +1,257 @@
+//! The WebSocket server (the `foxglove` crate's), its channels, and what the viewer learns
+//! from it: who subscribed to what, and how many messages each client's queue dropped.
+//!
+//! The crate keeps one bounded queue per client (`message_backlog_size` messages) and a task
+//! per client that writes it to the socket; when a queue is full the client's oldest
+//! messages are dropped, so a client on a slow link falls behind and loses messages, never
+//! the pipeline. `log` only copies the message into each subscribed client's queue. The
+//! patched crate (`daemons/vendor/foxglove`) counts each client's drops.
+
+use std::collections::HashMap;
+use std::net::SocketAddr;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, PoisonError};
+
+use foxglove::websocket::{ChannelView, Client, ClientId, ServerListener};
+use foxglove::{ChannelBuilder, ChannelId, Context, Encode, RawChannel, Schema, SinkId, WebSocketServer};
+
+use crate::config::ViewerConfig;
+
+/// Why the server could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum ServerError {
+    /// A channel could not be made.
+    #[error("cannot create the channel {topic}")]
+    Channel {
+        /// The channel's topic.
+        topic: &'static str,
+        /// The crate's error.
+        #[source]
+        source: foxglove::FoxgloveError,
+    },
+    /// The server could not listen (the address is in use, or not this machine's).
+    #[error("cannot listen on {addr}")]
+    Listen {
+        /// The address.
+        addr: SocketAddr,
+        /// The crate's error.
+        #[source]
+        source: foxglove::FoxgloveError,
+    },
+}
+
+/// The viewer's channels.
+#[derive(Debug)]
+pub struct Channels {
+    /// `/tf`: `foxglove.FrameTransforms`.
+    pub tf: Arc<RawChannel>,
+    /// `/pose`: `foxglove.PoseInFrame`.
+    pub pose: Arc<RawChannel>,
+    /// `/path`: `foxglove.PosesInFrame`, the corrected trajectory so far.
+    pub path: Arc<RawChannel>,
+    /// `/scan`: `foxglove.LaserScan`, each revolution in the LiDAR frame.
+    pub scan: Arc<RawChannel>,
+    /// `/points`: `foxglove.PointCloud`, each corrected scan in the world.
+    pub points: Arc<RawChannel>,
+    /// `/map`: `foxglove.PointCloud`, the mapper's voxels.
+    pub map: Arc<RawChannel>,
+    /// `/motion`: `foxglove.Log`, standstill begin and end.
+    pub motion: Arc<RawChannel>,
+    /// `/health`: JSON, rates and gaps of every topic, the sources' reports, the clients' drops.
+    pub health: Arc<RawChannel>,
+}
+
+fn protobuf<T: Encode>(ctx: &Arc<Context>, topic: &'static str) -> Result<Arc<RawChannel>, ServerError> {
+    ChannelBuilder::new(topic)
+        .context(ctx)
+        .message_encoding("protobuf")
+        .schema(T::get_schema())
+        .build_raw()
+        .map_err(|source| ServerError::Channel { topic, source })
+}
+
+/// The JSON Schema of `/health` (Foxglove shows the fields in its message path completion).
+const HEALTH_SCHEMA: &str = r#"{
+  "title": "kestrel.ViewerHealth",
+  "description": "Once a second: every topic's rate and seq gaps as the viewer receives them, the acquisition sources' own reports, the viewer's clients and what their queues dropped",
+  "type": "object",
+  "properties": {
+    "stamp_ns": {"type": "integer"},
+    "topics": {"type": "object", "additionalProperties": {"type": "object", "properties": {
+      "topic": {"type": "string"}, "rate_hz": {"type": "number"}, "received": {"type": "integer"},
+      "missed": {"type": "integer"}, "gaps": {"type": "integer"}}}},
+    "sources": {"type": "object", "additionalProperties": {"type": "object"}},
+    "viewer": {"type": "object", "properties": {
+      "clients": {"type": "integer"}, "dropped": {"type": "integer"}, "map_voxels": {"type": "integer"},
+      "per_client": {"type": "array", "items": {"type": "object"}}}}
+  }
+}"#;
+
+impl Channels {
+    fn new(ctx: &Arc<Context>) -> Result<Self, ServerError> {
+        use foxglove::messages::{FrameTransforms, LaserScan, Log, PointCloud, PoseInFrame, PosesInFrame};
+        Ok(Self {
+            tf: protobuf::<FrameTransforms>(ctx, "/tf")?,
+            pose: protobuf::<PoseInFrame>(ctx, "/pose")?,
+            path: protobuf::<PosesInFrame>(ctx, "/path")?,
+            scan: protobuf::<LaserScan>(ctx, "/scan")?,
+            points: protobuf::<PointCloud>(ctx, "/points")?,
+            map: protobuf::<PointCloud>(ctx, "/map")?,
+            motion: protobuf::<Log>(ctx, "/motion")?,
+            health: ChannelBuilder::new("/health")
+                .context(ctx)
+                .message_encoding("json")
+                .schema(Schema::new("kestrel.ViewerHealth", "jsonschema", HEALTH_SCHEMA.as_bytes()))
+                .build_raw()
+                .map_err(|source| ServerError::Channel { topic: "/health", source })?,
+        })
+    }
+}
+
+/// A client the viewer has seen subscribe, and what its queue dropped when last asked.
+#[derive(Debug)]
+struct Known {
+    client: Client,
+    dropped: u64,
+    queued: usize,
+    gone: bool,
+}
+
+/// One client's figures for `/health` and the log.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ClientDrops {
+    /// The crate's id of the client.
+    pub id: u32,
+    /// Messages its queue dropped so far.
+    pub dropped: u64,
+    /// Messages waiting in its queue.
+    pub queued: usize,
+    /// The client has disconnected (its figures are its last).
+    pub gone: bool,
+}
+
+/// What the server's callbacks (on its own threads) hand to the viewer's loop.
+#[derive(Debug, Default)]
+struct Shared {
+    clients: HashMap<ClientId, Known>,
+    /// New subscriptions to channels whose whole state a subscriber gets first.
+    catch_up: Vec<(ChannelId, SinkId)>,
+}
+
+/// The server's listener: records clients and the subscriptions that want a catch-up.
+#[derive(Debug, Default)]
+struct Listener {
+    shared: Mutex<Shared>,
+    /// Set when `catch_up` has entries: the loop looks without locking on every sample.
+    pending: AtomicBool,
+    catch_up_channels: Vec<ChannelId>,
+}
+
+impl Listener {
+    fn shared(&self) -> std::sync::MutexGuard<'_, Shared> {
+        // A panic elsewhere while holding the lock leaves plain data behind.
+        self.shared.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+}
+
+impl ServerListener for Listener {
+    fn on_subscribe(&self, client: Client, channel: ChannelView) {
+        let mut shared = self.shared();
+        shared.clients.entry(client.id()).or_insert_with(|| Known { client: client.clone(), dropped: 0, queued: 0, gone: false });
+        if self.catch_up_channels.contains(&channel.id())
+            && let Some(sink) = client.sink_id()
+        {
+            shared.catch_up.push((channel.id(), sink));
+            self.pending.store(true, Ordering::Release);
+        }
+        tracing::info!(client = %client.id(), channel = channel.topic(), "client subscribed");
+    }
+
+    fn on_unsubscribe(&self, client: Client, channel: ChannelView) {
+        tracing::info!(client = %client.id(), channel = channel.topic(), "client unsubscribed");
+    }
+}
+
+/// The running server.
+pub struct Server {
+    handle: Option<foxglove::WebSocketServerHandle>,
+    listener: Arc<Listener>,
+    /// The channels.
+    pub channels: Channels,
+    addr: SocketAddr,
+}
+
+impl std::fmt::Debug for Server {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Server").field("addr", &self.addr).finish_non_exhaustive()
+    }
+}
+
+impl Server {
+    /// Creates the channels and starts listening on `addr` (port 0: any free port).
+    pub fn start(config: &ViewerConfig, addr: SocketAddr) -> Result<Self, ServerError> {
+        let ctx = Context::new();
+        let channels = Channels::new(&ctx)?;
+        let listener = Arc::new(Listener {
+            catch_up_channels: vec![channels.map.id(), channels.path.id()],
+            ..Listener::default()
+        });
+        let handle = WebSocketServer::new()
+            .name(config.server.name.clone())
+            .bind(addr.ip().to_string(), addr.port())
+            .context(&ctx)
+            .message_backlog_size(config.server.queue_messages)
+            .listener(Arc::clone(&listener) as Arc<dyn ServerListener>)
+            .start_blocking()
+            .map_err(|source| ServerError::Listen { addr, source })?;
+        let addr = SocketAddr::new(addr.ip(), handle.port());
+        Ok(Self { handle: Some(handle), listener, channels, addr })
+    }
+
+    /// The address it listens on (with the port it got).
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// Clients connected now.
+    pub fn client_count(&self) -> usize {
+        self.handle.as_ref().map_or(0, foxglove::WebSocketServerHandle::client_count)
+    }
+
+    /// Subscriptions since the last call to channels whose whole state a new subscriber
+    /// gets: `(channel, the subscriber's sink)`. Cheap when there are none.
+    pub fn take_catch_up(&self, out: &mut Vec<(ChannelId, SinkId)>) {
+        if self.listener.pending.swap(false, Ordering::Acquire) {
+            out.append(&mut self.listener.shared().catch_up);
+        }
+    }
+
+    /// Every client seen, with its drops; a client that left keeps its last figures.
+    pub fn client_drops(&self, out: &mut Vec<ClientDrops>) {
+        out.clear();
+        let mut shared = self.listener.shared();
+        for (id, known) in &mut shared.clients {
+            if !known.gone {
+                match (known.client.dropped_messages(), known.client.queued_messages()) {
+                    (Some(d), Some(q)) => {
+                        known.dropped = d;
+                        known.queued = q;
+                    }
+                    _ => {
+                        known.gone = true;
+                        known.queued = 0;
+                    }
+                }
+            }
+            out.push(ClientDrops { id: u32::from(*id), dropped: known.dropped, queued: known.queued, gone: known.gone });
+        }
+        out.sort_by_key(|c| c.id);
+    }
+
+    /// Stops listening and closes every connection.
+    pub fn stop(mut self) {
+        if let Some(handle) = self.handle.take() {
+            handle.stop().wait_blocking();
+        }
+    }
+}
