@@ -46,6 +46,10 @@ impl Default for ServerSection {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ChannelSection {
+    /// How often the viewer takes what arrived on the bus, ms. Its subscribers are never
+    /// woken (a publish costs the pipeline nothing more for the viewer), so each topic's
+    /// buffer must hold this long at its rate: `pose/live` holds 2048 samples, 2 s at 1 kHz.
+    pub poll_ms: u64,
     /// `/tf` (world → body from `pose/live`, body → lidar) at most this often, Hz.
     pub tf_hz: f64,
     /// `/pose` at most this often, Hz; 0 sends every `pose/live` sample.
@@ -70,6 +74,7 @@ pub struct ChannelSection {
 impl Default for ChannelSection {
     fn default() -> Self {
         Self {
+            poll_ms: 20,
             tf_hz: 50.0,
             pose_hz: 50.0,
             scan_bins: 720,
@@ -138,6 +143,7 @@ impl Validate for ServerSection {
 impl Validate for ChannelSection {
     fn validate(&self) -> Result<(), Invalid> {
         positive(&[("tf_hz", self.tf_hz), ("map_voxel_m", self.map_voxel_m)])?;
+        check_range("poll_ms", self.poll_ms, 1, 500)?;
         check_range("tf_hz", self.tf_hz, 0.1, 1000.0)?;
         check_range("pose_hz", self.pose_hz, 0.0, 10_000.0)?;
         check_range("scan_bins", self.scan_bins, 16, 65_536)?;

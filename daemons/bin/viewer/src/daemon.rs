@@ -1,11 +1,10 @@
-//! The viewer's loop: every topic of the table from the bus, into the view, out to the
-//! WebSocket clients.
+//! The viewer's loop: every topic of the table taken from the bus every `poll_ms`, into the
+//! view, out to the WebSocket clients.
 
 use std::time::{Duration, Instant};
 
 use kestrel_runtime::daemon::{BodyResult, Context};
-use kestrel_runtime::receive::{self, Flow, Wake};
-use kestrel_runtime::{AnySubscriber, Wakeable};
+use kestrel_runtime::{AnySubscriber, shutdown};
 use kestrel_types::Topic;
 
 use crate::config::{ViewerConfig, parse_bind};
@@ -36,9 +35,12 @@ pub fn run(ctx: &mut Context<ViewerConfig>, args: ViewerArgs) -> BodyResult {
         config.server.bind = bind;
     }
     let addr = parse_bind(&config.server.bind).map_err(|m| ctx.invalid("server.bind", m))?;
-    // Every topic of the table: what is drawn and what is only counted for /health.
-    let subscribers =
-        Topic::ALL.iter().map(|&t| ctx.bus.any_subscriber(t)).collect::<Result<Vec<Box<dyn AnySubscriber>>, _>>()?;
+    // Every topic of the table: what is drawn and what is only counted for /health. Polled,
+    // never woken: the viewer samples the pipeline and no publish waits on it.
+    let subscribers = Topic::ALL
+        .iter()
+        .map(|&t| ctx.bus.any_polled_subscriber(t))
+        .collect::<Result<Vec<Box<dyn AnySubscriber>>, _>>()?;
     let server = Server::start(&config, addr)?;
     if server.addr().ip().is_loopback() {
         tracing::info!(addr = %server.addr(), "serving Foxglove and Lichtblick on ws://{}", server.addr());
@@ -52,30 +54,41 @@ pub fn run(ctx: &mut Context<ViewerConfig>, args: ViewerArgs) -> BodyResult {
     let mut view = View::new(&config, &server);
 
     let tick = ctx.systemd.suggested_tick(ctx.config.bus.tick());
+    let poll = Duration::from_millis(config.channels.poll_ms);
     ctx.systemd.ready();
-    let systemd = &mut ctx.systemd;
-    let sources: Vec<&dyn Wakeable> = subscribers.iter().map(|s| s.as_wakeable()).collect();
+    let mut next_tick = Instant::now() + tick;
     let mut last_report = Instant::now();
-    let result = receive::run::<Box<dyn std::error::Error + Send + Sync>>(&sources, ctx.config.bus.wait, tick, |wake| {
-        match wake {
-            Wake::Data => {
-                for s in &subscribers {
-                    s.drain_any(DRAIN_MAX, &mut |sample| view.on_sample(sample))?;
-                }
-                view.flush(&server);
-            }
-            Wake::PublisherDied => tracing::info!("a publisher died"),
-            Wake::Tick => {
-                systemd.tick();
-                view.flush(&server);
-                if last_report.elapsed() >= REPORT_EVERY {
-                    last_report = Instant::now();
-                    view.report(&server, &subscribers);
+    let mut result: BodyResult = Ok(());
+    while !shutdown::requested() {
+        // A flood (a replay at full speed) is taken without pause; else the viewer sleeps:
+        // nobody wakes it, so it costs nothing between polls.
+        let mut flooded = false;
+        for s in &subscribers {
+            match s.drain_any(DRAIN_MAX, &mut |sample| view.on_sample(sample)) {
+                Ok(n) => flooded |= n == DRAIN_MAX,
+                Err(e) => {
+                    result = Err(e.into());
+                    break;
                 }
             }
         }
-        Ok(Flow::Continue)
-    });
+        if result.is_err() {
+            break;
+        }
+        view.flush(&server);
+        let now = Instant::now();
+        if now >= next_tick {
+            next_tick = now + tick;
+            ctx.systemd.tick();
+            if now.duration_since(last_report) >= REPORT_EVERY {
+                last_report = now;
+                view.report(&server, &subscribers);
+            }
+        }
+        if !flooded {
+            std::thread::sleep(poll);
+        }
+    }
     view.report(&server, &subscribers);
     let sent = view.sent;
     tracing::info!(
@@ -93,5 +106,5 @@ pub fn run(ctx: &mut Context<ViewerConfig>, args: ViewerArgs) -> BodyResult {
         "viewer finished"
     );
     server.stop();
-    result.map(drop)
+    result
 }

@@ -175,6 +175,8 @@ impl ServerListener for Listener {
 /// The running server.
 pub struct Server {
     handle: Option<foxglove::WebSocketServerHandle>,
+    /// The server and the channels hold it weakly only: it lives as long as the server.
+    _context: Arc<Context>,
     listener: Arc<Listener>,
     /// The channels.
     pub channels: Channels,
@@ -205,7 +207,7 @@ impl Server {
             .start_blocking()
             .map_err(|source| ServerError::Listen { addr, source })?;
         let addr = SocketAddr::new(addr.ip(), handle.port());
-        Ok(Self { handle: Some(handle), listener, channels, addr })
+        Ok(Self { handle: Some(handle), _context: ctx, listener, channels, addr })
     }
 
     /// The address it listens on (with the port it got).

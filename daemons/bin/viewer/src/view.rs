@@ -172,7 +172,8 @@ impl View {
                     self.data_now_ns = self.data_now_ns.max(scan.stamp_ns);
                     if self.channels.scan.has_sinks() {
                         convert::bin_scan(&mut self.scan_msg, scan, self.config.channels.scan_bins);
-                        Self::send(&mut self.buf, &self.channels.scan, &self.scan_msg, self.meta(), None);
+                        let meta = self.meta();
+                        Self::send(&mut self.buf, &self.channels.scan, &self.scan_msg, meta, None);
                         self.sent.scan += 1;
                     }
                 }
@@ -208,7 +209,8 @@ impl View {
                     && self.channels.motion.has_sinks()
                 {
                     let log = convert::motion_log(e);
-                    Self::send(&mut self.buf, &self.channels.motion, &log, self.meta(), None);
+                    let meta = self.meta();
+                    Self::send(&mut self.buf, &self.channels.motion, &log, meta, None);
                     self.sent.motion += 1;
                 }
             }
@@ -290,7 +292,8 @@ impl View {
         if self.path_dirty {
             self.path_dirty = false;
             if self.channels.path.has_sinks() {
-                Self::send(&mut self.buf, &self.channels.path, &self.path, self.meta(), None);
+                let meta = self.meta();
+                Self::send(&mut self.buf, &self.channels.path, &self.path, meta, None);
                 self.sent.path += 1;
             }
         }

@@ -159,6 +159,15 @@ fn inspect<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend>(
     ServiceView { counts, live_publishers }
 }
 
+/// Whether a subscriber is woken by its publishers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Waking {
+    /// As the bus's wait mode says: a listener for a WaitSet, none for busy-polling.
+    AsConfigured,
+    /// Never: no listener; the owner polls.
+    Never,
+}
+
 /// How a publisher behaves when a subscriber's buffer is full.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Delivery {
@@ -449,9 +458,13 @@ impl Bus {
         })
     }
 
-    fn subscriber_parts(&self, topic: Topic) -> Result<SubscriberParts, BusError> {
+    fn subscriber_parts(&self, topic: Topic, wake: Waking) -> Result<SubscriberParts, BusError> {
         let service = self.service_name(topic);
-        Ok(SubscriberParts { listener: self.listener(topic)?, gaps: RefCell::new(SeqTracker::new(&service)), service })
+        let listener = match wake {
+            Waking::AsConfigured => self.listener(topic)?,
+            Waking::Never => None,
+        };
+        Ok(SubscriberParts { listener, gaps: RefCell::new(SeqTracker::new(&service)), service })
     }
 
     /// A publisher of `topic`'s samples.
@@ -473,13 +486,17 @@ impl Bus {
 
     /// A subscriber of `topic`'s samples.
     pub fn subscriber<T: SamplePayload>(&self, topic: SampleTopic<T>) -> Result<Subscriber<T>, BusError> {
+        self.subscriber_waking(topic, Waking::AsConfigured)
+    }
+
+    fn subscriber_waking<T: SamplePayload>(&self, topic: SampleTopic<T>, wake: Waking) -> Result<Subscriber<T>, BusError> {
         let t = topic.topic();
         let port = self
             .sample_service::<T>(t)?
             .subscriber_builder()
             .create()
             .map_err(|e| port_err("creating the subscriber", &self.service_name(t), e))?;
-        Ok(Subscriber { topic, port, parts: self.subscriber_parts(t)? })
+        Ok(Subscriber { topic, port, parts: self.subscriber_parts(t, wake)? })
     }
 
     /// A publisher of `topic`'s chunks (header `H` plus a slice of `E`).
@@ -507,18 +524,35 @@ impl Bus {
         &self,
         topic: ChunkTopic<H, E>,
     ) -> Result<ChunkSubscriber<H, E>, BusError> {
+        self.chunk_subscriber_waking(topic, Waking::AsConfigured)
+    }
+
+    fn chunk_subscriber_waking<H: ChunkHeader, E: ChunkElement>(
+        &self,
+        topic: ChunkTopic<H, E>,
+        wake: Waking,
+    ) -> Result<ChunkSubscriber<H, E>, BusError> {
         let t = topic.topic();
         let port = self
             .chunk_service::<E, H>(t)?
             .subscriber_builder()
             .create()
             .map_err(|e| port_err("creating the chunk subscriber", &self.service_name(t), e))?;
-        Ok(ChunkSubscriber { topic, port, parts: self.subscriber_parts(t)? })
+        Ok(ChunkSubscriber { topic, port, parts: self.subscriber_parts(t, wake)? })
     }
 
     /// A subscriber of `topic`, whatever its types.
     pub fn any_subscriber(&self, topic: Topic) -> Result<Box<dyn AnySubscriber>, BusError> {
-        topic.visit(any::OpenSubscriber(self))
+        topic.visit(any::OpenSubscriber(self, Waking::AsConfigured))
+    }
+
+    /// A subscriber of `topic`, whatever its types, that is never woken: it opens no
+    /// listener whatever the wait mode, so publishers send it no wake-up (a publish costs
+    /// them nothing more for it), and its owner polls it on a timer. For consumers that
+    /// sample the pipeline rather than follow every sample at once (kestrel-viewer): they
+    /// must poll often enough for the topic's buffer ([`crate::settings`]).
+    pub fn any_polled_subscriber(&self, topic: Topic) -> Result<Box<dyn AnySubscriber>, BusError> {
+        topic.visit(any::OpenSubscriber(self, Waking::Never))
     }
 
     /// A publisher of `topic`, whatever its types.

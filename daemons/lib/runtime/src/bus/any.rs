@@ -6,7 +6,7 @@ use kestrel_types::{
     ChunkElement, ChunkHeader, ChunkTopic, SamplePayload, SampleRef, SampleTopic, Topic, TopicVisitor,
 };
 
-use super::{Bus, BusError, ChunkPublisher, ChunkSubscriber, Delivery, Publisher, Subscriber};
+use super::{Bus, BusError, ChunkPublisher, ChunkSubscriber, Delivery, Publisher, Subscriber, Waking};
 use crate::gaps::GapStats;
 use crate::wake::Wakeable;
 
@@ -96,15 +96,15 @@ impl<H: ChunkHeader, E: ChunkElement> AnyPublisher for ChunkPublisher<H, E> {
 }
 
 /// Opens a subscriber of the visited topic.
-pub(super) struct OpenSubscriber<'a>(pub(super) &'a Bus);
+pub(super) struct OpenSubscriber<'a>(pub(super) &'a Bus, pub(super) Waking);
 
 impl TopicVisitor for OpenSubscriber<'_> {
     type Output = Result<Box<dyn AnySubscriber>, BusError>;
     fn sample<T: SamplePayload>(self, topic: SampleTopic<T>) -> Self::Output {
-        Ok(Box::new(self.0.subscriber(topic)?))
+        Ok(Box::new(self.0.subscriber_waking(topic, self.1)?))
     }
     fn chunk<H: ChunkHeader, E: ChunkElement>(self, topic: ChunkTopic<H, E>) -> Self::Output {
-        Ok(Box::new(self.0.chunk_subscriber(topic)?))
+        Ok(Box::new(self.0.chunk_subscriber_waking(topic, self.1)?))
     }
 }
 

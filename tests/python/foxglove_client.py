@@ -1,0 +1,201 @@
+"""A Foxglove WebSocket client for kestrel-viewer's tests: what Foxglove or Lichtblick does.
+
+It connects with the subprotocol `foxglove.sdk.v1` (offered alone, as a client of that
+protocol does), reads `serverInfo` and the advertised channels, subscribes, and decodes each
+binary message (opcode 1: subscription id u32, log time u64, payload, little-endian) with
+the protobuf descriptors the server advertised (a base64 `FileDescriptorSet` per channel),
+not with any compiled-in copy of Foxglove's schemas. It writes what it saw as JSON.
+
+    foxglove_client.py --url ws://127.0.0.1:8765 --out seen.json [--topics /pose,/map]
+                       [--until-file STOP | --seconds S] [--stall] [--voxel-m 0.05]
+
+--stall subscribes and then never reads: its socket's receive buffer is made small and the
+library's queue one message, so the server's queue for it fills (a ground station whose
+radio link died).
+"""
+
+import argparse
+import base64
+import json
+import math
+import os
+import socket
+import struct
+import sys
+import time
+
+from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+from websockets.sync.client import connect
+
+SUBPROTOCOL = "foxglove.sdk.v1"
+
+
+def message_classes(channel):
+    """The decoder of a protobuf channel, built from its advertised descriptor set."""
+    fds = descriptor_pb2.FileDescriptorSet.FromString(base64.b64decode(channel["schema"]))
+    pool = descriptor_pool.DescriptorPool()
+    pending = list(fds.file)
+    added = set()
+    # Dependencies first, in whatever order the set lists them.
+    while pending:
+        progress = False
+        for f in list(pending):
+            if all(d in added for d in f.dependency):
+                pool.Add(f)
+                added.add(f.name)
+                pending.remove(f)
+                progress = True
+        if not progress:
+            raise ValueError(f"{channel['topic']}: unresolvable dependencies {[f.name for f in pending]}")
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(channel["schemaName"]))
+
+
+def stamp_ns(ts):
+    return ts.seconds * 1_000_000_000 + ts.nanos
+
+
+def voxel_key(p, voxel_m):
+    # As kestrel-mapper files a point: floor(f64(coordinate) / voxel_m) per axis.
+    return tuple(math.floor(c / voxel_m) for c in p)
+
+
+def points_of(cloud):
+    stride = cloud.point_stride
+    offsets = {f.name: f.offset for f in cloud.fields}
+    data = cloud.data
+    out = []
+    for i in range(0, len(data) - stride + 1, stride):
+        x, y, z = (struct.unpack_from("<f", data, i + offsets[k])[0] for k in ("x", "y", "z"))
+        intensity = struct.unpack_from("<f", data, i + offsets["intensity"])[0] if "intensity" in offsets else 0.0
+        out.append((x, y, z, intensity))
+    return out
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--url", required=True)
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--topics", default="", help="comma-separated; empty: every advertised channel")
+    ap.add_argument("--until-file", default="")
+    ap.add_argument("--seconds", type=float, default=5.0)
+    ap.add_argument("--stall", action="store_true")
+    ap.add_argument("--voxel-m", type=float, default=0.05)
+    ap.add_argument("--ready-file", default="", help="written once subscribed")
+    args = ap.parse_args()
+
+    host, port = args.url.removeprefix("ws://").rsplit(":", 1)
+    sock = socket.create_connection((host, int(port)))
+    if args.stall:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    ws = connect(args.url, sock=sock, subprotocols=[SUBPROTOCOL], max_size=None, max_queue=1 if args.stall else 4096,
+                 open_timeout=10)
+    seen = {"subprotocol": ws.subprotocol, "server_info": None, "channels": [], "counts": {}, "errors": []}
+
+    # serverInfo, then the advertisement of every channel.
+    channels = {}
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline and (seen["server_info"] is None or not channels):
+        msg = json.loads(ws.recv(timeout=10))
+        if msg.get("op") == "serverInfo":
+            seen["server_info"] = msg
+        elif msg.get("op") == "advertise":
+            for c in msg["channels"]:
+                channels[c["id"]] = c
+    seen["channels"] = [{k: v for k, v in c.items() if k != "schema"} | {"schema_bytes": len(c.get("schema", ""))}
+                        for c in channels.values()]
+    wanted = [t for t in args.topics.split(",") if t] or [c["topic"] for c in channels.values()]
+    by_topic = {c["topic"]: c for c in channels.values()}
+    subs = {}
+    decoders = {}
+    for i, topic in enumerate(wanted):
+        c = by_topic[topic]
+        subs[i + 1] = topic
+        if c["encoding"] == "protobuf":
+            decoders[topic] = message_classes(c)
+    ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": s, "channelId": by_topic[t]["id"]}
+                                                             for s, t in subs.items()]}))
+    if args.ready_file:
+        with open(args.ready_file, "w") as f:
+            f.write("subscribed\n")
+
+    def done():
+        if args.until_file:
+            return os.path.exists(args.until_file)
+        return time.monotonic() >= end
+
+    end = time.monotonic() + args.seconds
+    if args.stall:
+        while not done():
+            time.sleep(0.05)
+        seen["stalled"] = True
+        with open(args.out, "w") as f:
+            json.dump(seen, f)
+        return
+
+    poses, tf, scans, motion, health, path = [], None, [], [], None, None
+    points_chunks, map_messages = 0, 0
+    voxels = {}
+    log_times = []
+    while not done():
+        try:
+            raw = ws.recv(timeout=0.2)
+        except TimeoutError:
+            continue
+        if isinstance(raw, str):
+            op = json.loads(raw).get("op")
+            seen["counts"]["op:" + str(op)] = seen["counts"].get("op:" + str(op), 0) + 1
+            continue
+        opcode = raw[0]
+        if opcode != 1:
+            continue
+        sub_id, log_time = struct.unpack_from("<IQ", raw, 1)
+        payload = raw[13:]
+        topic = subs.get(sub_id)
+        if topic is None:
+            seen["errors"].append(f"message for unknown subscription {sub_id}")
+            continue
+        seen["counts"][topic] = seen["counts"].get(topic, 0) + 1
+        log_times.append(log_time)
+        if topic == "/health":
+            health = json.loads(payload)
+            continue
+        try:
+            m = decoders[topic].FromString(payload)
+        except Exception as e:  # noqa: BLE001 - any decode failure is a finding
+            seen["errors"].append(f"{topic}: {e}")
+            continue
+        if topic == "/pose":
+            p, q = m.pose.position, m.pose.orientation
+            poses.append([stamp_ns(m.timestamp), p.x, p.y, p.z, q.x, q.y, q.z, q.w, m.frame_id])
+        elif topic == "/tf":
+            tf = [{"parent": t.parent_frame_id, "child": t.child_frame_id, "stamp_ns": stamp_ns(t.timestamp),
+                   "translation": [t.translation.x, t.translation.y, t.translation.z],
+                   "rotation": [t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w]} for t in m.transforms]
+        elif topic == "/scan":
+            finite = sum(1 for r in m.ranges if math.isfinite(r))
+            scans.append({"stamp_ns": stamp_ns(m.timestamp), "frame": m.frame_id, "bins": len(m.ranges),
+                          "returns": finite, "start": m.start_angle, "end": m.end_angle})
+        elif topic == "/points":
+            points_chunks += 1
+            if points_chunks == 1:
+                seen["points_first"] = {"frame": m.frame_id, "stride": m.point_stride,
+                                        "fields": [f.name for f in m.fields], "n": len(points_of(m))}
+        elif topic == "/map":
+            map_messages += 1
+            for p in points_of(m):
+                voxels[voxel_key(p[:3], args.voxel_m)] = p
+        elif topic == "/motion":
+            motion.append({"stamp_ns": stamp_ns(m.timestamp), "level": m.level, "message": m.message, "name": m.name})
+        elif topic == "/path":
+            path = {"frame": m.frame_id, "poses": len(m.poses),
+                    "last": [m.poses[-1].position.x, m.poses[-1].position.y, m.poses[-1].position.z] if m.poses else None}
+    seen.update({"poses": poses, "tf": tf, "scans": scans[-5:], "scan_count": len(scans), "motion": motion,
+                 "health": health, "path": path, "points_chunks": points_chunks, "map_messages": map_messages,
+                 "map": sorted(voxels.values()), "log_time_first_last": [log_times[0], log_times[-1]] if log_times else None})
+    ws.close()
+    with open(args.out, "w") as f:
+        json.dump(seen, f)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
