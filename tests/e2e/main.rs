@@ -13,3 +13,4 @@ mod python;
 mod recording;
 mod sim;
 mod systemd;
+mod viewer;

@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use kestrel_tests::*;
 use serde_json::Value;
 
-const DAEMONS: [&str; 5] = ["imu", "lidar", "estimator", "mapper", "recorder"];
+const DAEMONS: [&str; 6] = ["imu", "lidar", "estimator", "mapper", "recorder", "viewer"];
 
 /// The shipped config/ files with the prefix, the recorder's directory and the mapper's
 /// exit file moved into `dir`.
@@ -616,6 +616,7 @@ fn every_daemon_stops_cleanly_on_sigterm_within_a_second() {
         let prefix = unique_prefix(&format!("sigterm_{daemon}"));
         let extra = match daemon {
             "recorder" => format!("[output]\ndir = \"{}\"\n", dir.join("rec").display()),
+            "viewer" => "[server]\nbind = \"127.0.0.1:0\"\n".to_string(),
             _ => String::new(),
         };
         let config = bus_config(&dir, &prefix, &extra);

@@ -5,7 +5,8 @@ use std::process::Command;
 
 use kestrel_tests::*;
 
-const DAEMONS: [&str; 5] = ["imu", "lidar", "estimator", "mapper", "recorder"];
+/// The optional viewer is not in `kestrel.target`'s `Wants=` and needs no ordering.
+const DAEMONS: [&str; 6] = ["imu", "lidar", "estimator", "mapper", "recorder", "viewer"];
 
 #[test]
 fn units_pass_systemd_analyze_verify_and_are_hardened() {

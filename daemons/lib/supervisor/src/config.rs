@@ -19,8 +19,9 @@ pub struct RunConfig {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RunSection {
-    /// Daemons to start, among `recorder`, `mapper`, `estimator`, `lidar`, `imu`. They
-    /// start in the order of [`Daemon::ALL`], whatever the order here.
+    /// Daemons to start, among `viewer`, `recorder`, `mapper`, `estimator`, `lidar`, `imu`
+    /// (by default all but the optional viewer). They start in the order of
+    /// [`Daemon::ALL`], whatever the order here.
     #[serde(deserialize_with = "daemons")]
     pub daemons: Vec<Daemon>,
     /// First restart delay after a daemon died, ms; doubles up to `restart_max_ms`.
@@ -43,7 +44,7 @@ pub struct RunSection {
 impl Default for RunSection {
     fn default() -> Self {
         Self {
-            daemons: Daemon::ALL.to_vec(),
+            daemons: Daemon::ALL.into_iter().filter(|d| !d.optional()).collect(),
             restart_initial_ms: 500,
             restart_max_ms: 30_000,
             stable_after_ms: 60_000,

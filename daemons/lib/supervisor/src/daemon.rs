@@ -9,6 +9,9 @@ use kestrel_types::{ImuSample, LidarScan, Topic};
 /// A kestrel daemon: the binary `kestrel-<name>`, reading `<name>.toml`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Daemon {
+    /// `kestrel-viewer`: serves the pipeline to Foxglove and Lichtblick (optional: started
+    /// only when the run file names it).
+    Viewer,
     /// `kestrel-recorder`: records every topic.
     Recorder,
     /// `kestrel-mapper`: the voxel map of the corrected points.
@@ -24,11 +27,18 @@ pub enum Daemon {
 impl Daemon {
     /// Every daemon, in start order: consumers before producers, so that nothing published
     /// is missed. They stop in the reverse order.
-    pub const ALL: [Daemon; 5] = [Daemon::Recorder, Daemon::Mapper, Daemon::Estimator, Daemon::Lidar, Daemon::Imu];
+    pub const ALL: [Daemon; 6] =
+        [Daemon::Viewer, Daemon::Recorder, Daemon::Mapper, Daemon::Estimator, Daemon::Lidar, Daemon::Imu];
+
+    /// Whether the run file's default leaves it out: it runs only when configured.
+    pub const fn optional(self) -> bool {
+        matches!(self, Daemon::Viewer)
+    }
 
     /// Its name in the run file, in log lines and in `<name>.toml`.
     pub const fn name(self) -> &'static str {
         match self {
+            Daemon::Viewer => "viewer",
             Daemon::Recorder => "recorder",
             Daemon::Mapper => "mapper",
             Daemon::Estimator => "estimator",
@@ -40,6 +50,7 @@ impl Daemon {
     /// Its binary's file name, `kestrel-<name>`.
     pub const fn binary(self) -> &'static str {
         match self {
+            Daemon::Viewer => "kestrel-viewer",
             Daemon::Recorder => "kestrel-recorder",
             Daemon::Mapper => "kestrel-mapper",
             Daemon::Estimator => "kestrel-estimator",
@@ -49,7 +60,8 @@ impl Daemon {
     }
 
     /// The topics it is the one publisher of: those it claims before it publishes, taken
-    /// from the very constant its claim loop reads. The recorder only subscribes.
+    /// from the very constant its claim loop reads. The viewer and the recorder only
+    /// subscribe.
     ///
     /// The acquisition daemons' topics come from `kestrel-acquisition`, whose loop does
     /// their claiming, rather than from `kestrel-imu` and `kestrel-lidar`, which only name
@@ -58,7 +70,7 @@ impl Daemon {
     /// linker keeps only the constants).
     pub fn outputs(self) -> &'static [Topic] {
         match self {
-            Daemon::Recorder => &[],
+            Daemon::Viewer | Daemon::Recorder => &[],
             Daemon::Mapper => kestrel_mapper::daemon::CLAIMS,
             Daemon::Estimator => kestrel_estimator::CLAIMS,
             Daemon::Lidar => <LidarScan as Acquired>::CLAIMS,
@@ -97,7 +109,7 @@ mod tests {
             assert_eq!(d.binary(), format!("kestrel-{}", d.name()));
         }
         let e = "gps".parse::<Daemon>().expect_err("unknown").to_string();
-        assert_eq!(e, "`gps` is not a kestrel daemon (recorder, mapper, estimator, lidar, imu)");
+        assert_eq!(e, "`gps` is not a kestrel daemon (viewer, recorder, mapper, estimator, lidar, imu)");
     }
 
     #[test]

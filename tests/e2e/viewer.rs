@@ -1,0 +1,302 @@
+//! kestrel-viewer with real Foxglove WebSocket clients (`tests/python/foxglove_client.py`:
+//! the `websockets` library, subprotocol `foxglove.sdk.v1`, protobuf decoded with the
+//! descriptors the server advertises): every channel and schema, `/pose` against what
+//! `pose/live` carried, `/map` against `kestrel map save` for a client that was there from
+//! the start and one that connects once the map is built; and three clients, one that never
+//! reads, beside a pipeline that loses nothing while the stalled client's drops are counted.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Duration;
+
+use kestrel_recording::{Recording, Sample};
+use kestrel_tests::*;
+use serde_json::Value;
+
+use crate::pipeline::{channel, edit_run_file, info, kestrel, pipeline_configs, ready_pipeline, recordings, stop_cleanly};
+
+/// The channels and their schemas, as a Foxglove client sees them advertised.
+const CHANNELS: [(&str, &str, &str); 8] = [
+    ("/tf", "protobuf", "foxglove.FrameTransforms"),
+    ("/pose", "protobuf", "foxglove.PoseInFrame"),
+    ("/path", "protobuf", "foxglove.PosesInFrame"),
+    ("/scan", "protobuf", "foxglove.LaserScan"),
+    ("/points", "protobuf", "foxglove.PointCloud"),
+    ("/map", "protobuf", "foxglove.PointCloud"),
+    ("/motion", "protobuf", "foxglove.Log"),
+    ("/health", "json", "kestrel.ViewerHealth"),
+];
+
+/// The port the viewer said it listens on (`ws://127.0.0.1:PORT` in its log, passed on by
+/// `kestrel run`).
+fn viewer_port(supervisor: &Proc) -> u16 {
+    let port = wait_for(Duration::from_secs(20), || {
+        let log = supervisor.stderr();
+        let rest = log.split("ws://127.0.0.1:").nth(1)?;
+        rest.chars().take_while(char::is_ascii_digit).collect::<String>().parse().ok()
+    });
+    port.unwrap_or_else(|| panic!("no viewer address in the log:\n{}", supervisor.stderr()))
+}
+
+/// A Python Foxglove client; `args` after `--url` and `--out`.
+fn client(name: &str, port: u16, out: &Path, args: &[&str]) -> Proc {
+    let script = repo_root().join("tests/python/foxglove_client.py");
+    Proc::spawn(
+        name,
+        Command::new(python())
+            .arg(script)
+            .arg("--url")
+            .arg(format!("ws://127.0.0.1:{port}"))
+            .arg("--out")
+            .arg(out)
+            .args(args),
+    )
+}
+
+fn until_subscribed(p: &Proc, ready: &Path) {
+    let ok = wait_for(Duration::from_secs(20), || ready.is_file().then_some(()));
+    assert!(ok.is_some(), "{} did not subscribe:\n{}", p.name, p.stderr());
+}
+
+fn finish(mut p: Proc, out: &Path) -> Value {
+    let status = p.wait_timeout(Duration::from_secs(30)).unwrap_or_else(|| panic!("{} did not end", p.name));
+    assert!(status.success(), "{}: {status}\n{}", p.name, p.stderr());
+    let text = std::fs::read_to_string(out).unwrap_or_else(|e| panic!("{}: {e}", out.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", out.display()))
+}
+
+/// The voxels of a map PLY as the mapper writes it: `x y z intensity` float32 and `count`
+/// uint32, little-endian.
+fn read_map_ply(path: &Path) -> Vec<[f32; 4]> {
+    let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let end = bytes.windows(11).position(|w| w == b"end_header\n").expect("PLY header") + 11;
+    let head = String::from_utf8_lossy(&bytes[..end]);
+    let n: usize = head.lines().find_map(|l| l.strip_prefix("element vertex ")).and_then(|v| v.trim().parse().ok()).expect("count");
+    assert!(head.contains("binary_little_endian") && head.contains("property uint count"), "{head}");
+    let f = |b: &[u8]| f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+    (0..n)
+        .map(|i| {
+            let r = &bytes[end + i * 20..end + i * 20 + 20];
+            [f(&r[0..]), f(&r[4..]), f(&r[8..]), f(&r[12..])]
+        })
+        .collect()
+}
+
+/// A client's `/map` as `x y z intensity` rows (float32 values, carried exactly in JSON).
+fn client_map(seen: &Value) -> Vec<[f32; 4]> {
+    seen["map"]
+        .as_array()
+        .expect("map")
+        .iter()
+        .map(|p| {
+            let v: Vec<f32> = p.as_array().expect("point").iter().map(|c| c.as_f64().expect("number") as f32).collect();
+            [v[0], v[1], v[2], v[3]]
+        })
+        .collect()
+}
+
+fn sorted(mut v: Vec<[f32; 4]>) -> Vec<[f32; 4]> {
+    v.sort_by(|a, b| a.iter().zip(b).map(|(x, y)| x.total_cmp(y)).find(|o| o.is_ne()).unwrap_or(std::cmp::Ordering::Equal));
+    v
+}
+
+/// The shipped configuration with the viewer in the run and listening on a free port.
+fn viewer_pipeline(dir: &Path, prefix: &str, daemons: &str, viewer_extra: &[(&str, &str)]) -> PathBuf {
+    let config = pipeline_configs(dir, prefix);
+    edit_run_file(&config, &[("daemons = [\"recorder\", \"mapper\", \"estimator\", \"lidar\", \"imu\"]", daemons)]);
+    let viewer = dir.join("viewer.toml");
+    let mut text = std::fs::read_to_string(&viewer).expect("viewer.toml");
+    for (from, to) in [("bind = \"127.0.0.1:8765\"", "bind = \"127.0.0.1:0\"")].iter().chain(viewer_extra) {
+        assert!(text.contains(from), "{from} not in viewer.toml");
+        text = text.replace(from, to);
+    }
+    std::fs::write(&viewer, text).expect("write viewer.toml");
+    config
+}
+
+#[test]
+fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_late_clients() {
+    let _cores = cores();
+    let dir = scratch_dir("viewer");
+    let prefix = unique_prefix("viewer");
+    // The paper's corridor walk with its four stops, replayed through the pipeline as fast
+    // as it goes (nothing lost: blocking delivery); the map is complete when it ends.
+    let (status, _, err) = run(Command::new(bin("kestrel")).args(["sim", "--scenario", "corridor", "--seed", "3", "--out"]).arg(dir.join("sim")));
+    assert!(status.success(), "kestrel sim: {err}");
+    let config = viewer_pipeline(&dir, &prefix, "daemons = [\"viewer\", \"recorder\", \"mapper\", \"estimator\"]", &[]);
+    let estimator = dir.join("estimator.toml");
+    let text = std::fs::read_to_string(&estimator).expect("estimator.toml");
+    std::fs::write(&estimator, text.replace("delivery = \"lossy\"", "delivery = \"blocking\"").replace("blocking_timeout_ms = 2000", "blocking_timeout_ms = 30000")).expect("write");
+    let supervisor = ready_pipeline(&config);
+    let port = viewer_port(&supervisor);
+
+    let early_out = dir.join("early.json");
+    let early_ready = dir.join("early.ready");
+    let stop = dir.join("stop");
+    let early = client("early client", port, &early_out, &[
+        "--until-file", stop.to_str().expect("utf-8"), "--ready-file", early_ready.to_str().expect("utf-8"),
+    ]);
+    until_subscribed(&early, &early_ready);
+    let (status, _, err) = run(kestrel(&config)
+        .arg("replay")
+        .arg(dir.join("sim/recording.mcap"))
+        .args(["--max", "--topics", "imu/raw,lidar/scan", "--give-up-s", "30"]));
+    assert!(status.success(), "replay: {err}\n{}", supervisor.stderr());
+    // The mapper publishes changed voxels every 500 ms: let the last ones out, then ask it
+    // for its map.
+    std::thread::sleep(Duration::from_secs(2));
+    let saved = dir.join("saved.ply");
+    let (status, out, err) = run(kestrel(&config).args(["map", "save"]).arg(&saved));
+    assert!(status.success(), "map save: {out}{err}");
+    // A client that comes now gets the whole map on subscribing.
+    let late_out = dir.join("late.json");
+    let late = client("late client", port, &late_out, &["--topics", "/map", "--seconds", "3"]);
+    let late = finish(late, &late_out);
+    std::fs::write(&stop, "").expect("stop file");
+    let early = finish(early, &early_out);
+    stop_cleanly(supervisor);
+
+    // The handshake, serverInfo and the advertisement.
+    assert_eq!(early["subprotocol"], "foxglove.sdk.v1");
+    assert_eq!(early["server_info"]["op"], "serverInfo");
+    assert_eq!(early["server_info"]["name"], "kestrel");
+    let mut advertised: Vec<(String, String, String)> = early["channels"]
+        .as_array()
+        .expect("channels")
+        .iter()
+        .map(|c| (c["topic"].as_str().unwrap_or("").into(), c["encoding"].as_str().unwrap_or("").into(), c["schemaName"].as_str().unwrap_or("").into()))
+        .collect();
+    advertised.sort();
+    let mut expected: Vec<(String, String, String)> = CHANNELS.iter().map(|(t, e, s)| ((*t).into(), (*e).into(), (*s).into())).collect();
+    expected.sort();
+    assert_eq!(advertised, expected);
+    for c in early["channels"].as_array().expect("channels") {
+        let encoding = if c["encoding"] == "json" { "jsonschema" } else { "protobuf" };
+        assert_eq!(c["schemaEncoding"], encoding, "{c}");
+        assert!(c["schema_bytes"].as_u64().is_some_and(|n| n > 100), "no schema: {c}");
+    }
+    assert_eq!(early["errors"].as_array().map(Vec::len), Some(0), "decoding errors: {}", early["errors"]);
+    for (topic, _, _) in CHANNELS {
+        assert!(early["counts"][topic].as_u64().is_some_and(|n| n > 0), "no {topic} message: {}", early["counts"]);
+    }
+
+    // /pose: each one is a pose/live sample, exactly.
+    let files = recordings(&dir);
+    let mut live = HashMap::new();
+    for file in &files {
+        for m in Recording::open(file).expect("recording").messages().expect("messages") {
+            if let Sample::PoseLive(p) = m.expect("message").sample {
+                live.insert(p.stamp_ns, p);
+            }
+        }
+    }
+    let poses = early["poses"].as_array().expect("poses");
+    assert!(poses.len() >= 10, "{} /pose messages", poses.len());
+    for p in poses {
+        let stamp = p[0].as_u64().expect("stamp");
+        let want = live.get(&stamp).unwrap_or_else(|| panic!("/pose at {stamp} ns is no pose/live sample"));
+        let got: Vec<f64> = (1..8).map(|i| p[i].as_f64().expect("number")).collect();
+        assert_eq!(&got[..3], &want.position_m[..], "position at {stamp}");
+        let [w, x, y, z] = want.world_from_body;
+        for (g, e) in got[3..].iter().zip([x, y, z, w]) {
+            assert!((g - e).abs() < 1e-12, "orientation at {stamp}: {got:?} against {:?}", want.world_from_body);
+        }
+        assert_eq!(p[8], "world");
+    }
+
+    // The other channels, decoded.
+    let tf = early["tf"].as_array().expect("tf");
+    assert_eq!((tf[0]["parent"].as_str(), tf[0]["child"].as_str()), (Some("world"), Some("body")));
+    assert_eq!((tf[1]["parent"].as_str(), tf[1]["child"].as_str()), (Some("body"), Some("lidar")));
+    assert!(live.contains_key(&tf[0]["stamp_ns"].as_u64().expect("stamp")), "/tf is a pose/live sample's");
+    for s in early["scans"].as_array().expect("scans") {
+        assert_eq!((s["frame"].as_str(), s["bins"].as_u64()), (Some("lidar"), Some(720)), "{s}");
+        assert!(s["returns"].as_u64().is_some_and(|n| n > 100), "{s}");
+    }
+    let points = &early["points_first"];
+    assert_eq!((points["frame"].as_str(), points["stride"].as_u64()), (Some("world"), Some(16)), "{points}");
+    assert_eq!(points["fields"], serde_json::json!(["x", "y", "z", "intensity"]));
+    let motion: Vec<&str> = early["motion"].as_array().expect("motion").iter().filter_map(|m| m["message"].as_str()).collect();
+    assert!(motion.iter().filter(|m| m.starts_with("standstill began")).count() >= 3, "{motion:?}");
+    assert!(early["path"]["poses"].as_u64().is_some_and(|n| n > 100), "{}", early["path"]);
+    let health = &early["health"];
+    assert!(health["topics"]["pose_live"]["received"].as_u64().is_some_and(|n| n > 1000), "{health}");
+    assert_eq!(health["topics"]["pose_live"]["missed"].as_u64(), Some(0), "{health}");
+
+    // /map: the early client accumulated the updates, the late one got the whole map at once;
+    // both are the mapper's map.
+    let truth = sorted(read_map_ply(&saved));
+    assert!(truth.len() > 1000, "{} voxels", truth.len());
+    let recording = info(&files[0]);
+    assert!(channel(&recording, &format!("/{prefix}/map"))["messages"].as_u64().is_some_and(|n| n > 0));
+    for (name, seen) in [("early", &early), ("late", &late)] {
+        let map = sorted(client_map(seen));
+        assert_eq!(map.len(), truth.len(), "{name} client's /map voxels");
+        assert!(map == truth, "{name} client's /map differs from `kestrel map save`");
+    }
+    assert!(late["map_messages"].as_u64().is_some_and(|n| n >= 1), "{}", late["map_messages"]);
+}
+
+#[test]
+fn three_clients_one_stalled_the_pipeline_loses_nothing_and_the_stalled_client_s_drops_are_counted() {
+    let _cores = cores();
+    let dir = scratch_dir("viewer_stall");
+    let prefix = unique_prefix("viewer_stall");
+    // Every pose/live sample to each client and a short queue: the stalled client's fills fast.
+    let config = viewer_pipeline(
+        &dir,
+        &prefix,
+        "daemons = [\"viewer\", \"recorder\", \"mapper\", \"estimator\", \"lidar\", \"imu\"]",
+        &[("pose_hz = 50.0", "pose_hz = 0.0"), ("queue_messages = 1024", "queue_messages = 64")],
+    );
+    let supervisor = ready_pipeline(&config);
+    let port = viewer_port(&supervisor);
+    let stop = dir.join("stop");
+    let stop_arg = stop.to_str().expect("utf-8");
+    let mut clients = Vec::new();
+    for (name, stall) in [("reader 1", false), ("reader 2", false), ("stalled", true)] {
+        let out = dir.join(format!("{}.json", name.replace(' ', "_")));
+        let ready = dir.join(format!("{}.ready", name.replace(' ', "_")));
+        let mut args = vec!["--until-file", stop_arg, "--ready-file", ready.to_str().expect("utf-8")];
+        if stall {
+            args.push("--stall");
+        }
+        let p = client(name, port, &out, &args);
+        until_subscribed(&p, &ready);
+        clients.push((p, out));
+    }
+    std::thread::sleep(Duration::from_secs(15));
+    std::fs::write(&stop, "").expect("stop file");
+    let seen: Vec<Value> = clients.into_iter().map(|(p, out)| finish(p, &out)).collect();
+    stop_cleanly(supervisor);
+
+    // The pipeline lost nothing: a live pose for every IMU sample, no gap anywhere.
+    let files = recordings(&dir);
+    assert_eq!(files.len(), 1, "{files:?}");
+    let info = info(&files[0]);
+    let imu = channel(&info, &format!("/{prefix}/imu/raw"))["messages"].as_u64().expect("count");
+    let live = channel(&info, &format!("/{prefix}/pose/live"))["messages"].as_u64().expect("count");
+    assert!(imu > 15 * 200, "{imu} IMU samples");
+    assert_eq!(live, imu, "a pose/live for every IMU sample");
+    for c in info["channels"].as_array().expect("channels") {
+        if c["message_encoding"] == "kestrel-repr-c" {
+            assert_eq!(c["seq_gaps"]["missed"].as_u64().unwrap_or(0), 0, "seq gaps on {}", c["topic"]);
+        }
+    }
+    // The readers kept reading; the viewer's report says what each client's queue dropped.
+    let received: Vec<u64> = seen[..2].iter().map(|s| s["counts"]["/pose"].as_u64().unwrap_or(0)).collect();
+    assert!(received.iter().all(|&n| n > 10 * 200), "/pose messages read: {received:?}");
+    let report = &seen[0]["health"]["viewer"];
+    let per_client = report["per_client"].as_array().expect("per_client");
+    assert_eq!(per_client.len(), 3, "{report}");
+    // Clients are numbered as they connect: the stalled one came last.
+    let stalled = per_client.iter().max_by_key(|c| c["id"].as_u64()).expect("a client");
+    let stalled_drops = stalled["dropped"].as_u64().expect("dropped");
+    let reader_drops: u64 = per_client.iter().filter(|c| c["id"] != stalled["id"]).map(|c| c["dropped"].as_u64().unwrap_or(0)).sum();
+    // Everything sent to it after its socket and its 64-message queue filled was dropped:
+    // most of what a reader received in the same time.
+    assert!(stalled_drops > received[0] / 2, "stalled client dropped {stalled_drops} of about {} messages: {report}", received[0]);
+    assert!(reader_drops < stalled_drops / 10, "readers dropped {reader_drops}: {report}");
+    assert_eq!(stalled["queued"].as_u64(), Some(64), "the stalled client's queue is full: {report}");
+}
