@@ -14,7 +14,9 @@ use kestrel_recording::{Recording, Sample};
 use kestrel_tests::*;
 use serde_json::Value;
 
-use crate::pipeline::{channel, edit_run_file, info, kestrel, pipeline_configs, ready_pipeline, recordings, stop_cleanly};
+use crate::pipeline::{
+    channel, edit_run_file, info, kestrel, pipeline_configs, ready_pipeline, recordings, stop_cleanly,
+};
 
 /// The channels and their schemas, as a Foxglove client sees them advertised.
 const CHANNELS: [(&str, &str, &str); 8] = [
@@ -72,7 +74,11 @@ fn read_map_ply(path: &Path) -> Vec<[f32; 4]> {
     let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let end = bytes.windows(11).position(|w| w == b"end_header\n").expect("PLY header") + 11;
     let head = String::from_utf8_lossy(&bytes[..end]);
-    let n: usize = head.lines().find_map(|l| l.strip_prefix("element vertex ")).and_then(|v| v.trim().parse().ok()).expect("count");
+    let n: usize = head
+        .lines()
+        .find_map(|l| l.strip_prefix("element vertex "))
+        .and_then(|v| v.trim().parse().ok())
+        .expect("count");
     assert!(head.contains("binary_little_endian") && head.contains("property uint count"), "{head}");
     let f = |b: &[u8]| f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
     (0..n)
@@ -83,21 +89,28 @@ fn read_map_ply(path: &Path) -> Vec<[f32; 4]> {
         .collect()
 }
 
-/// A client's `/map` as `x y z intensity` rows (float32 values, carried exactly in JSON).
+/// A client's `/map` as `x y z intensity` rows (the client writes each float32's bits).
 fn client_map(seen: &Value) -> Vec<[f32; 4]> {
     seen["map"]
         .as_array()
         .expect("map")
         .iter()
         .map(|p| {
-            let v: Vec<f32> = p.as_array().expect("point").iter().map(|c| c.as_f64().expect("number") as f32).collect();
+            let v: Vec<f32> = p
+                .as_array()
+                .expect("point")
+                .iter()
+                .map(|c| f32::from_bits(c.as_u64().and_then(|b| u32::try_from(b).ok()).expect("bits")))
+                .collect();
             [v[0], v[1], v[2], v[3]]
         })
         .collect()
 }
 
 fn sorted(mut v: Vec<[f32; 4]>) -> Vec<[f32; 4]> {
-    v.sort_by(|a, b| a.iter().zip(b).map(|(x, y)| x.total_cmp(y)).find(|o| o.is_ne()).unwrap_or(std::cmp::Ordering::Equal));
+    v.sort_by(|a, b| {
+        a.iter().zip(b).map(|(x, y)| x.total_cmp(y)).find(|o| o.is_ne()).unwrap_or(std::cmp::Ordering::Equal)
+    });
     v
 }
 
@@ -122,26 +135,39 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
     let prefix = unique_prefix("viewer");
     // The paper's corridor walk with its four stops, replayed through the pipeline as fast
     // as it goes (nothing lost: blocking delivery); the map is complete when it ends.
-    let (status, _, err) = run(Command::new(bin("kestrel")).args(["sim", "--scenario", "corridor", "--seed", "3", "--out"]).arg(dir.join("sim")));
+    let (status, _, err) = run(Command::new(bin("kestrel"))
+        .args(["sim", "--scenario", "corridor", "--seed", "3", "--out"])
+        .arg(dir.join("sim")));
     assert!(status.success(), "kestrel sim: {err}");
     let config = viewer_pipeline(&dir, &prefix, "daemons = [\"viewer\", \"recorder\", \"mapper\", \"estimator\"]", &[]);
     let estimator = dir.join("estimator.toml");
     let text = std::fs::read_to_string(&estimator).expect("estimator.toml");
-    std::fs::write(&estimator, text.replace("delivery = \"lossy\"", "delivery = \"blocking\"").replace("blocking_timeout_ms = 2000", "blocking_timeout_ms = 30000")).expect("write");
+    std::fs::write(
+        &estimator,
+        text.replace("delivery = \"lossy\"", "delivery = \"blocking\"")
+            .replace("blocking_timeout_ms = 2000", "blocking_timeout_ms = 30000"),
+    )
+    .expect("write");
     let supervisor = ready_pipeline(&config);
     let port = viewer_port(&supervisor);
 
     let early_out = dir.join("early.json");
     let early_ready = dir.join("early.ready");
     let stop = dir.join("stop");
-    let early = client("early client", port, &early_out, &[
-        "--until-file", stop.to_str().expect("utf-8"), "--ready-file", early_ready.to_str().expect("utf-8"),
-    ]);
+    let early = client(
+        "early client",
+        port,
+        &early_out,
+        &["--until-file", stop.to_str().expect("utf-8"), "--ready-file", early_ready.to_str().expect("utf-8")],
+    );
     until_subscribed(&early, &early_ready);
-    let (status, _, err) = run(kestrel(&config)
-        .arg("replay")
-        .arg(dir.join("sim/recording.mcap"))
-        .args(["--max", "--topics", "imu/raw,lidar/scan", "--give-up-s", "30"]));
+    let (status, _, err) = run(kestrel(&config).arg("replay").arg(dir.join("sim/recording.mcap")).args([
+        "--max",
+        "--topics",
+        "imu/raw,lidar/scan",
+        "--give-up-s",
+        "30",
+    ]));
     assert!(status.success(), "replay: {err}\n{}", supervisor.stderr());
     // The mapper publishes changed voxels every 500 ms: let the last ones out, then ask it
     // for its map.
@@ -165,10 +191,17 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
         .as_array()
         .expect("channels")
         .iter()
-        .map(|c| (c["topic"].as_str().unwrap_or("").into(), c["encoding"].as_str().unwrap_or("").into(), c["schemaName"].as_str().unwrap_or("").into()))
+        .map(|c| {
+            (
+                c["topic"].as_str().unwrap_or("").into(),
+                c["encoding"].as_str().unwrap_or("").into(),
+                c["schemaName"].as_str().unwrap_or("").into(),
+            )
+        })
         .collect();
     advertised.sort();
-    let mut expected: Vec<(String, String, String)> = CHANNELS.iter().map(|(t, e, s)| ((*t).into(), (*e).into(), (*s).into())).collect();
+    let mut expected: Vec<(String, String, String)> =
+        CHANNELS.iter().map(|(t, e, s)| ((*t).into(), (*e).into(), (*s).into())).collect();
     expected.sort();
     assert_eq!(advertised, expected);
     for c in early["channels"].as_array().expect("channels") {
@@ -196,7 +229,7 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
     for p in poses {
         let stamp = p[0].as_u64().expect("stamp");
         let want = live.get(&stamp).unwrap_or_else(|| panic!("/pose at {stamp} ns is no pose/live sample"));
-        let got: Vec<f64> = (1..8).map(|i| p[i].as_f64().expect("number")).collect();
+        let got: Vec<f64> = (1..8).map(|i| f64::from_bits(p[i].as_u64().expect("bits"))).collect();
         assert_eq!(&got[..3], &want.position_m[..], "position at {stamp}");
         let [w, x, y, z] = want.world_from_body;
         for (g, e) in got[3..].iter().zip([x, y, z, w]) {
@@ -217,7 +250,8 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
     let points = &early["points_first"];
     assert_eq!((points["frame"].as_str(), points["stride"].as_u64()), (Some("world"), Some(16)), "{points}");
     assert_eq!(points["fields"], serde_json::json!(["x", "y", "z", "intensity"]));
-    let motion: Vec<&str> = early["motion"].as_array().expect("motion").iter().filter_map(|m| m["message"].as_str()).collect();
+    let motion: Vec<&str> =
+        early["motion"].as_array().expect("motion").iter().filter_map(|m| m["message"].as_str()).collect();
     assert!(motion.iter().filter(|m| m.starts_with("standstill began")).count() >= 3, "{motion:?}");
     assert!(early["path"]["poses"].as_u64().is_some_and(|n| n > 100), "{}", early["path"]);
     let health = &early["health"];
@@ -229,7 +263,7 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
     let truth = sorted(read_map_ply(&saved));
     assert!(truth.len() > 1000, "{} voxels", truth.len());
     let recording = info(&files[0]);
-    assert!(channel(&recording, &format!("/{prefix}/map"))["messages"].as_u64().is_some_and(|n| n > 0));
+    assert!(channel(&recording, "/kestrel/map")["messages"].as_u64().is_some_and(|n| n > 0));
     for (name, seen) in [("early", &early), ("late", &late)] {
         let map = sorted(client_map(seen));
         assert_eq!(map.len(), truth.len(), "{name} client's /map voxels");
@@ -243,12 +277,18 @@ fn three_clients_one_stalled_the_pipeline_loses_nothing_and_the_stalled_client_s
     let _cores = cores();
     let dir = scratch_dir("viewer_stall");
     let prefix = unique_prefix("viewer_stall");
-    // Every pose/live sample to each client and a short queue: the stalled client's fills fast.
+    // Every pose/live sample to each client, scans of 16384 bins (256 KB each) and a short
+    // queue: the kernel's socket buffers (up to 4 MB) and then the stalled client's queue
+    // fill within seconds.
     let config = viewer_pipeline(
         &dir,
         &prefix,
         "daemons = [\"viewer\", \"recorder\", \"mapper\", \"estimator\", \"lidar\", \"imu\"]",
-        &[("pose_hz = 50.0", "pose_hz = 0.0"), ("queue_messages = 1024", "queue_messages = 64")],
+        &[
+            ("pose_hz = 50.0", "pose_hz = 0.0"),
+            ("queue_messages = 1024", "queue_messages = 64"),
+            ("scan_bins = 720", "scan_bins = 16384"),
+        ],
     );
     let supervisor = ready_pipeline(&config);
     let port = viewer_port(&supervisor);
@@ -275,8 +315,8 @@ fn three_clients_one_stalled_the_pipeline_loses_nothing_and_the_stalled_client_s
     let files = recordings(&dir);
     assert_eq!(files.len(), 1, "{files:?}");
     let info = info(&files[0]);
-    let imu = channel(&info, &format!("/{prefix}/imu/raw"))["messages"].as_u64().expect("count");
-    let live = channel(&info, &format!("/{prefix}/pose/live"))["messages"].as_u64().expect("count");
+    let imu = channel(&info, "/kestrel/imu/raw")["messages"].as_u64().expect("count");
+    let live = channel(&info, "/kestrel/pose/live")["messages"].as_u64().expect("count");
     assert!(imu > 15 * 200, "{imu} IMU samples");
     assert_eq!(live, imu, "a pose/live for every IMU sample");
     for c in info["channels"].as_array().expect("channels") {
@@ -293,10 +333,16 @@ fn three_clients_one_stalled_the_pipeline_loses_nothing_and_the_stalled_client_s
     // Clients are numbered as they connect: the stalled one came last.
     let stalled = per_client.iter().max_by_key(|c| c["id"].as_u64()).expect("a client");
     let stalled_drops = stalled["dropped"].as_u64().expect("dropped");
-    let reader_drops: u64 = per_client.iter().filter(|c| c["id"] != stalled["id"]).map(|c| c["dropped"].as_u64().unwrap_or(0)).sum();
+    let reader_drops: u64 =
+        per_client.iter().filter(|c| c["id"] != stalled["id"]).map(|c| c["dropped"].as_u64().unwrap_or(0)).sum();
     // Everything sent to it after its socket and its 64-message queue filled was dropped:
     // most of what a reader received in the same time.
-    assert!(stalled_drops > received[0] / 2, "stalled client dropped {stalled_drops} of about {} messages: {report}", received[0]);
+    eprintln!("stalled client: {stalled_drops} messages dropped; readers: {reader_drops}; /pose read: {received:?}");
+    assert!(
+        stalled_drops > received[0] / 2,
+        "stalled client dropped {stalled_drops} of about {} messages: {report}",
+        received[0]
+    );
     assert!(reader_drops < stalled_drops / 10, "readers dropped {reader_drops}: {report}");
     assert_eq!(stalled["queued"].as_u64(), Some(64), "the stalled client's queue is full: {report}");
 }

@@ -50,6 +50,15 @@ def message_classes(channel):
     return message_factory.GetMessageClass(pool.FindMessageTypeByName(channel["schemaName"]))
 
 
+def bits64(x):
+    # Floats go out as their IEEE bits: JSON readers need not parse them back exactly.
+    return struct.unpack("<Q", struct.pack("<d", x))[0]
+
+
+def bits32(x):
+    return struct.unpack("<I", struct.pack("<f", x))[0]
+
+
 def stamp_ns(ts):
     return ts.seconds * 1_000_000_000 + ts.nanos
 
@@ -166,7 +175,7 @@ def main():
             continue
         if topic == "/pose":
             p, q = m.pose.position, m.pose.orientation
-            poses.append([stamp_ns(m.timestamp), p.x, p.y, p.z, q.x, q.y, q.z, q.w, m.frame_id])
+            poses.append([stamp_ns(m.timestamp)] + [bits64(v) for v in (p.x, p.y, p.z, q.x, q.y, q.z, q.w)] + [m.frame_id])
         elif topic == "/tf":
             tf = [{"parent": t.parent_frame_id, "child": t.child_frame_id, "stamp_ns": stamp_ns(t.timestamp),
                    "translation": [t.translation.x, t.translation.y, t.translation.z],
@@ -191,7 +200,7 @@ def main():
                     "last": [m.poses[-1].position.x, m.poses[-1].position.y, m.poses[-1].position.z] if m.poses else None}
     seen.update({"poses": poses, "tf": tf, "scans": scans[-5:], "scan_count": len(scans), "motion": motion,
                  "health": health, "path": path, "points_chunks": points_chunks, "map_messages": map_messages,
-                 "map": sorted(voxels.values()), "log_time_first_last": [log_times[0], log_times[-1]] if log_times else None})
+                 "map": [[bits32(c) for c in p] for p in sorted(voxels.values())], "log_time_first_last": [log_times[0], log_times[-1]] if log_times else None})
     ws.close()
     with open(args.out, "w") as f:
         json.dump(seen, f)

@@ -222,9 +222,8 @@ mod tests {
             ("[frames]\nbody_from_lidar_wxyz = [0, 0, 0, 0]\n", "frames.body_from_lidar_wxyz"),
             ("[frames]\nlidar = \"body\"\n", "frames.world"),
         ] {
-            let e = kestrel_runtime::config::parse::<ViewerConfig>(text, Path::new("v.toml"))
-                .expect_err(text)
-                .to_string();
+            let e =
+                kestrel_runtime::config::parse::<ViewerConfig>(text, Path::new("v.toml")).expect_err(text).to_string();
             assert!(e.contains(key) && e.contains("v.toml"), "{text}: {e}");
         }
         let e = kestrel_runtime::config::parse::<ViewerConfig>("[server]\nport = 1\n", Path::new("v.toml"))

@@ -82,10 +82,7 @@ pub fn point_cloud_header(frame: &str) -> PointCloud {
     PointCloud {
         timestamp: Some(timestamp(0)),
         frame_id: frame.to_string(),
-        pose: Some(FoxPose {
-            position: Some(vector3([0.0; 3])),
-            orientation: Some(quaternion([1.0, 0.0, 0.0, 0.0])),
-        }),
+        pose: Some(FoxPose { position: Some(vector3([0.0; 3])), orientation: Some(quaternion([1.0, 0.0, 0.0, 0.0])) }),
         point_stride: core::mem::size_of::<WorldPoint>() as u32,
         fields: vec![field("x", 0), field("y", 4), field("z", 8), field("intensity", 12)],
         data: foxglove::bytes::Bytes::new(),

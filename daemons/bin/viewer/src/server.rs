@@ -157,7 +157,12 @@ impl Listener {
 impl ServerListener for Listener {
     fn on_subscribe(&self, client: Client, channel: ChannelView) {
         let mut shared = self.shared();
-        shared.clients.entry(client.id()).or_insert_with(|| Known { client: client.clone(), dropped: 0, queued: 0, gone: false });
+        shared.clients.entry(client.id()).or_insert_with(|| Known {
+            client: client.clone(),
+            dropped: 0,
+            queued: 0,
+            gone: false,
+        });
         if self.catch_up_channels.contains(&channel.id())
             && let Some(sink) = client.sink_id()
         {
@@ -245,7 +250,12 @@ impl Server {
                     }
                 }
             }
-            out.push(ClientDrops { id: u32::from(*id), dropped: known.dropped, queued: known.queued, gone: known.gone });
+            out.push(ClientDrops {
+                id: u32::from(*id),
+                dropped: known.dropped,
+                queued: known.queued,
+                gone: known.gone,
+            });
         }
         out.sort_by_key(|c| c.id);
     }

@@ -22,6 +22,9 @@ use crate::convert;
 use crate::map::MapCopy;
 use crate::server::{ClientDrops, Server};
 
+/// How often at most the log says that slow clients dropped messages.
+const DROP_LOG_EVERY: std::time::Duration = std::time::Duration::from_secs(10);
+
 /// Counters of what the viewer sent, for `/health` and the log at exit.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Sent {
@@ -78,6 +81,7 @@ pub struct View {
     catch_up: Vec<(ChannelId, SinkId)>,
     drops: Vec<ClientDrops>,
     dropped_logged: u64,
+    last_drop_log: Option<std::time::Instant>,
     /// What was sent.
     pub sent: Sent,
 }
@@ -142,6 +146,7 @@ impl View {
             catch_up: Vec::new(),
             drops: Vec::new(),
             dropped_logged: 0,
+            last_drop_log: None,
             sent: Sent::default(),
         }
     }
@@ -319,13 +324,19 @@ impl View {
         }
     }
 
-    /// Once a second: `/health`, and a log line when a client's queue dropped messages.
+    /// Once a second: `/health`, and a log line (at most every [`DROP_LOG_EVERY`]) when a
+    /// client's queue dropped messages.
     pub fn report(&mut self, server: &Server, subscribers: &[Box<dyn kestrel_runtime::AnySubscriber>]) {
         server.client_drops(&mut self.drops);
         let dropped: u64 = self.drops.iter().map(|c| c.dropped).sum();
-        if dropped > self.dropped_logged {
-            let per_client: Vec<String> =
-                self.drops.iter().filter(|c| c.dropped > 0).map(|c| format!("client {}: {}", c.id, c.dropped)).collect();
+        if dropped > self.dropped_logged && self.last_drop_log.is_none_or(|t| t.elapsed() >= DROP_LOG_EVERY) {
+            self.last_drop_log = Some(std::time::Instant::now());
+            let per_client: Vec<String> = self
+                .drops
+                .iter()
+                .filter(|c| c.dropped > 0)
+                .map(|c| format!("client {}: {}", c.id, c.dropped))
+                .collect();
             tracing::warn!(
                 dropped = dropped - self.dropped_logged,
                 total = dropped,

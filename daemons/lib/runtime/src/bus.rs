@@ -489,7 +489,11 @@ impl Bus {
         self.subscriber_waking(topic, Waking::AsConfigured)
     }
 
-    fn subscriber_waking<T: SamplePayload>(&self, topic: SampleTopic<T>, wake: Waking) -> Result<Subscriber<T>, BusError> {
+    fn subscriber_waking<T: SamplePayload>(
+        &self,
+        topic: SampleTopic<T>,
+        wake: Waking,
+    ) -> Result<Subscriber<T>, BusError> {
         let t = topic.topic();
         let port = self
             .sample_service::<T>(t)?
