@@ -14,8 +14,14 @@
 //!
 //! Every step is a real `kestrel` command run as a child process, exactly as a user would
 //! run it; their output is kept in `DIR/logs/`.
+//!
+//! With `--view`, `kestrel run` also starts kestrel-viewer (on `--bind`, default
+//! 127.0.0.1:8765) and the walk is replayed at its recorded pace, so that Foxglove or
+//! Lichtblick can watch the experiment; on a terminal the demo waits for Enter before it
+//! stops the pipeline, so the finished map can be looked at.
 
 use std::fmt::Write as _;
+use std::io::IsTerminal as _;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -38,6 +44,13 @@ pub struct Args {
     /// The simulated walk: `corridor` (the paper's experiment) or `loop`.
     #[arg(long, default_value = "corridor", value_name = "NAME")]
     scenario: String,
+    /// Keep kestrel-viewer up while the walk is replayed at its recorded pace: connect
+    /// Foxglove or Lichtblick to ws://ADDR (layout: config/foxglove-layout.json).
+    #[arg(long)]
+    view: bool,
+    /// With --view: the viewer's ADDR:PORT.
+    #[arg(long, default_value = "127.0.0.1:8765", value_name = "ADDR:PORT", requires = "view")]
+    bind: String,
 }
 
 /// Runs `kestrel <args>` to completion, its output into `logs/<name>.log`; fails with the
@@ -75,16 +88,21 @@ fn figure(report: &str, label: &str) -> Option<(f64, f64)> {
     Some((mean, std))
 }
 
-/// The configuration files of the demo's pipeline, all on their own prefix.
-fn write_pipeline_configs(dir: &Path, prefix: &str, calibration: &Path, map: &Path) -> Result<()> {
+/// The configuration files of the demo's pipeline, all on their own prefix; with a viewer
+/// on `view` when given.
+fn write_pipeline_configs(dir: &Path, prefix: &str, calibration: &Path, map: &Path, view: Option<&str>) -> Result<()> {
     std::fs::create_dir_all(dir)?;
     let bus = format!("[bus]\nprefix = \"{prefix}\"\n");
+    let viewer = if view.is_some() { "\"viewer\", " } else { "" };
     std::fs::write(
         dir.join("kestrel.toml"),
         format!(
-            "{bus}\n[run]\ndaemons = [\"recorder\", \"mapper\", \"estimator\"]\n# A demo that fails should fail, not retry.\nrestart_initial_ms = 600000\nrestart_max_ms = 600000\n"
+            "{bus}\n[run]\ndaemons = [{viewer}\"recorder\", \"mapper\", \"estimator\"]\n# A demo that fails should fail, not retry.\nrestart_initial_ms = 600000\nrestart_max_ms = 600000\n"
         ),
     )?;
+    if let Some(bind) = view {
+        std::fs::write(dir.join("viewer.toml"), format!("{bus}\n[server]\nbind = \"{bind}\"\n"))?;
+    }
     std::fs::write(
         dir.join("estimator.toml"),
         format!(
@@ -211,7 +229,8 @@ pub fn run(args: Args) -> Result<()> {
     step(3, "playing it through kestrel-estimator, kestrel-mapper and kestrel-recorder in shared memory");
     let prefix = format!("kestrel_demo_{}", std::process::id());
     let pipeline = out.join("pipeline");
-    write_pipeline_configs(&pipeline, &prefix, &out.join("calibration.toml"), &out.join("map.ply"))?;
+    let view = args.view.then_some(args.bind.as_str());
+    write_pipeline_configs(&pipeline, &prefix, &out.join("calibration.toml"), &out.join("map.ply"), view)?;
     let log = std::fs::File::create(out.join("logs/pipeline.log"))?;
     let mut daemons = Command::new(std::env::current_exe()?)
         .arg("--config")
@@ -224,21 +243,25 @@ pub fn run(args: Args) -> Result<()> {
         .context("starting kestrel run")?;
     let played = wait_for_pipeline(&prefix, &mut daemons).and_then(|()| {
         let config = pipeline.join("kestrel.toml").display().to_string();
-        kestrel(
-            out,
-            "replay",
-            &[
-                "--config",
-                &config,
-                "replay",
-                &path("sim/recording.mcap"),
-                "--max",
-                "--topics",
-                "imu/raw,lidar/scan",
-                "--give-up-s",
-                "30",
-            ],
-        )
+        // Watched: at the recorded pace. Else as fast as the pipeline takes it.
+        let pace: &[&str] = if args.view { &["--rate", "1"] } else { &["--max"] };
+        if args.view {
+            eprintln!(
+                "kestrel demo: kestrel-viewer serves the walk on ws://{}: open Foxglove or Lichtblick, \"Open connection\", Foxglove WebSocket, that address (layout: config/foxglove-layout.json)",
+                args.bind
+            );
+        }
+        let recording = path("sim/recording.mcap");
+        let mut replay = vec!["--config", &config, "replay", &recording];
+        replay.extend_from_slice(pace);
+        replay.extend_from_slice(&["--topics", "imu/raw,lidar/scan", "--give-up-s", "30"]);
+        let played = kestrel(out, "replay", &replay);
+        if args.view && std::io::stdin().is_terminal() {
+            eprintln!("kestrel demo: the walk is over; press Enter to stop the pipeline and the viewer");
+            let mut line = String::new();
+            let _ = std::io::stdin().read_line(&mut line);
+        }
+        played
     });
     // SIGINT, as Ctrl-C would: the supervisor stops the estimator (which flushes its last
     // phase), then the mapper (which writes map.ply), then the recorder.
