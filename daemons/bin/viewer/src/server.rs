@@ -40,6 +40,9 @@ pub enum ServerError {
     },
 }
 
+/// The topics of the viewer's channels.
+pub const TOPICS: [&str; 8] = ["/tf", "/pose", "/path", "/scan", "/points", "/map", "/motion", "/health"];
+
 /// The viewer's channels.
 #[derive(Debug)]
 pub struct Channels {
@@ -264,6 +267,51 @@ impl Server {
     pub fn stop(mut self) {
         if let Some(handle) = self.handle.take() {
             handle.stop().wait_blocking();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_channel_is_made_and_named_in_topics() {
+        let ctx = Context::new();
+        let c = Channels::new(&ctx).expect("channels");
+        let made: Vec<&str> = [&c.tf, &c.pose, &c.path, &c.scan, &c.points, &c.map, &c.motion, &c.health]
+            .iter()
+            .map(|ch| ch.topic())
+            .collect();
+        assert_eq!(made, TOPICS);
+        assert!(serde_json::from_str::<serde_json::Value>(HEALTH_SCHEMA).is_ok(), "the health schema is JSON");
+    }
+
+    #[test]
+    fn the_shipped_layout_shows_only_channels_the_viewer_serves() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../config/foxglove-layout.json");
+        let layout: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&path).expect("config/foxglove-layout.json")).expect("JSON");
+        let panels = layout["configById"].as_object().expect("configById");
+        let mut named = Vec::new();
+        for (id, config) in panels {
+            if let Some(topics) = config["topics"].as_object() {
+                named.extend(topics.keys().cloned());
+            }
+            for p in config["paths"].as_array().into_iter().flatten() {
+                named.push(p["value"].as_str().unwrap_or("").split('.').next().unwrap_or("").to_string());
+            }
+            for key in ["topicToRender", "topicPath"] {
+                if let Some(t) = config[key].as_str() {
+                    named.push(t.to_string());
+                }
+            }
+            let layout_text = layout["layout"].to_string();
+            assert!(layout_text.contains(&format!("\"{id}\"")), "panel {id} is not in the layout tree");
+        }
+        assert!(named.len() >= 8, "{named:?}");
+        for t in named {
+            assert!(TOPICS.contains(&t.as_str()), "the layout shows {t}, which the viewer does not serve");
         }
     }
 }
