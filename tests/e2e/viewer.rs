@@ -2,7 +2,8 @@
 //! the `websockets` library, subprotocol `foxglove.sdk.v1`, protobuf decoded with the
 //! descriptors the server advertises): every channel and schema, `/pose` against what
 //! `pose/live` carried, `/map` against `kestrel map save` for a client that was there from
-//! the start and one that connects once the map is built; and three clients, one that never
+//! the start, one that connects once the map is built and one of a viewer started after the
+//! mapper (which asks the mapper for its map); and three clients, one that never
 //! reads, beside a pipeline that loses nothing while the stalled client's drops are counted.
 
 use std::collections::HashMap;
@@ -30,15 +31,15 @@ const CHANNELS: [(&str, &str, &str); 8] = [
     ("/health", "json", "kestrel.ViewerHealth"),
 ];
 
-/// The port the viewer said it listens on (`ws://127.0.0.1:PORT` in its log, passed on by
-/// `kestrel run`).
-fn viewer_port(supervisor: &Proc) -> u16 {
+/// The port the viewer said it listens on (`ws://127.0.0.1:PORT` in its log, or in that of
+/// `kestrel run`, which passes it on).
+fn viewer_port(p: &Proc) -> u16 {
     let port = wait_for(Duration::from_secs(20), || {
-        let log = supervisor.stderr();
+        let log = p.stderr();
         let rest = log.split("ws://127.0.0.1:").nth(1)?;
         rest.chars().take_while(char::is_ascii_digit).collect::<String>().parse().ok()
     });
-    port.unwrap_or_else(|| panic!("no viewer address in the log:\n{}", supervisor.stderr()))
+    port.unwrap_or_else(|| panic!("no viewer address in the log of {}:\n{}", p.name, p.stderr()))
 }
 
 /// A Python Foxglove client; `args` after `--url` and `--out`.
@@ -179,6 +180,21 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
     let late_out = dir.join("late.json");
     let late = client("late client", port, &late_out, &["--topics", "/map", "--seconds", "3"]);
     let late = finish(late, &late_out);
+    // A viewer that starts now (restarted, or started after the pipeline) asks the mapper for
+    // the map it has, and serves it whole too.
+    let second_config = dir.join("viewer2.toml");
+    std::fs::write(&second_config, format!("[bus]\nprefix = \"{prefix}\"\n[server]\nbind = \"127.0.0.1:0\"\n"))
+        .expect("write");
+    let second = Proc::spawn("second viewer", Command::new(bin("kestrel-viewer")).arg("--config").arg(&second_config));
+    let filled =
+        wait_for(Duration::from_secs(20), || second.stderr().contains("took the map the mapper had").then_some(()));
+    assert!(filled.is_some(), "the second viewer did not take the mapper's map:\n{}", second.stderr());
+    let second_port = viewer_port(&second);
+    let restarted_out = dir.join("restarted.json");
+    let restarted =
+        client("client of the second viewer", second_port, &restarted_out, &["--topics", "/map", "--seconds", "3"]);
+    let restarted = finish(restarted, &restarted_out);
+    second.signal(libc::SIGTERM);
     std::fs::write(&stop, "").expect("stop file");
     let early = finish(early, &early_out);
     stop_cleanly(supervisor);
@@ -264,7 +280,7 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
     assert!(truth.len() > 1000, "{} voxels", truth.len());
     let recording = info(&files[0]);
     assert!(channel(&recording, "/kestrel/map")["messages"].as_u64().is_some_and(|n| n > 0));
-    for (name, seen) in [("early", &early), ("late", &late)] {
+    for (name, seen) in [("early", &early), ("late", &late), ("second viewer's", &restarted)] {
         let map = sorted(client_map(seen));
         assert_eq!(map.len(), truth.len(), "{name} client's /map voxels");
         assert!(map == truth, "{name} client's /map differs from `kestrel map save`");

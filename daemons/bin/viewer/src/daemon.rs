@@ -52,6 +52,7 @@ pub fn run(ctx: &mut Context<ViewerConfig>, args: ViewerArgs) -> BodyResult {
         );
     }
     let mut view = View::new(&config, &server);
+    let snapshot = crate::snapshot::start(ctx.bus.prefix());
 
     let tick = ctx.systemd.suggested_tick(ctx.config.bus.tick());
     let poll = Duration::from_millis(config.channels.poll_ms);
@@ -74,6 +75,9 @@ pub fn run(ctx: &mut Context<ViewerConfig>, args: ViewerArgs) -> BodyResult {
         }
         if result.is_err() {
             break;
+        }
+        if let Ok(points) = snapshot.try_recv() {
+            view.fill_map(&points);
         }
         view.flush(&server);
         let now = Instant::now();

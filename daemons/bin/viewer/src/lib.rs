@@ -8,7 +8,8 @@
 //! revolution in the LiDAR frame), `/points` (each corrected scan in the world), `/map` (the
 //! mapper's voxels: the whole map to a new subscriber, then the updates), `/motion`
 //! (standstills, as log lines) and `/health` (JSON: every topic's rate and gaps, the sources'
-//! reports, each client's drops).
+//! reports, each client's drops). A viewer that starts after the mapper asks it for the map
+//! it already has (`map/save`).
 //!
 //! The pipeline never waits for a viewer: the viewer drains the bus as samples arrive, and
 //! each client has a bounded queue that drops its oldest messages, counted, when the client
@@ -27,4 +28,5 @@ pub mod convert;
 pub mod daemon;
 pub mod map;
 pub mod server;
+pub mod snapshot;
 pub mod view;

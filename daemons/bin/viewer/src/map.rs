@@ -70,6 +70,29 @@ impl MapCopy {
         }
     }
 
+    /// Adds the voxels of `voxels` whose cell has none yet (the mapper's map from before the
+    /// viewer started): a voxel an update already brought is newer and stays. Returns how
+    /// many were added.
+    pub fn fill(&mut self, voxels: &[WorldPoint]) -> usize {
+        let before = self.points.len();
+        for v in voxels {
+            let Some(key) = self.key(v.position_m) else {
+                self.rejected += 1;
+                continue;
+            };
+            if self.index.contains_key(&key) {
+                continue;
+            }
+            if self.points.len() < self.max_voxels {
+                self.index.insert(key, self.points.len());
+                self.points.push(*v);
+            } else {
+                self.refused += 1;
+            }
+        }
+        self.points.len() - before
+    }
+
     /// Every voxel.
     pub fn points(&self) -> &[WorldPoint] {
         &self.points
@@ -96,9 +119,76 @@ impl MapCopy {
     }
 }
 
+/// A map PLY that is not the mapper's format.
+#[derive(Debug, thiserror::Error)]
+#[error("not a kestrel-mapper PLY: {0}")]
+pub struct PlyError(String);
+
+/// The voxels of a map PLY as kestrel-mapper writes it: binary little-endian, per vertex
+/// `float x, y, z, intensity` and `uint count`.
+pub fn read_mapper_ply(bytes: &[u8]) -> Result<Vec<WorldPoint>, PlyError> {
+    let bad = |m: &str| PlyError(m.to_string());
+    let end = bytes.windows(11).position(|w| w == b"end_header\n").ok_or_else(|| bad("no end_header"))? + 11;
+    let head = core::str::from_utf8(&bytes[..end]).map_err(|_| bad("header is not text"))?;
+    let mut lines = head.lines().filter(|l| !l.starts_with("comment"));
+    let want = ["ply", "format binary_little_endian 1.0"];
+    for w in want {
+        if lines.next() != Some(w) {
+            return Err(bad(&format!("expected `{w}`")));
+        }
+    }
+    let count: usize = lines
+        .next()
+        .and_then(|l| l.strip_prefix("element vertex "))
+        .and_then(|n| n.trim().parse().ok())
+        .ok_or_else(|| bad("expected `element vertex N`"))?;
+    let properties: Vec<&str> = lines.take_while(|l| *l != "end_header").collect();
+    let expected =
+        ["property float x", "property float y", "property float z", "property float intensity", "property uint count"];
+    if properties != expected {
+        return Err(bad(&format!("properties {properties:?}")));
+    }
+    let body = &bytes[end..];
+    let n = body.len() / 20;
+    if n < count {
+        return Err(bad(&format!("{count} vertices announced, {n} present")));
+    }
+    let f = |b: &[u8], i: usize| f32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
+    Ok(body
+        .chunks_exact(20)
+        .take(count)
+        .map(|r| WorldPoint { position_m: [f(r, 0), f(r, 4), f(r, 8)], intensity: f(r, 12) })
+        .collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_mapper_s_ply_reads_back_and_fills_only_empty_cells() {
+        let dir = std::env::temp_dir().join(format!("kestrel-viewer-ply-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let path = dir.join("map.ply");
+        let xyz = [[0.01f32, 0.02, 0.03], [1.0, -2.0, 3.5]];
+        kestrel_cloud::write_ply(
+            &path,
+            "test",
+            &xyz,
+            &[kestrel_cloud::Column::Float("intensity", &[5.0, 6.0]), kestrel_cloud::Column::UInt("count", &[1, 2])],
+        )
+        .expect("write");
+        let points = read_mapper_ply(&std::fs::read(&path).expect("read")).expect("parses");
+        std::fs::remove_dir_all(&dir).ok();
+        assert_eq!(points.len(), 2);
+        assert_eq!((points[1].position_m, points[1].intensity), ([1.0, -2.0, 3.5], 6.0));
+        let mut map = MapCopy::new(0.05, 100);
+        map.update(&[wp(0.04, 0.04, 0.04)]);
+        assert_eq!(map.fill(&points), 1, "the cell an update filled keeps the update");
+        assert_eq!(map.points()[0].position_m, [0.04, 0.04, 0.04]);
+        assert!(read_mapper_ply(b"ply\nformat ascii 1.0\nend_header\n").is_err());
+        assert!(read_mapper_ply(b"garbage").is_err());
+    }
 
     fn wp(x: f32, y: f32, z: f32) -> WorldPoint {
         WorldPoint { position_m: [x, y, z], intensity: 1.0 }

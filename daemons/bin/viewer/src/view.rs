@@ -14,7 +14,7 @@ use foxglove::messages::{FrameTransforms, LaserScan, PointCloud, PoseInFrame, Po
 use foxglove::{ChannelId, Encode, PartialMetadata, RawChannel, SinkId};
 use kestrel_types::{
     ChunkRef, Health, HealthState, IMU_HEALTH, LIDAR_HEALTH, LIDAR_SCAN, MAP, MOTION, POINTS, POSE_CORRECTED,
-    POSE_LIVE, Pose, PoseChunkHeader, SampleRef, Topic, clock,
+    POSE_LIVE, Pose, PoseChunkHeader, SampleRef, Topic, WorldPoint, clock,
 };
 
 use crate::config::ViewerConfig;
@@ -416,6 +416,12 @@ impl View {
     /// Messages dropped by every client's queue so far (as of the last report).
     pub fn dropped(&self) -> u64 {
         self.drops.iter().map(|c| c.dropped).sum()
+    }
+
+    /// The mapper's map from before the viewer started: fills the cells no update filled.
+    pub fn fill_map(&mut self, voxels: &[WorldPoint]) {
+        let added = self.map.fill(voxels);
+        tracing::info!(added, voxels = self.map.len(), "took the map the mapper had before the viewer started");
     }
 
     /// Voxels in the map copy.
