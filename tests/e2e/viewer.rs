@@ -162,6 +162,10 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
         &["--until-file", stop.to_str().expect("utf-8"), "--ready-file", early_ready.to_str().expect("utf-8")],
     );
     until_subscribed(&early, &early_ready);
+    // Bad input from the network never stops the viewer (the clients here are served on).
+    let rogue_out = dir.join("rogue.json");
+    let rogue = finish(client("rogue client", port, &rogue_out, &["--rogue"]), &rogue_out);
+    assert_eq!(rogue["refused_old_protocol"], true, "the server took foxglove.websocket.v1");
     let (status, _, err) = run(kestrel(&config).arg("replay").arg(dir.join("sim/recording.mcap")).args([
         "--max",
         "--topics",
@@ -197,6 +201,8 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
     second.signal(libc::SIGTERM);
     std::fs::write(&stop, "").expect("stop file");
     let early = finish(early, &early_out);
+    let log = supervisor.stderr();
+    assert!(!log.contains("restarting"), "a daemon died:\n{log}");
     stop_cleanly(supervisor);
 
     // The handshake, serverInfo and the advertisement.

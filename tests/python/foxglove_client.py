@@ -9,6 +9,10 @@ not with any compiled-in copy of Foxglove's schemas. It writes what it saw as JS
     foxglove_client.py --url ws://127.0.0.1:8765 --out seen.json [--topics /pose,/map]
                        [--until-file STOP | --seconds S] [--stall] [--voxel-m 0.05]
 
+--rogue sends what a broken client might (not JSON, unknown ops and channels, a repeated
+subscription id, binary junk, an HTTP request that is no WebSocket handshake, a protocol the
+server does not speak) and drops its connections without closing them; the server must go on.
+
 --stall subscribes and then never reads: its socket's receive buffer is made small and the
 library's queue one message, so the server's queue for it fills (a ground station whose
 radio link died).
@@ -80,6 +84,33 @@ def points_of(cloud):
     return out
 
 
+def rogue(url):
+    host, port = url.removeprefix("ws://").rsplit(":", 1)
+    # Not a WebSocket handshake at all, then half of one.
+    for junk in (b"GET / HTTP/1.1\r\nHost: x\r\n\r\n", b"\x16\x03\x01\x00\xa5garbage", b"GET / HTTP/1.1\r\nUpgrade: websocket\r\n"):
+        s = socket.create_connection((host, int(port)))
+        s.sendall(junk)
+        s.close()
+    # The old protocol, which the server refuses.
+    try:
+        connect(url, subprotocols=["foxglove.websocket.v1"], open_timeout=5).close()
+        refused_old = False
+    except Exception:  # noqa: BLE001 - a refusal of any kind
+        refused_old = True
+    ws = connect(url, subprotocols=[SUBPROTOCOL], open_timeout=10)
+    for text in ("not json", "{}", '{"op": "nonsense"}', '{"op": "subscribe"}',
+                 '{"op": "subscribe", "subscriptions": [{"id": 1, "channelId": 999999}]}',
+                 '{"op": "subscribe", "subscriptions": [{"id": 7, "channelId": 1}, {"id": 7, "channelId": 2}]}',
+                 '{"op": "unsubscribe", "subscriptionIds": [12345]}', "[" * 10000):
+        ws.send(text)
+    ws.send(b"\x00\xff" * 1000)
+    ws.send(b"\x01" + b"\x00" * 3)
+    time.sleep(0.5)
+    # Gone without a closing handshake.
+    ws.socket.close()
+    return {"refused_old_protocol": refused_old}
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--url", required=True)
@@ -90,7 +121,12 @@ def main():
     ap.add_argument("--stall", action="store_true")
     ap.add_argument("--voxel-m", type=float, default=0.05)
     ap.add_argument("--ready-file", default="", help="written once subscribed")
+    ap.add_argument("--rogue", action="store_true")
     args = ap.parse_args()
+    if args.rogue:
+        with open(args.out, "w") as f:
+            json.dump(rogue(args.url), f)
+        return
 
     host, port = args.url.removeprefix("ws://").rsplit(":", 1)
     sock = socket.create_connection((host, int(port)))
