@@ -14,3 +14,4 @@ mod python;
 mod recording;
 mod sim;
 mod systemd;
+mod viewer;

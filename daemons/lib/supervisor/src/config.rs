@@ -19,9 +19,9 @@ pub struct RunConfig {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RunSection {
-    /// Daemons to start, among `recorder`, `mapper`, `mavlink`, `estimator`, `lidar`,
-    /// `imu` (default: all but `mavlink`). They start in the order of [`Daemon::ALL`],
-    /// whatever the order here.
+    /// Daemons to start, among `viewer`, `recorder`, `mapper`, `mavlink`, `estimator`,
+    /// `lidar`, `imu` (by default all but the optional viewer and mavlink). They start in
+    /// the order of [`Daemon::ALL`], whatever the order here.
     #[serde(deserialize_with = "daemons")]
     pub daemons: Vec<Daemon>,
     /// First restart delay after a daemon died, ms; doubles up to `restart_max_ms`.
