@@ -101,6 +101,20 @@ crate::payload::copy_sample!(Pose);
 impl crate::ChunkElement for Pose {}
 
 impl Pose {
+    /// The pose before anything is known: stamp and counters 0, at the origin, unrotated,
+    /// still, [`MotionState::Initialising`].
+    pub const INITIAL: Pose = Pose {
+        stamp_ns: 0,
+        seq: 0,
+        imu_seq: 0,
+        world_from_body: [1.0, 0.0, 0.0, 0.0],
+        position_m: [0.0; 3],
+        velocity_m_s: [0.0; 3],
+        source_stamp_ns: 0,
+        motion_state: MotionState::Initialising as u32,
+        correction_epoch: 0,
+    };
+
     /// The motion state, `None` when the field holds an unknown value.
     pub fn state(&self) -> Option<MotionState> {
         MotionState::from_u32(self.motion_state)

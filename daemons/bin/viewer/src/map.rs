@@ -41,15 +41,7 @@ impl MapCopy {
 
     /// The cell of `p`, as the mapper computes it.
     fn key(&self, p: [f32; 3]) -> Option<Key> {
-        let mut k = [0i32; 3];
-        for (ki, &c) in k.iter_mut().zip(p.iter()) {
-            let cell = (f64::from(c) / self.voxel_m).floor();
-            if !cell.is_finite() || cell.abs() >= f64::from(i32::MAX) {
-                return None;
-            }
-            *ki = cell as i32;
-        }
-        Some((k[0], k[1], k[2]))
+        kestrel_cloud::voxel_cell(p, self.voxel_m)
     }
 
     /// Takes one `map` update: each voxel replaces the one of its cell, or is added.

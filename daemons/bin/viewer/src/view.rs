@@ -127,7 +127,7 @@ impl View {
             pose_msg: PoseInFrame { timestamp: None, frame_id: f.world.clone(), pose: None },
             scan_msg: LaserScan {
                 frame_id: f.lidar.clone(),
-                pose: Some(convert::body_pose(&identity_pose())),
+                pose: Some(convert::body_pose(&Pose::INITIAL)),
                 ranges: Vec::with_capacity(config.channels.scan_bins),
                 intensities: Vec::with_capacity(config.channels.scan_bins),
                 ..LaserScan::default()
@@ -428,19 +428,5 @@ impl View {
     /// Voxels in the map copy.
     pub fn map_voxels(&self) -> usize {
         self.map.len()
-    }
-}
-
-fn identity_pose() -> Pose {
-    Pose {
-        stamp_ns: 0,
-        seq: 0,
-        imu_seq: 0,
-        world_from_body: [1.0, 0.0, 0.0, 0.0],
-        position_m: [0.0; 3],
-        velocity_m_s: [0.0; 3],
-        source_stamp_ns: 0,
-        motion_state: 0,
-        correction_epoch: 0,
     }
 }

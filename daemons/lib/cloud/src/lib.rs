@@ -98,6 +98,21 @@ impl PropertyAccess for ReadVertex {
     }
 }
 
+/// The voxel of edge `voxel_m` that holds `p`, as integer cell indices (floor of each
+/// coordinate over the edge); `None` for a point whose cell is not a finite `i32`. The mapper
+/// and the viewer's copy of its map both place points by it, so they agree on every cell.
+pub fn voxel_cell(p: [f32; 3], voxel_m: f64) -> Option<(i32, i32, i32)> {
+    let mut k = [0i32; 3];
+    for (ki, &c) in k.iter_mut().zip(p.iter()) {
+        let cell = (f64::from(c) / voxel_m).floor();
+        if !cell.is_finite() || cell.abs() >= f64::from(i32::MAX) {
+            return None;
+        }
+        *ki = cell as i32;
+    }
+    Some((k[0], k[1], k[2]))
+}
+
 /// Reads the `vertex` element's x, y, z of a PLY file.
 pub fn read_ply(path: &Path) -> Result<Vec<[f64; 3]>, CloudError> {
     let file = File::open(path).map_err(|source| CloudError::Io { path: path.to_path_buf(), source })?;

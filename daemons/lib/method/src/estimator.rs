@@ -234,20 +234,6 @@ pub struct Estimator {
     stats: EstimatorStats,
 }
 
-fn blank_pose() -> Pose {
-    Pose {
-        stamp_ns: 0,
-        seq: 0,
-        imu_seq: 0,
-        world_from_body: [1.0, 0.0, 0.0, 0.0],
-        position_m: [0.0; 3],
-        velocity_m_s: [0.0; 3],
-        source_stamp_ns: 0,
-        motion_state: MotionState::Initialising as u32,
-        correction_epoch: 0,
-    }
-}
-
 fn wxyz(q: &UnitQuaternion<f64>) -> [f64; 4] {
     [q.w, q.i, q.j, q.k]
 }
@@ -272,8 +258,8 @@ impl Estimator {
             integrator: Integrator::new(config.integrator.clone(), config.gravity_m_s2),
             scans: ScanBuffer::new(&config.scans, &config.projection),
             last_stamp_ns: None,
-            live: blank_pose(),
-            raw: blank_pose(),
+            live: Pose::INITIAL,
+            raw: Pose::INITIAL,
             pose_seq: 0,
             event_seq: 0,
             chunk_seq: 0,

@@ -251,17 +251,7 @@ mod tests {
     #[test]
     fn a_trajectory_with_a_non_finite_pose_is_not_written() {
         let path = std::env::temp_dir().join(format!("kestrel-nan-trajectory-{}.csv", std::process::id()));
-        let pose = Pose {
-            stamp_ns: 0,
-            seq: 0,
-            imu_seq: 0,
-            world_from_body: [1.0, 0.0, 0.0, 0.0],
-            position_m: [0.0; 3],
-            velocity_m_s: [0.0; 3],
-            source_stamp_ns: 0,
-            motion_state: 0,
-            correction_epoch: 0,
-        };
+        let pose = Pose::INITIAL;
         let mut poses = vec![pose; 3];
         poses[2].position_m[1] = f64::NAN;
         poses[2].imu_seq = 2;
