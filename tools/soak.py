@@ -59,8 +59,21 @@ def table(work, label):
         print(f"  kestrel-{d:9s} pid {p}  RSS {rss:7.1f} MB  CPU {cpu:8.1f} s")
 
 
+def rss_line(work, elapsed_s):
+    """One line: every daemon's RSS now, MB."""
+    cells = []
+    for d in DAEMONS:
+        p = pid(work, d)
+        rss = usage(p)[0] if p else float("nan")
+        cells.append(f"{d} {rss:6.1f}")
+    print(f"  {elapsed_s / 60:5.1f} min RSS MB: " + ", ".join(cells), flush=True)
+
+
 def main():
     minutes, kill_every = float(sys.argv[1]), float(sys.argv[2])
+    # Daemons never killed (e.g. the mapper, to watch its memory over the whole run).
+    victims = [d for d in DAEMONS if d not in sys.argv[3].split(",")] if len(sys.argv) > 3 else DAEMONS
+    sample_every = 60.0
     work = Path(tempfile.mkdtemp(prefix="kestrel-soak-"))
     prefix = f"soak_{os.getpid()}"
     run_file = configs(work, prefix)
@@ -72,17 +85,21 @@ def main():
         time.sleep(0.1)
     else:
         sys.exit(f"kestrel run not ready; see {work}/run.log")
-    print(f"soak: {minutes} min, a kill every {kill_every} s, in {work}")
+    print(f"soak: {minutes} min, a kill every {kill_every} s of one of {', '.join(victims)}, in {work}")
     table(work, "start")
     kills = {d: 0 for d in DAEMONS}
     start = time.monotonic()
     end = start + minutes * 60
     next_kill = start + kill_every
+    next_sample = start + sample_every
     rng = random.Random(os.getpid())
     while time.monotonic() < end:
-        time.sleep(max(0.0, min(next_kill, end) - time.monotonic()))
+        time.sleep(max(0.0, min(next_kill, next_sample, end) - time.monotonic()))
+        if time.monotonic() >= next_sample:
+            rss_line(work, time.monotonic() - start)
+            next_sample += sample_every
         if time.monotonic() >= next_kill and time.monotonic() < end:
-            d = rng.choice(DAEMONS)
+            d = rng.choice(victims)
             p = pid(work, d)
             if p:
                 os.kill(p, signal.SIGKILL)

@@ -210,7 +210,6 @@ fn publish_script(prefix: &str) -> Vec<(u64, u32, usize)> {
     published
 }
 
-/// The published pose an ODOMETRY message came from (by its time_usec on either clock).
 /// The published pose an ODOMETRY message came from: time_usec is its stamp in µs.
 fn source_pose(published: &[(u64, u32, usize)], time_usec: u64) -> Option<(usize, u32, usize)> {
     published
@@ -511,4 +510,256 @@ fn mavlink_in_kestrel_run_sends_the_simulated_pipelines_pose_with_a_reset_at_eac
         }
     }
     assert_eq!(rises, inside.len() as u64);
+}
+
+/// `t_s,x,y,z,qw,qx,qy,qz` rows of a trajectory CSV, by stamp in ns.
+fn trajectory(path: &Path) -> BTreeMap<u64, ([f64; 3], nalgebra::UnitQuaternion<f64>)> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|c| c.parse().expect("number")).collect();
+            let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(v[4], v[5], v[6], v[7]));
+            ((v[0] * 1e9).round() as u64, ([v[1], v[2], v[3]], q))
+        })
+        .collect()
+}
+
+#[test]
+fn mavlink_odometry_of_a_simulated_walk_converted_back_is_the_truth_within_the_estimators_error() {
+    use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
+    let _cores = cores();
+    let dir = scratch_dir("mavlink_truth");
+    let prefix = unique_prefix("mavlink_truth");
+    let (status, _, err) = run(Command::new(bin("kestrel"))
+        .args(["sim", "--scenario", "corridor", "--seed", "3", "--truth-spacing", "0.5", "--out"])
+        .arg(dir.join("sim")));
+    assert!(status.success(), "{err}");
+    let calibration = dir.join("sim/truth_calibration.toml");
+    let truth = trajectory(&dir.join("sim/truth_trajectory.csv"));
+
+    let config = crate::pipeline::pipeline_configs(&dir, &prefix);
+    crate::pipeline::edit_run_file(
+        &config,
+        &[(
+            "daemons = [\"recorder\", \"mapper\", \"estimator\", \"lidar\", \"imu\"]",
+            "daemons = [\"recorder\", \"mavlink\", \"estimator\"]",
+        )],
+    );
+    let estimator = dir.join("estimator.toml");
+    let text = std::fs::read_to_string(&estimator).expect("estimator.toml");
+    assert!(text.contains("[calibration]\n") && text.contains("file = \"\""), "{text}");
+    std::fs::write(&estimator, text.replacen("file = \"\"", &format!("file = \"{}\"", calibration.display()), 1))
+        .expect("write estimator.toml");
+    // A mounting that is not the identity, and a lever arm, so that orientation and position
+    // are coupled in what goes out.
+    let lever = Vector3::new(0.2, 0.1, -0.3);
+    let port = free_udp_port();
+    let shipped = std::fs::read_to_string(repo_root().join("config/mavlink.toml")).expect("config/mavlink.toml");
+    assert!(shipped.contains("vehicle_from_imu_wxyz = [0.0, 1.0, 0.0, 0.0]"), "{shipped}");
+    let text = shipped
+        .replace("prefix = \"kestrel\"", &format!("prefix = \"{prefix}\""))
+        .replace("udp_out = \"127.0.0.1:14550\"", &format!("udp_out = \"127.0.0.1:{port}\""))
+        .replace(
+            "imu_in_vehicle_m = [0.0, 0.0, 0.0]",
+            &format!("imu_in_vehicle_m = [{}, {}, {}]", lever.x, lever.y, lever.z),
+        );
+    std::fs::write(dir.join("mavlink.toml"), text).expect("write mavlink.toml");
+    let decoder = oracle(&["udp", "--port", &port.to_string(), "--duration", "30", "--autopilot", "none"]);
+    let supervisor = crate::pipeline::ready_pipeline(&config);
+    let (status, _, err) = run(crate::pipeline::kestrel(&config)
+        .arg("replay")
+        .arg(dir.join("sim/recording.mcap"))
+        .args(["--rate", "4", "--topics", "imu/raw,lidar/scan"]));
+    assert!(status.success(), "{err}");
+    std::thread::sleep(Duration::from_millis(300));
+    let log = supervisor.stderr();
+    crate::pipeline::stop_cleanly(supervisor);
+    let (odometry, summary) = decoded(&decoder, Duration::from_secs(30));
+    assert!(!log.contains("restarting"), "a daemon died:\n{log}");
+    assert_wire_format(&odometry, &summary);
+    // What the estimator published, as the recorder kept it.
+    let files = crate::pipeline::recordings(&dir);
+    assert_eq!(files.len(), 1, "{files:?}");
+    let mut estimate = BTreeMap::new();
+    for m in kestrel_recording::Recording::open(&files[0]).expect("recording").messages().expect("messages") {
+        if let kestrel_recording::Sample::PoseLive(p) = m.expect("message").sample {
+            let [w, x, y, z] = p.world_from_body;
+            let q = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
+            estimate.insert(p.stamp_ns, (p.position_m, q, Vector3::from(p.velocity_m_s)));
+        }
+    }
+
+    // Converted back by hand, without the daemon's code: MAVLink's local frame is x north,
+    // y east, z down and kestrel's world x north, y west, z up, so both flips are D; the
+    // default mounting (IMU x forward, z up; vehicle FRD) is D too.
+    let d = Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, -1.0));
+    let cos_between = |a: &Matrix3<f64>, b: &Matrix3<f64>| ((a.transpose() * b).trace().clamp(-1.0, 3.0) - 1.0) / 2.0;
+    let rot = |q: &UnitQuaternion<f64>| q.to_rotation_matrix().into_inner();
+    let (mut checked, mut moving, mut turning) = (0, 0, 0);
+    let (mut worst_position, mut worst_excess, mut worst_rate, mut worst_error) = (0.0f64, f64::MIN, 0.0f64, 0.0f64);
+    for o in &odometry {
+        let stamp = u(o, "time_usec") * 1000;
+        // Poses before the estimator is initialised are not checked (quality -1).
+        if o["quality"].as_i64() == Some(-1) {
+            continue;
+        }
+        let (Some(&(p_est, q_est, v_est)), Some(&(p_true, q_true))) = (estimate.get(&stamp), truth.get(&stamp)) else {
+            // The replay keeps the recording's stamps: every pose is an IMU sample's.
+            panic!("ODOMETRY at {stamp} ns is no published pose of the run: {o}");
+        };
+        let q = o["q"].as_array().expect("q");
+        let q: Vec<f64> = q.iter().map(|c| c.as_f64().expect("q")).collect();
+        let r_lv = rot(&UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3])));
+        let r_wb = d * r_lv * d;
+        let vehicle_local = Vector3::new(f(o, "x"), f(o, "y"), f(o, "z"));
+        let imu_world = d * (vehicle_local + r_lv * lever);
+        // The autopilot gets the published pose: to float precision.
+        let off = (imu_world - Vector3::from(p_est)).norm();
+        assert!(off < 2e-3, "{off} m from the published pose at {stamp}: {o}");
+        assert!(cos_between(&r_wb, &rot(&q_est)) > (0.1f64.to_radians()).cos(), "attitude at {stamp}: {o}");
+        // And the estimate is the truth within the estimator's own error, in the truth's
+        // frame (the run starts at the truth's origin and heading): a sign or an axis wrong
+        // anywhere would put it metres off once the walk has turned its corner.
+        let error = (Vector3::from(p_est) - Vector3::from(p_true)).norm();
+        let back = (imu_world - Vector3::from(p_true)).norm();
+        worst_error = worst_error.max(error);
+        worst_excess = worst_excess.max(back - error);
+        worst_position = worst_position.max(back);
+        assert!(back <= error + 2e-3, "{back} m from the truth where the estimate is {error} m off, at {stamp}");
+        let attitude_error = cos_between(&rot(&q_est), &rot(&q_true)).clamp(-1.0, 1.0).acos();
+        let attitude_back = cos_between(&r_wb, &rot(&q_true)).clamp(-1.0, 1.0).acos();
+        assert!(attitude_back <= attitude_error + 0.1f64.to_radians(), "attitude at {stamp}");
+        // Velocity (vehicle origin, FRD) back to the IMU's velocity in the world, against the
+        // truth's motion over ±20 ms. The angular rate (FRD) is the turn of the poses over the
+        // last 20 ms (`rate_window_ms`): against the published poses' and the truth's turn
+        // over the same window.
+        let window = 20_000_000;
+        let (Some(before), Some(after), Some(published_before)) =
+            (truth.get(&(stamp - window)), truth.get(&(stamp + window)), estimate.get(&(stamp - window)))
+        else {
+            continue;
+        };
+        let true_velocity = (Vector3::from(after.0) - Vector3::from(before.0)) / 0.04;
+        let true_rate = (before.1.inverse() * q_true).scaled_axis() / 0.02;
+        let published_rate = (published_before.1.inverse() * q_est).scaled_axis() / 0.02;
+        let rate_vehicle = Vector3::new(f(o, "rollspeed"), f(o, "pitchspeed"), f(o, "yawspeed"));
+        let velocity_vehicle = Vector3::new(f(o, "vx"), f(o, "vy"), f(o, "vz"));
+        let velocity_world = d * r_lv * (velocity_vehicle + rate_vehicle.cross(&lever));
+        let rate_body = d * rate_vehicle;
+        worst_rate = worst_rate.max((rate_body - published_rate).norm());
+        assert!(
+            (rate_body - published_rate).norm() < 0.02,
+            "rate {rate_body:?}, poses' {published_rate:?} at {stamp}: {o}"
+        );
+        assert!(
+            (rate_body - true_rate).norm() <= (published_rate - true_rate).norm() + 0.02,
+            "rate {rate_body:?}, poses' {published_rate:?}, truth {true_rate:?} at {stamp}: {o}"
+        );
+        if true_rate.z.abs() > 0.3 {
+            // A turn to the right is a positive yaw rate in FRD.
+            assert_eq!(rate_vehicle.z > 0.0, true_rate.z < 0.0, "yaw rate {rate_vehicle:?}, truth {true_rate:?}: {o}");
+            turning += 1;
+        }
+        assert!((velocity_world - v_est).norm() < 2e-3, "velocity {velocity_world:?}, published {v_est:?}: {o}");
+        assert!(
+            (velocity_world - true_velocity).norm() <= (v_est - true_velocity).norm() + 2e-3,
+            "velocity {velocity_world:?}, published {v_est:?}, truth {true_velocity:?} at {stamp}: {o}"
+        );
+        if true_velocity.norm() > 0.5 && v_est.norm() > 0.5 {
+            moving += 1;
+            let cos = velocity_world.dot(&true_velocity) / (velocity_world.norm() * true_velocity.norm());
+            assert!(cos > 0.9, "velocity {velocity_world:?}, truth {true_velocity:?} at {stamp}: {o}");
+        }
+        checked += 1;
+    }
+    println!(
+        "{checked} ODOMETRY messages against the truth ({moving} walking, {turning} turning): at most {worst_position:.3} m \
+         from the truth (the published pose at most {worst_error:.3} m), at most {worst_excess:.4} m worse than the \
+         published pose, rate within {worst_rate:.4} rad/s of the poses' turn"
+    );
+    // The estimator's own error on this walk is centimetres to decimetres; metres would be
+    // a frame that does not match the truth's.
+    assert!(worst_error < 0.5, "the live pose is {worst_error} m off the truth");
+    assert!(checked > 200 && moving > 50 && turning > 5, "{checked} checked, {moving} walking, {turning} turning");
+}
+
+/// `mode = "lidar"` → `"imu"`, the IMU detector for a pipeline without a LiDAR.
+fn imu_standstill(estimator_toml: &Path) {
+    let text = std::fs::read_to_string(estimator_toml).expect("estimator.toml");
+    assert!(text.contains("mode = \"lidar\""), "{text}");
+    std::fs::write(estimator_toml, text.replacen("mode = \"lidar\"", "mode = \"imu\"", 1)).expect("write");
+}
+
+#[test]
+fn kestrel_imu_and_kestrel_mavlink_share_one_flight_controller_port_through_a_router() {
+    let _cores = cores();
+    let dir = scratch_dir("mavlink_router");
+    let prefix = unique_prefix("mavlink_router");
+    // The flight controller on a pseudo-terminal: HIGHRES_IMU at 200 Hz, heartbeats.
+    let script = repo_root().join("tests/python/flight_controller.py");
+    let fc = Proc::spawn("flight_controller", Command::new(python()).arg(script).args(["--duration", "20"]));
+    let ready = fc.line(Duration::from_secs(20)).unwrap_or_default();
+    let pty = ready.strip_prefix("ready ").unwrap_or_else(|| panic!("flight controller: {ready}\n{}", fc.stderr()));
+    // MAVProxy (PyPI) owns the port: the IMU stream goes out to kestrel-imu, and it listens
+    // for kestrel-mavlink, whose messages it passes to the flight controller.
+    let (imu_port, mavlink_port) = (free_udp_port(), free_udp_port());
+    let router = Proc::spawn(
+        "mavproxy",
+        Command::new(python())
+            .arg(python().with_file_name("mavproxy.py"))
+            .arg(format!("--master={pty},115200"))
+            .arg(format!("--out=udp:127.0.0.1:{imu_port}"))
+            .arg(format!("--out=udpin:127.0.0.1:{mavlink_port}"))
+            .args(["--daemon", "--non-interactive", "--state-basedir"])
+            .arg(&dir),
+    );
+    let config = crate::pipeline::pipeline_configs(&dir, &prefix);
+    crate::pipeline::edit_run_file(
+        &config,
+        &[(
+            "daemons = [\"recorder\", \"mapper\", \"estimator\", \"lidar\", \"imu\"]",
+            "daemons = [\"mavlink\", \"estimator\", \"imu\"]",
+        )],
+    );
+    let imu = dir.join("imu.toml");
+    let text = std::fs::read_to_string(&imu).expect("imu.toml");
+    assert!(text.contains("source = \"sim\"") && text.contains("listen = \"\""), "{text}");
+    let text = text.replacen("source = \"sim\"", "source = \"mavlink\"", 1).replacen(
+        "listen = \"\"",
+        &format!("listen = \"127.0.0.1:{imu_port}\""),
+        1,
+    );
+    std::fs::write(&imu, text).expect("write imu.toml");
+    imu_standstill(&dir.join("estimator.toml"));
+    let shipped = std::fs::read_to_string(repo_root().join("config/mavlink.toml")).expect("config/mavlink.toml");
+    let text = shipped
+        .replace("prefix = \"kestrel\"", &format!("prefix = \"{prefix}\""))
+        .replace("udp_out = \"127.0.0.1:14550\"", &format!("udp_out = \"127.0.0.1:{mavlink_port}\""))
+        // The flight controller's own IMU is FRD already.
+        .replace("vehicle_from_imu_wxyz = [0.0, 1.0, 0.0, 0.0]", "vehicle_from_imu_wxyz = [1.0, 0.0, 0.0, 0.0]");
+    std::fs::write(dir.join("mavlink.toml"), text).expect("write mavlink.toml");
+    let supervisor = crate::pipeline::ready_pipeline(&config);
+    let hz = run(crate::pipeline::kestrel(&config).args(["hz", "imu/raw", "--duration", "4"]));
+    let summary = fc.lines_until_eof(Duration::from_secs(30));
+    let log = supervisor.stderr();
+    crate::pipeline::stop_cleanly(supervisor);
+    drop(router);
+    let summary: Value = summary
+        .iter()
+        .find_map(|l| serde_json::from_str(l).ok())
+        .unwrap_or_else(|| panic!("no summary from the flight controller:\n{}\n{log}", fc.stderr()));
+    println!("flight controller: {summary}\nkestrel hz imu/raw: {}", hz.1.lines().next_back().unwrap_or(""));
+    assert!(!log.contains("restarting"), "a daemon died:\n{log}");
+    // The IMU came through the router at its rate...
+    assert!(hz.0.success(), "{}", hz.2);
+    let last_report = hz.1.lines().rfind(|l| l.contains(" Hz "));
+    let rate: f64 = last_report.and_then(|l| l.split_whitespace().nth(1)?.parse().ok()).unwrap_or(0.0);
+    assert!((rate - 200.0).abs() < 10.0, "imu/raw at {rate} Hz:\n{}", hz.1);
+    // ...and the pose went back through it to the flight controller, in ArduPilot's frames.
+    assert_eq!(summary["bad_data"], 0, "{summary}");
+    let odometry = summary["odometry"].as_u64().unwrap_or(0);
+    assert!(odometry > 100, "{odometry} ODOMETRY at the flight controller: {summary}\n{log}");
+    assert_eq!(summary["frames"], serde_json::json!([[20, 12]]), "{summary}");
+    assert!(summary["back"]["1/197/HEARTBEAT"].as_u64().unwrap_or(0) >= 5, "{summary}");
 }

@@ -67,6 +67,29 @@ impl Default for PhidgetsConfig {
     }
 }
 
+/// MAVLink over UDP from a router, instead of the serial port (`source = "mavlink"` only).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct UdpConfig {
+    /// Address to receive on (`HOST:PORT`); empty: read `[serial]`.
+    pub listen: String,
+    /// Report the link lost after this long without a datagram, ms.
+    pub silence_timeout_ms: u64,
+}
+
+impl Default for UdpConfig {
+    fn default() -> Self {
+        Self { listen: String::new(), silence_timeout_ms: 2000 }
+    }
+}
+
+impl UdpConfig {
+    /// The address to receive on, when UDP is chosen and the address is valid.
+    pub fn listen_addr(&self) -> Option<std::net::SocketAddr> {
+        self.listen.parse().ok()
+    }
+}
+
 /// The whole configuration file; every key has a default.
 #[derive(Debug, Clone, PartialEq, Default, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -77,6 +100,8 @@ pub struct ImuConfig {
     pub bus: BusConfig,
     /// Port, baud rate, silence timeout (serial sources).
     pub serial: SerialConfig,
+    /// MAVLink over UDP instead of `[serial]`.
+    pub udp: UdpConfig,
     /// WitMotion full-scale ranges.
     pub witmotion: WitmotionConfig,
     /// MAVLink message selection and RAW_IMU scale.
@@ -116,6 +141,21 @@ impl Validate for ImuConfig {
             ("mavlink.raw.gyro_rad_s_per_count", self.mavlink.raw.gyro_rad_s_per_count),
             ("mavlink.raw.mag_ut_per_count", self.mavlink.raw.mag_ut_per_count),
         ])?;
+        if !self.udp.listen.is_empty() {
+            if self.udp.listen_addr().is_none() {
+                return Err(Invalid::new(
+                    "udp.listen",
+                    format!("`{}` is no HOST:PORT address (e.g. \"127.0.0.1:14561\")", self.udp.listen),
+                ));
+            }
+            if self.source != SourceKind::Mavlink {
+                return Err(Invalid::new(
+                    "udp.listen",
+                    format!("only the mavlink source reads UDP, not `{}`; leave it empty", self.source.name()),
+                ));
+            }
+        }
+        check_range("udp.silence_timeout_ms", self.udp.silence_timeout_ms, 100, 600_000)?;
         check_range("phidgets.sample_period_ms", self.phidgets.sample_period_ms, 0.5, 1000.0)?;
         check_range("phidgets.silence_timeout_ms", self.phidgets.silence_timeout_ms, 100, 600_000)?;
         Ok(())
@@ -135,12 +175,19 @@ pub struct Cli {
     /// `--source`, `--port` and the other options every acquisition daemon takes.
     #[command(flatten)]
     pub overrides: SourceOverrides<SourceKind>,
+    /// Receive MAVLink over UDP on HOST:PORT instead of the serial port (overrides
+    /// `udp.listen`; `--source mavlink`).
+    #[arg(long, value_name = "HOST:PORT")]
+    pub udp_in: Option<String>,
 }
 
 impl Cli {
     /// Writes the overrides into `config`.
     pub fn apply(&self, config: &mut ImuConfig) {
         self.overrides.apply(&mut config.source, &mut config.serial);
+        if let Some(a) = &self.udp_in {
+            config.udp.listen = a.clone();
+        }
     }
 }
 
@@ -168,6 +215,17 @@ mod tests {
             .expect_err("scale")
             .to_string();
         assert!(e.contains("mavlink.raw.gyro_rad_s_per_count"), "{e}");
+        let e = kestrel_runtime::config::parse::<ImuConfig>("source = \"mavlink\"\n[udp]\nlisten = \"14561\"\n", p)
+            .expect_err("address")
+            .to_string();
+        assert!(e.contains("udp.listen") && e.contains("HOST:PORT"), "{e}");
+        let e = kestrel_runtime::config::parse::<ImuConfig>(
+            "source = \"witmotion\"\n[udp]\nlisten = \"127.0.0.1:14561\"\n",
+            p,
+        )
+        .expect_err("source")
+        .to_string();
+        assert!(e.contains("udp.listen") && e.contains("witmotion"), "{e}");
     }
 
     #[test]
@@ -179,9 +237,11 @@ mod tests {
                 port: Some("/dev/ttyACM0".into()),
                 baud: Some(921_600),
             },
+            udp_in: Some("127.0.0.1:14561".into()),
         }
         .apply(&mut c);
         assert_eq!(c.source, SourceKind::Mavlink);
         assert_eq!(c.baud(), 921_600);
+        assert_eq!(c.udp.listen_addr(), Some("127.0.0.1:14561".parse().expect("address")));
     }
 }

@@ -6,8 +6,10 @@ use kestrel_acquisition::Source;
 use kestrel_acquisition::replay::ReplaySource;
 use kestrel_acquisition::sim::SimSource;
 use kestrel_drivers::ArrivalClock;
+use kestrel_drivers::link::StreamSource;
 use kestrel_drivers::mavlink_imu::MavlinkImuDecoder;
 use kestrel_drivers::serial::{SerialLink, SerialSource};
+use kestrel_drivers::udp::UdpLink;
 use kestrel_drivers::usb::{PhidgetsLink, PhidgetsSource};
 use kestrel_drivers::witmotion::WitmotionDecoder;
 use kestrel_sim::looping::LiveImu;
@@ -28,9 +30,19 @@ pub fn open_source(config: &ImuConfig) -> Result<Box<dyn Source<ImuSample>>, Str
         SourceKind::Witmotion => {
             Box::new(SerialSource::new(name, serial(), WitmotionDecoder::new(config.witmotion, clock)))
         }
-        SourceKind::Mavlink => {
-            Box::new(SerialSource::new(name, serial(), MavlinkImuDecoder::new(config.mavlink, clock)))
-        }
+        SourceKind::Mavlink => match config.udp.listen_addr() {
+            Some(listen) => {
+                let link = UdpLink::new(listen, Duration::from_millis(config.udp.silence_timeout_ms));
+                // A datagram arrives whole: every byte of it at the time it was read.
+                let clock = ArrivalClock::with_byte_ns(0);
+                Box::new(StreamSource::new(
+                    format!("mavlink:udp:{listen}"),
+                    link,
+                    MavlinkImuDecoder::new(config.mavlink, clock),
+                ))
+            }
+            None => Box::new(SerialSource::new(name, serial(), MavlinkImuDecoder::new(config.mavlink, clock))),
+        },
         SourceKind::Phidgets => {
             let p = &config.phidgets;
             let serial_number = (!p.serial_number.is_empty()).then(|| p.serial_number.clone());

@@ -1,8 +1,7 @@
 //! The [`Source`] trait and its implementation for the device sources of
 //! `kestrel-drivers`.
 
-use kestrel_drivers::link::LinkState;
-use kestrel_drivers::serial::SerialSource;
+use kestrel_drivers::link::{ByteLink, LinkState, StreamSource};
 use kestrel_drivers::usb::PhidgetsSource;
 use kestrel_drivers::{ParseStats, StreamDecoder};
 use kestrel_types::ImuSample;
@@ -30,16 +29,16 @@ pub trait Source<T: ?Sized> {
     fn name(&self) -> &str;
 }
 
-impl<D: StreamDecoder> Source<D::Item> for SerialSource<D> {
+impl<L: ByteLink, D: StreamDecoder> Source<D::Item> for StreamSource<L, D> {
     fn poll(&mut self, out: &mut dyn FnMut(&D::Item)) {
-        SerialSource::poll(self, out);
+        StreamSource::poll(self, out);
     }
     fn status(&self) -> SourceStatus {
-        let (link, stats, reconnects) = SerialSource::status(self);
+        let (link, stats, reconnects) = StreamSource::status(self);
         SourceStatus { link, stats, reconnects }
     }
     fn name(&self) -> &str {
-        SerialSource::name(self)
+        StreamSource::name(self)
     }
 }
 

@@ -15,11 +15,11 @@
 //! | YDLIDAR X2/X4 family, 2- and 3-byte samples | [`ydlidar::YdlidarDecoder`] | serial 115200 |
 //! | LDROBOT LD06/LD19 | [`ld06::Ld06Decoder`] | serial 230400 |
 //! | WitMotion WT901 family | [`witmotion::WitmotionDecoder`] | serial 9600/115200 |
-//! | MAVLink HIGHRES_IMU, SCALED_IMU(2,3), RAW_IMU | [`mavlink_imu::MavlinkImuDecoder`] | serial 57600–921600 |
+//! | MAVLink HIGHRES_IMU, SCALED_IMU(2,3), RAW_IMU | [`mavlink_imu::MavlinkImuDecoder`] | serial 57600–921600, or UDP from a router |
 //! | Phidgets Spatial 1044 HID reports | [`phidgets::PhidgetsDecoder`] | USB |
 //! | MAVLink telemetry logs (`.tlog`) | [`tlog::TlogDecoder`] | file (ground station) |
 //!
-//! Device I/O ([`serial`], [`usb`], feature `devices`, on by default) opens, reads,
+//! Device I/O ([`serial`], [`udp`], [`usb`], feature `devices`, on by default) opens, reads,
 //! reopens with backoff and tracks link health; it never decodes.
 //!
 //! Not for: publishing (the daemons do that), calibration (`kestrel-method`), or
@@ -55,5 +55,7 @@ pub use stats::ParseStats;
 pub mod link;
 #[cfg(feature = "devices")]
 pub mod serial;
+#[cfg(feature = "devices")]
+pub mod udp;
 #[cfg(feature = "devices")]
 pub mod usb;

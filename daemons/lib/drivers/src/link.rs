@@ -192,3 +192,66 @@ mod tests {
         assert_eq!(h.report(5, LinkState::Closed, &s, 1, 0).0.health_state(), Some(HealthState::Disconnected));
     }
 }
+
+/// What one [`ByteLink::read`] gave.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Received {
+    /// `n` bytes, the last of which arrived at about host time `t_ns`.
+    Data {
+        /// Bytes read.
+        n: usize,
+        /// When they arrived (monotonic clock), ns.
+        t_ns: u64,
+    },
+    /// Nothing within the wait.
+    Idle,
+    /// The link just closed (the caller marks partial data incomplete).
+    Lost,
+}
+
+/// A link that delivers bytes: a serial port, a UDP socket.
+pub trait ByteLink {
+    /// Reads what arrived into `buf`, waiting at most about 50 ms; never fails (trouble
+    /// closes and reopens the link, and shows in [`ByteLink::state`]).
+    fn read(&mut self, buf: &mut [u8]) -> Received;
+    /// The link's state.
+    fn state(&self) -> LinkState;
+    /// Times the link came back after it was lost.
+    fn reconnects(&self) -> u64;
+    /// Bytes one read may deliver (a datagram link: its largest datagram).
+    const READ_BYTES: usize = 4096;
+}
+
+/// A link and the decoder of its protocol: what a daemon polls.
+pub struct StreamSource<L, D> {
+    link: L,
+    decoder: D,
+    buf: Box<[u8]>,
+    name: String,
+}
+
+impl<L: ByteLink, D: crate::StreamDecoder> StreamSource<L, D> {
+    /// A source named `name` (e.g. `ydlidar:/dev/ttyUSB0`) reading `link` into `decoder`.
+    pub fn new(name: String, link: L, decoder: D) -> Self {
+        Self { link, decoder, buf: vec![0u8; L::READ_BYTES].into_boxed_slice(), name }
+    }
+
+    /// Reads once (waiting at most about 50 ms) and decodes; items go to `out`.
+    pub fn poll(&mut self, out: &mut dyn FnMut(&D::Item)) {
+        match self.link.read(&mut self.buf) {
+            Received::Data { n, t_ns } => self.decoder.push(&self.buf[..n], t_ns, out),
+            Received::Idle => {}
+            Received::Lost => self.decoder.link_lost(out),
+        }
+    }
+
+    /// The source's name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Link state, parser counters, reconnects.
+    pub fn status(&self) -> (LinkState, crate::ParseStats, u64) {
+        (self.link.state(), self.decoder.stats(), self.link.reconnects())
+    }
+}

@@ -9,7 +9,8 @@ use std::time::{Duration, Instant};
 use kestrel_types::clock;
 use serde::Deserialize;
 
-use crate::link::{Backoff, LinkState};
+pub use crate::link::Received;
+use crate::link::{Backoff, ByteLink, LinkState};
 
 /// How to reach a serial sensor.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -29,22 +30,6 @@ impl Default for SerialConfig {
     fn default() -> Self {
         Self { port: PathBuf::from("/dev/ttyUSB0"), baud: 0, silence_timeout_ms: 2000, dtr: true }
     }
-}
-
-/// What one [`SerialLink::read`] gave.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Received {
-    /// `n` bytes, the last of which arrived at about host time `t_ns`.
-    Data {
-        /// Bytes read.
-        n: usize,
-        /// When they arrived (monotonic clock), ns.
-        t_ns: u64,
-    },
-    /// Nothing within the wait.
-    Idle,
-    /// The link just closed (the caller marks partial data incomplete).
-    Lost,
 }
 
 /// A self-healing serial port.
@@ -191,36 +176,17 @@ impl SerialLink {
     }
 }
 
-/// A serial link and the decoder of its protocol: what a daemon polls.
-pub struct SerialSource<D> {
-    link: SerialLink,
-    decoder: D,
-    buf: Box<[u8]>,
-    name: String,
-}
+/// A serial sensor: its link and the decoder of its protocol.
+pub type SerialSource<D> = crate::link::StreamSource<SerialLink, D>;
 
-impl<D: crate::StreamDecoder> SerialSource<D> {
-    /// A source named `name` (e.g. `ydlidar:/dev/ttyUSB0`) reading `link` into `decoder`.
-    pub fn new(name: String, link: SerialLink, decoder: D) -> Self {
-        Self { link, decoder, buf: vec![0u8; 4096].into_boxed_slice(), name }
+impl ByteLink for SerialLink {
+    fn read(&mut self, buf: &mut [u8]) -> Received {
+        SerialLink::read(self, buf)
     }
-
-    /// Reads once (waiting at most about 50 ms) and decodes; items go to `out`.
-    pub fn poll(&mut self, out: &mut dyn FnMut(&D::Item)) {
-        match self.link.read(&mut self.buf) {
-            Received::Data { n, t_ns } => self.decoder.push(&self.buf[..n], t_ns, out),
-            Received::Idle => {}
-            Received::Lost => self.decoder.link_lost(out),
-        }
+    fn state(&self) -> LinkState {
+        self.state
     }
-
-    /// The source's name.
-    pub fn name(&self) -> &str {
-        &self.name
-    }
-
-    /// Link state, parser counters, reconnects.
-    pub fn status(&self) -> (LinkState, crate::ParseStats, u64) {
-        (self.link.state(), self.decoder.stats(), self.link.reconnects())
+    fn reconnects(&self) -> u64 {
+        self.reconnects
     }
 }
