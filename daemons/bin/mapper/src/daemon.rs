@@ -32,7 +32,8 @@ pub struct MapperConfig {
 pub struct MapSection {
     /// Edge of a voxel, m.
     pub voxel_m: f64,
-    /// Voxels kept at most; the least recently seen are evicted beyond (about 60 bytes each).
+    /// Voxels kept at most; the least recently seen are evicted beyond. The memory bound:
+    /// about 140 bytes a voxel (examples/map_memory.rs).
     pub max_voxels: usize,
     /// PLY file written at exit; empty for none.
     pub save_on_exit: String,
@@ -115,6 +116,9 @@ pub fn run(ctx: &mut Context<MapperConfig>) -> Result<(), BoxError> {
     let updates = bus.chunk_publisher(kestrel_types::MAP, Delivery::Lossy)?;
     let server = RequestServer::<MapSaveRequest, MapSaveResponse>::new(bus, RequestService::MapSave)?;
     let mut map = VoxelMap::new(cfg.voxel_m, cfg.max_voxels);
+    if cfg.update_interval_ms == 0 {
+        map = map.without_updates();
+    }
     let mut scratch = Vec::with_capacity(cfg.update_chunk);
     let mut update_seq = 0u64;
     let mut last_update = Instant::now();

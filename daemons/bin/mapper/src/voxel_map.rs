@@ -59,7 +59,9 @@ pub struct VoxelMap {
     max_voxels: usize,
     voxels: HashMap<Key, Voxel>,
     tick: u64,
+    /// Voxels changed since the last [`VoxelMap::take_updates`], when updates are taken.
     dirty: Vec<Key>,
+    track_updates: bool,
     stats: MapStats,
 }
 
@@ -75,8 +77,17 @@ impl VoxelMap {
             voxels: HashMap::with_capacity(initial),
             tick: 0,
             dirty: Vec::with_capacity(initial),
+            track_updates: true,
             stats: MapStats::default(),
         }
+    }
+
+    /// The map of a mapper that publishes no updates: changed voxels are not listed (the
+    /// list would grow with every voxel ever made, evicted ones included).
+    pub fn without_updates(mut self) -> Self {
+        self.track_updates = false;
+        self.dirty = Vec::new();
+        self
     }
 
     fn key(&self, p: [f32; 3]) -> Option<Key> {
@@ -107,7 +118,7 @@ impl VoxelMap {
             voxel.sum_intensity += f64::from(p.intensity);
             voxel.count = voxel.count.saturating_add(1);
             voxel.last_tick = self.tick;
-            if !voxel.dirty {
+            if self.track_updates && !voxel.dirty {
                 voxel.dirty = true;
                 self.dirty.push(key);
             }
@@ -206,6 +217,18 @@ mod tests {
 
     fn wp(x: f32, y: f32, z: f32) -> WorldPoint {
         WorldPoint { position_m: [x, y, z], intensity: 10.0 }
+    }
+
+    #[test]
+    fn a_map_without_updates_lists_no_changed_voxels_however_many_come_and_go() {
+        let mut map = VoxelMap::new(1.0, 100).without_updates();
+        for i in 0..10_000u32 {
+            map.insert(&[WorldPoint { position_m: [i as f32, 0.0, 0.0], intensity: 0.0 }]);
+        }
+        assert!(map.len() <= 100 && map.stats().evicted >= 9_900, "{} voxels, {:?}", map.len(), map.stats());
+        assert_eq!(map.dirty.capacity(), 0);
+        let mut scratch = Vec::new();
+        assert_eq!(map.take_updates(10, &mut scratch, |_| Ok::<(), ()>(())), Ok(0));
     }
 
     #[test]
