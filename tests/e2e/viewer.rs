@@ -140,7 +140,19 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
         .args(["sim", "--scenario", "corridor", "--seed", "3", "--out"])
         .arg(dir.join("sim")));
     assert!(status.success(), "kestrel sim: {err}");
-    let config = viewer_pipeline(&dir, &prefix, "daemons = [\"viewer\", \"recorder\", \"mapper\", \"estimator\"]", &[]);
+    let config = viewer_pipeline(
+        &dir,
+        &prefix,
+        "daemons = [\"viewer\", \"recorder\", \"mapper\", \"mavlink\", \"estimator\"]",
+        &[],
+    );
+    // kestrel-mavlink sends to a UDP port nobody reads: its report is what /health shows.
+    let port = std::net::UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr()).expect("free port").port();
+    let shipped = std::fs::read_to_string(repo_root().join("config/mavlink.toml")).expect("config/mavlink.toml");
+    let text = shipped
+        .replace("prefix = \"kestrel\"", &format!("prefix = \"{prefix}\""))
+        .replace("udp_out = \"127.0.0.1:14550\"", &format!("udp_out = \"127.0.0.1:{port}\""));
+    std::fs::write(dir.join("mavlink.toml"), text).expect("write mavlink.toml");
     let estimator = dir.join("estimator.toml");
     let text = std::fs::read_to_string(&estimator).expect("estimator.toml");
     std::fs::write(
@@ -279,6 +291,10 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
     let health = &early["health"];
     assert!(health["topics"]["pose_live"]["received"].as_u64().is_some_and(|n| n > 1000), "{health}");
     assert_eq!(health["topics"]["pose_live"]["missed"].as_u64(), Some(0), "{health}");
+    // The sources' and the autopilot link's own reports.
+    let autopilot = &health["sources"]["mavlink"];
+    assert!(autopilot["link"].as_str().is_some_and(|l| l.starts_with("udpout:")), "{health}");
+    assert!(autopilot["odometry_sent"].as_u64().is_some_and(|n| n > 10), "{health}");
 
     // /map: the early client accumulated the updates, the late one got the whole map at once;
     // both are the mapper's map.

@@ -13,8 +13,8 @@ use std::sync::Arc;
 use foxglove::messages::{FrameTransforms, LaserScan, PointCloud, PoseInFrame, PosesInFrame};
 use foxglove::{ChannelId, Encode, PartialMetadata, RawChannel, SinkId};
 use kestrel_types::{
-    ChunkRef, Health, HealthState, IMU_HEALTH, LIDAR_HEALTH, LIDAR_SCAN, MAP, MOTION, POINTS, POSE_CORRECTED,
-    POSE_LIVE, Pose, PoseChunkHeader, SampleRef, Topic, WorldPoint, clock,
+    ChunkRef, Health, HealthState, IMU_HEALTH, LIDAR_HEALTH, LIDAR_SCAN, LinkHealth, MAP, MAVLINK_HEALTH, MOTION,
+    POINTS, POSE_CORRECTED, POSE_LIVE, Pose, PoseChunkHeader, SampleRef, Topic, WorldPoint, clock,
 };
 
 use crate::config::ViewerConfig;
@@ -77,6 +77,8 @@ pub struct View {
     /// so that Foxglove's clock follows the data (a replay's stamps are the recording's).
     data_now_ns: u64,
     sources: [Option<Health>; 2],
+    /// kestrel-mavlink's newest report.
+    autopilot: Option<LinkHealth>,
     rates: Vec<TopicRate>,
     catch_up: Vec<(ChannelId, SinkId)>,
     drops: Vec<ClientDrops>,
@@ -142,6 +144,7 @@ impl View {
             pose_due_ns: 0,
             data_now_ns: 0,
             sources: [None, None],
+            autopilot: None,
             rates: vec![TopicRate::default(); Topic::ALL.len()],
             catch_up: Vec::new(),
             drops: Vec::new(),
@@ -221,9 +224,9 @@ impl View {
             }
             Topic::ImuHealth => self.sources[0] = IMU_HEALTH.get(sample).copied(),
             Topic::LidarHealth => self.sources[1] = LIDAR_HEALTH.get(sample).copied(),
-            // Counted for /health by their subscribers; nothing of them is drawn (the
-            // autopilot link's own report is not yet in /health).
-            Topic::ImuRaw | Topic::MavlinkHealth => {}
+            Topic::MavlinkHealth => self.autopilot = MAVLINK_HEALTH.get(sample).copied(),
+            // Counted for /health by its subscriber; nothing of it is drawn.
+            Topic::ImuRaw => {}
         }
     }
 
@@ -390,6 +393,24 @@ impl View {
                     }),
                 );
             }
+        }
+        if let Some(l) = &self.autopilot {
+            sources.insert(
+                "mavlink".to_string(),
+                serde_json::json!({
+                    "link": l.link_name(),
+                    "state": l.health_state().map_or("unknown", HealthState::name),
+                    "sent": l.sent,
+                    "odometry_sent": l.odometry_sent,
+                    "dropped": l.dropped,
+                    "write_errors": l.write_errors,
+                    "checksum_errors": l.checksum_errors,
+                    "autopilot_losses": l.autopilot_losses,
+                    "poses_refused": l.poses_refused,
+                    "quality": l.quality,
+                    "reset_counter": l.reset_counter,
+                }),
+            );
         }
         let per_client: Vec<serde_json::Value> = self
             .drops
