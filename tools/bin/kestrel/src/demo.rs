@@ -51,6 +51,9 @@ pub struct Args {
     /// With --view: the viewer's ADDR:PORT.
     #[arg(long, default_value = "127.0.0.1:8765", value_name = "ADDR:PORT", requires = "view")]
     bind: String,
+    /// With --view: how fast the walk is replayed (1: its recorded pace, 2: twice as fast).
+    #[arg(long, default_value_t = 1.0, value_name = "X", requires = "view")]
+    pace: f64,
 }
 
 /// Runs `kestrel <args>` to completion, its output into `logs/<name>.log`; fails with the
@@ -193,6 +196,9 @@ fn m(v: Option<f64>) -> String {
 }
 
 pub fn run(args: Args) -> Result<()> {
+    if !(args.pace > 0.0 && args.pace.is_finite()) {
+        anyhow::bail!("--pace must be a positive number (1: the recorded pace), not {}", args.pace);
+    }
     let out = &args.out;
     if out.join("demo.md").is_file() || out.join("logs").is_dir() {
         std::fs::remove_dir_all(out).with_context(|| format!("clearing the earlier demo in {}", out.display()))?;
@@ -244,7 +250,8 @@ pub fn run(args: Args) -> Result<()> {
     let played = wait_for_pipeline(&prefix, &mut daemons).and_then(|()| {
         let config = pipeline.join("kestrel.toml").display().to_string();
         // Watched: at the recorded pace. Else as fast as the pipeline takes it.
-        let pace: &[&str] = if args.view { &["--rate", "1"] } else { &["--max"] };
+        let rate = args.pace.to_string();
+        let pace: &[&str] = if args.view { &["--rate", &rate] } else { &["--max"] };
         if args.view {
             eprintln!(
                 "kestrel demo: kestrel-viewer serves the walk on ws://{}: open Foxglove or Lichtblick, \"Open connection\", Foxglove WebSocket, that address (layout: config/foxglove-layout.json)",
