@@ -384,3 +384,34 @@ fn three_clients_one_stalled_the_pipeline_loses_nothing_and_the_stalled_client_s
     assert!(reader_drops < stalled_drops / 10, "readers dropped {reader_drops}: {report}");
     assert_eq!(stalled["queued"].as_u64(), Some(64), "the stalled client's queue is full: {report}");
 }
+
+#[test]
+fn kestrel_demo_view_serves_the_walk_while_it_is_replayed() {
+    let _cores = cores();
+    let dir = scratch_dir("demo_view");
+    let port = std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).expect("free port").port();
+    let bind = format!("127.0.0.1:{port}");
+    let mut demo = Proc::spawn(
+        "kestrel demo --view",
+        Command::new(bin("kestrel"))
+            .args(["demo", "--view", "--bind", &bind, "--pace", "4", "--out"])
+            .arg(dir.join("demo"))
+            .stdin(std::process::Stdio::null()),
+    );
+    let serving =
+        wait_for(Duration::from_secs(120), || demo.stderr().contains("serves the walk on ws://").then_some(()));
+    assert!(serving.is_some(), "the demo never said where the viewer is:\n{}", demo.stderr());
+    assert!(demo.stderr().contains(&format!("ws://{bind}")), "{}", demo.stderr());
+    // A client watching for a few seconds of the walk (at four times its pace).
+    let out = dir.join("watched.json");
+    let seen = finish(client("demo client", port, &out, &["--seconds", "6"]), &out);
+    assert_eq!(seen["errors"].as_array().map(Vec::len), Some(0), "decoding errors: {}", seen["errors"]);
+    for topic in ["/tf", "/pose", "/scan", "/points", "/health"] {
+        assert!(seen["counts"][topic].as_u64().is_some_and(|n| n > 0), "no {topic}: {}", seen["counts"]);
+    }
+    // The demo goes on to its end and its table, and the viewer with the pipeline stops.
+    let status = demo.wait_timeout(Duration::from_secs(240)).expect("the demo did not end");
+    assert!(status.success(), "{}", demo.stderr());
+    let report = std::fs::read_to_string(dir.join("demo/demo.md")).expect("demo.md");
+    assert!(report.contains("after calibration"), "{report}");
+}

@@ -125,19 +125,22 @@ fn write_pipeline_configs(dir: &Path, prefix: &str, calibration: &Path, map: &Pa
 }
 
 /// Waits until the pipeline's daemons have subscribed where the replay will publish and
-/// where the estimator will: nothing published is then missed.
-fn wait_for_pipeline(prefix: &str, daemons: &mut Child) -> Result<()> {
+/// where the estimator will: nothing published is then missed. A viewer subscribes to
+/// each of these topics too (`with_viewer`), so it is counted: else it could stand in for
+/// an estimator not yet up, which then missed the first sample.
+fn wait_for_pipeline(prefix: &str, daemons: &mut Child, with_viewer: bool) -> Result<()> {
+    let viewer = usize::from(with_viewer);
     let bus = Bus::new(&format!("kestrel-demo-{}", std::process::id()), prefix)?;
     let deadline = Instant::now() + Duration::from_secs(60);
     let ready = |topic: Topic, subscribers: usize| -> Result<bool> {
         Ok(bus.port_counts(topic)?.is_some_and(|c| c.subscribers >= subscribers))
     };
     loop {
-        if ready(Topic::ImuRaw, 1)?
-            && ready(Topic::LidarScan, 1)?
-            && ready(Topic::Points, 2)?
-            && ready(Topic::PoseCorrected, 1)?
-            && ready(Topic::PoseLive, 1)?
+        if ready(Topic::ImuRaw, 1 + viewer)?
+            && ready(Topic::LidarScan, 1 + viewer)?
+            && ready(Topic::Points, 2 + viewer)?
+            && ready(Topic::PoseCorrected, 1 + viewer)?
+            && ready(Topic::PoseLive, 1 + viewer)?
         {
             return Ok(());
         }
@@ -247,7 +250,7 @@ pub fn run(args: Args) -> Result<()> {
         .stderr(log)
         .spawn()
         .context("starting kestrel run")?;
-    let played = wait_for_pipeline(&prefix, &mut daemons).and_then(|()| {
+    let played = wait_for_pipeline(&prefix, &mut daemons, args.view).and_then(|()| {
         let config = pipeline.join("kestrel.toml").display().to_string();
         // Watched: at the recorded pace. Else as fast as the pipeline takes it.
         let rate = args.pace.to_string();
