@@ -218,6 +218,33 @@ fn source_pose(published: &[(u64, u32, usize)], time_usec: u64) -> Option<(usize
         .find_map(|(k, &(stamp, epoch, phase))| (stamp / 1000 == time_usec).then_some((k, epoch, phase)))
 }
 
+/// The shipped pipeline configuration on `prefix` in `dir`, running `daemons` (a TOML list,
+/// e.g. `["mavlink", "estimator"]`); returns the run file.
+fn pipeline_running(dir: &Path, prefix: &str, daemons: &str) -> std::path::PathBuf {
+    let config = crate::pipeline::pipeline_configs(dir, prefix);
+    crate::pipeline::edit_run_file(
+        &config,
+        &[("daemons = [\"recorder\", \"mapper\", \"estimator\", \"lidar\", \"imu\"]", &format!("daemons = {daemons}"))],
+    );
+    config
+}
+
+/// The shipped `config/mavlink.toml` on `prefix`, sending to 127.0.0.1:`port`, with each
+/// (from, to) of `edits` replaced, written into `dir`.
+pub(crate) fn write_mavlink_config(dir: &Path, prefix: &str, port: u16, edits: &[(&str, &str)]) {
+    let mut text = std::fs::read_to_string(repo_root().join("config/mavlink.toml")).expect("config/mavlink.toml");
+    let udp_out = format!("udp_out = \"127.0.0.1:{port}\"");
+    let prefix = format!("prefix = \"{prefix}\"");
+    for (from, to) in [("prefix = \"kestrel\"", prefix.as_str()), ("udp_out = \"127.0.0.1:14550\"", udp_out.as_str())]
+        .iter()
+        .chain(edits)
+    {
+        assert!(text.contains(from), "`{from}` not in config/mavlink.toml");
+        text = text.replace(from, to);
+    }
+    std::fs::write(dir.join("mavlink.toml"), text).expect("write mavlink.toml");
+}
+
 #[test]
 fn mavlink_odometry_over_udp_has_the_signs_rate_resets_and_covariance_mavlink_requires() {
     let _cores = cores();
@@ -447,20 +474,9 @@ fn mavlink_in_kestrel_run_sends_the_simulated_pipelines_pose_with_a_reset_at_eac
     let _cores = cores();
     let dir = scratch_dir("mavlink_run");
     let prefix = unique_prefix("mavlink_run");
-    let config = crate::pipeline::pipeline_configs(&dir, &prefix);
-    crate::pipeline::edit_run_file(
-        &config,
-        &[(
-            "daemons = [\"recorder\", \"mapper\", \"estimator\", \"lidar\", \"imu\"]",
-            "daemons = [\"mavlink\", \"estimator\", \"lidar\", \"imu\"]",
-        )],
-    );
+    let config = pipeline_running(&dir, &prefix, "[\"mavlink\", \"estimator\", \"lidar\", \"imu\"]");
     let port = free_udp_port();
-    let shipped = std::fs::read_to_string(repo_root().join("config/mavlink.toml")).expect("config/mavlink.toml");
-    let text = shipped
-        .replace("prefix = \"kestrel\"", &format!("prefix = \"{prefix}\""))
-        .replace("udp_out = \"127.0.0.1:14550\"", &format!("udp_out = \"127.0.0.1:{port}\""));
-    std::fs::write(dir.join("mavlink.toml"), text).expect("write mavlink.toml");
+    write_mavlink_config(&dir, &prefix, port, &[]);
     // A passive decoder: no autopilot answers, so time_usec is the companion's clock.
     let decoder = oracle(&["udp", "--port", &port.to_string(), "--duration", "20", "--autopilot", "none"]);
     let bus = Bus::new(&format!("kt-mavlink-run-{}", std::process::id()), &prefix).expect("bus");
@@ -538,14 +554,7 @@ fn mavlink_odometry_of_a_simulated_walk_converted_back_is_the_truth_within_the_e
     let calibration = dir.join("sim/truth_calibration.toml");
     let truth = trajectory(&dir.join("sim/truth_trajectory.csv"));
 
-    let config = crate::pipeline::pipeline_configs(&dir, &prefix);
-    crate::pipeline::edit_run_file(
-        &config,
-        &[(
-            "daemons = [\"recorder\", \"mapper\", \"estimator\", \"lidar\", \"imu\"]",
-            "daemons = [\"recorder\", \"mavlink\", \"estimator\"]",
-        )],
-    );
+    let config = pipeline_running(&dir, &prefix, "[\"recorder\", \"mavlink\", \"estimator\"]");
     let estimator = dir.join("estimator.toml");
     let text = std::fs::read_to_string(&estimator).expect("estimator.toml");
     assert!(text.contains("[calibration]\n") && text.contains("file = \"\""), "{text}");
@@ -555,16 +564,11 @@ fn mavlink_odometry_of_a_simulated_walk_converted_back_is_the_truth_within_the_e
     // are coupled in what goes out.
     let lever = Vector3::new(0.2, 0.1, -0.3);
     let port = free_udp_port();
-    let shipped = std::fs::read_to_string(repo_root().join("config/mavlink.toml")).expect("config/mavlink.toml");
-    assert!(shipped.contains("vehicle_from_imu_wxyz = [0.0, 1.0, 0.0, 0.0]"), "{shipped}");
-    let text = shipped
-        .replace("prefix = \"kestrel\"", &format!("prefix = \"{prefix}\""))
-        .replace("udp_out = \"127.0.0.1:14550\"", &format!("udp_out = \"127.0.0.1:{port}\""))
-        .replace(
-            "imu_in_vehicle_m = [0.0, 0.0, 0.0]",
-            &format!("imu_in_vehicle_m = [{}, {}, {}]", lever.x, lever.y, lever.z),
-        );
-    std::fs::write(dir.join("mavlink.toml"), text).expect("write mavlink.toml");
+    let lever_arm = format!("imu_in_vehicle_m = [{}, {}, {}]", lever.x, lever.y, lever.z);
+    write_mavlink_config(&dir, &prefix, port, &[("imu_in_vehicle_m = [0.0, 0.0, 0.0]", &lever_arm)]);
+    let written = std::fs::read_to_string(dir.join("mavlink.toml")).expect("mavlink.toml");
+    // The default mounting, which the conversion below assumes.
+    assert!(written.contains("vehicle_from_imu_wxyz = [0.0, 1.0, 0.0, 0.0]"), "{written}");
     let decoder = oracle(&["udp", "--port", &port.to_string(), "--duration", "30", "--autopilot", "none"]);
     let supervisor = crate::pipeline::ready_pipeline(&config);
     let (status, _, err) = run(crate::pipeline::kestrel(&config)
@@ -714,14 +718,7 @@ fn kestrel_imu_and_kestrel_mavlink_share_one_flight_controller_port_through_a_ro
             .args(["--daemon", "--non-interactive", "--state-basedir"])
             .arg(&dir),
     );
-    let config = crate::pipeline::pipeline_configs(&dir, &prefix);
-    crate::pipeline::edit_run_file(
-        &config,
-        &[(
-            "daemons = [\"recorder\", \"mapper\", \"estimator\", \"lidar\", \"imu\"]",
-            "daemons = [\"mavlink\", \"estimator\", \"imu\"]",
-        )],
-    );
+    let config = pipeline_running(&dir, &prefix, "[\"mavlink\", \"estimator\", \"imu\"]");
     let imu = dir.join("imu.toml");
     let text = std::fs::read_to_string(&imu).expect("imu.toml");
     assert!(text.contains("source = \"sim\"") && text.contains("listen = \"\""), "{text}");
@@ -732,13 +729,13 @@ fn kestrel_imu_and_kestrel_mavlink_share_one_flight_controller_port_through_a_ro
     );
     std::fs::write(&imu, text).expect("write imu.toml");
     imu_standstill(&dir.join("estimator.toml"));
-    let shipped = std::fs::read_to_string(repo_root().join("config/mavlink.toml")).expect("config/mavlink.toml");
-    let text = shipped
-        .replace("prefix = \"kestrel\"", &format!("prefix = \"{prefix}\""))
-        .replace("udp_out = \"127.0.0.1:14550\"", &format!("udp_out = \"127.0.0.1:{mavlink_port}\""))
-        // The flight controller's own IMU is FRD already.
-        .replace("vehicle_from_imu_wxyz = [0.0, 1.0, 0.0, 0.0]", "vehicle_from_imu_wxyz = [1.0, 0.0, 0.0, 0.0]");
-    std::fs::write(dir.join("mavlink.toml"), text).expect("write mavlink.toml");
+    // The flight controller's own IMU is FRD already.
+    write_mavlink_config(
+        &dir,
+        &prefix,
+        mavlink_port,
+        &[("vehicle_from_imu_wxyz = [0.0, 1.0, 0.0, 0.0]", "vehicle_from_imu_wxyz = [1.0, 0.0, 0.0, 0.0]")],
+    );
     let supervisor = crate::pipeline::ready_pipeline(&config);
     let hz = run(crate::pipeline::kestrel(&config).args(["hz", "imu/raw", "--duration", "4"]));
     let summary = fc.lines_until_eof(Duration::from_secs(30));

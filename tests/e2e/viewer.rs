@@ -148,11 +148,7 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
     );
     // kestrel-mavlink sends to a UDP port nobody reads: its report is what /health shows.
     let port = std::net::UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr()).expect("free port").port();
-    let shipped = std::fs::read_to_string(repo_root().join("config/mavlink.toml")).expect("config/mavlink.toml");
-    let text = shipped
-        .replace("prefix = \"kestrel\"", &format!("prefix = \"{prefix}\""))
-        .replace("udp_out = \"127.0.0.1:14550\"", &format!("udp_out = \"127.0.0.1:{port}\""));
-    std::fs::write(dir.join("mavlink.toml"), text).expect("write mavlink.toml");
+    crate::mavlink::write_mavlink_config(&dir, &prefix, port, &[]);
     let estimator = dir.join("estimator.toml");
     let text = std::fs::read_to_string(&estimator).expect("estimator.toml");
     std::fs::write(
