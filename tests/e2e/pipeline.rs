@@ -395,8 +395,12 @@ fn a_daemon_that_never_gets_ready_is_restarted_and_does_not_hold_up_the_others()
     std::fs::set_permissions(&stuck, std::os::unix::fs::PermissionsExt::from_mode(0o755)).expect("chmod");
 
     let supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run").arg("--bin-dir").arg(&bin_dir));
-    let restarted =
-        wait_for(Duration::from_secs(30), || supervisor.stderr().contains("restarted kestrel-recorder").then_some(()));
+    // The restart may come before the last daemons are started (on a loaded machine the
+    // stuck recorder's 3 s pass while the others start): wait for both.
+    let restarted = wait_for(Duration::from_secs(30), || {
+        let log = supervisor.stderr();
+        (log.contains("restarted kestrel-recorder") && log.contains("kestrel run: 4 of 5 daemons ready")).then_some(())
+    });
     let log = supervisor.stderr();
     assert!(restarted.is_some(), "{log}");
     assert!(log.contains("kestrel-recorder did not report ready within 3.0 s: aborting it (SIGABRT)"), "{log}");
