@@ -54,7 +54,10 @@ pub use imu::{ImuFlags, ImuSample};
 pub use lidar::{LIDAR_SCAN_CAPACITY, LidarScan};
 pub use link_health::{LinkHealth, TimeBase};
 pub use motion::{MotionEvent, MotionEventKind, StandstillSource};
-pub use payload::{ChunkElement, ChunkHeader, Field, Packing, Payload, SamplePayload, ZeroCopySend};
+pub use payload::{
+    AlignedBytes, ChunkElement, ChunkHeader, Field, Packing, Payload, SamplePayload, ZeroCopySend, payload_ref,
+    payload_slice,
+};
 pub use points::{Frame, PointChunkHeader, WorldPoint};
 pub use pose::{MotionState, Pose, PoseChunkHeader};
 pub use requests::{
@@ -62,9 +65,9 @@ pub use requests::{
 };
 pub use stamped::Stamped;
 pub use topics::{
-    Chunk, ChunkRef, ChunkTopic, DEFAULT_PREFIX, IMU_HEALTH, IMU_RAW, LIDAR_HEALTH, LIDAR_SCAN, MAP, MAVLINK_HEALTH,
+    BRIDGE_HEALTH, Chunk, ChunkRef, ChunkTopic, DEFAULT_PREFIX, IMU_HEALTH, IMU_RAW, LIDAR_HEALTH, LIDAR_SCAN, MAP, MAVLINK_HEALTH,
     MOTION, POINTS, POSE_CORRECTED, POSE_LIVE, Sample, SampleRef, SampleTopic, SampleVisitor, ServiceClass, Topic,
-    TopicKind, TopicVisitor, service_name,
+    REMOTE, TopicKind, TopicVisitor, remote_prefix, resolve_name, service_name,
 };
 
 /// Compile-time layout check: the size and alignment that foreign mirrors must reproduce.

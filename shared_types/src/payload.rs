@@ -158,6 +158,55 @@ pub fn read_payload<T: Payload + Copy>(bytes: &[u8]) -> Option<T> {
     Some(unsafe { bytes.as_ptr().cast::<T>().read_unaligned() })
 }
 
+/// A payload read in place from `bytes`, when they are exactly its size and aligned for it.
+pub fn payload_ref<T: Payload>(bytes: &[u8]) -> Option<&T> {
+    let aligned = (bytes.as_ptr() as usize).is_multiple_of(core::mem::align_of::<T>());
+    if bytes.len() != core::mem::size_of::<T>() || !aligned {
+        return None;
+    }
+    // SAFETY: size and alignment checked; any bytes of its size are a value of a Payload type.
+    Some(unsafe { &*bytes.as_ptr().cast::<T>() })
+}
+
+/// A run of payloads read in place from `bytes`, when they are a whole number of them and
+/// aligned.
+pub fn payload_slice<T: Payload>(bytes: &[u8]) -> Option<&[T]> {
+    let size = core::mem::size_of::<T>();
+    let aligned = (bytes.as_ptr() as usize).is_multiple_of(core::mem::align_of::<T>());
+    if !bytes.len().is_multiple_of(size) || !aligned {
+        return None;
+    }
+    // SAFETY: whole elements, aligned, and any bytes are values of a Payload type.
+    Some(unsafe { core::slice::from_raw_parts(bytes.as_ptr().cast::<T>(), bytes.len() / size) })
+}
+
+/// A reusable byte buffer aligned to 8 bytes, which is enough for every payload type, so
+/// that a decoder can fill it and read payloads in place ([`payload_ref`]) without a copy.
+#[derive(Debug, Default, Clone)]
+pub struct AlignedBytes {
+    words: Vec<u64>,
+    len: usize,
+}
+
+impl AlignedBytes {
+    /// The buffer as `len` bytes to write, growing it if needed (contents unspecified).
+    pub fn resize(&mut self, len: usize) -> &mut [u8] {
+        let words = len.div_ceil(8);
+        if self.words.len() < words {
+            self.words.resize(words, 0);
+        }
+        self.len = len;
+        // SAFETY: the words cover `len` bytes; u64 has no invalid bit patterns.
+        unsafe { core::slice::from_raw_parts_mut(self.words.as_mut_ptr().cast::<u8>(), len) }
+    }
+
+    /// The bytes written last.
+    pub fn bytes(&self) -> &[u8] {
+        // SAFETY: `resize` made the words cover `len` bytes.
+        unsafe { core::slice::from_raw_parts(self.words.as_ptr().cast::<u8>(), self.len) }
+    }
+}
+
 /// A payload published as one sample per message.
 pub trait SamplePayload: Payload + Stamped {
     /// An owned copy: the value itself, or a box for large types (a scan is 57 KB).

@@ -374,6 +374,8 @@ topics! {
     LidarHealth LIDAR_HEALTH "lidar/health" Status (sample Health);
     /// `mavlink/health`: status of kestrel-mavlink's link to the autopilot.
     MavlinkHealth MAVLINK_HEALTH "mavlink/health" Status (sample LinkHealth);
+    /// `bridge/health`: status of kestrel-bridge's link to the other machines.
+    BridgeHealth BRIDGE_HEALTH "bridge/health" Status (sample Health);
 }
 
 impl Topic {
@@ -413,6 +415,33 @@ impl Sample {
     }
 }
 
+/// The first path segment of the topics kestrel-bridge brings in from other machines:
+/// vehicle `V`'s `pose/live` is `remote/V/pose/live` under the local prefix.
+pub const REMOTE: &str = "remote";
+
+/// The prefix under which the topics of remote vehicle `vehicle` appear locally:
+/// `kestrel/remote/V` for the default prefix. Its services are named as the vehicle's own
+/// under that prefix ([`service_name`]), so every tool, client and daemon that takes a
+/// prefix works on a remote vehicle's topics unchanged.
+pub fn remote_prefix(prefix: &str, vehicle: &str) -> String {
+    let prefix = prefix.trim_end_matches('/');
+    if prefix.is_empty() { format!("{REMOTE}/{vehicle}") } else { format!("{prefix}/{REMOTE}/{vehicle}") }
+}
+
+/// A topic a user named, local or remote: `pose/live`, `kestrel/pose/live`, or
+/// `remote/V/pose/live` (also with the prefix in front), as the prefix its service lives
+/// under and the topic. The one place a remote topic's name is taken apart.
+pub fn resolve_name(prefix: &str, name: &str) -> Option<(String, Topic)> {
+    let prefix = prefix.trim_end_matches('/');
+    let rel = name.strip_prefix(prefix).and_then(|rest| rest.strip_prefix('/')).unwrap_or(name);
+    if let Some(topic) = Topic::ALL.into_iter().find(|t| t.path() == rel) {
+        return Some((prefix.to_string(), topic));
+    }
+    let (vehicle, path) = rel.strip_prefix(REMOTE)?.strip_prefix('/')?.split_once('/')?;
+    let topic = Topic::ALL.into_iter().find(|t| t.path() == path)?;
+    (!vehicle.is_empty()).then(|| (remote_prefix(prefix, vehicle), topic))
+}
+
 /// The iceoryx2 service name of `topic` under `prefix`: `kestrel/imu/raw` for the default.
 ///
 /// This is the only place service names are made; every process and tool calls it.
@@ -449,6 +478,20 @@ mod tests {
     }
 
     #[test]
+    fn remote_names_resolve_to_the_remote_prefix() {
+        assert_eq!(resolve_name("kestrel", "pose/live"), Some(("kestrel".into(), Topic::PoseLive)));
+        assert_eq!(resolve_name("kestrel", "kestrel/points"), Some(("kestrel".into(), Topic::Points)));
+        let remote = Some(("kestrel/remote/v1".to_string(), Topic::PoseLive));
+        assert_eq!(resolve_name("kestrel", "remote/v1/pose/live"), remote);
+        assert_eq!(resolve_name("kestrel", "kestrel/remote/v1/pose/live"), remote);
+        assert_eq!(service_name(&remote_prefix("kestrel", "v1"), Topic::PoseLive), "kestrel/remote/v1/pose/live");
+        assert_eq!(resolve_name("", "remote/v1/map"), Some(("remote/v1".into(), Topic::Map)));
+        assert_eq!(resolve_name("kestrel", "remote/v1/nope"), None);
+        assert_eq!(resolve_name("kestrel", "remote//pose/live"), None);
+        assert_eq!(resolve_name("kestrel", "remote/pose/live"), None);
+    }
+
+    #[test]
     fn the_table_keeps_the_promised_type_names_and_order() {
         let names: Vec<(&str, &str, Option<&str>)> =
             Topic::ALL.iter().map(|t| (t.path(), t.payload_type_name(), t.header_type_name())).collect();
@@ -465,6 +508,7 @@ mod tests {
                 ("imu/health", "kestrel.Health.v1", None),
                 ("lidar/health", "kestrel.Health.v1", None),
                 ("mavlink/health", "kestrel.LinkHealth.v1", None),
+                ("bridge/health", "kestrel.Health.v1", None),
             ]
         );
         for (i, t) in Topic::ALL.iter().enumerate() {

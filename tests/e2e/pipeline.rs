@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use kestrel_tests::*;
 use serde_json::Value;
 
-const DAEMONS: [&str; 6] = ["imu", "lidar", "estimator", "mapper", "recorder", "viewer"];
+const DAEMONS: [&str; 7] = ["imu", "lidar", "estimator", "mapper", "recorder", "viewer", "bridge"];
 
 /// The shipped config/ files with the prefix, the recorder's directory and the mapper's
 /// exit file moved into `dir`.
@@ -665,6 +665,7 @@ fn every_daemon_stops_cleanly_on_sigterm_within_a_second() {
         let extra = match daemon {
             "recorder" => format!("[output]\ndir = \"{}\"\n", dir.join("rec").display()),
             "viewer" => "[server]\nbind = \"127.0.0.1:0\"\n".to_string(),
+            "bridge" => "[zenoh]\nlisten = [\"tcp/127.0.0.1:0\"]\n".to_string(),
             _ => String::new(),
         };
         let config = bus_config(&dir, &prefix, &extra);

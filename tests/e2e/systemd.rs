@@ -5,8 +5,9 @@ use std::process::Command;
 
 use kestrel_tests::*;
 
-/// The optional viewer is not in `kestrel.target`'s `Wants=` and needs no ordering.
-const DAEMONS: [&str; 7] = ["imu", "lidar", "estimator", "mavlink", "mapper", "recorder", "viewer"];
+/// The optional viewer and bridge are not in `kestrel.target`'s `Wants=`; the viewer needs
+/// no ordering.
+const DAEMONS: [&str; 8] = ["imu", "lidar", "estimator", "mavlink", "mapper", "recorder", "viewer", "bridge"];
 
 #[test]
 fn units_pass_systemd_analyze_verify_and_are_hardened() {

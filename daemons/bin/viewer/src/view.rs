@@ -222,8 +222,8 @@ impl View {
             Topic::ImuHealth => self.sources[0] = IMU_HEALTH.get(sample).copied(),
             Topic::LidarHealth => self.sources[1] = LIDAR_HEALTH.get(sample).copied(),
             // Counted for /health by their subscribers; nothing of them is drawn (the
-            // autopilot link's own report is not yet in /health).
-            Topic::ImuRaw | Topic::MavlinkHealth => {}
+            // autopilot link's and the bridge's own reports are not yet in /health).
+            Topic::ImuRaw | Topic::MavlinkHealth | Topic::BridgeHealth => {}
         }
     }
 

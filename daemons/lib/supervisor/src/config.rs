@@ -19,8 +19,9 @@ pub struct RunConfig {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RunSection {
-    /// Daemons to start, among `viewer`, `recorder`, `mapper`, `mavlink`, `estimator`,
-    /// `lidar`, `imu` (by default all but the optional viewer and mavlink). They start in
+    /// Daemons to start, among `viewer`, `bridge`, `recorder`, `mapper`, `mavlink`,
+    /// `estimator`, `lidar`, `imu` (by default all but the optional viewer, bridge and
+    /// mavlink). They start in
     /// the order of [`Daemon::ALL`], whatever the order here.
     #[serde(deserialize_with = "daemons")]
     pub daemons: Vec<Daemon>,

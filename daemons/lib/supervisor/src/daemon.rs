@@ -12,6 +12,9 @@ pub enum Daemon {
     /// `kestrel-viewer`: serves the pipeline to Foxglove and Lichtblick (optional: started
     /// only when the run file names it).
     Viewer,
+    /// `kestrel-bridge`: chosen topics to and from other machines over Zenoh (optional:
+    /// started only when the run file names it).
+    Bridge,
     /// `kestrel-recorder`: records every topic.
     Recorder,
     /// `kestrel-mapper`: the voxel map of the corrected points.
@@ -30,8 +33,9 @@ pub enum Daemon {
 impl Daemon {
     /// Every daemon, in start order: consumers before producers, so that nothing published
     /// is missed. They stop in the reverse order.
-    pub const ALL: [Daemon; 7] = [
+    pub const ALL: [Daemon; 8] = [
         Daemon::Viewer,
+        Daemon::Bridge,
         Daemon::Recorder,
         Daemon::Mapper,
         Daemon::Mavlink,
@@ -44,15 +48,17 @@ impl Daemon {
     pub const DEFAULT: [Daemon; 5] = [Daemon::Recorder, Daemon::Mapper, Daemon::Estimator, Daemon::Lidar, Daemon::Imu];
 
     /// Whether the run file's default leaves it out: it runs only when configured
-    /// (kestrel-viewer; kestrel-mavlink, which needs the autopilot's address).
+    /// (kestrel-viewer; kestrel-bridge, which needs to know its peers and topics;
+    /// kestrel-mavlink, which needs the autopilot's address).
     pub const fn optional(self) -> bool {
-        matches!(self, Daemon::Viewer | Daemon::Mavlink)
+        matches!(self, Daemon::Viewer | Daemon::Bridge | Daemon::Mavlink)
     }
 
     /// Its name in the run file, in log lines and in `<name>.toml`.
     pub const fn name(self) -> &'static str {
         match self {
             Daemon::Viewer => "viewer",
+            Daemon::Bridge => "bridge",
             Daemon::Recorder => "recorder",
             Daemon::Mapper => "mapper",
             Daemon::Mavlink => "mavlink",
@@ -66,6 +72,7 @@ impl Daemon {
     pub const fn binary(self) -> &'static str {
         match self {
             Daemon::Viewer => "kestrel-viewer",
+            Daemon::Bridge => "kestrel-bridge",
             Daemon::Recorder => "kestrel-recorder",
             Daemon::Mapper => "kestrel-mapper",
             Daemon::Mavlink => "kestrel-mavlink",
@@ -89,6 +96,7 @@ impl Daemon {
             Daemon::Viewer | Daemon::Recorder => &[],
             Daemon::Mapper => kestrel_mapper::daemon::CLAIMS,
             Daemon::Mavlink => kestrel_mavlink::CLAIMS,
+            Daemon::Bridge => kestrel_bridge::CLAIMS,
             Daemon::Estimator => kestrel_estimator::CLAIMS,
             Daemon::Lidar => <LidarScan as Acquired>::CLAIMS,
             Daemon::Imu => <ImuSample as Acquired>::CLAIMS,
@@ -126,7 +134,7 @@ mod tests {
             assert_eq!(d.binary(), format!("kestrel-{}", d.name()));
         }
         let e = "gps".parse::<Daemon>().expect_err("unknown").to_string();
-        assert_eq!(e, "`gps` is not a kestrel daemon (viewer, recorder, mapper, mavlink, estimator, lidar, imu)");
+        assert_eq!(e, "`gps` is not a kestrel daemon (viewer, bridge, recorder, mapper, mavlink, estimator, lidar, imu)");
     }
 
     #[test]

@@ -41,9 +41,23 @@ pub fn open(command: &str, config: &BusConfig) -> Result<Bus> {
 pub fn topic(prefix: &str, service: &str) -> Result<Topic> {
     match Topic::from_name(prefix, service) {
         Some(t) => Ok(t),
-        None => {
-            let known: Vec<_> = Topic::ALL.iter().map(|t| t.path()).collect();
-            bail!("`{service}` is not a kestrel service under prefix `{prefix}`; known: {}", known.join(", "))
-        }
+        None => bail!("`{service}` is not a kestrel service under prefix `{prefix}`; known: {}", known()),
     }
+}
+
+/// The topic a user named to read, local or of a remote vehicle (`remote/V/pose/live`, as
+/// kestrel-bridge brings it in), and the bus configuration whose prefix it lives under.
+pub fn any_topic(config: &BusConfig, service: &str) -> Result<(BusConfig, Topic)> {
+    match kestrel_types::resolve_name(&config.prefix, service) {
+        Some((prefix, topic)) => Ok((BusConfig { prefix, ..config.clone() }, topic)),
+        None => bail!(
+            "`{service}` is not a kestrel service under prefix `{}`; known: {}, each also as remote/<vehicle>/<topic>",
+            config.prefix,
+            known()
+        ),
+    }
+}
+
+fn known() -> String {
+    Topic::ALL.iter().map(|t| t.path()).collect::<Vec<_>>().join(", ")
 }

@@ -11,7 +11,8 @@ use crate::{bus_cli, tap};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The service, as `imu/raw` or `kestrel/imu/raw`.
+    /// The service, as `imu/raw` or `kestrel/imu/raw`; a remote vehicle's as
+    /// `remote/VEHICLE/imu/raw` (kestrel-bridge).
     service: String,
     /// One JSON object per line instead of text.
     #[arg(long)]
@@ -25,8 +26,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
-    let bus_config = bus_cli::bus_config(config)?;
-    let topic = bus_cli::topic(&bus_config.prefix, &args.service)?;
+    let (bus_config, topic) = bus_cli::any_topic(&bus_cli::bus_config(config)?, &args.service)?;
     let bus = bus_cli::open("echo", &bus_config)?;
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());

@@ -11,7 +11,8 @@ use crate::{bus_cli, tap};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The service, as `imu/raw` or `kestrel/imu/raw`.
+    /// The service, as `imu/raw` or `kestrel/imu/raw`; a remote vehicle's as
+    /// `remote/VEHICLE/imu/raw` (kestrel-bridge).
     service: String,
     /// Seconds between reports.
     #[arg(long, default_value_t = 1.0, value_name = "S")]
@@ -43,8 +44,7 @@ struct Window {
 
 pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
     anyhow::ensure!(args.window > 0.0, "--window must be positive");
-    let bus_config = bus_cli::bus_config(config)?;
-    let topic = bus_cli::topic(&bus_config.prefix, &args.service)?;
+    let (bus_config, topic) = bus_cli::any_topic(&bus_cli::bus_config(config)?, &args.service)?;
     let bus = bus_cli::open("hz", &bus_config)?;
     let window = Duration::from_secs_f64(args.window);
     let started = Instant::now();

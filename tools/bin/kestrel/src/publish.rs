@@ -9,13 +9,13 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Result, bail};
 use kestrel_runtime::{Delivery, shutdown};
-use kestrel_types::{Frame, ImuSample, LidarScan, PointChunkHeader, Topic, WorldPoint, clock};
+use kestrel_types::{Frame, ImuSample, LidarScan, PointChunkHeader, Pose, Topic, WorldPoint, clock};
 
 use crate::bus_cli;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// `imu/raw`, `lidar/scan` or `points`.
+    /// `imu/raw`, `lidar/scan`, `pose/live` or `points`.
     service: String,
     /// Samples (revolutions) per second; default 1000 for the IMU, 10 for scans.
     #[arg(long, value_name = "HZ")]
@@ -88,16 +88,18 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
 
     enum Source {
         Imu(kestrel_runtime::Publisher<ImuSample>),
+        Pose(kestrel_runtime::Publisher<Pose>),
         Scan(kestrel_runtime::Publisher<LidarScan>),
         Points(kestrel_runtime::ChunkPublisher<PointChunkHeader, WorldPoint>, Vec<WorldPoint>),
     }
     let mut source = match topic {
         Topic::ImuRaw => Source::Imu(bus.publisher(kestrel_types::IMU_RAW, delivery)?),
+        Topic::PoseLive => Source::Pose(bus.publisher(kestrel_types::POSE_LIVE, delivery)?),
         Topic::LidarScan => Source::Scan(bus.publisher(kestrel_types::LIDAR_SCAN, delivery)?),
         Topic::Points => {
             Source::Points(bus.chunk_publisher(kestrel_types::POINTS, delivery)?, Vec::with_capacity(args.points))
         }
-        other => bail!("`kestrel pub` makes imu/raw, lidar/scan and points signals, not {}", other.path()),
+        other => bail!("`kestrel pub` makes imu/raw, lidar/scan, pose/live and points signals, not {}", other.path()),
     };
 
     while bus.port_counts(topic)?.is_some_and(|c| c.subscribers < args.wait_subscribers) {
@@ -121,6 +123,12 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
         match &mut source {
             Source::Imu(p) => {
                 p.publish(&ImuSample::new(stamp_ns, seq, [0.0, 0.0, args.yaw_rate], [0.0, 0.0, GRAVITY_M_S2]))?;
+            }
+            Source::Pose(p) => {
+                // The device at rest in the room's centre, turning about z.
+                let half_yaw = 0.5 * args.yaw_rate * t_s;
+                let world_from_body = [half_yaw.cos(), 0.0, 0.0, half_yaw.sin()];
+                p.publish(&Pose { stamp_ns, seq, imu_seq: seq, source_stamp_ns: stamp_ns, world_from_body, ..Pose::INITIAL })?;
             }
             Source::Scan(p) => {
                 p.publish_in_place(|slot| {
@@ -153,6 +161,7 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
     }
     let dropped = match &source {
         Source::Imu(p) => p.dropped(),
+        Source::Pose(p) => p.dropped(),
         Source::Scan(p) => p.dropped(),
         Source::Points(p, _) => p.dropped(),
     };

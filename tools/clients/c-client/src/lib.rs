@@ -199,8 +199,10 @@ pub struct KestrelSubscriber {
 }
 
 fn open(prefix: &str, topic_name: &str) -> Result<KestrelSubscriber, String> {
-    let topic = Topic::from_name(prefix, topic_name).ok_or_else(|| format!("unknown topic `{topic_name}`"))?;
-    let bus = Bus::new(&format!("kestrel-client-{}", std::process::id()), prefix).map_err(|e| e.to_string())?;
+    // A remote vehicle's topic (`remote/V/pose/live`) lives under the prefix of that vehicle.
+    let (prefix, topic) =
+        kestrel_types::resolve_name(prefix, topic_name).ok_or_else(|| format!("unknown topic `{topic_name}`"))?;
+    let bus = Bus::new(&format!("kestrel-client-{}", std::process::id()), &prefix).map_err(|e| e.to_string())?;
     let port = topic.visit(OpenPort(&bus))?;
     Ok(KestrelSubscriber { port, _bus: bus })
 }

@@ -135,7 +135,7 @@ class PointChunkHeader(_Payload):
 
 
 class Health(_Payload):
-    """`kestrel.Health.v1` on `<prefix>/imu/health` and `<prefix>/lidar/health`."""
+    """`kestrel.Health.v1` on `<prefix>/imu/health`, `<prefix>/lidar/health` and `<prefix>/bridge/health`."""
 
     _iox2_type_name = "kestrel.Health.v1"
     _fields_ = [
@@ -214,6 +214,7 @@ TOPICS = {
     "imu/health": (Health, None),
     "lidar/health": (Health, None),
     "mavlink/health": (LinkHealth, None),
+    "bridge/health": (Health, None),
 }
 
 
