@@ -3,6 +3,7 @@
 
 mod bad_input;
 mod bags;
+mod bridge;
 mod bus;
 mod drivers;
 mod export;

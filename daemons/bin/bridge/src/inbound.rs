@@ -84,8 +84,8 @@ pub fn start(
                 own_vehicle,
                 decoder: Decoder::new(topic),
                 remotes: Vec::new(),
+                refusals: Refusals { topic, counters: Arc::clone(&counters), last_log: None },
                 counters,
-                last_log: None,
             };
             worker.run(incoming)
         })
@@ -109,7 +109,26 @@ struct Worker {
     decoder: Decoder,
     remotes: Vec<Remote>,
     counters: Arc<Counters>,
+    refusals: Refusals,
+}
+
+/// Counts refused messages and logs them, at most once per [`LOG_EVERY`] (the count is in
+/// `bridge/health`).
+struct Refusals {
+    topic: Topic,
+    counters: Arc<Counters>,
     last_log: Option<Instant>,
+}
+
+impl Refusals {
+    fn refuse(&mut self, vehicle: &str, why: &dyn std::fmt::Display) {
+        Counters::add(&self.counters.refused, 1);
+        if self.last_log.is_none_or(|t| t.elapsed() >= LOG_EVERY) {
+            self.last_log = Some(Instant::now());
+            let total = self.counters.refused.load(std::sync::atomic::Ordering::Relaxed);
+            tracing::warn!(topic = %self.topic, vehicle, refused_total = total, "message skipped: {why}");
+        }
+    }
 }
 
 impl Worker {
@@ -128,78 +147,67 @@ impl Worker {
         }
     }
 
-    /// Logs a refusal, at most once per [`LOG_EVERY`]; the count is in `bridge/health`.
-    fn refuse(&mut self, vehicle: &str, why: &dyn std::fmt::Display) {
-        Counters::add(&self.counters.refused, 1);
-        if self.last_log.is_none_or(|t| t.elapsed() >= LOG_EVERY) {
-            self.last_log = Some(Instant::now());
-            let total = self.counters.refused.load(std::sync::atomic::Ordering::Relaxed);
-            tracing::warn!(topic = %self.topic, vehicle, refused_total = total, "message skipped: {why}");
-        }
-    }
-
     fn on_sample(&mut self, sample: &Sample) {
         let key = sample.key_expr().as_str();
         let Some(vehicle) = link::vehicle_of(key) else {
-            return self.refuse("?", &format_args!("key `{key}` names no vehicle"));
+            return self.refusals.refuse("?", &format_args!("key `{key}` names no vehicle"));
         };
         if vehicle == self.own_vehicle {
-            return self.refuse(vehicle, &"a peer uses this bridge's own vehicle name; give each machine its own [bridge] vehicle");
+            return self
+                .refusals
+                .refuse(vehicle, &"a peer uses this bridge's own vehicle name; give each machine its own [bridge] vehicle");
         }
+        // Checked before anything is opened for the vehicle: garbage costs a count only.
+        let bytes = sample.payload().to_bytes();
+        let decoded = match self.decoder.decode(&bytes) {
+            Ok(s) => s,
+            Err(e) => return self.refusals.refuse(vehicle, &e),
+        };
         let index = match self.remotes.iter().position(|r| r.vehicle == vehicle) {
             Some(i) => i,
-            None => match self.open_remote(vehicle) {
-                Ok(()) => self.remotes.len() - 1,
-                Err(e) => return self.refuse(&vehicle.to_string(), &e),
+            None => match open_remote(self.topic, self.policy, &self.prefix, vehicle, self.remotes.len()) {
+                Ok(remote) => {
+                    self.remotes.push(remote);
+                    self.remotes.len() - 1
+                }
+                Err(e) => return self.refusals.refuse(vehicle, &e),
             },
         };
-        let bytes = sample.payload().to_bytes();
-        let decoded = self.decoder.decode(&bytes);
         let remote = &mut self.remotes[index];
-        let sample = match decoded {
-            Ok(s) => s,
-            Err(e) => {
-                let vehicle = remote.vehicle.clone();
-                return self.refuse(&vehicle, &e);
-            }
-        };
         if self.policy == Policy::Reliable {
             // Only a reliable topic's gaps are losses: a `latest` one skips by design. The
             // tracker logs them (service, missed, missed_total), at most once a second.
-            Counters::add(&self.counters.lost, remote.gaps.record(0, sample.seq()));
+            Counters::add(&self.counters.lost, remote.gaps.record(0, decoded.seq()));
         }
-        match remote.publisher.publish_any(sample) {
+        match remote.publisher.publish_any(decoded) {
             Ok(_) => Counters::add(&self.counters.received, 1),
-            Err(e) => {
-                let vehicle = remote.vehicle.clone();
-                return self.refuse(&vehicle, &e);
-            }
+            Err(e) => return self.refusals.refuse(vehicle, &e),
         }
         let dropped = remote.publisher.dropped();
         Counters::add(&self.counters.dropped, dropped - remote.dropped_before);
         remote.dropped_before = dropped;
     }
+}
 
-    fn open_remote(&mut self, vehicle: &str) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
-        if self.remotes.len() >= MAX_VEHICLES {
-            return Err(format!("already {MAX_VEHICLES} vehicles on {}; vehicle `{vehicle}` not taken", self.topic).into());
-        }
-        let prefix = remote_prefix(&self.prefix, vehicle);
-        let bus = Bus::new(&format!("kestrel-bridge-{}-{vehicle}", std::process::id()), &prefix)?;
-        bus.claim(self.topic)?;
-        let delivery = match self.policy {
-            Policy::Latest => Delivery::Lossy,
-            Policy::Reliable => Delivery::Blocking { give_up_after: RELIABLE_GIVE_UP },
-        };
-        let publisher = bus.any_publisher(self.topic, delivery)?;
-        tracing::info!(topic = %self.topic, vehicle, service = %bus.service_name(self.topic), "new remote vehicle");
-        self.remotes.push(Remote {
-            vehicle: vehicle.to_string(),
-            publisher,
-            gaps: SeqTracker::new(&bus.service_name(self.topic)),
-            dropped_before: 0,
-            _bus: bus,
-        });
-        Ok(())
+/// The node, publisher and `seq` count of a vehicle seen for the first time on `topic`.
+fn open_remote(
+    topic: Topic,
+    policy: Policy,
+    prefix: &str,
+    vehicle: &str,
+    open: usize,
+) -> Result<Remote, Box<dyn std::error::Error + Send + Sync>> {
+    if open >= MAX_VEHICLES {
+        return Err(format!("already {MAX_VEHICLES} vehicles on {topic}; vehicle `{vehicle}` not taken").into());
     }
+    let bus = Bus::new(&format!("kestrel-bridge-{}-{vehicle}", std::process::id()), &remote_prefix(prefix, vehicle))?;
+    bus.claim(topic)?;
+    let delivery = match policy {
+        Policy::Latest => Delivery::Lossy,
+        Policy::Reliable => Delivery::Blocking { give_up_after: RELIABLE_GIVE_UP },
+    };
+    let publisher = bus.any_publisher(topic, delivery)?;
+    let service = bus.service_name(topic);
+    tracing::info!(topic = %topic, vehicle, service = %service, "new remote vehicle");
+    Ok(Remote { vehicle: vehicle.to_string(), publisher, gaps: SeqTracker::new(&service), dropped_before: 0, _bus: bus })
 }

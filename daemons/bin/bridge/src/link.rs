@@ -75,7 +75,8 @@ pub fn zenoh_config(config: &BridgeConfig) -> Result<zenoh::Config, LinkError> {
         // Zenoh keeps retrying in the background and the topics flow once it answers.
         c.insert_json5("connect/timeout_ms", "0").map_err(err)?;
         c.insert_json5("connect/exit_on_failure", "false").map_err(err)?;
-        c.insert_json5("connect/retry/period_max_ms", "1000").map_err(err)?;
+        c.insert_json5("connect/retry", "{ period_init_ms: 250, period_max_ms: 1000, period_increase_factor: 2 }")
+            .map_err(err)?;
     }
     Ok(c)
 }
@@ -94,6 +95,30 @@ pub fn open(config: zenoh::Config) -> Result<zenoh::Session, LinkError> {
 pub fn connected(session: &zenoh::Session) -> usize {
     let info = session.info();
     info.peers_zid().wait().count() + info.routers_zid().wait().count()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::BridgeConfig;
+
+    #[test]
+    fn the_defaults_and_a_connecting_client_make_valid_zenoh_configurations() {
+        let mut c = BridgeConfig::default();
+        zenoh_config(&c).expect("defaults");
+        c.zenoh.mode = Some(crate::config::Mode::Client);
+        c.zenoh.connect = Some(vec!["tcp/127.0.0.1:7447".into()]);
+        zenoh_config(&c).expect("client");
+    }
+
+    #[test]
+    fn keys_name_the_vehicle_and_the_topic() {
+        let k = key("v1", kestrel_types::Topic::PoseLive);
+        assert_eq!(k, "kestrel/v1/pose/live");
+        assert_eq!(vehicle_of(&k), Some("v1"));
+        assert_eq!(vehicle_of("kestrel//x"), None);
+        assert_eq!(vehicle_of("other/v1/x"), None);
+    }
 }
 
 /// How often the inbound threads look up from a silent link (shutdown requests).
