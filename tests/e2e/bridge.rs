@@ -87,7 +87,6 @@ struct Hosts {
     near_config: PathBuf,
     bus_a: PathBuf,
     bus_b: PathBuf,
-    port: u16,
 }
 
 /// Where the two bridges run: on this machine's loopback, or each in a network namespace
@@ -119,7 +118,11 @@ fn hosts_on(test: &str, entries: &[(&str, &str)], net: &Net<'_>) -> (Hosts, Proc
         &b,
         "ground",
         &topics(&inn),
-        &format!("listen = []\nconnect = [\"tcp/{addr}:{port}\"]\n"),
+        // On loopback the far bridge listens too (any port), for a rogue peer to reach it.
+        &format!(
+            "listen = [{}]\nconnect = [\"tcp/{addr}:{port}\"]\n",
+            if net.far_netns.is_none() { "\"tcp/127.0.0.1:0\"" } else { "" }
+        ),
     );
     let bus_a = dir.join("a");
     let bus_b = dir.join("b");
@@ -131,7 +134,7 @@ fn hosts_on(test: &str, entries: &[(&str, &str)], net: &Net<'_>) -> (Hosts, Proc
     let far = bridge_in("far bridge", &far_config, net.far_netns);
     until_logged(&far, "link up", 1, Duration::from_secs(20));
     until_logged(&near, "link up", 1, Duration::from_secs(20));
-    (Hosts { near_config, bus_a, bus_b, port }, near, far)
+    (Hosts { near_config, bus_a, bus_b }, near, far)
 }
 
 /// `kestrel pub SERVICE` on prefix A, once the near bridge subscribes.
@@ -149,15 +152,17 @@ fn finished(mut p: Proc, within: Duration) -> String {
 
 /// The last value of `key=N` in a log.
 fn logged_number(log: &str, line_marker: &str, key: &str) -> Option<u64> {
-    log.lines().filter(|l| l.contains(line_marker)).filter_map(|l| l.split(&format!("{key}=")).nth(1)).last().and_then(
-        |rest| rest.chars().take_while(char::is_ascii_digit).collect::<String>().parse().ok(),
-    )
+    log.lines()
+        .filter(|l| l.contains(line_marker))
+        .filter_map(|l| l.split(&format!("{key}=")).nth(1))
+        .last()
+        .and_then(|rest| rest.chars().take_while(char::is_ascii_digit).collect::<String>().parse().ok())
 }
 
 #[test]
 fn bridge_carries_poses_and_points_between_two_prefixes_losing_nothing() {
     let _cores = cores();
-    let (h, _near, mut far) = hosts("bridge_cross", &[("pose/live", "reliable"), ("points", "reliable")]);
+    let (h, _near, far) = hosts("bridge_cross", &[("pose/live", "reliable"), ("points", "reliable")]);
     let poses_hz = hz(&h.bus_b, "remote/va/pose/live", 7.0);
     let points_hz = hz(&h.bus_b, "remote/va/points", 7.0);
     let near_hz = hz(&h.bus_a, "pose/live", 7.0);
@@ -170,9 +175,12 @@ fn bridge_carries_poses_and_points_between_two_prefixes_losing_nothing() {
     let (windows, summary) = hz_result(poses_hz);
     assert_eq!((summary["total"].as_u64(), summary["missed"].as_u64()), (Some(1000), Some(0)), "poses: {summary}");
     let (near_windows, _) = hz_result(near_hz);
-    // The full windows (not the first or last, which the run starts or ends inside).
+    // The full windows: those with samples, less the first and the last, which the run
+    // starts or ends inside.
     let rates = |w: &[Value]| -> Vec<f64> {
-        w.iter().filter_map(|v| v["rate_hz"].as_f64()).filter(|r| *r > 150.0).collect::<Vec<_>>()
+        let busy: Vec<f64> =
+            w.iter().filter(|v| v["samples"].as_u64().unwrap_or(0) > 0).filter_map(|v| v["rate_hz"].as_f64()).collect();
+        busy.get(1..busy.len().saturating_sub(1)).unwrap_or_default().to_vec()
     };
     let (far_rates, near_rates) = (rates(&windows), rates(&near_windows));
     assert!(far_rates.len() >= 3, "far side windows: {windows:?}");
@@ -180,7 +188,9 @@ fn bridge_carries_poses_and_points_between_two_prefixes_losing_nothing() {
         assert!((r - 200.0).abs() < 20.0, "a window at {r} Hz: far {far_rates:?} near {near_rates:?}");
     }
     let latency_p50 = windows.iter().filter_map(|v| v["latency_us_p50"].as_f64()).fold(f64::NAN, f64::min);
-    println!("pose/live across the bridge: far rates {far_rates:?} Hz, near {near_rates:?} Hz, best p50 {latency_p50:.0} µs");
+    println!(
+        "pose/live across the bridge: far rates {far_rates:?} Hz, near {near_rates:?} Hz, best p50 {latency_p50:.0} µs"
+    );
     let (_, summary) = hz_result(points_hz);
     assert_eq!((summary["total"].as_u64(), summary["missed"].as_u64()), (Some(100), Some(0)), "points: {summary}");
 
@@ -197,7 +207,7 @@ fn bridge_carries_poses_and_points_between_two_prefixes_losing_nothing() {
 /// reliable topic, and the publishers never slow down.
 fn outage(test: &str, net: &Net<'_>, cut: impl FnOnce(&mut Proc), mend: impl FnOnce(&Hosts) -> Option<Proc>) {
     let _cores = cores();
-    let (h, mut near, mut far) = hosts_on(test, &[("pose/live", "latest"), ("points", "reliable")], net);
+    let (h, mut near, far) = hosts_on(test, &[("pose/live", "latest"), ("points", "reliable")], net);
     let poses_hz = hz(&h.bus_b, "remote/va/pose/live", 16.0);
     std::thread::sleep(Duration::from_millis(300));
     let started = Instant::now();
@@ -217,7 +227,13 @@ fn outage(test: &str, net: &Net<'_>, cut: impl FnOnce(&mut Proc), mend: impl FnO
 
     // `latest` resumed: pose windows after the reconnect at the full rate again.
     let (windows, summary) = hz_result(poses_hz);
-    let resumed = windows.iter().rev().skip(1).take(3).filter_map(|v| v["rate_hz"].as_f64()).collect::<Vec<_>>();
+    let busy: Vec<f64> = windows
+        .iter()
+        .filter(|v| v["samples"].as_u64().unwrap_or(0) > 0)
+        .filter_map(|v| v["rate_hz"].as_f64())
+        .collect();
+    // The last three full windows (the very last is the one the run ended inside).
+    let resumed: Vec<f64> = busy.iter().rev().skip(1).take(3).copied().collect();
     assert!(resumed.iter().all(|r| *r > 150.0) && resumed.len() == 3, "after the outage: {windows:?}");
     let received_poses = summary["total"].as_u64().unwrap_or(0);
     assert!(received_poses > 1400 && received_poses < 2800, "poses: {summary}");
@@ -299,17 +315,26 @@ fn bridge_across_a_veth_pair_rides_out_the_link_down_for_5_s_and_a_lossy_link() 
     let ns = Namespaces::new(subnet);
     let addr = format!("10.231.{subnet}.1");
     let net = Net { near_netns: Some(&ns.a), far_netns: Some(&ns.b), addr: &addr };
-    outage("bridge_veth", &net, |_| ns.near_link("down"), |_| {
-        ns.near_link("up");
-        None
-    });
+    outage(
+        "bridge_veth",
+        &net,
+        |_| ns.near_link("down"),
+        |_| {
+            ns.near_link("up");
+            None
+        },
+    );
 
     // 10 % loss and 50 ms delay on the link (tc netem): reliable topics still complete.
     let dev = format!("{}v", ns.a);
     let netem = ["-n", &ns.a, "qdisc", "add", "dev", &dev, "root", "netem", "loss", "10%", "delay", "50ms"];
     let (status, _, err) = run(Command::new("tc").args(netem));
     if !status.success() && err.contains("qdisc kind is unknown") {
-        println!("SKIPPED the netem part only: this kernel has no netem qdisc (sch_netem): `tc {}`: {}", netem.join(" "), err.trim());
+        println!(
+            "SKIPPED the netem part only: this kernel has no netem qdisc (sch_netem): `tc {}`: {}",
+            netem.join(" "),
+            err.trim()
+        );
         return;
     }
     assert!(status.success(), "tc netem: {err}");
@@ -330,7 +355,13 @@ fn bridge_skips_and_counts_garbage_and_types_of_another_version() {
     config.insert_json5("mode", "\"peer\"").expect("mode");
     config.insert_json5("scouting/multicast/enabled", "false").expect("scouting");
     config.insert_json5("listen/endpoints", "[]").expect("listen");
-    config.insert_json5("connect/endpoints", &format!("[\"tcp/127.0.0.1:{}\"]", h.port)).expect("connect");
+    let far_port: u16 = wait_for(Duration::from_secs(5), || {
+        let log = far.stderr();
+        let rest = log.split("Zenoh can be reached at: tcp/127.0.0.1:").nth(1)?;
+        rest.chars().take_while(char::is_ascii_digit).collect::<String>().parse().ok()
+    })
+    .unwrap_or_else(|| panic!("no listen address in the far bridge's log:\n{}", far.stderr()));
+    config.insert_json5("connect/endpoints", &format!("[\"tcp/127.0.0.1:{far_port}\"]")).expect("connect");
     let session = zenoh::open(config).wait().expect("rogue session");
     let key = "kestrel/rogue/pose/live";
     let wrong_version = {

@@ -204,7 +204,10 @@ fn check_endpoints(key: &str, endpoints: &Option<Vec<String>>) -> Result<(), Inv
     for (i, e) in endpoints.iter().flatten().enumerate() {
         let well_formed = e.split_once('/').is_some_and(|(proto, addr)| !proto.is_empty() && !addr.is_empty());
         if !well_formed {
-            return Err(Invalid::new(format!("{key}[{i}]"), format!("`{e}` is not a Zenoh endpoint like `{DEFAULT_LISTEN}`")));
+            return Err(Invalid::new(
+                format!("{key}[{i}]"),
+                format!("`{e}` is not a Zenoh endpoint like `{DEFAULT_LISTEN}`"),
+            ));
         }
     }
     Ok(())
@@ -218,7 +221,10 @@ impl Validate for TopicEntry {
         }
         if let Some(rate) = self.rate_hz {
             if self.policy == Policy::Reliable {
-                return Err(Invalid::new("rate_hz", "applies to `latest` topics only: a reliable topic carries every sample"));
+                return Err(Invalid::new(
+                    "rate_hz",
+                    "applies to `latest` topics only: a reliable topic carries every sample",
+                ));
             }
             check_range("rate_hz", rate, 0.0, 100_000.0)?;
         }
@@ -226,9 +232,10 @@ impl Validate for TopicEntry {
             (Some(_), Direction::Out) => {
                 Err(Invalid::new("from", "applies to `in` and `both` topics only: an `out` topic is this vehicle's"))
             }
-            (Some(f), _) if f != "*" && !valid_vehicle(f) => {
-                Err(Invalid::new("from", format!("`{f}` is neither `*` nor a vehicle name (letters, digits, `_`, `-`)")))
-            }
+            (Some(f), _) if f != "*" && !valid_vehicle(f) => Err(Invalid::new(
+                "from",
+                format!("`{f}` is neither `*` nor a vehicle name (letters, digits, `_`, `-`)"),
+            )),
             _ => Ok(()),
         }
     }
@@ -302,9 +309,10 @@ mod tests {
             .expect_err("rate on reliable")
             .to_string();
         assert!(e.contains("bridge.topic[0].rate_hz"), "{e}");
-        let e = load("[[bridge.topic]]\nname = \"points\"\ndirection = \"out\"\npolicy = \"reliable\"\nfrom = \"v2\"\n")
-            .expect_err("from on out")
-            .to_string();
+        let e =
+            load("[[bridge.topic]]\nname = \"points\"\ndirection = \"out\"\npolicy = \"reliable\"\nfrom = \"v2\"\n")
+                .expect_err("from on out")
+                .to_string();
         assert!(e.contains("bridge.topic[0].from"), "{e}");
         let e = load("[[bridge.topic]]\nname = \"points\"\ndirection = \"sideways\"\npolicy = \"reliable\"\n")
             .expect_err("bad direction")

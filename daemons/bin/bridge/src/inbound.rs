@@ -62,14 +62,17 @@ pub fn start(
     counters: Arc<Counters>,
 ) -> Result<std::thread::JoinHandle<()>, LinkError> {
     let key = link::key(route.from.as_deref().unwrap_or("*"), route.topic);
-    let declare_err = |e: zenoh::Error| LinkError::Declare { what: "subscriber", key: key.clone(), message: e.to_string() };
+    let declare_err =
+        |e: zenoh::Error| LinkError::Declare { what: "subscriber", key: key.clone(), message: e.to_string() };
     // Never our own publications (a `both` topic), only other machines'.
     let builder = session.declare_subscriber(&key).allowed_origin(Locality::Remote);
     let incoming = match route.policy {
         Policy::Reliable => {
             Incoming::Fifo(builder.with(zenoh::handlers::FifoChannel::new(RELIABLE_QUEUE)).wait().map_err(declare_err)?)
         }
-        Policy::Latest => Incoming::Ring(builder.with(zenoh::handlers::RingChannel::new(1)).wait().map_err(declare_err)?),
+        Policy::Latest => {
+            Incoming::Ring(builder.with(zenoh::handlers::RingChannel::new(1)).wait().map_err(declare_err)?)
+        }
     };
     let (topic, policy, prefix, own_vehicle) = (route.topic, route.policy, prefix.to_string(), own_vehicle.to_string());
     tracing::info!(topic = %route.topic, key = %key, policy = ?route.policy, "taking from the Zenoh network");
@@ -153,9 +156,10 @@ impl Worker {
             return self.refusals.refuse("?", &format_args!("key `{key}` names no vehicle"));
         };
         if vehicle == self.own_vehicle {
-            return self
-                .refusals
-                .refuse(vehicle, &"a peer uses this bridge's own vehicle name; give each machine its own [bridge] vehicle");
+            return self.refusals.refuse(
+                vehicle,
+                &"a peer uses this bridge's own vehicle name; give each machine its own [bridge] vehicle",
+            );
         }
         // Checked before anything is opened for the vehicle: garbage costs a count only.
         let bytes = sample.payload().to_bytes();
@@ -209,5 +213,11 @@ fn open_remote(
     let publisher = bus.any_publisher(topic, delivery)?;
     let service = bus.service_name(topic);
     tracing::info!(topic = %topic, vehicle, service = %service, "new remote vehicle");
-    Ok(Remote { vehicle: vehicle.to_string(), publisher, gaps: SeqTracker::new(&service), dropped_before: 0, _bus: bus })
+    Ok(Remote {
+        vehicle: vehicle.to_string(),
+        publisher,
+        gaps: SeqTracker::new(&service),
+        dropped_before: 0,
+        _bus: bus,
+    })
 }

@@ -15,6 +15,12 @@ pub const KEY_ROOT: &str = "kestrel";
 /// short enough that a dead link does not hold the bridge for Zenoh's default 5 s.
 const BLOCK_BEFORE_CLOSE_US: u64 = 2_000_000;
 
+/// How long a link may stay silent before Zenoh takes it for dead, ms (Zenoh's default:
+/// 10 s). A vehicle's radio that is gone for seconds is gone: the bridge says so in
+/// `bridge/health` and reconnects within a second of it coming back, instead of a TCP
+/// connection hanging on for 10 s.
+const LEASE_MS: u64 = 4_000;
+
 /// The link could not be set up.
 #[derive(Debug, thiserror::Error)]
 pub enum LinkError {
@@ -56,8 +62,12 @@ pub fn zenoh_config(config: &BridgeConfig) -> Result<zenoh::Config, LinkError> {
     let mut c = if z.config_file.as_os_str().is_empty() {
         let mut c = zenoh::Config::default();
         c.insert_json5("scouting/multicast/enabled", "false").map_err(err)?;
-        c.insert_json5("transport/link/tx/queue/congestion_control/block/wait_before_close", &BLOCK_BEFORE_CLOSE_US.to_string())
-            .map_err(err)?;
+        c.insert_json5(
+            "transport/link/tx/queue/congestion_control/block/wait_before_close",
+            &BLOCK_BEFORE_CLOSE_US.to_string(),
+        )
+        .map_err(err)?;
+        c.insert_json5("transport/link/tx/lease", &LEASE_MS.to_string()).map_err(err)?;
         c
     } else {
         zenoh::Config::from_file(&z.config_file)
@@ -71,9 +81,10 @@ pub fn zenoh_config(config: &BridgeConfig) -> Result<zenoh::Config, LinkError> {
     }
     if let Some(connect) = &z.connect {
         c.insert_json5("connect/endpoints", &json(connect)).map_err(err)?;
-        // Never wait at start for a peer that is not up yet, never exit because of one:
-        // Zenoh keeps retrying in the background and the topics flow once it answers.
-        c.insert_json5("connect/timeout_ms", "0").map_err(err)?;
+        // Never wait at start for a peer that is not up yet, never exit because of one: with
+        // no deadline (-1) and no exit, Zenoh connects in the background and retries, also
+        // after a lost link (a deadline of 0 would try once, never again).
+        c.insert_json5("connect/timeout_ms", "-1").map_err(err)?;
         c.insert_json5("connect/exit_on_failure", "false").map_err(err)?;
         c.insert_json5("connect/retry", "{ period_init_ms: 250, period_max_ms: 1000, period_increase_factor: 2 }")
             .map_err(err)?;

@@ -83,7 +83,11 @@ impl std::fmt::Display for Signature<'_> {
         if self.header_name.is_empty() {
             write!(f, "`{}` ({} bytes)", self.name, self.elem_size)
         } else {
-            write!(f, "`{}` ({} bytes) + [`{}` ({} bytes)]", self.header_name, self.header_size, self.name, self.elem_size)
+            write!(
+                f,
+                "`{}` ({} bytes) + [`{}` ({} bytes)]",
+                self.header_name, self.header_size, self.name, self.elem_size
+            )
         }
     }
 }
@@ -111,7 +115,7 @@ fn local_signature(topic: Topic) -> Signature<'static> {
 
 /// Where a chunk's elements start in the body: after the header, at a multiple of 8.
 fn elements_offset(header_size: usize) -> usize {
-    header_size.div_ceil(8) * 8
+    header_size.next_multiple_of(8)
 }
 
 /// Turns samples into messages, reusing its buffers: after the first few samples of the
@@ -234,7 +238,8 @@ impl Decoder {
         let payload = &message[names_end..];
         let body = self.body.resize(body_len);
         if flags & FLAG_LZ4 != 0 {
-            let n = lz4_flex::block::decompress_into(payload, body).map_err(|_| malformed("LZ4 body does not decompress"))?;
+            let n = lz4_flex::block::decompress_into(payload, body)
+                .map_err(|_| malformed("LZ4 body does not decompress"))?;
             if n != body_len {
                 return Err(malformed("LZ4 body decompresses to another length"));
             }
@@ -243,7 +248,9 @@ impl Decoder {
         } else {
             return Err(malformed("body length does not match the count"));
         }
-        topic.visit(InPlace { bytes: self.body.bytes(), count }).ok_or(malformed("element count of the chunk header differs"))
+        topic
+            .visit(InPlace { bytes: self.body.bytes(), count })
+            .ok_or(malformed("element count of the chunk header differs"))
     }
 }
 

@@ -134,7 +134,10 @@ mod tests {
             assert_eq!(d.binary(), format!("kestrel-{}", d.name()));
         }
         let e = "gps".parse::<Daemon>().expect_err("unknown").to_string();
-        assert_eq!(e, "`gps` is not a kestrel daemon (viewer, bridge, recorder, mapper, mavlink, estimator, lidar, imu)");
+        assert_eq!(
+            e,
+            "`gps` is not a kestrel daemon (viewer, bridge, recorder, mapper, mavlink, estimator, lidar, imu)"
+        );
     }
 
     #[test]

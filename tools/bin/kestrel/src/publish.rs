@@ -128,7 +128,14 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
                 // The device at rest in the room's centre, turning about z.
                 let half_yaw = 0.5 * args.yaw_rate * t_s;
                 let world_from_body = [half_yaw.cos(), 0.0, 0.0, half_yaw.sin()];
-                p.publish(&Pose { stamp_ns, seq, imu_seq: seq, source_stamp_ns: stamp_ns, world_from_body, ..Pose::INITIAL })?;
+                p.publish(&Pose {
+                    stamp_ns,
+                    seq,
+                    imu_seq: seq,
+                    source_stamp_ns: stamp_ns,
+                    world_from_body,
+                    ..Pose::INITIAL
+                })?;
             }
             Source::Scan(p) => {
                 p.publish_in_place(|slot| {

@@ -24,7 +24,7 @@ use iceoryx2::sample::Sample;
 use kestrel_runtime::bus::{Bus, ChunkSubscriber, Ipc, Subscriber};
 use kestrel_runtime::gaps::GapStats;
 use kestrel_runtime::wake::Wakeable;
-use kestrel_types::{ChunkElement, ChunkHeader, ChunkTopic, SamplePayload, SampleTopic, Topic, TopicVisitor};
+use kestrel_types::{ChunkElement, ChunkHeader, ChunkTopic, SamplePayload, SampleTopic, TopicVisitor};
 
 thread_local! {
     static LAST_ERROR: RefCell<CString> = RefCell::new(CString::default());
