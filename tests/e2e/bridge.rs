@@ -377,7 +377,7 @@ fn bridge_skips_and_counts_garbage_and_types_of_another_version() {
         m
     };
     let ok = wait_for(Duration::from_secs(10), || {
-        for payload in [b"not kestrel at all".to_vec(), wrong_version.clone(), vec![0xff; 3]] {
+        for payload in [b"not kestrel at all".to_vec(), vec![0xff; 3], wrong_version.clone()] {
             session.put(key, payload).wait().expect("put");
         }
         let log = far.stderr();

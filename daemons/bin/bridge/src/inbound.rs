@@ -20,7 +20,7 @@ use zenoh::sample::{Locality, Sample};
 use crate::config::{Policy, Route};
 use crate::counters::Counters;
 use crate::link::{self, LinkError, POLL};
-use crate::wire::Decoder;
+use crate::wire::{Decoder, WireError};
 
 /// Samples of a reliable topic Zenoh holds for a republisher that is behind, before it
 /// stops reading the link (which then holds up the sender: nothing is lost).
@@ -87,7 +87,7 @@ pub fn start(
                 own_vehicle,
                 decoder: Decoder::new(topic),
                 remotes: Vec::new(),
-                refusals: Refusals { topic, counters: Arc::clone(&counters), last_log: None },
+                refusals: Refusals { topic, counters: Arc::clone(&counters), last_log: [None; Refusal::KINDS] },
                 counters,
             };
             worker.run(incoming)
@@ -115,19 +115,42 @@ struct Worker {
     refusals: Refusals,
 }
 
-/// Counts refused messages and logs them, at most once per [`LOG_EVERY`] (the count is in
-/// `bridge/health`).
+/// Counts refused messages and logs them, each kind at most once per [`LOG_EVERY`] (the
+/// count is in `bridge/health`): a flood of garbage does not hide a type mismatch.
 struct Refusals {
     topic: Topic,
     counters: Arc<Counters>,
-    last_log: Option<Instant>,
+    last_log: [Option<Instant>; Refusal::KINDS],
+}
+
+/// Why a message was refused, for the log's rate limit.
+#[derive(Debug, Clone, Copy)]
+enum Refusal {
+    NotKestrel,
+    TypeMismatch,
+    Malformed,
+    /// Not the message: its vehicle or the local side.
+    Other,
+}
+
+impl Refusal {
+    const KINDS: usize = 4;
+
+    fn of(e: &WireError) -> Refusal {
+        match e {
+            WireError::NotKestrel { .. } | WireError::Version(_) => Refusal::NotKestrel,
+            WireError::TypeMismatch { .. } => Refusal::TypeMismatch,
+            WireError::Malformed { .. } => Refusal::Malformed,
+        }
+    }
 }
 
 impl Refusals {
-    fn refuse(&mut self, vehicle: &str, why: &dyn std::fmt::Display) {
+    fn refuse(&mut self, vehicle: &str, kind: Refusal, why: &dyn std::fmt::Display) {
         Counters::add(&self.counters.refused, 1);
-        if self.last_log.is_none_or(|t| t.elapsed() >= LOG_EVERY) {
-            self.last_log = Some(Instant::now());
+        let last = &mut self.last_log[kind as usize];
+        if last.is_none_or(|t| t.elapsed() >= LOG_EVERY) {
+            *last = Some(Instant::now());
             let total = self.counters.refused.load(std::sync::atomic::Ordering::Relaxed);
             tracing::warn!(topic = %self.topic, vehicle, refused_total = total, "message skipped: {why}");
         }
@@ -153,11 +176,12 @@ impl Worker {
     fn on_sample(&mut self, sample: &Sample) {
         let key = sample.key_expr().as_str();
         let Some(vehicle) = link::vehicle_of(key) else {
-            return self.refusals.refuse("?", &format_args!("key `{key}` names no vehicle"));
+            return self.refusals.refuse("?", Refusal::Other, &format_args!("key `{key}` names no vehicle"));
         };
         if vehicle == self.own_vehicle {
             return self.refusals.refuse(
                 vehicle,
+                Refusal::Other,
                 &"a peer uses this bridge's own vehicle name; give each machine its own [bridge] vehicle",
             );
         }
@@ -165,7 +189,7 @@ impl Worker {
         let bytes = sample.payload().to_bytes();
         let decoded = match self.decoder.decode(&bytes) {
             Ok(s) => s,
-            Err(e) => return self.refusals.refuse(vehicle, &e),
+            Err(e) => return self.refusals.refuse(vehicle, Refusal::of(&e), &e),
         };
         let index = match self.remotes.iter().position(|r| r.vehicle == vehicle) {
             Some(i) => i,
@@ -174,7 +198,7 @@ impl Worker {
                     self.remotes.push(remote);
                     self.remotes.len() - 1
                 }
-                Err(e) => return self.refusals.refuse(vehicle, &e),
+                Err(e) => return self.refusals.refuse(vehicle, Refusal::Other, &e),
             },
         };
         let remote = &mut self.remotes[index];
@@ -185,7 +209,7 @@ impl Worker {
         }
         match remote.publisher.publish_any(decoded) {
             Ok(_) => Counters::add(&self.counters.received, 1),
-            Err(e) => return self.refusals.refuse(vehicle, &e),
+            Err(e) => return self.refusals.refuse(vehicle, Refusal::Other, &e),
         }
         let dropped = remote.publisher.dropped();
         Counters::add(&self.counters.dropped, dropped - remote.dropped_before);
