@@ -153,9 +153,10 @@ fn finished(mut p: Proc, within: Duration) -> String {
 /// The last value of `key=N` in a log.
 fn logged_number(log: &str, line_marker: &str, key: &str) -> Option<u64> {
     log.lines()
+        .rev()
         .filter(|l| l.contains(line_marker))
         .filter_map(|l| l.split(&format!("{key}=")).nth(1))
-        .last()
+        .next()
         .and_then(|rest| rest.chars().take_while(char::is_ascii_digit).collect::<String>().parse().ok())
 }
 

@@ -108,6 +108,9 @@ pub fn connected(session: &zenoh::Session) -> usize {
     info.peers_zid().wait().count() + info.routers_zid().wait().count()
 }
 
+/// How often the inbound threads look up from a silent link (shutdown requests).
+pub const POLL: Duration = Duration::from_millis(100);
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -131,6 +134,3 @@ mod tests {
         assert_eq!(vehicle_of("other/v1/x"), None);
     }
 }
-
-/// How often the inbound threads look up from a silent link (shutdown requests).
-pub const POLL: Duration = Duration::from_millis(100);

@@ -116,6 +116,7 @@ mod tests {
             None,
             None,
             None,
+            None,
         ];
         assert_eq!(mirrors, expected);
     }
