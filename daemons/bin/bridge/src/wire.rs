@@ -285,7 +285,8 @@ mod tests {
         let mut enc = Encoder::default();
         let pose = Pose { seq: 7, stamp_ns: 11, position_m: [1.0, 2.0, 3.0], ..Pose::INITIAL };
         let msg = enc.encode(POSE_LIVE.wrap(&pose)).to_vec();
-        assert!(msg.len() < 120, "a pose stays small: {}", msg.len());
+        // A pose is not compressed: the header and the type name are all that is added.
+        assert_eq!(msg.len(), FIXED_LEN + "kestrel.Pose.v1".len() + size_of::<Pose>());
         let mut dec = Decoder::new(Topic::PoseLive);
         assert_eq!(dec.decode(&msg), Ok(POSE_LIVE.wrap(&pose)));
 
