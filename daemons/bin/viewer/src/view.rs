@@ -225,8 +225,9 @@ impl View {
             Topic::ImuHealth => self.sources[0] = IMU_HEALTH.get(sample).copied(),
             Topic::LidarHealth => self.sources[1] = LIDAR_HEALTH.get(sample).copied(),
             Topic::MavlinkHealth => self.autopilot = MAVLINK_HEALTH.get(sample).copied(),
-            // Counted for /health by its subscriber; nothing of it is drawn.
-            Topic::ImuRaw => {}
+            // Counted for /health by their subscribers; nothing of them is drawn (the
+            // bridge's own report is not yet in /health).
+            Topic::ImuRaw | Topic::BridgeHealth => {}
         }
     }
 
