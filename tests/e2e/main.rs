@@ -12,6 +12,7 @@ mod noise;
 mod pipeline;
 mod python;
 mod recording;
+mod scan_match;
 mod sim;
 mod systemd;
 mod viewer;

@@ -36,6 +36,7 @@ pub mod filter;
 pub mod integrator;
 pub mod noise;
 pub mod projection;
+pub mod scan_match;
 pub mod standstill;
 
 pub use calibration::Calibration;

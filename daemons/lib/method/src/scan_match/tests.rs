@@ -1,0 +1,177 @@
+//! The matcher on scans ray-cast in known rooms: the true motion comes back, and a
+//! corridor's along-axis direction is reported weak.
+
+use nalgebra::{Isometry2, Vector2};
+
+use super::*;
+
+type Segment = (Vector2<f64>, Vector2<f64>);
+
+/// A 12 × 7 m hall with a pillar and an alcove: every direction is fixed.
+fn hall() -> Vec<Segment> {
+    let v = Vector2::new;
+    let mut walls = vec![
+        (v(-4.0, -3.0), v(8.0, -3.0)),
+        (v(8.0, -3.0), v(8.0, 4.0)),
+        (v(8.0, 4.0), v(2.0, 4.0)),
+        (v(2.0, 4.0), v(2.0, 5.5)),
+        (v(2.0, 5.5), v(0.0, 5.5)),
+        (v(0.0, 5.5), v(0.0, 4.0)),
+        (v(0.0, 4.0), v(-4.0, 4.0)),
+        (v(-4.0, 4.0), v(-4.0, -3.0)),
+    ];
+    let (c, h) = (v(3.0, 1.0), 0.3);
+    walls.extend([
+        (c + v(-h, -h), c + v(h, -h)),
+        (c + v(h, -h), c + v(h, h)),
+        (c + v(h, h), c + v(-h, h)),
+        (c + v(-h, h), c + v(-h, -h)),
+    ]);
+    walls
+}
+
+/// Two parallel walls 2 m apart and 200 m long: nothing fixes x.
+fn corridor() -> Vec<Segment> {
+    vec![(Vector2::new(-100.0, -1.0), Vector2::new(100.0, -1.0)), (Vector2::new(-100.0, 1.0), Vector2::new(100.0, 1.0))]
+}
+
+/// The 1 079 beams of the backpack's Hokuyo (±2.35 rad) from `world_from_body`, as points
+/// in the body frame, with range noise from a small deterministic generator.
+fn scan(walls: &[Segment], world_from_body: &Isometry2<f64>, noise_m: f64, seed: u64) -> Vec<Vector2<f64>> {
+    let mut state = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut uniform = move || {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    let o = world_from_body.translation.vector;
+    (0..1079)
+        .filter_map(|i| {
+            let a = -2.3518 + 4.7036 * i as f64 / 1078.0;
+            let d = world_from_body.rotation * Vector2::new(a.cos(), a.sin());
+            let hit = walls
+                .iter()
+                .filter_map(|(p, q)| {
+                    let e = q - p;
+                    let den = d.x * e.y - d.y * e.x;
+                    if den.abs() < 1e-12 {
+                        return None;
+                    }
+                    let w = p - o;
+                    let t = (w.x * e.y - w.y * e.x) / den;
+                    let u = (w.x * d.y - w.y * d.x) / den;
+                    (t > 0.0 && (0.0..=1.0).contains(&u)).then_some(t)
+                })
+                .fold(f64::INFINITY, f64::min);
+            (hit < 30.0).then(|| {
+                let r = hit + noise_m * 2.0 * uniform();
+                Vector2::new(r * a.cos(), r * a.sin())
+            })
+        })
+        .collect()
+}
+
+fn pose_error(a: &Isometry2<f64>, b: &Isometry2<f64>) -> (f64, f64) {
+    let d = a.inverse() * b;
+    (d.translation.vector.norm(), d.rotation.angle().abs())
+}
+
+#[test]
+fn two_scans_of_a_hall_give_back_the_motion_between_them() {
+    let config = ScanMatchConfig::default();
+    let walls = hall();
+    let a = Isometry2::new(Vector2::new(0.5, 0.2), 0.1);
+    let b = Isometry2::new(Vector2::new(0.82, 0.05), 0.1 + 6f64.to_radians());
+    let reference = Reference::of_scan(&scan(&walls, &a, 0.01, 1), &config);
+    let mut thinned = Vec::with_capacity(4096);
+    thin(&scan(&walls, &b, 0.01, 2), &config, &mut thinned);
+    let truth = a.inverse() * b;
+    // Seeded 12 cm and 2° away, as a poor IMU prediction would be.
+    let seed = truth * Isometry2::new(Vector2::new(0.1, -0.07), 2f64.to_radians());
+    let m = align(&reference, &thinned, &seed, &config).expect("matches");
+    let (dp, dyaw) = pose_error(&m.reference_from_scan, &truth);
+    assert!(dp < 0.01 && dyaw < 0.2f64.to_radians(), "{dp} m, {} deg: {m:?}", dyaw.to_degrees());
+    assert_eq!(m.degenerate_directions, 0);
+    assert!(m.matched as f64 > 0.8 * m.points as f64, "{m:?}");
+    // Range noise of ±1 cm (σ 5.8 mm) in both scans: σ 8 mm across a line, as the residuals say.
+    assert!((0.004..0.015).contains(&m.rms_m), "{m:?}");
+    let sigma = m.covariance.diagonal().map(f64::sqrt);
+    assert!(sigma.x < 0.02 && sigma.y < 0.02 && sigma.z < 0.01, "{sigma}");
+}
+
+#[test]
+fn a_corridor_fixes_the_cross_axis_and_yaw_and_says_the_along_axis_is_weak() {
+    let config = ScanMatchConfig::default();
+    let walls = corridor();
+    let a = Isometry2::new(Vector2::new(0.0, 0.1), 0.05);
+    let b = Isometry2::new(Vector2::new(0.3, -0.05), 0.02);
+    let reference = Reference::of_scan(&scan(&walls, &a, 0.005, 3), &config);
+    let mut thinned = Vec::with_capacity(4096);
+    thin(&scan(&walls, &b, 0.005, 4), &config, &mut thinned);
+    let truth = a.inverse() * b;
+    let along_seed_error = 0.2;
+    let seed = truth * Isometry2::new(Vector2::new(along_seed_error, 0.05), 1f64.to_radians());
+    let m = align(&reference, &thinned, &seed, &config).expect("matches");
+    assert_eq!(m.degenerate_directions, 1, "{m:?}");
+    // Across the corridor and in yaw the match is exact; along it, the seed stays.
+    let d = truth.inverse() * m.reference_from_scan;
+    let corridor_axis = (a.rotation.inverse() * Vector2::x()).normalize();
+    let err = d.translation.vector;
+    let across = Vector2::new(-corridor_axis.y, corridor_axis.x);
+    assert!(err.dot(&across).abs() < 0.01, "{err}");
+    assert!(d.rotation.angle().abs() < 0.1f64.to_radians(), "{}", d.rotation.angle());
+    assert!((err.dot(&corridor_axis).abs() - along_seed_error).abs() < 0.02, "{err}");
+    // The covariance: along the axis far larger than across.
+    let c2 = m.covariance.fixed_view::<2, 2>(0, 0);
+    let along_var = corridor_axis.dot(&(c2 * corridor_axis));
+    let across_var = across.dot(&(c2 * across));
+    assert!(along_var > 100.0 * across_var, "along {along_var}, across {across_var}");
+}
+
+#[test]
+fn the_submap_follows_a_walk_through_the_hall() {
+    let config = ScanMatchConfig::default();
+    let walls = hall();
+    let mut matcher = ScanMatcher::new(config);
+    // 0.5 m/s and 0.4 rad/s at 40 Hz, for 8 s: a loop around the pillar's side of the hall.
+    let truth = |k: usize| {
+        let t = k as f64 / 40.0;
+        let yaw = 0.4 * t - 0.5;
+        Isometry2::new(
+            Vector2::new(-1.5 + 0.5 * t.min(6.0) - 0.2 * (0.4 * t).sin(), -1.0 + 1.25 * (1.0 - (0.4 * t).cos())),
+            yaw,
+        )
+    };
+    let mut estimate = truth(0);
+    let mut keyframes = 0;
+    let mut worst = (0.0f64, 0.0f64);
+    for k in 0..320 {
+        let body = truth(k);
+        let points = scan(&walls, &body, 0.01, 100 + k as u64);
+        // The prediction: the last estimate moved by the true motion with an odometry error
+        // of 2 cm and 0.5° per scan, all in one direction (an IMU's drift).
+        let step = truth(k.saturating_sub(1)).inverse() * body;
+        let predicted = estimate * step * Isometry2::new(Vector2::new(0.02, 0.01), 0.5f64.to_radians());
+        estimate = match matcher.match_scan(&points, &predicted) {
+            Some(m) => m.reference_from_scan,
+            None => {
+                assert_eq!(k, 0, "only the first scan has no submap");
+                body
+            }
+        };
+        keyframes += usize::from(matcher.insert(&estimate));
+        let (dp, dyaw) = pose_error(&estimate, &body);
+        worst = (worst.0.max(dp), worst.1.max(dyaw));
+    }
+    // Uncorrected, the odometry error would have summed to 7 m and 160°.
+    assert!(worst.0 < 0.05 && worst.1 < 1f64.to_radians(), "{} m, {} deg", worst.0, worst.1.to_degrees());
+    assert!((8..=60).contains(&keyframes), "{keyframes} keyframes");
+    assert!(matcher.submap_len() > 500 && matcher.submap_len() < 8 * 4096, "{}", matcher.submap_len());
+}
+
+#[test]
+fn bad_settings_are_named() {
+    let c = ScanMatchConfig { min_correspondence_m: 1.0, ..ScanMatchConfig::default() };
+    assert_eq!(c.validate().map_err(|e| e.key), Err("max_correspondence_m".to_string()));
+    let c = ScanMatchConfig { submap_keyframes: 0, ..ScanMatchConfig::default() };
+    assert_eq!(c.validate().map_err(|e| e.key), Err("submap_keyframes".to_string()));
+}

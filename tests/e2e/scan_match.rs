@@ -1,0 +1,76 @@
+//! kestrel's scan matcher on the real backpack (cartographer's test data: a walker with a
+//! 1 079-beam 40 Hz Hokuyo) against an independent registration of the same scans: Open3D's
+//! ICP in `tests/python/icp_oracle.py`, which reads the bag with the Python `rosbags`.
+
+use std::process::Command;
+
+use kestrel_method::scan_match::{self, Reference, ScanMatchConfig};
+use kestrel_tests::*;
+use nalgebra::{Isometry2, Vector2};
+use serde_json::{Value, json};
+
+/// Scans apart in each pair (0.5 s at 40 Hz).
+const GAP: usize = 20;
+
+#[test]
+fn scans_k_and_k_plus_20_of_the_backpack_register_as_open3d_registers_them() {
+    let bag_path = data_dir().join("cartographer_backpack_2d/b0-2014-07-21-12-42-53-tiny.bag");
+    let bag = kestrel_bags::read(&bag_path, &kestrel_bags::Options::default()).expect("reads");
+    let points: Vec<Vec<Vector2<f64>>> = bag
+        .scans
+        .iter()
+        .map(|s| {
+            s.returns()
+                .map(|(_, a, r, _)| Vector2::new(f64::from(r) * f64::from(a).cos(), f64::from(r) * f64::from(a).sin()))
+                .collect()
+        })
+        .collect();
+    // The seed is the IMU's: the gyro's yaw between the two scans, no translation (a
+    // walker's 0.5 s is a few decimetres: inside both registrations' first search radius).
+    let yaw_between = |t0: u64, t1: u64| -> f64 {
+        bag.imu
+            .windows(2)
+            .filter(|w| w[1].stamp_ns > t0 && w[1].stamp_ns <= t1)
+            .map(|w| f64::from(w[1].gyro_rad_s[2] as f32) * (w[1].stamp_ns - w[0].stamp_ns) as f64 * 1e-9)
+            .sum()
+    };
+    let config = ScanMatchConfig::default();
+    let pairs: Vec<(usize, usize, f64)> = (0..bag.scans.len() - GAP)
+        .map(|k| (k, k + GAP, yaw_between(bag.scans[k].stamp_ns, bag.scans[k + GAP].stamp_ns)))
+        .collect();
+    let dir = scratch_dir("scan_match_oracle");
+    let pairs_file = dir.join("pairs.json");
+    let spec: Vec<Value> = pairs.iter().map(|&(k, j, yaw)| json!({"k": k, "j": j, "seed": [0.0, 0.0, yaw]})).collect();
+    std::fs::write(&pairs_file, serde_json::to_string(&spec).expect("json")).expect("writes");
+    let script = repo_root().join("tests/python/icp_oracle.py");
+    let (status, out, err) = run(Command::new(python()).arg(&script).arg(&bag_path).arg(&pairs_file));
+    assert!(status.success(), "icp_oracle.py: {err}");
+    let oracle: Vec<Value> = serde_json::from_str(&out).expect("oracle JSON");
+    assert_eq!(oracle.len(), pairs.len());
+
+    let mut thinned = Vec::with_capacity(4096);
+    let (mut worst_m, mut worst_deg, mut max_turn_deg) = (0.0f64, 0.0f64, 0.0f64);
+    for (&(k, j, yaw), o) in pairs.iter().zip(&oracle) {
+        assert_eq!((o["k"].as_u64(), o["j"].as_u64()), (Some(k as u64), Some(j as u64)));
+        let f = |key: &str| o[key].as_f64().unwrap_or_else(|| panic!("pair {k}: no {key} in {o}"));
+        assert!(f("out_of_plane") < 1e-6 && f("fitness") > 0.5, "pair {k}: Open3D's own result is poor: {o}");
+        let reference = Reference::of_scan(&points[k], &config);
+        scan_match::thin(&points[j], &config, &mut thinned);
+        let m = scan_match::align(&reference, &thinned, &Isometry2::rotation(yaw), &config)
+            .unwrap_or_else(|| panic!("pair {k}–{j}: no match"));
+        let ours = m.reference_from_scan;
+        let theirs = Isometry2::new(Vector2::new(f("x"), f("y")), f("yaw"));
+        let d = theirs.inverse() * ours;
+        let (dm, ddeg) = (d.translation.vector.norm(), d.rotation.angle().abs().to_degrees());
+        assert!(dm < 0.05 && ddeg < 1.0, "pair {k}–{j}: {dm:.3} m, {ddeg:.2}° from Open3D ({ours} vs {theirs}), {m:?}");
+        worst_m = worst_m.max(dm);
+        worst_deg = worst_deg.max(ddeg);
+        max_turn_deg = max_turn_deg.max(theirs.rotation.angle().abs().to_degrees());
+    }
+    // The pairs are no trivial identity: the walker turns between them.
+    assert!(max_turn_deg > 5.0, "{max_turn_deg}");
+    eprintln!(
+        "{} pairs: worst {worst_m:.4} m, {worst_deg:.3}° from Open3D; largest turn {max_turn_deg:.1}°",
+        pairs.len()
+    );
+}
