@@ -31,6 +31,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod calibration;
+pub mod eskf;
 pub mod estimator;
 pub mod filter;
 pub mod integrator;

@@ -1,0 +1,370 @@
+//! The error-state Kalman filter of the scan-matching correction (beyond the paper, issue
+//! 15): the IMU propagates a nominal state (position, velocity, orientation, accelerometer
+//! and gyro biases), a 15-state error covariance follows it, and measurements correct it:
+//!
+//! - a scan match: the body's x, y and yaw in the world plane, with the match's covariance
+//!   ([`crate::scan_match::Match`]), gated by its Mahalanobis distance;
+//! - the paper's standstill as a zero-velocity update (ZUPT);
+//! - the tilt of the Valenti filter (roll and pitch, yaw ignored): a horizontal 2D LiDAR
+//!   sees neither roll nor pitch nor z, so those stay the IMU's, as the issue asks.
+//!
+//! Formulation as in Solà 2017 (Quaternion kinematics for the error-state Kalman filter),
+//! with the attitude error in the world frame: `world_from_body = Exp(δθ) ⊗ q̂`, so a yaw
+//! error is `δθ_z` whatever the tilt. Noise densities are per √Hz, so the filter is the same
+//! at any IMU rate. Nothing allocates: every matrix is fixed-size on the stack.
+
+use kestrel_config::{Invalid, Validate, positive};
+use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// Error-state size: δp, δv, δθ, δb_a, δb_g.
+pub const N: usize = 15;
+type Cov = SMatrix<f64, N, N>;
+const P: usize = 0;
+const V: usize = 3;
+const TH: usize = 6;
+const BA: usize = 9;
+const BG: usize = 12;
+
+/// Noise and update settings of the filter.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EskfConfig {
+    /// Accelerometer white noise, m/s²/√Hz (the calibration's `[noise]` raises it when larger).
+    pub accel_noise_m_s2_sqrt_hz: f64,
+    /// Gyro white noise, rad/s/√Hz (likewise).
+    pub gyro_noise_rad_s_sqrt_hz: f64,
+    /// Accelerometer bias random walk, m/s³/√Hz.
+    pub accel_bias_walk_m_s3_sqrt_hz: f64,
+    /// Gyro bias random walk, rad/s²/√Hz.
+    pub gyro_bias_walk_rad_s2_sqrt_hz: f64,
+    /// Initial accelerometer bias uncertainty (1σ), m/s².
+    pub initial_accel_bias_m_s2: f64,
+    /// Initial gyro bias uncertainty (1σ), rad/s.
+    pub initial_gyro_bias_rad_s: f64,
+    /// 1σ of the Valenti filter's roll and pitch as a measurement, rad.
+    pub tilt_sigma_rad: f64,
+    /// The tilt is fused at most this often, s (its errors are correlated from sample to
+    /// sample; fusing it at the IMU's rate would trust it too much).
+    pub tilt_interval_s: f64,
+    /// 1σ of the zero velocity at a standstill, m/s.
+    pub zupt_sigma_m_s: f64,
+    /// A scan match whose squared Mahalanobis distance from the prediction exceeds this is
+    /// refused (χ² with 3 degrees of freedom: 16.3 is the 99.9 % quantile).
+    pub match_gate: f64,
+}
+
+impl Default for EskfConfig {
+    fn default() -> Self {
+        Self {
+            // A walker's or a drone's vibration is larger than a MEMS datasheet's white noise
+            // (0.001–0.003 m/s²/√Hz, 0.0001–0.0003 rad/s/√Hz): an order of magnitude above.
+            accel_noise_m_s2_sqrt_hz: 0.02,
+            gyro_noise_rad_s_sqrt_hz: 0.002,
+            accel_bias_walk_m_s3_sqrt_hz: 0.001,
+            gyro_bias_walk_rad_s2_sqrt_hz: 0.0001,
+            initial_accel_bias_m_s2: 0.2,
+            initial_gyro_bias_rad_s: 0.01,
+            tilt_sigma_rad: 0.02,
+            tilt_interval_s: 0.1,
+            zupt_sigma_m_s: 0.01,
+            match_gate: 16.3,
+        }
+    }
+}
+
+impl Validate for EskfConfig {
+    /// The first key that is out of range, with the reason.
+    fn validate(&self) -> Result<(), Invalid> {
+        positive(&[
+            ("accel_noise_m_s2_sqrt_hz", self.accel_noise_m_s2_sqrt_hz),
+            ("gyro_noise_rad_s_sqrt_hz", self.gyro_noise_rad_s_sqrt_hz),
+            ("accel_bias_walk_m_s3_sqrt_hz", self.accel_bias_walk_m_s3_sqrt_hz),
+            ("gyro_bias_walk_rad_s2_sqrt_hz", self.gyro_bias_walk_rad_s2_sqrt_hz),
+            ("initial_accel_bias_m_s2", self.initial_accel_bias_m_s2),
+            ("initial_gyro_bias_rad_s", self.initial_gyro_bias_rad_s),
+            ("tilt_sigma_rad", self.tilt_sigma_rad),
+            ("tilt_interval_s", self.tilt_interval_s),
+            ("zupt_sigma_m_s", self.zupt_sigma_m_s),
+            ("match_gate", self.match_gate),
+        ])
+    }
+}
+
+fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}
+
+/// Yaw (about world z) of `q`, rad.
+pub fn yaw(q: &UnitQuaternion<f64>) -> f64 {
+    q.euler_angles().2
+}
+
+fn wrap(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
+/// The filter. See the module documentation.
+#[derive(Debug, Clone)]
+pub struct Eskf {
+    config: EskfConfig,
+    gravity: Vector3<f64>,
+    position_m: Vector3<f64>,
+    velocity_m_s: Vector3<f64>,
+    world_from_body: UnitQuaternion<f64>,
+    accel_bias_m_s2: Vector3<f64>,
+    gyro_bias_rad_s: Vector3<f64>,
+    cov: Cov,
+}
+
+impl Eskf {
+    /// At rest at the origin with orientation `world_from_body` (its yaw defines the world's
+    /// x axis), the biases zero with their initial uncertainty.
+    pub fn new(config: EskfConfig, gravity_m_s2: f64, world_from_body: UnitQuaternion<f64>) -> Self {
+        let mut cov = Cov::zeros();
+        let mut diag = |at: usize, sigma: f64| {
+            for i in at..at + 3 {
+                cov[(i, i)] = sigma * sigma;
+            }
+        };
+        diag(V, 0.01);
+        diag(TH, config.tilt_sigma_rad);
+        diag(BA, config.initial_accel_bias_m_s2);
+        diag(BG, config.initial_gyro_bias_rad_s);
+        // The start defines the world's yaw and origin: no uncertainty there.
+        cov[(TH + 2, TH + 2)] = 0.0;
+        Self {
+            config,
+            gravity: Vector3::new(0.0, 0.0, -gravity_m_s2),
+            position_m: Vector3::zeros(),
+            velocity_m_s: Vector3::zeros(),
+            world_from_body,
+            accel_bias_m_s2: Vector3::zeros(),
+            gyro_bias_rad_s: Vector3::zeros(),
+            cov,
+        }
+    }
+
+    /// Position, m.
+    pub fn position_m(&self) -> Vector3<f64> {
+        self.position_m
+    }
+
+    /// Velocity, m/s.
+    pub fn velocity_m_s(&self) -> Vector3<f64> {
+        self.velocity_m_s
+    }
+
+    /// Orientation.
+    pub fn world_from_body(&self) -> UnitQuaternion<f64> {
+        self.world_from_body
+    }
+
+    /// Accelerometer bias, body frame, m/s².
+    pub fn accel_bias_m_s2(&self) -> Vector3<f64> {
+        self.accel_bias_m_s2
+    }
+
+    /// Gyro bias, body frame, rad/s.
+    pub fn gyro_bias_rad_s(&self) -> Vector3<f64> {
+        self.gyro_bias_rad_s
+    }
+
+    /// The error covariance (δp, δv, δθ, δb_a, δb_g).
+    pub fn covariance(&self) -> &Cov {
+        &self.cov
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &EskfConfig {
+        &self.config
+    }
+
+    /// Raises the white-noise densities to a calibration's measured ones where larger.
+    pub fn raise_noise(&mut self, accel_m_s2_sqrt_hz: f64, gyro_rad_s_sqrt_hz: f64) {
+        let c = &mut self.config;
+        c.accel_noise_m_s2_sqrt_hz = c.accel_noise_m_s2_sqrt_hz.max(accel_m_s2_sqrt_hz);
+        c.gyro_noise_rad_s_sqrt_hz = c.gyro_noise_rad_s_sqrt_hz.max(gyro_rad_s_sqrt_hz);
+    }
+
+    /// One IMU step of `dt_s` with calibrated specific force and rate (body frame).
+    pub fn predict(&mut self, accel_m_s2: &Vector3<f64>, gyro_rad_s: &Vector3<f64>, dt_s: f64) {
+        if !(dt_s > 0.0) {
+            return;
+        }
+        let r = self.world_from_body.to_rotation_matrix().into_inner();
+        let f_world = r * (accel_m_s2 - self.accel_bias_m_s2);
+        let a = f_world + self.gravity;
+        self.position_m += self.velocity_m_s * dt_s + 0.5 * a * dt_s * dt_s;
+        self.velocity_m_s += a * dt_s;
+        let w = gyro_rad_s - self.gyro_bias_rad_s;
+        self.world_from_body *= UnitQuaternion::from_scaled_axis(w * dt_s);
+
+        let mut f = Cov::identity();
+        f.fixed_view_mut::<3, 3>(P, V).copy_from(&(Matrix3::identity() * dt_s));
+        f.fixed_view_mut::<3, 3>(V, TH).copy_from(&(-skew(&f_world) * dt_s));
+        f.fixed_view_mut::<3, 3>(V, BA).copy_from(&(-r * dt_s));
+        f.fixed_view_mut::<3, 3>(TH, BG).copy_from(&(-r * dt_s));
+        self.cov = f * self.cov * f.transpose();
+        let c = &self.config;
+        let add = |cov: &mut Cov, at: usize, density: f64| {
+            for i in at..at + 3 {
+                cov[(i, i)] += density * density * dt_s;
+            }
+        };
+        add(&mut self.cov, V, c.accel_noise_m_s2_sqrt_hz);
+        add(&mut self.cov, TH, c.gyro_noise_rad_s_sqrt_hz);
+        add(&mut self.cov, BA, c.accel_bias_walk_m_s3_sqrt_hz);
+        add(&mut self.cov, BG, c.gyro_bias_walk_rad_s2_sqrt_hz);
+    }
+
+    /// The Kalman update with residual `y = z − h(x̂)`, Jacobian `h` and noise `r`; refused
+    /// (false) when `y`'s squared Mahalanobis distance exceeds `gate`.
+    fn update<const M: usize>(
+        &mut self,
+        y: &SVector<f64, M>,
+        h: &SMatrix<f64, M, N>,
+        r: &SMatrix<f64, M, M>,
+        gate: f64,
+    ) -> bool {
+        let s = h * self.cov * h.transpose() + r;
+        let Some(s_inv) = s.try_inverse() else { return false };
+        if (y.transpose() * s_inv * y)[(0, 0)] > gate {
+            return false;
+        }
+        let k = self.cov * h.transpose() * s_inv;
+        let dx = k * y;
+        // Joseph form: stays symmetric and positive.
+        let i_kh = Cov::identity() - k * h;
+        self.cov = i_kh * self.cov * i_kh.transpose() + k * r * k.transpose();
+        self.cov = 0.5 * (self.cov + self.cov.transpose());
+        self.position_m += dx.fixed_rows::<3>(P);
+        self.velocity_m_s += dx.fixed_rows::<3>(V);
+        self.world_from_body =
+            UnitQuaternion::from_scaled_axis(dx.fixed_rows::<3>(TH).into_owned()) * self.world_from_body;
+        self.accel_bias_m_s2 += dx.fixed_rows::<3>(BA);
+        self.gyro_bias_rad_s += dx.fixed_rows::<3>(BG);
+        true
+    }
+
+    /// A standstill: the velocity is zero.
+    pub fn zero_velocity(&mut self) {
+        let mut h = SMatrix::<f64, 3, N>::zeros();
+        h.fixed_view_mut::<3, 3>(0, V).copy_from(&Matrix3::identity());
+        let r = Matrix3::identity() * self.config.zupt_sigma_m_s.powi(2);
+        self.update(&(-self.velocity_m_s), &h, &r, f64::INFINITY);
+    }
+
+    /// The roll and pitch of `measured` (the Valenti filter's orientation; its yaw is
+    /// ignored).
+    pub fn tilt(&mut self, measured: &UnitQuaternion<f64>) {
+        let aligned =
+            UnitQuaternion::from_euler_angles(0.0, 0.0, yaw(&self.world_from_body) - yaw(measured)) * measured;
+        let e = (aligned * self.world_from_body.inverse()).scaled_axis();
+        let mut h = SMatrix::<f64, 2, N>::zeros();
+        h[(0, TH)] = 1.0;
+        h[(1, TH + 1)] = 1.0;
+        let r = SMatrix::<f64, 2, 2>::identity() * self.config.tilt_sigma_rad.powi(2);
+        self.update(&SVector::<f64, 2>::new(e.x, e.y), &h, &r, f64::INFINITY);
+    }
+
+    /// A scan match: the body at `(x, y)` m with yaw `yaw` rad in the world plane, with
+    /// covariance `covariance` (x, y, yaw). False when gated out.
+    pub fn planar_pose(&mut self, x: f64, y: f64, yaw_rad: f64, covariance: &Matrix3<f64>) -> bool {
+        let residual =
+            Vector3::new(x - self.position_m.x, y - self.position_m.y, wrap(yaw_rad - yaw(&self.world_from_body)));
+        let mut h = SMatrix::<f64, 3, N>::zeros();
+        h[(0, P)] = 1.0;
+        h[(1, P + 1)] = 1.0;
+        h[(2, TH + 2)] = 1.0;
+        self.update(&residual, &h, covariance, self.config.match_gate)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const G: f64 = 9.80665;
+
+    /// 2 s at 200 Hz of a device accelerating along its x axis at `a` m/s², with an
+    /// accelerometer bias of `bias` on x.
+    fn run(eskf: &mut Eskf, a: f64, bias: f64, seconds: f64, mut each: impl FnMut(&mut Eskf, usize)) {
+        let dt = 0.005;
+        for k in 0..(seconds / dt) as usize {
+            eskf.predict(&Vector3::new(a + bias, 0.0, G), &Vector3::zeros(), dt);
+            each(eskf, k);
+        }
+    }
+
+    #[test]
+    fn integrates_a_known_motion_exactly() {
+        let mut e = Eskf::new(EskfConfig::default(), G, UnitQuaternion::identity());
+        run(&mut e, 1.0, 0.0, 2.0, |_, _| {});
+        assert!((e.position_m() - Vector3::new(2.0, 0.0, 0.0)).norm() < 1e-9, "{}", e.position_m());
+        assert!((e.velocity_m_s() - Vector3::new(2.0, 0.0, 0.0)).norm() < 1e-9);
+    }
+
+    #[test]
+    fn standstills_hold_the_velocity_at_zero_and_explain_a_biased_accelerometer() {
+        let mut e = Eskf::new(EskfConfig::default(), G, UnitQuaternion::identity());
+        run(&mut e, 0.0, 0.05, 10.0, |e, _| e.zero_velocity());
+        assert!(e.velocity_m_s().norm() < 1e-3);
+        // At rest a horizontal accelerometer bias cannot be told from a tilt (both move the
+        // measured gravity): the filter splits 0.05 m/s² between them by their priors, and
+        // together they explain it.
+        let pitch = e.world_from_body().euler_angles().1;
+        let explained = e.accel_bias_m_s2().x - G * pitch.sin();
+        assert!((explained - 0.05).abs() < 0.002, "bias {} pitch {pitch}", e.accel_bias_m_s2());
+        assert!(e.accel_bias_m_s2().x > 0.01, "{}", e.accel_bias_m_s2());
+    }
+
+    #[test]
+    fn position_fixes_correct_the_drift_of_a_biased_accelerometer() {
+        // Moving at constant speed 1 m/s along x with an accelerometer biased by 0.1 m/s²:
+        // 20 s of dead reckoning would be 20 m off. Matches at 40 Hz with 1 cm keep it.
+        let mut e = Eskf::new(EskfConfig::default(), G, UnitQuaternion::identity());
+        e.velocity_m_s = Vector3::new(1.0, 0.0, 0.0);
+        let cov = Matrix3::from_diagonal(&Vector3::new(1e-4, 1e-4, 1e-6));
+        let mut worst: f64 = 0.0;
+        run(&mut e, 0.0, 0.1, 20.0, |e, k| {
+            if k % 5 == 0 {
+                let t = (k + 1) as f64 * 0.005;
+                assert!(e.planar_pose(t, 0.0, 0.0, &cov), "step {k}: gated out");
+                worst = worst.max((e.position_m().x - t).abs());
+            }
+        });
+        assert!(worst < 0.05, "{worst}");
+        assert!((e.velocity_m_s().x - 1.0).abs() < 0.02, "{}", e.velocity_m_s());
+    }
+
+    #[test]
+    fn a_match_far_from_the_prediction_is_gated_out() {
+        let mut e = Eskf::new(EskfConfig::default(), G, UnitQuaternion::identity());
+        let cov = Matrix3::from_diagonal(&Vector3::new(1e-4, 1e-4, 1e-6));
+        assert!(!e.planar_pose(5.0, 0.0, 0.0, &cov));
+        assert_eq!(e.position_m(), Vector3::zeros());
+        assert!(e.planar_pose(0.001, 0.0, 0.0, &cov));
+    }
+
+    #[test]
+    fn a_yaw_measurement_corrects_yaw_and_the_tilt_stays() {
+        let tilted = UnitQuaternion::from_euler_angles(0.1, -0.05, 0.3);
+        let mut e = Eskf::new(EskfConfig::default(), G, tilted);
+        // Yaw uncertain for the test (the start fixes it otherwise).
+        e.cov[(TH + 2, TH + 2)] = 0.1;
+        let cov = Matrix3::from_diagonal(&Vector3::new(1e-4, 1e-4, 1e-8));
+        assert!(e.planar_pose(0.0, 0.0, 0.35, &cov));
+        let (roll, pitch, yaw) = e.world_from_body().euler_angles();
+        assert!(
+            (yaw - 0.35).abs() < 1e-3 && (roll - 0.1).abs() < 2e-3 && (pitch + 0.05).abs() < 2e-3,
+            "{roll} {pitch} {yaw}"
+        );
+        // The Valenti tilt pulls roll and pitch, not yaw.
+        for _ in 0..50 {
+            e.tilt(&UnitQuaternion::from_euler_angles(0.12, -0.05, 1.0));
+        }
+        let (roll, _, yaw2) = e.world_from_body().euler_angles();
+        assert!((roll - 0.12).abs() < 2e-3 && (yaw2 - yaw).abs() < 2e-3, "{roll} {yaw2}");
+    }
+}
