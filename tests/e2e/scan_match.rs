@@ -12,10 +12,93 @@ use serde_json::{Value, json};
 /// Scans apart in each pair (0.5 s at 40 Hz).
 const GAP: usize = 20;
 
+fn bag_path() -> std::path::PathBuf {
+    data_dir().join("cartographer_backpack_2d/b0-2014-07-21-12-42-53-tiny.bag")
+}
+
+/// Open3D's registration of scan `j` onto scan `k` for each `(k, j, seed yaw)`, as
+/// `reference_from_scan` of the LiDAR frames, with the oracle's own fitness.
+fn open3d(pairs: &[(usize, usize, f64)], scratch: &str) -> Vec<(Isometry2<f64>, f64)> {
+    let pairs_file = scratch_dir(scratch).join("pairs.json");
+    let spec: Vec<Value> = pairs.iter().map(|&(k, j, yaw)| json!({"k": k, "j": j, "seed": [0.0, 0.0, yaw]})).collect();
+    std::fs::write(&pairs_file, serde_json::to_string(&spec).expect("json")).expect("writes");
+    let script = repo_root().join("tests/python/icp_oracle.py");
+    let (status, out, err) = run(Command::new(python()).arg(&script).arg(bag_path()).arg(&pairs_file));
+    assert!(status.success(), "icp_oracle.py: {err}");
+    let oracle: Vec<Value> = serde_json::from_str(&out).expect("oracle JSON");
+    assert_eq!(oracle.len(), pairs.len());
+    pairs
+        .iter()
+        .zip(&oracle)
+        .map(|(&(k, j, _), o)| {
+            assert_eq!((o["k"].as_u64(), o["j"].as_u64()), (Some(k as u64), Some(j as u64)));
+            let f = |key: &str| o[key].as_f64().unwrap_or_else(|| panic!("pair {k}: no {key} in {o}"));
+            assert!(f("out_of_plane") < 1e-6 && f("fitness") > 0.5, "pair {k}: Open3D's own result is poor: {o}");
+            (Isometry2::new(Vector2::new(f("x"), f("y")), f("yaw")), f("fitness"))
+        })
+        .collect()
+}
+
+/// The gyro's yaw between two stamps: the IMU's seed of a pair.
+fn gyro_yaw(imu: &[kestrel_types::ImuSample], t0: u64, t1: u64) -> f64 {
+    imu.windows(2)
+        .filter(|w| w[1].stamp_ns > t0 && w[1].stamp_ns <= t1)
+        .map(|w| w[1].gyro_rad_s[2] * (w[1].stamp_ns - w[0].stamp_ns) as f64 * 1e-9)
+        .sum()
+}
+
+#[test]
+fn the_scan_matching_trajectory_moves_between_scans_k_and_k_plus_20_as_open3d_registers_them() {
+    let bag = kestrel_bags::read(&bag_path(), &kestrel_bags::Options::default()).expect("reads");
+    let out = scratch_dir("scan_match_trajectory");
+    let urdf = data_dir().join("cartographer_backpack_2d/backpack_2d.urdf");
+    let (status, stdout, stderr) = run(Command::new(bin("kestrel"))
+        .arg("process")
+        .arg(bag_path())
+        .arg("--urdf")
+        .arg(&urdf)
+        .args(["--correction", "scan-matching", "--out"])
+        .arg(&out));
+    assert!(status.success(), "{stderr}");
+    assert!(stdout.contains("correction: scan-matching ("), "{stdout}");
+    let rows: Vec<Vec<f64>> = std::fs::read_to_string(out.join("trajectory.csv"))
+        .expect("written")
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().expect("number")).collect())
+        .collect();
+    // The LiDAR's planar pose at a scan's middle beam (where a registration of the raw,
+    // not deskewed, scan puts its frame), from the nearest pose of the trajectory.
+    let lidar_in_body = nalgebra::Vector3::new(0.1007, 0.0, 0.0558);
+    let t0 = rows[0][0];
+    let lidar_at = |t_ns: u64| -> Isometry2<f64> {
+        let t = t_ns as f64 * 1e-9 - t0;
+        let r = rows.iter().min_by(|a, b| (a[0] - t0 - t).abs().total_cmp(&(b[0] - t0 - t).abs())).expect("rows");
+        let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(r[4], r[5], r[6], r[7]));
+        let p = nalgebra::Vector3::new(r[1], r[2], r[3]) + q * lidar_in_body;
+        let forward = q * nalgebra::Vector3::x();
+        Isometry2::new(p.xy(), forward.y.atan2(forward.x))
+    };
+    let mid = |s: &kestrel_types::LidarScan| s.stamp_ns + s.duration_ns / 2;
+    let pairs: Vec<(usize, usize, f64)> = (0..bag.scans.len() - GAP)
+        .map(|k| (k, k + GAP, gyro_yaw(&bag.imu, bag.scans[k].stamp_ns, bag.scans[k + GAP].stamp_ns)))
+        .collect();
+    let oracle = open3d(&pairs, "scan_match_trajectory_oracle");
+    let (mut worst_m, mut worst_deg) = (0.0f64, 0.0f64);
+    for (&(k, j, _), (theirs, _)) in pairs.iter().zip(&oracle) {
+        let ours = lidar_at(mid(&bag.scans[k])).inverse() * lidar_at(mid(&bag.scans[j]));
+        let d = theirs.inverse() * ours;
+        let (dm, ddeg) = (d.translation.vector.norm(), d.rotation.angle().abs().to_degrees());
+        assert!(dm < 0.05 && ddeg < 1.0, "pair {k}–{j}: {dm:.3} m, {ddeg:.2}° from Open3D ({ours} vs {theirs})");
+        worst_m = worst_m.max(dm);
+        worst_deg = worst_deg.max(ddeg);
+    }
+    eprintln!("trajectory over {} pairs: worst {worst_m:.4} m, {worst_deg:.3}° from Open3D", pairs.len());
+}
+
 #[test]
 fn scans_k_and_k_plus_20_of_the_backpack_register_as_open3d_registers_them() {
-    let bag_path = data_dir().join("cartographer_backpack_2d/b0-2014-07-21-12-42-53-tiny.bag");
-    let bag = kestrel_bags::read(&bag_path, &kestrel_bags::Options::default()).expect("reads");
+    let bag = kestrel_bags::read(&bag_path(), &kestrel_bags::Options::default()).expect("reads");
     let points: Vec<Vec<Vector2<f64>>> = bag
         .scans
         .iter()
@@ -27,39 +110,19 @@ fn scans_k_and_k_plus_20_of_the_backpack_register_as_open3d_registers_them() {
         .collect();
     // The seed is the IMU's: the gyro's yaw between the two scans, no translation (a
     // walker's 0.5 s is a few decimetres: inside both registrations' first search radius).
-    let yaw_between = |t0: u64, t1: u64| -> f64 {
-        bag.imu
-            .windows(2)
-            .filter(|w| w[1].stamp_ns > t0 && w[1].stamp_ns <= t1)
-            .map(|w| f64::from(w[1].gyro_rad_s[2] as f32) * (w[1].stamp_ns - w[0].stamp_ns) as f64 * 1e-9)
-            .sum()
-    };
-    let config = ScanMatchConfig::default();
     let pairs: Vec<(usize, usize, f64)> = (0..bag.scans.len() - GAP)
-        .map(|k| (k, k + GAP, yaw_between(bag.scans[k].stamp_ns, bag.scans[k + GAP].stamp_ns)))
+        .map(|k| (k, k + GAP, gyro_yaw(&bag.imu, bag.scans[k].stamp_ns, bag.scans[k + GAP].stamp_ns)))
         .collect();
-    let dir = scratch_dir("scan_match_oracle");
-    let pairs_file = dir.join("pairs.json");
-    let spec: Vec<Value> = pairs.iter().map(|&(k, j, yaw)| json!({"k": k, "j": j, "seed": [0.0, 0.0, yaw]})).collect();
-    std::fs::write(&pairs_file, serde_json::to_string(&spec).expect("json")).expect("writes");
-    let script = repo_root().join("tests/python/icp_oracle.py");
-    let (status, out, err) = run(Command::new(python()).arg(&script).arg(&bag_path).arg(&pairs_file));
-    assert!(status.success(), "icp_oracle.py: {err}");
-    let oracle: Vec<Value> = serde_json::from_str(&out).expect("oracle JSON");
-    assert_eq!(oracle.len(), pairs.len());
-
+    let oracle = open3d(&pairs, "scan_match_oracle");
+    let config = ScanMatchConfig::default();
     let mut thinned = Vec::with_capacity(4096);
     let (mut worst_m, mut worst_deg, mut max_turn_deg) = (0.0f64, 0.0f64, 0.0f64);
-    for (&(k, j, yaw), o) in pairs.iter().zip(&oracle) {
-        assert_eq!((o["k"].as_u64(), o["j"].as_u64()), (Some(k as u64), Some(j as u64)));
-        let f = |key: &str| o[key].as_f64().unwrap_or_else(|| panic!("pair {k}: no {key} in {o}"));
-        assert!(f("out_of_plane") < 1e-6 && f("fitness") > 0.5, "pair {k}: Open3D's own result is poor: {o}");
+    for (&(k, j, yaw), (theirs, _)) in pairs.iter().zip(&oracle) {
         let reference = Reference::of_scan(&points[k], &config);
         scan_match::thin(&points[j], &config, &mut thinned);
         let m = scan_match::align(&reference, &thinned, &Isometry2::rotation(yaw), &config)
             .unwrap_or_else(|| panic!("pair {k}–{j}: no match"));
         let ours = m.reference_from_scan;
-        let theirs = Isometry2::new(Vector2::new(f("x"), f("y")), f("yaw"));
         let d = theirs.inverse() * ours;
         let (dm, ddeg) = (d.translation.vector.norm(), d.rotation.angle().abs().to_degrees());
         assert!(dm < 0.05 && ddeg < 1.0, "pair {k}–{j}: {dm:.3} m, {ddeg:.2}° from Open3D ({ours} vs {theirs}), {m:?}");

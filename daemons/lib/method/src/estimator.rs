@@ -25,6 +25,7 @@
 
 mod config;
 pub mod input;
+mod scan_matching;
 mod scans;
 
 use kestrel_config::{Invalid, Validate};
@@ -33,14 +34,17 @@ use kestrel_types::{
 };
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
-pub use config::{ConfigError, EstimatorConfig, ScanBufferConfig};
+pub use config::{ConfigError, Correction, EstimatorConfig, ScanBufferConfig};
 pub use input::{DEFAULT_SCAN_QUEUE, Input, replay};
+pub use scan_matching::MatchStats;
 
 use crate::calibration::{Calibration, CalibrationModel};
 use crate::filter::ValentiFilter;
 use crate::integrator::{Integrator, TrajectorySample};
 use crate::noise::NoiseModel;
+use crate::scan_match::Match;
 use crate::standstill::{StandstillDetector, StandstillMode, Transition, timing};
+use scan_matching::ScanMatching;
 use scans::ScanBuffer;
 
 /// Corrected poses are handed to the sink in chunks of at most this many.
@@ -218,6 +222,9 @@ pub struct Estimator {
     detector: StandstillDetector,
     integrator: Integrator,
     scans: ScanBuffer,
+    /// The scan-matching correction's filter and matcher (`correction = "scan-matching"`);
+    /// the integrator is then unused.
+    matching: Option<ScanMatching>,
     last_stamp_ns: Option<u64>,
     live: Pose,
     raw: Pose,
@@ -257,6 +264,15 @@ impl Estimator {
             ),
             integrator: Integrator::new(config.integrator.clone(), config.gravity_m_s2),
             scans: ScanBuffer::new(&config.scans, &config.projection),
+            matching: (config.correction == Correction::ScanMatching).then(|| {
+                ScanMatching::new(
+                    &config.eskf,
+                    &config.scan_match,
+                    &config.projection,
+                    config.gravity_m_s2,
+                    calibration.noise.as_ref().and_then(NoiseModel::white_densities),
+                )
+            }),
             last_stamp_ns: None,
             live: Pose::INITIAL,
             raw: Pose::INITIAL,
@@ -350,12 +366,36 @@ impl Estimator {
         }
     }
 
-    /// The gyro bias the filter removes now, rad/s.
+    /// The gyro bias the filter removes now, rad/s (the Kalman filter's, with scan matching).
     pub fn gyro_bias_rad_s(&self) -> Vector3<f64> {
-        self.filter.gyro_bias_rad_s()
+        match &self.matching {
+            Some(m) => m.gyro_bias_rad_s(),
+            None => self.filter.gyro_bias_rad_s(),
+        }
+    }
+
+    /// The counters of the scan-matching correction, when it is the one in use.
+    pub fn match_stats(&self) -> Option<MatchStats> {
+        self.matching.as_ref().map(ScanMatching::stats)
+    }
+
+    /// The latest scan's match (scan-matching correction), fused or not.
+    pub fn last_match(&self) -> Option<&Match> {
+        self.matching.as_ref().and_then(ScanMatching::last_match)
     }
 
     fn motion_state(&self) -> MotionState {
+        if let Some(m) = &self.matching {
+            return if !self.seen_standstill && m.stats().fused == 0 {
+                MotionState::Initialising
+            } else if self.detector.is_still() {
+                MotionState::Standstill
+            } else if self.degraded {
+                MotionState::Degraded
+            } else {
+                MotionState::Moving
+            };
+        }
         if !self.seen_standstill {
             MotionState::Initialising
         } else if self.integrator.is_still() {
@@ -446,6 +486,9 @@ impl Estimator {
         let world_from_body = self.filter.update(&gyro, &accel, mag.as_ref(), dt_s);
         let unbiased = gyro - self.filter.gyro_bias_rad_s();
         let transition = self.detector.push_imu(t_ns, &accel, &unbiased);
+        if self.matching.is_some() {
+            return self.update_matching(sample, dt_s, world_from_body, (accel, gyro, mag), transition, sink);
+        }
 
         if self.integrator.is_full() {
             self.integrator.make_room();
@@ -494,6 +537,18 @@ impl Estimator {
         self.stats.scans += 1;
         self.scans.push(scan);
         let transition = self.detector.push_scan(scan);
+        if self.matching.is_some() {
+            if let Some(tr) =
+                transition.filter(|_| matches!(self.detector.mode(), StandstillMode::Lidar | StandstillMode::Both))
+            {
+                self.motion_matching(tr, scan.stamp_ns + scan.duration_ns, sink);
+            }
+            if let Some(m) = self.matching.as_mut() {
+                m.push_scan(scan, &self.body_from_lidar);
+            }
+            self.emit_matching(sink);
+            return offer.done();
+        }
         if let Some(tr) =
             transition.filter(|_| matches!(self.detector.mode(), StandstillMode::Lidar | StandstillMode::Both))
         {
@@ -506,6 +561,10 @@ impl Estimator {
     /// goes to the sink.
     pub fn finish<S: EstimatorSink>(&mut self, sink: &mut S) -> Result<(), S::Error> {
         let mut offer = Offer::new(sink);
+        if self.matching.is_some() {
+            self.emit_matching(&mut offer);
+            return offer.done();
+        }
         self.integrator.finish();
         self.emit_ready(&mut offer);
         offer.done()
@@ -616,6 +675,100 @@ impl Estimator {
             sink.points(h, p)
         });
         self.integrator.release();
+    }
+}
+
+/// The scan-matching correction's steps (see [`scan_matching`]).
+impl Estimator {
+    /// A checked, filtered sample through the Kalman filter.
+    fn update_matching<S: EstimatorSink>(
+        &mut self,
+        sample: &ImuSample,
+        dt_s: f64,
+        valenti: UnitQuaternion<f64>,
+        (accel, gyro, mag): (Vector3<f64>, Vector3<f64>, Option<Vector3<f64>>),
+        transition: Option<Transition>,
+        sink: &mut Offer<'_, S>,
+    ) -> Pose {
+        let t_ns = sample.stamp_ns;
+        if let Some(tr) =
+            transition.filter(|_| matches!(self.detector.mode(), StandstillMode::Imu | StandstillMode::Both))
+        {
+            self.motion_matching(tr, t_ns, sink);
+        }
+        if self.matching.as_ref().is_some_and(ScanMatching::is_full) {
+            self.emit_matching(sink);
+        }
+        let still = self.detector.is_still();
+        let Some(m) = self.matching.as_mut() else { return self.live };
+        let s = m.push_imu(t_ns, sample.seq, dt_s, valenti, &accel, &gyro, mag, still);
+        if m.pending().len() >= POSE_CHUNK {
+            self.emit_matching(sink);
+        }
+        self.pose_seq += 1;
+        self.live = Pose {
+            stamp_ns: t_ns,
+            seq: self.pose_seq,
+            imu_seq: sample.seq,
+            world_from_body: wxyz(&s.world_from_body),
+            position_m: s.position_m.into(),
+            velocity_m_s: s.velocity_m_s.into(),
+            source_stamp_ns: 0,
+            motion_state: self.motion_state() as u32,
+            correction_epoch: self.epoch,
+        };
+        // No standstill correction to leave out: the raw pose is the filtered one.
+        self.raw = self.live;
+        self.live
+    }
+
+    /// A standstill began or ended: the event (the zero-velocity update follows from the
+    /// detector's state, sample by sample).
+    fn motion_matching<S: EstimatorSink>(&mut self, transition: Transition, decided_ns: u64, sink: &mut Offer<'_, S>) {
+        let velocity =
+            self.matching.as_ref().and_then(ScanMatching::latest).map_or(Vector3::zeros(), |s| s.velocity_m_s);
+        let (kind, at_ns, removed) = match transition {
+            Transition::Began { at_ns } => {
+                self.epoch += 1;
+                self.seen_standstill = true;
+                self.degraded = false;
+                self.stats.standstills += 1;
+                (MotionEventKind::StandstillBegan, at_ns, velocity)
+            }
+            Transition::Ended { at_ns } => (MotionEventKind::StandstillEnded, at_ns, Vector3::zeros()),
+        };
+        self.event_seq += 1;
+        sink.motion(&MotionEvent {
+            stamp_ns: decided_ns,
+            seq: self.event_seq,
+            event_time_ns: at_ns,
+            phase_start_ns: 0,
+            velocity_removed_m_s: removed.into(),
+            kind: kind as u32,
+            source: self.detector.mode().source() as u32,
+            correction_epoch: self.epoch,
+            phase_samples: 0,
+            reserved: 0,
+        });
+    }
+
+    /// Hands the filtered samples not yet given out to the sink, then the scan points the
+    /// trajectory covers; forgets the oldest samples.
+    fn emit_matching<S: EstimatorSink>(&mut self, sink: &mut Offer<'_, S>) {
+        let Some(m) = self.matching.as_mut() else { return };
+        for chunk in m.pending().chunks(POSE_CHUNK) {
+            self.pose_scratch.clear();
+            for s in chunk {
+                self.pose_seq += 1;
+                self.pose_scratch.push(corrected_pose(s, self.pose_seq, self.epoch));
+            }
+            sink.corrected(&self.pose_scratch);
+        }
+        m.mark_emitted();
+        self.scans.project_until(m.history(), &self.body_from_lidar, self.epoch, &mut self.chunk_seq, |h, p| {
+            sink.points(h, p)
+        });
+        m.trim();
     }
 }
 

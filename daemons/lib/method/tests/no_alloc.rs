@@ -123,3 +123,28 @@ fn overflowing_buffers_allocate_nothing_either() {
     assert!(sink.poses > 10_000);
     assert_eq!(allocations, 0);
 }
+
+#[test]
+fn the_scan_matching_correction_allocates_nothing_either() {
+    // Real scans (the scan_tools demo) under the IMU scenario: every scan is deskewed,
+    // matched against the submap, fused, offered as keyframe, and the history overflows
+    // and is trimmed.
+    let config = EstimatorConfig {
+        correction: kestrel_method::estimator::Correction::ScanMatching,
+        ..EstimatorConfig::default()
+    };
+    let (imu, scans) = data::lidar_scenario();
+    let estimator = Estimator::new(config, &Calibration::identity()).expect("valid");
+    let mut input = Input::new(estimator, DEFAULT_SCAN_QUEUE);
+    let mut sink = Tally::default();
+    let (Ok(()), allocations) =
+        watched(|| replay(&mut input, imu.iter().copied(), scans.iter(), &mut sink, |_, _| {}, |_| {}));
+    let stats = input.estimator().match_stats().expect("scan matching ran");
+    assert!(
+        stats.fused + stats.refused + stats.failed > 100 && sink.poses > 10_000 && sink.points > 100_000,
+        "the run did the work: {stats:?}, {} poses, {} points",
+        sink.poses,
+        sink.points
+    );
+    assert_eq!(allocations, 0);
+}

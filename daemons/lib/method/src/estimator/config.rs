@@ -4,10 +4,26 @@
 use kestrel_config::{Invalid, Validate, positive};
 use serde::{Deserialize, Serialize};
 
+use crate::eskf::EskfConfig;
 use crate::filter::FilterConfig;
 use crate::integrator::IntegratorConfig;
 use crate::projection::ProjectionConfig;
+use crate::scan_match::ScanMatchConfig;
 use crate::standstill::StandstillConfig;
+
+/// How the drift of the integrated IMU is corrected.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Correction {
+    /// The paper's method: the velocity drift of each motion phase is removed at the
+    /// standstill that ends it (eq. 15), retroactively.
+    #[default]
+    Standstill,
+    /// Beyond the paper (issue 15): every revolution is matched against a submap of recent
+    /// scans and fused in an error-state Kalman filter, standstills being zero-velocity
+    /// updates of the same filter.
+    ScanMatching,
+}
 
 /// Everything the [`crate::Estimator`] can be told.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -15,6 +31,8 @@ use crate::standstill::StandstillConfig;
 pub struct EstimatorConfig {
     /// Local gravity removed from the world acceleration, m/s².
     pub gravity_m_s2: f64,
+    /// How drift is corrected: `"standstill"` (the paper's) or `"scan-matching"`.
+    pub correction: Correction,
     /// The orientation filter.
     pub filter: FilterConfig,
     /// Standstill detection.
@@ -25,17 +43,24 @@ pub struct EstimatorConfig {
     pub projection: ProjectionConfig,
     /// Scan buffer of the current motion phase.
     pub scans: ScanBufferConfig,
+    /// The filter of the scan-matching correction.
+    pub eskf: EskfConfig,
+    /// The scan matcher of the scan-matching correction.
+    pub scan_match: ScanMatchConfig,
 }
 
 impl Default for EstimatorConfig {
     fn default() -> Self {
         Self {
             gravity_m_s2: 9.80665,
+            correction: Correction::default(),
             filter: FilterConfig::default(),
             standstill: StandstillConfig::default(),
             integrator: IntegratorConfig::default(),
             projection: ProjectionConfig::default(),
             scans: ScanBufferConfig::default(),
+            eskf: EskfConfig::default(),
+            scan_match: ScanMatchConfig::default(),
         }
     }
 }
@@ -94,6 +119,8 @@ impl Validate for EstimatorConfig {
         self.standstill.timing.validate().map_err(|e| e.within("standstill.timing"))?;
         self.integrator.validate().map_err(|e| e.within("integrator"))?;
         self.projection.validate().map_err(|e| e.within("projection"))?;
+        self.eskf.validate().map_err(|e| e.within("eskf"))?;
+        self.scan_match.validate().map_err(|e| e.within("scan_match"))?;
         if !(1..=1_000_000).contains(&self.scans.max_scans) {
             return Err(Invalid::new("scans.max_scans", "must be between 1 and 1000000"));
         }
@@ -131,5 +158,9 @@ mod tests {
         let c = EstimatorConfig::from_toml("[standstill]\nmode = \"both\"\n[filter]\ngain_scaling = \"per_sample\"\n")
             .expect("ok");
         assert_eq!(c.standstill.mode, crate::standstill::StandstillMode::Both);
+        let c = EstimatorConfig::from_toml("correction = \"scan-matching\"\n").expect("ok");
+        assert_eq!(c.correction, Correction::ScanMatching);
+        let err = EstimatorConfig::from_toml("correction = \"slam\"\n").expect_err("unknown");
+        assert!(err.to_string().contains("slam"), "{err}");
     }
 }

@@ -6,7 +6,7 @@ use std::io::Write;
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
-use kestrel_method::estimator::{DEFAULT_SCAN_QUEUE, EstimatorStats, replay};
+use kestrel_method::estimator::{DEFAULT_SCAN_QUEUE, EstimatorStats, MatchStats, replay};
 use kestrel_method::{Calibration, Estimator, EstimatorConfig, EstimatorSink, Input};
 use kestrel_types::{ImuSample, LidarScan, MotionEvent, MotionEventKind, PointChunkHeader, Pose, WorldPoint};
 use nalgebra::Vector3;
@@ -28,6 +28,8 @@ pub struct Outcome {
     pub rejected: (u64, Option<String>),
     /// The estimator's counters.
     pub stats: EstimatorStats,
+    /// The scan-matching correction's counters, when it ran.
+    pub matches: Option<MatchStats>,
 }
 
 impl EstimatorSink for Outcome {
@@ -75,6 +77,7 @@ pub fn estimate(
     outcome.raw = raw;
     outcome.rejected = rejected;
     outcome.stats = input.estimator().stats();
+    outcome.matches = input.estimator().match_stats();
     enough_data(n, &outcome)?;
     Ok(outcome)
 }
@@ -144,6 +147,18 @@ pub fn standstills(events: &[MotionEvent], t0_ns: u64) -> Vec<(f64, Option<f64>)
         }
     }
     out
+}
+
+/// The summary's line saying which correction ran and, for scan matching, what became of
+/// the scans.
+pub fn correction_line(matches: Option<&MatchStats>) -> String {
+    match matches {
+        None => "correction: standstill (velocity drift removed at each standstill)".to_string(),
+        Some(m) => format!(
+            "correction: scan-matching ({} scans fused, {} of them with a weak direction; {} refused by the filter, {} unmatched, {} submap restarts)",
+            m.fused, m.degenerate, m.refused, m.failed, m.resets
+        ),
+    }
 }
 
 /// The summary's line about gaps in the IMU's time (`integrator.max_gap_s`), if there were any.

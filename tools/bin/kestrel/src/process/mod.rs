@@ -25,6 +25,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use kestrel_config::Validate;
+use kestrel_method::estimator::Correction;
 use kestrel_method::filter::GainScaling;
 use kestrel_method::standstill::{ImuTest, StandstillMode};
 use kestrel_method::{Calibration, EstimatorConfig};
@@ -40,6 +41,16 @@ pub enum Standstill {
     Lidar,
     /// Both must agree.
     Both,
+}
+
+/// How drift is corrected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum CorrectionArg {
+    /// The paper's: velocity drift removed at each standstill.
+    Standstill,
+    /// Each scan matched against a submap and fused in a Kalman filter, standstills as
+    /// zero-velocity updates.
+    ScanMatching,
 }
 
 /// The IMU standstill test.
@@ -71,6 +82,9 @@ pub struct Args {
     /// Standstill detector (default: lidar when the input has scans, else imu).
     #[arg(long, value_enum)]
     standstill: Option<Standstill>,
+    /// How drift is corrected (default: `[estimator] correction`, else standstill).
+    #[arg(long, value_enum)]
+    correction: Option<CorrectionArg>,
     /// Output directory (created if missing).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
@@ -151,6 +165,12 @@ impl Args {
                 *slot = v;
             }
         };
+        if let Some(v) = self.correction {
+            c.correction = match v {
+                CorrectionArg::Standstill => Correction::Standstill,
+                CorrectionArg::ScanMatching => Correction::ScanMatching,
+            };
+        }
         set(&mut c.filter.gain_acc, self.gain_acc);
         if self.per_sample_gain {
             c.filter.gain_scaling = GainScaling::PerSample;
@@ -268,6 +288,7 @@ mod tests {
             imu_csv: Some(shared("xio_gait_short/short_walk.csv")),
             allow_truncated: false,
             standstill: Some(Standstill::Imu),
+            correction: None,
             out: out.clone(),
             calibration: None,
             bag: BagArgs {

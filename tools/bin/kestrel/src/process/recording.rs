@@ -128,6 +128,7 @@ pub fn process(
     let t0 = outcome.raw.first().map_or(0, |p| p.stamp_ns);
     let intervals = estimate::standstills_line(&estimate::standstills(&outcome.events, t0));
     let _ = writeln!(summary, "standstills: {stops}{intervals}");
+    let _ = writeln!(summary, "{}", estimate::correction_line(outcome.matches.as_ref()));
     let _ = writeln!(
         summary,
         "corrected: {} poses, path length {path:.3} m, end {end:.3} m from start",
