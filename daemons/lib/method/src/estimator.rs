@@ -699,7 +699,10 @@ impl Estimator {
         if self.matching.as_ref().is_some_and(ScanMatching::is_full) {
             self.emit_matching(sink);
         }
-        let still = self.detector.is_still();
+        // The zero-velocity update needs the IMU's agreement: the LiDAR decides a start
+        // revolutions late, and holding the first steps of a walk at zero velocity would
+        // teach the filter the walk's acceleration as accelerometer bias.
+        let still = self.detector.is_still() && self.detector.imu_is_still();
         let Some(m) = self.matching.as_mut() else { return self.live };
         let s = m.push_imu(t_ns, sample.seq, dt_s, valenti, &accel, &gyro, mag, still);
         if m.pending().len() >= POSE_CHUNK {

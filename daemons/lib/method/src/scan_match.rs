@@ -38,6 +38,10 @@ pub struct ScanMatchConfig {
     pub min_range_m: f64,
     /// Points farther than this are ignored (a 0.25° beam is 13 cm wide at 30 m), m.
     pub max_range_m: f64,
+    /// Points more than this above or below the LiDAR in the world are not matched, m: a
+    /// tilted scan plane reaches the floor or the ceiling, whose cut moves with the body and
+    /// would hold it back (a backpack's 17° forward pitch meets a floor 1.5 m down 5 m ahead).
+    pub max_height_offset_m: f64,
     /// A scan is thinned along the beam order to one point per this spacing, m.
     pub point_spacing_m: f64,
     /// Neighbours within this distance define a point's line, m.
@@ -70,6 +74,7 @@ impl Default for ScanMatchConfig {
         Self {
             min_range_m: 0.3,
             max_range_m: 30.0,
+            max_height_offset_m: 1.0,
             point_spacing_m: 0.05,
             line_radius_m: 0.25,
             max_correspondence_m: 0.5,
@@ -91,6 +96,7 @@ impl Validate for ScanMatchConfig {
     fn validate(&self) -> Result<(), Invalid> {
         positive(&[
             ("max_range_m", self.max_range_m),
+            ("max_height_offset_m", self.max_height_offset_m),
             ("point_spacing_m", self.point_spacing_m),
             ("line_radius_m", self.line_radius_m),
             ("min_correspondence_m", self.min_correspondence_m),

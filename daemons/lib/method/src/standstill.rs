@@ -112,6 +112,12 @@ impl StandstillDetector {
         self.still
     }
 
+    /// The IMU detector's own verdict, whatever the mode (it reacts to a start within a
+    /// few samples; the LiDAR's decision comes revolutions later).
+    pub fn imu_is_still(&self) -> bool {
+        self.imu_state.0
+    }
+
     /// The mode in use.
     pub fn mode(&self) -> StandstillMode {
         self.mode

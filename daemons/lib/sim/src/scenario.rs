@@ -72,6 +72,9 @@ pub struct ScenarioOptions {
     pub initial_still_s: f64,
     /// Length of each stop, s (the LiDAR standstill detector needs a few revolutions).
     pub stop_s: f64,
+    /// Stops of `corridor`, evenly spread along it (the paper's walk has 4; 0 walks it
+    /// without stopping, for the scan-matching correction).
+    pub corridor_stops: usize,
     /// Still time at the start of `static-poses`, s: at least `kestrel calibrate
     /// --init-static` (30 s by default).
     pub calibration_init_s: f64,
@@ -90,6 +93,7 @@ impl Default for ScenarioOptions {
             carry_height_m: 1.5,
             initial_still_s: 5.0,
             stop_s: 4.0,
+            corridor_stops: 4,
             calibration_init_s: 40.0,
             calibration_poses: 24,
             calibration_hold_s: 4.0,
@@ -105,6 +109,7 @@ impl ScenarioOptions {
         check_range("sim.scenario.carry_height_m", self.carry_height_m, 0.3, 2.5)?;
         check_range("sim.scenario.initial_still_s", self.initial_still_s, 0.0, 600.0)?;
         check_range("sim.scenario.stop_s", self.stop_s, 0.0, 600.0)?;
+        check_range("sim.scenario.corridor_stops", self.corridor_stops, 0, 100)?;
         check_range("sim.scenario.calibration_init_s", self.calibration_init_s, 0.0, 3600.0)?;
         check_range("sim.scenario.calibration_poses", self.calibration_poses, 1, 1000)?;
         check_range("sim.scenario.calibration_hold_s", self.calibration_hold_s, 0.1, 600.0)?;
@@ -135,8 +140,10 @@ impl Scenario {
             ScenarioName::Corridor => {
                 let (world, waypoints) = worlds::corridor(o.carry_height_m);
                 let path = Path::rounded_polyline(&waypoints, 1.0);
-                let stops: Vec<Stop> =
-                    (1..=4).map(|k| Stop { at_m: path.length() * k as f64 / 5.0, duration_s: o.stop_s }).collect();
+                let n = o.corridor_stops;
+                let stops: Vec<Stop> = (1..=n)
+                    .map(|k| Stop { at_m: path.length() * k as f64 / (n + 1) as f64, duration_s: o.stop_s })
+                    .collect();
                 let walk = WalkMotion::new(path, o.walk.clone(), o.initial_still_s, &stops, o.initial_still_s);
                 (world, Motion::Walk(walk))
             }
@@ -195,6 +202,22 @@ mod tests {
         assert!((yaw(&end.world_from_body) - yaw(&start.world_from_body) - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
         assert!(start.position_m.norm() < 1e-12);
         assert!(s.duration_s() > 50.0 && s.duration_s() < 90.0, "{}", s.duration_s());
+    }
+
+    #[test]
+    fn the_corridor_can_be_walked_without_stopping_or_with_any_number_of_stops() {
+        let path_end = |stops: usize| {
+            let o = ScenarioOptions { corridor_stops: stops, ..ScenarioOptions::default() };
+            let s = Scenario::with_options(ScenarioName::Corridor, &o);
+            // Start and end are still too.
+            assert_eq!(s.motion.still_intervals().len(), stops + 2, "{stops} stops");
+            (s.motion.state(s.duration_s()).position_m, s.duration_s())
+        };
+        let (end4, t4) = path_end(4);
+        let (end0, t0) = path_end(0);
+        let (end7, t7) = path_end(7);
+        assert!((end0 - end4).norm() < 1e-9 && (end7 - end4).norm() < 1e-9, "the same corridor");
+        assert!(t0 < t4 && t4 < t7);
     }
 
     #[test]

@@ -27,6 +27,9 @@ pub struct Args {
     /// Directory for the files (created if missing).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
+    /// Stops along `corridor` (default 4, the paper's; 0: walked without stopping).
+    #[arg(long, value_name = "N")]
+    stops: Option<usize>,
     /// Seed of the sensor noise.
     #[arg(long, default_value_t = 0, value_name = "N")]
     seed: u64,
@@ -83,7 +86,15 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
             std::fs::remove_file(&path).with_context(|| format!("cannot remove {}", path.display()))?;
         }
     }
-    let scenario = Scenario::with_options(args.scenario, &settings.scenario);
+    let mut options = settings.scenario.clone();
+    if let Some(n) = args.stops {
+        if args.scenario != ScenarioName::Corridor {
+            bail!("--stops is for --scenario corridor");
+        }
+        options.corridor_stops = n;
+        options.validate().map_err(|i| anyhow::anyhow!("--stops: {}", i.message))?;
+    }
+    let scenario = Scenario::with_options(args.scenario, &options);
     let sim = Simulation::new(
         scenario,
         SimConfig {

@@ -63,6 +63,7 @@ pub(super) struct ScanMatching {
     levelled: Vec<Vector2<f64>>,
     min_range_m: f64,
     max_range_m: f64,
+    max_height_offset_m: f64,
     last_tilt_ns: Option<u64>,
     failures: u32,
     stats: MatchStats,
@@ -88,6 +89,7 @@ impl ScanMatching {
             levelled: Vec::with_capacity(LIDAR_SCAN_CAPACITY),
             min_range_m: projection.min_range_m,
             max_range_m: projection.max_range_m,
+            max_height_offset_m: match_config.max_height_offset_m,
             last_tilt_ns: None,
             failures: 0,
             stats: MatchStats::default(),
@@ -210,6 +212,7 @@ impl ScanMatching {
         let (p_ref, yaw_ref) = (eskf.position_m(), eskf::yaw(&eskf.world_from_body()));
         let latest = Isometry3::from_parts(Translation3::from(p_ref), eskf.world_from_body());
         let level_from_world = UnitQuaternion::from_euler_angles(0.0, 0.0, -yaw_ref);
+        let lidar_z = (latest * body_from_lidar).translation.vector.z;
         self.levelled.clear();
         for (dt, angle_rad, range_m, _) in scan.returns() {
             let (range, t) = (f64::from(range_m), scan.stamp_ns + u64::from(dt));
@@ -221,6 +224,9 @@ impl ScanMatching {
             let Some(world_from_body) = world_from_body else { continue };
             let in_lidar = projection::point_in_lidar(f64::from(angle_rad), range);
             let w = projection::point_in_world(&world_from_body, body_from_lidar, &in_lidar);
+            if (w.z - lidar_z).abs() > self.max_height_offset_m {
+                continue;
+            }
             let l = level_from_world * (w - p_ref);
             self.levelled.push(Vector2::new(l.x, l.y));
         }
