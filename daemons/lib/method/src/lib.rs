@@ -31,11 +31,13 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod calibration;
+pub mod eskf;
 pub mod estimator;
 pub mod filter;
 pub mod integrator;
 pub mod noise;
 pub mod projection;
+pub mod scan_match;
 pub mod standstill;
 
 pub use calibration::Calibration;
