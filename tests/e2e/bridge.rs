@@ -377,16 +377,22 @@ fn bridge_skips_and_counts_garbage_and_types_of_another_version() {
         m.extend_from_slice(&[0u8; 96]);
         m
     };
-    let ok = wait_for(Duration::from_secs(10), || {
+    let rogue_puts = || {
         for payload in [b"not kestrel at all".to_vec(), vec![0xff; 3], wrong_version.clone()] {
             session.put(key, payload).wait().expect("put");
         }
+    };
+    let ok = wait_for(Duration::from_secs(10), || {
+        rogue_puts();
         let log = far.stderr();
         (log.contains("type mismatch") && log.contains("kestrel.Pose.v2")).then_some(())
     });
     assert!(ok.is_some(), "no refusal logged:\n{}", far.stderr());
-    // Still serving, and counting: bridge/health says how many it refused.
-    let health = wait_for(Duration::from_secs(5), || {
+    // Still serving, and counting: bridge/health says how many it refused. The puts go on
+    // meanwhile: those made before the far bridge's subscription reached the rogue peer were
+    // never delivered, so the count may start below three.
+    let health = wait_for(Duration::from_secs(10), || {
+        rogue_puts();
         let (status, out, _) = run(kestrel(&h.bus_b).args(["echo", "bridge/health", "--json", "-n", "1"]));
         let v: Value = serde_json::from_str(out.lines().next()?).ok()?;
         (status.success() && v["checksum_errors"].as_u64().unwrap_or(0) >= 3).then_some(v)
