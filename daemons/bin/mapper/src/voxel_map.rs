@@ -62,6 +62,9 @@ pub struct VoxelMap {
     /// Voxels changed since the last [`VoxelMap::take_updates`], when updates are taken.
     dirty: Vec<Key>,
     track_updates: bool,
+    /// The voxels' ticks at an eviction, kept so that evictions after the first allocate
+    /// nothing (it grows once to `max_voxels`).
+    ticks: Vec<u64>,
     stats: MapStats,
 }
 
@@ -78,6 +81,7 @@ impl VoxelMap {
             tick: 0,
             dirty: Vec::with_capacity(initial),
             track_updates: true,
+            ticks: Vec::new(),
             stats: MapStats::default(),
         }
     }
@@ -127,10 +131,11 @@ impl VoxelMap {
     }
 
     fn evict(&mut self) {
-        let mut ticks: Vec<u64> = self.voxels.values().map(|v| v.last_tick).collect();
+        self.ticks.clear();
+        self.ticks.extend(self.voxels.values().map(|v| v.last_tick));
         let tenth = (self.max_voxels / 10).max(1);
-        let nth = tenth.min(ticks.len() - 1);
-        let (_, cut, _) = ticks.select_nth_unstable(nth);
+        let nth = tenth.min(self.ticks.len() - 1);
+        let (_, cut, _) = self.ticks.select_nth_unstable(nth);
         let cut = *cut;
         let before = self.voxels.len();
         self.voxels.retain(|_, v| v.last_tick > cut);
@@ -254,6 +259,21 @@ mod tests {
         map.insert(&[wp(f32::NAN, 0.0, 0.0), wp(1e30, 0.0, 0.0), wp(1.0, 1.0, 1.0)]);
         assert_eq!(map.len(), 1);
         assert_eq!(map.stats().rejected, 2);
+    }
+
+    #[test]
+    fn evictions_after_the_first_reuse_one_buffer() {
+        let mut map = VoxelMap::new(1.0, 100);
+        for i in 0..101 {
+            map.insert(&[wp(i as f32, 0.0, 0.0)]);
+        }
+        assert!((1..=20).contains(&map.stats().evicted), "one eviction so far");
+        let (at, capacity) = (map.ticks.as_ptr(), map.ticks.capacity());
+        for i in 101..1000 {
+            map.insert(&[wp(i as f32, 0.0, 0.0)]);
+        }
+        assert!(map.stats().evicted >= 900, "many evictions since");
+        assert_eq!((map.ticks.as_ptr(), map.ticks.capacity()), (at, capacity), "no new allocation");
     }
 
     #[test]
