@@ -143,10 +143,11 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
     let config = viewer_pipeline(
         &dir,
         &prefix,
-        "daemons = [\"viewer\", \"recorder\", \"mapper\", \"mavlink\", \"estimator\"]",
+        "daemons = [\"viewer\", \"recorder\", \"mapper\", \"mavlink\", \"bridge\", \"estimator\"]",
         &[],
     );
-    // kestrel-mavlink sends to a UDP port nobody reads: its report is what /health shows.
+    // kestrel-mavlink sends to a UDP port nobody reads, and kestrel-bridge to a Zenoh network
+    // of one: their reports are what /health shows.
     let port = std::net::UdpSocket::bind("127.0.0.1:0").and_then(|s| s.local_addr()).expect("free port").port();
     crate::mavlink::write_mavlink_config(&dir, &prefix, port, &[]);
     let estimator = dir.join("estimator.toml");
@@ -291,6 +292,10 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
     let autopilot = &health["sources"]["mavlink"];
     assert!(autopilot["link"].as_str().is_some_and(|l| l.starts_with("udpout:")), "{health}");
     assert!(autopilot["odometry_sent"].as_u64().is_some_and(|n| n > 10), "{health}");
+    let bridge = &health["sources"]["bridge"];
+    assert!(bridge["source"].as_str().is_some_and(|s| s.starts_with("bridge:")), "{health}");
+    assert!(bridge["carried"].as_u64().is_some_and(|n| n > 10), "{health}");
+    assert_eq!(bridge["refused"].as_u64(), Some(0), "{health}");
 
     // /map: the early client accumulated the updates, the late one got the whole map at once;
     // both are the mapper's map.

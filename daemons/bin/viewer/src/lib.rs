@@ -7,8 +7,8 @@
 //! configuration), `/pose`, `/path` (the corrected trajectory so far), `/scan` (each
 //! revolution in the LiDAR frame), `/points` (each corrected scan in the world), `/map` (the
 //! mapper's voxels: the whole map to a new subscriber, then the updates), `/motion`
-//! (standstills, as log lines) and `/health` (JSON: every topic's rate and gaps, the sources' and the
-//! autopilot link's reports, each client's drops). A viewer that starts after the mapper asks it for the map
+//! (standstills, as log lines) and `/health` (JSON: every topic's rate and gaps, the sources', the
+//! autopilot link's and the bridge's reports, each client's drops). A viewer that starts after the mapper asks it for the map
 //! it already has (`map/save`).
 //!
 //! The pipeline never waits for a viewer: the viewer drains the bus as samples arrive, and

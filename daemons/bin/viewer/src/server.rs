@@ -76,7 +76,7 @@ fn protobuf<T: Encode>(ctx: &Arc<Context>, topic: &'static str) -> Result<Arc<Ra
 /// The JSON Schema of `/health` (Foxglove shows the fields in its message path completion).
 const HEALTH_SCHEMA: &str = r#"{
   "title": "kestrel.ViewerHealth",
-  "description": "Once a second: every topic's rate and seq gaps as the viewer receives them, the acquisition sources' and the autopilot link's own reports, the viewer's clients and what their queues dropped",
+  "description": "Once a second: every topic's rate and seq gaps as the viewer receives them, the acquisition sources', the autopilot link's and the bridge's own reports, the viewer's clients and what their queues dropped",
   "type": "object",
   "properties": {
     "stamp_ns": {"type": "integer"},

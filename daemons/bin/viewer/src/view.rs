@@ -13,8 +13,9 @@ use std::sync::Arc;
 use foxglove::messages::{FrameTransforms, LaserScan, PointCloud, PoseInFrame, PosesInFrame};
 use foxglove::{ChannelId, Encode, PartialMetadata, RawChannel, SinkId};
 use kestrel_types::{
-    ChunkRef, Health, HealthState, IMU_HEALTH, LIDAR_HEALTH, LIDAR_SCAN, LinkHealth, MAP, MAVLINK_HEALTH, MOTION,
-    POINTS, POSE_CORRECTED, POSE_LIVE, Pose, PoseChunkHeader, SampleRef, Topic, WorldPoint, clock,
+    BRIDGE_HEALTH, ChunkRef, Health, HealthState, IMU_HEALTH, LIDAR_HEALTH, LIDAR_SCAN, LinkHealth, MAP,
+    MAVLINK_HEALTH, MOTION, POINTS, POSE_CORRECTED, POSE_LIVE, Pose, PoseChunkHeader, SampleRef, Topic, WorldPoint,
+    clock,
 };
 
 use crate::config::ViewerConfig;
@@ -79,6 +80,8 @@ pub struct View {
     sources: [Option<Health>; 2],
     /// kestrel-mavlink's newest report.
     autopilot: Option<LinkHealth>,
+    /// kestrel-bridge's newest report.
+    bridge: Option<Health>,
     rates: Vec<TopicRate>,
     catch_up: Vec<(ChannelId, SinkId)>,
     drops: Vec<ClientDrops>,
@@ -145,6 +148,7 @@ impl View {
             data_now_ns: 0,
             sources: [None, None],
             autopilot: None,
+            bridge: None,
             rates: vec![TopicRate::default(); Topic::ALL.len()],
             catch_up: Vec::new(),
             drops: Vec::new(),
@@ -225,9 +229,9 @@ impl View {
             Topic::ImuHealth => self.sources[0] = IMU_HEALTH.get(sample).copied(),
             Topic::LidarHealth => self.sources[1] = LIDAR_HEALTH.get(sample).copied(),
             Topic::MavlinkHealth => self.autopilot = MAVLINK_HEALTH.get(sample).copied(),
-            // Counted for /health by their subscribers; nothing of them is drawn (the
-            // bridge's own report is not yet in /health).
-            Topic::ImuRaw | Topic::BridgeHealth => {}
+            Topic::BridgeHealth => self.bridge = BRIDGE_HEALTH.get(sample).copied(),
+            // Counted for /health by its subscriber; nothing of it is drawn.
+            Topic::ImuRaw => {}
         }
     }
 
@@ -410,6 +414,21 @@ impl View {
                     "poses_refused": l.poses_refused,
                     "quality": l.quality,
                     "reset_counter": l.reset_counter,
+                }),
+            );
+        }
+        if let Some(b) = &self.bridge {
+            // The bridge's meaning of the fields of `Health` (its crate documents them).
+            sources.insert(
+                "bridge".to_string(),
+                serde_json::json!({
+                    "source": b.source_name(),
+                    "state": b.health_state().map_or("unknown", HealthState::name),
+                    "carried": b.frames_ok,
+                    "refused": b.checksum_errors,
+                    "lost_in_transit": b.resyncs,
+                    "reconnects": b.reconnects,
+                    "dropped": b.dropped,
                 }),
             );
         }
