@@ -87,6 +87,8 @@ struct Hosts {
     near_config: PathBuf,
     bus_a: PathBuf,
     bus_b: PathBuf,
+    /// The prefix of host B (the far side).
+    far_prefix: String,
 }
 
 /// Where the two bridges run: on this machine's loopback, or each in a network namespace
@@ -134,7 +136,7 @@ fn hosts_on(test: &str, entries: &[(&str, &str)], net: &Net<'_>) -> (Hosts, Proc
     let far = bridge_in("far bridge", &far_config, net.far_netns);
     until_logged(&far, "link up", 1, Duration::from_secs(20));
     until_logged(&near, "link up", 1, Duration::from_secs(20));
-    (Hosts { near_config, bus_a, bus_b }, near, far)
+    (Hosts { near_config, bus_a, bus_b, far_prefix: b }, near, far)
 }
 
 /// `kestrel pub SERVICE` on prefix A, once the near bridge subscribes.
@@ -194,6 +196,18 @@ fn bridge_carries_poses_and_points_between_two_prefixes_losing_nothing() {
     );
     let (_, summary) = hz_result(points_hz);
     assert_eq!((summary["total"].as_u64(), summary["missed"].as_u64()), (Some(100), Some(0)), "points: {summary}");
+
+    // `kestrel list` on the far side names the remote vehicle's services, published by the
+    // far bridge.
+    let (status, out, err) = run(kestrel(&h.bus_b).args(["list", "--json"]));
+    assert!(status.success(), "list: {err}");
+    let listed: Vec<Value> = out.lines().map(|l| serde_json::from_str(l).expect("a JSON line")).collect();
+    let prefix = &h.far_prefix;
+    for topic in ["pose/live", "points"] {
+        let name = format!("{prefix}/remote/va/{topic}");
+        let row = listed.iter().find(|v| v["service"] == name.as_str());
+        assert!(row.is_some_and(|v| v["publishers"] == 1), "{name} not listed with its publisher: {out}");
+    }
 
     // The payloads are the near side's, bit for bit: one chunk seen through echo.
     far.signal(libc::SIGTERM);

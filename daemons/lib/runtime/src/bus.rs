@@ -392,6 +392,24 @@ impl Bus {
         Ok(self.inspect(topic.into())?.map(|v| v.counts))
     }
 
+    /// The prefixes of the remote vehicles whose topics exist under this prefix now
+    /// (`kestrel/remote/V`, as kestrel-bridge brings them in), sorted, each once.
+    pub fn remote_prefixes(&self) -> Result<Vec<String>, BusError> {
+        let mut found = std::collections::BTreeSet::new();
+        let listed = <Ipc as iceoryx2::service::Service>::list(self.node.config(), |details| {
+            let name = details.static_details.name().to_string();
+            if let Some((prefix, _)) = kestrel_types::resolve_name(&self.prefix, &name)
+                && prefix != self.prefix
+                && name.starts_with(&prefix)
+            {
+                found.insert(prefix);
+            }
+            CallbackProgression::Continue
+        });
+        listed.map_err(|e| port_err("listing", &format!("{}/{}", self.prefix, kestrel_types::REMOTE), e))?;
+        Ok(found.into_iter().collect())
+    }
+
     /// Makes sure no other live process publishes on `topic`, before this one starts to:
     /// a daemon's output has one source (two estimators or two IMU daemons on one prefix
     /// would interleave their streams, and every consumer would take the mix for one).
