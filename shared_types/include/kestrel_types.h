@@ -145,7 +145,7 @@ typedef struct kestrel_PointChunkHeader {
     uint32_t reserved;
 } kestrel_PointChunkHeader;
 
-/* "kestrel.Health.v1" on <prefix>/imu/health, <prefix>/lidar/health and <prefix>/bridge/health; 128 bytes. */
+/* "kestrel.Health.v1" on <prefix>/imu/health, <prefix>/lidar/health, <prefix>/bridge/health, <prefix>/estimator/health and <prefix>/mapper/health; 128 bytes. */
 typedef struct kestrel_Health {
     uint64_t stamp_ns;
     uint64_t seq;

@@ -376,6 +376,10 @@ topics! {
     MavlinkHealth MAVLINK_HEALTH "mavlink/health" Status (sample LinkHealth);
     /// `bridge/health`: status of kestrel-bridge's link to the other machines.
     BridgeHealth BRIDGE_HEALTH "bridge/health" Status (sample Health);
+    /// `estimator/health`: what kestrel-estimator took, refused and lost.
+    EstimatorHealth ESTIMATOR_HEALTH "estimator/health" Status (sample Health);
+    /// `mapper/health`: what kestrel-mapper took, refused and lost.
+    MapperHealth MAPPER_HEALTH "mapper/health" Status (sample Health);
 }
 
 impl Topic {
@@ -509,6 +513,8 @@ mod tests {
                 ("lidar/health", "kestrel.Health.v1", None),
                 ("mavlink/health", "kestrel.LinkHealth.v1", None),
                 ("bridge/health", "kestrel.Health.v1", None),
+                ("estimator/health", "kestrel.Health.v1", None),
+                ("mapper/health", "kestrel.Health.v1", None),
             ]
         );
         for (i, t) in Topic::ALL.iter().enumerate() {

@@ -296,6 +296,14 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
     assert!(bridge["source"].as_str().is_some_and(|s| s.starts_with("bridge:")), "{health}");
     assert!(bridge["carried"].as_u64().is_some_and(|n| n > 10), "{health}");
     assert_eq!(bridge["refused"].as_u64(), Some(0), "{health}");
+    // The estimator's and the mapper's own: what they took, and nothing lost (blocking
+    // delivery, a replay the estimator keeps up with).
+    let estimator = &health["sources"]["estimator"];
+    assert!(estimator["taken"].as_u64().is_some_and(|n| n > 1000), "{health}");
+    assert_eq!((estimator["refused"].as_u64(), estimator["lost"].as_u64()), (Some(0), Some(0)), "{health}");
+    let mapper = &health["sources"]["mapper"];
+    assert!(mapper["taken"].as_u64().is_some_and(|n| n > 10), "{health}");
+    assert_eq!(mapper["lost"].as_u64(), Some(0), "{health}");
 
     // /map: the early client accumulated the updates, the late one got the whole map at once;
     // both are the mapper's map.

@@ -5,7 +5,9 @@
 //! - `motion` when a standstill begins or ends;
 //! - `pose/corrected`, the final trajectory (after each standstill, the corrected motion
 //!   phase before it);
-//! - `points`, the scans of each corrected phase as world points.
+//! - `points`, the scans of each corrected phase as world points;
+//! - `estimator/health` once a second: samples taken, refused and lost
+//!   ([`kestrel_runtime::health`]).
 //!
 //! Samples and scans go through `kestrel-method`'s input stage ([`Input`]), the one
 //! `kestrel process` drives offline: a scan goes in just before the first IMU sample
@@ -20,6 +22,7 @@ mod outputs;
 
 use kestrel_method::{Calibration, Estimator, Input, PushError};
 use kestrel_runtime::daemon::Context;
+use kestrel_runtime::health::Counts;
 use kestrel_runtime::receive::{self, Flow, Wake};
 use kestrel_runtime::settings::settings;
 use kestrel_runtime::{BusError, Wakeable, shutdown};
@@ -155,6 +158,8 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
                 outputs.flush_all()?;
                 drops.check(outputs.dropped());
                 checkpoints.offer(input.estimator());
+                let now = counts(&input, &feed, &outputs);
+                outputs.health.offer(now)?;
                 let stats = input.estimator().stats();
                 if stats.imu_gaps > gaps_logged {
                     gaps_logged = stats.imu_gaps;
@@ -177,6 +182,9 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
     checkpoints.finish(input.estimator());
     let finished = input.finish(&mut outputs);
     let flushed = finished.and(outputs.flush_all());
+    let last = counts(&input, &feed, &outputs);
+    let reported = outputs.health.publish(last);
+    let flushed = flushed.and(reported);
     let stats = input.estimator().stats();
     tracing::info!(
         ?exit,
@@ -195,6 +203,19 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
         tracing::warn!(live, motion, corrected, points, "outputs not delivered to some subscriber (full, or gave up)");
     }
     flushed.map_err(|e: BusError| e.into())
+}
+
+/// The figures of `estimator/health`.
+fn counts(input: &Input, feed: &Feed<'_>, outputs: &Outputs) -> Counts {
+    let stats = input.estimator().stats();
+    let (imu, scans) = (feed.imu.gap_stats(), feed.scans.gap_stats());
+    Counts {
+        taken: stats.imu_samples,
+        refused: feed.rejected,
+        time_gaps: stats.imu_gaps,
+        restarts: imu.new_publishers + scans.new_publishers,
+        lost: imu.missed + scans.missed + outputs.dropped().iter().sum::<u64>(),
+    }
 }
 
 /// Warns when outputs were not delivered, at most once a second, with the totals.

@@ -2,12 +2,15 @@
 
 use kestrel_method::EstimatorSink;
 use kestrel_method::estimator::POSE_CHUNK;
+use kestrel_runtime::health::Reporter;
 use kestrel_runtime::{Bus, BusError, ChunkPublisher, Delivery, Publisher};
 use kestrel_types::{MotionEvent, PointChunkHeader, Pose, PoseChunkHeader, Topic, WorldPoint, clock};
 
 /// The topics the estimator is the one publisher of, claimed before it publishes, and by
-/// `kestrel run` before it starts anything: the four publishers of [`Outputs`].
-pub const CLAIMS: &[Topic] = &[Topic::PoseLive, Topic::Motion, Topic::PoseCorrected, Topic::Points];
+/// `kestrel run` before it starts anything: the four publishers of [`Outputs`] and its
+/// health report.
+pub const CLAIMS: &[Topic] =
+    &[Topic::PoseLive, Topic::Motion, Topic::PoseCorrected, Topic::Points, Topic::EstimatorHealth];
 
 /// Corrected poses wait here until a chunk is full or a tick flushes them: one message per
 /// 1024 poses rather than one per sample while standing still.
@@ -16,6 +19,8 @@ pub struct Outputs {
     motion: Publisher<MotionEvent>,
     corrected: ChunkPublisher<PoseChunkHeader, Pose>,
     points: ChunkPublisher<PointChunkHeader, WorldPoint>,
+    /// `estimator/health`.
+    pub health: Reporter,
     pending: Vec<Pose>,
     live_seq: u64,
     motion_seq: u64,
@@ -24,7 +29,8 @@ pub struct Outputs {
 }
 
 impl Outputs {
-    /// Opens the four publishers, once no other live estimator publishes on them.
+    /// Opens the four publishers and the health report, once no other live estimator
+    /// publishes on them.
     pub fn new(bus: &Bus, delivery: Delivery) -> Result<Self, BusError> {
         for &topic in CLAIMS {
             bus.claim(topic)?;
@@ -34,6 +40,7 @@ impl Outputs {
             motion: bus.publisher(kestrel_types::MOTION, delivery)?,
             corrected: bus.chunk_publisher(kestrel_types::POSE_CORRECTED, delivery)?,
             points: bus.chunk_publisher(kestrel_types::POINTS, delivery)?,
+            health: Reporter::new(bus, kestrel_types::ESTIMATOR_HEALTH, "estimator")?,
             // A whole phase buffer could arrive at once; room for a few chunks suffices,
             // full chunks are published as soon as they are complete.
             pending: Vec::with_capacity(4 * POSE_CHUNK),

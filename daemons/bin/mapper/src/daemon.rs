@@ -5,6 +5,7 @@ use std::time::{Duration, Instant};
 
 use kestrel_runtime::config::{BusConfig, Invalid, Validate, check_range};
 use kestrel_runtime::daemon::{Context, DaemonConfig};
+use kestrel_runtime::health::{Counts, Reporter};
 use kestrel_runtime::receive::{self, Flow, Wake};
 use kestrel_runtime::requests::RequestServer;
 use kestrel_runtime::{Delivery, Wakeable};
@@ -103,7 +104,7 @@ fn add(map: &mut VoxelMap, epoch: &mut u32, header: &PointChunkHeader, chunk: &[
 
 /// The topics the mapper is the one publisher of, claimed before it publishes, and by
 /// `kestrel run` before it starts anything.
-pub const CLAIMS: &[Topic] = &[Topic::Map];
+pub const CLAIMS: &[Topic] = &[Topic::Map, Topic::MapperHealth];
 
 /// The daemon body.
 pub fn run(ctx: &mut Context<MapperConfig>) -> Result<(), BoxError> {
@@ -114,6 +115,19 @@ pub fn run(ctx: &mut Context<MapperConfig>) -> Result<(), BoxError> {
         bus.claim(topic)?;
     }
     let updates = bus.chunk_publisher(kestrel_types::MAP, Delivery::Lossy)?;
+    let mut health = Reporter::new(bus, kestrel_types::MAPPER_HEALTH, "mapper")?;
+    // `mapper/health`: point chunks taken, points refused (non-finite), chunks missed and
+    // map updates not delivered.
+    let counts = |map: &VoxelMap, updates: &kestrel_runtime::ChunkPublisher<PointChunkHeader, WorldPoint>| {
+        let gaps = points.gap_stats();
+        Counts {
+            taken: gaps.received,
+            refused: map.stats().rejected,
+            time_gaps: 0,
+            restarts: gaps.new_publishers,
+            lost: gaps.missed + updates.dropped(),
+        }
+    };
     let server = RequestServer::<MapSaveRequest, MapSaveResponse>::new(bus, RequestService::MapSave)?;
     let mut map = VoxelMap::new(cfg.voxel_m, cfg.max_voxels);
     if cfg.update_interval_ms == 0 {
@@ -137,6 +151,7 @@ pub fn run(ctx: &mut Context<MapperConfig>) -> Result<(), BoxError> {
             Wake::PublisherDied => tracing::warn!("a publisher of points died"),
             Wake::Tick => {
                 systemd.tick();
+                health.offer(counts(&map, &updates))?;
                 server.serve(|request| save(&map, std::path::Path::new(request.path())))?;
                 if cfg.update_interval_ms > 0 && last_update.elapsed() >= update_interval {
                     last_update = Instant::now();
@@ -163,6 +178,7 @@ pub fn run(ctx: &mut Context<MapperConfig>) -> Result<(), BoxError> {
 
     // Points already delivered when the stop came belong in the map.
     points.drain(|c| add(&mut map, &mut epoch, c.header, c.elements))?;
+    health.publish(counts(&map, &updates))?;
     let stats = map.stats();
     let gaps = points.gap_stats();
     tracing::info!(

@@ -13,9 +13,9 @@ use std::sync::Arc;
 use foxglove::messages::{FrameTransforms, LaserScan, PointCloud, PoseInFrame, PosesInFrame};
 use foxglove::{ChannelId, Encode, PartialMetadata, RawChannel, SinkId};
 use kestrel_types::{
-    BRIDGE_HEALTH, ChunkRef, Health, HealthState, IMU_HEALTH, LIDAR_HEALTH, LIDAR_SCAN, LinkHealth, MAP,
-    MAVLINK_HEALTH, MOTION, POINTS, POSE_CORRECTED, POSE_LIVE, Pose, PoseChunkHeader, SampleRef, Topic, WorldPoint,
-    clock,
+    BRIDGE_HEALTH, ChunkRef, ESTIMATOR_HEALTH, Health, HealthState, IMU_HEALTH, LIDAR_HEALTH, LIDAR_SCAN, LinkHealth,
+    MAP, MAPPER_HEALTH, MAVLINK_HEALTH, MOTION, POINTS, POSE_CORRECTED, POSE_LIVE, Pose, PoseChunkHeader, SampleRef,
+    Topic, WorldPoint, clock,
 };
 
 use crate::config::ViewerConfig;
@@ -82,6 +82,8 @@ pub struct View {
     autopilot: Option<LinkHealth>,
     /// kestrel-bridge's newest report.
     bridge: Option<Health>,
+    /// kestrel-estimator's and kestrel-mapper's newest reports.
+    consumers: [Option<Health>; 2],
     rates: Vec<TopicRate>,
     catch_up: Vec<(ChannelId, SinkId)>,
     drops: Vec<ClientDrops>,
@@ -149,6 +151,7 @@ impl View {
             sources: [None, None],
             autopilot: None,
             bridge: None,
+            consumers: [None; 2],
             rates: vec![TopicRate::default(); Topic::ALL.len()],
             catch_up: Vec::new(),
             drops: Vec::new(),
@@ -230,6 +233,8 @@ impl View {
             Topic::LidarHealth => self.sources[1] = LIDAR_HEALTH.get(sample).copied(),
             Topic::MavlinkHealth => self.autopilot = MAVLINK_HEALTH.get(sample).copied(),
             Topic::BridgeHealth => self.bridge = BRIDGE_HEALTH.get(sample).copied(),
+            Topic::EstimatorHealth => self.consumers[0] = ESTIMATOR_HEALTH.get(sample).copied(),
+            Topic::MapperHealth => self.consumers[1] = MAPPER_HEALTH.get(sample).copied(),
             // Counted for /health by its subscriber; nothing of it is drawn.
             Topic::ImuRaw => {}
         }
@@ -431,6 +436,22 @@ impl View {
                     "dropped": b.dropped,
                 }),
             );
+        }
+        for (name, h) in ["estimator", "mapper"].iter().zip(&self.consumers) {
+            if let Some(h) = h {
+                // The fields as kestrel_runtime::health documents them.
+                sources.insert(
+                    (*name).to_string(),
+                    serde_json::json!({
+                        "state": h.health_state().map_or("unknown", HealthState::name),
+                        "taken": h.frames_ok,
+                        "refused": h.checksum_errors,
+                        "time_gaps": h.resyncs,
+                        "restarts": h.reconnects,
+                        "lost": h.dropped,
+                    }),
+                );
+            }
         }
         let per_client: Vec<serde_json::Value> = self
             .drops

@@ -117,6 +117,8 @@ mod tests {
             None,
             None,
             None,
+            None,
+            None,
         ];
         assert_eq!(mirrors, expected);
     }

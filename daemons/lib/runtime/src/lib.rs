@@ -1,6 +1,7 @@
 //! What every kestrel daemon shares, so that all of them behave alike: the iceoryx2 node
 //! and typed ports ([`Bus`]) opened with one set of service settings ([`settings`]), the
-//! receive loop over several subscribers ([`receive`]), `seq`-gap counting ([`gaps`]),
+//! receive loop over several subscribers ([`receive`]), `seq`-gap counting ([`gaps`]), the
+//! estimator's and mapper's own health report ([`health`]),
 //! clean exit on SIGINT/SIGTERM ([`shutdown`]), systemd notify and watchdog
 //! ([`systemd`]), logging ([`logging`]) and configuration loading ([`config`]).
 //!
@@ -20,6 +21,7 @@
 pub mod bus;
 pub mod daemon;
 pub mod gaps;
+pub mod health;
 pub mod logging;
 pub mod pace;
 pub mod receive;

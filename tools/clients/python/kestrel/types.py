@@ -135,7 +135,7 @@ class PointChunkHeader(_Payload):
 
 
 class Health(_Payload):
-    """`kestrel.Health.v1` on `<prefix>/imu/health`, `<prefix>/lidar/health` and `<prefix>/bridge/health`."""
+    """`kestrel.Health.v1` on `<prefix>/imu/health`, `<prefix>/lidar/health`, `<prefix>/bridge/health`, `<prefix>/estimator/health` and `<prefix>/mapper/health`."""
 
     _iox2_type_name = "kestrel.Health.v1"
     _fields_ = [
@@ -215,6 +215,8 @@ TOPICS = {
     "lidar/health": (Health, None),
     "mavlink/health": (LinkHealth, None),
     "bridge/health": (Health, None),
+    "estimator/health": (Health, None),
+    "mapper/health": (Health, None),
 }
 
 
