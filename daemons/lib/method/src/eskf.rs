@@ -3,10 +3,12 @@
 //! and gyro biases), a 15-state error covariance follows it, and measurements correct it:
 //!
 //! - a scan match: the body's x, y and yaw in the world plane, with the match's covariance
-//!   ([`crate::scan_match::Match`]), gated by its Mahalanobis distance;
-//! - the paper's standstill as a zero-velocity update (ZUPT);
-//! - the tilt of the Valenti filter (roll and pitch, yaw ignored): a horizontal 2D LiDAR
-//!   sees neither roll nor pitch nor z, so those stay the IMU's, as the issue asks.
+//!   ([`crate::scan_match::Match`]), down-weighted beyond a Mahalanobis gate;
+//! - the paper's standstill as a zero-velocity update (ZUPT), refused while the IMU says
+//!   the body already accelerates;
+//! - the tilt of the Valenti filter (roll and pitch, yaw ignored), at rest: a horizontal
+//!   2D LiDAR sees neither roll nor pitch nor z, so those stay the IMU's, as the issue asks
+//!   (while moving, the matches' positions observe roll and pitch through the velocity).
 //!
 //! Formulation as in Solà 2017 (Quaternion kinematics for the error-state Kalman filter),
 //! with the attitude error in the world frame: `world_from_body = Exp(δθ) ⊗ q̂`, so a yaw
@@ -91,6 +93,12 @@ impl Validate for EskfConfig {
     }
 }
 
+/// Time constant of the filter's recent velocity change (a leaky integral of its world-frame
+/// acceleration), s: about the span over which the standstill detectors decide a start late
+/// (the IMU's variance window is 0.1 s; the LiDAR's revolutions more), short enough that a
+/// walk's first step shows within it.
+const RECENT_DV_TIME_CONSTANT_S: f64 = 0.2;
+
 fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
 }
@@ -115,6 +123,9 @@ pub struct Eskf {
     accel_bias_m_s2: Vector3<f64>,
     gyro_bias_rad_s: Vector3<f64>,
     cov: Cov,
+    /// The velocity change the IMU made over about the last [`RECENT_DV_TIME_CONSTANT_S`]
+    /// (world frame, m/s): see [`Eskf::zero_velocity`].
+    recent_dv_m_s: Vector3<f64>,
 }
 
 impl Eskf {
@@ -142,6 +153,7 @@ impl Eskf {
             accel_bias_m_s2: Vector3::zeros(),
             gyro_bias_rad_s: Vector3::zeros(),
             cov,
+            recent_dv_m_s: Vector3::zeros(),
         }
     }
 
@@ -197,6 +209,7 @@ impl Eskf {
         let a = f_world + self.gravity;
         self.position_m += self.velocity_m_s * dt_s + 0.5 * a * dt_s * dt_s;
         self.velocity_m_s += a * dt_s;
+        self.recent_dv_m_s = self.recent_dv_m_s * (-dt_s / RECENT_DV_TIME_CONSTANT_S).exp() + a * dt_s;
         let w = gyro_rad_s - self.gyro_bias_rad_s;
         self.world_from_body *= UnitQuaternion::from_scaled_axis(w * dt_s);
 
@@ -218,8 +231,13 @@ impl Eskf {
         add(&mut self.cov, BG, c.gyro_bias_walk_rad_s2_sqrt_hz);
     }
 
-    /// The Kalman update with residual `y = z − h(x̂)`, Jacobian `h` and noise `r`; refused
-    /// (false) when `y`'s squared Mahalanobis distance exceeds `gate`.
+    /// The Kalman update with residual `y = z − h(x̂)`, Jacobian `h` and noise `r`. A
+    /// residual whose squared Mahalanobis distance `d²` exceeds `gate` is not refused but
+    /// down-weighted: its innovation covariance is scaled by `d² / gate`, so it moves the
+    /// state as a residual on the gate would (a Huber weight: bounded pull, never none).
+    /// Refusing outright locks a filter out for good once its prediction has left the
+    /// gate: every later measurement is refused too, and it free-runs on the IMU. False
+    /// when the residual was beyond the gate (or `S` singular: then nothing changes).
     fn update<const M: usize>(
         &mut self,
         y: &SVector<f64, M>,
@@ -227,11 +245,17 @@ impl Eskf {
         r: &SMatrix<f64, M, M>,
         gate: f64,
     ) -> bool {
-        let s = h * self.cov * h.transpose() + r;
+        let hph = h * self.cov * h.transpose();
+        let s = hph + r;
         let Some(s_inv) = s.try_inverse() else { return false };
-        if (y.transpose() * s_inv * y)[(0, 0)] > gate {
-            return false;
-        }
+        let d2 = (y.transpose() * s_inv * y)[(0, 0)];
+        let within = d2 <= gate;
+        let (r, s_inv) = if within {
+            (*r, s_inv)
+        } else {
+            let scale = d2 / gate;
+            (r + hph * (scale - 1.0) + r * (scale - 1.0), s_inv / scale)
+        };
         let k = self.cov * h.transpose() * s_inv;
         let dx = k * y;
         // Joseph form: stays symmetric and positive.
@@ -244,15 +268,25 @@ impl Eskf {
             UnitQuaternion::from_scaled_axis(dx.fixed_rows::<3>(TH).into_owned()) * self.world_from_body;
         self.accel_bias_m_s2 += dx.fixed_rows::<3>(BA);
         self.gyro_bias_rad_s += dx.fixed_rows::<3>(BG);
-        true
+        within
     }
 
-    /// A standstill: the velocity is zero.
-    pub fn zero_velocity(&mut self) {
+    /// A standstill: the velocity is zero. Refused (false) when the IMU changed the
+    /// velocity over the last [`RECENT_DV_TIME_CONSTANT_S`] by more than its noise explains
+    /// (χ², 3 degrees of freedom, the match gate's quantile): the detectors decide a start
+    /// late, and a gentle start (a drone's, a walker's first step) passes their tests while
+    /// it already accelerates; holding it at zero would teach the filter that acceleration
+    /// as accelerometer and gyro bias, and its prediction would leave the matches' gate.
+    pub fn zero_velocity(&mut self) -> bool {
+        // The leaky integral of white noise of density q has variance q² τ / 2 per axis.
+        let var = self.config.accel_noise_m_s2_sqrt_hz.powi(2) * RECENT_DV_TIME_CONSTANT_S / 2.0;
+        if self.recent_dv_m_s.norm_squared() / var > self.config.match_gate {
+            return false;
+        }
         let mut h = SMatrix::<f64, 3, N>::zeros();
         h.fixed_view_mut::<3, 3>(0, V).copy_from(&Matrix3::identity());
         let r = Matrix3::identity() * self.config.zupt_sigma_m_s.powi(2);
-        self.update(&(-self.velocity_m_s), &h, &r, f64::INFINITY);
+        self.update(&(-self.velocity_m_s), &h, &r, f64::INFINITY)
     }
 
     /// The roll and pitch of `measured` (the Valenti filter's orientation; its yaw is
@@ -269,7 +303,8 @@ impl Eskf {
     }
 
     /// A scan match: the body at `(x, y)` m with yaw `yaw` rad in the world plane, with
-    /// covariance `covariance` (x, y, yaw). False when gated out.
+    /// covariance `covariance` (x, y, yaw). False when beyond the gate (then fused with its
+    /// weight reduced to the gate's, see [`Self::update`]).
     pub fn planar_pose(&mut self, x: f64, y: f64, yaw_rad: f64, covariance: &Matrix3<f64>) -> bool {
         let residual =
             Vector3::new(x - self.position_m.x, y - self.position_m.y, wrap(yaw_rad - yaw(&self.world_from_body)));
@@ -308,7 +343,9 @@ mod tests {
     #[test]
     fn standstills_hold_the_velocity_at_zero_and_explain_a_biased_accelerometer() {
         let mut e = Eskf::new(EskfConfig::default(), G, UnitQuaternion::identity());
-        run(&mut e, 0.0, 0.05, 10.0, |e, _| e.zero_velocity());
+        let mut refused = 0;
+        run(&mut e, 0.0, 0.05, 10.0, |e, _| refused += usize::from(!e.zero_velocity()));
+        assert_eq!(refused, 0);
         assert!(e.velocity_m_s().norm() < 1e-3);
         // At rest a horizontal accelerometer bias cannot be told from a tilt (both move the
         // measured gravity): the filter splits 0.05 m/s² between them by their priors, and
@@ -339,12 +376,58 @@ mod tests {
     }
 
     #[test]
-    fn a_match_far_from_the_prediction_is_gated_out() {
+    fn an_uncalibrated_accelerometer_at_rest_is_still_held_at_zero_velocity() {
+        // 0.3 m/s² of bias (an uncalibrated MEMS part) looks like an acceleration to the
+        // refusal of a zero-velocity update, but the updates explain it within a few samples.
         let mut e = Eskf::new(EskfConfig::default(), G, UnitQuaternion::identity());
+        let mut refused = 0;
+        run(&mut e, 0.0, 0.3, 5.0, |e, _| refused += usize::from(!e.zero_velocity()));
+        assert_eq!(refused, 0);
+        assert!(e.velocity_m_s().norm() < 1e-3, "{}", e.velocity_m_s());
+    }
+
+    #[test]
+    fn a_gentle_start_is_not_held_at_zero_velocity() {
+        // The standstill detectors decide a start late: zero-velocity updates asked for while
+        // the body already accelerates at 0.5 m/s² (a walker's first step, a drone's
+        // take-off; the accelerometer's magnitude changes by 0.013 m/s²) are refused within a
+        // fraction of a second, before they teach the filter that acceleration as a bias.
+        let mut e = Eskf::new(EskfConfig::default(), G, UnitQuaternion::identity());
+        run(&mut e, 0.0, 0.0, 2.0, |e, _| assert!(e.zero_velocity()));
+        let mut first_refused = None;
+        run(&mut e, 0.5, 0.0, 1.0, |e, k| {
+            if !e.zero_velocity() && first_refused.is_none() {
+                first_refused = Some(k);
+            }
+        });
+        let k = first_refused.expect("every update was applied");
+        assert!(k < 20, "first refused after {k} samples");
+        assert!(e.accel_bias_m_s2().norm() < 0.02, "{}", e.accel_bias_m_s2());
+        // 0.5 m/s after 1 s; held at zero it would be 0.
+        assert!((e.velocity_m_s().x - 0.5).abs() < 0.075, "{}", e.velocity_m_s());
+    }
+
+    #[test]
+    fn a_match_far_from_the_prediction_pulls_no_more_than_one_on_the_gate() {
         let cov = Matrix3::from_diagonal(&Vector3::new(1e-4, 1e-4, 1e-6));
-        assert!(!e.planar_pose(5.0, 0.0, 0.0, &cov));
-        assert_eq!(e.position_m(), Vector3::zeros());
-        assert!(e.planar_pose(0.001, 0.0, 0.0, &cov));
+        let moved = |x: f64| {
+            let mut e = Eskf::new(EskfConfig::default(), G, UnitQuaternion::identity());
+            // 10 cm of position uncertainty.
+            e.cov[(P, P)] = 0.01;
+            e.cov[(P + 1, P + 1)] = 0.01;
+            let within = e.planar_pose(x, 0.0, 0.0, &cov);
+            (within, e.position_m().x)
+        };
+        let (near_within, near) = moved(0.05);
+        assert!(near_within && (near - 0.05 * 0.01 / 0.0101).abs() < 1e-9, "{near}");
+        // Beyond the gate: refused as a full measurement, but not ignored (a filter that
+        // ignored every match beyond its gate would never come back once its prediction had
+        // left it), and a far one pulls less than a nearer one.
+        let (far_within, far) = moved(5.0);
+        let (farther_within, farther) = moved(50.0);
+        assert!(!far_within && !farther_within);
+        let on_gate = (16.3f64).sqrt() * 0.1;
+        assert!(far > 0.0 && far < on_gate && farther > 0.0 && farther < far, "{far} {farther}");
     }
 
     #[test]

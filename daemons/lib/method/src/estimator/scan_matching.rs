@@ -39,7 +39,8 @@ const ZUPT_MAX_RATE_RAD_S: f64 = 0.3;
 pub struct MatchStats {
     /// Matches fused.
     pub fused: u64,
-    /// Matches the filter refused (too far from its prediction).
+    /// Matches beyond the filter's gate (too far from its prediction): fused with their
+    /// covariance widened to the gate, and not made keyframes.
     pub refused: u64,
     /// Scans that did not match (too few pairs).
     pub failed: u64,
@@ -156,15 +157,19 @@ impl ScanMatching {
             e
         });
         eskf.predict(accel, gyro, dt_s);
-        let interval_ns = (self.eskf_config.tilt_interval_s * 1e9) as u64;
-        if self.last_tilt_ns.is_none_or(|last| t_ns >= last + interval_ns) {
-            eskf.tilt(&valenti);
-            self.last_tilt_ns = Some(t_ns);
-        }
         let quiet = (accel.norm() - self.gravity_m_s2).abs() < ZUPT_MAX_ACCEL_DEV_M_S2
             && (gyro - eskf.gyro_bias_rad_s()).norm() < ZUPT_MAX_RATE_RAD_S;
-        if still && quiet {
-            eskf.zero_velocity();
+        let at_rest = still && quiet && eskf.zero_velocity();
+        // The Valenti tilt is a measurement of gravity's direction only at rest. While the
+        // body moves the Valenti filter runs on the gyro alone (`moving_gain_factor`), which
+        // the Kalman filter integrates itself, and it keeps whatever error a start's
+        // acceleration taught its accelerometer correction (2.5° on the simulated walk's
+        // first step, 0.4 m/s² of gravity in the horizontal from then on); the matches'
+        // positions observe the tilt while moving (through the velocity).
+        let interval_ns = (self.eskf_config.tilt_interval_s * 1e9) as u64;
+        if at_rest && self.last_tilt_ns.is_none_or(|last| t_ns >= last + interval_ns) {
+            eskf.tilt(&valenti);
+            self.last_tilt_ns = Some(t_ns);
         }
         let q = eskf.world_from_body();
         let s = TrajectorySample {
@@ -236,6 +241,7 @@ impl ScanMatching {
         let fused = match matched {
             Some(m) => {
                 let t = m.reference_from_scan.translation.vector;
+                // Beyond the gate the match still pulls, but weakly (see `Eskf::planar_pose`).
                 let ok = eskf.planar_pose(t.x, t.y, m.reference_from_scan.rotation.angle(), &m.covariance);
                 if ok {
                     self.stats.fused += 1;
