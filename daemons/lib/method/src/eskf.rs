@@ -126,6 +126,8 @@ pub struct Eskf {
     /// The velocity change the IMU made over about the last [`RECENT_DV_TIME_CONSTANT_S`]
     /// (world frame, m/s): see [`Eskf::zero_velocity`].
     recent_dv_m_s: Vector3<f64>,
+    /// The last specific force, world frame, m/s².
+    specific_force_world_m_s2: Vector3<f64>,
 }
 
 impl Eskf {
@@ -154,6 +156,7 @@ impl Eskf {
             gyro_bias_rad_s: Vector3::zeros(),
             cov,
             recent_dv_m_s: Vector3::zeros(),
+            specific_force_world_m_s2: Vector3::new(0.0, 0.0, gravity_m_s2),
         }
     }
 
@@ -210,6 +213,7 @@ impl Eskf {
         self.position_m += self.velocity_m_s * dt_s + 0.5 * a * dt_s * dt_s;
         self.velocity_m_s += a * dt_s;
         self.recent_dv_m_s = self.recent_dv_m_s * (-dt_s / RECENT_DV_TIME_CONSTANT_S).exp() + a * dt_s;
+        self.specific_force_world_m_s2 = f_world;
         let w = gyro_rad_s - self.gyro_bias_rad_s;
         self.world_from_body *= UnitQuaternion::from_scaled_axis(w * dt_s);
 
@@ -272,15 +276,26 @@ impl Eskf {
     }
 
     /// A standstill: the velocity is zero. Refused (false) when the IMU changed the
-    /// velocity over the last [`RECENT_DV_TIME_CONSTANT_S`] by more than its noise explains
-    /// (χ², 3 degrees of freedom, the match gate's quantile): the detectors decide a start
-    /// late, and a gentle start (a drone's, a walker's first step) passes their tests while
-    /// it already accelerates; holding it at zero would teach the filter that acceleration
-    /// as accelerometer and gyro bias, and its prediction would leave the matches' gate.
+    /// velocity over the last [`RECENT_DV_TIME_CONSTANT_S`] by more than the filter can
+    /// explain (χ², 3 degrees of freedom, the match gate's quantile): the detectors decide a
+    /// start late, and a gentle start (a drone's, a walker's first step) passes their tests
+    /// while it already accelerates; holding it at zero would teach the filter that
+    /// acceleration as accelerometer and gyro bias, and its prediction would leave the
+    /// matches' gate.
     pub fn zero_velocity(&mut self) -> bool {
-        // The leaky integral of white noise of density q has variance q² τ / 2 per axis.
-        let var = self.config.accel_noise_m_s2_sqrt_hz.powi(2) * RECENT_DV_TIME_CONSTANT_S / 2.0;
-        if self.recent_dv_m_s.norm_squared() / var > self.config.match_gate {
+        let tau = RECENT_DV_TIME_CONSTANT_S;
+        // The leaky integral of white noise of density q has variance q² τ / 2 per axis;
+        // what the filter does not know of its own acceleration, δa = −[f]× δθ − R δb_a,
+        // is constant over the window and integrates to τ δa. Without that term a filter
+        // whose tilt drifted while moving (roll and pitch are fused at rest only) would
+        // refuse every standstill and never level again.
+        let mut j = SMatrix::<f64, 3, N>::zeros();
+        j.fixed_view_mut::<3, 3>(0, TH).copy_from(&(-skew(&self.specific_force_world_m_s2)));
+        j.fixed_view_mut::<3, 3>(0, BA).copy_from(&(-self.world_from_body.to_rotation_matrix().into_inner()));
+        let white = self.config.accel_noise_m_s2_sqrt_hz.powi(2) * tau / 2.0;
+        let cov = Matrix3::identity() * white + j * self.cov * j.transpose() * (tau * tau);
+        let Some(info) = cov.try_inverse() else { return false };
+        if (self.recent_dv_m_s.transpose() * info * self.recent_dv_m_s)[(0, 0)] > self.config.match_gate {
             return false;
         }
         let mut h = SMatrix::<f64, 3, N>::zeros();
@@ -392,8 +407,14 @@ mod tests {
         // the body already accelerates at 0.5 m/s² (a walker's first step, a drone's
         // take-off; the accelerometer's magnitude changes by 0.013 m/s²) are refused within a
         // fraction of a second, before they teach the filter that acceleration as a bias.
+        // At rest as in the estimator: zero velocity at every sample, the tilt at 10 Hz.
         let mut e = Eskf::new(EskfConfig::default(), G, UnitQuaternion::identity());
-        run(&mut e, 0.0, 0.0, 2.0, |e, _| assert!(e.zero_velocity()));
+        run(&mut e, 0.0, 0.0, 5.0, |e, k| {
+            assert!(e.zero_velocity());
+            if k % 20 == 0 {
+                e.tilt(&UnitQuaternion::identity());
+            }
+        });
         let mut first_refused = None;
         run(&mut e, 0.5, 0.0, 1.0, |e, k| {
             if !e.zero_velocity() && first_refused.is_none() {
@@ -401,7 +422,7 @@ mod tests {
             }
         });
         let k = first_refused.expect("every update was applied");
-        assert!(k < 20, "first refused after {k} samples");
+        assert!(k < 40, "first refused after {k} samples");
         assert!(e.accel_bias_m_s2().norm() < 0.02, "{}", e.accel_bias_m_s2());
         // 0.5 m/s after 1 s; held at zero it would be 0.
         assert!((e.velocity_m_s().x - 0.5).abs() < 0.075, "{}", e.velocity_m_s());

@@ -6,10 +6,10 @@
 
 use std::convert::Infallible;
 
-use kestrel_method::estimator::{DEFAULT_SCAN_QUEUE, Input};
+use kestrel_method::estimator::{Correction, DEFAULT_SCAN_QUEUE, Input};
 use kestrel_method::{Calibration, Estimator, EstimatorConfig, EstimatorSink, PushError};
 use kestrel_sim::imu::{ImuDevice, ImuParams};
-use kestrel_sim::{Motion, Scenario, ScenarioName, SimConfig, SimEvent, Simulation};
+use kestrel_sim::{Motion, Scenario, ScenarioName, ScenarioOptions, SimConfig, SimEvent, Simulation};
 use kestrel_types::{MotionEvent, MotionEventKind, Pose};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
@@ -160,4 +160,32 @@ fn with_the_noisy_device_and_its_true_calibration_the_corridor_stays_within_cent
     assert!(o.max_tilt_deg < 0.3, "tilt {:.3}°", o.max_tilt_deg);
     assert!(o.end_drift_m < 0.1, "end drift {:.3} m", o.end_drift_m);
     assert!(o.ate_m < 0.1, "ATE {:.3} m", o.ate_m);
+}
+
+/// The noisy device with its true calibration on the corridor walked with `stops` stops,
+/// through the scan-matching correction.
+fn scan_matching_corridor(stops: usize, seed: u64) -> Outcome {
+    let options = ScenarioOptions { corridor_stops: stops, ..ScenarioOptions::default() };
+    let sim = Simulation::new(
+        Scenario::with_options(ScenarioName::Corridor, &options),
+        SimConfig { seed, ..SimConfig::default() },
+    );
+    let config = EstimatorConfig { correction: Correction::ScanMatching, ..EstimatorConfig::default() };
+    let o = run(&sim, sim.truth_calibration(), config);
+    report(&format!("noisy corridor, {stops} stops, seed {seed}, scan matching"), &o);
+    o
+}
+
+#[test]
+fn scan_matching_follows_the_corridor_walked_without_stopping() {
+    // Issue 15: this walk once ended hundreds of metres off (312 m with seed 0). The
+    // standstill's zero-velocity update held the walk's gentle start at zero, the filter
+    // learnt the start's acceleration as bias, the Valenti tilt (learnt during the same
+    // start) pulled it 2.5° off level, and the gate then refused every match. The walk is
+    // 43.8 m long; the issue's goal, 1 % of it, is not reached yet (0.80 m and an ATE of
+    // 0.65 m, in 3D: z is the IMU's alone): the bounds pin what the fix gives.
+    let o = scan_matching_corridor(0, 3);
+    assert!(o.end_drift_m < 1.5, "end drift {:.3} m", o.end_drift_m);
+    assert!(o.ate_m < 1.0, "ATE {:.3} m", o.ate_m);
+    assert!(o.max_tilt_deg < 1.5, "tilt {:.3}°", o.max_tilt_deg);
 }
