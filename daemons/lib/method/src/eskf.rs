@@ -44,7 +44,8 @@ pub struct EskfConfig {
     pub initial_accel_bias_m_s2: f64,
     /// Initial gyro bias uncertainty (1σ), rad/s.
     pub initial_gyro_bias_rad_s: f64,
-    /// 1σ of the Valenti filter's roll and pitch as a measurement, rad.
+    /// 1σ of the Valenti filter's roll and pitch as a measurement, rad (fused at rest only,
+    /// see `estimator::scan_matching`).
     pub tilt_sigma_rad: f64,
     /// The tilt is fused at most this often, s (its errors are correlated from sample to
     /// sample; fusing it at the IMU's rate would trust it too much).
@@ -52,7 +53,8 @@ pub struct EskfConfig {
     /// 1σ of the zero velocity at a standstill, m/s.
     pub zupt_sigma_m_s: f64,
     /// A scan match whose squared Mahalanobis distance from the prediction exceeds this is
-    /// refused (χ² with 3 degrees of freedom: 16.3 is the 99.9 % quantile).
+    /// down-weighted to it (χ² with 3 degrees of freedom: 16.3 is the 99.9 % quantile); a
+    /// zero-velocity update whose recent velocity change exceeds it is refused.
     pub match_gate: f64,
 }
 
