@@ -3,7 +3,7 @@
 //! and gyro biases), a 15-state error covariance follows it, and measurements correct it:
 //!
 //! - a scan match: the body's x, y and yaw in the world plane, with the match's covariance
-//!   ([`crate::scan_match::Match`]), down-weighted beyond a Mahalanobis gate;
+//!   ([`crate::scan_match::Match`]), gated by its Mahalanobis distance;
 //! - the paper's standstill as a zero-velocity update (ZUPT), refused while the IMU says
 //!   the body already accelerates;
 //! - the tilt of the Valenti filter (roll and pitch, yaw ignored), at rest: a horizontal
@@ -53,8 +53,8 @@ pub struct EskfConfig {
     /// 1σ of the zero velocity at a standstill, m/s.
     pub zupt_sigma_m_s: f64,
     /// A scan match whose squared Mahalanobis distance from the prediction exceeds this is
-    /// down-weighted to it (χ² with 3 degrees of freedom: 16.3 is the 99.9 % quantile); a
-    /// zero-velocity update whose recent velocity change exceeds it is refused.
+    /// refused (χ² with 3 degrees of freedom: 16.3 is the 99.9 % quantile), and so is a
+    /// zero-velocity update whose recent velocity change exceeds it.
     pub match_gate: f64,
 }
 
@@ -237,13 +237,8 @@ impl Eskf {
         add(&mut self.cov, BG, c.gyro_bias_walk_rad_s2_sqrt_hz);
     }
 
-    /// The Kalman update with residual `y = z − h(x̂)`, Jacobian `h` and noise `r`. A
-    /// residual whose squared Mahalanobis distance `d²` exceeds `gate` is not refused but
-    /// down-weighted: its innovation covariance is scaled by `d² / gate`, so it moves the
-    /// state as a residual on the gate would (a Huber weight: bounded pull, never none).
-    /// Refusing outright locks a filter out for good once its prediction has left the
-    /// gate: every later measurement is refused too, and it free-runs on the IMU. False
-    /// when the residual was beyond the gate (or `S` singular: then nothing changes).
+    /// The Kalman update with residual `y = z − h(x̂)`, Jacobian `h` and noise `r`; refused
+    /// (false) when `y`'s squared Mahalanobis distance exceeds `gate`.
     fn update<const M: usize>(
         &mut self,
         y: &SVector<f64, M>,
@@ -251,17 +246,11 @@ impl Eskf {
         r: &SMatrix<f64, M, M>,
         gate: f64,
     ) -> bool {
-        let hph = h * self.cov * h.transpose();
-        let s = hph + r;
+        let s = h * self.cov * h.transpose() + r;
         let Some(s_inv) = s.try_inverse() else { return false };
-        let d2 = (y.transpose() * s_inv * y)[(0, 0)];
-        let within = d2 <= gate;
-        let (r, s_inv) = if within {
-            (*r, s_inv)
-        } else {
-            let scale = d2 / gate;
-            (r + hph * (scale - 1.0) + r * (scale - 1.0), s_inv / scale)
-        };
+        if (y.transpose() * s_inv * y)[(0, 0)] > gate {
+            return false;
+        }
         let k = self.cov * h.transpose() * s_inv;
         let dx = k * y;
         // Joseph form: stays symmetric and positive.
@@ -274,7 +263,7 @@ impl Eskf {
             UnitQuaternion::from_scaled_axis(dx.fixed_rows::<3>(TH).into_owned()) * self.world_from_body;
         self.accel_bias_m_s2 += dx.fixed_rows::<3>(BA);
         self.gyro_bias_rad_s += dx.fixed_rows::<3>(BG);
-        within
+        true
     }
 
     /// A standstill: the velocity is zero. Refused (false) when the IMU changed the
@@ -320,8 +309,7 @@ impl Eskf {
     }
 
     /// A scan match: the body at `(x, y)` m with yaw `yaw` rad in the world plane, with
-    /// covariance `covariance` (x, y, yaw). False when beyond the gate (then fused with its
-    /// weight reduced to the gate's, see [`Self::update`]).
+    /// covariance `covariance` (x, y, yaw). False when gated out.
     pub fn planar_pose(&mut self, x: f64, y: f64, yaw_rad: f64, covariance: &Matrix3<f64>) -> bool {
         let residual =
             Vector3::new(x - self.position_m.x, y - self.position_m.y, wrap(yaw_rad - yaw(&self.world_from_body)));
@@ -431,26 +419,12 @@ mod tests {
     }
 
     #[test]
-    fn a_match_far_from_the_prediction_pulls_no_more_than_one_on_the_gate() {
+    fn a_match_far_from_the_prediction_is_gated_out() {
+        let mut e = Eskf::new(EskfConfig::default(), G, UnitQuaternion::identity());
         let cov = Matrix3::from_diagonal(&Vector3::new(1e-4, 1e-4, 1e-6));
-        let moved = |x: f64| {
-            let mut e = Eskf::new(EskfConfig::default(), G, UnitQuaternion::identity());
-            // 10 cm of position uncertainty.
-            e.cov[(P, P)] = 0.01;
-            e.cov[(P + 1, P + 1)] = 0.01;
-            let within = e.planar_pose(x, 0.0, 0.0, &cov);
-            (within, e.position_m().x)
-        };
-        let (near_within, near) = moved(0.05);
-        assert!(near_within && (near - 0.05 * 0.01 / 0.0101).abs() < 1e-9, "{near}");
-        // Beyond the gate: refused as a full measurement, but not ignored (a filter that
-        // ignored every match beyond its gate would never come back once its prediction had
-        // left it), and a far one pulls less than a nearer one.
-        let (far_within, far) = moved(5.0);
-        let (farther_within, farther) = moved(50.0);
-        assert!(!far_within && !farther_within);
-        let on_gate = (16.3f64).sqrt() * 0.1;
-        assert!(far > 0.0 && far < on_gate && farther > 0.0 && farther < far, "{far} {farther}");
+        assert!(!e.planar_pose(5.0, 0.0, 0.0, &cov));
+        assert_eq!(e.position_m(), Vector3::zeros());
+        assert!(e.planar_pose(0.001, 0.0, 0.0, &cov));
     }
 
     #[test]

@@ -39,8 +39,7 @@ const ZUPT_MAX_RATE_RAD_S: f64 = 0.3;
 pub struct MatchStats {
     /// Matches fused.
     pub fused: u64,
-    /// Matches beyond the filter's gate (too far from its prediction): fused with their
-    /// covariance widened to the gate, and not made keyframes.
+    /// Matches the filter refused (too far from its prediction).
     pub refused: u64,
     /// Scans that did not match (too few pairs).
     pub failed: u64,
@@ -241,7 +240,6 @@ impl ScanMatching {
         let fused = match matched {
             Some(m) => {
                 let t = m.reference_from_scan.translation.vector;
-                // Beyond the gate the match still pulls, but weakly (see `Eskf::planar_pose`).
                 let ok = eskf.planar_pose(t.x, t.y, m.reference_from_scan.rotation.angle(), &m.covariance);
                 if ok {
                     self.stats.fused += 1;

@@ -182,8 +182,8 @@ fn scan_matching_follows_the_corridor_walked_without_stopping() {
     // standstill's zero-velocity update held the walk's gentle start at zero, the filter
     // learnt the start's acceleration as bias, the Valenti tilt (learnt during the same
     // start) pulled it 2.5° off level, and the gate then refused every match. The walk is
-    // 43.8 m long; the goal, 1 % of it, is not reached yet (0.80 m and an ATE of
-    // 0.65 m, in 3D: z is the IMU's alone): the bounds pin what the fix gives.
+    // 43.8 m long; the goal, 1 % of it, is not reached yet (0.60 m and an ATE of
+    // 0.61 m here, in 3D: z is the IMU's alone): the bounds pin what the fix gives.
     let o = scan_matching_corridor(0, 3);
     assert!(o.end_drift_m < 1.5, "end drift {:.3} m", o.end_drift_m);
     assert!(o.ate_m < 1.0, "ATE {:.3} m", o.ate_m);

@@ -155,7 +155,7 @@ pub fn correction_line(matches: Option<&MatchStats>) -> String {
     match matches {
         None => "correction: standstill (velocity drift removed at each standstill)".to_string(),
         Some(m) => format!(
-            "correction: scan-matching ({} scans fused, {} of them with a weak direction; {} beyond the gate (down-weighted), {} unmatched, {} submap restarts)",
+            "correction: scan-matching ({} scans fused, {} of them with a weak direction; {} refused by the filter, {} unmatched, {} submap restarts)",
             m.fused, m.degenerate, m.refused, m.failed, m.resets
         ),
     }
