@@ -4,9 +4,11 @@
 //!
 //! - a scan match: the body's x, y and yaw in the world plane, with the match's covariance
 //!   ([`crate::scan_match::Match`]), gated by its Mahalanobis distance;
-//! - the paper's standstill as a zero-velocity update (ZUPT);
-//! - the tilt of the Valenti filter (roll and pitch, yaw ignored): a horizontal 2D LiDAR
-//!   sees neither roll nor pitch nor z, so those stay the IMU's, as the issue asks.
+//! - the paper's standstill as a zero-velocity update (ZUPT), refused while the IMU says
+//!   the body already accelerates;
+//! - the tilt of the Valenti filter (roll and pitch, yaw ignored), at rest: a horizontal
+//!   2D LiDAR sees neither roll nor pitch nor z, so those stay the IMU's, as the issue asks
+//!   (while moving, the matches' positions observe roll and pitch through the velocity).
 //!
 //! Formulation as in Solà 2017 (Quaternion kinematics for the error-state Kalman filter),
 //! with the attitude error in the world frame: `world_from_body = Exp(δθ) ⊗ q̂`, so a yaw
@@ -42,7 +44,8 @@ pub struct EskfConfig {
     pub initial_accel_bias_m_s2: f64,
     /// Initial gyro bias uncertainty (1σ), rad/s.
     pub initial_gyro_bias_rad_s: f64,
-    /// 1σ of the Valenti filter's roll and pitch as a measurement, rad.
+    /// 1σ of the Valenti filter's roll and pitch as a measurement, rad (fused at rest only,
+    /// see `estimator::scan_matching`).
     pub tilt_sigma_rad: f64,
     /// The tilt is fused at most this often, s (its errors are correlated from sample to
     /// sample; fusing it at the IMU's rate would trust it too much).
@@ -50,7 +53,8 @@ pub struct EskfConfig {
     /// 1σ of the zero velocity at a standstill, m/s.
     pub zupt_sigma_m_s: f64,
     /// A scan match whose squared Mahalanobis distance from the prediction exceeds this is
-    /// refused (χ² with 3 degrees of freedom: 16.3 is the 99.9 % quantile).
+    /// refused (χ² with 3 degrees of freedom: 16.3 is the 99.9 % quantile), and so is a
+    /// zero-velocity update whose recent velocity change exceeds it.
     pub match_gate: f64,
 }
 
@@ -91,6 +95,12 @@ impl Validate for EskfConfig {
     }
 }
 
+/// Time constant of the filter's recent velocity change (a leaky integral of its world-frame
+/// acceleration), s: about the span over which the standstill detectors decide a start late
+/// (the IMU's variance window is 0.1 s; the LiDAR's revolutions more), short enough that a
+/// walk's first step shows within it.
+const RECENT_DV_TIME_CONSTANT_S: f64 = 0.2;
+
 fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
 }
@@ -115,6 +125,11 @@ pub struct Eskf {
     accel_bias_m_s2: Vector3<f64>,
     gyro_bias_rad_s: Vector3<f64>,
     cov: Cov,
+    /// The velocity change the IMU made over about the last [`RECENT_DV_TIME_CONSTANT_S`]
+    /// (world frame, m/s): see [`Eskf::zero_velocity`].
+    recent_dv_m_s: Vector3<f64>,
+    /// The last specific force, world frame, m/s².
+    specific_force_world_m_s2: Vector3<f64>,
 }
 
 impl Eskf {
@@ -142,6 +157,8 @@ impl Eskf {
             accel_bias_m_s2: Vector3::zeros(),
             gyro_bias_rad_s: Vector3::zeros(),
             cov,
+            recent_dv_m_s: Vector3::zeros(),
+            specific_force_world_m_s2: Vector3::new(0.0, 0.0, gravity_m_s2),
         }
     }
 
@@ -197,6 +214,8 @@ impl Eskf {
         let a = f_world + self.gravity;
         self.position_m += self.velocity_m_s * dt_s + 0.5 * a * dt_s * dt_s;
         self.velocity_m_s += a * dt_s;
+        self.recent_dv_m_s = self.recent_dv_m_s * (-dt_s / RECENT_DV_TIME_CONSTANT_S).exp() + a * dt_s;
+        self.specific_force_world_m_s2 = f_world;
         let w = gyro_rad_s - self.gyro_bias_rad_s;
         self.world_from_body *= UnitQuaternion::from_scaled_axis(w * dt_s);
 
@@ -247,12 +266,33 @@ impl Eskf {
         true
     }
 
-    /// A standstill: the velocity is zero.
-    pub fn zero_velocity(&mut self) {
+    /// A standstill: the velocity is zero. Refused (false) when the IMU changed the
+    /// velocity over the last [`RECENT_DV_TIME_CONSTANT_S`] by more than the filter can
+    /// explain (χ², 3 degrees of freedom, the match gate's quantile): the detectors decide a
+    /// start late, and a gentle start (a drone's, a walker's first step) passes their tests
+    /// while it already accelerates; holding it at zero would teach the filter that
+    /// acceleration as accelerometer and gyro bias, and its prediction would leave the
+    /// matches' gate.
+    pub fn zero_velocity(&mut self) -> bool {
+        let tau = RECENT_DV_TIME_CONSTANT_S;
+        // The leaky integral of white noise of density q has variance q² τ / 2 per axis;
+        // what the filter does not know of its own acceleration, δa = −[f]× δθ − R δb_a,
+        // is constant over the window and integrates to τ δa. Without that term a filter
+        // whose tilt drifted while moving (roll and pitch are fused at rest only) would
+        // refuse every standstill and never level again.
+        let mut j = SMatrix::<f64, 3, N>::zeros();
+        j.fixed_view_mut::<3, 3>(0, TH).copy_from(&(-skew(&self.specific_force_world_m_s2)));
+        j.fixed_view_mut::<3, 3>(0, BA).copy_from(&(-self.world_from_body.to_rotation_matrix().into_inner()));
+        let white = self.config.accel_noise_m_s2_sqrt_hz.powi(2) * tau / 2.0;
+        let cov = Matrix3::identity() * white + j * self.cov * j.transpose() * (tau * tau);
+        let Some(info) = cov.try_inverse() else { return false };
+        if (self.recent_dv_m_s.transpose() * info * self.recent_dv_m_s)[(0, 0)] > self.config.match_gate {
+            return false;
+        }
         let mut h = SMatrix::<f64, 3, N>::zeros();
         h.fixed_view_mut::<3, 3>(0, V).copy_from(&Matrix3::identity());
         let r = Matrix3::identity() * self.config.zupt_sigma_m_s.powi(2);
-        self.update(&(-self.velocity_m_s), &h, &r, f64::INFINITY);
+        self.update(&(-self.velocity_m_s), &h, &r, f64::INFINITY)
     }
 
     /// The roll and pitch of `measured` (the Valenti filter's orientation; its yaw is
@@ -308,7 +348,9 @@ mod tests {
     #[test]
     fn standstills_hold_the_velocity_at_zero_and_explain_a_biased_accelerometer() {
         let mut e = Eskf::new(EskfConfig::default(), G, UnitQuaternion::identity());
-        run(&mut e, 0.0, 0.05, 10.0, |e, _| e.zero_velocity());
+        let mut refused = 0;
+        run(&mut e, 0.0, 0.05, 10.0, |e, _| refused += usize::from(!e.zero_velocity()));
+        assert_eq!(refused, 0);
         assert!(e.velocity_m_s().norm() < 1e-3);
         // At rest a horizontal accelerometer bias cannot be told from a tilt (both move the
         // measured gravity): the filter splits 0.05 m/s² between them by their priors, and
@@ -336,6 +378,44 @@ mod tests {
         });
         assert!(worst < 0.05, "{worst}");
         assert!((e.velocity_m_s().x - 1.0).abs() < 0.02, "{}", e.velocity_m_s());
+    }
+
+    #[test]
+    fn an_uncalibrated_accelerometer_at_rest_is_still_held_at_zero_velocity() {
+        // 0.3 m/s² of bias (an uncalibrated MEMS part) looks like an acceleration to the
+        // refusal of a zero-velocity update, but the updates explain it within a few samples.
+        let mut e = Eskf::new(EskfConfig::default(), G, UnitQuaternion::identity());
+        let mut refused = 0;
+        run(&mut e, 0.0, 0.3, 5.0, |e, _| refused += usize::from(!e.zero_velocity()));
+        assert_eq!(refused, 0);
+        assert!(e.velocity_m_s().norm() < 1e-3, "{}", e.velocity_m_s());
+    }
+
+    #[test]
+    fn a_gentle_start_is_not_held_at_zero_velocity() {
+        // The standstill detectors decide a start late: zero-velocity updates asked for while
+        // the body already accelerates at 0.5 m/s² (a walker's first step, a drone's
+        // take-off; the accelerometer's magnitude changes by 0.013 m/s²) are refused within a
+        // fraction of a second, before they teach the filter that acceleration as a bias.
+        // At rest as in the estimator: zero velocity at every sample, the tilt at 10 Hz.
+        let mut e = Eskf::new(EskfConfig::default(), G, UnitQuaternion::identity());
+        run(&mut e, 0.0, 0.0, 5.0, |e, k| {
+            assert!(e.zero_velocity());
+            if k % 20 == 0 {
+                e.tilt(&UnitQuaternion::identity());
+            }
+        });
+        let mut first_refused = None;
+        run(&mut e, 0.5, 0.0, 1.0, |e, k| {
+            if !e.zero_velocity() && first_refused.is_none() {
+                first_refused = Some(k);
+            }
+        });
+        let k = first_refused.expect("every update was applied");
+        assert!(k < 40, "first refused after {k} samples");
+        assert!(e.accel_bias_m_s2().norm() < 0.02, "{}", e.accel_bias_m_s2());
+        // 0.5 m/s after 1 s; held at zero it would be 0.
+        assert!((e.velocity_m_s().x - 0.5).abs() < 0.075, "{}", e.velocity_m_s());
     }
 
     #[test]
