@@ -507,17 +507,7 @@ impl Estimator {
         self.pose_seq += 1;
         // A transition may have filtered this sample again.
         let latest = self.integrator.latest().copied().unwrap_or(s);
-        self.live = Pose {
-            stamp_ns: t_ns,
-            seq: self.pose_seq,
-            imu_seq: sample.seq,
-            world_from_body: wxyz(&latest.world_from_body),
-            position_m: latest.position_m.into(),
-            velocity_m_s: latest.velocity_m_s.into(),
-            source_stamp_ns: 0,
-            motion_state: self.motion_state() as u32,
-            correction_epoch: self.epoch,
-        };
+        self.live = self.pose_of(t_ns, sample.seq, &latest);
         let (raw_p, raw_v) = self.integrator.raw();
         self.raw = Pose {
             position_m: raw_p.into(),
@@ -527,6 +517,21 @@ impl Estimator {
             ..self.live
         };
         self.live
+    }
+
+    /// The live pose of the newest state, numbered as the next `pose/live` sample.
+    fn pose_of(&self, t_ns: u64, imu_seq: u64, state: &TrajectorySample) -> Pose {
+        Pose {
+            stamp_ns: t_ns,
+            seq: self.pose_seq,
+            imu_seq,
+            world_from_body: wxyz(&state.world_from_body),
+            position_m: state.position_m.into(),
+            velocity_m_s: state.velocity_m_s.into(),
+            source_stamp_ns: 0,
+            motion_state: self.motion_state() as u32,
+            correction_epoch: self.epoch,
+        }
     }
 
     /// One LiDAR revolution: held for projection, and fed to the LiDAR detector (which in
@@ -709,17 +714,7 @@ impl Estimator {
             self.emit_matching(sink);
         }
         self.pose_seq += 1;
-        self.live = Pose {
-            stamp_ns: t_ns,
-            seq: self.pose_seq,
-            imu_seq: sample.seq,
-            world_from_body: wxyz(&s.world_from_body),
-            position_m: s.position_m.into(),
-            velocity_m_s: s.velocity_m_s.into(),
-            source_stamp_ns: 0,
-            motion_state: self.motion_state() as u32,
-            correction_epoch: self.epoch,
-        };
+        self.live = self.pose_of(t_ns, sample.seq, &s);
         // No standstill correction to leave out: the raw pose is the filtered one.
         self.raw = self.live;
         self.live
