@@ -67,7 +67,8 @@ pub use stamped::Stamped;
 pub use topics::{
     BRIDGE_HEALTH, Chunk, ChunkRef, ChunkTopic, DEFAULT_PREFIX, IMU_HEALTH, IMU_RAW, LIDAR_HEALTH, LIDAR_SCAN, MAP,
     MAVLINK_HEALTH, MOTION, POINTS, POSE_CORRECTED, POSE_LIVE, REMOTE, Sample, SampleRef, SampleTopic, SampleVisitor,
-    ServiceClass, Topic, TopicKind, TopicVisitor, remote_prefix, resolve_name, service_name,
+    ServiceClass, Topic, TopicKind, TopicVisitor, WAKE_SUFFIX, remote_prefix, resolve_name, service_name,
+    wake_service_name,
 };
 
 /// Compile-time layout check: the size and alignment that foreign mirrors must reproduce.

@@ -451,6 +451,21 @@ pub fn service_name(prefix: &str, topic: impl Into<Topic>) -> String {
     if prefix.is_empty() { topic.path().to_string() } else { format!("{prefix}/{}", topic.path()) }
 }
 
+/// The name of `topic`'s fast wake-up event service: [`service_name`] plus `/wake`
+/// (`kestrel/imu/raw/wake`).
+///
+/// Every publisher notifies two event services after each sample: the one named like the
+/// topic, of iceoryx2's default `ipc::Service` event type (unix datagrams, so it can join a
+/// WaitSet; the PyPI Python and C++ bindings attach to it), and this one, of kestrel's own
+/// semaphore event type in shared memory, which wakes a sleeping listener several times
+/// faster but has no file descriptor. No topic path ends in `wake`, so the names never meet.
+pub fn wake_service_name(prefix: &str, topic: impl Into<Topic>) -> String {
+    format!("{}/{WAKE_SUFFIX}", service_name(prefix, topic))
+}
+
+/// The last path element of [`wake_service_name`].
+pub const WAKE_SUFFIX: &str = "wake";
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -458,6 +473,10 @@ mod tests {
     #[test]
     fn names_follow_the_promised_scheme() {
         assert_eq!(service_name(DEFAULT_PREFIX, Topic::ImuRaw), "kestrel/imu/raw");
+        assert_eq!(wake_service_name(DEFAULT_PREFIX, Topic::ImuRaw), "kestrel/imu/raw/wake");
+        for t in Topic::ALL {
+            assert!(!t.path().ends_with(WAKE_SUFFIX), "{t:?}");
+        }
         assert_eq!(service_name("kestrel", Topic::LidarScan), "kestrel/lidar/scan");
         assert_eq!(service_name("kestrel", Topic::PoseLive), "kestrel/pose/live");
         assert_eq!(service_name("kestrel", Topic::PoseCorrected), "kestrel/pose/corrected");

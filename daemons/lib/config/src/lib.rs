@@ -135,9 +135,13 @@ pub fn load<T: DeserializeOwned + Default + Validate>(path: Option<&Path>) -> Re
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum WaitMode {
-    /// Sleep on a WaitSet until a publisher's notification wakes the process: no CPU while
-    /// idle, tens of µs of wake-up latency.
+    /// Sleep on the first subscriber's semaphore in shared memory (a futex) until a
+    /// publisher posts it: no CPU while idle, a few µs of wake-up latency. The other
+    /// subscribers of the loop are polled on every wake-up and at least every few ms.
     #[default]
+    Event,
+    /// Sleep on a WaitSet (epoll over iceoryx2's unix-datagram events) until any
+    /// subscriber's publisher notifies: every subscriber wakes the loop alike, at tens of µs.
     Waitset,
     /// Spin over the subscribers (yielding the CPU on every empty poll): lowest latency, one
     /// core fully busy unless other threads want it. Subscribers opened
@@ -152,7 +156,7 @@ pub struct BusConfig {
     /// Service-name prefix: `kestrel` gives `kestrel/imu/raw`. Two pipelines on one host
     /// need two prefixes.
     pub prefix: String,
-    /// `waitset` (default) or `busy-poll`.
+    /// `event` (default), `waitset` or `busy-poll`.
     pub wait: WaitMode,
     /// Housekeeping interval of the receive loop, ms (watchdog, health, status).
     pub tick_ms: u64,
@@ -160,7 +164,7 @@ pub struct BusConfig {
 
 impl Default for BusConfig {
     fn default() -> Self {
-        Self { prefix: kestrel_types::DEFAULT_PREFIX.to_string(), wait: WaitMode::Waitset, tick_ms: 100 }
+        Self { prefix: kestrel_types::DEFAULT_PREFIX.to_string(), wait: WaitMode::Event, tick_ms: 100 }
     }
 }
 

@@ -36,7 +36,7 @@ struct Args {
 fn main() -> Result<(), BusError> {
     let args = Args::parse();
     kestrel_runtime::shutdown::install();
-    let mode = if args.busy_poll { WaitMode::BusyPoll } else { WaitMode::Waitset };
+    let mode = if args.busy_poll { WaitMode::BusyPoll } else { WaitMode::Event };
     let bus = Bus::new(&format!("print-pose-{}", std::process::id()), &args.prefix)?.with_wait_mode(mode);
     let poses = bus.subscriber(kestrel_types::POSE_LIVE)?;
     let mut printed = 0u64;

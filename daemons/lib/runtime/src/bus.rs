@@ -1,8 +1,11 @@
 //! The node and the typed ports every kestrel process talks through.
 //!
 //! A [`Bus`] is one iceoryx2 node plus the service prefix. Its ports open each topic with
-//! the settings of [`crate::settings`] and pair it with the event service of the same name
-//! (a publish wakes the subscribers' wait sets). A port is opened with the topic's typed
+//! the settings of [`crate::settings`] and pair it with two event services, both notified
+//! after every publish: the one of the same name (`ipc::Service`, unix datagrams: WaitSets,
+//! the Python and C++ bindings) and the [`Fast`] one named by
+//! [`kestrel_types::wake_service_name`] (a semaphore: the default [`WaitMode::Event`]). A
+//! second node of type [`Fast`] holds the latter. A port is opened with the topic's typed
 //! constant (`bus.publisher(IMU_RAW, …)` gives a `Publisher<ImuSample>`), so a wrong type on
 //! a topic does not compile; [`Bus::any_subscriber`] and [`Bus::any_publisher`] open a topic
 //! chosen at run time.
@@ -22,7 +25,6 @@ use std::time::Duration;
 use iceoryx2::identifiers::UniqueNodeId;
 use iceoryx2::node::NodeView;
 use iceoryx2::port::BackpressureAction;
-use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::prelude::*;
 use iceoryx2::service::builder::publish_subscribe::Builder as PubSubBuilder;
@@ -30,13 +32,15 @@ use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use kestrel_types::{
     ChunkElement, ChunkHeader, ChunkTopic, SamplePayload, SampleTopic, Topic, TopicVisitor, service_name,
+    wake_service_name,
 };
 
 pub use crate::Ipc;
+use crate::fast::{self, Fast};
 use crate::gaps::SeqTracker;
 use crate::settings::{EVENT_DATA, EVENT_ID_MAX, EVENT_NOTIFIER_DEAD, settings};
 use crate::shutdown;
-use crate::wake::WaitMode;
+use crate::wake::{WaitMode, WakeListener};
 use ports::{AttachGrace, PublisherParts, SubscriberParts};
 
 /// The cause of a bus error: iceoryx2's own error.
@@ -107,6 +111,21 @@ pub(crate) fn port_err<E: std::error::Error + Send + Sync + 'static>(
     BusError::Port { what, service: service.to_string(), source: Box::new(e) }
 }
 
+/// The settings of both event services of `topic`, from the one table: the same for the
+/// `ipc::Service` and the [`Fast`] one.
+fn event_settings<S: iceoryx2::service::Service>(
+    topic: Topic,
+    builder: iceoryx2::service::builder::event::Builder<S>,
+) -> iceoryx2::service::builder::event::Builder<S> {
+    let s = settings(topic);
+    builder
+        .max_notifiers(s.max_publishers)
+        .max_listeners(s.max_subscribers)
+        .max_nodes(s.max_nodes)
+        .event_id_max_value(EVENT_ID_MAX)
+        .notifier_dead_event(EventId::new(EVENT_NOTIFIER_DEAD))
+}
+
 /// Who is on a service right now.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct PortCounts {
@@ -162,7 +181,8 @@ fn inspect<P: Debug + IceoryxSend + ?Sized, H: Debug + ZeroCopySend>(
 /// Whether a subscriber is woken by its publishers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Waking {
-    /// As the bus's wait mode says: a listener for a WaitSet, none for busy-polling.
+    /// As the bus's wait mode says: a semaphore listener for [`WaitMode::Event`], a
+    /// unix-datagram one for a WaitSet, none for busy-polling.
     AsConfigured,
     /// Never: no listener; the owner polls.
     Never,
@@ -250,6 +270,9 @@ fn iceoryx2_config() -> &'static iceoryx2::config::Config {
 #[derive(Debug)]
 pub struct Bus {
     node: Node<Ipc>,
+    /// The node of the [`Fast`] event services (iceoryx2 builds a service of a node's own
+    /// type only).
+    fast_node: Node<Fast>,
     prefix: String,
     wait: WaitMode,
 }
@@ -261,27 +284,37 @@ impl Bus {
         shutdown::install();
         let node_err = |source: Cause| BusError::Node { node: name.to_string(), source };
         let node_name = NodeName::new(name).map_err(|e| node_err(Box::new(e)))?;
+        let config = iceoryx2_config();
+        // Dead fast nodes first, with their own type: the `ipc::Service` node's creation
+        // below would remove them too, but with unix-datagram events (leaving their
+        // semaphores behind and telling nobody that their notifiers died).
+        let (removed, failed) = fast::remove_dead_nodes(config);
         // kestrel handles signals itself (see `shutdown`), so that every wait in every
         // process ends the same way and the latch is never consumed twice.
         let node = NodeBuilder::new()
             .name(&node_name)
-            .config(iceoryx2_config())
+            .config(config)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Ipc>()
             .map_err(|e| node_err(Box::new(e)))?;
+        let fast_name = format!("{name}{}", fast::NODE_SUFFIX);
+        let fast_node_name = NodeName::new(&fast_name).map_err(|e| node_err(Box::new(e)))?;
+        let fast_node = NodeBuilder::new()
+            .name(&fast_node_name)
+            .config(config)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Fast>()
+            .map_err(|e| node_err(Box::new(e)))?;
         // Creation already removed what it could; a second pass reports what is left.
         let cleanup = node.try_cleanup_dead_nodes();
-        if cleanup.cleanups > 0 || cleanup.failed_cleanups > 0 {
-            tracing::info!(
-                cleaned = cleanup.cleanups,
-                failed = cleanup.failed_cleanups,
-                "removed the remains of dead iceoryx2 nodes"
-            );
+        let (cleaned, failed) = (cleanup.cleanups + removed, cleanup.failed_cleanups + failed);
+        if cleaned > 0 || failed > 0 {
+            tracing::info!(cleaned, failed, "removed the remains of dead iceoryx2 nodes");
         }
-        Ok(Self { node, prefix: prefix.to_string(), wait: WaitMode::Waitset })
+        Ok(Self { node, fast_node, prefix: prefix.to_string(), wait: WaitMode::default() })
     }
 
-    /// How this process's receive loops will wait (default: WaitSet). Subscribers of a
+    /// How this process's receive loops will wait (default: [`WaitMode::Event`]). Subscribers of a
     /// busy-polling process open no listener, so publishers skip the wake-up syscall for
     /// them: that is most of the latency left once nobody sleeps.
     pub fn with_wait_mode(mut self, wait: WaitMode) -> Self {
@@ -353,37 +386,55 @@ impl Bus {
     }
 
     fn event(&self, topic: Topic) -> Result<EventFactory<Ipc>, BusError> {
-        let s = settings(topic);
         let service = self.service_name(topic);
-        self.node
-            .service_builder(&self.iox_name(topic)?)
-            .event()
-            .max_notifiers(s.max_publishers)
-            .max_listeners(s.max_subscribers)
-            .max_nodes(s.max_nodes)
-            .event_id_max_value(EVENT_ID_MAX)
-            .notifier_dead_event(EventId::new(EVENT_NOTIFIER_DEAD))
+        event_settings(topic, self.node.service_builder(&self.iox_name(topic)?).event())
             .open_or_create()
             .map_err(|e| port_err("opening the event service", &service, e))
     }
 
-    fn notifier(&self, topic: Topic) -> Result<Notifier<Ipc>, BusError> {
-        self.event(topic)?
+    fn fast_event(&self, topic: Topic) -> Result<EventFactory<Fast>, BusError> {
+        let service = wake_service_name(&self.prefix, topic);
+        let name =
+            ServiceName::new(&service).map_err(|e| BusError::Name { service: service.clone(), source: Box::new(e) })?;
+        event_settings(topic, self.fast_node.service_builder(&name).event())
+            .open_or_create()
+            .map_err(|e| port_err("opening the event service", &service, e))
+    }
+
+    /// The notifiers of both event services: the fast one first, it wakes the latency-bound
+    /// consumers.
+    fn notifiers(&self, topic: Topic) -> Result<(Notifier<Fast>, Notifier<Ipc>), BusError> {
+        let fast = self
+            .fast_event(topic)?
             .notifier_builder()
             .default_event_id(EventId::new(EVENT_DATA))
             .create()
-            .map_err(|e| port_err("creating the notifier", &self.service_name(topic), e))
+            .map_err(|e| port_err("creating the notifier", &wake_service_name(&self.prefix, topic), e))?;
+        let compat = self
+            .event(topic)?
+            .notifier_builder()
+            .default_event_id(EventId::new(EVENT_DATA))
+            .create()
+            .map_err(|e| port_err("creating the notifier", &self.service_name(topic), e))?;
+        Ok((fast, compat))
     }
 
-    fn listener(&self, topic: Topic) -> Result<Option<Listener<Ipc>>, BusError> {
-        if self.wait == WaitMode::BusyPoll {
-            return Ok(None);
+    fn listener(&self, topic: Topic) -> Result<Option<WakeListener>, BusError> {
+        match self.wait {
+            WaitMode::BusyPoll => Ok(None),
+            WaitMode::Waitset => self
+                .event(topic)?
+                .listener_builder()
+                .create()
+                .map(|l| Some(WakeListener::Waitset(l)))
+                .map_err(|e| port_err("creating the listener", &self.service_name(topic), e)),
+            WaitMode::Event => self
+                .fast_event(topic)?
+                .listener_builder()
+                .create()
+                .map(|l| Some(WakeListener::Event(l)))
+                .map_err(|e| port_err("creating the listener", &wake_service_name(&self.prefix, topic), e)),
         }
-        self.event(topic)?
-            .listener_builder()
-            .create()
-            .map(Some)
-            .map_err(|e| port_err("creating the listener", &self.service_name(topic), e))
     }
 
     /// Publishers, subscribers and nodes on `topic` right now; `None` when the service
@@ -450,8 +501,10 @@ impl Bus {
         delivery: Delivery,
         dropped: Arc<AtomicU64>,
     ) -> Result<PublisherParts, BusError> {
+        let (notifier, compat_notifier) = self.notifiers(topic)?;
         Ok(PublisherParts {
-            notifier: self.notifier(topic)?,
+            notifier,
+            compat_notifier,
             dropped,
             service: self.service_name(topic),
             attach: AttachGrace::for_delivery(delivery),

@@ -17,8 +17,10 @@
 //! 3. Its default file `config/<name>.toml` (a test that it equals the defaults), a systemd
 //!    unit in `config/systemd/`, and a line in the supervisor's daemon table.
 
+pub mod alarm;
 pub mod bus;
 pub mod daemon;
+pub mod fast;
 pub mod gaps;
 pub mod logging;
 pub mod pace;
@@ -36,7 +38,7 @@ pub use bus::{
 pub use kestrel_config as config;
 pub use kestrel_config::{BusConfig, ConfigError, Invalid, Validate};
 pub use receive::{Exit, Flow, Wake};
-pub use wake::{WaitMode, Wakeable};
+pub use wake::{WaitMode, WakeListener, Wakeable};
 
 /// The iceoryx2 service flavour kestrel uses: inter-process, single-threaded ports.
 pub type Ipc = iceoryx2::prelude::ipc::Service;

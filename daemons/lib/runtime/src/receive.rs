@@ -1,4 +1,5 @@
-//! The receive loop over several subscribers: wait on a WaitSet, or busy-poll.
+//! The receive loop over several subscribers: sleep on the first one's semaphore (the
+//! default), wait on a WaitSet, or busy-poll.
 
 use std::time::{Duration, Instant};
 
@@ -50,6 +51,11 @@ fn waitset_err<E: std::error::Error + Send + Sync + 'static>(what: &'static str,
 ///
 /// The callback drains the subscribers itself (they take `&self`, so it can hold the same
 /// references as `sources`).
+///
+/// In [`WaitMode::Event`] the loop sleeps on the first source alone (a semaphore listener
+/// cannot join a WaitSet): put the one whose samples must be seen at once first. The others
+/// are looked at on every wake-up and at least every [`POLL_INTERVAL`]; so is the first, for
+/// publishers that notify only the `ipc::Service` event (foreign processes).
 pub fn run<E: From<BusError>>(
     sources: &[&dyn Wakeable],
     mode: WaitMode,
@@ -60,6 +66,7 @@ pub fn run<E: From<BusError>>(
         return Ok(Exit::Stopped);
     }
     match mode {
+        WaitMode::Event => run_event(sources, tick, on_wake),
         WaitMode::Waitset => run_waitset(sources, tick, on_wake),
         WaitMode::BusyPoll => run_busy_poll(sources, tick, on_wake),
     }
@@ -76,7 +83,7 @@ fn run_waitset<E: From<BusError>>(
         .map_err(|e| waitset_err("creating the wait set", e))?;
     let mut guards = Vec::with_capacity(sources.len());
     for s in sources {
-        let Some(listener) = s.listener() else {
+        let Some(listener) = s.listener().and_then(|l| l.for_waitset()) else {
             return Err(BusError::NotWaitable.into());
         };
         guards.push(waitset.attach_notification(listener).map_err(|e| waitset_err("attaching a listener", e))?);
@@ -115,6 +122,64 @@ fn run_waitset<E: From<BusError>>(
             }
         }
         if ticked && on_wake(Wake::Tick)? == Flow::Stop {
+            return Ok(Exit::Stopped);
+        }
+    }
+}
+
+/// The longest a [`WaitMode::Event`] loop sleeps without looking at its sources: the latency
+/// of the sources it does not sleep on, when the first one is quiet.
+pub const POLL_INTERVAL: Duration = Duration::from_millis(5);
+
+fn run_event<E: From<BusError>>(
+    sources: &[&dyn Wakeable],
+    tick: Duration,
+    mut on_wake: impl FnMut(Wake) -> Result<Flow, E>,
+) -> Result<Exit, E> {
+    // Without sources the loop only ticks (a WaitSet with nothing attached does the same).
+    let listener = match sources.first() {
+        None => None,
+        Some(first) => match first.listener().filter(|l| l.for_waitset().is_none()) {
+            Some(l) => Some(l),
+            None => return Err(BusError::NotWaitable.into()),
+        },
+    };
+    // The alarm ends each sleep at least every POLL_INTERVAL (and so the tick is at most
+    // that late); a futex wait costs no CPU, unlike the listener's own timed wait.
+    let period = tick.min(POLL_INTERVAL);
+    let _alarm = match listener {
+        Some(_) => Some(crate::alarm::Alarm::start(period).map_err(|e| waitset_err("starting the alarm", e))?),
+        None => None,
+    };
+    let mut next_tick = Instant::now() + tick;
+    loop {
+        if shutdown::requested() {
+            return Ok(Exit::Shutdown);
+        }
+        let now = Instant::now();
+        if now >= next_tick {
+            next_tick = now + tick;
+            if on_wake(Wake::Tick)? == Flow::Stop {
+                return Ok(Exit::Stopped);
+            }
+            continue;
+        }
+        let Some(listener) = listener else {
+            std::thread::sleep((next_tick - now).min(POLL_INTERVAL));
+            continue;
+        };
+        let (woken, mut died) = listener.wait().map_err(|e| waitset_err("waiting on the listener", e))?;
+        let mut data = woken;
+        for s in sources.iter().skip(1) {
+            died |= s.clear_wakeups();
+        }
+        if !data {
+            data = sources.iter().any(|s| s.has_samples());
+        }
+        if died && on_wake(Wake::PublisherDied)? == Flow::Stop {
+            return Ok(Exit::Stopped);
+        }
+        if data && on_wake(Wake::Data)? == Flow::Stop {
             return Ok(Exit::Stopped);
         }
     }

@@ -1,7 +1,10 @@
 //! `kestrel bench`: end-to-end latency of the live pose, from an IMU sample's publish to its
 //! `pose/live` at a consumer, through the real `kestrel-estimator` process: iceoryx2 with
-//! WaitSet wake-ups, iceoryx2 busy-polling, and the same two hops over UNIX stream sockets
-//! (a relay process running the same estimator), in one run; plus the estimator's CPU use.
+//! semaphore wake-ups (the default), with WaitSet wake-ups, busy-polling, and the same two
+//! hops over UNIX stream sockets (a relay process running the same estimator), in one run;
+//! plus the estimator's CPU use. Each pose carries the estimator's publish time
+//! (`source_stamp_ns`), so the two hops are also given apart: IMU publish → the
+//! estimator's publish (the wake-up, the method, the loan), and that → the consumer.
 //!
 //! The publisher and the consumer are threads of this process, so both ends read the same
 //! clock; the estimator is a separate process, as in a vehicle.
@@ -32,7 +35,7 @@ pub struct Args {
     /// IMU rate, Hz.
     #[arg(long, default_value_t = 1000.0, value_name = "HZ")]
     rate: f64,
-    /// Only these modes: waitset, busy-poll, unix-socket (the default: all three), and
+    /// Only these modes: event, waitset, busy-poll, unix-socket (the default: all four), and
     /// mavlink (IMU to ODOMETRY on the wire through kestrel-mavlink; only when named).
     #[arg(long, value_delimiter = ',', value_name = "MODES")]
     modes: Vec<String>,
@@ -61,6 +64,50 @@ struct Figures {
     p99_us: f64,
     max_us: f64,
     estimator_cpu_percent: f64,
+    /// IMU publish → the estimator's publish, p50 and p99.
+    hop1_us: [f64; 2],
+    /// The estimator's publish → the consumer, p50 and p99.
+    hop2_us: [f64; 2],
+}
+
+/// Per pose: end to end, first hop, second hop, µs.
+#[derive(Default)]
+struct Latencies {
+    total: Vec<f64>,
+    hop1: Vec<f64>,
+    hop2: Vec<f64>,
+}
+
+impl Latencies {
+    fn with_capacity(n: usize) -> Self {
+        Self { total: Vec::with_capacity(n), hop1: Vec::with_capacity(n), hop2: Vec::with_capacity(n) }
+    }
+
+    fn push(&mut self, pose: &Pose, now_ns: u64) {
+        self.total.push(now_ns.saturating_sub(pose.stamp_ns) as f64 * 1e-3);
+        self.hop1.push(pose.source_stamp_ns.saturating_sub(pose.stamp_ns) as f64 * 1e-3);
+        self.hop2.push(now_ns.saturating_sub(pose.source_stamp_ns) as f64 * 1e-3);
+    }
+
+    fn len(&self) -> usize {
+        self.total.len()
+    }
+
+    fn figures(mut self, mode: &'static str, estimator_cpu_percent: f64) -> Figures {
+        for v in [&mut self.total, &mut self.hop1, &mut self.hop2] {
+            v.sort_by(f64::total_cmp);
+        }
+        Figures {
+            mode,
+            received: self.total.len(),
+            p50_us: percentile(&self.total, 0.5),
+            p99_us: percentile(&self.total, 0.99),
+            max_us: self.total.last().copied().unwrap_or(f64::NAN),
+            estimator_cpu_percent,
+            hop1_us: [percentile(&self.hop1, 0.5), percentile(&self.hop1, 0.99)],
+            hop2_us: [percentile(&self.hop2, 0.5), percentile(&self.hop2, 0.99)],
+        }
+    }
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -122,7 +169,11 @@ fn sibling(name: &str) -> Result<PathBuf> {
 }
 
 fn iceoryx2_mode(args: &Args, mode: WaitMode, dir: &Path) -> Result<Figures> {
-    let name = if mode == WaitMode::BusyPoll { "busy-poll" } else { "waitset" };
+    let (name, label) = match mode {
+        WaitMode::Event => ("event", "iceoryx2, event (semaphore)"),
+        WaitMode::Waitset => ("waitset", "iceoryx2, WaitSet"),
+        WaitMode::BusyPoll => ("busy-poll", "iceoryx2, busy-poll"),
+    };
     let prefix = format!("kestrel_bench_{}_{}", std::process::id(), name.replace('-', "_"));
     let config = dir.join(format!("estimator-{name}.toml"));
     std::fs::write(
@@ -144,17 +195,17 @@ fn iceoryx2_mode(args: &Args, mode: WaitMode, dir: &Path) -> Result<Figures> {
     let ready = Arc::new(AtomicBool::new(false));
     let consumer = {
         let (prefix, done, ready) = (prefix.clone(), Arc::clone(&done), Arc::clone(&ready));
-        std::thread::spawn(move || -> Result<Vec<f64>> {
+        std::thread::spawn(move || -> Result<Latencies> {
             let bus =
                 Bus::new(&format!("kestrel-bench-consumer-{}", std::process::id()), &prefix)?.with_wait_mode(mode);
             let poses = bus.subscriber(kestrel_types::POSE_LIVE)?;
             ready.store(true, Ordering::SeqCst);
-            let mut latencies = Vec::with_capacity(n as usize);
+            let mut latencies = Latencies::with_capacity(n as usize);
             let sources: [&dyn Wakeable; 1] = [&poses];
             receive::run::<BusError>(&sources, mode, Duration::from_millis(50), |_| {
                 while let Some(pose) = poses.receive()? {
                     let now = clock::monotonic_ns();
-                    latencies.push((now - pose.payload().stamp_ns) as f64 * 1e-3);
+                    latencies.push(pose.payload(), now);
                 }
                 let finished = latencies.len() as u64 >= n || done.load(Ordering::SeqCst);
                 Ok(if finished { Flow::Stop } else { Flow::Continue })
@@ -188,17 +239,9 @@ fn iceoryx2_mode(args: &Args, mode: WaitMode, dir: &Path) -> Result<Figures> {
     let cpu = cpu_seconds(estimator.0.id())? - cpu_before;
     std::thread::sleep(Duration::from_millis(200));
     done.store(true, Ordering::SeqCst);
-    let mut latencies = consumer.join().map_err(|_| anyhow::anyhow!("consumer thread panicked"))??;
+    let latencies = consumer.join().map_err(|_| anyhow::anyhow!("consumer thread panicked"))??;
     drop(estimator);
-    latencies.sort_by(f64::total_cmp);
-    Ok(Figures {
-        mode: if mode == WaitMode::BusyPoll { "iceoryx2, busy-poll" } else { "iceoryx2, WaitSet" },
-        received: latencies.len(),
-        p50_us: percentile(&latencies, 0.5),
-        p99_us: percentile(&latencies, 0.99),
-        max_us: latencies.last().copied().unwrap_or(f64::NAN),
-        estimator_cpu_percent: 100.0 * cpu / elapsed,
-    })
+    Ok(latencies.figures(label, 100.0 * cpu / elapsed))
 }
 
 fn as_bytes<T: Copy>(v: &T) -> &[u8] {
@@ -230,12 +273,12 @@ fn socket_mode(args: &Args, dir: &Path) -> Result<Figures> {
     let (mut to_relay, _) = imu_listener.accept()?;
     let (mut from_relay, _) = pose_listener.accept()?;
     let n = args.samples;
-    let consumer = std::thread::spawn(move || -> Result<Vec<f64>> {
+    let consumer = std::thread::spawn(move || -> Result<Latencies> {
         let mut buf = vec![0u8; size_of::<Pose>()];
-        let mut latencies = Vec::with_capacity(n as usize);
+        let mut latencies = Latencies::with_capacity(n as usize);
         for _ in 0..n {
             let pose: Pose = read_value(&mut from_relay, &mut buf)?;
-            latencies.push((clock::monotonic_ns() - pose.stamp_ns) as f64 * 1e-3);
+            latencies.push(&pose, clock::monotonic_ns());
         }
         Ok(latencies)
     });
@@ -245,18 +288,10 @@ fn socket_mode(args: &Args, dir: &Path) -> Result<Figures> {
     pace(n, args.rate, |seq| to_relay.write_all(as_bytes(&sample(seq))).map_err(Into::into))?;
     let elapsed = started.elapsed().as_secs_f64();
     let cpu = cpu_seconds(relay.0.id())? - cpu_before;
-    let mut latencies = consumer.join().map_err(|_| anyhow::anyhow!("consumer thread panicked"))??;
+    let latencies = consumer.join().map_err(|_| anyhow::anyhow!("consumer thread panicked"))??;
     drop(to_relay);
     drop(relay);
-    latencies.sort_by(f64::total_cmp);
-    Ok(Figures {
-        mode: "UNIX stream sockets",
-        received: latencies.len(),
-        p50_us: percentile(&latencies, 0.5),
-        p99_us: percentile(&latencies, 0.99),
-        max_us: latencies.last().copied().unwrap_or(f64::NAN),
-        estimator_cpu_percent: 100.0 * cpu / elapsed,
-    })
+    Ok(latencies.figures("UNIX stream sockets", 100.0 * cpu / elapsed))
 }
 
 /// The relay: IMU samples in from one socket, the estimator, poses out to the other.
@@ -359,6 +394,8 @@ fn mavlink_mode(args: &Args, dir: &Path) -> Result<Figures> {
         p99_us: percentile(&latencies, 0.99),
         max_us: latencies.last().copied().unwrap_or(f64::NAN),
         estimator_cpu_percent: 100.0 * cpu / elapsed,
+        hop1_us: [f64::NAN; 2],
+        hop2_us: [f64::NAN; 2],
     })
 }
 
@@ -370,9 +407,9 @@ pub fn run(args: Args) -> Result<()> {
     std::fs::create_dir_all(&dir)?;
     let wanted = |m: &str| args.modes.is_empty() || args.modes.iter().any(|x| x == m);
     if let Some(unknown) =
-        args.modes.iter().find(|m| !["waitset", "busy-poll", "unix-socket", "mavlink"].contains(&m.as_str()))
+        args.modes.iter().find(|m| !["event", "waitset", "busy-poll", "unix-socket", "mavlink"].contains(&m.as_str()))
     {
-        bail!("unknown mode {unknown}: waitset, busy-poll, unix-socket or mavlink");
+        bail!("unknown mode {unknown}: event, waitset, busy-poll, unix-socket or mavlink");
     }
     if args.modes.iter().any(|m| m == "mavlink") {
         if !(args.mavlink_rate > 0.0 && args.mavlink_rate <= 500.0) {
@@ -410,6 +447,9 @@ pub fn run(args: Args) -> Result<()> {
         }
     }
     let mut results = Vec::new();
+    if wanted("event") {
+        results.push(iceoryx2_mode(&args, WaitMode::Event, &dir)?);
+    }
     if wanted("waitset") {
         results.push(iceoryx2_mode(&args, WaitMode::Waitset, &dir)?);
     }
@@ -425,7 +465,9 @@ pub fn run(args: Args) -> Result<()> {
             println!(
                 "{}",
                 serde_json::json!({"mode": r.mode, "samples": r.received, "p50_us": r.p50_us, "p99_us": r.p99_us,
-                    "max_us": r.max_us, "estimator_cpu_percent": r.estimator_cpu_percent, "rate_hz": args.rate})
+                    "max_us": r.max_us, "estimator_cpu_percent": r.estimator_cpu_percent, "rate_hz": args.rate,
+                    "hop1_p50_us": r.hop1_us[0], "hop1_p99_us": r.hop1_us[1],
+                    "hop2_p50_us": r.hop2_us[0], "hop2_p99_us": r.hop2_us[1]})
             );
         }
     } else {
@@ -433,14 +475,24 @@ pub fn run(args: Args) -> Result<()> {
             "IMU publish -> kestrel-estimator -> pose/live at a consumer, {} samples at {} Hz:\n",
             args.samples, args.rate
         );
-        println!("| transport | poses | p50 | p99 | max | estimator CPU |");
-        println!("| --- | --- | --- | --- | --- | --- |");
+        println!("| transport | poses | p50 | p99 | max | estimator CPU | hop 1 p50 / p99 | hop 2 p50 / p99 |");
+        println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
         for r in &results {
             println!(
-                "| {} | {} | {:.1} µs | {:.1} µs | {:.0} µs | {:.1} % |",
-                r.mode, r.received, r.p50_us, r.p99_us, r.max_us, r.estimator_cpu_percent
+                "| {} | {} | {:.1} µs | {:.1} µs | {:.0} µs | {:.1} % | {:.1} / {:.1} µs | {:.1} / {:.1} µs |",
+                r.mode,
+                r.received,
+                r.p50_us,
+                r.p99_us,
+                r.max_us,
+                r.estimator_cpu_percent,
+                r.hop1_us[0],
+                r.hop1_us[1],
+                r.hop2_us[0],
+                r.hop2_us[1]
             );
         }
+        println!("\n(hop 1: IMU publish -> the estimator's publish, with the method; hop 2: -> the consumer)");
     }
     for r in &results {
         if r.received as u64 != args.samples {

@@ -68,7 +68,11 @@ int kestrel_subscriber_take_chunk(kestrel_subscriber *sub, void *header, size_t 
                                   size_t capacity, size_t *len);
 
 /* Sleeps until a sample (or chunk) may be waiting or timeout_ms passes: 1 woken (or a sample already
- * waits), 0 timed out or interrupted by a signal (check your stop flag), -1 error. */
+ * waits), 0 timed out or interrupted by a signal (check your stop flag), -1 error.
+ * It sleeps on the topic's semaphore in shared memory (kestrel's fast event service, a futex), and
+ * ends the sleep at the timeout with a POSIX timer that sends the calling thread the real-time
+ * signal SIGRTMIN+5 every min(timeout, 5 ms) during the call; the library installs an empty
+ * handler for that signal (without SA_RESTART). Leave SIGRTMIN+5 to it. */
 int kestrel_subscriber_wait(kestrel_subscriber *sub, uint32_t timeout_ms);
 
 /* Samples sent by the publishers that this subscriber never received (its seq gaps). */

@@ -334,8 +334,9 @@ pub unsafe extern "C" fn kestrel_subscriber_wait(sub: *mut KestrelSubscriber, ti
             return Ok(1);
         }
         let listener = s.listener().ok_or("this subscriber has no listener")?;
-        match listener.timed_wait(|_| {}, Duration::from_millis(timeout_ms.into())) {
-            Ok(woken) => Ok(c_int::from(woken > 0 || s.has_samples())),
+        // The bus's default wait mode: the semaphore of the topic's fast event service.
+        match listener.timed_wait(Duration::from_millis(timeout_ms.into())) {
+            Ok((woken, _)) => Ok(c_int::from(woken || s.has_samples())),
             // A signal (the caller's Ctrl-C handler) ends the wait early: not an error.
             Err(ListenerWaitError::InterruptSignal) => Ok(c_int::from(s.has_samples())),
             Err(e) => Err(format!("waiting: {e:?}")),

@@ -8,7 +8,6 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
-use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher as IoxPublisher;
 use iceoryx2::port::subscriber::Subscriber as IoxSubscriber;
@@ -17,8 +16,9 @@ use kestrel_types::{ChunkElement, ChunkHeader, ChunkRef, ChunkTopic, SamplePaylo
 
 use super::{BusError, Delivery, port_err};
 use crate::Ipc;
+use crate::fast::Fast;
 use crate::gaps::{GapStats, SeqTracker};
-use crate::wake::Wakeable;
+use crate::wake::{WakeListener, Wakeable};
 
 /// How long a blocking publisher waits after its first sample for the subscribers that
 /// existed before it to attach.
@@ -56,7 +56,11 @@ impl AttachGrace {
 
 /// What every publisher holds besides its iceoryx2 port.
 pub(super) struct PublisherParts {
-    pub(super) notifier: Notifier<Ipc>,
+    /// Wakes subscribers of [`crate::WaitMode::Event`] (kestrel's own, the C client).
+    pub(super) notifier: Notifier<Fast>,
+    /// Wakes WaitSets: kestrel's in [`crate::WaitMode::Waitset`], Python's, C++'s. With no
+    /// listener attached a notify costs no syscall.
+    pub(super) compat_notifier: Notifier<Ipc>,
     pub(super) dropped: Arc<AtomicU64>,
     pub(super) service: String,
     pub(super) attach: AttachGrace,
@@ -65,6 +69,7 @@ pub(super) struct PublisherParts {
 impl PublisherParts {
     fn wake(&self) -> Result<(), BusError> {
         self.notifier.notify().map(|_| ()).map_err(|e| port_err("notifying", &self.service, e))?;
+        self.compat_notifier.notify().map(|_| ()).map_err(|e| port_err("notifying", &self.service, e))?;
         self.attach.after_send();
         Ok(())
     }
@@ -72,7 +77,7 @@ impl PublisherParts {
 
 /// What every subscriber holds besides its iceoryx2 port.
 pub(super) struct SubscriberParts {
-    pub(super) listener: Option<Listener<Ipc>>,
+    pub(super) listener: Option<WakeListener>,
     pub(super) gaps: RefCell<SeqTracker>,
     pub(super) service: String,
 }
@@ -210,7 +215,7 @@ impl<T: SamplePayload> Subscriber<T> {
 }
 
 impl<T: SamplePayload> Wakeable for Subscriber<T> {
-    fn listener(&self) -> Option<&Listener<Ipc>> {
+    fn listener(&self) -> Option<&WakeListener> {
         self.parts.listener.as_ref()
     }
     fn has_samples(&self) -> bool {
@@ -270,7 +275,7 @@ impl<H: ChunkHeader, E: ChunkElement> ChunkSubscriber<H, E> {
 }
 
 impl<H: ChunkHeader, E: ChunkElement> Wakeable for ChunkSubscriber<H, E> {
-    fn listener(&self) -> Option<&Listener<Ipc>> {
+    fn listener(&self) -> Option<&WakeListener> {
         self.parts.listener.as_ref()
     }
     fn has_samples(&self) -> bool {
