@@ -78,8 +78,11 @@ pub enum BusError {
         #[source]
         source: Cause,
     },
-    /// A WaitSet was asked to wait on a subscriber opened for busy-polling.
-    #[error("a subscriber opened for busy-polling (Bus::with_wait_mode) cannot be waited on with a WaitSet")]
+    /// A receive loop was asked to wait on a subscriber without the listener its wait mode
+    /// needs (opened for busy-polling or for the other mode, or never to be woken).
+    #[error(
+        "a subscriber opened for another wait mode (Bus::with_wait_mode) cannot be waited on: a WaitSet needs the ipc::Service listener, the event mode the semaphore one"
+    )]
     NotWaitable,
     /// A publisher of one topic was given a sample of another.
     #[error("a sample of {topic} cannot be published on {service}")]

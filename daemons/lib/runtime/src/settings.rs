@@ -7,7 +7,9 @@
 
 use kestrel_types::{ServiceClass, Topic};
 
-/// The settings of one publish-subscribe service and its paired event service.
+/// The settings of one publish-subscribe service and of its two paired event services (the
+/// `ipc::Service` one named like the topic and the [`crate::fast::Fast`] one, `<topic>/wake`:
+/// both take the same notifier, listener and node limits).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ServiceSettings {
     /// Samples a subscriber can hold unread before the publisher drops (lossy ports) or
