@@ -253,19 +253,34 @@ macro_rules! with_delivery {
 /// `/etc/iceoryx2/iceoryx2.toml`; without any it warns on every lookup. Going straight to the
 /// defaults gives the same settings without the noise, and a file, where a user has one,
 /// still applies to kestrel exactly as to their other iceoryx2 processes.
+///
+/// One change: a node does not clean up dead nodes when it is dropped, because it would do so
+/// with its own service type's event mechanism whatever the dead node's was; [`Bus`]'s `Drop`
+/// does it instead, each type with its own (see [`crate::fast`]).
 fn iceoryx2_config() -> &'static iceoryx2::config::Config {
-    static DEFAULTS: std::sync::OnceLock<iceoryx2::config::Config> = std::sync::OnceLock::new();
-    let home = std::env::var_os("HOME").map(std::path::PathBuf::from);
-    let candidates = [
-        Some(std::path::PathBuf::from("config/iceoryx2.toml")),
-        home.map(|h| h.join(".config/iceoryx2/iceoryx2.toml")),
-        Some(std::path::PathBuf::from("/etc/iceoryx2/iceoryx2.toml")),
-    ];
-    if candidates.iter().flatten().any(|p| p.is_file()) {
-        iceoryx2::config::Config::global_config()
-    } else {
-        DEFAULTS.get_or_init(iceoryx2::config::Config::default)
-    }
+    &config_and_cleanup().0
+}
+
+/// The configuration of [`iceoryx2_config`], and whether it asked for dead nodes to be
+/// cleaned up when a node is dropped (then [`Bus`]'s `Drop` does it).
+fn config_and_cleanup() -> &'static (iceoryx2::config::Config, bool) {
+    static CONFIG: std::sync::OnceLock<(iceoryx2::config::Config, bool)> = std::sync::OnceLock::new();
+    CONFIG.get_or_init(|| {
+        let home = std::env::var_os("HOME").map(std::path::PathBuf::from);
+        let candidates = [
+            Some(std::path::PathBuf::from("config/iceoryx2.toml")),
+            home.map(|h| h.join(".config/iceoryx2/iceoryx2.toml")),
+            Some(std::path::PathBuf::from("/etc/iceoryx2/iceoryx2.toml")),
+        ];
+        let mut config = if candidates.iter().flatten().any(|p| p.is_file()) {
+            iceoryx2::config::Config::global_config().clone()
+        } else {
+            iceoryx2::config::Config::default()
+        };
+        let cleanup_on_drop = config.global.node.cleanup_dead_nodes_on_destruction;
+        config.global.node.cleanup_dead_nodes_on_destruction = false;
+        (config, cleanup_on_drop)
+    })
 }
 
 /// One iceoryx2 node and the service prefix: the handle every daemon and tool opens
@@ -278,6 +293,17 @@ pub struct Bus {
     fast_node: Node<Fast>,
     prefix: String,
     wait: WaitMode,
+}
+
+impl Drop for Bus {
+    fn drop(&mut self) {
+        // What iceoryx2's node destruction would do, with each dead node's own type: the
+        // fast nodes first, then the rest.
+        if config_and_cleanup().1 {
+            let _ = fast::remove_dead_nodes(self.node.config());
+            let _ = self.node.try_cleanup_dead_nodes();
+        }
+    }
 }
 
 impl Bus {

@@ -18,7 +18,12 @@
 //! Both types keep their nodes in the same place, and a node cleans up a dead one with its
 //! own type's event mechanism. So a [`Fast`] node carries [`NODE_SUFFIX`] in its name and
 //! [`remove_dead_nodes`] removes dead ones of that name with this type, before the
-//! `ipc::Service` node's creation removes the rest with its own.
+//! `ipc::Service` node's creation removes the rest with its own; kestrel's nodes do not
+//! clean up when dropped, the `Bus` does, in the same order. What is left: a cleaner of
+//! another type at the same moment (a Python client or `iox2` creating its node right after
+//! a kestrel process died, or two clean-ups racing) removes a dead fast node with unix-datagram
+//! events, which leaves its listeners' semaphores (one small file each in /dev/shm) and sends
+//! no dead-notifier event.
 
 use core::fmt::Debug;
 

@@ -12,6 +12,11 @@ use kestrel_types::ImuSample;
 
 const CHILD_ENV: &str = "KESTREL_FAST_CLEANUP_CHILD_PREFIX";
 
+/// One clean-up at a time in this process: iceoryx2 lets one thread of a process clean up
+/// dead nodes at once, and a second cleaner (another test's new bus) meanwhile removes them
+/// with its own node's type (the limit `crate::fast` describes for foreign processes).
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// The files in /dev/shm of the semaphore event of the listener with this id.
 fn semaphore_files(listener_id: u128) -> Vec<String> {
     let id = listener_id.to_string();
@@ -34,12 +39,11 @@ fn child_listens_on_a_fast_event_until_killed() {
     std::thread::sleep(Duration::from_secs(60));
 }
 
-#[test]
-fn a_new_bus_removes_the_semaphore_of_a_listener_killed_with_sigkill() {
-    let prefix = format!("kt_fast_cleanup_{}", std::process::id());
+/// Starts the child above; returns it and its listener's id, once its semaphore exists.
+fn listening_child(prefix: &str) -> (std::process::Child, u128) {
     let mut child = Command::new(std::env::current_exe().expect("exe"))
         .args(["--exact", "child_listens_on_a_fast_event_until_killed", "--nocapture", "--test-threads=1"])
-        .env(CHILD_ENV, &prefix)
+        .env(CHILD_ENV, prefix)
         .stdout(Stdio::piped())
         .spawn()
         .expect("child");
@@ -51,7 +55,27 @@ fn a_new_bus_removes_the_semaphore_of_a_listener_killed_with_sigkill() {
         .find_map(|l| l.split_once("listener ").map(|(_, v)| v.trim().parse().expect("id")))
         .expect("the child's listener id");
     assert!(!semaphore_files(id).is_empty(), "the live listener's semaphore is not in /dev/shm");
+    (child, id)
+}
 
+#[test]
+fn a_bus_dropped_after_a_listener_was_killed_removes_its_semaphore() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let prefix = format!("kt_fast_cleanup_drop_{}", std::process::id());
+    let earlier = Bus::new("kt-fast-earlier", &prefix).expect("bus");
+    let (mut child, id) = listening_child(&prefix);
+    child.kill().expect("kill -9");
+    child.wait().expect("wait");
+    // The nodes' own clean-up at destruction would use the ipc::Service event type.
+    drop(earlier);
+    assert_eq!(semaphore_files(id), Vec::<String>::new(), "the dead listener's semaphore was left behind");
+}
+
+#[test]
+fn a_new_bus_removes_the_semaphore_of_a_listener_killed_with_sigkill() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let prefix = format!("kt_fast_cleanup_{}", std::process::id());
+    let (mut child, id) = listening_child(&prefix);
     child.kill().expect("kill -9");
     child.wait().expect("wait");
     let bus = Bus::new("kt-fast-cleaner", &prefix).expect("bus");
