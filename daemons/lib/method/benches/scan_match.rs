@@ -15,39 +15,13 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use kestrel_method::scan_match::{ScanMatchConfig, ScanMatcher};
 use nalgebra::{Isometry2, Vector2};
 
-type Segment = (Vector2<f64>, Vector2<f64>);
+#[path = "../src/scan_match/synthetic.rs"]
+mod synthetic;
+use synthetic::hall;
 
-fn hall() -> Vec<Segment> {
-    let v = Vector2::new;
-    let corners =
-        [v(-4.0, -3.0), v(8.0, -3.0), v(8.0, 4.0), v(2.0, 4.0), v(2.0, 5.5), v(0.0, 5.5), v(0.0, 4.0), v(-4.0, 4.0)];
-    let mut walls: Vec<Segment> = (0..corners.len()).map(|i| (corners[i], corners[(i + 1) % corners.len()])).collect();
-    let pillar = [v(2.7, 0.7), v(3.3, 0.7), v(3.3, 1.3), v(2.7, 1.3)];
-    walls.extend((0..4).map(|i| (pillar[i], pillar[(i + 1) % 4])));
-    walls
-}
-
-fn scan(walls: &[Segment], world_from_body: &Isometry2<f64>) -> Vec<Vector2<f64>> {
-    let o = world_from_body.translation.vector;
-    (0..1079)
-        .filter_map(|i| {
-            let a = -2.3518 + 4.7036 * i as f64 / 1078.0;
-            let d = world_from_body.rotation * Vector2::new(a.cos(), a.sin());
-            let hit = walls
-                .iter()
-                .filter_map(|(p, q)| {
-                    let e = q - p;
-                    let den = d.x * e.y - d.y * e.x;
-                    let w = p - o;
-                    let (t, u) = ((w.x * e.y - w.y * e.x) / den, (w.x * d.y - w.y * d.x) / den);
-                    (den.abs() > 1e-12 && t > 0.0 && (0.0..=1.0).contains(&u)).then_some(t)
-                })
-                .fold(f64::INFINITY, f64::min);
-            // A few millimetres of deterministic range noise.
-            let r = hit + 0.004 * ((i * 7919) % 13) as f64 / 13.0;
-            (hit < 30.0).then(|| Vector2::new(r * a.cos(), r * a.sin()))
-        })
-        .collect()
+/// A revolution from `world_from_body` with a few millimetres of deterministic range noise.
+fn scan(walls: &[synthetic::Segment], world_from_body: &Isometry2<f64>) -> Vec<Vector2<f64>> {
+    synthetic::scan(walls, world_from_body, |i| 0.004 * ((i * 7919) % 13) as f64 / 13.0)
 }
 
 fn per_scan(c: &mut Criterion) {

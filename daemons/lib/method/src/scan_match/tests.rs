@@ -5,30 +5,9 @@ use nalgebra::{Isometry2, Vector2};
 
 use super::*;
 
-type Segment = (Vector2<f64>, Vector2<f64>);
-
-/// A 12 × 7 m hall with a pillar and an alcove: every direction is fixed.
-fn hall() -> Vec<Segment> {
-    let v = Vector2::new;
-    let mut walls = vec![
-        (v(-4.0, -3.0), v(8.0, -3.0)),
-        (v(8.0, -3.0), v(8.0, 4.0)),
-        (v(8.0, 4.0), v(2.0, 4.0)),
-        (v(2.0, 4.0), v(2.0, 5.5)),
-        (v(2.0, 5.5), v(0.0, 5.5)),
-        (v(0.0, 5.5), v(0.0, 4.0)),
-        (v(0.0, 4.0), v(-4.0, 4.0)),
-        (v(-4.0, 4.0), v(-4.0, -3.0)),
-    ];
-    let (c, h) = (v(3.0, 1.0), 0.3);
-    walls.extend([
-        (c + v(-h, -h), c + v(h, -h)),
-        (c + v(h, -h), c + v(h, h)),
-        (c + v(h, h), c + v(-h, h)),
-        (c + v(-h, h), c + v(-h, -h)),
-    ]);
-    walls
-}
+#[path = "synthetic.rs"]
+mod synthetic;
+use synthetic::{Segment, hall};
 
 /// Two parallel walls 2 m apart and 200 m long: nothing fixes x.
 fn corridor() -> Vec<Segment> {
@@ -43,31 +22,7 @@ fn scan(walls: &[Segment], world_from_body: &Isometry2<f64>, noise_m: f64, seed:
         state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
         (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
     };
-    let o = world_from_body.translation.vector;
-    (0..1079)
-        .filter_map(|i| {
-            let a = -2.3518 + 4.7036 * i as f64 / 1078.0;
-            let d = world_from_body.rotation * Vector2::new(a.cos(), a.sin());
-            let hit = walls
-                .iter()
-                .filter_map(|(p, q)| {
-                    let e = q - p;
-                    let den = d.x * e.y - d.y * e.x;
-                    if den.abs() < 1e-12 {
-                        return None;
-                    }
-                    let w = p - o;
-                    let t = (w.x * e.y - w.y * e.x) / den;
-                    let u = (w.x * d.y - w.y * d.x) / den;
-                    (t > 0.0 && (0.0..=1.0).contains(&u)).then_some(t)
-                })
-                .fold(f64::INFINITY, f64::min);
-            (hit < 30.0).then(|| {
-                let r = hit + noise_m * 2.0 * uniform();
-                Vector2::new(r * a.cos(), r * a.sin())
-            })
-        })
-        .collect()
+    synthetic::scan(walls, world_from_body, |_| noise_m * 2.0 * uniform())
 }
 
 fn pose_error(a: &Isometry2<f64>, b: &Isometry2<f64>) -> (f64, f64) {
