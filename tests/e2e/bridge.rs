@@ -97,9 +97,11 @@ struct Net<'a> {
     near_netns: Option<&'a str>,
     far_netns: Option<&'a str>,
     addr: &'a str,
+    /// Where the far bridge connects instead of the near one's `addr` (a relay between).
+    far_connect: Option<&'a str>,
 }
 
-const LOOPBACK: Net<'static> = Net { near_netns: None, far_netns: None, addr: "127.0.0.1" };
+const LOOPBACK: Net<'static> = Net { near_netns: None, far_netns: None, addr: "127.0.0.1", far_connect: None };
 
 fn hosts(test: &str, entries: &[(&str, &str)]) -> (Hosts, Proc, Proc) {
     hosts_on(test, entries, &LOOPBACK)
@@ -122,8 +124,9 @@ fn hosts_on(test: &str, entries: &[(&str, &str)], net: &Net<'_>) -> (Hosts, Proc
         &topics(&inn),
         // On loopback the far bridge listens too (any port), for a rogue peer to reach it.
         &format!(
-            "listen = [{}]\nconnect = [\"tcp/{addr}:{port}\"]\n",
-            if net.far_netns.is_none() { "\"tcp/127.0.0.1:0\"" } else { "" }
+            "listen = [{}]\nconnect = [\"tcp/{}\"]\n",
+            if net.far_netns.is_none() { "\"tcp/127.0.0.1:0\"" } else { "" },
+            net.far_connect.map_or_else(|| format!("{addr}:{port}"), str::to_string)
         ),
     );
     let bus_a = dir.join("a");
@@ -329,7 +332,7 @@ fn bridge_across_a_veth_pair_rides_out_the_link_down_for_5_s_and_a_lossy_link() 
     let subnet = (std::process::id() % 200) as u8 + 20;
     let ns = Namespaces::new(subnet);
     let addr = format!("10.231.{subnet}.1");
-    let net = Net { near_netns: Some(&ns.a), far_netns: Some(&ns.b), addr: &addr };
+    let net = Net { near_netns: Some(&ns.a), far_netns: Some(&ns.b), addr: &addr, far_connect: None };
     outage(
         "bridge_veth",
         &net,
@@ -340,26 +343,76 @@ fn bridge_across_a_veth_pair_rides_out_the_link_down_for_5_s_and_a_lossy_link() 
         },
     );
 
-    // 10 % loss and 50 ms delay on the link (tc netem): reliable topics still complete.
+    // 10 % loss and 50 ms delay on the near side's outgoing packets (tc netem): reliable
+    // topics still complete.
     let dev = format!("{}v", ns.a);
     let netem = ["-n", &ns.a, "qdisc", "add", "dev", &dev, "root", "netem", "loss", "10%", "delay", "50ms"];
     let (status, _, err) = run(Command::new("tc").args(netem));
-    if !status.success() && err.contains("qdisc kind is unknown") {
+    let emulated = !status.success() && err.contains("qdisc kind is unknown");
+    let mut relay = None;
+    let relay_at = "127.0.0.1:7448";
+    if emulated {
+        // This kernel has no netem qdisc (sch_netem; the project machines' has none): the same
+        // link made another way. nftables drops 10 % of the near side's outgoing packets at
+        // random, in the kernel as netem would; the 50 ms come from a relay in the far
+        // namespace that holds what the near side sends for 50 ms.
         println!(
-            "SKIPPED the netem part only: this kernel has no netem qdisc (sch_netem): `tc {}`: {}",
+            "no netem qdisc (`tc {}`: {}): nftables drops 10 %, a relay delays 50 ms",
             netem.join(" "),
             err.trim()
         );
-        return;
+        // One packet per segment on the wire (no GSO batches of many), as netem would count.
+        ip(&["-n", &ns.a, "link", "set", "dev", &dev, "gso_max_size", "1500", "gso_max_segs", "1"]).expect("gso");
+        let rules = format!(
+            "add table inet kestrel_loss\n\
+             add chain inet kestrel_loss out {{ type filter hook output priority 0; }}\n\
+             add rule inet kestrel_loss out oifname \"{dev}\" counter\n\
+             add rule inet kestrel_loss out oifname \"{dev}\" numgen random mod 10 == 0 counter drop\n"
+        );
+        let rules_file = scratch_dir("bridge_loss").join("loss.nft");
+        std::fs::write(&rules_file, rules).expect("write the rules");
+        let (status, _, err) = run(Command::new("ip").args(["netns", "exec", &ns.a, "nft", "-f"]).arg(&rules_file));
+        assert!(status.success(), "nft (package nftables): {err}");
+        let mut c = Command::new("ip");
+        c.args(["netns", "exec", &ns.b]).arg(python()).arg(repo_root().join("tests/python/delay_relay.py")).args([
+            "--listen",
+            relay_at,
+            "--to",
+            &format!("{addr}:7447"),
+            "--delay-ms",
+            "50",
+        ]);
+        let r = Proc::spawn("delay relay", &mut c);
+        until_logged(&r, "relay listening", 1, Duration::from_secs(10));
+        relay = Some(r);
+    } else {
+        assert!(status.success(), "tc netem: {err}");
     }
-    assert!(status.success(), "tc netem: {err}");
     let _cores = cores();
-    let (h, _near, _far) = hosts_on("bridge_netem", &[("points", "reliable")], &net);
+    let lossy = Net { far_connect: emulated.then_some(relay_at), ..net };
+    let (h, _near, _far) = hosts_on("bridge_netem", &[("points", "reliable")], &lossy);
     let points_hz = hz(&h.bus_b, "remote/va/points", 12.0);
     std::thread::sleep(Duration::from_millis(300));
     finished(publish(&h, &["points", "--rate", "20", "-n", "100", "--points", "1000"]), Duration::from_secs(20));
     let (_, summary) = hz_result(points_hz);
-    assert_eq!((summary["total"].as_u64(), summary["missed"].as_u64()), (Some(100), Some(0)), "netem: {summary}");
+    assert_eq!((summary["total"].as_u64(), summary["missed"].as_u64()), (Some(100), Some(0)), "lossy link: {summary}");
+    if let Some(r) = relay {
+        // The link was as bad as said: packets dropped, the near side's bytes held.
+        let (_, rules, _) =
+            run(Command::new("ip").args(["netns", "exec", &ns.a, "nft", "list", "table", "inet", "kestrel_loss"]));
+        let counts: Vec<u64> =
+            rules.split("counter packets ").skip(1).filter_map(|t| t.split_whitespace().next()?.parse().ok()).collect();
+        let (sent, dropped) = (counts.first().copied().unwrap_or(0), counts.get(1).copied().unwrap_or(0));
+        r.signal(libc::SIGTERM);
+        let totals: Value = r
+            .line(Duration::from_secs(5))
+            .and_then(|l| serde_json::from_str(&l).ok())
+            .unwrap_or_else(|| panic!("the relay printed no totals: {}", r.stderr()));
+        let loss = dropped as f64 / sent.max(1) as f64;
+        println!("lossy link: {dropped} of {sent} packets dropped ({:.1} %), relay {totals}", 100.0 * loss);
+        assert!(sent > 200 && (0.05..0.2).contains(&loss), "nftables dropped {dropped} of {sent}:\n{rules}");
+        assert!(totals["bytes_delayed"].as_u64().is_some_and(|n| n > 100_000), "{totals}");
+    }
 }
 
 #[test]
