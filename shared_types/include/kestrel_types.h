@@ -142,10 +142,11 @@ typedef struct kestrel_PointChunkHeader {
     uint32_t frame;
     uint32_t point_count;
     uint32_t correction_epoch;
-    uint32_t reserved;
+    /* On map: the mapper's voxel edge, um (0 from mappers before it); 0 on points. */
+    uint32_t voxel_um;
 } kestrel_PointChunkHeader;
 
-/* "kestrel.Health.v1" on <prefix>/imu/health, <prefix>/lidar/health, <prefix>/bridge/health, <prefix>/estimator/health and <prefix>/mapper/health; 128 bytes. */
+/* "kestrel.Health.v1" on <prefix>/imu/health, <prefix>/lidar/health, <prefix>/bridge/health, <prefix>/estimator/health, <prefix>/mapper/health and <prefix>/recorder/health; 128 bytes. */
 typedef struct kestrel_Health {
     uint64_t stamp_ns;
     uint64_t seq;

@@ -59,7 +59,7 @@ impl crate::ChunkElement for WorldPoint {}
 /// | 32 | `frame` | `uint32_t` ([`Frame`]) |
 /// | 36 | `point_count` | `uint32_t` |
 /// | 40 | `correction_epoch` | `uint32_t` |
-/// | 44 | `reserved` | `uint32_t`, 0 |
+/// | 44 | `voxel_um` | `uint32_t`: on `map`, the mapper's voxel edge in µm; 0 on `points` (and from a mapper before this field, which had it reserved) |
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ZeroCopySend)]
 #[type_name("kestrel.PointChunkHeader.v1")]
 #[repr(C)]
@@ -78,8 +78,10 @@ pub struct PointChunkHeader {
     pub point_count: u32,
     /// The correction epoch of the trajectory that placed the points.
     pub correction_epoch: u32,
-    /// Always 0.
-    pub reserved: u32,
+    /// On `map`: the edge of the mapper's voxels, µm, so that a consumer files the updates
+    /// under the mapper's cells without being configured to match. 0 on `points`, and from
+    /// mappers before this field (the same 4 bytes were reserved, always 0).
+    pub voxel_um: u32,
 }
 assert_layout!(PointChunkHeader, size = 48, align = 8);
 crate::layout!(PointChunkHeader {
@@ -90,8 +92,22 @@ crate::layout!(PointChunkHeader {
     frame,
     point_count,
     correction_epoch,
-    reserved
+    voxel_um
 });
+
+impl PointChunkHeader {
+    /// `voxel_m` as [`PointChunkHeader::voxel_um`] (rounded; 0 when not positive or beyond
+    /// 4 km).
+    pub fn voxel_um_of(voxel_m: f64) -> u32 {
+        let um = (voxel_m * 1e6).round();
+        if um.is_finite() && um >= 1.0 && um <= f64::from(u32::MAX) { um as u32 } else { 0 }
+    }
+
+    /// The mapper's voxel edge, m, when the header says it.
+    pub fn voxel_m(&self) -> Option<f64> {
+        (self.voxel_um > 0).then(|| f64::from(self.voxel_um) / 1e6)
+    }
+}
 
 impl crate::ChunkHeader for PointChunkHeader {
     fn element_count(&self) -> u32 {
@@ -111,6 +127,20 @@ mod tests {
         assert_eq!(offset_of!(PointChunkHeader, frame), 32);
         assert_eq!(offset_of!(PointChunkHeader, point_count), 36);
         assert_eq!(offset_of!(PointChunkHeader, correction_epoch), 40);
+        assert_eq!(offset_of!(PointChunkHeader, voxel_um), 44);
+    }
+
+    #[test]
+    fn the_voxel_edge_goes_in_micrometres() {
+        assert_eq!(PointChunkHeader::voxel_um_of(0.05), 50_000);
+        assert_eq!(PointChunkHeader::voxel_um_of(0.001), 1_000);
+        assert_eq!(PointChunkHeader::voxel_um_of(10.0), 10_000_000);
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY, 1e-9, 5e3] {
+            assert_eq!(PointChunkHeader::voxel_um_of(bad), 0, "{bad}");
+        }
+        let h = PointChunkHeader { voxel_um: 50_000, ..Default::default() };
+        assert_eq!(h.voxel_m(), Some(0.05));
+        assert_eq!(PointChunkHeader::default().voxel_m(), None);
     }
 
     #[test]

@@ -380,6 +380,8 @@ topics! {
     EstimatorHealth ESTIMATOR_HEALTH "estimator/health" Status (sample Health);
     /// `mapper/health`: what kestrel-mapper took, refused and lost.
     MapperHealth MAPPER_HEALTH "mapper/health" Status (sample Health);
+    /// `recorder/health`: what kestrel-recorder received, wrote and lost.
+    RecorderHealth RECORDER_HEALTH "recorder/health" Status (sample Health);
 }
 
 impl Topic {
@@ -534,6 +536,7 @@ mod tests {
                 ("bridge/health", "kestrel.Health.v1", None),
                 ("estimator/health", "kestrel.Health.v1", None),
                 ("mapper/health", "kestrel.Health.v1", None),
+                ("recorder/health", "kestrel.Health.v1", None),
             ]
         );
         for (i, t) in Topic::ALL.iter().enumerate() {

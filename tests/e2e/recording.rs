@@ -235,7 +235,7 @@ fn the_python_readers_decode_imu_scan_pose_and_cloud_with_the_written_values() {
         frame: 1,
         point_count: 2,
         correction_epoch: 1,
-        reserved: 0,
+        voxel_um: 0,
     };
     w.write_chunk(kestrel_types::POINTS, &header, &points).expect("points");
     w.finish().expect("finish");
@@ -378,6 +378,15 @@ fn below_the_free_space_reserve_the_file_is_finished_and_recording_resumes_later
     let full = mcap_files(&disk.0);
     assert_eq!(full.len(), 1, "{full:?}");
     assert_eq!(info_json(&full[0])["finished"], true, "stopping at the reserve finishes the file");
+    // recorder/health says so while it lasts: samples received and not written, degraded.
+    let health = wait_for(Duration::from_secs(10), || {
+        let (status, out, _) = run(kestrel(&config).args(["echo", "recorder/health", "--json", "-n", "1"]));
+        let v: Value = serde_json::from_str(out.lines().next()?).ok()?;
+        (status.success() && v["dropped"].as_u64().unwrap_or(0) > 0 && v["state"] == "degraded").then_some(v)
+    });
+    let health = health.unwrap_or_else(|| panic!("recorder/health does not report the drops:\n{}", rec.stderr()));
+    assert_eq!(health["source"], "recorder", "{health}");
+    assert!(health["frames_ok"].as_u64().is_some_and(|n| n > health["dropped"].as_u64().unwrap_or(0)), "{health}");
     std::thread::sleep(Duration::from_millis(500));
     assert!(scans.child.try_wait().ok().flatten().is_none(), "publisher still running");
     std::fs::remove_file(&full[0]).expect("free space");

@@ -158,6 +158,13 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
             .replace("blocking_timeout_ms = 2000", "blocking_timeout_ms = 30000"),
     )
     .expect("write");
+    // The mapper's voxels are 10 cm, the viewer's configured edge stays 5 cm: the viewer
+    // files the map by the edge the mapper's updates carry (the clients, as a user's would,
+    // know the mapper's).
+    let mapper = dir.join("mapper.toml");
+    let text = std::fs::read_to_string(&mapper).expect("mapper.toml");
+    assert!(text.contains("voxel_m = 0.05\n"), "{text}");
+    std::fs::write(&mapper, text.replace("voxel_m = 0.05\n", "voxel_m = 0.1\n")).expect("write");
     let supervisor = ready_pipeline(&config);
     let port = viewer_port(&supervisor);
 
@@ -168,7 +175,14 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
         "early client",
         port,
         &early_out,
-        &["--until-file", stop.to_str().expect("utf-8"), "--ready-file", early_ready.to_str().expect("utf-8")],
+        &[
+            "--until-file",
+            stop.to_str().expect("utf-8"),
+            "--ready-file",
+            early_ready.to_str().expect("utf-8"),
+            "--voxel-m",
+            "0.1",
+        ],
     );
     until_subscribed(&early, &early_ready);
     // Bad input from the network never stops the viewer (the clients here are served on).
@@ -191,7 +205,7 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
     assert!(status.success(), "map save: {out}{err}");
     // A client that comes now gets the whole map on subscribing.
     let late_out = dir.join("late.json");
-    let late = client("late client", port, &late_out, &["--topics", "/map", "--seconds", "3"]);
+    let late = client("late client", port, &late_out, &["--topics", "/map", "--seconds", "3", "--voxel-m", "0.1"]);
     let late = finish(late, &late_out);
     // A viewer that starts now (restarted, or started after the pipeline) asks the mapper for
     // the map it has, and serves it whole too.
@@ -204,8 +218,12 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
     assert!(filled.is_some(), "the second viewer did not take the mapper's map:\n{}", second.stderr());
     let second_port = viewer_port(&second);
     let restarted_out = dir.join("restarted.json");
-    let restarted =
-        client("client of the second viewer", second_port, &restarted_out, &["--topics", "/map", "--seconds", "3"]);
+    let restarted = client(
+        "client of the second viewer",
+        second_port,
+        &restarted_out,
+        &["--topics", "/map", "--seconds", "3", "--voxel-m", "0.1"],
+    );
     let restarted = finish(restarted, &restarted_out);
     second.signal(libc::SIGTERM);
     std::fs::write(&stop, "").expect("stop file");
@@ -304,6 +322,9 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
     let mapper = &health["sources"]["mapper"];
     assert!(mapper["taken"].as_u64().is_some_and(|n| n > 10), "{health}");
     assert_eq!(mapper["lost"].as_u64(), Some(0), "{health}");
+    let recorder = &health["sources"]["recorder"];
+    assert!(recorder["received"].as_u64().is_some_and(|n| n > 1000), "{health}");
+    assert_eq!(recorder["write_errors"].as_u64(), Some(0), "{health}");
 
     // /map: the early client accumulated the updates, the late one got the whole map at once;
     // both are the mapper's map.
@@ -317,6 +338,12 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
         assert!(map == truth, "{name} client's /map differs from `kestrel map save`");
     }
     assert!(late["map_messages"].as_u64().is_some_and(|n| n >= 1), "{}", late["map_messages"]);
+    assert!(log.contains("filing voxels by the mapper's voxel edge"), "{log}");
+    // The copy itself holds the mapper's voxels, one per cell (by a 5 cm edge it held
+    // several of one 10 cm voxel, which a client that keys them hides and Foxglove shows).
+    let viewer = &health["viewer"];
+    assert_eq!((viewer["map_voxel_m"].as_f64(), viewer["map_evicted"].as_u64()), (Some(0.1), Some(0)), "{health}");
+    assert_eq!(viewer["map_voxels"].as_u64(), Some(truth.len() as u64), "{health}");
 }
 
 #[test]

@@ -156,6 +156,7 @@ pub fn run(ctx: &mut Context<MapperConfig>) -> Result<(), BoxError> {
                 if cfg.update_interval_ms > 0 && last_update.elapsed() >= update_interval {
                     last_update = Instant::now();
                     let now = clock::monotonic_ns();
+                    let voxel_um = PointChunkHeader::voxel_um_of(cfg.voxel_m);
                     map.take_updates(cfg.update_chunk, &mut scratch, |chunk| {
                         let header = PointChunkHeader {
                             seq: update_seq,
@@ -165,7 +166,7 @@ pub fn run(ctx: &mut Context<MapperConfig>) -> Result<(), BoxError> {
                             frame: Frame::World as u32,
                             point_count: chunk.len() as u32,
                             correction_epoch: epoch,
-                            reserved: 0,
+                            voxel_um,
                         };
                         update_seq += 1;
                         updates.publish(&header, chunk).map(drop)

@@ -10,7 +10,9 @@ pub mod segments;
 
 use std::time::{Duration, Instant};
 
+use kestrel_runtime::Bus;
 use kestrel_runtime::daemon::Context;
+use kestrel_runtime::health::{Counts, Reporter};
 use kestrel_runtime::receive::{self, Exit, Flow, Wake};
 use kestrel_runtime::settings::settings;
 use kestrel_runtime::systemd::Systemd;
@@ -61,6 +63,33 @@ fn drain_all(subs: &Subs, segments: &mut Segments, systemd: &mut Systemd) -> Res
     Ok(())
 }
 
+/// `recorder/health`: samples received, file write errors, publishers restarted, and lost
+/// (missed on the bus, or received and not written: no space, a failed file).
+fn counts(subs: &Subs, segments: &Segments) -> Counts {
+    let s = segments.stats();
+    let (mut received, mut missed, mut restarts) = (0, 0, 0);
+    for sub in subs {
+        let g = sub.gap_stats();
+        received += g.received;
+        missed += g.missed;
+        restarts += g.new_publishers;
+    }
+    Counts { taken: received, refused: s.write_errors, time_gaps: 0, restarts, lost: missed + s.dropped }
+}
+
+/// The reporter of `recorder/health`, unless another recorder on the prefix already
+/// publishes it (a bare recorder beside a pipeline's: it records, and says so).
+fn health_reporter(bus: &Bus) -> Result<Option<Reporter>, BusError> {
+    match bus.claim(kestrel_types::Topic::RecorderHealth) {
+        Ok(()) => Reporter::new(bus, kestrel_types::RECORDER_HEALTH, "recorder").map(Some),
+        Err(e @ BusError::AlreadyPublished { .. }) => {
+            tracing::info!("another recorder reports on recorder/health, this one does not: {e}");
+            Ok(None)
+        }
+        Err(e) => Err(e),
+    }
+}
+
 /// Interval of the one-line status log.
 const STATUS_EVERY: Duration = Duration::from_secs(30);
 
@@ -76,6 +105,7 @@ pub fn run(ctx: &mut Context<RecorderConfig>) -> Result<(), RecorderError> {
         Vec::new()
     };
     let mut segments = Segments::start(&ctx.config)?;
+    let mut health = health_reporter(&ctx.bus)?;
     if !leftovers.is_empty() {
         kestrel_recording::recover::spawn_recovery(leftovers);
     }
@@ -95,6 +125,9 @@ pub fn run(ctx: &mut Context<RecorderConfig>) -> Result<(), RecorderError> {
                 let now = Instant::now();
                 segments.tick(now);
                 systemd.tick();
+                if let Some(h) = &mut health {
+                    h.offer(counts(&subs, &segments))?;
+                }
                 if now.duration_since(last_status) >= STATUS_EVERY {
                     last_status = now;
                     let s = segments.stats();
@@ -113,6 +146,9 @@ pub fn run(ctx: &mut Context<RecorderConfig>) -> Result<(), RecorderError> {
     // topic: not a publisher that goes on publishing).
     drain_round(&subs, &mut segments, |sub| settings(sub.topic()).subscriber_buffer)?;
     segments.finish();
+    if let Some(h) = &mut health {
+        h.publish(counts(&subs, &segments))?;
+    }
     let s = segments.stats();
     for sub in &subs {
         let g = sub.gap_stats();

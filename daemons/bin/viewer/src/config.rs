@@ -61,11 +61,12 @@ pub struct ChannelSection {
     pub path_spacing_m: f64,
     /// `/path`: poses kept at most; beyond, every second one is thinned out.
     pub path_max_poses: usize,
-    /// `/map`: the mapper's voxel edge, m (`mapper.voxel_m`): the viewer's copy of the map
-    /// keys each voxel by it, so that an update replaces the voxel it updates.
+    /// `/map`: the voxel edge, m, the viewer's copy of the map files voxels by until the
+    /// mapper's first update says its own (`voxel_um` in the header; mappers before that
+    /// field say nothing, and then this must equal `mapper.voxel_m`).
     pub map_voxel_m: f64,
-    /// `/map`: voxels kept at most in the viewer's copy (about 40 bytes each); more are
-    /// still forwarded but not sent to clients that subscribe later.
+    /// `/map`: voxels kept at most in the viewer's copy; at the bound the least recently
+    /// updated tenth is dropped, as the mapper does at its `max_voxels` (keep them equal).
     pub map_max_voxels: usize,
     /// `/map`: points per message when the whole map is sent to a new subscriber.
     pub map_chunk_points: usize,

@@ -14,8 +14,8 @@ use foxglove::messages::{FrameTransforms, LaserScan, PointCloud, PoseInFrame, Po
 use foxglove::{ChannelId, Encode, PartialMetadata, RawChannel, SinkId};
 use kestrel_types::{
     BRIDGE_HEALTH, ChunkRef, ESTIMATOR_HEALTH, Health, HealthState, IMU_HEALTH, LIDAR_HEALTH, LIDAR_SCAN, LinkHealth,
-    MAP, MAPPER_HEALTH, MAVLINK_HEALTH, MOTION, POINTS, POSE_CORRECTED, POSE_LIVE, Pose, PoseChunkHeader, SampleRef,
-    Topic, WorldPoint, clock,
+    MAP, MAPPER_HEALTH, MAVLINK_HEALTH, MOTION, POINTS, POSE_CORRECTED, POSE_LIVE, Pose, PoseChunkHeader,
+    RECORDER_HEALTH, SampleRef, Topic, WorldPoint, clock,
 };
 
 use crate::config::ViewerConfig;
@@ -82,8 +82,8 @@ pub struct View {
     autopilot: Option<LinkHealth>,
     /// kestrel-bridge's newest report.
     bridge: Option<Health>,
-    /// kestrel-estimator's and kestrel-mapper's newest reports.
-    consumers: [Option<Health>; 2],
+    /// kestrel-estimator's, kestrel-mapper's and kestrel-recorder's newest reports.
+    consumers: [Option<Health>; 3],
     rates: Vec<TopicRate>,
     catch_up: Vec<(ChannelId, SinkId)>,
     drops: Vec<ClientDrops>,
@@ -151,7 +151,7 @@ impl View {
             sources: [None, None],
             autopilot: None,
             bridge: None,
-            consumers: [None; 2],
+            consumers: [None; 3],
             rates: vec![TopicRate::default(); Topic::ALL.len()],
             catch_up: Vec::new(),
             drops: Vec::new(),
@@ -210,6 +210,16 @@ impl View {
             }
             Topic::Map => {
                 if let Some(c) = MAP.get(sample) {
+                    if let Some(edge) = c.header.voxel_m() {
+                        let configured = self.map.voxel_m();
+                        if self.map.set_voxel_m(edge) {
+                            tracing::info!(
+                                voxel_m = edge,
+                                configured,
+                                "/map: filing voxels by the mapper's voxel edge"
+                            );
+                        }
+                    }
                     self.map.update(c.elements);
                     if self.channels.map.has_sinks() {
                         self.cloud.timestamp = Some(convert::timestamp(c.header.last_stamp_ns));
@@ -235,6 +245,7 @@ impl View {
             Topic::BridgeHealth => self.bridge = BRIDGE_HEALTH.get(sample).copied(),
             Topic::EstimatorHealth => self.consumers[0] = ESTIMATOR_HEALTH.get(sample).copied(),
             Topic::MapperHealth => self.consumers[1] = MAPPER_HEALTH.get(sample).copied(),
+            Topic::RecorderHealth => self.consumers[2] = RECORDER_HEALTH.get(sample).copied(),
             // Counted for /health by its subscriber; nothing of it is drawn.
             Topic::ImuRaw => {}
         }
@@ -391,7 +402,7 @@ impl View {
         for (name, h) in ["imu", "lidar"].iter().zip(&self.sources) {
             if let Some(h) = h {
                 sources.insert(
-                    (*name).to_string(),
+                    name.to_string(),
                     serde_json::json!({
                         "source": h.source_name(),
                         "state": h.health_state().map_or("unknown", HealthState::name),
@@ -437,11 +448,12 @@ impl View {
                 }),
             );
         }
-        for (name, h) in ["estimator", "mapper"].iter().zip(&self.consumers) {
+        let [estimator, mapper, recorder] = &self.consumers;
+        for (name, h) in [("estimator", estimator), ("mapper", mapper)] {
             if let Some(h) = h {
                 // The fields as kestrel_runtime::health documents them.
                 sources.insert(
-                    (*name).to_string(),
+                    name.to_string(),
                     serde_json::json!({
                         "state": h.health_state().map_or("unknown", HealthState::name),
                         "taken": h.frames_ok,
@@ -452,6 +464,19 @@ impl View {
                     }),
                 );
             }
+        }
+        if let Some(r) = recorder {
+            // The recorder's meaning of the fields (kestrel-recorder's `counts`).
+            sources.insert(
+                "recorder".to_string(),
+                serde_json::json!({
+                    "state": r.health_state().map_or("unknown", HealthState::name),
+                    "received": r.frames_ok,
+                    "write_errors": r.checksum_errors,
+                    "restarts": r.reconnects,
+                    "lost": r.dropped,
+                }),
+            );
         }
         let per_client: Vec<serde_json::Value> = self
             .drops
@@ -467,6 +492,8 @@ impl View {
                 "dropped": dropped,
                 "per_client": per_client,
                 "map_voxels": self.map.len(),
+                "map_voxel_m": self.map.voxel_m(),
+                "map_evicted": self.map.evicted(),
             },
         });
         let meta = self.meta();

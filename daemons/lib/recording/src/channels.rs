@@ -119,6 +119,7 @@ mod tests {
             None,
             None,
             None,
+            None,
         ];
         assert_eq!(mirrors, expected);
     }

@@ -86,7 +86,7 @@ fn write_all(path: &PathBuf, options: WriterOptions) -> Vec<(Topic, Sample)> {
         frame: 1,
         point_count: 100,
         correction_epoch: 1,
-        reserved: 0,
+        voxel_um: 0,
     };
     w.write_chunk(kestrel_types::POINTS, &ph, &points).expect("points");
     written.push((Topic::Points, kestrel_types::POINTS.own(ph, points)));

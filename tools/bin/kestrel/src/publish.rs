@@ -159,7 +159,7 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
                     frame: Frame::World as u32,
                     point_count: ring.len() as u32,
                     correction_epoch: 0,
-                    reserved: 0,
+                    voxel_um: 0,
                 };
                 p.publish(&header, ring)?;
             }

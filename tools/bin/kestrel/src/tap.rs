@@ -240,7 +240,7 @@ impl<'a> SampleVisitor<'a> for Json {
             let mut v = json!({
                 "seq": h.seq, "first_stamp_ns": h.first_stamp_ns, "last_stamp_ns": h.last_stamp_ns,
                 "scan_seq": h.scan_seq, "frame": h.frame, "points": chunk.elements.len(),
-                "correction_epoch": h.correction_epoch,
+                "correction_epoch": h.correction_epoch, "voxel_um": h.voxel_um,
             });
             if self.0 {
                 v["position_m"] = Value::Array(points.iter().map(|p| json!(p.position_m)).collect());

@@ -17,8 +17,8 @@
  *
  * Fixed-size topics, read with kestrel_subscriber_take: "imu/raw" (kestrel_ImuSample),
  * "lidar/scan" (kestrel_LidarScan), "pose/live" (kestrel_Pose), "motion"
- * (kestrel_MotionEvent), "imu/health", "lidar/health", "bridge/health", "estimator/health" and
- * "mapper/health" (kestrel_Health),
+ * (kestrel_MotionEvent), "imu/health", "lidar/health", "bridge/health", "estimator/health",
+ * "mapper/health" and "recorder/health" (kestrel_Health),
  * "mavlink/health" (kestrel_LinkHealth). A remote vehicle's topics (kestrel-bridge) are
  * "remote/<vehicle>/<topic>", e.g. "remote/v1/pose/live".
  * Chunk topics, a header plus a run of elements, read with kestrel_subscriber_take_chunk:

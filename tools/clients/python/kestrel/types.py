@@ -130,12 +130,13 @@ class PointChunkHeader(_Payload):
         ("frame", ctypes.c_uint32),
         ("point_count", ctypes.c_uint32),
         ("correction_epoch", ctypes.c_uint32),
-        ("reserved", ctypes.c_uint32),
+        # On map: the mapper's voxel edge, um; 0 on points.
+        ("voxel_um", ctypes.c_uint32),
     ]
 
 
 class Health(_Payload):
-    """`kestrel.Health.v1` on `<prefix>/imu/health`, `<prefix>/lidar/health`, `<prefix>/bridge/health`, `<prefix>/estimator/health` and `<prefix>/mapper/health`."""
+    """`kestrel.Health.v1` on `<prefix>/imu/health`, `<prefix>/lidar/health`, `<prefix>/bridge/health`, `<prefix>/estimator/health`, `<prefix>/mapper/health` and `<prefix>/recorder/health`."""
 
     _iox2_type_name = "kestrel.Health.v1"
     _fields_ = [
@@ -217,6 +218,7 @@ TOPICS = {
     "bridge/health": (Health, None),
     "estimator/health": (Health, None),
     "mapper/health": (Health, None),
+    "recorder/health": (Health, None),
 }
 
 

@@ -150,7 +150,7 @@ impl ScanBuffer {
                     frame: Frame::World as u32,
                     point_count: self.chunk.len() as u32,
                     correction_epoch,
-                    reserved: 0,
+                    voxel_um: 0,
                 };
                 emit(&header, &self.chunk);
             }
