@@ -27,15 +27,18 @@ impl TryFrom<String> for TopicName {
     }
 }
 
+/// Every topic but the recorder's own `recorder/health`: its figures are in the file's
+/// summary and the log already, and a recording holds what the pipeline published, sample
+/// for sample (list it to record it anyway).
 fn all_topics() -> Vec<TopicName> {
-    Topic::ALL.into_iter().map(TopicName).collect()
+    Topic::ALL.into_iter().filter(|&t| t != Topic::RecorderHealth).map(TopicName).collect()
 }
 
 /// `[record]`: what is recorded.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RecordConfig {
-    /// Topics subscribed to; default every kestrel topic.
+    /// Topics subscribed to; default every kestrel topic but `recorder/health`.
     pub topics: Vec<TopicName>,
     /// Write the lossless kestrel channels (what replay and `kestrel process` read).
     pub lossless: bool,
