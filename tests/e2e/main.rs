@@ -1,6 +1,7 @@
 //! End-to-end tests: one target that starts kestrel's real binaries against real iceoryx2
 //! shared memory. Each area is a module; each test uses its own service prefix.
 
+mod access;
 mod bad_input;
 mod bags;
 mod bridge;

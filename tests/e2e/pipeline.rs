@@ -557,7 +557,7 @@ fn the_c_example_consumer_receives_the_live_pose_of_every_imu_sample() {
 
 /// tools/clients/c-client/examples/`name`.c against libkestrel_client.so and the two headers,
 /// compiled as C and as C++ (warnings are errors) the way a user's program would be.
-fn build_c_example(name: &str) -> Vec<PathBuf> {
+pub(crate) fn build_c_example(name: &str) -> Vec<PathBuf> {
     let lib = bin("libkestrel_client.so");
     let lib_dir = lib.parent().expect("target dir").to_path_buf();
     let dir = scratch_dir(&format!("c_build_{name}"));

@@ -24,6 +24,8 @@ fn units_pass_systemd_analyze_verify_and_are_hardened() {
                 "Restart=on-failure",
                 "RestartPreventExitStatus=2",
                 "User=kestrel",
+                "Group=kestrel",
+                "UMask=0027",
                 "RemoveIPC=no",
                 "PrivateTmp=no",
                 "NoNewPrivileges=yes",
@@ -52,6 +54,18 @@ fn units_pass_systemd_analyze_verify_and_are_hardened() {
             );
         }
     }
+    // iceoryx2's root directory is the kestrel group's, setgid, before any service starts
+    // (the access model of crate::access; tested in tests/e2e/access.rs).
+    let tmpfiles = std::fs::read_to_string(units.join("kestrel.tmpfiles.conf")).expect("kestrel.tmpfiles.conf");
+    assert!(
+        tmpfiles
+            .lines()
+            .any(|l| l.split_whitespace().collect::<Vec<_>>()
+                == ["d", "/tmp/iceoryx2", "2770", "kestrel", "kestrel", "-"]),
+        "{tmpfiles}"
+    );
+    let sysusers = std::fs::read_to_string(units.join("kestrel.sysusers.conf")).expect("kestrel.sysusers.conf");
+    assert!(sysusers.lines().any(|l| l.starts_with("u kestrel ")), "{sysusers}");
     let (status, out, err) = run(Command::new("systemd-analyze").arg("verify").args(&paths));
     assert!(status.success() && err.trim().is_empty(), "systemd-analyze verify:\n{out}\n{err}");
 

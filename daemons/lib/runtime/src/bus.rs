@@ -58,6 +58,18 @@ pub enum BusError {
         #[source]
         source: Cause,
     },
+    /// The node could not be created because this user may not use iceoryx2's directories
+    /// (not in their group, see [`crate::access`]).
+    #[error("cannot create the iceoryx2 node `{node}`: {refusal}")]
+    Refused {
+        /// The node's name.
+        node: String,
+        /// The directory refused and its group.
+        refusal: crate::access::Refusal,
+        /// iceoryx2's error.
+        #[source]
+        source: Cause,
+    },
     /// The name is not a valid iceoryx2 service name.
     #[error("`{service}` is not a valid service name")]
     Name {
@@ -314,6 +326,14 @@ impl Bus {
         let node_err = |source: Cause| BusError::Node { node: name.to_string(), source };
         let node_name = NodeName::new(name).map_err(|e| node_err(Box::new(e)))?;
         let config = iceoryx2_config();
+        // iceoryx2 says `InternalError` when it may not use its directories: say why.
+        let create_err = |source: Cause| {
+            let root = std::path::PathBuf::from(config.global.root_path().to_string());
+            match crate::access::refusal(&root) {
+                Some(refusal) => BusError::Refused { node: name.to_string(), refusal, source },
+                None => node_err(source),
+            }
+        };
         // Dead fast nodes first, with their own type: the `ipc::Service` node's creation
         // below would remove them too, but with unix-datagram events (leaving their
         // semaphores behind and telling nobody that their notifiers died).
@@ -325,7 +345,7 @@ impl Bus {
             .config(config)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Ipc>()
-            .map_err(|e| node_err(Box::new(e)))?;
+            .map_err(|e| create_err(Box::new(e)))?;
         let fast_name = format!("{name}{}", fast::NODE_SUFFIX);
         let fast_node_name = NodeName::new(&fast_name).map_err(|e| node_err(Box::new(e)))?;
         let fast_node = NodeBuilder::new()
@@ -333,7 +353,7 @@ impl Bus {
             .config(config)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Fast>()
-            .map_err(|e| node_err(Box::new(e)))?;
+            .map_err(|e| create_err(Box::new(e)))?;
         // Creation already removed what it could; a second pass reports what is left.
         let cleanup = node.try_cleanup_dead_nodes();
         let (cleaned, failed) = (cleanup.cleanups + removed, cleanup.failed_cleanups + failed);

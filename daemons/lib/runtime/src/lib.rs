@@ -2,7 +2,7 @@
 //! and typed ports ([`Bus`]) opened with one set of service settings ([`settings`]), the
 //! receive loop over several subscribers ([`receive`]), `seq`-gap counting ([`gaps`]), the
 //! estimator's and mapper's own health report ([`health`]),
-//! clean exit on SIGINT/SIGTERM ([`shutdown`]), systemd notify and watchdog
+//! clean exit on SIGINT/SIGTERM ([`shutdown`]), who may use the shared memory ([`access`]), systemd notify and watchdog
 //! ([`systemd`]), logging ([`logging`]) and configuration loading ([`config`]).
 //!
 //! Not for: the method (that is `kestrel-method`), payload definitions (`kestrel-types`),
@@ -18,6 +18,7 @@
 //! 3. Its default file `config/<name>.toml` (a test that it equals the defaults), a systemd
 //!    unit in `config/systemd/`, and a line in the supervisor's daemon table.
 
+pub mod access;
 pub mod alarm;
 pub mod bus;
 pub mod daemon;

@@ -27,6 +27,9 @@
  *
  * A handle belongs to one thread at a time; different handles may be used from different
  * threads. Errors never abort: functions return NULL or -1 and kestrel_last_error() says why.
+ * The process must be a member of the group that owns iceoryx2's root directory (`kestrel`
+ * on a vehicle, README "Who may subscribe"); otherwise kestrel_subscriber_open fails with a
+ * message that says "permission denied" and names the group to join.
  * See tools/clients/c-client/examples/print_pose.c and print_points.c.
  */
 #ifndef KESTREL_CLIENT_H
