@@ -68,6 +68,23 @@ impl Drop for Users {
     }
 }
 
+/// iceoryx2's root directory and segments of the test, removed on drop, however it ends.
+struct Leftovers {
+    root: PathBuf,
+    shm_prefix: String,
+}
+
+impl Drop for Leftovers {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.root);
+        for entry in std::fs::read_dir("/dev/shm").into_iter().flatten().flatten() {
+            if entry.file_name().to_string_lossy().starts_with(&self.shm_prefix) {
+                let _ = std::fs::remove_file(entry.path());
+            }
+        }
+    }
+}
+
 /// `program` as `user`, with the user's groups, in `dir` (where `config/iceoryx2.toml` is).
 fn as_user(user: &str, dir: &Path, program: &Path) -> Command {
     let mut cmd = Command::new("setpriv");
@@ -106,10 +123,11 @@ fn a_member_of_the_kestrel_group_subscribes_and_anybody_else_is_told_which_group
     // Short: its event sockets' paths must fit a unix socket address (108 bytes).
     let root = PathBuf::from(format!("/tmp/kta{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&root);
+    let shm_prefix = format!("kt{}_", std::process::id());
+    let _leftovers = Leftovers { root: root.clone(), shm_prefix: shm_prefix.clone() };
     std::fs::create_dir(&root).expect("root dir");
     std::os::unix::fs::chown(&root, Some(0), Some(gid)).expect("chown root dir");
     std::fs::set_permissions(&root, std::fs::Permissions::from_mode(0o2770)).expect("chmod root dir");
-    let shm_prefix = format!("kt{}_", std::process::id());
     std::fs::create_dir(dir.join("config")).expect("config dir");
     std::fs::write(
         dir.join("config/iceoryx2.toml"),
@@ -220,9 +238,5 @@ fn a_member_of_the_kestrel_group_subscribes_and_anybody_else_is_told_which_group
     estimator.signal(libc::SIGTERM);
     assert!(estimator.wait_timeout(Duration::from_secs(10)).is_some_and(|s| s.success()), "{}", estimator.stderr());
     drop((echo, c_client));
-    for p in shm {
-        let _ = std::fs::remove_file(p);
-    }
-    let _ = std::fs::remove_dir_all(&root);
     let _ = std::fs::remove_dir_all(&dir);
 }
