@@ -156,13 +156,7 @@ fn a_member_of_the_kestrel_group_subscribes_and_anybody_else_is_told_which_group
     );
     let ready = wait_for(Duration::from_secs(30), || {
         let (_, out, _) = run(&mut kestrel(&users.daemon, &["list", "--json"]));
-        let subs = |svc: &str| {
-            out.lines()
-                .filter_map(|l| serde_json::from_str::<Value>(l).ok())
-                .find(|v| v["service"] == format!("{prefix}/{svc}"))
-                .and_then(|v| v["subscribers"].as_u64())
-                .unwrap_or(0)
-        };
+        let subs = |svc: &str| listed_subscribers(&out, &format!("{prefix}/{svc}"));
         (subs("imu/raw") >= 1 && subs("pose/live") >= 2).then_some(())
     });
     assert!(
@@ -233,6 +227,47 @@ fn a_member_of_the_kestrel_group_subscribes_and_anybody_else_is_told_which_group
         if meta.is_dir() {
             assert_eq!(mode, 0o2770, "{}", path.display());
         }
+    }
+
+    // A client on stock iceoryx2 (the PyPI wheel) run as the daemons' user, as the README
+    // advises, subscribes beside them (after the checks above: its own files are owner-only).
+    // The venv's interpreter lives under /root (0700 here), out of the users' reach, so the
+    // system Python of the same version runs with the venv's packages.
+    let site = std::fs::read_dir(repo_root().join(".venv/lib"))
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.path().join("site-packages"))
+        .find(|p| p.is_dir())
+        .expect("the venv's site-packages");
+    let pythonpath = format!("{}:{}", site.display(), repo_root().join("tools/clients/python").display());
+    let system_python = Path::new("/usr/bin/python3");
+    let python = |args: &[&str]| {
+        let mut cmd = as_user(&users.daemon, &dir, system_python);
+        cmd.env("PYTHONPATH", &pythonpath).args(args);
+        cmd
+    };
+    let (status, _, err) = run(&mut python(&["-c", "import iceoryx2"]));
+    if status.success() {
+        let example = repo_root().join("tools/clients/python/examples/print_pose.py");
+        let example = example.to_str().expect("utf-8");
+        // The publisher first: the client opens the topic's event service, which lives while
+        // a publisher does (the estimator alone keeps only the data service).
+        let mut publisher = Proc::spawn(
+            "daemons' user's pub",
+            &mut kestrel(&users.daemon, &["pub", "imu/raw", "-n", "100", "--rate", "400", "--wait-subscribers", "2"]),
+        );
+        let py = Proc::spawn(
+            "daemons' user's Python",
+            &mut python(&[example, "--prefix", &prefix, "--topic", "imu/raw", "--count", "100"]),
+        );
+        let published = publisher.wait_timeout(Duration::from_secs(30));
+        assert!(published.is_some_and(|s| s.success()), "pub: {}\nPython: {}", publisher.stderr(), py.stderr());
+        let lines = py.lines_until_eof(Duration::from_secs(30));
+        let seqs: Vec<u64> = lines.iter().filter_map(|l| l.rsplit(' ').next()?.parse().ok()).collect();
+        assert_eq!(seqs, (0..100).collect::<Vec<u64>>(), "Python as the daemons' user: {}", py.stderr());
+    } else {
+        println!("SKIPPED the Python part: the system Python cannot load the venv's iceoryx2: {}", err.trim());
     }
 
     estimator.signal(libc::SIGTERM);

@@ -637,13 +637,7 @@ fn live_pose_consumer(test: &str, name: &str, consumer: impl FnOnce(&str) -> Com
     // The consumer and the estimator are both subscribed before the first sample.
     let ready = wait_for(Duration::from_secs(20), || {
         let (_, out, _) = run(kestrel(&config).args(["list", "--json"]));
-        let subs = |svc: &str| {
-            out.lines()
-                .filter_map(|l| serde_json::from_str::<Value>(l).ok())
-                .find(|v| v["service"] == format!("{prefix}/{svc}"))
-                .and_then(|v| v["subscribers"].as_u64())
-                .unwrap_or(0)
-        };
+        let subs = |svc: &str| listed_subscribers(&out, &format!("{prefix}/{svc}"));
         (subs("imu/raw") >= 1 && subs("pose/live") >= 1).then_some(())
     });
     assert!(ready.is_some(), "{name}: {}", consumer.stderr());

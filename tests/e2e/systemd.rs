@@ -56,14 +56,17 @@ fn units_pass_systemd_analyze_verify_and_are_hardened() {
     }
     // iceoryx2's root directory is the kestrel group's, setgid, before any service starts
     // (the access model of crate::access; tested in tests/e2e/access.rs).
+    // Its subdirectories too, so that a stock iceoryx2 program that runs first (the Python
+    // wheel) cannot make them its user's alone.
     let tmpfiles = std::fs::read_to_string(units.join("kestrel.tmpfiles.conf")).expect("kestrel.tmpfiles.conf");
-    assert!(
-        tmpfiles
-            .lines()
-            .any(|l| l.split_whitespace().collect::<Vec<_>>()
-                == ["d", "/tmp/iceoryx2", "2770", "kestrel", "kestrel", "-"]),
-        "{tmpfiles}"
-    );
+    for dir in ["/tmp/iceoryx2", "/tmp/iceoryx2/nodes", "/tmp/iceoryx2/services"] {
+        assert!(
+            tmpfiles
+                .lines()
+                .any(|l| l.split_whitespace().collect::<Vec<_>>() == ["d", dir, "2770", "kestrel", "kestrel", "-"]),
+            "{dir}: {tmpfiles}"
+        );
+    }
     let sysusers = std::fs::read_to_string(units.join("kestrel.sysusers.conf")).expect("kestrel.sysusers.conf");
     assert!(sysusers.lines().any(|l| l.starts_with("u kestrel ")), "{sysusers}");
     let (status, out, err) = run(Command::new("systemd-analyze").arg("verify").args(&paths));

@@ -193,3 +193,14 @@ pub fn run(cmd: &mut Command) -> (ExitStatus, String, String) {
     let out = cmd.output().expect("run command");
     (out.status, String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
 }
+
+/// The subscribers of `service` (a full name, `<prefix>/<topic>`) in the output of
+/// `kestrel list --json`; 0 when the service is not listed.
+pub fn listed_subscribers(list_json: &str, service: &str) -> u64 {
+    list_json
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .find(|v| v["service"] == service)
+        .and_then(|v| v["subscribers"].as_u64())
+        .unwrap_or(0)
+}
