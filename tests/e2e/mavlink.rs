@@ -344,9 +344,13 @@ fn mavlink_odometry_over_udp_has_the_signs_rate_resets_and_covariance_mavlink_re
     let start_east = by_phase[&4][0];
     assert!(f(east, "y") - f(start_east, "y") > 1.5, "{start_east}\n{east}");
     assert!(f(east, "z") - f(start_east, "z") < -0.75, "{start_east}\n{east}");
-    assert!((f(east, "yawspeed") - 0.5).abs() < 1e-3 && f(east, "rollspeed").abs() < 1e-3, "{east}");
+    // The rates are differentiated from the poses' stamps over kestrel-mavlink's window, and
+    // the stamps carry this test's publishing thread's wake-up jitter (1 ms late in a 50 ms
+    // window is 2 %; with 1e-3 it failed on a loaded machine): the magnitude within 5 %, the
+    // axes that do not turn exactly 0.
+    assert!((f(east, "yawspeed") - 0.5).abs() < 0.025 && f(east, "rollspeed").abs() < 1e-3, "{east}");
     let roll = mid(5);
-    assert!((f(roll, "rollspeed") - 0.3).abs() < 1e-3 && f(roll, "yawspeed").abs() < 1e-3, "{roll}");
+    assert!((f(roll, "rollspeed") - 0.3).abs() < 0.015 && f(roll, "yawspeed").abs() < 1e-3, "{roll}");
     // The correction's jump is in the first message of the new epoch, with its counter.
     let before = by_phase[&2].last().expect("before");
     let after = by_phase[&3][0];
