@@ -178,6 +178,8 @@ fn a_member_of_the_kestrel_group_subscribes_and_anybody_else_is_told_which_group
     ] {
         let mut refused = Proc::spawn(name, &mut cmd);
         let status = refused.wait_timeout(Duration::from_secs(20));
+        // Its stderr may still be in the pipe when it has exited: the reader thread takes it.
+        let _ = wait_for(Duration::from_secs(5), || refused.stderr().contains("usermod").then_some(()));
         let err = refused.stderr();
         assert!(status.is_some_and(|s| !s.success()), "{name} was not refused ({status:?}): {err}");
         assert!(
