@@ -434,6 +434,19 @@ pub fn remote_prefix(prefix: &str, vehicle: &str) -> String {
     if prefix.is_empty() { format!("{REMOTE}/{vehicle}") } else { format!("{prefix}/{REMOTE}/{vehicle}") }
 }
 
+/// Whether `name` can be a vehicle's name: one segment of a service name and of a Zenoh key
+/// expression (1 to 48 letters, digits, `_` or `-`).
+pub fn valid_vehicle_name(name: &str) -> bool {
+    !name.is_empty() && name.len() <= 48 && name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
+}
+
+/// The vehicle whose remote prefix ([`remote_prefix`]) `remote` is, under `prefix`.
+pub fn remote_vehicle<'a>(prefix: &str, remote: &'a str) -> Option<&'a str> {
+    let prefix = prefix.trim_end_matches('/');
+    let rest = if prefix.is_empty() { remote } else { remote.strip_prefix(prefix)?.strip_prefix('/')? };
+    rest.strip_prefix(REMOTE)?.strip_prefix('/').filter(|v| !v.is_empty() && !v.contains('/'))
+}
+
 /// A topic a user named, local or remote: `pose/live`, `kestrel/pose/live`, or
 /// `remote/V/pose/live` (also with the prefix in front), as the prefix its service lives
 /// under and the topic. The one place a remote topic's name is taken apart.
@@ -514,6 +527,14 @@ mod tests {
         assert_eq!(resolve_name("kestrel", "remote/v1/nope"), None);
         assert_eq!(resolve_name("kestrel", "remote//pose/live"), None);
         assert_eq!(resolve_name("kestrel", "remote/pose/live"), None);
+        for prefix in ["kestrel", "ground/station", ""] {
+            assert_eq!(remote_vehicle(prefix, &remote_prefix(prefix, "v-1")), Some("v-1"));
+        }
+        assert_eq!(remote_vehicle("kestrel", "other/remote/v1"), None);
+        assert_eq!(remote_vehicle("kestrel", "kestrel/remote/v1/pose"), None);
+        assert_eq!(remote_vehicle("kestrel", "kestrel/remote/"), None);
+        assert!(valid_vehicle_name("uav_2-b") && !valid_vehicle_name("") && !valid_vehicle_name("a/b"));
+        assert!(!valid_vehicle_name(&"x".repeat(49)) && !valid_vehicle_name("*"));
     }
 
     #[test]

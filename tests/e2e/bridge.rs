@@ -17,13 +17,13 @@ use zenoh::Wait;
 use crate::pipeline::kestrel;
 
 /// A loopback port for a test's listening bridge: distinct per test and per run.
-fn free_port() -> u16 {
+pub(crate) fn free_port() -> u16 {
     let l = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
     l.local_addr().expect("addr").port()
 }
 
 /// `[[bridge.topic]]` entries: (name, direction, policy).
-fn topics(entries: &[(&str, &str, &str)]) -> String {
+pub(crate) fn topics(entries: &[(&str, &str, &str)]) -> String {
     entries
         .iter()
         .map(|(name, direction, policy)| {
@@ -33,14 +33,14 @@ fn topics(entries: &[(&str, &str, &str)]) -> String {
 }
 
 /// A bridge's configuration file.
-fn bridge_file(dir: &Path, name: &str, prefix: &str, vehicle: &str, topics: &str, zenoh: &str) -> PathBuf {
+pub(crate) fn bridge_file(dir: &Path, name: &str, prefix: &str, vehicle: &str, topics: &str, zenoh: &str) -> PathBuf {
     let path = dir.join(format!("{name}.toml"));
     let text = format!("[bus]\nprefix = \"{prefix}\"\n[bridge]\nvehicle = \"{vehicle}\"\n{topics}[zenoh]\n{zenoh}");
     std::fs::write(&path, text).expect("write bridge config");
     path
 }
 
-fn bridge(name: &str, config: &Path) -> Proc {
+pub(crate) fn bridge(name: &str, config: &Path) -> Proc {
     bridge_in(name, config, None)
 }
 
@@ -59,7 +59,7 @@ fn bridge_in(name: &str, config: &Path, netns: Option<&str>) -> Proc {
 }
 
 /// Waits until `p` logged `text` at least `times` times.
-fn until_logged(p: &Proc, text: &str, times: usize, timeout: Duration) {
+pub(crate) fn until_logged(p: &Proc, text: &str, times: usize, timeout: Duration) {
     let ok = wait_for(timeout, || (p.stderr().matches(text).count() >= times).then_some(()));
     assert!(ok.is_some(), "{} did not log `{text}` ({times}×):\n{}", p.name, p.stderr());
 }

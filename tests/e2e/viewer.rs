@@ -451,3 +451,151 @@ fn kestrel_demo_view_serves_the_walk_while_it_is_replayed() {
     let report = std::fs::read_to_string(dir.join("demo/demo.md")).expect("demo.md");
     assert!(report.contains("after calibration"), "{report}");
 }
+
+/// The yaw rate of a client's `/pose` messages (`kestrel pub pose/live` turns about z at a
+/// constant rate), rad/s: the unwrapped yaw between the first and the last pose.
+fn yaw_rate(poses: &[Value]) -> f64 {
+    let f = |p: &Value, i: usize| f64::from_bits(p[i].as_u64().expect("bits"));
+    let yaw = |p: &Value| 2.0 * f(p, 6).atan2(f(p, 7));
+    let stamp = |p: &Value| p[0].as_u64().expect("stamp") as f64 * 1e-9;
+    let mut turned = 0.0;
+    for w in poses.windows(2) {
+        let d = yaw(&w[1]) - yaw(&w[0]);
+        turned += (d + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    }
+    turned / (stamp(&poses[poses.len() - 1]) - stamp(&poses[0]))
+}
+
+#[test]
+fn one_ground_station_viewer_shows_two_vehicles_that_the_bridge_brings_in() {
+    use crate::bridge::{bridge, bridge_file, free_port, topics, until_logged};
+    let _cores = cores();
+    let dir = scratch_dir("viewer_fleet");
+    let ground = unique_prefix("viewer_fleet_g");
+    // Two vehicles, each a prefix of its own with its bridge, turning at different rates so
+    // that the test can tell whose poses it sees; the ground station's bridge takes every
+    // vehicle's topics in, its viewer shows every vehicle that appears.
+    let out = topics(&[("pose/live", "out", "latest"), ("points", "out", "reliable")]);
+    let mut vehicles = Vec::new();
+    for (name, yaw) in [("v1", "0.2"), ("v2", "-0.5")] {
+        let prefix = unique_prefix(&format!("viewer_fleet_{name}"));
+        let port = free_port();
+        let config = bridge_file(&dir, name, &prefix, name, &out, &format!("listen = [\"tcp/127.0.0.1:{port}\"]\n"));
+        let bus_dir = dir.join(name);
+        std::fs::create_dir_all(&bus_dir).expect("dir");
+        vehicles.push((name, yaw, port, bridge(&format!("{name} bridge"), &config), bus_config(&bus_dir, &prefix, "")));
+    }
+    let connect: Vec<String> = vehicles.iter().map(|v| format!("\"tcp/127.0.0.1:{}\"", v.2)).collect();
+    let ground_bridge = bridge(
+        "ground bridge",
+        &bridge_file(
+            &dir,
+            "ground",
+            &ground,
+            "ground",
+            &topics(&[("pose/live", "in", "latest"), ("points", "in", "reliable")]),
+            &format!("listen = []\nconnect = [{}]\n", connect.join(", ")),
+        ),
+    );
+    for v in &vehicles {
+        until_logged(&v.3, "link up", 1, Duration::from_secs(20));
+    }
+    let viewer_config = dir.join("viewer.toml");
+    std::fs::write(
+        &viewer_config,
+        format!(
+            "[bus]\nprefix = \"{ground}\"\n[server]\nbind = \"127.0.0.1:0\"\n[vehicles]\nlocal = false\nremote = [\"*\"]\n"
+        ),
+    )
+    .expect("viewer.toml");
+    let mut viewer = Proc::spawn("viewer", Command::new(bin("kestrel-viewer")).arg("--config").arg(&viewer_config));
+    let port = viewer_port(&viewer);
+    let mut publishers = Vec::new();
+    for (name, yaw, _, _, bus) in &vehicles {
+        let yaw_arg = format!("--yaw-rate={yaw}");
+        for args in [
+            vec!["pub", "pose/live", "--rate", "200", "-n", "6000", &yaw_arg],
+            vec!["pub", "points", "--rate", "10", "-n", "300", "--points", "200"],
+        ] {
+            let mut c = kestrel(bus);
+            c.args(&args).args(["--wait-subscribers", "1"]);
+            publishers.push(Proc::spawn(&format!("{name} {}", args[1]), &mut c));
+        }
+    }
+    // The client names the vehicles' channels: they are advertised once the viewer finds
+    // the vehicles (within a second of their first samples at the ground station).
+    let wanted: Vec<String> =
+        ["v1", "v2"].iter().flat_map(|v| ["/pose", "/tf", "/points", "/health"].map(|c| format!("/{v}{c}"))).collect();
+    let stop = dir.join("stop");
+    let ready = dir.join("ready");
+    let seen_path = dir.join("seen.json");
+    let c = client(
+        "client",
+        port,
+        &seen_path,
+        &[
+            "--topics",
+            &wanted.join(","),
+            "--until-file",
+            stop.to_str().expect("utf-8"),
+            "--ready-file",
+            ready.to_str().expect("utf-8"),
+        ],
+    );
+    until_subscribed(&c, &ready);
+    std::thread::sleep(Duration::from_secs(6));
+    std::fs::write(&stop, "").expect("stop file");
+    let seen = finish(c, &seen_path);
+    for p in &mut publishers {
+        // Still publishing (6000 poses at 200 Hz, 300 chunks at 10 Hz), or done without error.
+        let exited = p.child.try_wait().expect("try_wait");
+        assert!(exited.is_none_or(|s| s.success()), "{}: {exited:?}\n{}", p.name, p.stderr());
+    }
+    drop(publishers);
+    viewer.signal(libc::SIGTERM);
+    let status = viewer.wait_timeout(Duration::from_secs(20)).expect("the viewer ends on SIGTERM");
+    let log = viewer.stderr();
+    assert!(status.success(), "viewer: {status}\n{log}");
+    drop(ground_bridge);
+
+    // Only the vehicles' channels: the ground station runs no pipeline of its own.
+    let advertised: Vec<&str> =
+        seen["channels"].as_array().expect("channels").iter().filter_map(|c| c["topic"].as_str()).collect();
+    assert!(!advertised.contains(&"/pose"), "{advertised:?}");
+    for (name, yaw, ..) in &vehicles {
+        for (topic, encoding, schema) in CHANNELS {
+            let t = format!("/{name}{topic}");
+            let c = seen["channels"].as_array().expect("channels").iter().find(|c| c["topic"] == t.as_str());
+            let c = c.unwrap_or_else(|| panic!("{t} not advertised: {advertised:?}"));
+            assert_eq!((c["encoding"].as_str(), c["schemaName"].as_str()), (Some(encoding), Some(schema)), "{t}");
+        }
+        let v = &seen["vehicles"][*name];
+        let poses = v["poses"].as_array().expect("poses");
+        assert!(poses.len() > 100, "{name}: {} poses in 6 s (pose_hz 50)", poses.len());
+        assert!(poses.iter().all(|p| p[8] == "world"), "{name}: a pose not in the world frame");
+        let expected: f64 = yaw.parse().expect("yaw");
+        let rate = yaw_rate(poses);
+        assert!(
+            (rate - expected).abs() < 1e-3 * expected.abs(),
+            "{name}: /{name}/pose turns at {rate} rad/s, its vehicle at {expected}"
+        );
+        let tf = v["tf"].as_array().expect("tf");
+        let frames: Vec<(&str, &str)> =
+            tf.iter().map(|t| (t["parent"].as_str().unwrap_or(""), t["child"].as_str().unwrap_or(""))).collect();
+        let (body, lidar) = (format!("{name}/body"), format!("{name}/lidar"));
+        assert_eq!(frames, [("world", body.as_str()), (body.as_str(), lidar.as_str())], "{name}: /tf");
+        assert!(
+            v["points_chunks"].as_u64().unwrap_or(0) > 20,
+            "{name}: {} point chunks in 6 s at 10 Hz",
+            v["points_chunks"]
+        );
+        let health = &v["health"];
+        assert_eq!(health["vehicle"], *name, "{health}");
+        assert!(health["topics"]["pose_live"]["received"].as_u64().unwrap_or(0) > 500, "{name}: {health}");
+        assert_eq!(health["topics"]["points"]["missed"].as_u64(), Some(0), "{name}: reliable points lost: {health}");
+        let found =
+            log.lines().any(|l| l.contains("showing a remote vehicle") && l.contains(&format!("/remote/{name}")));
+        assert!(found, "{name}: not said in the viewer's log:\n{log}");
+    }
+    assert_eq!(seen["errors"].as_array().map(Vec::len), Some(0), "{}", seen["errors"]);
+}

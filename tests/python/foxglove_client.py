@@ -9,6 +9,10 @@ not with any compiled-in copy of Foxglove's schemas. It writes what it saw as JS
     foxglove_client.py --url ws://127.0.0.1:8765 --out seen.json [--topics /pose,/map]
                        [--until-file STOP | --seconds S] [--stall] [--voxel-m 0.05]
 
+What it saw of the viewer's own pipeline (/pose, /tf, ...) is at the top level of the JSON;
+what it saw of a remote vehicle V's (/V/pose, /V/tf, ...) under "vehicles" -> "V". With
+--topics it waits (--advertise-timeout) until every channel named is advertised.
+
 --rogue sends what a broken client might (not JSON, unknown ops and channels, a repeated
 subscription id, binary junk, an HTTP request that is no WebSocket handshake, a protocol the
 server does not speak) and drops its connections without closing them; the server must go on.
@@ -122,6 +126,8 @@ def main():
     ap.add_argument("--voxel-m", type=float, default=0.05)
     ap.add_argument("--ready-file", default="", help="written once subscribed")
     ap.add_argument("--rogue", action="store_true")
+    ap.add_argument("--advertise-timeout", type=float, default=30.0,
+                    help="how long to wait for every channel of --topics to be advertised, s")
     args = ap.parse_args()
     if args.rogue:
         with open(args.out, "w") as f:
@@ -136,11 +142,21 @@ def main():
                  open_timeout=10)
     seen = {"subprotocol": ws.subprotocol, "server_info": None, "channels": [], "counts": {}, "errors": []}
 
-    # serverInfo, then the advertisement of every channel.
+    # serverInfo, then the advertisement of every channel (of every wanted one, when they are
+    # named: a remote vehicle's channels are advertised once the viewer finds the vehicle).
     channels = {}
-    deadline = time.monotonic() + 10
-    while time.monotonic() < deadline and (seen["server_info"] is None or not channels):
-        msg = json.loads(ws.recv(timeout=10))
+    wanted_named = [t for t in args.topics.split(",") if t]
+    deadline = time.monotonic() + (args.advertise_timeout if wanted_named else 10)
+
+    def advertised(topics):
+        return {c["topic"] for c in channels.values()} >= set(topics)
+
+    while time.monotonic() < deadline and (seen["server_info"] is None or not channels
+                                           or not advertised(wanted_named)):
+        try:
+            msg = json.loads(ws.recv(timeout=max(0.01, deadline - time.monotonic())))
+        except TimeoutError:
+            break
         if msg.get("op") == "serverInfo":
             seen["server_info"] = msg
         elif msg.get("op") == "advertise":
@@ -148,7 +164,12 @@ def main():
                 channels[c["id"]] = c
     seen["channels"] = [{k: v for k, v in c.items() if k != "schema"} | {"schema_bytes": len(c.get("schema", ""))}
                         for c in channels.values()]
-    wanted = [t for t in args.topics.split(",") if t] or [c["topic"] for c in channels.values()]
+    missing = sorted(set(wanted_named) - {c["topic"] for c in channels.values()})
+    if missing:
+        print(f"never advertised: {missing}; advertised: {sorted(c['topic'] for c in channels.values())}",
+              file=sys.stderr)
+        return 1
+    wanted = wanted_named or [c["topic"] for c in channels.values()]
     by_topic = {c["topic"]: c for c in channels.values()}
     subs = {}
     decoders = {}
@@ -177,9 +198,13 @@ def main():
             json.dump(seen, f)
         return
 
-    poses, tf, scans, motion, health, path = [], None, [], [], None, None
-    points_chunks, map_messages = 0, 0
-    voxels = {}
+    # What was seen of each pipeline: "" is the viewer's own prefix (/pose, /tf, ...), "/V"
+    # a remote vehicle's (/V/pose, /V/tf, ...).
+    def fresh():
+        return {"poses": [], "tf": None, "scans": [], "scan_count": 0, "motion": [], "health": None, "path": None,
+                "points_chunks": 0, "points_first": None, "map_messages": 0, "voxels": {}}
+
+    state = {}
     log_times = []
     while not done():
         try:
@@ -201,42 +226,58 @@ def main():
             continue
         seen["counts"][topic] = seen["counts"].get(topic, 0) + 1
         log_times.append(log_time)
-        if topic == "/health":
-            health = json.loads(payload)
+        vehicle, kind = topic.rsplit("/", 1)
+        kind = "/" + kind
+        st = state.setdefault(vehicle, fresh())
+        if kind == "/health":
+            st["health"] = json.loads(payload)
             continue
         try:
             m = decoders[topic].FromString(payload)
         except Exception as e:  # noqa: BLE001 - any decode failure is a finding
             seen["errors"].append(f"{topic}: {e}")
             continue
-        if topic == "/pose":
+        if kind == "/pose":
             p, q = m.pose.position, m.pose.orientation
-            poses.append([stamp_ns(m.timestamp)] + [bits64(v) for v in (p.x, p.y, p.z, q.x, q.y, q.z, q.w)] + [m.frame_id])
-        elif topic == "/tf":
-            tf = [{"parent": t.parent_frame_id, "child": t.child_frame_id, "stamp_ns": stamp_ns(t.timestamp),
-                   "translation": [t.translation.x, t.translation.y, t.translation.z],
-                   "rotation": [t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w]} for t in m.transforms]
-        elif topic == "/scan":
+            st["poses"].append([stamp_ns(m.timestamp)] + [bits64(v) for v in (p.x, p.y, p.z, q.x, q.y, q.z, q.w)]
+                               + [m.frame_id])
+        elif kind == "/tf":
+            st["tf"] = [{"parent": t.parent_frame_id, "child": t.child_frame_id, "stamp_ns": stamp_ns(t.timestamp),
+                         "translation": [t.translation.x, t.translation.y, t.translation.z],
+                         "rotation": [t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w]} for t in m.transforms]
+        elif kind == "/scan":
             finite = sum(1 for r in m.ranges if math.isfinite(r))
-            scans.append({"stamp_ns": stamp_ns(m.timestamp), "frame": m.frame_id, "bins": len(m.ranges),
-                          "returns": finite, "start": m.start_angle, "end": m.end_angle})
-        elif topic == "/points":
-            points_chunks += 1
-            if points_chunks == 1:
-                seen["points_first"] = {"frame": m.frame_id, "stride": m.point_stride,
-                                        "fields": [f.name for f in m.fields], "n": len(points_of(m))}
-        elif topic == "/map":
-            map_messages += 1
+            st["scans"].append({"stamp_ns": stamp_ns(m.timestamp), "frame": m.frame_id, "bins": len(m.ranges),
+                                "returns": finite, "start": m.start_angle, "end": m.end_angle})
+            st["scan_count"] += 1
+        elif kind == "/points":
+            st["points_chunks"] += 1
+            if st["points_chunks"] == 1:
+                st["points_first"] = {"frame": m.frame_id, "stride": m.point_stride,
+                                      "fields": [f.name for f in m.fields], "n": len(points_of(m))}
+        elif kind == "/map":
+            st["map_messages"] += 1
             for p in points_of(m):
-                voxels[voxel_key(p[:3], args.voxel_m)] = p
-        elif topic == "/motion":
-            motion.append({"stamp_ns": stamp_ns(m.timestamp), "level": m.level, "message": m.message, "name": m.name})
-        elif topic == "/path":
-            path = {"frame": m.frame_id, "poses": len(m.poses),
-                    "last": [m.poses[-1].position.x, m.poses[-1].position.y, m.poses[-1].position.z] if m.poses else None}
-    seen.update({"poses": poses, "tf": tf, "scans": scans[-5:], "scan_count": len(scans), "motion": motion,
-                 "health": health, "path": path, "points_chunks": points_chunks, "map_messages": map_messages,
-                 "map": [[bits32(c) for c in p] for p in sorted(voxels.values())], "log_time_first_last": [log_times[0], log_times[-1]] if log_times else None})
+                st["voxels"][voxel_key(p[:3], args.voxel_m)] = p
+        elif kind == "/motion":
+            st["motion"].append({"stamp_ns": stamp_ns(m.timestamp), "level": m.level, "message": m.message,
+                                 "name": m.name})
+        elif kind == "/path":
+            st["path"] = {"frame": m.frame_id, "poses": len(m.poses),
+                          "last": [m.poses[-1].position.x, m.poses[-1].position.y, m.poses[-1].position.z]
+                          if m.poses else None}
+
+    def summary(st):
+        out = {k: v for k, v in st.items() if k not in ("voxels", "points_first")}
+        out["scans"] = st["scans"][-5:]
+        out["map"] = [[bits32(c) for c in p] for p in sorted(st["voxels"].values())]
+        if st["points_first"] is not None:
+            out["points_first"] = st["points_first"]
+        return out
+
+    seen.update(summary(state.get("", fresh())))
+    seen["vehicles"] = {v[1:]: summary(st) for v, st in state.items() if v}
+    seen["log_time_first_last"] = [log_times[0], log_times[-1]] if log_times else None
     ws.close()
     with open(args.out, "w") as f:
         json.dump(seen, f)

@@ -195,11 +195,6 @@ impl Default for ZenohSection {
     }
 }
 
-/// Whether `name` can be one chunk of a key expression and of a service name.
-fn valid_vehicle(name: &str) -> bool {
-    !name.is_empty() && name.len() <= 48 && name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
-}
-
 fn check_endpoints(key: &str, endpoints: &Option<Vec<String>>) -> Result<(), Invalid> {
     for (i, e) in endpoints.iter().flatten().enumerate() {
         let well_formed = e.split_once('/').is_some_and(|(proto, addr)| !proto.is_empty() && !addr.is_empty());
@@ -232,7 +227,7 @@ impl Validate for TopicEntry {
             (Some(_), Direction::Out) => {
                 Err(Invalid::new("from", "applies to `in` and `both` topics only: an `out` topic is this vehicle's"))
             }
-            (Some(f), _) if f != "*" && !valid_vehicle(f) => Err(Invalid::new(
+            (Some(f), _) if f != "*" && !kestrel_types::valid_vehicle_name(f) => Err(Invalid::new(
                 "from",
                 format!("`{f}` is neither `*` nor a vehicle name (letters, digits, `_`, `-`)"),
             )),
@@ -245,7 +240,7 @@ impl Validate for BridgeConfig {
     fn validate(&self) -> Result<(), Invalid> {
         self.bus.validate()?;
         let b = &self.bridge;
-        if !valid_vehicle(&b.vehicle) {
+        if !kestrel_types::valid_vehicle_name(&b.vehicle) {
             return Err(Invalid::new(
                 "bridge.vehicle",
                 format!("`{}` must be 1 to 48 letters, digits, `_` or `-`", b.vehicle),

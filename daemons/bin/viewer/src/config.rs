@@ -22,6 +22,60 @@ pub struct ViewerConfig {
     pub channels: ChannelSection,
     /// Frame names and the LiDAR's mounting.
     pub frames: FrameSection,
+    /// Which pipelines are shown: this prefix's own, and remote vehicles'.
+    pub vehicles: VehicleSection,
+}
+
+/// `[vehicles]`: the pipelines the viewer shows. This prefix's own is on the channels
+/// `/tf`, `/pose`, … with frames `body` and `lidar`; a remote vehicle `V` that kestrel-bridge
+/// brings in (its topics `remote/V/…` under the prefix) is on `/V/tf`, `/V/pose`, … with
+/// frames `V/body` and `V/lidar`, all in the one world frame.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VehicleSection {
+    /// Show this prefix's own pipeline.
+    pub local: bool,
+    /// Remote vehicles to show, by their bridges' `[bridge] vehicle` names; `"*"` shows
+    /// every vehicle whose topics appear under the prefix, as they appear.
+    pub remote: Vec<String>,
+}
+
+impl Default for VehicleSection {
+    fn default() -> Self {
+        Self { local: true, remote: Vec::new() }
+    }
+}
+
+impl VehicleSection {
+    /// Every remote vehicle that appears is shown (`remote = ["*"]`).
+    pub fn every_remote(&self) -> bool {
+        self.remote.iter().any(|v| v == "*")
+    }
+
+    /// The remote vehicles named (without `"*"`).
+    pub fn named_remotes(&self) -> impl Iterator<Item = &str> {
+        self.remote.iter().map(String::as_str).filter(|v| *v != "*")
+    }
+}
+
+impl Validate for VehicleSection {
+    fn validate(&self) -> Result<(), Invalid> {
+        for (i, v) in self.remote.iter().enumerate() {
+            if v != "*" && !kestrel_types::valid_vehicle_name(v) {
+                return Err(Invalid::new(
+                    format!("remote[{i}]"),
+                    format!("`{v}` is neither `*` nor a vehicle name (1 to 48 letters, digits, `_`, `-`)"),
+                ));
+            }
+            if self.remote[..i].contains(v) {
+                return Err(Invalid::new(format!("remote[{i}]"), format!("`{v}` is listed twice")));
+            }
+        }
+        if !self.local && self.remote.is_empty() {
+            return Err(Invalid::new("local", "shows nothing: set local = true or name remote vehicles"));
+        }
+        Ok(())
+    }
 }
 
 /// `[server]`.
@@ -183,7 +237,8 @@ impl Validate for ViewerConfig {
         self.bus.validate()?;
         self.server.validate().map_err(|e| e.within("server"))?;
         self.channels.validate().map_err(|e| e.within("channels"))?;
-        self.frames.validate().map_err(|e| e.within("frames"))
+        self.frames.validate().map_err(|e| e.within("frames"))?;
+        self.vehicles.validate().map_err(|e| e.within("vehicles"))
     }
 }
 
@@ -222,6 +277,9 @@ mod tests {
             ("[channels]\nmap_voxel_m = -1\n", "channels.map_voxel_m"),
             ("[frames]\nbody_from_lidar_wxyz = [0, 0, 0, 0]\n", "frames.body_from_lidar_wxyz"),
             ("[frames]\nlidar = \"body\"\n", "frames.world"),
+            ("[vehicles]\nremote = [\"v1\", \"a/b\"]\n", "vehicles.remote[1]"),
+            ("[vehicles]\nremote = [\"v1\", \"v1\"]\n", "vehicles.remote[1]"),
+            ("[vehicles]\nlocal = false\n", "vehicles.local"),
         ] {
             let e =
                 kestrel_runtime::config::parse::<ViewerConfig>(text, Path::new("v.toml")).expect_err(text).to_string();

@@ -4,11 +4,11 @@
 use std::time::{Duration, Instant};
 
 use kestrel_runtime::daemon::{BodyResult, Context};
-use kestrel_runtime::{AnySubscriber, shutdown};
-use kestrel_types::Topic;
+use kestrel_runtime::{AnySubscriber, Bus, BusError, shutdown};
+use kestrel_types::{Topic, remote_prefix, remote_vehicle};
 
 use crate::config::{ViewerConfig, parse_bind};
-use crate::server::Server;
+use crate::server::{ClientDrops, Server, channel_topic};
 use crate::view::View;
 
 /// `kestrel-viewer`'s own arguments.
@@ -25,8 +25,79 @@ pub struct ViewerArgs {
 /// cannot hold up the others or the watchdog.
 const DRAIN_MAX: usize = 4096;
 
-/// How often `/health` goes out and drops are looked at.
+/// How often `/health` goes out, drops are looked at and, with `remote = ["*"]`, new remote
+/// vehicles are looked for.
 const REPORT_EVERY: Duration = Duration::from_secs(1);
+
+/// How often at most the log says that slow clients dropped messages.
+const DROP_LOG_EVERY: Duration = Duration::from_secs(10);
+
+/// One pipeline shown: its view and a subscriber of every topic of the table under its
+/// prefix.
+struct Shown {
+    view: View,
+    subscribers: Vec<Box<dyn AnySubscriber>>,
+    /// A remote vehicle's node (its topics live under `<prefix>/remote/V`); `None` for this
+    /// prefix's own pipeline, whose subscribers are the daemon's node's.
+    _bus: Option<Bus>,
+}
+
+/// Every topic of the table under `bus`'s prefix: what is drawn and what is only counted for
+/// /health. Polled, never woken: the viewer samples the pipeline and no publish waits on it.
+fn subscribe_all(bus: &Bus) -> Result<Vec<Box<dyn AnySubscriber>>, BusError> {
+    Topic::ALL.iter().map(|&t| bus.any_polled_subscriber(t)).collect()
+}
+
+/// Starts showing remote vehicle `vehicle`: its channels, its view, its subscribers.
+fn show_remote(
+    config: &ViewerConfig,
+    server: &Server,
+    prefix: &str,
+    vehicle: &str,
+) -> Result<Shown, Box<dyn std::error::Error + Send + Sync>> {
+    let bus = Bus::new(&format!("kestrel-viewer-{}-{vehicle}", std::process::id()), &remote_prefix(prefix, vehicle))?;
+    let subscribers = subscribe_all(&bus)?;
+    let channels = server.add_channels(Some(vehicle))?;
+    tracing::info!(vehicle, prefix = bus.prefix(), channels = %channel_topic(Some(vehicle), "/…"), "showing a remote vehicle");
+    Ok(Shown { view: View::new(config, channels, Some(vehicle)), subscribers, _bus: Some(bus) })
+}
+
+/// The clients' queue drops, and when the log last said so.
+#[derive(Debug, Default)]
+struct ClientWatch {
+    drops: Vec<ClientDrops>,
+    dropped_logged: u64,
+    last_log: Option<Instant>,
+}
+
+impl ClientWatch {
+    fn dropped(&self) -> u64 {
+        self.drops.iter().map(|c| c.dropped).sum()
+    }
+
+    /// Takes the figures from the server; a log line (at most every [`DROP_LOG_EVERY`]) when a
+    /// client's queue dropped messages.
+    fn poll(&mut self, server: &Server) {
+        server.client_drops(&mut self.drops);
+        let dropped = self.dropped();
+        if dropped > self.dropped_logged && self.last_log.is_none_or(|t| t.elapsed() >= DROP_LOG_EVERY) {
+            self.last_log = Some(Instant::now());
+            let per_client: Vec<String> = self
+                .drops
+                .iter()
+                .filter(|c| c.dropped > 0)
+                .map(|c| format!("client {}: {}", c.id, c.dropped))
+                .collect();
+            tracing::warn!(
+                dropped = dropped - self.dropped_logged,
+                total = dropped,
+                "slow clients: their queues were full and dropped their oldest messages ({})",
+                per_client.join(", ")
+            );
+            self.dropped_logged = dropped;
+        }
+    }
+}
 
 /// The daemon body.
 pub fn run(ctx: &mut Context<ViewerConfig>, args: ViewerArgs) -> BodyResult {
@@ -35,12 +106,6 @@ pub fn run(ctx: &mut Context<ViewerConfig>, args: ViewerArgs) -> BodyResult {
         config.server.bind = bind;
     }
     let addr = parse_bind(&config.server.bind).map_err(|m| ctx.invalid("server.bind", m))?;
-    // Every topic of the table: what is drawn and what is only counted for /health. Polled,
-    // never woken: the viewer samples the pipeline and no publish waits on it.
-    let subscribers = Topic::ALL
-        .iter()
-        .map(|&t| ctx.bus.any_polled_subscriber(t))
-        .collect::<Result<Vec<Box<dyn AnySubscriber>>, _>>()?;
     let server = Server::start(&config, addr)?;
     if server.addr().ip().is_loopback() {
         tracing::info!(addr = %server.addr(), "serving Foxglove and Lichtblick on ws://{}", server.addr());
@@ -51,8 +116,24 @@ pub fn run(ctx: &mut Context<ViewerConfig>, args: ViewerArgs) -> BodyResult {
             server.addr()
         );
     }
-    let mut view = View::new(&config, &server);
-    let snapshot = crate::snapshot::start(ctx.bus.prefix());
+    let prefix = ctx.bus.prefix().to_string();
+    let mut shown = Vec::new();
+    if config.vehicles.local {
+        let channels = server.add_channels(None)?;
+        shown.push(Shown {
+            view: View::new(&config, channels, None),
+            subscribers: subscribe_all(&ctx.bus)?,
+            _bus: None,
+        });
+    }
+    for vehicle in config.vehicles.named_remotes() {
+        shown.push(show_remote(&config, &server, &prefix, vehicle)?);
+    }
+    // The mapper's map from before the viewer started: this prefix's own mapper only (a
+    // remote vehicle's map/save request does not cross the bridge).
+    let snapshot = config.vehicles.local.then(|| crate::snapshot::start(&prefix));
+    let mut watch = ClientWatch::default();
+    let mut catch_up = Vec::new();
 
     let tick = ctx.systemd.suggested_tick(ctx.config.bus.tick());
     let poll = Duration::from_millis(config.channels.poll_ms);
@@ -60,55 +141,90 @@ pub fn run(ctx: &mut Context<ViewerConfig>, args: ViewerArgs) -> BodyResult {
     let mut next_tick = Instant::now() + tick;
     let mut last_report = Instant::now();
     let mut result: BodyResult = Ok(());
-    while !shutdown::requested() {
+    'run: while !shutdown::requested() {
         // A flood (a replay at full speed) is taken without pause; else the viewer sleeps:
         // nobody wakes it, so it costs nothing between polls.
         let mut flooded = false;
-        for s in &subscribers {
-            match s.drain_any(DRAIN_MAX, &mut |sample| view.on_sample(sample)) {
-                Ok(n) => flooded |= n == DRAIN_MAX,
-                Err(e) => {
-                    result = Err(e.into());
-                    break;
+        for p in &mut shown {
+            for s in &p.subscribers {
+                match s.drain_any(DRAIN_MAX, &mut |sample| p.view.on_sample(sample)) {
+                    Ok(n) => flooded |= n == DRAIN_MAX,
+                    Err(e) => {
+                        result = Err(e.into());
+                        break 'run;
+                    }
                 }
             }
         }
-        if result.is_err() {
-            break;
+        if let Some(points) = snapshot.as_ref().and_then(|s| s.try_recv().ok()) {
+            shown[0].view.fill_map(&points);
         }
-        if let Ok(points) = snapshot.try_recv() {
-            view.fill_map(&points);
+        server.take_catch_up(&mut catch_up);
+        for p in &mut shown {
+            p.view.flush(&mut catch_up);
         }
-        view.flush(&server);
         let now = Instant::now();
         if now >= next_tick {
             next_tick = now + tick;
             ctx.systemd.tick();
             if now.duration_since(last_report) >= REPORT_EVERY {
                 last_report = now;
-                view.report(&server, &subscribers);
+                if config.vehicles.every_remote() {
+                    add_new_remotes(&config, &server, &ctx.bus, &mut shown);
+                }
+                watch.poll(&server);
+                for p in &mut shown {
+                    p.view.report(server.client_count(), &watch.drops, &p.subscribers);
+                }
             }
         }
         if !flooded {
             std::thread::sleep(poll);
         }
     }
-    view.report(&server, &subscribers);
-    let sent = view.sent;
-    tracing::info!(
-        tf = sent.tf,
-        pose = sent.pose,
-        scan = sent.scan,
-        points = sent.points,
-        map_updates = sent.map_updates,
-        whole_maps = sent.map_catch_ups,
-        path = sent.path,
-        motion = sent.motion,
-        health = sent.health,
-        map_voxels = view.map_voxels(),
-        client_drops = view.dropped(),
-        "viewer finished"
-    );
+    watch.poll(&server);
+    for p in &mut shown {
+        p.view.report(server.client_count(), &watch.drops, &p.subscribers);
+        let sent = p.view.sent;
+        tracing::info!(
+            vehicle = p.view.vehicle().unwrap_or("(this prefix)"),
+            tf = sent.tf,
+            pose = sent.pose,
+            scan = sent.scan,
+            points = sent.points,
+            map_updates = sent.map_updates,
+            whole_maps = sent.map_catch_ups,
+            path = sent.path,
+            motion = sent.motion,
+            health = sent.health,
+            map_voxels = p.view.map_voxels(),
+            client_drops = watch.dropped(),
+            "viewer finished"
+        );
+    }
     server.stop();
     result
+}
+
+/// With `remote = ["*"]`: starts showing every remote vehicle whose topics appeared under
+/// the prefix since the last look. A vehicle that cannot be shown is logged and tried again
+/// at the next look; the vehicles shown already keep going.
+fn add_new_remotes(config: &ViewerConfig, server: &Server, bus: &Bus, shown: &mut Vec<Shown>) {
+    let remotes = match bus.remote_prefixes() {
+        Ok(r) => r,
+        Err(e) => {
+            tracing::warn!(error = %e, "cannot list the remote vehicles; trying again in a second");
+            return;
+        }
+    };
+    for remote in remotes {
+        let Some(vehicle) = remote_vehicle(bus.prefix(), &remote) else { continue };
+        if shown.iter().any(|p| p.view.vehicle() == Some(vehicle)) {
+            continue;
+        }
+        match show_remote(config, server, bus.prefix(), vehicle) {
+            Ok(p) => shown.push(p),
+            Err(e) => tracing::warn!(vehicle, error = %e, "cannot show the remote vehicle; trying again in a second"),
+        }
+    }
 }

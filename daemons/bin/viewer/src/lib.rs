@@ -11,6 +11,11 @@
 //! autopilot link's and the bridge's reports, each client's drops). A viewer that starts after the mapper asks it for the map
 //! it already has (`map/save`).
 //!
+//! Remote vehicles too (`[vehicles] remote`): a vehicle `V` whose topics kestrel-bridge
+//! brings in (`remote/V/…` under the prefix) gets the same channels under `/V` (`/V/tf`,
+//! `/V/pose`, …, its own `/V/health`) with frames `V/body` and `V/lidar` in the one world, so
+//! one viewer on a ground station shows a fleet; `"*"` takes every vehicle as it appears.
+//!
 //! The pipeline never waits for a viewer: the viewer drains the bus as samples arrive, and
 //! each client has a bounded queue that drops its oldest messages, counted, when the client
 //! falls behind. With no client subscribed, nothing is encoded.

@@ -24,7 +24,7 @@ pub enum ServerError {
     #[error("cannot create the channel {topic}")]
     Channel {
         /// The channel's topic.
-        topic: &'static str,
+        topic: String,
         /// The crate's error.
         #[source]
         source: foxglove::FoxgloveError,
@@ -40,11 +40,21 @@ pub enum ServerError {
     },
 }
 
-/// The topics of the viewer's channels.
+/// The topics of the viewer's channels for this prefix's own pipeline; a remote vehicle
+/// `V`'s are the same under `/V` ([`channel_topic`]).
 pub const TOPICS: [&str; 8] = ["/tf", "/pose", "/path", "/scan", "/points", "/map", "/motion", "/health"];
 
-/// The viewer's channels.
-#[derive(Debug)]
+/// The topic of channel `topic` (one of [`TOPICS`]) for `vehicle` (`None`: this prefix's
+/// own pipeline): `/tf`, or `/V/tf`.
+pub fn channel_topic(vehicle: Option<&str>, topic: &str) -> String {
+    match vehicle {
+        Some(v) => format!("/{v}{topic}"),
+        None => topic.to_string(),
+    }
+}
+
+/// The viewer's channels of one pipeline (this prefix's own or a remote vehicle's).
+#[derive(Debug, Clone)]
 pub struct Channels {
     /// `/tf`: `foxglove.FrameTransforms`.
     pub tf: Arc<RawChannel>,
@@ -64,8 +74,8 @@ pub struct Channels {
     pub health: Arc<RawChannel>,
 }
 
-fn protobuf<T: Encode>(ctx: &Arc<Context>, topic: &'static str) -> Result<Arc<RawChannel>, ServerError> {
-    ChannelBuilder::new(topic)
+fn protobuf<T: Encode>(ctx: &Arc<Context>, topic: String) -> Result<Arc<RawChannel>, ServerError> {
+    ChannelBuilder::new(&topic)
         .context(ctx)
         .message_encoding("protobuf")
         .schema(T::get_schema())
@@ -91,23 +101,32 @@ const HEALTH_SCHEMA: &str = r#"{
 }"#;
 
 impl Channels {
-    fn new(ctx: &Arc<Context>) -> Result<Self, ServerError> {
+    fn new(ctx: &Arc<Context>, vehicle: Option<&str>) -> Result<Self, ServerError> {
         use foxglove::messages::{FrameTransforms, LaserScan, Log, PointCloud, PoseInFrame, PosesInFrame};
+        let t = |topic| channel_topic(vehicle, topic);
+        let health = t("/health");
         Ok(Self {
-            tf: protobuf::<FrameTransforms>(ctx, "/tf")?,
-            pose: protobuf::<PoseInFrame>(ctx, "/pose")?,
-            path: protobuf::<PosesInFrame>(ctx, "/path")?,
-            scan: protobuf::<LaserScan>(ctx, "/scan")?,
-            points: protobuf::<PointCloud>(ctx, "/points")?,
-            map: protobuf::<PointCloud>(ctx, "/map")?,
-            motion: protobuf::<Log>(ctx, "/motion")?,
-            health: ChannelBuilder::new("/health")
+            tf: protobuf::<FrameTransforms>(ctx, t("/tf"))?,
+            pose: protobuf::<PoseInFrame>(ctx, t("/pose"))?,
+            path: protobuf::<PosesInFrame>(ctx, t("/path"))?,
+            scan: protobuf::<LaserScan>(ctx, t("/scan"))?,
+            points: protobuf::<PointCloud>(ctx, t("/points"))?,
+            map: protobuf::<PointCloud>(ctx, t("/map"))?,
+            motion: protobuf::<Log>(ctx, t("/motion"))?,
+            health: ChannelBuilder::new(&health)
                 .context(ctx)
                 .message_encoding("json")
                 .schema(Schema::new("kestrel.ViewerHealth", "jsonschema", HEALTH_SCHEMA.as_bytes()))
                 .build_raw()
-                .map_err(|source| ServerError::Channel { topic: "/health", source })?,
+                .map_err(|source| ServerError::Channel { topic: health, source })?,
         })
+    }
+
+    /// Whether `id` is one of these channels'.
+    pub fn owns(&self, id: ChannelId) -> bool {
+        [&self.tf, &self.pose, &self.path, &self.scan, &self.points, &self.map, &self.motion, &self.health]
+            .iter()
+            .any(|c| c.id() == id)
     }
 }
 
@@ -139,6 +158,8 @@ struct Shared {
     clients: HashMap<ClientId, Known>,
     /// New subscriptions to channels whose whole state a subscriber gets first.
     catch_up: Vec<(ChannelId, SinkId)>,
+    /// Those channels (every pipeline's `/map` and `/path`).
+    catch_up_channels: Vec<ChannelId>,
 }
 
 /// The server's listener: records clients and the subscriptions that want a catch-up.
@@ -147,7 +168,6 @@ struct Listener {
     shared: Mutex<Shared>,
     /// Set when `catch_up` has entries: the loop looks without locking on every sample.
     pending: AtomicBool,
-    catch_up_channels: Vec<ChannelId>,
 }
 
 impl Listener {
@@ -166,7 +186,7 @@ impl ServerListener for Listener {
             queued: 0,
             gone: false,
         });
-        if self.catch_up_channels.contains(&channel.id())
+        if shared.catch_up_channels.contains(&channel.id())
             && let Some(sink) = client.sink_id()
         {
             shared.catch_up.push((channel.id(), sink));
@@ -184,10 +204,8 @@ impl ServerListener for Listener {
 pub struct Server {
     handle: Option<foxglove::WebSocketServerHandle>,
     /// The server and the channels hold it weakly only: it lives as long as the server.
-    _context: Arc<Context>,
+    context: Arc<Context>,
     listener: Arc<Listener>,
-    /// The channels.
-    pub channels: Channels,
     addr: SocketAddr,
 }
 
@@ -198,14 +216,11 @@ impl std::fmt::Debug for Server {
 }
 
 impl Server {
-    /// Creates the channels and starts listening on `addr` (port 0: any free port).
+    /// Starts listening on `addr` (port 0: any free port), with no channels yet
+    /// ([`Server::add_channels`]).
     pub fn start(config: &ViewerConfig, addr: SocketAddr) -> Result<Self, ServerError> {
         let ctx = Context::new();
-        let channels = Channels::new(&ctx)?;
-        let listener = Arc::new(Listener {
-            catch_up_channels: vec![channels.map.id(), channels.path.id()],
-            ..Listener::default()
-        });
+        let listener = Arc::new(Listener::default());
         let handle = WebSocketServer::new()
             .name(config.server.name.clone())
             .bind(addr.ip().to_string(), addr.port())
@@ -215,7 +230,15 @@ impl Server {
             .start_blocking()
             .map_err(|source| ServerError::Listen { addr, source })?;
         let addr = SocketAddr::new(addr.ip(), handle.port());
-        Ok(Self { handle: Some(handle), _context: ctx, listener, channels, addr })
+        Ok(Self { handle: Some(handle), context: ctx, listener, addr })
+    }
+
+    /// The channels of one pipeline, `vehicle`'s (`None`: this prefix's own), advertised to
+    /// the clients connected now and to every later one.
+    pub fn add_channels(&self, vehicle: Option<&str>) -> Result<Channels, ServerError> {
+        let channels = Channels::new(&self.context, vehicle)?;
+        self.listener.shared().catch_up_channels.extend([channels.map.id(), channels.path.id()]);
+        Ok(channels)
     }
 
     /// The address it listens on (with the port it got).
@@ -278,12 +301,17 @@ mod tests {
     #[test]
     fn every_channel_is_made_and_named_in_topics() {
         let ctx = Context::new();
-        let c = Channels::new(&ctx).expect("channels");
-        let made: Vec<&str> = [&c.tf, &c.pose, &c.path, &c.scan, &c.points, &c.map, &c.motion, &c.health]
-            .iter()
-            .map(|ch| ch.topic())
-            .collect();
-        assert_eq!(made, TOPICS);
+        let c = Channels::new(&ctx, None).expect("channels");
+        let v = Channels::new(&ctx, Some("v1")).expect("a vehicle's channels");
+        let topics = |c: &Channels| -> Vec<String> {
+            [&c.tf, &c.pose, &c.path, &c.scan, &c.points, &c.map, &c.motion, &c.health]
+                .iter()
+                .map(|ch| ch.topic().to_string())
+                .collect()
+        };
+        assert_eq!(topics(&c), TOPICS);
+        assert_eq!(topics(&v), TOPICS.map(|t| format!("/v1{t}")));
+        assert!(c.owns(c.map.id()) && !c.owns(v.map.id()) && v.owns(v.health.id()));
         assert!(serde_json::from_str::<serde_json::Value>(HEALTH_SCHEMA).is_ok(), "the health schema is JSON");
     }
 

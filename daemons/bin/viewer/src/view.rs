@@ -8,8 +8,6 @@
 //! message into the queue of every subscribed client (one allocation per client and message,
 //! its queue's element).
 
-use std::sync::Arc;
-
 use foxglove::messages::{FrameTransforms, LaserScan, PointCloud, PoseInFrame, PosesInFrame};
 use foxglove::{ChannelId, Encode, PartialMetadata, RawChannel, SinkId};
 use kestrel_types::{
@@ -21,10 +19,7 @@ use kestrel_types::{
 use crate::config::ViewerConfig;
 use crate::convert;
 use crate::map::MapCopy;
-use crate::server::{ClientDrops, Server};
-
-/// How often at most the log says that slow clients dropped messages.
-const DROP_LOG_EVERY: std::time::Duration = std::time::Duration::from_secs(10);
+use crate::server::{Channels, ClientDrops};
 
 /// Counters of what the viewer sent, for `/health` and the log at exit.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -57,9 +52,12 @@ struct TopicRate {
     rate_hz: f64,
 }
 
-/// The viewer's state and its reusable messages.
+/// What the viewer keeps of one pipeline (this prefix's own or a remote vehicle's), and its
+/// reusable messages.
 #[derive(Debug)]
 pub struct View {
+    /// The remote vehicle shown, `None` for this prefix's own pipeline.
+    vehicle: Option<String>,
     channels: Channels,
     config: ViewerConfig,
     buf: Vec<u8>,
@@ -85,25 +83,8 @@ pub struct View {
     /// kestrel-estimator's, kestrel-mapper's and kestrel-recorder's newest reports.
     consumers: [Option<Health>; 3],
     rates: Vec<TopicRate>,
-    catch_up: Vec<(ChannelId, SinkId)>,
-    drops: Vec<ClientDrops>,
-    dropped_logged: u64,
-    last_drop_log: Option<std::time::Instant>,
     /// What was sent.
     pub sent: Sent,
-}
-
-/// The channels, shared with the server.
-#[derive(Debug, Clone)]
-struct Channels {
-    tf: Arc<RawChannel>,
-    pose: Arc<RawChannel>,
-    path: Arc<RawChannel>,
-    scan: Arc<RawChannel>,
-    points: Arc<RawChannel>,
-    map: Arc<RawChannel>,
-    motion: Arc<RawChannel>,
-    health: Arc<RawChannel>,
 }
 
 fn period_ns(hz: f64) -> u64 {
@@ -111,29 +92,26 @@ fn period_ns(hz: f64) -> u64 {
 }
 
 impl View {
-    /// A view that sends on `server`'s channels.
-    pub fn new(config: &ViewerConfig, server: &Server) -> Self {
-        let c = &server.channels;
+    /// A view of `vehicle`'s pipeline (`None`: this prefix's own) that sends on `channels`.
+    /// A remote vehicle's body and LiDAR frames are named `V/body` and `V/lidar`, in the one
+    /// world frame.
+    pub fn new(config: &ViewerConfig, channels: Channels, vehicle: Option<&str>) -> Self {
         let f = &config.frames;
-        let body_from_lidar = convert::frame_transform(&f.body, &f.lidar, f.lidar_in_body_m, f.body_from_lidar_wxyz);
-        let world_from_body = convert::frame_transform(&f.world, &f.body, [0.0; 3], [1.0, 0.0, 0.0, 0.0]);
+        let (body, lidar) = match vehicle {
+            Some(v) => (format!("{v}/{}", f.body), format!("{v}/{}", f.lidar)),
+            None => (f.body.clone(), f.lidar.clone()),
+        };
+        let body_from_lidar = convert::frame_transform(&body, &lidar, f.lidar_in_body_m, f.body_from_lidar_wxyz);
+        let world_from_body = convert::frame_transform(&f.world, &body, [0.0; 3], [1.0, 0.0, 0.0, 0.0]);
         Self {
-            channels: Channels {
-                tf: Arc::clone(&c.tf),
-                pose: Arc::clone(&c.pose),
-                path: Arc::clone(&c.path),
-                scan: Arc::clone(&c.scan),
-                points: Arc::clone(&c.points),
-                map: Arc::clone(&c.map),
-                motion: Arc::clone(&c.motion),
-                health: Arc::clone(&c.health),
-            },
+            vehicle: vehicle.map(str::to_string),
+            channels,
             config: config.clone(),
             buf: Vec::with_capacity(1 << 16),
             tf: FrameTransforms { transforms: vec![world_from_body, body_from_lidar] },
             pose_msg: PoseInFrame { timestamp: None, frame_id: f.world.clone(), pose: None },
             scan_msg: LaserScan {
-                frame_id: f.lidar.clone(),
+                frame_id: lidar,
                 pose: Some(convert::body_pose(&Pose::INITIAL)),
                 ranges: Vec::with_capacity(config.channels.scan_bins),
                 intensities: Vec::with_capacity(config.channels.scan_bins),
@@ -153,10 +131,6 @@ impl View {
             bridge: None,
             consumers: [None; 3],
             rates: vec![TopicRate::default(); Topic::ALL.len()],
-            catch_up: Vec::new(),
-            drops: Vec::new(),
-            dropped_logged: 0,
-            last_drop_log: None,
             sent: Sent::default(),
         }
     }
@@ -317,8 +291,14 @@ impl View {
         }
     }
 
-    /// After the samples of a wake-up: the path if it changed, catch-ups of new subscribers.
-    pub fn flush(&mut self, server: &Server) {
+    /// The remote vehicle shown, `None` for this prefix's own pipeline.
+    pub fn vehicle(&self) -> Option<&str> {
+        self.vehicle.as_deref()
+    }
+
+    /// After the samples of a wake-up: the path if it changed, and the catch-ups of new
+    /// subscribers to this view's channels (taken out of `catch_up`; others' are left).
+    pub fn flush(&mut self, catch_up: &mut Vec<(ChannelId, SinkId)>) {
         if self.path_dirty {
             self.path_dirty = false;
             if self.channels.path.has_sinks() {
@@ -327,12 +307,19 @@ impl View {
                 self.sent.path += 1;
             }
         }
-        server.take_catch_up(&mut self.catch_up);
-        if self.catch_up.is_empty() {
+        if catch_up.is_empty() {
             return;
         }
         let meta = self.meta();
-        for (channel, sink) in std::mem::take(&mut self.catch_up) {
+        let mut mine = Vec::new();
+        catch_up.retain(|&(channel, sink)| {
+            let owned = self.channels.owns(channel);
+            if owned {
+                mine.push((channel, sink));
+            }
+            !owned
+        });
+        for (channel, sink) in mine {
             if channel == self.channels.map.id() {
                 self.cloud.timestamp = Some(convert::timestamp(self.data_now_ns));
                 let chunk = self.config.channels.map_chunk_points;
@@ -341,7 +328,11 @@ impl View {
                     self.channels.map.log_with_meta_to_sink(&self.buf, meta, Some(sink));
                 }
                 self.sent.map_catch_ups += 1;
-                tracing::info!(voxels = self.map.len(), "sent the whole map to a new /map subscriber");
+                tracing::info!(
+                    voxels = self.map.len(),
+                    channel = self.channels.map.topic(),
+                    "sent the whole map to a new subscriber"
+                );
             } else if channel == self.channels.path.id() && !self.path.poses.is_empty() {
                 Self::send(&mut self.buf, &self.channels.path, &self.path, meta, Some(sink));
                 self.sent.path += 1;
@@ -349,27 +340,15 @@ impl View {
         }
     }
 
-    /// Once a second: `/health`, and a log line (at most every [`DROP_LOG_EVERY`]) when a
-    /// client's queue dropped messages.
-    pub fn report(&mut self, server: &Server, subscribers: &[Box<dyn kestrel_runtime::AnySubscriber>]) {
-        server.client_drops(&mut self.drops);
-        let dropped: u64 = self.drops.iter().map(|c| c.dropped).sum();
-        if dropped > self.dropped_logged && self.last_drop_log.is_none_or(|t| t.elapsed() >= DROP_LOG_EVERY) {
-            self.last_drop_log = Some(std::time::Instant::now());
-            let per_client: Vec<String> = self
-                .drops
-                .iter()
-                .filter(|c| c.dropped > 0)
-                .map(|c| format!("client {}: {}", c.id, c.dropped))
-                .collect();
-            tracing::warn!(
-                dropped = dropped - self.dropped_logged,
-                total = dropped,
-                "slow clients: their queues were full and dropped their oldest messages ({})",
-                per_client.join(", ")
-            );
-            self.dropped_logged = dropped;
-        }
+    /// Once a second: `/health` of this view's pipeline, with the server's `clients` and
+    /// their queues' `drops` (every view's report carries the same).
+    pub fn report(
+        &mut self,
+        clients: usize,
+        drops: &[ClientDrops],
+        subscribers: &[Box<dyn kestrel_runtime::AnySubscriber>],
+    ) {
+        let dropped: u64 = drops.iter().map(|c| c.dropped).sum();
         let now = clock::monotonic_ns();
         for s in subscribers {
             let received = s.gap_stats().received;
@@ -478,17 +457,17 @@ impl View {
                 }),
             );
         }
-        let per_client: Vec<serde_json::Value> = self
-            .drops
+        let per_client: Vec<serde_json::Value> = drops
             .iter()
             .map(|c| serde_json::json!({"id": c.id, "dropped": c.dropped, "queued": c.queued, "connected": !c.gone}))
             .collect();
         let report = serde_json::json!({
             "stamp_ns": now,
+            "vehicle": self.vehicle,
             "topics": topics,
             "sources": sources,
             "viewer": {
-                "clients": server.client_count(),
+                "clients": clients,
                 "dropped": dropped,
                 "per_client": per_client,
                 "map_voxels": self.map.len(),
@@ -501,11 +480,6 @@ impl View {
             self.channels.health.log_with_meta(&bytes, meta);
             self.sent.health += 1;
         }
-    }
-
-    /// Messages dropped by every client's queue so far (as of the last report).
-    pub fn dropped(&self) -> u64 {
-        self.drops.iter().map(|c| c.dropped).sum()
     }
 
     /// The mapper's map from before the viewer started: fills the cells no update filled.
