@@ -195,11 +195,28 @@ fn a_killed_lidar_daemon_is_restarted_and_the_pose_never_stops() {
 
 #[test]
 fn a_killed_estimator_goes_on_from_its_checkpoint_not_from_the_origin() {
+    killed_estimator_resumes("pipeline_resume", "standstill");
+}
+
+#[test]
+fn a_killed_estimator_with_scan_matching_goes_on_from_its_kalman_filter_s_checkpoint() {
+    // The live daemon in this mode: the whole pipeline on the simulated loop, killed while
+    // walking, resumed where the filter was.
+    killed_estimator_resumes("pipeline_resume_matching", "scan-matching");
+}
+
+/// The shipped pipeline with `[estimator] correction`; the estimator SIGKILLed while
+/// walking once it has a checkpoint; the restarted one goes on from it.
+fn killed_estimator_resumes(test: &str, correction: &str) {
     let _cores = cores();
-    let dir = scratch_dir("pipeline_resume");
-    let prefix = unique_prefix("pipeline_resume");
+    let dir = scratch_dir(test);
+    let prefix = unique_prefix(test);
     let config = pipeline_configs(&dir, &prefix);
     edit_run_file(&config, &[("restart_initial_ms = 500", "restart_initial_ms = 300")]);
+    edit_run_file(
+        &dir.join("estimator.toml"),
+        &[("correction = \"standstill\"", &format!("correction = \"{correction}\""))],
+    );
     let supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run"));
     let file = dir.join(format!("kestrel-estimator.{prefix}.checkpoint"));
     let read = || -> Option<Value> { serde_json::from_str(&std::fs::read_to_string(&file).ok()?).ok() };

@@ -179,6 +179,7 @@ mod tests {
             velocity_m_s: [0.5, 0.0, 0.0],
             gyro_bias_rad_s: [0.0; 3],
             accel_bias_up_m_s2: 0.0,
+            accel_bias_m_s2: [0.0; 3],
             interval_s: 0.004,
             correction_epoch: 3,
         }

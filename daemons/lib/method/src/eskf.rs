@@ -132,6 +132,21 @@ pub struct Eskf {
     specific_force_world_m_s2: Vector3<f64>,
 }
 
+/// The filter's nominal state, as a checkpoint carries it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EskfState {
+    /// Orientation.
+    pub world_from_body: UnitQuaternion<f64>,
+    /// Position, m.
+    pub position_m: Vector3<f64>,
+    /// Velocity, m/s.
+    pub velocity_m_s: Vector3<f64>,
+    /// Accelerometer bias, body frame, m/s².
+    pub accel_bias_m_s2: Vector3<f64>,
+    /// Gyro bias, body frame, rad/s.
+    pub gyro_bias_rad_s: Vector3<f64>,
+}
+
 impl Eskf {
     /// At rest at the origin with orientation `world_from_body` (its yaw defines the world's
     /// x axis), the biases zero with their initial uncertainty.
@@ -160,6 +175,17 @@ impl Eskf {
             recent_dv_m_s: Vector3::zeros(),
             specific_force_world_m_s2: Vector3::new(0.0, 0.0, gravity_m_s2),
         }
+    }
+
+    /// Going on from a restarted estimator's checkpoint: this state, with the covariance of a
+    /// fresh start (the yaw and position the checkpoint had define them from here on).
+    pub fn resumed(config: EskfConfig, gravity_m_s2: f64, state: &EskfState) -> Self {
+        let mut e = Self::new(config, gravity_m_s2, state.world_from_body);
+        e.position_m = state.position_m;
+        e.velocity_m_s = state.velocity_m_s;
+        e.accel_bias_m_s2 = state.accel_bias_m_s2;
+        e.gyro_bias_rad_s = state.gyro_bias_rad_s;
+        e
     }
 
     /// Position, m.

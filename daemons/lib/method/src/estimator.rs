@@ -39,6 +39,7 @@ pub use input::{DEFAULT_SCAN_QUEUE, Input, replay};
 pub use scan_matching::MatchStats;
 
 use crate::calibration::{Calibration, CalibrationModel};
+use crate::eskf::EskfState;
 use crate::filter::ValentiFilter;
 use crate::integrator::{Integrator, TrajectorySample};
 use crate::noise::NoiseModel;
@@ -193,6 +194,10 @@ pub struct Checkpoint {
     pub gyro_bias_rad_s: [f64; 3],
     /// The accelerometer bias along gravity in use, m/s².
     pub accel_bias_up_m_s2: f64,
+    /// The accelerometer bias of the scan-matching correction's Kalman filter, body frame,
+    /// m/s² (zero with the standstill correction; absent from older checkpoints).
+    #[serde(default)]
+    pub accel_bias_m_s2: [f64; 3],
     /// The typical IMU sample interval, s.
     pub interval_s: f64,
     /// Corrections applied so far.
@@ -204,7 +209,12 @@ impl Checkpoint {
     pub fn is_sane(&self) -> bool {
         let q = self.world_from_body;
         let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let numbers = q.iter().chain(&self.position_m).chain(&self.velocity_m_s).chain(&self.gyro_bias_rad_s);
+        let numbers = q
+            .iter()
+            .chain(&self.position_m)
+            .chain(&self.velocity_m_s)
+            .chain(&self.gyro_bias_rad_s)
+            .chain(&self.accel_bias_m_s2);
         numbers.chain([&self.accel_bias_up_m_s2, &self.interval_s]).all(|v| v.is_finite())
             && (norm - 1.0).abs() < 1e-6
             && self.interval_s > 0.0
@@ -303,17 +313,33 @@ impl Estimator {
     }
 
     /// The state to resume from after a restart, once there is one worth resuming: after
-    /// the first standstill (before it the position means nothing yet).
+    /// the first standstill (before it the position means nothing yet). With scan matching,
+    /// the Kalman filter's state and biases.
     pub fn checkpoint(&self) -> Option<Checkpoint> {
         let (stamp_ns, interval_s) = (self.last_stamp_ns?, self.interval_s?);
-        let latest = self.integrator.latest()?;
+        let (latest, gyro_bias, accel_bias, accel_bias_up) = match &self.matching {
+            Some(m) => {
+                let latest = m.latest()?;
+                let bias = m.accel_bias_m_s2();
+                // Its component along gravity, as the standstill correction keeps it.
+                let up_in_body = latest.world_from_body.inverse() * Vector3::z();
+                (latest, m.gyro_bias_rad_s(), bias, bias.dot(&up_in_body))
+            }
+            None => (
+                *self.integrator.latest()?,
+                self.filter.gyro_bias_rad_s(),
+                Vector3::zeros(),
+                self.integrator.accel_bias_up_m_s2(),
+            ),
+        };
         self.seen_standstill.then(|| Checkpoint {
             stamp_ns,
             world_from_body: wxyz(&latest.world_from_body),
             position_m: latest.position_m.into(),
             velocity_m_s: latest.velocity_m_s.into(),
-            gyro_bias_rad_s: self.filter.gyro_bias_rad_s().into(),
-            accel_bias_up_m_s2: self.integrator.accel_bias_up_m_s2(),
+            gyro_bias_rad_s: gyro_bias.into(),
+            accel_bias_up_m_s2: accel_bias_up,
+            accel_bias_m_s2: accel_bias.into(),
             interval_s,
             correction_epoch: self.epoch,
         })
@@ -331,7 +357,18 @@ impl Estimator {
         let [w, x, y, z] = checkpoint.world_from_body;
         let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
         let (p, v) = (Vector3::from(checkpoint.position_m), Vector3::from(checkpoint.velocity_m_s));
-        if !self.integrator.resume(checkpoint.stamp_ns, q, p, v, checkpoint.accel_bias_up_m_s2) {
+        let resumed = match self.matching.as_mut() {
+            // The submap starts over with the next scan, at the resumed pose.
+            Some(m) => m.resume(&EskfState {
+                world_from_body: q,
+                position_m: p,
+                velocity_m_s: v,
+                accel_bias_m_s2: Vector3::from(checkpoint.accel_bias_m_s2),
+                gyro_bias_rad_s: Vector3::from(checkpoint.gyro_bias_rad_s),
+            }),
+            None => self.integrator.resume(checkpoint.stamp_ns, q, p, v, checkpoint.accel_bias_up_m_s2),
+        };
+        if !resumed {
             return false;
         }
         self.filter.restore(&q, &Vector3::zeros());

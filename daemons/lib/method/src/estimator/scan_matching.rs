@@ -14,7 +14,7 @@
 use kestrel_types::{LIDAR_SCAN_CAPACITY, LidarScan};
 use nalgebra::{Isometry2, Isometry3, Translation3, UnitQuaternion, Vector2, Vector3};
 
-use crate::eskf::{self, Eskf, EskfConfig};
+use crate::eskf::{self, Eskf, EskfConfig, EskfState};
 use crate::integrator::TrajectorySample;
 use crate::projection::{self, ProjectionConfig};
 use crate::scan_match::{Match, ScanMatchConfig, ScanMatcher};
@@ -203,6 +203,25 @@ impl ScanMatching {
     /// The gyro bias the filter removes, rad/s.
     pub(super) fn gyro_bias_rad_s(&self) -> Vector3<f64> {
         self.eskf.as_ref().map_or_else(Vector3::zeros, Eskf::gyro_bias_rad_s)
+    }
+
+    /// The accelerometer bias the filter removes, body frame, m/s².
+    pub(super) fn accel_bias_m_s2(&self) -> Vector3<f64> {
+        self.eskf.as_ref().map_or_else(Vector3::zeros, Eskf::accel_bias_m_s2)
+    }
+
+    /// Goes on from a restarted estimator's state: the filter starts there (the submap
+    /// starts over with the next scan). False when the filter already runs.
+    pub(super) fn resume(&mut self, state: &EskfState) -> bool {
+        if self.eskf.is_some() {
+            return false;
+        }
+        let mut e = Eskf::resumed(self.eskf_config.clone(), self.gravity_m_s2, state);
+        if let Some((a, g)) = self.noise {
+            e.raise_noise(a, g);
+        }
+        self.eskf = Some(e);
+        true
     }
 
     /// One revolution: deskewed and levelled with the held trajectory, matched, fused, and

@@ -131,3 +131,51 @@ fn a_restarted_estimator_goes_on_from_its_checkpoint_not_from_the_origin() {
     let (_, early) = run(&samples[..10]);
     assert_eq!(early.checkpoint(), None);
 }
+
+#[test]
+fn a_restarted_estimator_with_scan_matching_goes_on_from_its_kalman_filter_s_state() {
+    use kestrel_method::estimator::{Checkpoint, Correction};
+    let config = || {
+        let mut config =
+            EstimatorConfig { gravity_m_s2: G, correction: Correction::ScanMatching, ..EstimatorConfig::default() };
+        config.standstill.mode = StandstillMode::Imu;
+        config.standstill.imu.test = ImuTest::Variance;
+        config
+    };
+    let run_matching = |samples: &[ImuSample]| {
+        let mut estimator = Estimator::new(config(), &Calibration::identity()).expect("valid");
+        let mut sink = Collect::default();
+        let live: Vec<Pose> = samples.iter().map(|s| estimator.push_imu(s, &mut sink).expect("accepted")).collect();
+        (live, estimator)
+    };
+    let samples = walk(200.0, 5.0..5.5);
+    let split = samples.iter().position(|s| s.stamp_ns >= 1_000_000_000 + 5_000_000_000).expect("split");
+    let (before, first) = run_matching(&samples[..split]);
+    let checkpoint: Checkpoint = first.checkpoint().expect("a checkpoint after the still start");
+    let last = before.last().expect("poses");
+    // The checkpoint is the Kalman filter's state: where the live pose was, walking.
+    assert_eq!(checkpoint.position_m, last.position_m);
+    assert!(checkpoint.velocity_m_s[0] > 0.5, "{checkpoint:?}");
+    // An older checkpoint file (no accel_bias_m_s2) still reads.
+    let mut text: serde_json::Value = serde_json::to_value(checkpoint).expect("JSON");
+    text.as_object_mut().expect("object").remove("accel_bias_m_s2");
+    let old: Checkpoint = serde_json::from_value(text).expect("an older checkpoint");
+    assert_eq!(old.accel_bias_m_s2, [0.0; 3]);
+
+    let mut second = Estimator::new(config(), &Calibration::identity()).expect("valid");
+    assert!(second.resume(&checkpoint));
+    let mut sink = Collect::default();
+    let after: Vec<Pose> = samples[split..].iter().map(|s| second.push_imu(s, &mut sink).expect("accepted")).collect();
+    let step = (0..3).map(|i| (after[0].position_m[i] - last.position_m[i]).powi(2)).sum::<f64>().sqrt();
+    assert!(step < 0.02, "the pose moved {step} m across the restart");
+    assert_eq!(after[0].state(), Some(MotionState::Degraded));
+    assert_eq!(after[0].correction_epoch, last.correction_epoch);
+    assert!(second.stats().resumed);
+    // It ends where one estimator that saw the same hole ends, not 5 m behind at the origin's
+    // side of the walk.
+    let (one, _) = run_matching(&samples);
+    let (a, b) = (after.last().expect("poses").position_m, one.last().expect("poses").position_m);
+    let apart = (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt();
+    assert!(apart < 0.05, "resumed {a:?}, uninterrupted {b:?}");
+    assert!(b[0] > 3.0, "the uninterrupted walk ends at {b:?}");
+}
