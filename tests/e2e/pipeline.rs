@@ -518,6 +518,20 @@ fn the_demo_runs_the_live_pipeline_identically_to_kestrel_process() {
     assert!(eval["p90"].as_f64().is_some_and(|v| v < 0.10), "{eval}");
     assert!(eval["end_drift"].as_f64().is_some_and(|v| v < 0.5), "{eval}");
     assert!(eval["ate_rmse"].as_f64().is_some_and(|v| v < 0.2), "{eval}");
+    // Beyond the paper: the corridor without stops, both corrections evaluated, each figure
+    // drawing the other. Regression bounds well above what scan matching reaches (seed 2:
+    // 70 % < 4.4 cm, end drift 0.71 m) and below the standstill correction's 23 cm, 3.4 m.
+    let nonstop = |c: &str| -> Value {
+        let text = std::fs::read_to_string(out.join(format!("nonstop/{c}/eval/eval.json"))).expect("eval.json");
+        serde_json::from_str(&text).expect("JSON")
+    };
+    let (standstill, matching) = (nonstop("standstill"), nonstop("scan-matching"));
+    assert!(matching["p70"].as_f64().is_some_and(|v| v < 0.10), "{matching}");
+    assert!(matching["end_drift"].as_f64().is_some_and(|v| v < 2.0), "{matching}");
+    assert_eq!(matching["compared"][0]["label"], "standstill", "{matching}");
+    assert_eq!(matching["compared"][0]["end_drift"], standstill["end_drift"], "{matching} / {standstill}");
+    assert!(out.join("nonstop/scan-matching/eval/trajectories.png").is_file());
+    assert!(stdout.contains("The corridor walked without stopping"), "{stdout}");
     eprintln!("kestrel demo took {:.1} s", started.elapsed().as_secs_f64());
     // The live pipeline's recording, with every output topic, exports to a rosbag2.
     let recording = std::fs::read_dir(out.join("pipeline/recordings"))

@@ -10,7 +10,11 @@
 //! 4. takes the corrected trajectory and the world points from what the recorder wrote,
 //!    checks them against `kestrel process` on the same recording (the same code, offline:
 //!    they must be identical) and evaluates them against the ground truth (`kestrel eval`);
-//! 5. prints a table like the paper's.
+//! 5. prints a table like the paper's;
+//! 6. beyond the paper (with the corridor): simulates the same corridor walked without
+//!    stopping and processes it with the standstill and the scan-matching correction
+//!    (`kestrel process --correction`), each evaluated against the truth, in a second table
+//!    (`nonstop/*/eval/trajectories.png` draws both).
 //!
 //! Every step is a real `kestrel` command run as a child process, exactly as a user would
 //! run it; their output is kept in `DIR/logs/`.
@@ -190,6 +194,86 @@ fn read_pipeline_recording(dir: &Path) -> Result<PipelineOutput> {
     Ok(out)
 }
 
+/// The corridor walked without stopping (`sim --stops 0`, the walk's seed and device),
+/// through `kestrel process` with the standstill and the scan-matching correction, each
+/// evaluated against the truth (the standstill run's figure sets the other beside it);
+/// returns both `eval.json`s.
+fn nonstop_corridor(
+    out: &Path,
+    seed: &str,
+    calibration: &str,
+    estimator_config: &str,
+) -> Result<[serde_json::Value; 2]> {
+    let path = |p: &str| out.join(p).display().to_string();
+    kestrel(
+        out,
+        "sim-nonstop",
+        &[
+            "sim",
+            "--scenario",
+            "corridor",
+            "--stops",
+            "0",
+            "--out",
+            &path("nonstop/sim"),
+            "--seed",
+            seed,
+            "--device",
+            "1",
+        ],
+    )?;
+    let mut evals = Vec::new();
+    for correction in ["standstill", "scan-matching"] {
+        let run = format!("nonstop/{correction}");
+        kestrel(
+            out,
+            &format!("process-nonstop-{correction}"),
+            &[
+                "--config",
+                estimator_config,
+                "process",
+                &path("nonstop/sim/recording.mcap"),
+                "--standstill",
+                "lidar",
+                "--correction",
+                correction,
+                "--calibration",
+                calibration,
+                "--out",
+                &path(&run),
+            ],
+        )?;
+    }
+    for (correction, other) in [("standstill", "scan-matching"), ("scan-matching", "standstill")] {
+        let run = format!("nonstop/{correction}");
+        let compare = format!("{other}={}", path(&format!("nonstop/{other}/trajectory.csv")));
+        kestrel(
+            out,
+            &format!("eval-nonstop-{correction}"),
+            &[
+                "eval",
+                "--cloud",
+                &path(&format!("{run}/cloud.ply")),
+                "--truth",
+                &path("nonstop/sim/truth_cloud.ply"),
+                "--trajectory",
+                &path(&format!("{run}/trajectory.csv")),
+                "--label",
+                correction,
+                "--compare",
+                &compare,
+                "--truth-trajectory",
+                &path("nonstop/sim/truth_trajectory.csv"),
+                "--out",
+                &path(&format!("{run}/eval")),
+            ],
+        )?;
+        evals.push(serde_json::from_str(&std::fs::read_to_string(out.join(&run).join("eval/eval.json"))?)?);
+    }
+    let [a, b]: [serde_json::Value; 2] = evals.try_into().map_err(|_| anyhow::anyhow!("two evaluations"))?;
+    Ok([a, b])
+}
+
 fn cm(v: Option<f64>) -> String {
     v.map_or_else(|| "–".to_string(), |m| format!("{:.2} cm", m * 100.0))
 }
@@ -212,7 +296,11 @@ pub fn run(args: Args) -> Result<()> {
     let seed = args.seed.to_string();
     let walk_seed = (args.seed + 1).to_string();
     let started = Instant::now();
-    let step = |n: u32, what: &str| eprintln!("kestrel demo [{n}/6] {what} ({:.1} s)", started.elapsed().as_secs_f64());
+    let steps = if args.scenario == "corridor" { 7 } else { 6 };
+    let step = |n: u32, what: &str| {
+        let n = n.min(steps);
+        eprintln!("kestrel demo [{n}/{steps}] {what} ({:.1} s)", started.elapsed().as_secs_f64());
+    };
 
     step(1, "simulating the IMU in 24 still orientations and calibrating it");
     kestrel(
@@ -393,7 +481,16 @@ pub fn run(args: Args) -> Result<()> {
         .and_then(|t| serde_json::from_str(&t).ok());
     let f = |v: &serde_json::Value, k: &str| v.get(k).and_then(serde_json::Value::as_f64);
 
-    step(6, "done");
+    // Beyond the paper (issue 15): the same corridor walked without stopping, where the
+    // paper's correction has no standstill to correct at, with both corrections.
+    let nonstop = if args.scenario == "corridor" {
+        step(6, "simulating the corridor walked without stopping and processing it with both corrections");
+        Some(nonstop_corridor(out, &walk_seed, &calibration, &estimator_config)?)
+    } else {
+        None
+    };
+
+    step(7, "done");
     let mut t = String::new();
     let _ = writeln!(t, "# kestrel demo: the paper's experiment, simulated\n");
     let _ = writeln!(t, "| | kestrel (this run) | without calibration | paper |");
@@ -426,6 +523,22 @@ pub fn run(args: Args) -> Result<()> {
     let fig = |v: Option<(f64, f64)>| v.map_or_else(|| "–".into(), |(a, b)| format!("{a:.3} ± {b:.3} m/s²"));
     let _ = writeln!(t, "| \\|a\\| at rest, before calibration | {} | | 9.846 ± 0.509 m/s² |", fig(before));
     let _ = writeln!(t, "| \\|a\\| at rest, after calibration | {} | | 9.808 ± 0.017 m/s² |", fig(after));
+    if let Some([standstill, matching]) = &nonstop {
+        let _ = writeln!(t, "\n## The corridor walked without stopping (`kestrel process`, beyond the paper)\n");
+        let _ = writeln!(t, "| | standstill correction (default) | scan-matching correction |");
+        let _ = writeln!(t, "| --- | --- | --- |");
+        for (label, key) in [("70 % of points deviate less than", "p70"), ("90 %", "p90")] {
+            let _ = writeln!(t, "| {label} | {} | {} |", cm(f(standstill, key)), cm(f(matching, key)));
+        }
+        let _ =
+            writeln!(t, "| end-point drift | {} | {} |", m(f(standstill, "end_drift")), m(f(matching, "end_drift")));
+        let _ = writeln!(
+            t,
+            "| trajectory error (ATE RMSE) | {} | {} |",
+            m(f(standstill, "ate_rmse")),
+            m(f(matching, "ate_rmse"))
+        );
+    }
     let _ = writeln!(
         t,
         "\nPipeline: {imu_samples} IMU samples replayed through shared memory, {} live poses and {} corrected poses recorded, {} standstills, {} world points; live pipeline and `kestrel process` {}.",

@@ -49,9 +49,16 @@ pub struct EvalInputs {
     pub trajectories: Option<(PathBuf, PathBuf)>,
     /// The estimated trajectory without drift removal.
     pub trajectory_raw: Option<PathBuf>,
+    /// The name of the estimated trajectory in the figures (`with drift removal`).
+    pub label: String,
+    /// Other estimates of the same run to set beside it (another correction mode), named.
+    pub compare: Vec<(String, PathBuf)>,
     /// ICP settings.
     pub icp: IcpSettings,
 }
+
+/// The name of the estimated trajectory unless [`EvalInputs::label`] says another.
+pub const DEFAULT_LABEL: &str = "with drift removal";
 
 /// Fewest points in a cloud (and in the truth) that [`evaluate`] takes: ICP fits 6 degrees
 /// of freedom to its closest pairs, with normals from neighbours, and the 95th percentile
@@ -151,6 +158,8 @@ pub fn evaluate(inputs: &EvalInputs, out_dir: &Path) -> Result<EvalReport, EvalE
         registration,
         trajectory: None,
         trajectory_raw: None,
+        label: inputs.label.clone(),
+        compared: Vec::new(),
     };
     let name = |p: &Path| p.file_name().map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into_owned());
     plot::deviation_histogram(
@@ -187,10 +196,18 @@ pub fn evaluate(inputs: &EvalInputs, out_dir: &Path) -> Result<EvalReport, EvalE
             None => None,
         };
         report.trajectory_raw = raw.as_ref().map(figures);
+        let mut others = Vec::with_capacity(inputs.compare.len());
+        for (label, path) in &inputs.compare {
+            let other = trajectory::compare(&trajectory::read_trajectory(path)?, &truth_trajectory)?;
+            report.compared.push((label.clone(), figures(&other)));
+            others.push((label.as_str(), other.start_aligned));
+        }
+        let others: Vec<(&str, &trajectory::Trajectory)> = others.iter().map(|(l, t)| (*l, t)).collect();
         plot::trajectories(
             &out_dir.join("trajectories.png"),
             &truth_trajectory,
-            &corrected.start_aligned,
+            (&inputs.label, &corrected.start_aligned),
+            &others,
             raw.as_ref().map(|r| &r.start_aligned),
             &format!("{} against the truth, started at the true pose (top view)", name(estimate_path)),
         )?;

@@ -157,21 +157,25 @@ fn xy(t: &Trajectory) -> Vec<(f64, f64)> {
 pub fn trajectories(
     path: &Path,
     truth: &Trajectory,
-    corrected: &Trajectory,
+    estimate: (&str, &Trajectory),
+    others: &[(&str, &Trajectory)],
     raw: Option<&Trajectory>,
     title: &str,
 ) -> Result<(), PlotError> {
-    draw_trajectories(path, truth, corrected, raw, title)
+    draw_trajectories(path, truth, estimate, others, raw, title)
         .map_err(|reason| PlotError { path: path.display().to_string(), reason })
 }
 
 fn draw_trajectories(
     path: &Path,
     truth: &Trajectory,
-    corrected: &Trajectory,
+    (label, corrected): (&str, &Trajectory),
+    others: &[(&str, &Trajectory)],
     raw: Option<&Trajectory>,
     title: &str,
 ) -> Result<(), String> {
+    /// The other estimates' colours, in turn.
+    const OTHERS: [RGBColor; 3] = [RGBColor(20, 160, 60), RGBColor(230, 140, 0), RGBColor(150, 60, 200)];
     register_font()?;
     let panels = if raw.is_some() { 2 } else { 1 };
     let root = BitMapBackend::new(path, (700 * panels, 700)).into_drawing_area();
@@ -180,8 +184,15 @@ fn draw_trajectories(
     let areas = root.split_evenly((1, panels as usize));
     let (t, c) = (xy(truth), xy(corrected));
     let r = raw.map(xy);
+    let o: Vec<(&str, Vec<(f64, f64)>)> = others.iter().map(|(name, t)| (*name, xy(t))).collect();
     for (k, area) in areas.iter().enumerate() {
-        let mut series: Vec<Series<'_>> = vec![("truth", &t, BLACK), ("with drift removal", &c, RGBColor(30, 90, 220))];
+        let mut series: Vec<Series<'_>> = vec![("truth", &t, BLACK), (label, &c, RGBColor(30, 90, 220))];
+        // The other estimates beside it on the first panel.
+        if k == 0 {
+            for (i, (name, points)) in o.iter().enumerate() {
+                series.push((name, points, OTHERS[i % OTHERS.len()]));
+            }
+        }
         if k == 1
             && let Some(r) = &r
         {

@@ -34,10 +34,21 @@ pub struct EvalReport {
     pub trajectory: Option<TrajectoryFigures>,
     /// The trajectory without drift removal, if given.
     pub trajectory_raw: Option<TrajectoryFigures>,
+    /// The estimated trajectory's name.
+    pub label: String,
+    /// The other estimates set beside it, by name.
+    pub compared: Vec<(String, TrajectoryFigures)>,
 }
 
 #[derive(Serialize)]
-struct Json {
+struct Compared<'a> {
+    label: &'a str,
+    ate_rmse: f64,
+    end_drift: f64,
+}
+
+#[derive(Serialize)]
+struct Json<'a> {
     p50: f64,
     p70: f64,
     p90: f64,
@@ -51,6 +62,8 @@ struct Json {
     ate_rmse_raw: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     end_drift_raw: Option<f64>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    compared: Vec<Compared<'a>>,
     icp_iterations: usize,
     /// Row-major 4×4 transform that moved the cloud onto the truth.
     truth_from_cloud: [[f64; 4]; 4],
@@ -64,7 +77,8 @@ fn matrix(t: &Isometry3<f64>) -> [[f64; 4]; 4] {
 impl EvalReport {
     /// The JSON of `eval.json`: `{"p50", "p70", "p90", "p95", "points"}` in metres and
     /// points, `ate_rmse` and `end_drift` with a trajectory (`*_raw` with the uncorrected
-    /// one), plus the ICP's iterations and transform.
+    /// one, `compared` with `label`, `ate_rmse`, `end_drift` of each other estimate), plus the
+    /// ICP's iterations and transform.
     pub fn json(&self) -> String {
         let j = Json {
             p50: self.percentiles.p50,
@@ -76,6 +90,11 @@ impl EvalReport {
             end_drift: self.trajectory.map(|t| t.end_drift_m),
             ate_rmse_raw: self.trajectory_raw.map(|t| t.ate_rmse_m),
             end_drift_raw: self.trajectory_raw.map(|t| t.end_drift_m),
+            compared: self
+                .compared
+                .iter()
+                .map(|(label, t)| Compared { label, ate_rmse: t.ate_rmse_m, end_drift: t.end_drift_m })
+                .collect(),
             icp_iterations: self.registration.iterations,
             truth_from_cloud: matrix(&self.registration.reference_from_cloud),
         };
@@ -120,7 +139,10 @@ impl EvalReport {
                     100.0 * t.end_drift_m / t.truth_length_m.max(1e-9)
                 )
             };
-            s.push_str(&row("with drift removal", t));
+            s.push_str(&row(&self.label, t));
+            for (label, other) in &self.compared {
+                s.push_str(&row(label, *other));
+            }
             if let Some(raw) = self.trajectory_raw {
                 s.push_str(&row("without drift removal", raw));
             }
