@@ -52,7 +52,7 @@ use std::time::{Duration, Instant};
 
 use kestrel_runtime::daemon::{BodyResult, Context};
 use kestrel_runtime::receive::{self, Flow, Wake};
-use kestrel_runtime::{BusError, Delivery, Wakeable};
+use kestrel_runtime::{BusError, Delivery, WaitMode, Wakeable};
 use kestrel_types::{Health, Topic, clock};
 
 use crate::config::BridgeConfig;
@@ -78,6 +78,18 @@ pub fn run(ctx: &mut Context<BridgeConfig>) -> BodyResult {
     let session = link::open(zenoh_config)?;
     let counters = Arc::new(Counters::default());
 
+    // Every outgoing topic must wake the bridge at once: the semaphore wait of `wait =
+    // "event"` sleeps on the first subscriber alone and looks at the others every 5 ms
+    // (`receive::POLL_INTERVAL`: 2.5 ms more on average for points beside poses, measured);
+    // a WaitSet wakes on any of them, for a few µs more per wake-up than a semaphore.
+    let outgoing = routes.iter().filter(|r| r.direction.sends()).count();
+    if outgoing > 1 && ctx.bus.wait_mode() == WaitMode::Event {
+        ctx.bus.set_wait_mode(WaitMode::Waitset);
+        tracing::info!(
+            topics = outgoing,
+            "waiting on a WaitSet rather than a semaphore ([bus] wait = \"event\"): each outgoing topic wakes the bridge"
+        );
+    }
     let mut subscribers = Vec::new();
     let mut senders = Vec::new();
     for route in routes.iter().filter(|r| r.direction.sends()) {

@@ -371,6 +371,12 @@ impl Bus {
         self
     }
 
+    /// Changes how the receive loops of subscribers opened from now on will wait (see
+    /// [`Bus::with_wait_mode`]).
+    pub fn set_wait_mode(&mut self, wait: WaitMode) {
+        self.wait = wait;
+    }
+
     /// The wait mode subscribers are opened for.
     pub fn wait_mode(&self) -> WaitMode {
         self.wait
