@@ -170,4 +170,13 @@ mod tests {
     fn libc_enoent() -> i32 {
         2
     }
+
+    #[test]
+    fn a_negative_yaw_rate_is_a_value_not_a_flag() {
+        use clap::Parser;
+        let cli = super::Cli::try_parse_from(["kestrel", "pub", "pose/live", "--yaw-rate", "-0.5", "-n", "3"])
+            .expect("parses");
+        let super::Command::Pub(args) = cli.command else { panic!("not pub: {cli:?}") };
+        assert_eq!(args.yaw_rate(), -0.5);
+    }
 }

@@ -26,8 +26,8 @@ pub struct Args {
     /// Points per revolution (scans) or per chunk (points).
     #[arg(long, default_value_t = 500, value_name = "N")]
     points: usize,
-    /// Yaw rate of the synthetic device, rad/s.
-    #[arg(long, default_value_t = 0.2, value_name = "RAD_S")]
+    /// Yaw rate of the synthetic device, rad/s (negative: clockwise seen from above).
+    #[arg(long, default_value_t = 0.2, value_name = "RAD_S", allow_negative_numbers = true)]
     yaw_rate: f64,
     /// Wait for this many subscribers before the first sample.
     #[arg(long, default_value_t = 0, value_name = "N")]
@@ -68,6 +68,14 @@ fn fill_scan(
     }
     scan.flags |= LidarScan::FLAG_INTENSITY_VALID;
     scan
+}
+
+impl Args {
+    /// The yaw rate asked for, rad/s.
+    #[cfg(test)]
+    pub fn yaw_rate(&self) -> f64 {
+        self.yaw_rate
+    }
 }
 
 pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
