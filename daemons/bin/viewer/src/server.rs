@@ -122,11 +122,14 @@ impl Channels {
         })
     }
 
+    /// Every channel, in the order of [`TOPICS`].
+    pub fn all(&self) -> [&Arc<RawChannel>; 8] {
+        [&self.tf, &self.pose, &self.path, &self.scan, &self.points, &self.map, &self.motion, &self.health]
+    }
+
     /// Whether `id` is one of these channels'.
     pub fn owns(&self, id: ChannelId) -> bool {
-        [&self.tf, &self.pose, &self.path, &self.scan, &self.points, &self.map, &self.motion, &self.health]
-            .iter()
-            .any(|c| c.id() == id)
+        self.all().iter().any(|c| c.id() == id)
     }
 }
 
@@ -303,12 +306,7 @@ mod tests {
         let ctx = Context::new();
         let c = Channels::new(&ctx, None).expect("channels");
         let v = Channels::new(&ctx, Some("v1")).expect("a vehicle's channels");
-        let topics = |c: &Channels| -> Vec<String> {
-            [&c.tf, &c.pose, &c.path, &c.scan, &c.points, &c.map, &c.motion, &c.health]
-                .iter()
-                .map(|ch| ch.topic().to_string())
-                .collect()
-        };
+        let topics = |c: &Channels| -> Vec<String> { c.all().iter().map(|ch| ch.topic().to_string()).collect() };
         assert_eq!(topics(&c), TOPICS);
         assert_eq!(topics(&v), TOPICS.map(|t| format!("/v1{t}")));
         assert!(c.owns(c.map.id()) && !c.owns(v.map.id()) && v.owns(v.health.id()));

@@ -70,6 +70,15 @@ pub(super) struct ScanMatching {
     last_match: Option<Match>,
 }
 
+/// `eskf` with its noise raised to the calibration's measured densities `(accel, gyro)`, if
+/// known.
+fn with_noise(noise: Option<(f64, f64)>, mut eskf: Eskf) -> Eskf {
+    if let Some((a, g)) = noise {
+        eskf.raise_noise(a, g);
+    }
+    eskf
+}
+
 impl ScanMatching {
     pub(super) fn new(
         eskf_config: &EskfConfig,
@@ -149,11 +158,7 @@ impl ScanMatching {
         still: bool,
     ) -> TrajectorySample {
         let eskf = self.eskf.get_or_insert_with(|| {
-            let mut e = Eskf::new(self.eskf_config.clone(), self.gravity_m_s2, valenti);
-            if let Some((a, g)) = self.noise {
-                e.raise_noise(a, g);
-            }
-            e
+            with_noise(self.noise, Eskf::new(self.eskf_config.clone(), self.gravity_m_s2, valenti))
         });
         eskf.predict(accel, gyro, dt_s);
         let quiet = (accel.norm() - self.gravity_m_s2).abs() < ZUPT_MAX_ACCEL_DEV_M_S2
@@ -216,11 +221,7 @@ impl ScanMatching {
         if self.eskf.is_some() {
             return false;
         }
-        let mut e = Eskf::resumed(self.eskf_config.clone(), self.gravity_m_s2, state);
-        if let Some((a, g)) = self.noise {
-            e.raise_noise(a, g);
-        }
-        self.eskf = Some(e);
+        self.eskf = Some(with_noise(self.noise, Eskf::resumed(self.eskf_config.clone(), self.gravity_m_s2, state)));
         true
     }
 
