@@ -160,11 +160,26 @@ pub struct BusConfig {
     pub wait: WaitMode,
     /// Housekeeping interval of the receive loop, ms (watchdog, health, status).
     pub tick_ms: u64,
+    /// In the `event` mode, the share of a periodic source's period a receive loop may spend
+    /// awake around each expected sample, so that the sample finds it running instead of
+    /// asleep (0 to 0.5; 0, the default: always sleep until the sample). 0.05 is at most
+    /// 50 µs of every ms at 1 kHz. It lost on the 2-core machine kestrel is measured on
+    /// (`kestrel-runtime`'s `anticipate` module has the figures): measure it on yours with
+    /// `kestrel bench --modes event --spin-budget 0.05` before turning it on.
+    pub spin_budget: f64,
 }
+
+/// The default `[bus] spin_budget`: off.
+pub const DEFAULT_SPIN_BUDGET: f64 = 0.0;
 
 impl Default for BusConfig {
     fn default() -> Self {
-        Self { prefix: kestrel_types::DEFAULT_PREFIX.to_string(), wait: WaitMode::Event, tick_ms: 100 }
+        Self {
+            prefix: kestrel_types::DEFAULT_PREFIX.to_string(),
+            wait: WaitMode::Event,
+            tick_ms: 100,
+            spin_budget: DEFAULT_SPIN_BUDGET,
+        }
     }
 }
 
@@ -180,7 +195,8 @@ impl Validate for BusConfig {
                 format!("must be letters, digits, `_-./`, not start or end with `/`, got {:?}", self.prefix),
             ));
         }
-        check_range("bus.tick_ms", self.tick_ms, 1, 10_000)
+        check_range("bus.tick_ms", self.tick_ms, 1, 10_000)?;
+        check_range("bus.spin_budget", self.spin_budget, 0.0, 0.5)
     }
 }
 

@@ -51,8 +51,15 @@ pub struct Alarm {
 impl Alarm {
     /// Starts signalling the calling thread every `period`.
     pub fn start(period: Duration) -> std::io::Result<Self> {
-        install_handler()?;
+        let alarm = Self::unarmed()?;
         let period = period.max(Duration::from_micros(100));
+        alarm.set(Timespec::Relative(period), period)?;
+        Ok(alarm)
+    }
+
+    /// A timer of the calling thread that does not run until [`Alarm::at`].
+    pub fn unarmed() -> std::io::Result<Self> {
+        install_handler()?;
         // SAFETY: sigevent is plain data; the fields set are those SIGEV_THREAD_ID reads;
         // timer_create writes the timer id; gettid has no preconditions.
         unsafe {
@@ -64,20 +71,45 @@ impl Alarm {
             if libc::timer_create(libc::CLOCK_MONOTONIC, &mut event, &mut timer) != 0 {
                 return Err(std::io::Error::last_os_error());
             }
-            let spec = libc::timespec {
-                tv_sec: period.as_secs() as libc::time_t,
-                tv_nsec: period.subsec_nanos() as libc::c_long,
-            };
-            let value = libc::itimerspec { it_interval: spec, it_value: spec };
-            if libc::timer_settime(timer, 0, &value, std::ptr::null_mut()) != 0 {
-                let e = std::io::Error::last_os_error();
-                libc::timer_delete(timer);
-                return Err(e);
-            }
             Ok(Self { timer })
         }
     }
+
+    /// Signals once at `deadline_ns` of `CLOCK_MONOTONIC` ([`kestrel_types::clock`]), then
+    /// every `then` (zero: only once); replaces whatever was set before. One syscall.
+    pub fn at(&self, deadline_ns: u64, then: Duration) -> std::io::Result<()> {
+        self.set(Timespec::Absolute(deadline_ns), then)
+    }
+
+    fn set(&self, first: Timespec, interval: Duration) -> std::io::Result<()> {
+        let spec = |d: Duration| libc::timespec {
+            tv_sec: d.as_secs() as libc::time_t,
+            tv_nsec: d.subsec_nanos() as libc::c_long,
+        };
+        let (flags, value) = match first {
+            Timespec::Relative(d) => (0, spec(d)),
+            // A deadline already past still fires (at once): the kernel takes it as is, but
+            // a zero value would disarm the timer.
+            Timespec::Absolute(ns) => (libc::TIMER_ABSTIME, spec(Duration::from_nanos(ns.max(1)))),
+        };
+        let value = libc::itimerspec { it_interval: spec(interval), it_value: value };
+        // SAFETY: the timer was created by `unarmed` and lives as long as self.
+        if unsafe { libc::timer_settime(self.timer, flags, &value, std::ptr::null_mut()) } != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        Ok(())
+    }
 }
+
+enum Timespec {
+    Relative(Duration),
+    Absolute(u64),
+}
+
+// SAFETY: a timer id is a process-wide kernel handle, usable from any thread; the signal
+// still goes to the thread that created it (the anticipation of `crate::anticipate` makes a
+// new one when another thread waits).
+unsafe impl Send for Alarm {}
 
 impl Drop for Alarm {
     fn drop(&mut self) {

@@ -305,6 +305,7 @@ pub struct Bus {
     fast_node: Node<Fast>,
     prefix: String,
     wait: WaitMode,
+    spin_budget: f64,
 }
 
 impl Drop for Bus {
@@ -360,7 +361,13 @@ impl Bus {
         if cleaned > 0 || failed > 0 {
             tracing::info!(cleaned, failed, "removed the remains of dead iceoryx2 nodes");
         }
-        Ok(Self { node, fast_node, prefix: prefix.to_string(), wait: WaitMode::default() })
+        Ok(Self {
+            node,
+            fast_node,
+            prefix: prefix.to_string(),
+            wait: WaitMode::default(),
+            spin_budget: crate::anticipate::DEFAULT_SPIN_BUDGET,
+        })
     }
 
     /// How this process's receive loops will wait (default: [`WaitMode::Event`]). Subscribers of a
@@ -375,6 +382,14 @@ impl Bus {
     /// [`Bus::with_wait_mode`]).
     pub fn set_wait_mode(&mut self, wait: WaitMode) {
         self.wait = wait;
+    }
+
+    /// How much of a periodic topic's period the semaphore listeners opened from now on may
+    /// spin before and after each expected sample ([`crate::anticipate`]; 0: they only
+    /// sleep). Default [`crate::anticipate::DEFAULT_SPIN_BUDGET`].
+    pub fn with_spin_budget(mut self, budget: f64) -> Self {
+        self.spin_budget = budget;
+        self
     }
 
     /// The wait mode subscribers are opened for.
@@ -487,7 +502,7 @@ impl Bus {
                 .fast_event(topic)?
                 .listener_builder()
                 .create()
-                .map(|l| Some(WakeListener::Event(l)))
+                .map(|l| Some(WakeListener::event(l, self.spin_budget)))
                 .map_err(|e| port_err("creating the listener", &wake_service_name(&self.prefix, topic), e)),
         }
     }

@@ -89,7 +89,7 @@ pub fn main_with_args<C: DaemonConfig, A: clap::Args>(
         }
     };
     let bus = match Bus::new(&format!("{name}-{}", std::process::id()), &config.bus().prefix)
-        .map(|b| b.with_wait_mode(config.bus().wait))
+        .map(|b| b.with_wait_mode(config.bus().wait).with_spin_budget(config.bus().spin_budget))
     {
         Ok(b) => b,
         Err(e) => {

@@ -20,6 +20,7 @@
 
 pub mod access;
 pub mod alarm;
+pub mod anticipate;
 pub mod bus;
 pub mod daemon;
 pub mod fast;

@@ -191,6 +191,7 @@ fn run_busy_poll<E: From<BusError>>(
     mut on_wake: impl FnMut(Wake) -> Result<Flow, E>,
 ) -> Result<Exit, E> {
     let mut next_tick = Instant::now() + tick;
+    let mut empty_polls = 0u32;
     loop {
         if shutdown::requested() {
             return Ok(Exit::Shutdown);
@@ -206,12 +207,23 @@ fn run_busy_poll<E: From<BusError>>(
                 return Ok(Exit::Stopped);
             }
         }
-        if !any {
+        if any {
+            empty_polls = 0;
+        } else {
+            empty_polls = empty_polls.wrapping_add(1);
             // Not a bare spin: on a companion computer with fewer free cores than spinning
-            // threads, the publisher we wait for must get the CPU (its tail latency is what a
-            // bare spin costs; `kestrel bench` measures both), while with a core to spare a
-            // yield returns at once.
-            std::thread::yield_now();
+            // threads, the publisher we wait for must get the CPU, so every
+            // YIELD_EVERY-th empty poll yields it (with a core to spare a yield returns at
+            // once). A yield on every poll, as before, cost a syscall between a sample's
+            // arrival and its sight: 6–7 µs for the first hop of `kestrel bench`.
+            if empty_polls.is_multiple_of(YIELD_EVERY) {
+                std::thread::yield_now();
+            } else {
+                core::hint::spin_loop();
+            }
         }
     }
 }
+
+/// Empty polls of a busy-polling loop between two yields of the CPU (a few µs of polling).
+pub const YIELD_EVERY: u32 = 64;

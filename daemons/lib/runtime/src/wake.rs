@@ -1,6 +1,7 @@
 //! What a receive loop waits on: subscribers with their paired listener ([`Wakeable`]),
 //! and how it waits ([`WaitMode`]). The bus's ports implement it; the receive loop uses it.
 
+use core::cell::RefCell;
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::listener::{Listener, ListenerWaitError};
@@ -9,17 +10,19 @@ pub use kestrel_config::WaitMode;
 
 use crate::Ipc;
 use crate::alarm::Alarm;
+use crate::anticipate::{AnticipationStats, Anticipator, Arrival};
 use crate::fast::Fast;
 use crate::settings::EVENT_NOTIFIER_DEAD;
 
 /// A subscriber's listener: of the topic's `ipc::Service` event service (a file
-/// descriptor, for a WaitSet), or of its [`Fast`] one (a semaphore, waited on directly).
+/// descriptor, for a WaitSet), or of its [`Fast`] one (a semaphore, waited on directly,
+/// with the anticipation of [`crate::anticipate`]).
 #[derive(Debug)]
 pub enum WakeListener {
     /// For [`WaitMode::Waitset`].
     Waitset(Listener<Ipc>),
     /// For [`WaitMode::Event`].
-    Event(Listener<Fast>),
+    Event(Listener<Fast>, Box<RefCell<Anticipator>>),
 }
 
 impl WakeListener {
@@ -27,7 +30,21 @@ impl WakeListener {
     pub fn for_waitset(&self) -> Option<&Listener<Ipc>> {
         match self {
             Self::Waitset(l) => Some(l),
-            Self::Event(_) => None,
+            Self::Event(..) => None,
+        }
+    }
+
+    /// A semaphore listener that anticipates its samples with `spin_budget` of their period
+    /// ([`crate::anticipate`]; 0: it only sleeps).
+    pub fn event(listener: Listener<Fast>, spin_budget: f64) -> Self {
+        Self::Event(listener, Box::new(RefCell::new(Anticipator::new(spin_budget))))
+    }
+
+    /// What anticipation did so far (zero for a WaitSet listener).
+    pub fn anticipation(&self) -> AnticipationStats {
+        match self {
+            Self::Waitset(_) => AnticipationStats::default(),
+            Self::Event(_, a) => a.borrow().stats(),
         }
     }
 
@@ -41,21 +58,26 @@ impl WakeListener {
         };
         let n = match self {
             Self::Waitset(l) => l.timed_wait(&mut on_event, timeout)?,
-            Self::Event(l) => {
+            Self::Event(l, a) => {
                 let until = Instant::now() + timeout;
                 // Checked before the alarm so that a zero timeout costs no timer.
                 let n = l.try_wait(&mut on_event)?;
                 if n > 0 || timeout.is_zero() {
+                    if n > 0 {
+                        a.borrow_mut().arrived(kestrel_types::clock::monotonic_ns(), Arrival::Unplanned);
+                    }
                     n
                 } else {
                     let _alarm = Alarm::start(timeout.min(crate::receive::POLL_INTERVAL))
                         .map_err(|_| ListenerWaitError::InternalFailure)?;
                     loop {
-                        match l.blocking_wait(&mut on_event) {
-                            Ok(n) if n > 0 => break n,
-                            Ok(_) | Err(ListenerWaitError::InterruptSignal) if Instant::now() < until => {}
-                            Ok(_) | Err(ListenerWaitError::InterruptSignal) => break 0,
-                            Err(e) => return Err(e),
+                        let (woken, dead) = anticipating_wait(l, &mut a.borrow_mut())?;
+                        died |= dead;
+                        if woken {
+                            break 1;
+                        }
+                        if Instant::now() >= until {
+                            break 0;
                         }
                     }
                 }
@@ -72,14 +94,13 @@ impl WakeListener {
         let mut on_event = |e: EventActivation| {
             died |= e.id.as_value() == EVENT_NOTIFIER_DEAD;
         };
-        let n = match self {
-            Self::Waitset(l) => l.blocking_wait(&mut on_event),
-            Self::Event(l) => l.blocking_wait(&mut on_event),
-        };
-        match n {
-            Ok(n) => Ok((n > 0, died)),
-            Err(ListenerWaitError::InterruptSignal) => Ok((false, died)),
-            Err(e) => Err(e),
+        match self {
+            Self::Waitset(l) => match l.blocking_wait(&mut on_event) {
+                Ok(n) => Ok((n > 0, died)),
+                Err(ListenerWaitError::InterruptSignal) => Ok((false, died)),
+                Err(e) => Err(e),
+            },
+            Self::Event(l, a) => anticipating_wait(l, &mut a.borrow_mut()),
         }
     }
 
@@ -92,9 +113,71 @@ impl WakeListener {
         };
         let n = match self {
             Self::Waitset(l) => l.try_wait(&mut on_event)?,
-            Self::Event(l) => l.try_wait(&mut on_event)?,
+            Self::Event(l, _) => l.try_wait(&mut on_event)?,
         };
         Ok((n > 0, died))
+    }
+}
+
+/// One wait on a semaphore listener: until a sample, or a signal other than the
+/// anticipation's own timer; sleeps until shortly before a predicted sample and spins for it
+/// ([`crate::anticipate`]). Returns (woken, a publisher's process died).
+fn anticipating_wait(l: &Listener<Fast>, a: &mut Anticipator) -> Result<(bool, bool), ListenerWaitError> {
+    use kestrel_types::clock::monotonic_ns;
+    let mut died = false;
+    let mut on_event = |e: EventActivation| {
+        died |= e.id.as_value() == EVENT_NOTIFIER_DEAD;
+    };
+    let now = monotonic_ns();
+    if let Some(plan) = a.plan(now) {
+        let mut asleep = false;
+        if now < plan.wake_at {
+            a.arm(plan.wake_at).map_err(|_| ListenerWaitError::InternalFailure)?;
+            asleep = true;
+            match l.blocking_wait(&mut on_event) {
+                Ok(n) if n > 0 => {
+                    a.arrived(monotonic_ns(), Arrival::Early);
+                    return Ok((true, died));
+                }
+                Ok(_) | Err(ListenerWaitError::InterruptSignal) => {}
+                Err(e) => return Err(e),
+            }
+            let now = monotonic_ns();
+            if now < plan.wake_at {
+                // Another signal (the loop's tick alarm): the caller looks at its clock; the
+                // next call sleeps again until the wake-up.
+                return Ok((false, died));
+            }
+            a.woke(plan.wake_at, now);
+        }
+        let start = monotonic_ns();
+        let mut first = true;
+        loop {
+            if l.try_wait(&mut on_event)? > 0 {
+                let t = monotonic_ns();
+                a.spun(t - start);
+                // There at the first look after a sleep: it came before the spin began.
+                let how = if first && asleep { Arrival::Early } else { Arrival::Caught };
+                a.arrived(t, how);
+                return Ok((true, died));
+            }
+            first = false;
+            let t = monotonic_ns();
+            if t >= plan.spin_end {
+                a.spun(t - start);
+                a.missed();
+                break;
+            }
+            core::hint::spin_loop();
+        }
+    }
+    match l.blocking_wait(&mut on_event) {
+        Ok(n) if n > 0 => {
+            a.arrived(monotonic_ns(), Arrival::Unplanned);
+            Ok((true, died))
+        }
+        Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok((false, died)),
+        Err(e) => Err(e),
     }
 }
 

@@ -34,7 +34,7 @@ fn child_listens_on_a_fast_event_until_killed() {
     let Ok(prefix) = std::env::var(CHILD_ENV) else { return };
     let bus = Bus::new("kt-fast-child", &prefix).expect("bus");
     let sub = bus.subscriber(kestrel_types::IMU_RAW).expect("subscriber");
-    let Some(WakeListener::Event(listener)) = sub.listener() else { panic!("no semaphore listener") };
+    let Some(WakeListener::Event(listener, _)) = sub.listener() else { panic!("no semaphore listener") };
     println!("listener {}", listener.id().value());
     std::thread::sleep(Duration::from_secs(60));
 }

@@ -42,6 +42,10 @@ pub struct Args {
     /// One JSON object per mode instead of a table.
     #[arg(long)]
     json: bool,
+    /// `[bus] spin_budget` of the estimator and the consumer in the event mode: the share of
+    /// the IMU period they may spend awake around each expected sample (0: always asleep).
+    #[arg(long, default_value_t = kestrel_runtime::config::DEFAULT_SPIN_BUDGET, value_name = "SHARE")]
+    spin_budget: f64,
     /// ODOMETRY messages per second in the mavlink mode.
     #[arg(long, default_value_t = 30.0, value_name = "HZ")]
     mavlink_rate: f64,
@@ -178,7 +182,10 @@ fn iceoryx2_mode(args: &Args, mode: WaitMode, dir: &Path) -> Result<Figures> {
     let config = dir.join(format!("estimator-{name}.toml"));
     std::fs::write(
         &config,
-        format!("[bus]\nprefix = \"{prefix}\"\nwait = \"{name}\"\n\n[estimator.standstill]\nmode = \"imu\"\n"),
+        format!(
+            "[bus]\nprefix = \"{prefix}\"\nwait = \"{name}\"\nspin_budget = {}\n\n[estimator.standstill]\nmode = \"imu\"\n",
+            args.spin_budget
+        ),
     )?;
     let mut estimator = Estimatord(
         Command::new(sibling("kestrel-estimator")?)
@@ -193,11 +200,19 @@ fn iceoryx2_mode(args: &Args, mode: WaitMode, dir: &Path) -> Result<Figures> {
     let n = args.samples;
     let done = Arc::new(AtomicBool::new(false));
     let ready = Arc::new(AtomicBool::new(false));
-    let consumer = {
+    let spin_budget = args.spin_budget;
+    // A busy-polling consumer polls from the publish until the pose is in, in the
+    // publishing thread: from a sample's publish to its pose it is always polling, as one
+    // with a core of its own, and this process then keeps one thread busy, not two (on a
+    // 2-core machine a third spinner beside the estimator and the publisher only measures
+    // the scheduler).
+    let inline = mode == WaitMode::BusyPoll;
+    let consumer = (!inline).then(|| {
         let (prefix, done, ready) = (prefix.clone(), Arc::clone(&done), Arc::clone(&ready));
         std::thread::spawn(move || -> Result<Latencies> {
-            let bus =
-                Bus::new(&format!("kestrel-bench-consumer-{}", std::process::id()), &prefix)?.with_wait_mode(mode);
+            let bus = Bus::new(&format!("kestrel-bench-consumer-{}", std::process::id()), &prefix)?
+                .with_wait_mode(mode)
+                .with_spin_budget(spin_budget);
             let poses = bus.subscriber(kestrel_types::POSE_LIVE)?;
             ready.store(true, Ordering::SeqCst);
             let mut latencies = Latencies::with_capacity(n as usize);
@@ -212,10 +227,16 @@ fn iceoryx2_mode(args: &Args, mode: WaitMode, dir: &Path) -> Result<Figures> {
             })?;
             Ok(latencies)
         })
-    };
+    });
 
-    let bus = Bus::new(&format!("kestrel-bench-{}", std::process::id()), &prefix)?;
+    let bus = Bus::new(&format!("kestrel-bench-{}", std::process::id()), &prefix)?.with_wait_mode(mode);
     let publisher = bus.publisher(kestrel_types::IMU_RAW, Delivery::Lossy)?;
+    let inline_poses = if inline {
+        ready.store(true, Ordering::SeqCst);
+        Some(bus.subscriber(kestrel_types::POSE_LIVE)?)
+    } else {
+        None
+    };
     // Wait for the estimator's and the consumer's subscriptions.
     let deadline = Instant::now() + Duration::from_secs(20);
     while !(ready.load(Ordering::SeqCst)
@@ -234,12 +255,31 @@ fn iceoryx2_mode(args: &Args, mode: WaitMode, dir: &Path) -> Result<Figures> {
     std::thread::sleep(Duration::from_millis(200));
     let cpu_before = cpu_seconds(estimator.0.id())?;
     let started = Instant::now();
-    pace(n, args.rate, |seq| publisher.publish(&sample(seq)).map(drop).map_err(Into::into))?;
+    let mut inline_latencies = Latencies::with_capacity(if inline { n as usize } else { 0 });
+    pace(n, args.rate, |seq| {
+        publisher.publish(&sample(seq))?;
+        let Some(poses) = &inline_poses else { return Ok(()) };
+        // A pose that does not come within a period is counted missing.
+        let give_up = Instant::now() + Duration::from_secs_f64(1.0 / args.rate);
+        loop {
+            if let Some(pose) = poses.receive()? {
+                inline_latencies.push(pose.payload(), clock::monotonic_ns());
+                return Ok(());
+            }
+            if Instant::now() > give_up {
+                return Ok(());
+            }
+            core::hint::spin_loop();
+        }
+    })?;
     let elapsed = started.elapsed().as_secs_f64();
     let cpu = cpu_seconds(estimator.0.id())? - cpu_before;
     std::thread::sleep(Duration::from_millis(200));
     done.store(true, Ordering::SeqCst);
-    let latencies = consumer.join().map_err(|_| anyhow::anyhow!("consumer thread panicked"))??;
+    let latencies = match consumer {
+        Some(c) => c.join().map_err(|_| anyhow::anyhow!("consumer thread panicked"))??,
+        None => inline_latencies,
+    };
     drop(estimator);
     Ok(latencies.figures(label, 100.0 * cpu / elapsed))
 }
