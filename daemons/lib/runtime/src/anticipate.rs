@@ -145,6 +145,11 @@ impl Anticipator {
         }
     }
 
+    /// Whether it anticipates at all (a budget above 0).
+    pub(crate) fn enabled(&self) -> bool {
+        self.budget > 0.0
+    }
+
     pub(crate) fn stats(&self) -> AnticipationStats {
         AnticipationStats { lead_ns: if self.next == 0 { 0 } else { self.lead }, ..self.stats }
     }

@@ -63,7 +63,7 @@ impl WakeListener {
                 // Checked before the alarm so that a zero timeout costs no timer.
                 let n = l.try_wait(&mut on_event)?;
                 if n > 0 || timeout.is_zero() {
-                    if n > 0 {
+                    if n > 0 && a.borrow().enabled() {
                         a.borrow_mut().arrived(kestrel_types::clock::monotonic_ns(), Arrival::Unplanned);
                     }
                     n
@@ -128,6 +128,13 @@ fn anticipating_wait(l: &Listener<Fast>, a: &mut Anticipator) -> Result<(bool, b
     let mut on_event = |e: EventActivation| {
         died |= e.id.as_value() == EVENT_NOTIFIER_DEAD;
     };
+    if !a.enabled() {
+        return match l.blocking_wait(&mut on_event) {
+            Ok(n) => Ok((n > 0, died)),
+            Err(ListenerWaitError::InterruptSignal) => Ok((false, died)),
+            Err(e) => Err(e),
+        };
+    }
     let now = monotonic_ns();
     if let Some(plan) = a.plan(now) {
         let mut asleep = false;

@@ -46,6 +46,11 @@ pub struct Args {
     /// the IMU period they may spend awake around each expected sample (0: always asleep).
     #[arg(long, default_value_t = kestrel_runtime::config::DEFAULT_SPIN_BUDGET, value_name = "SHARE")]
     spin_budget: f64,
+    /// Runs kestrel-estimator (and the socket relay) on this CPU alone (the bench's own
+    /// threads stay where `taskset` put them): `taskset -c 0 kestrel bench --estimator-cpu 1` gives the
+    /// estimator a core of its own, as a pinned daemon on a companion computer has.
+    #[arg(long, value_name = "CPU")]
+    estimator_cpu: Option<usize>,
     /// ODOMETRY messages per second in the mavlink mode.
     #[arg(long, default_value_t = 30.0, value_name = "HZ")]
     mavlink_rate: f64,
@@ -153,6 +158,23 @@ fn pace(n: u64, rate: f64, mut publish: impl FnMut(u64) -> Result<()>) -> Result
     Ok(())
 }
 
+/// Makes the child run on `cpu` only.
+fn pin_child(command: &mut Command, cpu: usize) {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: the closure runs between fork and exec and calls only sched_setaffinity, which
+    // is async-signal-safe; the set is built on its stack.
+    unsafe {
+        command.pre_exec(move || {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            libc::CPU_SET(cpu, &mut set);
+            if libc::sched_setaffinity(0, size_of::<libc::cpu_set_t>(), &set) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+}
+
 struct Estimatord(Child);
 
 impl Drop for Estimatord {
@@ -187,15 +209,12 @@ fn iceoryx2_mode(args: &Args, mode: WaitMode, dir: &Path) -> Result<Figures> {
             args.spin_budget
         ),
     )?;
-    let mut estimator = Estimatord(
-        Command::new(sibling("kestrel-estimator")?)
-            .arg("--config")
-            .arg(&config)
-            .env("RUST_LOG", "warn")
-            .stdin(Stdio::null())
-            .spawn()
-            .context("starting kestrel-estimator")?,
-    );
+    let mut command = Command::new(sibling("kestrel-estimator")?);
+    command.arg("--config").arg(&config).env("RUST_LOG", "warn").stdin(Stdio::null());
+    if let Some(cpu) = args.estimator_cpu {
+        pin_child(&mut command, cpu);
+    }
+    let mut estimator = Estimatord(command.spawn().context("starting kestrel-estimator")?);
 
     let n = args.samples;
     let done = Arc::new(AtomicBool::new(false));
@@ -259,19 +278,26 @@ fn iceoryx2_mode(args: &Args, mode: WaitMode, dir: &Path) -> Result<Figures> {
     pace(n, args.rate, |seq| {
         publisher.publish(&sample(seq))?;
         let Some(poses) = &inline_poses else { return Ok(()) };
-        // A pose that does not come within a period is counted missing.
+        // Until this sample's pose is in, or a period passed (then it is taken on a later
+        // poll, with its own latency).
         let give_up = Instant::now() + Duration::from_secs_f64(1.0 / args.rate);
-        loop {
-            if let Some(pose) = poses.receive()? {
-                inline_latencies.push(pose.payload(), clock::monotonic_ns());
-                return Ok(());
+        while inline_latencies.len() as u64 <= seq && Instant::now() < give_up {
+            match poses.receive()? {
+                Some(pose) => inline_latencies.push(pose.payload(), clock::monotonic_ns()),
+                None => core::hint::spin_loop(),
             }
-            if Instant::now() > give_up {
-                return Ok(());
-            }
-            core::hint::spin_loop();
         }
+        Ok(())
     })?;
+    if let Some(poses) = &inline_poses {
+        let until = Instant::now() + Duration::from_millis(200);
+        while (inline_latencies.len() as u64) < n && Instant::now() < until {
+            match poses.receive()? {
+                Some(pose) => inline_latencies.push(pose.payload(), clock::monotonic_ns()),
+                None => std::thread::sleep(Duration::from_micros(100)),
+            }
+        }
+    }
     let elapsed = started.elapsed().as_secs_f64();
     let cpu = cpu_seconds(estimator.0.id())? - cpu_before;
     std::thread::sleep(Duration::from_millis(200));
@@ -301,15 +327,12 @@ fn socket_mode(args: &Args, dir: &Path) -> Result<Figures> {
     let output = dir.join("pose.sock");
     let imu_listener = UnixListener::bind(&input)?;
     let pose_listener = UnixListener::bind(&output)?;
-    let relay = Estimatord(
-        Command::new(std::env::current_exe()?)
-            .arg("bench-relay")
-            .arg(&input)
-            .arg(&output)
-            .stdin(Stdio::null())
-            .spawn()
-            .context("starting the socket relay")?,
-    );
+    let mut command = Command::new(std::env::current_exe()?);
+    command.arg("bench-relay").arg(&input).arg(&output).stdin(Stdio::null());
+    if let Some(cpu) = args.estimator_cpu {
+        pin_child(&mut command, cpu);
+    }
+    let relay = Estimatord(command.spawn().context("starting the socket relay")?);
     let (mut to_relay, _) = imu_listener.accept()?;
     let (mut from_relay, _) = pose_listener.accept()?;
     let n = args.samples;
