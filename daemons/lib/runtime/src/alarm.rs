@@ -113,7 +113,7 @@ unsafe impl Send for Alarm {}
 
 impl Drop for Alarm {
     fn drop(&mut self) {
-        // SAFETY: the timer was created by `start` and is deleted once.
+        // SAFETY: the timer was created by `unarmed` and is deleted once.
         unsafe { libc::timer_delete(self.timer) };
     }
 }

@@ -103,7 +103,7 @@ pub struct Anticipator {
     n_lateness: usize,
     lead: u64,
     window_n: u32,
-    window_caught: u32,
+    window_near: u32,
     paused_until: u64,
     /// The one-shot timer, and the thread it signals.
     alarm: Option<(Alarm, libc::pid_t)>,
@@ -138,7 +138,7 @@ impl Anticipator {
             n_lateness: 0,
             lead: 0,
             window_n: 0,
-            window_caught: 0,
+            window_near: 0,
             paused_until: 0,
             alarm: None,
             stats: AnticipationStats::default(),
@@ -287,18 +287,18 @@ impl Anticipator {
     /// outside the spin window.
     fn end_of_prediction(&mut self, now: u64, near: bool) {
         self.window_n += 1;
-        self.window_caught += u32::from(near);
+        self.window_near += u32::from(near);
         if self.window_n < WINDOW {
             return;
         }
-        if self.window_caught < WINDOW / 4 {
+        if self.window_near < WINDOW / 4 {
             self.stats.pauses += 1;
             self.paused_until = now + PAUSE_NS;
             self.next = 0;
             self.n_history = 0;
         }
         self.window_n = 0;
-        self.window_caught = 0;
+        self.window_near = 0;
     }
 }
 

@@ -95,11 +95,10 @@ impl WakeListener {
             died |= e.id.as_value() == EVENT_NOTIFIER_DEAD;
         };
         match self {
-            Self::Waitset(l) => match l.blocking_wait(&mut on_event) {
-                Ok(n) => Ok((n > 0, died)),
-                Err(ListenerWaitError::InterruptSignal) => Ok((false, died)),
-                Err(e) => Err(e),
-            },
+            Self::Waitset(l) => {
+                let woken = woken(l.blocking_wait(&mut on_event))?;
+                Ok((woken, died))
+            }
             Self::Event(l, a) => anticipating_wait(l, &mut a.borrow_mut()),
         }
     }
@@ -128,15 +127,14 @@ fn anticipating_wait(l: &Listener<Fast>, a: &mut Anticipator) -> Result<(bool, b
     let mut on_event = |e: EventActivation| {
         died |= e.id.as_value() == EVENT_NOTIFIER_DEAD;
     };
-    if !a.enabled() {
-        return match l.blocking_wait(&mut on_event) {
-            Ok(n) => Ok((n > 0, died)),
-            Err(ListenerWaitError::InterruptSignal) => Ok((false, died)),
-            Err(e) => Err(e),
-        };
-    }
-    let now = monotonic_ns();
-    if let Some(plan) = a.plan(now) {
+    // Without a budget no clock is read: the plain sleep below.
+    let planned = if a.enabled() {
+        let now = monotonic_ns();
+        a.plan(now).map(|plan| (plan, now))
+    } else {
+        None
+    };
+    if let Some((plan, now)) = planned {
         let mut asleep = false;
         if now < plan.wake_at {
             a.arm(plan.wake_at).map_err(|_| ListenerWaitError::InternalFailure)?;
@@ -178,12 +176,18 @@ fn anticipating_wait(l: &Listener<Fast>, a: &mut Anticipator) -> Result<(bool, b
             core::hint::spin_loop();
         }
     }
-    match l.blocking_wait(&mut on_event) {
-        Ok(n) if n > 0 => {
-            a.arrived(monotonic_ns(), Arrival::Unplanned);
-            Ok((true, died))
-        }
-        Ok(_) | Err(ListenerWaitError::InterruptSignal) => Ok((false, died)),
+    let woken = woken(l.blocking_wait(&mut on_event))?;
+    if woken && a.enabled() {
+        a.arrived(monotonic_ns(), Arrival::Unplanned);
+    }
+    Ok((woken, died))
+}
+
+/// A blocking wait's outcome: woken by a notification, or not (a signal ended it).
+fn woken(waited: Result<u64, ListenerWaitError>) -> Result<bool, ListenerWaitError> {
+    match waited {
+        Ok(n) => Ok(n > 0),
+        Err(ListenerWaitError::InterruptSignal) => Ok(false),
         Err(e) => Err(e),
     }
 }

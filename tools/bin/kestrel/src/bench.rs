@@ -281,25 +281,14 @@ fn iceoryx2_mode(args: &Args, mode: WaitMode, dir: &Path) -> Result<Figures> {
         // Until this sample's pose is in, or a period passed (then it is taken on a later
         // poll, with its own latency).
         let give_up = Instant::now() + Duration::from_secs_f64(1.0 / args.rate);
-        while inline_latencies.len() as u64 <= seq && Instant::now() < give_up {
-            match poses.receive()? {
-                Some(pose) => inline_latencies.push(pose.payload(), clock::monotonic_ns()),
-                None => core::hint::spin_loop(),
-            }
-        }
-        Ok(())
+        poll_poses(poses, &mut inline_latencies, seq + 1, give_up, core::hint::spin_loop)
     })?;
-    if let Some(poses) = &inline_poses {
-        let until = Instant::now() + Duration::from_millis(200);
-        while (inline_latencies.len() as u64) < n && Instant::now() < until {
-            match poses.receive()? {
-                Some(pose) => inline_latencies.push(pose.payload(), clock::monotonic_ns()),
-                None => std::thread::sleep(Duration::from_micros(100)),
-            }
-        }
-    }
     let elapsed = started.elapsed().as_secs_f64();
     let cpu = cpu_seconds(estimator.0.id())? - cpu_before;
+    if let Some(poses) = &inline_poses {
+        let until = Instant::now() + Duration::from_millis(200);
+        poll_poses(poses, &mut inline_latencies, n, until, || std::thread::sleep(Duration::from_micros(100)))?;
+    }
     std::thread::sleep(Duration::from_millis(200));
     done.store(true, Ordering::SeqCst);
     let latencies = match consumer {
@@ -308,6 +297,24 @@ fn iceoryx2_mode(args: &Args, mode: WaitMode, dir: &Path) -> Result<Figures> {
     };
     drop(estimator);
     Ok(latencies.figures(label, 100.0 * cpu / elapsed))
+}
+
+/// Receives poses into `latencies` until it holds `count` or `until` passes, calling `idle`
+/// between empty polls.
+fn poll_poses(
+    poses: &kestrel_runtime::Subscriber<Pose>,
+    latencies: &mut Latencies,
+    count: u64,
+    until: Instant,
+    idle: impl Fn(),
+) -> Result<()> {
+    while (latencies.len() as u64) < count && Instant::now() < until {
+        match poses.receive()? {
+            Some(pose) => latencies.push(pose.payload(), clock::monotonic_ns()),
+            None => idle(),
+        }
+    }
+    Ok(())
 }
 
 fn as_bytes<T: Copy>(v: &T) -> &[u8] {
