@@ -195,6 +195,62 @@ fn sim_takes_its_models_from_the_config_file() {
 }
 
 #[test]
+fn sim_flies_the_drone_scenario_with_either_lidar_model() {
+    let dir = scratch_dir("sim_drone");
+    let x2 = sim("drone", &dir.join("x2"), &["--truth-spacing", "0.2"]);
+    let ld06 = sim("drone", &dir.join("ld06"), &["--truth-spacing", "0.2", "--lidar", "ld06"]);
+    assert!(x2.contains("LiDAR x2") && ld06.contains("LiDAR ld06"), "{x2}{ld06}");
+    // The same flight: the same IMU samples; 10 revolutions a second of 450 samples (4 500 per
+    // second) against the X2's ~6 of 500.
+    assert_eq!(count_before(&x2, "IMU samples"), count_before(&ld06, "IMU samples"));
+    let duration_s = count_before(&ld06, "IMU samples") as f64 / 250.0;
+    let scans = count_before(&ld06, "scans") as f64;
+    assert!((scans / duration_s - 10.0).abs() < 0.3, "{ld06}");
+    let per_scan = count_before(&ld06, "points)") as f64 / scans;
+    assert!((per_scan - 450.0).abs() < 10.0, "{ld06}");
+    assert!((count_before(&x2, "scans") as f64 / duration_s - 6.0).abs() < 0.3, "{x2}");
+
+    // Stands on the floor, climbs to 1.2 m, tilts into its accelerations, lands at the end of
+    // the corridor.
+    let truth = read_csv(&dir.join("ld06/truth_trajectory.csv"));
+    let top = truth.iter().map(|r| r[3]).fold(f64::MIN, f64::max);
+    assert!((top - 1.2).abs() < 0.05, "{top}");
+    let (first, last) = (truth[0], truth[truth.len() - 1]);
+    assert!(first[1..4].iter().all(|x| x.abs() < 1e-9), "{first:?}");
+    assert!((last[1] - 25.0).abs() < 1e-6 && (last[2] - 19.0).abs() < 1e-6 && last[3].abs() < 1e-9, "{last:?}");
+    // Tilt of body z from world z: 1 − 2 (qx² + qy²) is its cosine.
+    let tilt_deg = truth
+        .iter()
+        .map(|r| (1.0 - 2.0 * (r[5] * r[5] + r[6] * r[6])).clamp(-1.0, 1.0).acos().to_degrees())
+        .fold(0.0, f64::max);
+    assert!((8.0..16.0).contains(&tilt_deg), "{tilt_deg}°");
+
+    // --lidar is `[sim.lidar] model`: its figures changed by the other keys, a conflict refused.
+    let config = dir.join("kestrel.toml");
+    std::fs::write(&config, "[sim.lidar]\nrotation_hz = 5.0\n").expect("config");
+    let (status, slow, stderr) = run(kestrel()
+        .arg("--config")
+        .arg(&config)
+        .args(["sim", "--scenario", "drone", "--lidar", "ld06", "--truth-spacing", "0.2", "--out"])
+        .arg(dir.join("slow")));
+    assert!(status.success(), "{stderr}");
+    assert!(
+        (count_before(&slow, "points)") as f64 / count_before(&slow, "scans") as f64 - 900.0).abs() < 20.0,
+        "{slow}"
+    );
+    std::fs::write(&config, "[sim.lidar]\nmodel = \"x2\"\n").expect("config");
+    let (status, _, stderr) = run(kestrel()
+        .arg("--config")
+        .arg(&config)
+        .args(["sim", "--scenario", "drone", "--lidar", "ld06", "--out"])
+        .arg(dir.join("conflict")));
+    assert!(!status.success() && stderr.contains("ld06") && stderr.contains("x2"), "{stderr}");
+    let (status, _, stderr) = run(kestrel().args(["sim", "--scenario", "drone", "--lidar", "x4", "--out"]).arg(&dir));
+    assert!(!status.success() && stderr.contains("unknown LiDAR model"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn eval_brings_the_libpointmatcher_scans_to_the_reference_figures() {
     let data = data_dir().join("libpointmatcher_icp");
     let out = scratch_dir("eval_lpm");

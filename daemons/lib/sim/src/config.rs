@@ -8,7 +8,8 @@
 //! [sim.imu.gyro]
 //! noise = [0.002, 0.002, 0.002]     # rad/s per sample; the other gyro keys keep their defaults
 //! [sim.lidar]
-//! rotation_hz = 10.0
+//! model = "ld06"                    # x2 (the default) or ld06; the keys below change its figures
+//! rotation_hz = 8.0
 //! [sim.device_errors]
 //! accel_scale = 0.05                # σ of the relative scale error among devices
 //! [sim.scenario]
@@ -55,6 +56,7 @@ mod tests {
 
     use super::*;
     use crate::imu::PHIDGETS_1044_GYRO;
+    use crate::lidar::LidarModel;
 
     #[test]
     fn defaults_validate_and_partial_tables_keep_the_other_defaults() {
@@ -66,6 +68,14 @@ mod tests {
         assert_eq!(s.imu.gyro.range, PHIDGETS_1044_GYRO.range);
         assert_eq!(s.lidar.rotation_hz, 10.0);
         assert_eq!(s.lidar.sample_rate_hz, 3000.0);
+        let s: SimSettings =
+            parse("[lidar]\nmodel = \"ld06\"\nrotation_hz = 8.0\n", Path::new("t.toml")).expect("parses");
+        assert_eq!(s.lidar.model, LidarModel::Ld06);
+        assert_eq!((s.lidar.sample_rate_hz, s.lidar.rotation_hz, s.lidar.range_max_m), (4500.0, 8.0, 12.0));
+        assert_eq!(s.validate(), Ok(()));
+        // What is written reads back as the same figures.
+        let text = toml::to_string(&s).expect("serialises");
+        assert_eq!(parse::<SimSettings>(&text, Path::new("t.toml")).expect("reads back"), s);
     }
 
     #[test]
@@ -73,6 +83,9 @@ mod tests {
         let e =
             parse::<SimSettings>("[lidar]\nrotaton_hz = 10.0\n", Path::new("t.toml")).expect_err("typo").to_string();
         assert!(e.contains("rotaton_hz"), "{e}");
+        let e =
+            parse::<SimSettings>("[lidar]\nmodel = \"x4\"\n", Path::new("t.toml")).expect_err("no such").to_string();
+        assert!(e.contains("x4") && e.contains("ld06"), "{e}");
         let e = parse::<SimSettings>("[imu.accel]\nnoise = [-1.0, 0.0, 0.0]\n", Path::new("t.toml"))
             .expect_err("negative")
             .to_string();

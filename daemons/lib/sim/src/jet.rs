@@ -114,6 +114,80 @@ pub const SMOOTHSTEP5_INTEGRAL: [f64; 7] = [0.0, 0.0, 0.0, 0.0, 2.5, -3.0, 1.0];
 /// both ends.
 pub const BUMP6: [f64; 7] = [0.0, 0.0, 0.0, 64.0, -192.0, 192.0, -64.0];
 
+/// The septic smoothstep `35x⁴ − 84x⁵ + 70x⁶ − 20x⁷`: 0 → 1 on [0, 1] with zero first,
+/// second and third derivative at both ends. A multirotor's tilt follows its acceleration and
+/// its angular rate follows the jerk, so its moves are built from this one: the gyro then
+/// reads a continuous rate.
+pub const SMOOTHSTEP7: [f64; 8] = [0.0, 0.0, 0.0, 0.0, 35.0, -84.0, 70.0, -20.0];
+
+/// The derivative of [`SMOOTHSTEP7`]: `140x³ − 420x⁴ + 420x⁵ − 140x⁶`.
+pub const SMOOTHSTEP7_DERIVATIVE: [f64; 7] = [0.0, 0.0, 0.0, 140.0, -420.0, 420.0, -140.0];
+
+/// The integral of [`SMOOTHSTEP7`] from 0: `7x⁵ − 14x⁶ + 10x⁷ − 2.5x⁸`, 0.5 at x = 1.
+pub const SMOOTHSTEP7_INTEGRAL: [f64; 9] = [0.0, 0.0, 0.0, 0.0, 0.0, 7.0, -14.0, 10.0, -2.5];
+
+/// A value with three time derivatives, held as two jets: of the value and of its rate
+/// (`rate.v == value.d1`, `rate.d1 == value.d2`, `rate.d2` the third derivative). A
+/// multirotor needs the third: its tilt follows the acceleration, so its angular rate follows
+/// the jerk.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Jet3 {
+    /// The value with its first and second derivative.
+    pub value: Jet,
+    /// The first derivative with its first and second derivative.
+    pub rate: Jet,
+}
+
+impl Jet3 {
+    /// A constant.
+    pub const fn constant(v: f64) -> Self {
+        Self { value: Jet::constant(v), rate: Jet::constant(0.0) }
+    }
+
+    /// `p(τ)` for a `τ` linear in time (`tau.d2 == 0`), given `p`'s coefficients and those of
+    /// its derivative `p'`.
+    pub fn poly(tau: Jet, p: &[f64], dp: &[f64]) -> Self {
+        debug_assert!(tau.d2 == 0.0, "τ must be linear in time");
+        Self { value: tau.poly(p), rate: tau.poly(dp).scale(tau.d1) }
+    }
+
+    /// `sin(ω t + φ)` at time `t`.
+    pub fn sin_of_time(t: f64, omega: f64, phase: f64) -> Self {
+        let arg = Jet::time(t).scale(omega).offset(phase);
+        Self { value: arg.sin(), rate: arg.cos().scale(omega) }
+    }
+
+    /// `k f` for a constant `k`.
+    pub fn scale(self, k: f64) -> Self {
+        Self { value: self.value.scale(k), rate: self.rate.scale(k) }
+    }
+
+    /// `f + k` for a constant `k`.
+    pub fn offset(self, k: f64) -> Self {
+        Self { value: self.value.offset(k), ..self }
+    }
+
+    /// The third derivative.
+    pub fn d3(&self) -> f64 {
+        self.rate.d2
+    }
+}
+
+impl Add for Jet3 {
+    type Output = Jet3;
+    fn add(self, o: Jet3) -> Jet3 {
+        Jet3 { value: self.value + o.value, rate: self.rate + o.rate }
+    }
+}
+
+impl Mul for Jet3 {
+    type Output = Jet3;
+    /// The product rule: `(f g)' = f' g + f g'`, each term carried as a jet.
+    fn mul(self, o: Jet3) -> Jet3 {
+        Jet3 { value: self.value * o.value, rate: self.rate * o.value + self.value * o.rate }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -154,5 +228,28 @@ mod tests {
         let b = Jet::time(1.0).poly(&BUMP6);
         assert!(b.v.abs() < 1e-12 && b.d1.abs() < 1e-12 && b.d2.abs() < 1e-12);
         assert!((Jet::time(0.5).poly(&BUMP6).v - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn jet3_products_carry_the_third_derivative() {
+        // f(t) = 3 S7(t / 2) sin(1.7 t + 0.4) + 0.5.
+        let p = |x: f64| 35.0 * x.powi(4) - 84.0 * x.powi(5) + 70.0 * x.powi(6) - 20.0 * x.powi(7);
+        let f = |t: f64| 3.0 * p(t / 2.0) * (1.7 * t + 0.4).sin() + 0.5;
+        let jet = |t: f64| {
+            let s = Jet3::poly(Jet::new(t / 2.0, 0.5, 0.0), &SMOOTHSTEP7, &SMOOTHSTEP7_DERIVATIVE);
+            (s * Jet3::sin_of_time(t, 1.7, 0.4)).scale(3.0).offset(0.5)
+        };
+        let h = 1e-3;
+        for t in [0.3, 0.9, 1.6] {
+            let j = jet(t);
+            close(j.value, numeric(f, t));
+            assert!((j.rate.v - j.value.d1).abs() < 1e-12 && (j.rate.d1 - j.value.d2).abs() < 1e-12, "{j:?}");
+            let d3 = (f(t + 2.0 * h) - 2.0 * f(t + h) + 2.0 * f(t - h) - f(t - 2.0 * h)) / (2.0 * h * h * h);
+            assert!((j.d3() - d3).abs() < 1e-3 * (1.0 + d3.abs()), "t = {t}: {} vs {d3}", j.d3());
+        }
+        let end = Jet3::poly(Jet::time(1.0), &SMOOTHSTEP7, &SMOOTHSTEP7_DERIVATIVE);
+        assert!((end.value.v - 1.0).abs() < 1e-12 && end.value.d1.abs() < 1e-12);
+        assert!(end.value.d2.abs() < 1e-12 && end.d3().abs() < 1e-12);
+        assert!((Jet::time(1.0).poly(&SMOOTHSTEP7_INTEGRAL).v - 0.5).abs() < 1e-12);
     }
 }

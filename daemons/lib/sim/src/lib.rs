@@ -1,10 +1,11 @@
 //! Ground truth for kestrel: a simulated 3D building, a person walking through it with the
-//! device on a backpack (or holding it still in many orientations for calibration), and
-//! models of the IMU (Phidgets 1044) and the 2D LiDAR (YDLIDAR X2) that are physically
-//! consistent with that motion.
+//! device on a backpack, a multirotor flying through it (or the device held still in many
+//! orientations for calibration), and models of the IMU (Phidgets 1044) and the 2D LiDAR
+//! (YDLIDAR X2, or LDROBOT LD06) that are physically consistent with that motion.
 //!
 //! - [`Scenario`]: a [`World`] and a [`Motion`]; `corridor` (the paper's experiment),
-//!   `loop` (closed walk) and `static-poses` (for `kestrel calibrate`).
+//!   `loop` (closed walk), `drone` (a multirotor flying the corridor) and `static-poses`
+//!   (for `kestrel calibrate`).
 //! - [`Simulation`]: a scenario with a simulated IMU device (`--device`, its systematic
 //!   errors) and a noise seed (`--seed`); its [`ImuStream`] and [`LidarStream`] give the
 //!   samples a driver would publish ([`kestrel_types::ImuSample`], [`kestrel_types::LidarScan`]),
@@ -28,12 +29,13 @@
 //!
 //! ## Adding a scenario
 //! A variant of [`ScenarioName`] with its world and motion in `scenario` (a path with stops
-//! for [`walk`], orientations for [`poses`]), its truth written by `output`; a test in
+//! for [`walk`], waypoints for [`drone`], orientations for [`poses`]), its truth written by `output`; a test in
 //! `tests/model` that the sensors it makes are consistent with its motion. Everything is
 //! seeded: the same scenario and seed must give the same bytes.
 
 pub mod body;
 pub mod config;
+pub mod drone;
 pub mod geometry;
 pub mod imu;
 pub mod jet;

@@ -1,4 +1,5 @@
-//! The 2D LiDAR model: a YDLIDAR X2 by default.
+//! The 2D LiDAR model: a YDLIDAR X2 by default, or an LDROBOT LD06 (`[sim.lidar] model =
+//! "ld06"`, the other keys of the section then changing the LD06's figures).
 //!
 //! A triangulation scanner: a sample every 1/3000 s while the head turns at about 6 Hz
 //! (≈ 500 points per revolution, the motor speed varying a little from one revolution to
@@ -13,6 +14,10 @@
 //! protocol), which its driver applies. The model leaves a fraction of that correction in the
 //! published angle (the unit's optics differ from the nominal ones), so angles carry a
 //! distance-dependent error and are unevenly spaced, as real X2 scans are.
+//!
+//! The LD06 is a time-of-flight scanner: 4 500 samples a second at 10 revolutions (0.8°
+//! apart), 0.02–12 m, range noise that does not grow with the range (σ 15 mm: its data
+//! sheet's ±45 mm taken as 3σ), 1 mm steps, no parallax.
 //!
 //! Published scans follow `kestrel_types::LidarScan`: counter-clockwise angles from +x in the
 //! LiDAR frame, per-point time offsets from the first point, range 0 for no return.
@@ -30,10 +35,61 @@ use crate::motion::Motion;
 use crate::rng::{Rand, Stream};
 use crate::world::World;
 
-/// The scanner's sampling, range and error figures (`[sim.lidar]`).
+/// The scanners the model has figures for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LidarModel {
+    /// YDLIDAR X2 (triangulation, 3 000 samples/s at ~6 Hz, 0.12–8 m).
+    #[default]
+    X2,
+    /// LDROBOT LD06 (time of flight, 4 500 samples/s at 10 Hz, 0.02–12 m).
+    Ld06,
+}
+
+impl LidarModel {
+    /// Every model, as `--lidar` takes them.
+    pub const ALL: [LidarModel; 2] = [LidarModel::X2, LidarModel::Ld06];
+
+    /// The name in configuration files and on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            LidarModel::X2 => "x2",
+            LidarModel::Ld06 => "ld06",
+        }
+    }
+
+    /// The model's figures.
+    pub fn params(self) -> LidarParams {
+        match self {
+            LidarModel::X2 => LidarParams::ydlidar_x2(),
+            LidarModel::Ld06 => LidarParams::ldrobot_ld06(),
+        }
+    }
+}
+
+impl std::fmt::Display for LidarModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl std::str::FromStr for LidarModel {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        LidarModel::ALL
+            .into_iter()
+            .find(|m| m.as_str() == s)
+            .ok_or_else(|| format!("unknown LiDAR model `{s}` (known: x2, ld06)"))
+    }
+}
+
+/// The scanner's sampling, range and error figures (`[sim.lidar]`): `model`'s, with any key
+/// given replacing its figure.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(from = "LidarSection")]
 pub struct LidarParams {
+    /// Whose figures these started from.
+    pub model: LidarModel,
     /// Samples per second.
     pub sample_rate_hz: f64,
     /// Head revolutions per second.
@@ -70,6 +126,7 @@ impl LidarParams {
     /// The YDLIDAR X2.
     pub fn ydlidar_x2() -> Self {
         Self {
+            model: LidarModel::X2,
             sample_rate_hz: 3000.0,
             rotation_hz: 6.0,
             rotation_jitter: 0.01,
@@ -81,6 +138,27 @@ impl LidarParams {
             angle_noise_rad: 0.05f64.to_radians(),
             parallax_residual: 0.05,
             max_incidence_rad: 82f64.to_radians(),
+            dropout: 0.01,
+            lidar_in_body_m: [0.0; 3],
+            body_from_lidar_wxyz: [1.0, 0.0, 0.0, 0.0],
+        }
+    }
+
+    /// The LDROBOT LD06.
+    pub fn ldrobot_ld06() -> Self {
+        Self {
+            model: LidarModel::Ld06,
+            sample_rate_hz: 4500.0,
+            rotation_hz: 10.0,
+            rotation_jitter: 0.005,
+            range_min_m: 0.02,
+            range_max_m: 12.0,
+            range_noise_m: 0.015,
+            range_noise_per_m2: 0.0,
+            range_resolution_m: 0.001,
+            angle_noise_rad: 0.05f64.to_radians(),
+            parallax_residual: 0.0,
+            max_incidence_rad: 80f64.to_radians(),
             dropout: 0.01,
             lidar_in_body_m: [0.0; 3],
             body_from_lidar_wxyz: [1.0, 0.0, 0.0, 0.0],
@@ -146,6 +224,50 @@ impl LidarParams {
 impl Default for LidarParams {
     fn default() -> Self {
         Self::ydlidar_x2()
+    }
+}
+
+/// `[sim.lidar]` as written: a model and the figures that replace its own.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+struct LidarSection {
+    model: LidarModel,
+    sample_rate_hz: Option<f64>,
+    rotation_hz: Option<f64>,
+    rotation_jitter: Option<f64>,
+    range_min_m: Option<f64>,
+    range_max_m: Option<f64>,
+    range_noise_m: Option<f64>,
+    range_noise_per_m2: Option<f64>,
+    range_resolution_m: Option<f64>,
+    angle_noise_rad: Option<f64>,
+    parallax_residual: Option<f64>,
+    max_incidence_rad: Option<f64>,
+    dropout: Option<f64>,
+    lidar_in_body_m: Option<[f64; 3]>,
+    body_from_lidar_wxyz: Option<[f64; 4]>,
+}
+
+impl From<LidarSection> for LidarParams {
+    fn from(s: LidarSection) -> Self {
+        let d = s.model.params();
+        Self {
+            model: s.model,
+            sample_rate_hz: s.sample_rate_hz.unwrap_or(d.sample_rate_hz),
+            rotation_hz: s.rotation_hz.unwrap_or(d.rotation_hz),
+            rotation_jitter: s.rotation_jitter.unwrap_or(d.rotation_jitter),
+            range_min_m: s.range_min_m.unwrap_or(d.range_min_m),
+            range_max_m: s.range_max_m.unwrap_or(d.range_max_m),
+            range_noise_m: s.range_noise_m.unwrap_or(d.range_noise_m),
+            range_noise_per_m2: s.range_noise_per_m2.unwrap_or(d.range_noise_per_m2),
+            range_resolution_m: s.range_resolution_m.unwrap_or(d.range_resolution_m),
+            angle_noise_rad: s.angle_noise_rad.unwrap_or(d.angle_noise_rad),
+            parallax_residual: s.parallax_residual.unwrap_or(d.parallax_residual),
+            max_incidence_rad: s.max_incidence_rad.unwrap_or(d.max_incidence_rad),
+            dropout: s.dropout.unwrap_or(d.dropout),
+            lidar_in_body_m: s.lidar_in_body_m.unwrap_or(d.lidar_in_body_m),
+            body_from_lidar_wxyz: s.body_from_lidar_wxyz.unwrap_or(d.body_from_lidar_wxyz),
+        }
     }
 }
 

@@ -177,6 +177,9 @@ mod tests {
         let looping = Looping::new(Scenario::new(ScenarioName::Loop), SimConfig::default());
         let mut live = LiveImu::new(looping.clone());
         let mut got = Vec::new();
+        // The first poll generates the repetition up to now (up to its whole length late in
+        // it, which takes longer than 60 ms in a debug build): the 60 ms start after it.
+        live.poll(&mut |s| got.push(*s));
         let deadline = clock::monotonic_ns() + 60_000_000;
         while clock::monotonic_ns() < deadline {
             let next = live.poll(&mut |s| got.push(*s));

@@ -1,7 +1,8 @@
-//! The two kinds of motion the scenarios use: a human walk ([`crate::walk`]) and a sensor
-//! held still in many orientations ([`crate::poses`]).
+//! The kinds of motion the scenarios use: a human walk ([`crate::walk`]), a multirotor's
+//! flight ([`crate::drone`]) and a sensor held still in many orientations ([`crate::poses`]).
 
 use crate::body::BodyState;
+use crate::drone::DroneMotion;
 use crate::poses::PosesMotion;
 use crate::walk::WalkMotion;
 
@@ -10,6 +11,8 @@ use crate::walk::WalkMotion;
 pub enum Motion {
     /// Walking along a path with stops.
     Walk(WalkMotion),
+    /// Flying from waypoint to waypoint.
+    Flight(DroneMotion),
     /// Held still in a sequence of orientations.
     Poses(PosesMotion),
 }
@@ -20,6 +23,7 @@ impl Motion {
         let t = t_s.clamp(0.0, self.duration_s());
         match self {
             Motion::Walk(w) => w.state(t),
+            Motion::Flight(d) => d.state(t),
             Motion::Poses(p) => p.state(t),
         }
     }
@@ -28,6 +32,7 @@ impl Motion {
     pub fn duration_s(&self) -> f64 {
         match self {
             Motion::Walk(w) => w.duration_s(),
+            Motion::Flight(d) => d.duration_s(),
             Motion::Poses(p) => p.duration_s(),
         }
     }
@@ -36,6 +41,7 @@ impl Motion {
     pub fn still_intervals(&self) -> Vec<[f64; 2]> {
         match self {
             Motion::Walk(w) => w.still_intervals(),
+            Motion::Flight(d) => d.still_intervals(),
             Motion::Poses(p) => p.still_intervals(),
         }
     }

@@ -8,6 +8,7 @@ use kestrel_config::{Invalid, check_range};
 use nalgebra::UnitQuaternion;
 use serde::{Deserialize, Serialize};
 
+use crate::drone::{DroneMotion, DroneParams};
 use crate::motion::Motion;
 use crate::path::Path;
 use crate::poses::{HeldPose, PosesMotion, spread_orientations};
@@ -23,6 +24,9 @@ pub enum ScenarioName {
     Corridor,
     /// A closed walk round a ring corridor, identical start and end, stopping every 4 m.
     Loop,
+    /// A multirotor flying the paper's corridor: take-off, hover, the first leg, a 90° yaw
+    /// turn, the second leg, a turn round, landing; never still in the air.
+    Drone,
     /// The sensor held still in 24 orientations (after a 40 s still start), for
     /// `kestrel calibrate`.
     StaticPoses,
@@ -30,13 +34,15 @@ pub enum ScenarioName {
 
 impl ScenarioName {
     /// Every scenario, in the order `--help` lists them.
-    pub const ALL: [ScenarioName; 3] = [ScenarioName::Corridor, ScenarioName::Loop, ScenarioName::StaticPoses];
+    pub const ALL: [ScenarioName; 4] =
+        [ScenarioName::Corridor, ScenarioName::Loop, ScenarioName::Drone, ScenarioName::StaticPoses];
 
     /// The name on the command line.
     pub fn as_str(self) -> &'static str {
         match self {
             ScenarioName::Corridor => "corridor",
             ScenarioName::Loop => "loop",
+            ScenarioName::Drone => "drone",
             ScenarioName::StaticPoses => "static-poses",
         }
     }
@@ -50,7 +56,7 @@ impl fmt::Display for ScenarioName {
 
 /// A scenario name that is not one of [`ScenarioName::ALL`].
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("unknown scenario `{0}` (known: corridor, loop, static-poses)")]
+#[error("unknown scenario `{0}` (known: corridor, loop, drone, static-poses)")]
 pub struct UnknownScenario(pub String);
 
 impl FromStr for ScenarioName {
@@ -66,6 +72,8 @@ impl FromStr for ScenarioName {
 pub struct ScenarioOptions {
     /// How the walker walks (walk scenarios).
     pub walk: WalkParams,
+    /// How the drone flies (`drone`).
+    pub drone: DroneParams,
     /// Height of the device above the floor while walking, m.
     pub carry_height_m: f64,
     /// Still time at the start of a walk, s.
@@ -90,6 +98,7 @@ impl Default for ScenarioOptions {
     fn default() -> Self {
         Self {
             walk: WalkParams::default(),
+            drone: DroneParams::default(),
             carry_height_m: 1.5,
             initial_still_s: 5.0,
             stop_s: 4.0,
@@ -106,6 +115,7 @@ impl ScenarioOptions {
     /// The first value out of range, with its key under `sim.scenario`.
     pub fn validate(&self) -> Result<(), Invalid> {
         self.walk.validate()?;
+        self.drone.validate()?;
         check_range("sim.scenario.carry_height_m", self.carry_height_m, 0.3, 2.5)?;
         check_range("sim.scenario.initial_still_s", self.initial_still_s, 0.0, 600.0)?;
         check_range("sim.scenario.stop_s", self.stop_s, 0.0, 600.0)?;
@@ -156,6 +166,11 @@ impl Scenario {
                     (1..=count).map(|k| Stop { at_m: spacing * k as f64, duration_s: o.stop_s * 0.75 }).collect();
                 let walk = WalkMotion::new(path, o.walk.clone(), o.initial_still_s, &stops, o.initial_still_s);
                 (world, Motion::Walk(walk))
+            }
+            ScenarioName::Drone => {
+                let (world, waypoints) = worlds::corridor(o.drone.ground_clearance_m);
+                let flight = DroneMotion::new(&waypoints, o.drone.clone(), o.initial_still_s, o.initial_still_s);
+                (world, Motion::Flight(flight))
             }
             ScenarioName::StaticPoses => {
                 let world = worlds::room(1.0);

@@ -8,20 +8,24 @@
 //!
 //! The sensor models and the scenarios' shape come from the `[sim]` section of `--config`
 //! (`kestrel_sim::SimSettings`: `[sim.imu]`, `[sim.lidar]`, `[sim.device_errors]`,
-//! `[sim.scenario]`, `[sim.scenario.walk]`); every key has a default.
+//! `[sim.scenario]`, `[sim.scenario.walk]`, `[sim.scenario.drone]`); every key has a
+//! default. `--lidar ld06` is `[sim.lidar] model = "ld06"`.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use kestrel_runtime::config::{ConfigError, Validate};
+use kestrel_sim::lidar::LidarModel;
 use kestrel_sim::output::{self, RecordingCounts};
 use kestrel_sim::{Scenario, ScenarioName, SimConfig, SimSettings, Simulation};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// `corridor` (the paper's walk: an L-shaped corridor, 4 stops), `loop` (a closed walk,
-    /// a stop every 4 m) or `static-poses` (24 held orientations, for `kestrel calibrate`).
+    /// a stop every 4 m), `drone` (a multirotor flying the corridor: take-off, hover, tilted
+    /// forward flight, yaw turns, landing at the end; never still in the air) or
+    /// `static-poses` (24 held orientations, for `kestrel calibrate`).
     #[arg(long, value_name = "NAME", value_parser = |s: &str| s.parse::<ScenarioName>())]
     scenario: ScenarioName,
     /// Directory for the files (created if missing).
@@ -30,6 +34,10 @@ pub struct Args {
     /// Stops along `corridor` (default 4, the paper's; 0: walked without stopping).
     #[arg(long, value_name = "N")]
     stops: Option<usize>,
+    /// The LiDAR model: `x2` (YDLIDAR X2, the default) or `ld06` (LDROBOT LD06); keys of
+    /// `[sim.lidar]` in `--config` change its figures.
+    #[arg(long, value_name = "MODEL", value_parser = |s: &str| s.parse::<LidarModel>())]
+    lidar: Option<LidarModel>,
     /// Seed of the sensor noise.
     #[arg(long, default_value_t = 0, value_name = "N")]
     seed: u64,
@@ -47,24 +55,38 @@ pub struct Args {
 
 const FILES: [&str; 4] = ["recording.mcap", "truth_trajectory.csv", "truth_cloud.ply", "truth_calibration.toml"];
 
-/// The `[sim]` section of the configuration file, or the defaults.
-fn settings(path: Option<&Path>) -> Result<SimSettings, ConfigError> {
-    let Some(path) = path else {
-        return Ok(SimSettings::default());
+/// The `[sim]` section of the configuration file (or none), with `lidar` as its
+/// `[sim.lidar] model`.
+fn settings(path: Option<&Path>, lidar: Option<LidarModel>) -> Result<SimSettings> {
+    let shown = path.unwrap_or(Path::new("--lidar"));
+    let mut sim = match path {
+        None => toml::Table::new(),
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
+            let mut table: toml::Table = toml::from_str(&text)
+                .map_err(|e| ConfigError::Parse { path: path.to_path_buf(), message: e.to_string() })?;
+            match table.remove("sim") {
+                None => toml::Table::new(),
+                Some(toml::Value::Table(sim)) => sim,
+                Some(_) => bail!("{}: [sim] must be a table", path.display()),
+            }
+        }
     };
-    let text =
-        std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
-    let table: toml::Table =
-        toml::from_str(&text).map_err(|e| ConfigError::Parse { path: path.to_path_buf(), message: e.to_string() })?;
-    let settings: SimSettings = match table.get("sim") {
-        None => SimSettings::default(),
-        Some(value) => value.clone().try_into().map_err(|e: toml::de::Error| ConfigError::Parse {
-            path: path.to_path_buf(),
-            message: format!("in [sim]: {e}"),
-        })?,
-    };
+    if let Some(model) = lidar {
+        let name = toml::Value::String(model.as_str().into());
+        let section = sim.entry("lidar").or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        let Some(section) = section.as_table_mut() else { bail!("{}: [sim.lidar] must be a table", shown.display()) };
+        if let Some(given) = section.get("model").filter(|given| **given != name) {
+            bail!("--lidar {model} but {} says [sim.lidar] model = {given}: give one", shown.display());
+        }
+        section.insert("model".into(), name);
+    }
+    let settings: SimSettings = toml::Value::Table(sim).try_into().map_err(|e: toml::de::Error| {
+        ConfigError::Parse { path: shown.to_path_buf(), message: format!("in [sim]: {e}") }
+    })?;
     settings.validate().map_err(|i| ConfigError::Invalid {
-        path: path.to_path_buf(),
+        path: shown.to_path_buf(),
         key: i.key,
         message: i.message,
     })?;
@@ -72,7 +94,7 @@ fn settings(path: Option<&Path>) -> Result<SimSettings, ConfigError> {
 }
 
 pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
-    let settings = settings(config)?;
+    let settings = settings(config, args.lidar)?;
     if !(args.truth_spacing >= 0.005 && args.truth_spacing <= 1.0) {
         bail!("--truth-spacing must be in [0.005, 1] m, got {}", args.truth_spacing);
     }
@@ -112,11 +134,12 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
     let truth_points = output::write_truth_cloud(&sim, args.truth_spacing, &cloud)?;
     output::write_truth_calibration(&sim, &calibration)?;
     let summary = format!(
-        "kestrel sim {}: {:.1} s, seed {}, device {}\n  {}: {imu_samples} IMU samples, {scans} scans ({points} points)\n  {}\n  {}: {truth_points} points\n  {}\n",
+        "kestrel sim {}: {:.1} s, seed {}, device {}, LiDAR {}\n  {}: {imu_samples} IMU samples, {scans} scans ({points} points)\n  {}\n  {}: {truth_points} points\n  {}\n",
         args.scenario,
         sim.scenario().duration_s(),
         args.seed,
         args.device,
+        sim.config().lidar.model,
         recording.display(),
         trajectory.display(),
         cloud.display(),
