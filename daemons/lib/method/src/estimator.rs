@@ -532,9 +532,9 @@ impl Estimator {
             self.emit_ready(sink);
         }
         let s = *self.integrator.push(t_ns, sample.seq, dt_s, world_from_body, &accel, &gyro, mag);
-        if let Some(tr) =
-            transition.filter(|_| matches!(self.detector.mode(), StandstillMode::Imu | StandstillMode::Both))
-        {
+        // In `lidar` mode an IMU sample changes the decision only through the IMU's veto
+        // (vertical motion the scans cannot see).
+        if let Some(tr) = transition {
             self.apply(tr, t_ns, sink);
         }
         if self.integrator.ready().len() >= POSE_CHUNK {
@@ -733,9 +733,7 @@ impl Estimator {
         sink: &mut Offer<'_, S>,
     ) -> Pose {
         let t_ns = sample.stamp_ns;
-        if let Some(tr) =
-            transition.filter(|_| matches!(self.detector.mode(), StandstillMode::Imu | StandstillMode::Both))
-        {
+        if let Some(tr) = transition {
             self.motion_matching(tr, t_ns, sink);
         }
         if self.matching.as_ref().is_some_and(ScanMatching::is_full) {

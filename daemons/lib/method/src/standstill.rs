@@ -90,7 +90,61 @@ pub struct StandstillDetector {
     /// Each detector's verdict and the time it last changed, ns.
     imu_state: (bool, u64),
     lidar_state: (bool, u64),
+    /// The IMU's veto of a LiDAR standstill (vertical motion the scans cannot see).
+    veto: Veto,
     still: bool,
+}
+
+/// Averaging time of the veto's short and long mean of |a|, s.
+const VETO_SHORT_S: f64 = 0.1;
+const VETO_LONG_S: f64 = 5.0;
+/// The veto holds this long after the means last disagreed, s: a climb's acceleration passes
+/// through zero half-way up, which must not look like rest.
+const VETO_HOLD_S: f64 = 1.0;
+
+/// Refuses a LiDAR standstill while the specific force's magnitude departs from its recent
+/// level: two exponential means of |a| (0.1 s and 5 s) further apart than a threshold, and
+/// for [`VETO_HOLD_S`] after. When it lifts, rest is dated from the last disagreement.
+#[derive(Debug, Clone)]
+struct Veto {
+    threshold_m_s2: f64,
+    short: f64,
+    long: f64,
+    last_ns: Option<u64>,
+    last_moving_ns: Option<u64>,
+    /// Refusing, and since when (the first disagreement; when lifted, the last), ns.
+    state: (bool, u64),
+}
+
+impl Veto {
+    fn new(threshold_m_s2: f64) -> Self {
+        Self { threshold_m_s2, short: 0.0, long: 0.0, last_ns: None, last_moving_ns: None, state: (false, 0) }
+    }
+
+    fn push(&mut self, t_ns: u64, accel_m_s2: &Vector3<f64>) {
+        let a = accel_m_s2.norm();
+        if !a.is_finite() || self.threshold_m_s2 <= 0.0 {
+            return;
+        }
+        match self.last_ns {
+            None => (self.short, self.long) = (a, a),
+            Some(last) => {
+                let dt = t_ns.saturating_sub(last) as f64 * 1e-9;
+                self.short += (1.0 - (-dt / VETO_SHORT_S).exp()) * (a - self.short);
+                self.long += (1.0 - (-dt / VETO_LONG_S).exp()) * (a - self.long);
+            }
+        }
+        self.last_ns = Some(t_ns);
+        if (self.short - self.long).abs() > self.threshold_m_s2 {
+            self.last_moving_ns = Some(t_ns);
+        }
+        let refusing = self.last_moving_ns.is_some_and(|m| t_ns.saturating_sub(m) as f64 * 1e-9 < VETO_HOLD_S);
+        match (self.state.0, refusing) {
+            (false, true) => self.state = (true, t_ns),
+            (true, false) => self.state = (false, self.last_moving_ns.unwrap_or(t_ns)),
+            _ => {}
+        }
+    }
 }
 
 impl StandstillDetector {
@@ -103,6 +157,7 @@ impl StandstillDetector {
             lidar: LidarStandstill::new(config.lidar.clone()),
             imu_state: (false, 0),
             lidar_state: (false, 0),
+            veto: Veto::new(config.lidar.imu_veto_m_s2),
             still: false,
         }
     }
@@ -135,6 +190,7 @@ impl StandstillDetector {
         if v.still != self.imu_state.0 {
             self.imu_state = (v.still, v.since_ns);
         }
+        self.veto.push(t_ns, accel_m_s2);
         self.combine()
     }
 
@@ -164,6 +220,14 @@ impl StandstillDetector {
                 }
             }
         };
+        // The scans' verdict is refused while the IMU sees vertical motion (the IMU test has
+        // its own bound on |a|).
+        let (still, since) = match (self.mode, self.veto.state) {
+            (StandstillMode::Imu, _) | (_, (false, 0)) => (still, since),
+            (_, (true, at)) if still => (false, at),
+            (_, (false, at)) if still => (true, since.max(at)),
+            _ => (still, since),
+        };
         if still == self.still {
             return None;
         }
@@ -187,6 +251,46 @@ mod tests {
         d.imu_state = (false, 400);
         assert_eq!(d.combine(), Some(Transition::Ended { at_ns: 400 }));
         assert!(!d.is_still());
+    }
+
+    #[test]
+    fn vertical_motion_that_the_scans_cannot_see_refuses_their_standstill() {
+        let config = StandstillConfig::default();
+        let mut d = StandstillDetector::new(&config, 9.81, None);
+        d.lidar_state = (true, 0);
+        let dt = 4_000_000u64;
+        let g = |up: f64| Vector3::new(0.0, 0.0, 9.81 + up);
+        let mut events = Vec::new();
+        let mut t = 0;
+        // 2 s at rest, a 0.5 s push of 0.6 m/s² upwards (a take-off), 2.5 s hovering.
+        for k in 0..1250u64 {
+            t = k * dt;
+            let up = if (500..625).contains(&k) { 0.6 } else { 0.0 };
+            events.extend(d.push_imu(t, &g(up), &Vector3::zeros()));
+        }
+        let push_s = 500.0 * dt as f64 * 1e-9;
+        match events.as_slice() {
+            [Transition::Began { at_ns: 0 }, Transition::Ended { at_ns: end }, Transition::Began { at_ns: again }] => {
+                let (end_s, again_s) = (*end as f64 * 1e-9, *again as f64 * 1e-9);
+                // Refused within 0.1 s of the push; rest again dated from the IMU's last
+                // disagreement (0.1 s after the push ended), decided a second later.
+                assert!(end_s > push_s && end_s < push_s + 0.1, "{end_s}");
+                assert!(again_s > push_s + 0.5 && again_s < push_s + 0.7, "{again_s}");
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(d.is_still() && t > 0);
+        // Off: the scans decide alone.
+        let config = StandstillConfig {
+            lidar: LidarStandstillConfig { imu_veto_m_s2: 0.0, ..LidarStandstillConfig::default() },
+            ..StandstillConfig::default()
+        };
+        let mut d = StandstillDetector::new(&config, 9.81, None);
+        d.lidar_state = (true, 0);
+        let n = (0..1125u64)
+            .filter_map(|k| d.push_imu(k * dt, &g(if (500..625).contains(&k) { 0.6 } else { 0.0 }), &Vector3::zeros()))
+            .count();
+        assert_eq!(n, 1);
     }
 
     #[test]

@@ -34,11 +34,17 @@ pub struct LidarStandstillConfig {
     pub epsilon_m: f64,
     /// Standstill while `m` is above this.
     pub threshold: f64,
+    /// A standstill of the scans is refused while the specific force's magnitude, averaged
+    /// over 0.1 s, differs by more than this from its 5 s average, m/s² (0: never refused).
+    /// A horizontal scan does not see vertical motion: a drone's take-off and landing, an
+    /// elevator starting. Walking and hovering stay below it (the corridor walk's stops and a
+    /// hover's 1.5 cm wander: < 0.15), a take-off at 1 m/s² peak exceeds it 0.2 s in.
+    pub imu_veto_m_s2: f64,
 }
 
 impl Default for LidarStandstillConfig {
     fn default() -> Self {
-        Self { bins: 360, revolutions: 10, epsilon_m: 0.1, threshold: 0.8 }
+        Self { bins: 360, revolutions: 10, epsilon_m: 0.1, threshold: 0.8, imu_veto_m_s2: 0.2 }
     }
 }
 
@@ -54,6 +60,9 @@ impl Validate for LidarStandstillConfig {
         positive(&[("epsilon_m", self.epsilon_m)])?;
         if !(0.0..1.0).contains(&self.threshold) {
             return Err(Invalid::new("threshold", "must be in [0, 1)"));
+        }
+        if !(self.imu_veto_m_s2.is_finite() && self.imu_veto_m_s2 >= 0.0) {
+            return Err(Invalid::new("imu_veto_m_s2", "must be a non-negative number (0: off)"));
         }
         Ok(())
     }
