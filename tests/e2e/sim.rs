@@ -250,6 +250,52 @@ fn sim_flies_the_drone_scenario_with_either_lidar_model() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The first standstill interval of a `kestrel process` summary, s after the first sample.
+fn first_standstill(summary: &str) -> (f64, f64) {
+    let line = summary.lines().find(|l| l.starts_with("standstills:")).expect("standstills line");
+    let interval = line.split('(').nth(1).and_then(|r| r.split([',', ' ']).next()).expect("an interval");
+    let (a, b) = interval.split_once('–').unwrap_or_else(|| panic!("{line}"));
+    (a.parse().expect("start"), b.parse().expect("end"))
+}
+
+#[test]
+fn the_drones_take_off_is_no_standstill_and_scan_matching_tracks_its_flight() {
+    let dir = scratch_dir("sim_drone_process");
+    sim("drone", &dir.join("sim"), &["--truth-spacing", "0.2", "--lidar", "ld06", "--seed", "4"]);
+    let process = |name: &str, extra: &[&str]| {
+        let (status, stdout, stderr) = run(kestrel()
+            .args(extra)
+            .arg("process")
+            .arg(dir.join("sim/recording.mcap"))
+            .args(["--standstill", "lidar", "--correction", "scan-matching", "--calibration"])
+            .arg(dir.join("sim/truth_calibration.toml"))
+            .arg("--out")
+            .arg(dir.join(name)));
+        assert!(status.success(), "{stderr}");
+        stdout
+    };
+    // The take-off starts 5 s in: the scans see no change while the drone climbs, the IMU
+    // does, and the standstill ends with the climb's first 0.3 s.
+    let summary = process("veto", &[]);
+    let (start, end) = first_standstill(&summary);
+    assert!(start < 1.0 && end > 4.9 && end < 5.5, "{summary}");
+    // Horizontally the scans hold the flight (measured: < 0.3 m from the truth at every
+    // second; z is the IMU's and drifts).
+    let truth = read_csv(&dir.join("sim/truth_trajectory.csv"));
+    let estimate = read_csv(&dir.join("veto/trajectory.csv"));
+    assert_eq!(truth.len(), estimate.len());
+    let worst =
+        truth.iter().zip(&estimate).step_by(250).map(|(t, e)| (t[1] - e[1]).hypot(t[2] - e[2])).fold(0.0, f64::max);
+    assert!(worst < 0.5, "{worst} m");
+    // Without the veto the scans take the climb for rest.
+    let config = dir.join("noveto.toml");
+    std::fs::write(&config, "[estimator.standstill.lidar]\nimu_veto_m_s2 = 0.0\n").expect("config");
+    let summary = process("noveto", &["--config", config.to_str().expect("utf-8")]);
+    let (_, end) = first_standstill(&summary);
+    assert!(end > 7.0, "{summary}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn eval_brings_the_libpointmatcher_scans_to_the_reference_figures() {
     let data = data_dir().join("libpointmatcher_icp");
