@@ -221,7 +221,7 @@ mod tests {
 #[derive(Debug, Clone, PartialEq, Eq, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LiveSimConfig {
-    /// `loop` (a closed walk that repeats seamlessly), `corridor` or `static-poses`.
+    /// `loop` (a closed walk that repeats seamlessly), `corridor`, `drone` or `static-poses`.
     pub scenario: String,
     /// Seed of the sensor noise.
     pub seed: u64,
