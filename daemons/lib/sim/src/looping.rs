@@ -198,6 +198,19 @@ mod tests {
     }
 
     #[test]
+    fn the_live_sim_flies_the_drone_with_an_ld06() {
+        let config: LiveSimConfig =
+            toml::from_str("scenario = \"drone\"\nlidar = \"ld06\"\n").expect("a [sim] section");
+        let sim = config.looping().expect("a scenario").simulation(1_000_000_000);
+        let mut lidar = sim.lidar();
+        let mut scan = LidarScan::boxed();
+        assert!(lidar.next_scan(&mut scan));
+        // 4 500 samples a second at 10 revolutions.
+        assert!((f64::from(scan.point_count) - 450.0).abs() < 10.0, "{}", scan.point_count);
+        assert!(toml::from_str::<LiveSimConfig>("lidar = \"x4\"\n").is_err());
+    }
+
+    #[test]
     fn a_skipped_revolution_leaves_the_later_ones_as_a_full_run_makes_them() {
         let sim = Looping::new(Scenario::new(ScenarioName::Loop), SimConfig::default()).simulation(1_000_000_000);
         let (mut full, mut skipping) = (sim.lidar(), sim.lidar());
@@ -227,11 +240,13 @@ pub struct LiveSimConfig {
     pub seed: u64,
     /// Which simulated IMU (its systematic errors).
     pub device: u64,
+    /// The LiDAR model: `x2` (YDLIDAR X2) or `ld06` (LDROBOT LD06).
+    pub lidar: crate::lidar::LidarModel,
 }
 
 impl Default for LiveSimConfig {
     fn default() -> Self {
-        Self { scenario: "loop".to_string(), seed: 1, device: 1 }
+        Self { scenario: "loop".to_string(), seed: 1, device: 1, lidar: crate::lidar::LidarModel::X2 }
     }
 }
 
@@ -241,7 +256,7 @@ impl LiveSimConfig {
         let name: crate::ScenarioName = self.scenario.parse()?;
         Ok(Looping::new(
             Scenario::new(name),
-            SimConfig { seed: self.seed, device: self.device, ..SimConfig::default() },
+            SimConfig { seed: self.seed, device: self.device, lidar: self.lidar.params(), ..SimConfig::default() },
         ))
     }
 }
