@@ -222,11 +222,10 @@ impl StandstillDetector {
         };
         // The scans' verdict is refused while the IMU sees vertical motion (the IMU test has
         // its own bound on |a|).
-        let (still, since) = match (self.mode, self.veto.state) {
-            (StandstillMode::Imu, _) | (_, (false, 0)) => (still, since),
-            (_, (true, at)) if still => (false, at),
-            (_, (false, at)) if still => (true, since.max(at)),
-            _ => (still, since),
+        let (still, since) = match self.veto.state {
+            _ if !still || self.mode == StandstillMode::Imu => (still, since),
+            (true, at) => (false, at),
+            (false, at) => (true, since.max(at)),
         };
         if still == self.still {
             return None;

@@ -88,37 +88,24 @@ impl DroneParams {
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Phase {
     /// On the floor at `at` (the IMU `ground_clearance_m` above it), heading `yaw`.
-    Ground { t0: f64, t1: f64, at: Vector2<f64>, yaw: f64 },
+    Ground { at: Vector2<f64>, yaw: f64 },
     /// Climbing (`up`) or descending between the floor and the flight height.
-    Climb { t0: f64, t1: f64, at: Vector2<f64>, yaw: f64, up: bool },
+    Climb { at: Vector2<f64>, yaw: f64, up: bool },
     /// Hovering at `at`.
-    Hover { t0: f64, t1: f64, at: Vector2<f64>, yaw: f64 },
+    Hover { at: Vector2<f64>, yaw: f64 },
     /// Turning from `yaw` by `angle` while hovering.
-    Yaw { t0: f64, t1: f64, at: Vector2<f64>, yaw: f64, angle: f64 },
+    Yaw { at: Vector2<f64>, yaw: f64, angle: f64 },
     /// Flying straight from `from` by `length` along `heading` at cruising speed `v`, facing
     /// `yaw`.
-    Leg { t0: f64, t1: f64, from: Vector2<f64>, heading: f64, length: f64, v: f64, yaw: f64 },
+    Leg { from: Vector2<f64>, heading: f64, length: f64, v: f64, yaw: f64 },
 }
 
-impl Phase {
-    fn t0(&self) -> f64 {
-        match *self {
-            Phase::Ground { t0, .. }
-            | Phase::Climb { t0, .. }
-            | Phase::Hover { t0, .. }
-            | Phase::Yaw { t0, .. }
-            | Phase::Leg { t0, .. } => t0,
-        }
-    }
-    fn t1(&self) -> f64 {
-        match *self {
-            Phase::Ground { t1, .. }
-            | Phase::Climb { t1, .. }
-            | Phase::Hover { t1, .. }
-            | Phase::Yaw { t1, .. }
-            | Phase::Leg { t1, .. } => t1,
-        }
-    }
+/// A phase and its time span, s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Piece {
+    t0: f64,
+    t1: f64,
+    phase: Phase,
 }
 
 /// Wrap an angle to (−π, π].
@@ -131,7 +118,7 @@ fn wrap(a: f64) -> f64 {
 #[derive(Debug, Clone)]
 pub struct DroneMotion {
     params: DroneParams,
-    phases: Vec<Phase>,
+    pieces: Vec<Piece>,
 }
 
 impl DroneMotion {
@@ -146,91 +133,90 @@ impl DroneMotion {
             let d = waypoints[k + 1] - waypoints[k];
             d.y.atan2(d.x)
         };
-        let mut phases = Vec::new();
+        let mut pieces = Vec::new();
         let mut t = 0.0;
         let mut at = waypoints[0];
         let mut yaw = heading_of(0);
-        let push = |phases: &mut Vec<Phase>, t: &mut f64, duration: f64, make: &dyn Fn(f64, f64) -> Phase| {
-            phases.push(make(*t, *t + duration));
-            *t += duration;
+        let mut push = |duration: f64, phase: Phase| {
+            pieces.push(Piece { t0: t, t1: t + duration, phase });
+            t += duration;
         };
-        push(&mut phases, &mut t, initial_still_s, &|t0, t1| Phase::Ground { t0, t1, at, yaw });
-        push(&mut phases, &mut t, p.climb_s, &|t0, t1| Phase::Climb { t0, t1, at, yaw, up: true });
-        push(&mut phases, &mut t, p.hover_s, &|t0, t1| Phase::Hover { t0, t1, at, yaw });
+        push(initial_still_s, Phase::Ground { at, yaw });
+        push(p.climb_s, Phase::Climb { at, yaw, up: true });
+        push(p.hover_s, Phase::Hover { at, yaw });
         for k in 0..waypoints.len() - 1 {
             let heading = heading_of(k);
             let turn = wrap(heading - yaw);
             if turn.abs() > 1e-9 {
                 let duration = p.yaw_turn_s * (turn.abs() / std::f64::consts::FRAC_PI_2).max(0.5);
-                push(&mut phases, &mut t, duration, &|t0, t1| Phase::Yaw { t0, t1, at, yaw, angle: turn });
+                push(duration, Phase::Yaw { at, yaw, angle: turn });
                 yaw = heading;
-                push(&mut phases, &mut t, p.hover_s, &|t0, t1| Phase::Hover { t0, t1, at, yaw });
+                push(p.hover_s, Phase::Hover { at, yaw });
             }
             let length = (waypoints[k + 1] - waypoints[k]).norm();
             // Long enough to reach cruising speed, or slower for a short leg.
             let v = p.speed_m_s.min(length / p.ramp_s);
             let cruise = (length - v * p.ramp_s) / v;
             let duration = 2.0 * p.ramp_s + cruise.max(0.0);
-            push(&mut phases, &mut t, duration, &|t0, t1| Phase::Leg { t0, t1, from: at, heading, length, v, yaw });
+            push(duration, Phase::Leg { from: at, heading, length, v, yaw });
             at = waypoints[k + 1];
-            push(&mut phases, &mut t, p.hover_s, &|t0, t1| Phase::Hover { t0, t1, at, yaw });
+            push(p.hover_s, Phase::Hover { at, yaw });
         }
         let back = std::f64::consts::PI;
-        push(&mut phases, &mut t, 2.0 * p.yaw_turn_s, &|t0, t1| Phase::Yaw { t0, t1, at, yaw, angle: back });
+        push(2.0 * p.yaw_turn_s, Phase::Yaw { at, yaw, angle: back });
         yaw = wrap(yaw + back);
-        push(&mut phases, &mut t, p.hover_s, &|t0, t1| Phase::Hover { t0, t1, at, yaw });
-        push(&mut phases, &mut t, p.climb_s, &|t0, t1| Phase::Climb { t0, t1, at, yaw, up: false });
-        push(&mut phases, &mut t, final_still_s, &|t0, t1| Phase::Ground { t0, t1, at, yaw });
-        Self { params, phases }
+        push(p.hover_s, Phase::Hover { at, yaw });
+        push(p.climb_s, Phase::Climb { at, yaw, up: false });
+        push(final_still_s, Phase::Ground { at, yaw });
+        Self { params, pieces }
     }
 
     /// Length of the flight including the time on the floor, s.
     pub fn duration_s(&self) -> f64 {
-        self.phases.last().map_or(0.0, Phase::t1)
+        self.pieces.last().map_or(0.0, |p| p.t1)
     }
 
     /// The still periods (on the floor before take-off and after landing), `[start, end]`, s.
     pub fn still_intervals(&self) -> Vec<[f64; 2]> {
-        self.phases
+        self.pieces
             .iter()
-            .filter_map(|p| match *p {
-                Phase::Ground { t0, t1, .. } if t1 > t0 => Some([t0, t1]),
-                _ => None,
-            })
+            .filter(|p| matches!(p.phase, Phase::Ground { .. }) && p.t1 > p.t0)
+            .map(|p| [p.t0, p.t1])
             .collect()
     }
 
     /// The times in the air (from the start of the take-off to the end of the landing), s.
     pub fn airborne_interval(&self) -> [f64; 2] {
-        let climbs: Vec<f64> =
-            self.phases.iter().filter(|p| matches!(p, Phase::Climb { .. })).flat_map(|p| [p.t0(), p.t1()]).collect();
-        [climbs.first().copied().unwrap_or(0.0), climbs.last().copied().unwrap_or(0.0)]
+        let mut climbs = self.pieces.iter().filter(|p| matches!(p.phase, Phase::Climb { .. }));
+        let take_off = climbs.clone().next().map_or(0.0, |p| p.t0);
+        [take_off, climbs.next_back().map_or(0.0, |p| p.t1)]
     }
 
     /// x, y, z, yaw of the flight plan without wander, and the airborne envelope (0 on the
     /// floor, 1 in the air, a smoothstep between).
     fn plan(&self, t: f64) -> ([Jet3; 4], Jet3) {
-        let i = self.phases.partition_point(|p| p.t0() <= t).saturating_sub(1);
+        let i = self.pieces.partition_point(|p| p.t0 <= t).saturating_sub(1);
+        let Piece { t0, t1, phase } = self.pieces[i];
         let p = &self.params;
         let still = |at: Vector2<f64>, z: f64, yaw: f64| {
             [Jet3::constant(at.x), Jet3::constant(at.y), Jet3::constant(z), Jet3::constant(yaw)]
         };
         let tau = |t0: f64, t1: f64| Jet::new((t - t0) / (t1 - t0), 1.0 / (t1 - t0), 0.0);
-        match self.phases[i] {
-            Phase::Ground { at, yaw, .. } => (still(at, 0.0, yaw), Jet3::constant(0.0)),
-            Phase::Hover { at, yaw, .. } => (still(at, p.altitude_m, yaw), Jet3::constant(1.0)),
-            Phase::Climb { t0, t1, at, yaw, up } => {
+        match phase {
+            Phase::Ground { at, yaw } => (still(at, 0.0, yaw), Jet3::constant(0.0)),
+            Phase::Hover { at, yaw } => (still(at, p.altitude_m, yaw), Jet3::constant(1.0)),
+            Phase::Climb { at, yaw, up } => {
                 let s = Jet3::poly(tau(t0, t1), &SMOOTHSTEP7, &SMOOTHSTEP7_DERIVATIVE);
                 let lift = if up { s } else { s.scale(-1.0).offset(1.0) };
                 let [x, y, _, yaw] = still(at, 0.0, yaw);
                 ([x, y, lift.scale(p.altitude_m), yaw], lift)
             }
-            Phase::Yaw { t0, t1, at, yaw, angle } => {
+            Phase::Yaw { at, yaw, angle } => {
                 let turned = Jet3::poly(tau(t0, t1), &SMOOTHSTEP7, &SMOOTHSTEP7_DERIVATIVE).scale(angle).offset(yaw);
                 let [x, y, z, _] = still(at, p.altitude_m, yaw);
                 ([x, y, z, turned], Jet3::constant(1.0))
             }
-            Phase::Leg { t0, t1, from, heading, length, v, yaw } => {
+            Phase::Leg { from, heading, length, v, yaw } => {
                 let ramp = p.ramp_s.min(0.5 * (t1 - t0));
                 // Distance along the leg: speed v·S7 up, cruise, v·S7 down.
                 let s = if t < t0 + ramp {
@@ -370,10 +356,10 @@ mod tests {
         let d = flight(DroneParams::default());
         let yaw = |t: f64| d.state(t).world_from_body.euler_angles().2;
         let legs: Vec<(f64, f64, f64)> = d
-            .phases
+            .pieces
             .iter()
-            .filter_map(|p| match *p {
-                Phase::Leg { t0, t1, heading, .. } => Some((t0, t1, heading)),
+            .filter_map(|p| match p.phase {
+                Phase::Leg { heading, .. } => Some((p.t0, p.t1, heading)),
                 _ => None,
             })
             .collect();
