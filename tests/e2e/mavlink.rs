@@ -170,6 +170,10 @@ fn publish_script(prefix: &str) -> Vec<(u64, u32, usize)> {
     let out = bus.publisher(kestrel_types::POSE_LIVE, Delivery::Lossy).expect("pose/live publisher");
     let period = Duration::from_millis(4);
     let start = Instant::now();
+    // Each pose is stamped with its scheduled time, the time its values are computed for (as
+    // an estimator stamps a pose with its IMU sample's time), not with when this thread woke
+    // up to publish it: a late wake-up must not read as motion.
+    let start_ns = clock::monotonic_ns();
     let mut q = UnitQuaternion::identity();
     let mut p = Vector3::zeros();
     let mut last_phase = 0;
@@ -192,7 +196,7 @@ fn publish_script(prefix: &str) -> Vec<(u64, u32, usize)> {
         q = UnitQuaternion::from_euler_angles(0.0, 0.0, ph.yaw_rate * 0.004)
             * q
             * UnitQuaternion::from_euler_angles(ph.roll_rate * 0.004, 0.0, 0.0);
-        let stamp_ns = clock::monotonic_ns();
+        let stamp_ns = start_ns + u64::from(seq) * 4_000_000;
         let pose = Pose {
             stamp_ns,
             seq: u64::from(seq),
@@ -344,10 +348,10 @@ fn mavlink_odometry_over_udp_has_the_signs_rate_resets_and_covariance_mavlink_re
     let start_east = by_phase[&4][0];
     assert!(f(east, "y") - f(start_east, "y") > 1.5, "{start_east}\n{east}");
     assert!(f(east, "z") - f(start_east, "z") < -0.75, "{start_east}\n{east}");
-    // The rates are differentiated from the poses' stamps over kestrel-mavlink's window, and
-    // the stamps carry this test's publishing thread's wake-up jitter (1 ms late in a 50 ms
-    // window is 2 %; with 1e-3 it failed on a loaded machine): the magnitude within 5 %, the
-    // axes that do not turn exactly 0.
+    // The rates are differentiated from the poses' stamps over kestrel-mavlink's window; the
+    // stamps are the schedule's (they carried this thread's wake-up jitter once: a 6.5 ms late
+    // wake-up read 0.565 rad/s in CI), the magnitude within 5 %, the axes that do not turn
+    // exactly 0.
     assert!((f(east, "yawspeed") - 0.5).abs() < 0.025 && f(east, "rollspeed").abs() < 1e-3, "{east}");
     let roll = mid(5);
     assert!((f(roll, "rollspeed") - 0.3).abs() < 0.015 && f(roll, "yawspeed").abs() < 1e-3, "{roll}");
