@@ -258,22 +258,26 @@ fn first_standstill(summary: &str) -> (f64, f64) {
     (a.parse().expect("start"), b.parse().expect("end"))
 }
 
+/// `kestrel GLOBAL process DIR/sim/recording.mcap --standstill lidar --correction
+/// scan-matching` with the simulation's truth calibration, into `DIR/name`: its summary.
+fn process_scan_matching(dir: &Path, name: &str, global: &[&str]) -> String {
+    let (status, stdout, stderr) = run(kestrel()
+        .args(global)
+        .arg("process")
+        .arg(dir.join("sim/recording.mcap"))
+        .args(["--standstill", "lidar", "--correction", "scan-matching", "--calibration"])
+        .arg(dir.join("sim/truth_calibration.toml"))
+        .arg("--out")
+        .arg(dir.join(name)));
+    assert!(status.success(), "{stderr}");
+    stdout
+}
+
 #[test]
 fn the_drones_take_off_is_no_standstill_and_scan_matching_tracks_its_flight() {
     let dir = scratch_dir("sim_drone_process");
     sim("drone", &dir.join("sim"), &["--truth-spacing", "0.2", "--lidar", "ld06", "--seed", "4"]);
-    let process = |name: &str, extra: &[&str]| {
-        let (status, stdout, stderr) = run(kestrel()
-            .args(extra)
-            .arg("process")
-            .arg(dir.join("sim/recording.mcap"))
-            .args(["--standstill", "lidar", "--correction", "scan-matching", "--calibration"])
-            .arg(dir.join("sim/truth_calibration.toml"))
-            .arg("--out")
-            .arg(dir.join(name)));
-        assert!(status.success(), "{stderr}");
-        stdout
-    };
+    let process = |name: &str, global: &[&str]| process_scan_matching(&dir, name, global);
     // The take-off starts 5 s in: the scans see no change while the drone climbs, the IMU
     // does, and the standstill ends with the climb's first 0.3 s.
     let summary = process("veto", &[]);
@@ -293,6 +297,40 @@ fn the_drones_take_off_is_no_standstill_and_scan_matching_tracks_its_flight() {
     let summary = process("noveto", &["--config", config.to_str().expect("utf-8")]);
     let (_, end) = first_standstill(&summary);
     assert!(end > 7.0, "{summary}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_floor_under_the_pitched_scan_holds_the_height_of_a_walk_without_stops() {
+    // The paper's corridor walked without stopping: its backpack's 15° pitch cuts the floor
+    // ~5.6 m ahead. Seed 3 was not used to choose the floor's settings (seeds 0–4 were all
+    // looked at; measured: worst |z| 0.10 m with the floor, 1.26 m without).
+    let dir = scratch_dir("sim_floor");
+    sim("corridor", &dir.join("sim"), &["--stops", "0", "--seed", "3", "--device", "1", "--truth-spacing", "0.2"]);
+    let worst_z = |name: &str, config: &str| {
+        let file = dir.join(format!("{name}.toml"));
+        std::fs::write(&file, config).expect("config");
+        let stdout = process_scan_matching(&dir, name, &["--config", file.to_str().expect("utf-8")]);
+        let truth = read_csv(&dir.join("sim/truth_trajectory.csv"));
+        let estimate = read_csv(&dir.join(format!("{name}/trajectory.csv")));
+        assert_eq!(truth.len(), estimate.len());
+        let worst = truth.iter().zip(&estimate).map(|(t, e)| (t[3] - e[3]).abs()).fold(0.0, f64::max);
+        (worst, stdout)
+    };
+    let (with, summary) = worst_z("floor", "");
+    assert!(with < 0.15, "{with} m\n{summary}");
+    let fused: u64 = summary
+        .split("floor height fused from ")
+        .nth(1)
+        .and_then(|rest| rest.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{summary}"));
+    assert!(fused > 100, "{summary}");
+    // The tops of the corridor's cabinet, shelf and bin that the pitched plane cuts.
+    let left_out = count_before(&summary, "points of horizontal surfaces left out");
+    assert!(left_out > 100, "{summary}");
+    let (without, _) = worst_z("nofloor", "[estimator.floor]\nenabled = false\n");
+    assert!(without > 0.5, "{without} m: the IMU's height alone drifts");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

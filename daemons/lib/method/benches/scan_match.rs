@@ -2,7 +2,8 @@
 //! backpack's Hokuyo, ±2.35 rad) at 40 Hz, ray-cast in a 12 × 7 m hall with a pillar while
 //! walking at 0.5 m/s and turning at 0.4 rad/s; each iteration matches the next scan
 //! against the submap (seeded 2 cm and 0.5° off) and offers it as a keyframe, so submap
-//! rebuilds are in the mean at their real rate. Budget: 2 ms.
+//! rebuilds are in the mean at their real rate. Budget: 2 ms. And the estimator's search for
+//! horizontal cuts in such a revolution, pitched 15° (`kestrel_method::horizontal`).
 //!
 //! `CARGO_TARGET_DIR=... cargo bench -p kestrel-method --bench scan_match`
 
@@ -12,8 +13,9 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use kestrel_method::horizontal::HorizontalCuts;
 use kestrel_method::scan_match::{ScanMatchConfig, ScanMatcher};
-use nalgebra::{Isometry2, Vector2};
+use nalgebra::{Isometry2, Vector2, Vector3};
 
 #[path = "../src/scan_match/synthetic.rs"]
 mod synthetic;
@@ -56,5 +58,50 @@ fn per_scan(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, per_scan);
+/// A 1 079-beam revolution of a plane pitched 15° forward, 1.5 m above the floor of a
+/// corridor 2.4 m wide and 2.5 m high, walked along at 1.2 m/s: its world points.
+fn pitched_revolution(x: f64) -> Vec<Vector3<f64>> {
+    let (pitch, floor, ceiling, half) = (15f64.to_radians(), -1.5, 1.0, 1.2);
+    (0..1079)
+        .map(|i| {
+            let a = -2.35 + 4.7 * i as f64 / 1078.0;
+            // Beam direction: (cos a, sin a, 0) pitched nose-down about y.
+            let d = Vector3::new(a.cos() * pitch.cos(), a.sin(), -a.cos() * pitch.sin());
+            let mut t = f64::INFINITY;
+            if d.y.abs() > 1e-9 {
+                t = t.min(half / d.y.abs());
+            }
+            if d.z < -1e-9 {
+                t = t.min(floor / d.z);
+            } else if d.z > 1e-9 {
+                t = t.min(ceiling / d.z);
+            }
+            Vector3::new(x, 0.0, 0.0) + d * t.min(30.0) * (1.0 + 0.002 * ((i * 7919) % 13) as f64 / 13.0)
+        })
+        .collect()
+}
+
+fn horizontal_cuts(c: &mut Criterion) {
+    // A second of revolutions at 40 Hz gives every query its full neighbourhood.
+    let revolutions: Vec<Vec<Vector3<f64>>> = (0..400).map(|k| pitched_revolution(0.03 * k as f64)).collect();
+    let mut cuts = HorizontalCuts::default();
+    let mut flags = Vec::with_capacity(2048);
+    for (k, r) in revolutions.iter().take(40).enumerate() {
+        cuts.classify(k as u64 * 25_000_000, 0.0, r, &mut flags);
+    }
+    let mut k = 40usize;
+    let mut group = c.benchmark_group("scan_match");
+    group.throughput(Throughput::Elements(1));
+    group.bench_function("horizontal cuts of a 1079-beam pitched revolution (1 s of neighbours)", |b| {
+        b.iter(|| {
+            let r = &revolutions[k % revolutions.len()];
+            cuts.classify(k as u64 * 25_000_000, 0.0, r, &mut flags);
+            k += 1;
+            black_box(flags.iter().filter(|&&h| h).count())
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, per_scan, horizontal_cuts);
 criterion_main!(benches);

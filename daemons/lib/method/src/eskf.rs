@@ -8,7 +8,9 @@
 //!   the body already accelerates;
 //! - the tilt of the Valenti filter (roll and pitch, yaw ignored), at rest: a horizontal
 //!   2D LiDAR sees neither roll nor pitch nor z, so those stay the IMU's, as the issue asks
-//!   (while moving, the matches' positions observe roll and pitch through the velocity).
+//!   (while moving, the matches' positions observe roll and pitch through the velocity);
+//! - the floor, where a tilted scan plane reaches it ([`crate::floor`]): the mean height of
+//!   the scan's floor points against the floor's height, which observes z.
 //!
 //! Formulation as in Solà 2017 (Quaternion kinematics for the error-state Kalman filter),
 //! with the attitude error in the world frame: `world_from_body = Exp(δθ) ⊗ q̂`, so a yaw
@@ -18,6 +20,9 @@
 use kestrel_config::{Invalid, Validate, positive};
 use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
+
+/// χ² quantile (1 degree of freedom, 99.9 %) beyond which a floor height is refused.
+const FLOOR_GATE: f64 = 10.83;
 
 /// Error-state size: δp, δv, δθ, δb_a, δb_g.
 pub const N: usize = 15;
@@ -272,12 +277,32 @@ impl Eskf {
         r: &SMatrix<f64, M, M>,
         gate: f64,
     ) -> bool {
+        self.update_only(y, h, r, gate, &[true; N])
+    }
+
+    /// [`Self::update`] correcting only the states marked in `corrected`: the others'
+    /// errors still count in the residual's expected spread (through `h`), but the
+    /// measurement does not move them (a Schmidt, "consider", update; the Joseph form keeps
+    /// the covariance right for any gain).
+    fn update_only<const M: usize>(
+        &mut self,
+        y: &SVector<f64, M>,
+        h: &SMatrix<f64, M, N>,
+        r: &SMatrix<f64, M, M>,
+        gate: f64,
+        corrected: &[bool; N],
+    ) -> bool {
         let s = h * self.cov * h.transpose() + r;
         let Some(s_inv) = s.try_inverse() else { return false };
         if (y.transpose() * s_inv * y)[(0, 0)] > gate {
             return false;
         }
-        let k = self.cov * h.transpose() * s_inv;
+        let mut k = self.cov * h.transpose() * s_inv;
+        for (row, &keep) in corrected.iter().enumerate() {
+            if !keep {
+                k.row_mut(row).fill(0.0);
+            }
+        }
         let dx = k * y;
         // Joseph form: stays symmetric and positive.
         let i_kh = Cov::identity() - k * h;
@@ -334,6 +359,26 @@ impl Eskf {
         self.update(&SVector::<f64, 2>::new(e.x, e.y), &h, &r, f64::INFINITY);
     }
 
+    /// The floor under a tilted scan: its points, placed in the world with the filter's state,
+    /// lie `mean_height_m` high on average where the floor is `floor_m` high; `sigma_m` is the
+    /// mean's 1σ. The residual `floor − mean` is `δz`; it corrects only the vertical states
+    /// (z, its velocity, the accelerometer's bias along z): the points' common error from the
+    /// tilt (1 mrad at 5.5 m: 5.5 mm) is left in `sigma_m`, and a floor measurement moves
+    /// neither the horizontal states nor the tilt, which the matches hold. (Letting it move
+    /// every state, z-only or with the tilt in its Jacobian, gave the same clouds on the
+    /// simulated corridor but larger end drifts on some seeds.) False when gated out (χ², 1
+    /// degree of freedom, 99.9 %: another floor, a step, furniture taken for the floor).
+    pub fn floor(&mut self, floor_m: f64, mean_height_m: f64, sigma_m: f64) -> bool {
+        let mut h = SMatrix::<f64, 1, N>::zeros();
+        h[(0, P + 2)] = 1.0;
+        let r = SMatrix::<f64, 1, 1>::new(sigma_m.powi(2));
+        let mut vertical = [false; N];
+        for i in [P + 2, V + 2, BA + 2] {
+            vertical[i] = true;
+        }
+        self.update_only(&SVector::<f64, 1>::new(floor_m - mean_height_m), &h, &r, FLOOR_GATE, &vertical)
+    }
+
     /// A scan match: the body at `(x, y)` m with yaw `yaw` rad in the world plane, with
     /// covariance `covariance` (x, y, yaw). False when gated out.
     pub fn planar_pose(&mut self, x: f64, y: f64, yaw_rad: f64, covariance: &Matrix3<f64>) -> bool {
@@ -350,6 +395,7 @@ impl Eskf {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Vector2;
 
     const G: f64 = 9.80665;
 
@@ -442,6 +488,31 @@ mod tests {
         assert!(e.accel_bias_m_s2().norm() < 0.02, "{}", e.accel_bias_m_s2());
         // 0.5 m/s after 1 s; held at zero it would be 0.
         assert!((e.velocity_m_s().x - 0.5).abs() < 0.075, "{}", e.velocity_m_s());
+    }
+
+    #[test]
+    fn the_floor_corrects_only_the_vertical_states_and_a_step_is_gated_out() {
+        // The filter thinks it is 0.3 m higher than it is, 0.2 m east, and pitched 1°.
+        let mut eskf = Eskf::new(EskfConfig::default(), G, UnitQuaternion::identity());
+        eskf.position_m = Vector3::new(0.2, 0.0, 0.3);
+        eskf.world_from_body = UnitQuaternion::from_euler_angles(0.0, 1f64.to_radians(), 0.0);
+        eskf.cov[(P + 2, P + 2)] = 0.5f64.powi(2);
+        // Height correlated with x and the pitch, as motion would make it.
+        eskf.cov[(P, P + 2)] = 0.01;
+        eskf.cov[(P + 2, P)] = 0.01;
+        eskf.cov[(TH + 1, P + 2)] = 1e-4;
+        eskf.cov[(P + 2, TH + 1)] = 1e-4;
+        let (before_q, floor) = (eskf.world_from_body, -1.5);
+        for _ in 0..20 {
+            // The floor's points, placed with this state, seem 0.3 m higher than the floor.
+            assert!(eskf.floor(floor, floor + eskf.position_m.z, 0.03));
+        }
+        assert!(eskf.position_m.z.abs() < 0.02, "{}", eskf.position_m.z);
+        assert_eq!(eskf.position_m.xy(), Vector2::new(0.2, 0.0), "x and y are the matches'");
+        assert_eq!(eskf.world_from_body, before_q, "the tilt is the matches' and the IMU's");
+        assert!(eskf.cov[(P + 2, P + 2)].sqrt() < 0.01);
+        // A step 0.5 m up is not this floor.
+        assert!(!eskf.floor(floor, floor + 0.5 + eskf.position_m.z, 0.03));
     }
 
     #[test]

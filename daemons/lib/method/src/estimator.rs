@@ -279,6 +279,7 @@ impl Estimator {
                     &config.eskf,
                     &config.scan_match,
                     &config.projection,
+                    &config.floor,
                     config.gravity_m_s2,
                     calibration.noise.as_ref().and_then(NoiseModel::white_densities),
                 )

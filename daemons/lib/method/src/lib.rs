@@ -11,6 +11,10 @@
 //!   from both; and the IMU's sharper dating of the stops and starts the LiDAR decides.
 //! - [`integrator`]: gravity-free double integration with retroactive drift removal at each
 //!   standstill (eq. 10–15), keeping the raw and the corrected trajectory.
+//! - [`floor`]: the floor under a tilted scan plane, found over the recent revolutions, as
+//!   the scan-matching filter's measurement of height.
+//! - [`horizontal`]: horizontal surfaces cut by a tilted scan plane, which scan matching
+//!   leaves out (their cut moves with the body).
 //! - [`projection`]: scan points into the world at each point's own time (eq. 16–17).
 //! - [`estimator`]: the one streaming [`Estimator`] that the live daemon and the offline
 //!   `kestrel process` both run, so their outputs are identical.
@@ -34,6 +38,8 @@ pub mod calibration;
 pub mod eskf;
 pub mod estimator;
 pub mod filter;
+pub mod floor;
+pub mod horizontal;
 pub mod integrator;
 pub mod noise;
 pub mod projection;

@@ -67,6 +67,10 @@ pub struct ScanMatchConfig {
     /// Standard deviations added to the match's own (it cannot know the submap's error,
     /// and the residuals of one scan are correlated): x and y in m, yaw in rad.
     pub floor_sigma: [f64; 3],
+    /// Points on horizontal surfaces cut by a tilted scan plane are not matched (their cut
+    /// moves with the body; [`crate::horizontal`]). Used by the estimator's scan-matching
+    /// path, which knows the points' heights.
+    pub exclude_horizontal: bool,
 }
 
 impl Default for ScanMatchConfig {
@@ -86,7 +90,12 @@ impl Default for ScanMatchConfig {
             keyframe_distance_m: 0.3,
             keyframe_yaw_rad: 0.15,
             submap_cell_m: 0.05,
-            floor_sigma: [0.01, 0.01, 0.002],
+            // The matches' error against the simulator's truth, corridor without stops,
+            // seeds 0 and 1 (differences of consecutive matches' errors / √2, at the
+            // revolution's end): rms 2.1–2.6 cm in x, 2.2–3.9 cm in y, 0.0028 rad in yaw; the
+            // median is 2 mm, so the rms is the slips'. 1 cm and 0.002 rad before.
+            floor_sigma: [0.02, 0.02, 0.003],
+            exclude_horizontal: true,
         }
     }
 }

@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::eskf::EskfConfig;
 use crate::filter::FilterConfig;
+use crate::floor::FloorConfig;
 use crate::integrator::IntegratorConfig;
 use crate::projection::ProjectionConfig;
 use crate::scan_match::ScanMatchConfig;
@@ -47,6 +48,8 @@ pub struct EstimatorConfig {
     pub eskf: EskfConfig,
     /// The scan matcher of the scan-matching correction.
     pub scan_match: ScanMatchConfig,
+    /// The floor as a height measurement of the scan-matching correction.
+    pub floor: FloorConfig,
 }
 
 impl Default for EstimatorConfig {
@@ -61,6 +64,7 @@ impl Default for EstimatorConfig {
             scans: ScanBufferConfig::default(),
             eskf: EskfConfig::default(),
             scan_match: ScanMatchConfig::default(),
+            floor: FloorConfig::default(),
         }
     }
 }
@@ -121,6 +125,7 @@ impl Validate for EstimatorConfig {
         self.projection.validate().map_err(|e| e.within("projection"))?;
         self.eskf.validate().map_err(|e| e.within("eskf"))?;
         self.scan_match.validate().map_err(|e| e.within("scan_match"))?;
+        self.floor.validate().map_err(|e| e.within("floor"))?;
         if !(1..=1_000_000).contains(&self.scans.max_scans) {
             return Err(Invalid::new("scans.max_scans", "must be between 1 and 1000000"));
         }

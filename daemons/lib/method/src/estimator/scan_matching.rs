@@ -10,11 +10,19 @@
 //! tilted scan plane therefore cuts walls at another height, which is harmless for vertical
 //! walls, but it sees the floor or the ceiling as a "wall" when it tilts far enough (a
 //! drone's 20° at 5 m range reaches 1.8 m up or down), and those points match nothing.
+//!
+//! Those below the LiDAR go to the [`FloorDetector`]: where a revolution cuts the floor,
+//! the mean height of its floor points is a measurement of the filter's z ([`Eskf::floor`]).
+//! The floor's height is the first one seen, and stays: one storey, level (a floor found at
+//! another height, a step, a table top, is refused by the filter's gate while its height is
+//! known well). A horizontal scan plane sees no floor: z then stays the IMU's.
 
 use kestrel_types::{LIDAR_SCAN_CAPACITY, LidarScan};
 use nalgebra::{Isometry2, Isometry3, Translation3, UnitQuaternion, Vector2, Vector3};
 
 use crate::eskf::{self, Eskf, EskfConfig, EskfState};
+use crate::floor::{FloorConfig, FloorDetector};
+use crate::horizontal::HorizontalCuts;
 use crate::integrator::TrajectorySample;
 use crate::projection::{self, ProjectionConfig};
 use crate::scan_match::{Match, ScanMatchConfig, ScanMatcher};
@@ -47,6 +55,12 @@ pub struct MatchStats {
     pub degenerate: u64,
     /// Times the submap started over.
     pub resets: u64,
+    /// Points left out of matching as cuts of horizontal surfaces.
+    pub horizontal: u64,
+    /// Revolutions whose floor height was fused.
+    pub floors: u64,
+    /// Revolutions whose floor the filter refused (another height than the floor's).
+    pub floors_refused: u64,
 }
 
 /// The state of the path. See the module documentation.
@@ -61,6 +75,15 @@ pub(super) struct ScanMatching {
     /// `history[..emitted]` went to the sink.
     emitted: usize,
     levelled: Vec<Vector2<f64>>,
+    /// World positions of `levelled`'s points, and which lie on horizontal surfaces.
+    window: Vec<Vector3<f64>>,
+    horizontal: Vec<bool>,
+    cuts: HorizontalCuts,
+    exclude_horizontal: bool,
+    /// The floor finder, unless `[estimator.floor] enabled = false`.
+    floor: Option<FloorDetector>,
+    /// The floor's height in the world, once seen, m.
+    floor_m: Option<f64>,
     min_range_m: f64,
     max_range_m: f64,
     max_height_offset_m: f64,
@@ -84,6 +107,7 @@ impl ScanMatching {
         eskf_config: &EskfConfig,
         match_config: &ScanMatchConfig,
         projection: &ProjectionConfig,
+        floor: &FloorConfig,
         gravity_m_s2: f64,
         noise: Option<(f64, f64)>,
     ) -> Self {
@@ -96,6 +120,12 @@ impl ScanMatching {
             history: Vec::with_capacity(HISTORY),
             emitted: 0,
             levelled: Vec::with_capacity(LIDAR_SCAN_CAPACITY),
+            window: Vec::with_capacity(LIDAR_SCAN_CAPACITY),
+            horizontal: Vec::with_capacity(LIDAR_SCAN_CAPACITY),
+            cuts: HorizontalCuts::default(),
+            exclude_horizontal: match_config.exclude_horizontal,
+            floor: floor.enabled.then(|| FloorDetector::new(floor.clone(), LIDAR_SCAN_CAPACITY)),
+            floor_m: None,
             min_range_m: projection.min_range_m,
             max_range_m: projection.max_range_m,
             max_height_offset_m: match_config.max_height_offset_m,
@@ -238,6 +268,10 @@ impl ScanMatching {
         let level_from_world = UnitQuaternion::from_euler_angles(0.0, 0.0, -yaw_ref);
         let lidar_z = (latest * body_from_lidar).translation.vector.z;
         self.levelled.clear();
+        self.window.clear();
+        if let Some(floor) = self.floor.as_mut() {
+            floor.begin();
+        }
         for (dt, angle_rad, range_m, _) in scan.returns() {
             let (range, t) = (f64::from(range_m), scan.stamp_ns + u64::from(dt));
             if !(range.is_finite() && range >= self.min_range_m && range <= self.max_range_m) || t < t_first {
@@ -248,11 +282,25 @@ impl ScanMatching {
             let Some(world_from_body) = world_from_body else { continue };
             let in_lidar = projection::point_in_lidar(f64::from(angle_rad), range);
             let w = projection::point_in_world(&world_from_body, body_from_lidar, &in_lidar);
+            if let Some(floor) = self.floor.as_mut() {
+                floor.offer(&w, lidar_z);
+            }
             if (w.z - lidar_z).abs() > self.max_height_offset_m {
                 continue;
             }
             let l = level_from_world * (w - p_ref);
             self.levelled.push(Vector2::new(l.x, l.y));
+            self.window.push(w);
+        }
+        if self.exclude_horizontal {
+            self.cuts.classify(scan.stamp_ns, lidar_z, &self.window, &mut self.horizontal);
+            let mut k = 0;
+            let flags = &self.horizontal;
+            self.levelled.retain(|_| {
+                k += 1;
+                !flags[k - 1]
+            });
+            self.stats.horizontal += flags.iter().filter(|&&h| h).count() as u64;
         }
         let predicted = Isometry2::new(p_ref.xy(), yaw_ref);
         let matched = self.matcher.match_scan(&self.levelled, &predicted);
@@ -274,6 +322,16 @@ impl ScanMatching {
                 false
             }
         };
+        if let Some(detector) = self.floor.as_mut()
+            && let Some(found) = detector.finish(scan.stamp_ns)
+        {
+            let floor_m = *self.floor_m.get_or_insert(found.height_m);
+            if eskf.floor(floor_m, found.height_m, detector.config().sigma_m) {
+                self.stats.floors += 1;
+            } else {
+                self.stats.floors_refused += 1;
+            }
+        }
         let pose = Isometry2::new(eskf.position_m().xy(), eskf::yaw(&eskf.world_from_body()));
         if fused || self.matcher.submap_len() == 0 {
             self.failures = 0;

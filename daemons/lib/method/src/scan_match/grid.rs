@@ -15,6 +15,9 @@ fn cell_of(p: &Vector2<f64>, cell_m: f64) -> (i32, i32) {
     ((p.x / cell_m).floor() as i32, (p.y / cell_m).floor() as i32)
 }
 
+/// Cells each way that [`NeighbourGrid::for_each_within`] looks at, at most.
+pub const MAX_REACH: i32 = 3;
+
 /// The points of a reference in hashed grid buckets.
 #[derive(Debug, Clone)]
 pub struct NeighbourGrid {
@@ -89,6 +92,39 @@ impl NeighbourGrid {
             }
         }
         best
+    }
+
+    /// Calls `f` once with the index of every point of `points` (the slice given to
+    /// [`Self::build`]) within `radius_m` of `query`. Allocation-free; the radius spans at
+    /// most [`MAX_REACH`] cells each way (more is clamped).
+    pub fn for_each_within(
+        &self,
+        points: &[Vector2<f64>],
+        query: &Vector2<f64>,
+        radius_m: f64,
+        mut f: impl FnMut(usize),
+    ) {
+        let (cx, cy) = cell_of(query, self.cell_m);
+        let reach = ((radius_m / self.cell_m).ceil() as i32).min(MAX_REACH);
+        let r2 = radius_m * radius_m;
+        // Two cells may share a bucket: each bucket is looked at once.
+        let mut seen = [usize::MAX; ((2 * MAX_REACH + 1) * (2 * MAX_REACH + 1)) as usize];
+        let mut n_seen = 0;
+        for dy in -reach..=reach {
+            for dx in -reach..=reach {
+                let b = bucket(cx + dx, cy + dy, self.mask);
+                if seen[..n_seen].contains(&b) {
+                    continue;
+                }
+                seen[n_seen] = b;
+                n_seen += 1;
+                for &i in &self.order[self.start[b] as usize..self.start[b + 1] as usize] {
+                    if (points[i as usize] - query).norm_squared() <= r2 {
+                        f(i as usize);
+                    }
+                }
+            }
+        }
     }
 }
 

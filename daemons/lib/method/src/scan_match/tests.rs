@@ -49,8 +49,10 @@ fn two_scans_of_a_hall_give_back_the_motion_between_them() {
     assert!(m.matched as f64 > 0.8 * m.points as f64, "{m:?}");
     // Range noise of ±1 cm (σ 5.8 mm) in both scans: σ 8 mm across a line, as the residuals say.
     assert!((0.004..0.015).contains(&m.rms_m), "{m:?}");
+    // The covariance is the match's own plus the configured floor: little more than it.
     let sigma = m.covariance.diagonal().map(f64::sqrt);
-    assert!(sigma.x < 0.02 && sigma.y < 0.02 && sigma.z < 0.01, "{sigma}");
+    let floor = config.floor_sigma;
+    assert!(sigma.x < floor[0] + 0.005 && sigma.y < floor[1] + 0.005 && sigma.z < floor[2] + 0.005, "{sigma}");
 }
 
 #[test]

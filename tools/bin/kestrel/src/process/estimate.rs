@@ -155,8 +155,8 @@ pub fn correction_line(matches: Option<&MatchStats>) -> String {
     match matches {
         None => "correction: standstill (velocity drift removed at each standstill)".to_string(),
         Some(m) => format!(
-            "correction: scan-matching ({} scans fused, {} of them with a weak direction; {} refused by the filter, {} unmatched, {} submap restarts)",
-            m.fused, m.degenerate, m.refused, m.failed, m.resets
+            "correction: scan-matching ({} scans fused, {} of them with a weak direction; {} refused by the filter, {} unmatched, {} submap restarts; {} points of horizontal surfaces left out; floor height fused from {} scans, refused in {})",
+            m.fused, m.degenerate, m.refused, m.failed, m.resets, m.horizontal, m.floors, m.floors_refused
         ),
     }
 }
