@@ -58,6 +58,9 @@ extern "C" {
 #define KESTREL_HEALTH_DEGRADED 2u
 #define KESTREL_HEALTH_DISCONNECTED 3u
 
+/* RangeSample.flags */
+#define KESTREL_RANGE_VALID (1u << 0)
+
 /* LinkHealth.time_base */
 #define KESTREL_TIME_BASE_COMPANION 0u
 #define KESTREL_TIME_BASE_AUTOPILOT 1u
@@ -74,6 +77,18 @@ typedef struct kestrel_ImuSample {
     uint32_t flags;
     uint32_t reserved;
 } kestrel_ImuSample;
+
+/* "kestrel.RangeSample.v1" on <prefix>/range/down; 40 bytes. One rangefinder distance along its beam. */
+typedef struct kestrel_RangeSample {
+    uint64_t stamp_ns;
+    uint64_t seq;
+    float distance_m;
+    float strength;
+    float min_range_m;
+    float max_range_m;
+    float field_of_view_rad;
+    uint32_t flags;
+} kestrel_RangeSample;
 
 /* "kestrel.LidarScan.v1" on <prefix>/lidar/scan; 57384 bytes. Angles CCW about +z from +x. */
 typedef struct kestrel_LidarScan {

@@ -45,6 +45,7 @@ mod motion;
 pub mod payload;
 mod points;
 mod pose;
+mod range;
 mod requests;
 mod stamped;
 pub mod topics;
@@ -60,15 +61,17 @@ pub use payload::{
 };
 pub use points::{Frame, PointChunkHeader, WorldPoint};
 pub use pose::{MotionState, Pose, PoseChunkHeader};
+pub use range::{RangeFlags, RangeSample};
 pub use requests::{
     MAP_SAVE_MESSAGE_LEN, MAP_SAVE_PATH_LEN, MapSaveRequest, MapSaveResponse, RequestService, request_service_name,
 };
 pub use stamped::Stamped;
 pub use topics::{
     BRIDGE_HEALTH, Chunk, ChunkRef, ChunkTopic, DEFAULT_PREFIX, ESTIMATOR_HEALTH, IMU_HEALTH, IMU_RAW, LIDAR_HEALTH,
-    LIDAR_SCAN, MAP, MAPPER_HEALTH, MAVLINK_HEALTH, MOTION, POINTS, POSE_CORRECTED, POSE_LIVE, RECORDER_HEALTH, REMOTE,
-    Sample, SampleRef, SampleTopic, SampleVisitor, ServiceClass, Topic, TopicKind, TopicVisitor, WAKE_SUFFIX,
-    remote_prefix, remote_vehicle, resolve_name, service_name, valid_vehicle_name, wake_service_name,
+    LIDAR_SCAN, MAP, MAPPER_HEALTH, MAVLINK_HEALTH, MOTION, POINTS, POSE_CORRECTED, POSE_LIVE, RANGE_DOWN,
+    RECORDER_HEALTH, REMOTE, Sample, SampleRef, SampleTopic, SampleVisitor, ServiceClass, Topic, TopicKind,
+    TopicVisitor, WAKE_SUFFIX, remote_prefix, remote_vehicle, resolve_name, service_name, valid_vehicle_name,
+    wake_service_name,
 };
 
 /// Compile-time layout check: the size and alignment that foreign mirrors must reproduce.

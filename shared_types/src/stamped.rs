@@ -1,4 +1,6 @@
-use crate::{Health, ImuSample, LidarScan, LinkHealth, MotionEvent, PointChunkHeader, Pose, PoseChunkHeader};
+use crate::{
+    Health, ImuSample, LidarScan, LinkHealth, MotionEvent, PointChunkHeader, Pose, PoseChunkHeader, RangeSample,
+};
 
 /// The two fields every payload (or chunk header) carries: its sequence number and its
 /// stamp. Lets generic code count gaps and measure latency without knowing the type.
@@ -28,5 +30,6 @@ stamped!(Pose, stamp_ns);
 stamped!(MotionEvent, stamp_ns);
 stamped!(Health, stamp_ns);
 stamped!(LinkHealth, stamp_ns);
+stamped!(RangeSample, stamp_ns);
 stamped!(PoseChunkHeader, last_stamp_ns);
 stamped!(PointChunkHeader, last_stamp_ns);

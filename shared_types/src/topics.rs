@@ -24,7 +24,7 @@ use core::marker::PhantomData;
 
 use crate::{
     ChunkElement, ChunkHeader, Health, ImuSample, LidarScan, LinkHealth, MotionEvent, Payload, PointChunkHeader, Pose,
-    PoseChunkHeader, SamplePayload, Stamped, WorldPoint,
+    PoseChunkHeader, RangeSample, SamplePayload, Stamped, WorldPoint,
 };
 
 /// Service-name prefix when none is configured.
@@ -382,6 +382,8 @@ topics! {
     MapperHealth MAPPER_HEALTH "mapper/health" Status (sample Health);
     /// `recorder/health`: what kestrel-recorder received, wrote and lost.
     RecorderHealth RECORDER_HEALTH "recorder/health" Status (sample Health);
+    /// `range/down`: a downward rangefinder's distances (a drone's height above the floor).
+    RangeDown RANGE_DOWN "range/down" Fast (sample RangeSample);
 }
 
 impl Topic {
@@ -558,6 +560,7 @@ mod tests {
                 ("estimator/health", "kestrel.Health.v1", None),
                 ("mapper/health", "kestrel.Health.v1", None),
                 ("recorder/health", "kestrel.Health.v1", None),
+                ("range/down", "kestrel.RangeSample.v1", None),
             ]
         );
         for (i, t) in Topic::ALL.iter().enumerate() {

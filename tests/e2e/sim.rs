@@ -284,7 +284,7 @@ fn the_drones_take_off_is_no_standstill_and_scan_matching_tracks_its_flight() {
     let (start, end) = first_standstill(&summary);
     assert!(start < 1.0 && end > 4.9 && end < 5.5, "{summary}");
     // Horizontally the scans hold the flight (measured: < 0.3 m from the truth at every
-    // second; z is the IMU's and drifts).
+    // second).
     let truth = read_csv(&dir.join("sim/truth_trajectory.csv"));
     let estimate = read_csv(&dir.join("veto/trajectory.csv"));
     assert_eq!(truth.len(), estimate.len());
@@ -297,6 +297,77 @@ fn the_drones_take_off_is_no_standstill_and_scan_matching_tracks_its_flight() {
     let summary = process("noveto", &["--config", config.to_str().expect("utf-8")]);
     let (_, end) = first_standstill(&summary);
     assert!(end > 7.0, "{summary}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_drones_rangefinder_holds_its_height_and_its_cloud_meets_the_goal() {
+    // The drone carries a downward rangefinder (a TFmini Plus model) by default; seed 5 was
+    // not looked at while its settings were chosen (they come from the sensor's data sheet;
+    // seeds 1–2 measured: worst |z| 2.5–4.7 cm, 2.0 m without).
+    let dir = scratch_dir("sim_rangefinder");
+    let summary = sim("drone", &dir.join("sim"), &["--truth-spacing", "0.05", "--lidar", "ld06", "--seed", "5"]);
+    let samples = count_before(&summary, "rangefinder samples");
+    assert!((samples as f64 / 67.3 - 100.0).abs() < 1.0, "{summary}");
+    // An independent reader (mcap-ros2-support) decodes the ROS 2 mirror, sensor_msgs/Range:
+    // on the floor the sensor is at its 0.1 m minimum (below it: −inf, REP 117), at 15 s the
+    // drone is in level flight at 1.2 m, 1.3 m above the floor.
+    let script = repo_root().join("tests/python/check_recording.py");
+    let (status, stdout, stderr) = run(Command::new(python())
+        .arg(&script)
+        .args(["decode", "--max-per-topic", "1500"])
+        .arg(dir.join("sim/recording.mcap")));
+    assert!(status.success(), "{stderr}");
+    let ranges: Vec<Value> = stdout
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter(|v| v["channel"] == "/range/down")
+        .map(|v| v["msg"].clone())
+        .collect();
+    assert_eq!(ranges.len(), 1500);
+    assert!(ranges.iter().all(|m| m["frame_id"] == "range" && m["radiation_type"] == 1 && m["max_range"] == 12.0));
+    assert!(ranges[..400].iter().any(|m| m["range"] == "-inf"), "{:?}", &ranges[..10]);
+    let level = ranges[1499]["range"].as_f64().expect("a distance");
+    assert!((1.25..1.4).contains(&level), "{level}");
+    let truth = read_csv(&dir.join("sim/truth_trajectory.csv"));
+    let worst_z = |name: &str| {
+        let estimate = read_csv(&dir.join(format!("{name}/trajectory.csv")));
+        assert_eq!(truth.len(), estimate.len());
+        truth.iter().zip(&estimate).map(|(t, e)| (t[3] - e[3]).abs()).fold(0.0, f64::max)
+    };
+    let stdout = process_scan_matching(&dir, "range", &[]);
+    let fused: u64 = stdout
+        .split("rangefinder heights fused ")
+        .nth(1)
+        .and_then(|rest| rest.split(',').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{stdout}"));
+    // Invalid on the floor (the sensor 0.1 m above it, at its minimum range) and the floor's
+    // first ten; the rest of the flight fused.
+    assert!(fused as f64 > 0.8 * samples as f64, "{stdout}");
+    let with = worst_z("range");
+    assert!(with < 0.1, "{with} m\n{stdout}");
+    // The goal for the drone: 90 % of the cloud within 10 cm of the truth.
+    let (status, _, stderr) = run(kestrel()
+        .arg("eval")
+        .arg("--cloud")
+        .arg(dir.join("range/cloud.ply"))
+        .arg("--truth")
+        .arg(dir.join("sim/truth_cloud.ply"))
+        .arg("--out")
+        .arg(dir.join("eval")));
+    assert!(status.success(), "{stderr}");
+    let p90 = number(&eval_json(&dir.join("eval")), "p90");
+    assert!(p90 < 0.1, "{p90} m");
+    // Without it the height is the IMU's and the floor's (the drone tilts far enough to see
+    // the floor in a few scans only).
+    let off = ["--truth-spacing", "0.05", "--lidar", "ld06", "--seed", "5", "--rangefinder", "off", "--force"];
+    let summary = sim("drone", &dir.join("sim"), &off);
+    assert!(!summary.contains("rangefinder samples"), "{summary}");
+    let stdout = process_scan_matching(&dir, "norange", &[]);
+    assert!(!stdout.contains("rangefinder heights"), "{stdout}");
+    let without = worst_z("norange");
+    assert!(without > 0.5, "{without} m: the IMU's height alone drifts");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -30,6 +30,7 @@ POINT_FIELD_FORMATS = {1: "b", 2: "B", 3: "h", 4: "H", 5: "i", 6: "I", 7: "f", 8
 SEQ_OFFSET = {
     "imu/raw": 16, "lidar/scan": 16, "pose/live": 8, "motion": 8, "imu/health": 8,
     "lidar/health": 8, "mavlink/health": 8, "bridge/health": 8, "estimator/health": 8, "mapper/health": 8, "recorder/health": 8, "pose/corrected": 0, "points": 0, "map": 0,
+    "range/down": 8,
 }
 
 
@@ -72,6 +73,14 @@ def ros_json(schema_name, msg):
             "width": msg.width, "height": msg.height, "is_dense": bool(msg.is_dense),
             "fields": [f.name for f in msg.fields],
             "points": [{k: nan_to_none(v) for k, v in p.items()} for p in points],
+        }
+    if schema_name == "sensor_msgs/msg/Range":
+        return {
+            "stamp_ns": stamp(msg.header), "frame_id": msg.header.frame_id,
+            "radiation_type": msg.radiation_type, "field_of_view": msg.field_of_view,
+            "min_range": msg.min_range, "max_range": msg.max_range,
+            # JSON has no infinities: REP 117's -inf / +inf as strings.
+            "range": msg.range if abs(msg.range) != float("inf") else ("-inf" if msg.range < 0 else "inf"),
         }
     raise ValueError(f"unexpected ROS 2 schema {schema_name}")
 

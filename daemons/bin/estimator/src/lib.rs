@@ -1,4 +1,5 @@
-//! The kestrel-estimator daemon: subscribes to `imu/raw` and `lidar/scan`, applies the
+//! The kestrel-estimator daemon: subscribes to `imu/raw`, `lidar/scan` and `range/down`
+//! (a downward rangefinder, where there is one), applies the
 //! calibration file and runs `kestrel-method`'s streaming [`Estimator`] — the very code
 //! `kestrel process` runs offline — and publishes
 //! - `pose/live` for every IMU sample, the moment it is computed (the low-latency output);
@@ -26,16 +27,19 @@ use kestrel_runtime::health::Counts;
 use kestrel_runtime::receive::{self, Flow, Wake};
 use kestrel_runtime::settings::settings;
 use kestrel_runtime::{BusError, Wakeable, shutdown};
-use kestrel_types::{ImuSample, LidarScan, Topic};
+use kestrel_types::{ImuSample, LidarScan, RangeSample, Topic};
 
 pub use config::EstimatorDaemonConfig;
 pub use outputs::CLAIMS;
 use outputs::Outputs;
 
-/// The two subscriptions, read into the method's input stage on every wake-up.
+/// The subscriptions, read into the method's input stage on every wake-up.
 struct Feed<'a> {
     imu: &'a kestrel_runtime::Subscriber<ImuSample>,
     scans: &'a kestrel_runtime::Subscriber<LidarScan>,
+    /// Read on the IMU's wake-ups (a rangefinder's samples matter once the IMU reaches
+    /// them; the stage holds them until then).
+    ranges: &'a kestrel_runtime::Subscriber<RangeSample>,
     rejected: u64,
     /// A checkpoint to go on from, with its age limit, until the first IMU sample.
     resume_from: Option<(kestrel_method::estimator::Checkpoint, f64)>,
@@ -53,6 +57,9 @@ impl Feed<'_> {
             while input.has_room() {
                 let Some(scan) = self.scans.receive()? else { break };
                 input.push_scan(scan.payload(), outputs)?;
+            }
+            while let Some(range) = self.ranges.receive()? {
+                input.push_range(range.payload());
             }
             let Some(sample) = self.imu.receive()? else { return Ok(false) };
             if let Some((c, max_age_s)) = self.resume_from.take() {
@@ -135,6 +142,7 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
     let bus = &ctx.bus;
     let imu = bus.subscriber(kestrel_types::IMU_RAW)?;
     let scans = bus.subscriber(kestrel_types::LIDAR_SCAN)?;
+    let ranges = bus.subscriber(kestrel_types::RANGE_DOWN)?;
     let mut outputs = Outputs::new(bus, config.outputs.delivery())?;
 
     let tick = ctx.systemd.suggested_tick(config.bus.tick());
@@ -143,7 +151,7 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
     let sources: [&dyn Wakeable; 2] = [&imu, &scans];
     let mut drops = DropLog::default();
     let mut gaps_logged = 0;
-    let mut feed = Feed { imu: &imu, scans: &scans, rejected: 0, resume_from };
+    let mut feed = Feed { imu: &imu, scans: &scans, ranges: &ranges, rejected: 0, resume_from };
     let exit = receive::run::<BoxError>(&sources, config.bus.wait, tick, |wake| {
         match wake {
             Wake::Data => {
@@ -190,6 +198,7 @@ pub fn run(ctx: &mut Context<EstimatorDaemonConfig>) -> Result<(), BoxError> {
         ?exit,
         imu_samples = stats.imu_samples,
         scans = stats.scans,
+        ranges = stats.ranges,
         standstills = stats.standstills,
         imu_gaps = stats.imu_gaps,
         rejected,

@@ -30,7 +30,8 @@ mod scans;
 
 use kestrel_config::{Invalid, Validate};
 use kestrel_types::{
-    ImuFlags, ImuSample, LidarScan, MotionEvent, MotionEventKind, MotionState, PointChunkHeader, Pose, WorldPoint,
+    ImuFlags, ImuSample, LidarScan, MotionEvent, MotionEventKind, MotionState, PointChunkHeader, Pose, RangeSample,
+    WorldPoint,
 };
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
@@ -162,6 +163,8 @@ pub struct EstimatorStats {
     pub duplicate_stamps: u64,
     /// Scans received.
     pub scans: u64,
+    /// Rangefinder samples received (used by the scan-matching correction only).
+    pub ranges: u64,
     /// Standstills detected.
     pub standstills: u64,
     /// Scans dropped because the scan buffer was full.
@@ -280,6 +283,7 @@ impl Estimator {
                     &config.scan_match,
                     &config.projection,
                     &config.floor,
+                    &config.range,
                     config.gravity_m_s2,
                     calibration.noise.as_ref().and_then(NoiseModel::white_densities),
                 )
@@ -598,6 +602,17 @@ impl Estimator {
             self.apply(tr, scan.stamp_ns + scan.duration_ns, sink);
         }
         offer.done()
+    }
+
+    /// One downward rangefinder distance: a height measurement of the scan-matching
+    /// correction's filter (see [`rangefinder`](crate::rangefinder)); counted and left
+    /// aside by the standstill correction, whose height is the paper's retroactive one.
+    /// Allocation-free.
+    pub fn push_range(&mut self, sample: &RangeSample) {
+        self.stats.ranges += 1;
+        if let Some(m) = self.matching.as_mut() {
+            m.push_range(sample);
+        }
     }
 
     /// End of data: everything held becomes final (the last motion phase uncorrected) and

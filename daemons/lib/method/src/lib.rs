@@ -15,6 +15,8 @@
 //!   the scan-matching filter's measurement of height.
 //! - [`horizontal`]: horizontal surfaces cut by a tilted scan plane, which scan matching
 //!   leaves out (their cut moves with the body).
+//! - [`rangefinder`]: a downward rangefinder's distances as the same filter's measurement of
+//!   height (a drone's altitude, which a horizontal scan cannot see).
 //! - [`projection`]: scan points into the world at each point's own time (eq. 16–17).
 //! - [`estimator`]: the one streaming [`Estimator`] that the live daemon and the offline
 //!   `kestrel process` both run, so their outputs are identical.
@@ -43,6 +45,7 @@ pub mod horizontal;
 pub mod integrator;
 pub mod noise;
 pub mod projection;
+pub mod rangefinder;
 pub mod scan_match;
 pub mod standstill;
 

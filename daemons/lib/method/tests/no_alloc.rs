@@ -87,8 +87,9 @@ fn run_watched(config: EstimatorConfig) -> (Tally, u64) {
     // The input stage the daemon and `kestrel process` drive, with its boxes made here.
     let mut input = Input::new(estimator, DEFAULT_SCAN_QUEUE);
     let mut sink = Tally::default();
-    let (Ok(()), allocations) =
-        watched(|| replay(&mut input, imu.iter().copied(), scans.iter(), &mut sink, |_, _| {}, |_| {}));
+    let (Ok(()), allocations) = watched(|| {
+        replay(&mut input, imu.iter().copied(), scans.iter(), std::iter::empty(), &mut sink, |_, _| {}, |_| {})
+    });
     (sink, allocations)
 }
 
@@ -137,8 +138,9 @@ fn the_scan_matching_correction_allocates_nothing_either() {
     let estimator = Estimator::new(config, &Calibration::identity()).expect("valid");
     let mut input = Input::new(estimator, DEFAULT_SCAN_QUEUE);
     let mut sink = Tally::default();
-    let (Ok(()), allocations) =
-        watched(|| replay(&mut input, imu.iter().copied(), scans.iter(), &mut sink, |_, _| {}, |_| {}));
+    let (Ok(()), allocations) = watched(|| {
+        replay(&mut input, imu.iter().copied(), scans.iter(), std::iter::empty(), &mut sink, |_, _| {}, |_| {})
+    });
     let stats = input.estimator().match_stats().expect("scan matching ran");
     assert!(
         stats.fused + stats.refused + stats.failed > 100 && sink.poses > 10_000 && sink.points > 100_000,

@@ -120,6 +120,7 @@ mod tests {
             None,
             None,
             None,
+            Some(Range),
         ];
         assert_eq!(mirrors, expected);
     }
@@ -130,6 +131,6 @@ mod tests {
         sel.lossless.clear();
         assert!(!sel.records(Topic::ImuHealth));
         assert!(sel.records(Topic::ImuRaw));
-        assert_eq!(sel.topics().len(), 6);
+        assert_eq!(sel.topics().len(), 7, "the topics with a ROS 2 mirror");
     }
 }

@@ -9,6 +9,7 @@
 //! | `pose/live` | `geometry_msgs/msg/PoseStamped` | `world` |
 //! | `pose/corrected` | `geometry_msgs/msg/PoseStamped`, one message per pose of a chunk | `world` |
 //! | `points`, `map` | `sensor_msgs/msg/PointCloud2` (`x y z intensity`, float32) | `world` |
+//! | `range/down` | `sensor_msgs/msg/Range` (`INFRARED`; REP 117: −inf below the minimum, +inf for no return) | `range` |
 //!
 //! Scans are `PointCloud2`, not `LaserScan`: `LaserScan` needs evenly spaced angles, and
 //! triangulation LiDARs such as the YDLIDAR X2 are not evenly spaced. A scan whose angles
@@ -25,7 +26,7 @@ use core::any::{Any, TypeId};
 
 use kestrel_types::{
     ChunkElement, ChunkHeader, ChunkRef, ChunkTopic, ImuFlags, ImuSample, LidarScan, PointChunkHeader, Pose,
-    SamplePayload, SampleRef, SampleTopic, SampleVisitor, Stamped, Topic, TopicVisitor, WorldPoint,
+    RangeSample, SamplePayload, SampleRef, SampleTopic, SampleVisitor, Stamped, Topic, TopicVisitor, WorldPoint,
 };
 use serde::Serialize;
 
@@ -37,6 +38,8 @@ pub const SCHEMA_ENCODING: &str = "ros2msg";
 pub const BODY_FRAME: &str = "body";
 /// `frame_id` of scans.
 pub const LIDAR_FRAME: &str = "lidar";
+/// `frame_id` of rangefinder distances.
+pub const RANGE_FRAME: &str = "range";
 /// `frame_id` of poses and world-frame points.
 pub const WORLD_FRAME: &str = "world";
 
@@ -73,6 +76,8 @@ pub enum RosType {
     PoseStamped,
     /// `sensor_msgs/msg/LaserScan` (never a mirror's type: see [`even_angles`]).
     LaserScan,
+    /// `sensor_msgs/msg/Range`.
+    Range,
 }
 
 impl RosType {
@@ -83,6 +88,7 @@ impl RosType {
             RosType::PointCloud2 => "sensor_msgs/msg/PointCloud2",
             RosType::PoseStamped => "geometry_msgs/msg/PoseStamped",
             RosType::LaserScan => "sensor_msgs/msg/LaserScan",
+            RosType::Range => "sensor_msgs/msg/Range",
         }
     }
 
@@ -108,6 +114,11 @@ uint32 point_step\nuint32 row_step\nuint8[] data\nbool is_dense\n",
                 "std_msgs/Header header\nfloat32 angle_min\nfloat32 angle_max\nfloat32 angle_increment\n\
 float32 time_increment\nfloat32 scan_time\nfloat32 range_min\nfloat32 range_max\nfloat32[] ranges\n\
 float32[] intensities\n",
+                &[HEADER, TIME],
+            ),
+            RosType::Range => with_dependencies(
+                "std_msgs/Header header\nuint8 ULTRASOUND=0\nuint8 INFRARED=1\nuint8 radiation_type\n\
+float32 field_of_view\nfloat32 min_range\nfloat32 max_range\nfloat32 range\n",
                 &[HEADER, TIME],
             ),
         }
@@ -163,6 +174,16 @@ struct Imu<'a> {
     angular_velocity_covariance: [f64; 9],
     linear_acceleration: Vector3,
     linear_acceleration_covariance: [f64; 9],
+}
+
+#[derive(Serialize)]
+struct Range<'a> {
+    header: Header<'a>,
+    radiation_type: u8,
+    field_of_view: f32,
+    min_range: f32,
+    max_range: f32,
+    range: f32,
 }
 
 #[derive(Serialize)]
@@ -304,6 +325,7 @@ pub fn mirror_type(topic: Topic) -> Option<RosType> {
                 (TypeId::of::<ImuSample>(), RosType::Imu),
                 (TypeId::of::<LidarScan>(), RosType::PointCloud2),
                 (TypeId::of::<Pose>(), RosType::PoseStamped),
+                (TypeId::of::<RangeSample>(), RosType::Range),
             ]
             .into_iter()
             .find_map(|(id, ros)| (id == t).then_some(ros))
@@ -382,6 +404,8 @@ impl RosEncoder {
                     self.encoder.scan(s, self.out)?;
                 } else if let Some(p) = any.downcast_ref::<Pose>() {
                     self.encoder.pose(p, self.out)?;
+                } else if let Some(r) = any.downcast_ref::<RangeSample>() {
+                    self.encoder.range(r, self.out)?;
                 } else {
                     return Ok(None);
                 }
@@ -501,6 +525,28 @@ impl RosEncoder {
         serialize(&msg, out)
     }
 
+    /// `sensor_msgs/msg/Range` of a rangefinder distance (kestrel's rangefinders are light:
+    /// `INFRARED`); an invalid distance is −inf when below the minimum, else +inf (REP 117).
+    pub fn range(&mut self, r: &RangeSample, out: &mut Vec<u8>) -> Result<(), EncodeError> {
+        const INFRARED: u8 = 1;
+        let range = if r.is_valid() {
+            r.distance_m
+        } else if r.distance_m > 0.0 && r.distance_m < r.min_range_m {
+            f32::NEG_INFINITY
+        } else {
+            f32::INFINITY
+        };
+        let msg = Range {
+            header: Header { stamp: Time::from_ns(r.stamp_ns), frame_id: RANGE_FRAME },
+            radiation_type: INFRARED,
+            field_of_view: r.field_of_view_rad,
+            min_range: r.min_range_m,
+            max_range: r.max_range_m,
+            range,
+        };
+        serialize(&msg, out)
+    }
+
     /// `geometry_msgs/msg/PoseStamped` of a pose in the world frame.
     pub fn pose(&mut self, p: &Pose, out: &mut Vec<u8>) -> Result<(), EncodeError> {
         let msg = PoseStamped {
@@ -571,6 +617,36 @@ mod tests {
         assert_eq!(&out[cov_at..cov_at + 8], &(-1f64).to_le_bytes());
         let gyro_at = cov_at + 72;
         assert_eq!(&out[gyro_at..gyro_at + 8], &0.1f64.to_le_bytes());
+    }
+
+    #[test]
+    fn range_is_cdr_with_the_ros_layout_and_rep_117_for_no_return() {
+        let mut enc = RosEncoder::new();
+        let mut out = Vec::new();
+        let mut r = RangeSample::new(2_000_000_007, 4, 1.25, 0.1, 12.0);
+        r.field_of_view_rad = 0.0625;
+        enc.range(&r, &mut out).expect("encodes");
+        assert_eq!(&out[..4], &CDR_LE);
+        assert_eq!(&out[4..8], &2i32.to_le_bytes());
+        assert_eq!(&out[8..12], &7u32.to_le_bytes());
+        // frame_id "range": length 6 with the NUL; radiation_type at body offset 18, the four
+        // floats aligned to 4 from 20.
+        assert_eq!(&out[12..16], &6u32.to_le_bytes());
+        assert_eq!(&out[16..22], b"range\0");
+        assert_eq!(out[4 + 18], 1, "INFRARED");
+        let f = |at: usize| f32::from_le_bytes(out[4 + at..8 + at].try_into().expect("4 bytes"));
+        assert_eq!((f(20), f(24), f(28), f(32)), (0.0625, 0.1, 12.0, 1.25));
+        assert_eq!(out.len(), 4 + 36);
+        let mut near = r;
+        near.distance_m = 0.05;
+        near.flags = 0;
+        out.clear();
+        enc.range(&near, &mut out).expect("encodes");
+        assert_eq!(f32::from_le_bytes(out[36..40].try_into().expect("4")), f32::NEG_INFINITY);
+        near.distance_m = 0.0;
+        out.clear();
+        enc.range(&near, &mut out).expect("encodes");
+        assert_eq!(f32::from_le_bytes(out[36..40].try_into().expect("4")), f32::INFINITY);
     }
 
     #[test]

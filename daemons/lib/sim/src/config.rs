@@ -10,6 +10,8 @@
 //! [sim.lidar]
 //! model = "ld06"                    # x2 (the default) or ld06; the keys below change its figures
 //! rotation_hz = 8.0
+//! [sim.rangefinder]
+//! enabled = true                    # a downward rangefinder (unset: the drone carries one)
 //! [sim.device_errors]
 //! accel_scale = 0.05                # σ of the relative scale error among devices
 //! [sim.scenario]
@@ -23,6 +25,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::imu::{DeviceErrorParams, ImuParams};
 use crate::lidar::LidarParams;
+use crate::rangefinder::RangefinderParams;
 use crate::scenario::ScenarioOptions;
 
 /// Everything `kestrel sim` can be told besides the scenario, seed and device.
@@ -35,6 +38,8 @@ pub struct SimSettings {
     pub device_errors: DeviceErrorParams,
     /// The LiDAR.
     pub lidar: LidarParams,
+    /// The downward rangefinder (the drone's, by default).
+    pub rangefinder: RangefinderParams,
     /// The scenarios' shape.
     pub scenario: ScenarioOptions,
 }
@@ -44,6 +49,7 @@ impl Validate for SimSettings {
         self.imu.validate()?;
         self.device_errors.validate()?;
         self.lidar.validate()?;
+        self.rangefinder.validate()?;
         self.scenario.validate()
     }
 }

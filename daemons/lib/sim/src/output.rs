@@ -6,7 +6,7 @@ use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use kestrel_recording::{RecordingWriter, WriterOptions};
-use kestrel_types::{IMU_RAW, LIDAR_SCAN};
+use kestrel_types::{IMU_RAW, LIDAR_SCAN, RANGE_DOWN};
 
 use crate::simulation::{SimEvent, Simulation};
 
@@ -85,9 +85,12 @@ pub struct RecordingCounts {
     pub scans: u64,
     /// LiDAR points (with and without return).
     pub points: u64,
+    /// Rangefinder samples (valid or not).
+    pub ranges: u64,
 }
 
-/// Writes the run as live acquisition would have been recorded: `imu/raw` and `lidar/scan`
+/// Writes the run as live acquisition would have been recorded: `imu/raw`, `lidar/scan` (and
+/// `range/down` when the device carries a rangefinder)
 /// on the recorder's default channels (lossless kestrel channels plus ROS 2 mirrors), each
 /// logged when it became available (an IMU sample at its stamp, a scan at its last point).
 /// `path` must not exist.
@@ -107,6 +110,10 @@ pub fn write_recording(sim: &Simulation, path: &Path) -> Result<RecordingCounts,
             counts.scans += 1;
             counts.points += scan.len() as u64;
             writer.write(scan.stamp_ns + scan.duration_ns, LIDAR_SCAN.wrap(scan))
+        }
+        SimEvent::Range(r) => {
+            counts.ranges += 1;
+            writer.write(r.stamp_ns, RANGE_DOWN.wrap(r))
         }
     })
     .map_err(fail)?;

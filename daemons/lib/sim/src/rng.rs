@@ -18,6 +18,8 @@ pub(crate) enum Stream {
     Device = 3,
     /// Placement of the ground-truth cloud's samples (fixed seed: the truth does not vary).
     TruthCloud = 4,
+    /// Rangefinder distance noise.
+    RangeNoise = 5,
 }
 
 /// A random source: uniform and normal draws from one ChaCha8 stream.

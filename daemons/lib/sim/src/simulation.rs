@@ -2,12 +2,13 @@
 //! two merged in time order as a recorder would have seen them.
 
 use kestrel_method::Calibration;
-use kestrel_types::{ImuSample, LidarScan, clock};
+use kestrel_types::{ImuSample, LidarScan, RangeSample, clock};
 
 use crate::body::BodyState;
 use crate::imu::{DeviceErrorParams, ImuDevice, ImuParams, ImuStream};
 use crate::lidar::{LidarParams, LidarStream};
-use crate::scenario::Scenario;
+use crate::rangefinder::{RangeStream, RangefinderParams};
+use crate::scenario::{Scenario, ScenarioName};
 
 /// Scenario time 0 is this stamp in offline runs (a live run uses the clock's now). Not 0,
 /// which readers may take for "unset".
@@ -26,6 +27,8 @@ pub struct SimConfig {
     pub device_errors: DeviceErrorParams,
     /// The LiDAR.
     pub lidar: LidarParams,
+    /// The downward rangefinder.
+    pub rangefinder: RangefinderParams,
     /// Stamp of scenario time 0, ns.
     pub base_stamp_ns: u64,
 }
@@ -38,6 +41,7 @@ impl Default for SimConfig {
             imu: ImuParams::default(),
             device_errors: DeviceErrorParams::default(),
             lidar: LidarParams::default(),
+            rangefinder: RangefinderParams::default(),
             base_stamp_ns: DEFAULT_BASE_STAMP_NS,
         }
     }
@@ -50,6 +54,8 @@ pub enum SimEvent<'a> {
     Imu(&'a ImuSample),
     /// A complete revolution, available at the stamp of its last point.
     Scan(&'a LidarScan),
+    /// A rangefinder distance, available at its stamp.
+    Range(&'a RangeSample),
 }
 
 /// A scenario, a device and seeds: a reproducible run.
@@ -115,6 +121,21 @@ impl Simulation {
         )
     }
 
+    /// The rangefinder's samples from the start, when the device carries one
+    /// (`[sim.rangefinder] enabled`, unset: the drone does).
+    pub fn rangefinder(&self) -> Option<RangeStream> {
+        let p = &self.config.rangefinder;
+        p.enabled.unwrap_or(self.scenario.name == ScenarioName::Drone).then(|| {
+            RangeStream::new(
+                self.scenario.motion.clone(),
+                self.scenario.world.clone(),
+                p.clone(),
+                self.config.seed,
+                self.config.base_stamp_ns,
+            )
+        })
+    }
+
     /// The body's true state at every IMU sample time, with that sample's stamp.
     pub fn truth(&self) -> impl Iterator<Item = (u64, BodyState)> + '_ {
         let rate = self.config.imu.rate_hz;
@@ -125,27 +146,35 @@ impl Simulation {
             .map(move |t| (self.config.base_stamp_ns + clock::s_to_ns(t), self.scenario.motion.state(t)))
     }
 
-    /// Runs the whole scenario, handing every IMU sample and scan to `sink` in the order
-    /// they become available (a scan when its last point is measured; the IMU first on a
-    /// tie). Stops at the first error of `sink`.
+    /// Runs the whole scenario, handing every IMU sample, scan and rangefinder sample to
+    /// `sink` in the order they become available (a scan when its last point is measured;
+    /// on a tie the IMU first, then the rangefinder). Stops at the first error of `sink`.
     pub fn run<E>(&self, mut sink: impl FnMut(SimEvent<'_>) -> Result<(), E>) -> Result<(), E> {
         let mut imu = self.imu();
         let mut lidar = self.lidar();
+        let mut ranges = self.rangefinder();
         let mut scan = LidarScan::boxed();
         let mut next_imu = imu.next();
         let mut have_scan = lidar.next_scan(&mut scan);
+        let mut next_range = ranges.as_mut().and_then(Iterator::next);
         loop {
-            let scan_ready_ns = have_scan.then(|| scan.stamp_ns + scan.duration_ns);
-            match (&next_imu, scan_ready_ns) {
-                (None, None) => return Ok(()),
-                (Some(s), ready) if ready.is_none_or(|r| s.stamp_ns <= r) => {
-                    sink(SimEvent::Imu(s))?;
-                    next_imu = imu.next();
-                }
-                _ => {
-                    sink(SimEvent::Scan(&scan))?;
-                    have_scan = lidar.next_scan(&mut scan);
-                }
+            let scan_ns = have_scan.then(|| scan.stamp_ns + scan.duration_ns);
+            let imu_ns = next_imu.as_ref().map(|s| s.stamp_ns);
+            let range_ns = next_range.as_ref().map(|s| s.stamp_ns);
+            let first = |a: Option<u64>, b: Option<u64>| a.is_some_and(|a| b.is_none_or(|b| a <= b));
+            if first(imu_ns, range_ns.into_iter().chain(scan_ns).min()) {
+                let Some(s) = next_imu.as_ref() else { unreachable!("imu_ns is set") };
+                sink(SimEvent::Imu(s))?;
+                next_imu = imu.next();
+            } else if first(range_ns, scan_ns) {
+                let Some(s) = next_range.as_ref() else { unreachable!("range_ns is set") };
+                sink(SimEvent::Range(s))?;
+                next_range = ranges.as_mut().and_then(Iterator::next);
+            } else if scan_ns.is_some() {
+                sink(SimEvent::Scan(&scan))?;
+                have_scan = lidar.next_scan(&mut scan);
+            } else {
+                return Ok(());
             }
         }
     }

@@ -38,6 +38,10 @@ pub struct Args {
     /// `[sim.lidar]` in `--config` change its figures.
     #[arg(long, value_name = "MODEL", value_parser = |s: &str| s.parse::<LidarModel>())]
     lidar: Option<LidarModel>,
+    /// A downward rangefinder (a TFmini Plus, `[sim.rangefinder]`): `on` or `off`; unset:
+    /// the drone carries one, the walks do not.
+    #[arg(long, value_name = "on|off", value_parser = on_off)]
+    rangefinder: Option<bool>,
     /// Seed of the sensor noise.
     #[arg(long, default_value_t = 0, value_name = "N")]
     seed: u64,
@@ -51,6 +55,14 @@ pub struct Args {
     /// Replace the files of an earlier run in DIR.
     #[arg(long)]
     force: bool,
+}
+
+fn on_off(s: &str) -> std::result::Result<bool, String> {
+    match s {
+        "on" => Ok(true),
+        "off" => Ok(false),
+        _ => Err(format!("`{s}`: on or off")),
+    }
 }
 
 const FILES: [&str; 4] = ["recording.mcap", "truth_trajectory.csv", "truth_cloud.ply", "truth_calibration.toml"];
@@ -125,16 +137,21 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
             imu: settings.imu,
             device_errors: settings.device_errors,
             lidar: settings.lidar,
+            rangefinder: kestrel_sim::RangefinderParams {
+                enabled: args.rangefinder.or(settings.rangefinder.enabled),
+                ..settings.rangefinder
+            },
             ..SimConfig::default()
         },
     );
     let [recording, trajectory, cloud, calibration] = FILES.map(|f| args.out.join(f));
-    let RecordingCounts { imu_samples, scans, points } = output::write_recording(&sim, &recording)?;
+    let RecordingCounts { imu_samples, scans, points, ranges } = output::write_recording(&sim, &recording)?;
+    let ranges = if ranges > 0 { format!(", {ranges} rangefinder samples") } else { String::new() };
     output::write_truth_trajectory(&sim, &trajectory)?;
     let truth_points = output::write_truth_cloud(&sim, args.truth_spacing, &cloud)?;
     output::write_truth_calibration(&sim, &calibration)?;
     let summary = format!(
-        "kestrel sim {}: {:.1} s, seed {}, device {}, LiDAR {}\n  {}: {imu_samples} IMU samples, {scans} scans ({points} points)\n  {}\n  {}: {truth_points} points\n  {}\n",
+        "kestrel sim {}: {:.1} s, seed {}, device {}, LiDAR {}\n  {}: {imu_samples} IMU samples, {scans} scans ({points} points){ranges}\n  {}\n  {}: {truth_points} points\n  {}\n",
         args.scenario,
         sim.scenario().duration_s(),
         args.seed,

@@ -40,6 +40,22 @@ class ImuSample(_Payload):
     ]
 
 
+class RangeSample(_Payload):
+    """`kestrel.RangeSample.v1` on `<prefix>/range/down`: one rangefinder distance along its beam."""
+
+    _iox2_type_name = "kestrel.RangeSample.v1"
+    _fields_ = [
+        ("stamp_ns", ctypes.c_uint64),
+        ("seq", ctypes.c_uint64),
+        ("distance_m", ctypes.c_float),
+        ("strength", ctypes.c_float),
+        ("min_range_m", ctypes.c_float),
+        ("max_range_m", ctypes.c_float),
+        ("field_of_view_rad", ctypes.c_float),
+        ("flags", ctypes.c_uint32),
+    ]
+
+
 class LidarScan(_Payload):
     """`kestrel.LidarScan.v1` on `<prefix>/lidar/scan`: angles CCW about +z from +x."""
 
@@ -219,6 +235,7 @@ TOPICS = {
     "estimator/health": (Health, None),
     "mapper/health": (Health, None),
     "recorder/health": (Health, None),
+    "range/down": (RangeSample, None),
 }
 
 

@@ -9,6 +9,7 @@ use crate::filter::FilterConfig;
 use crate::floor::FloorConfig;
 use crate::integrator::IntegratorConfig;
 use crate::projection::ProjectionConfig;
+use crate::rangefinder::RangeConfig;
 use crate::scan_match::ScanMatchConfig;
 use crate::standstill::StandstillConfig;
 
@@ -50,6 +51,9 @@ pub struct EstimatorConfig {
     pub scan_match: ScanMatchConfig,
     /// The floor as a height measurement of the scan-matching correction.
     pub floor: FloorConfig,
+    /// A downward rangefinder (`range/down`) as a height measurement of the scan-matching
+    /// correction.
+    pub range: RangeConfig,
 }
 
 impl Default for EstimatorConfig {
@@ -65,6 +69,7 @@ impl Default for EstimatorConfig {
             eskf: EskfConfig::default(),
             scan_match: ScanMatchConfig::default(),
             floor: FloorConfig::default(),
+            range: RangeConfig::default(),
         }
     }
 }
@@ -126,6 +131,7 @@ impl Validate for EstimatorConfig {
         self.eskf.validate().map_err(|e| e.within("eskf"))?;
         self.scan_match.validate().map_err(|e| e.within("scan_match"))?;
         self.floor.validate().map_err(|e| e.within("floor"))?;
+        self.range.validate().map_err(|e| e.within("range"))?;
         if !(1..=1_000_000).contains(&self.scans.max_scans) {
             return Err(Invalid::new("scans.max_scans", "must be between 1 and 1000000"));
         }

@@ -5,18 +5,24 @@
 //! pushes a file's samples through [`replay`]. Both drive this code, so live and offline
 //! agree by construction, not by comparison.
 //!
+//! Rangefinder samples wait the same way, for the IMU to reach their stamp, and go in
+//! before that IMU sample (after the scans that ended by then).
+//!
 //! Scans wait in boxes allocated at start-up (a scan is 57 KB); nothing is allocated per
 //! sample or scan.
 
 use std::collections::VecDeque;
 
-use kestrel_types::{ImuSample, LidarScan, Pose};
+use kestrel_types::{ImuSample, LidarScan, Pose, RangeSample};
 
 use super::{Estimator, EstimatorSink, PushError};
 
 /// Scans held by default while the IMU catches up: 1.6 s of a 10 Hz LiDAR, far more than
 /// the IMU's lead over the scans of any source kestrel reads.
 pub const DEFAULT_SCAN_QUEUE: usize = 16;
+
+/// Rangefinder samples held while the IMU catches up: 0.64 s of a 100 Hz sensor.
+const RANGE_QUEUE: usize = 64;
 
 /// An IMU sample without a newer one for this many ticks lets every held scan go in (the
 /// IMU stopped; the scans should not wait for it forever).
@@ -27,6 +33,7 @@ pub struct Input {
     estimator: Estimator,
     free: Vec<Box<LidarScan>>,
     waiting: VecDeque<Box<LidarScan>>,
+    ranges: VecDeque<RangeSample>,
     last_imu_ns: u64,
     late: u64,
     ticks_without_imu: u32,
@@ -45,6 +52,7 @@ impl Input {
             estimator,
             free: (0..capacity).map(|_| LidarScan::boxed()).collect(),
             waiting: VecDeque::with_capacity(capacity),
+            ranges: VecDeque::with_capacity(RANGE_QUEUE),
             last_imu_ns: 0,
             late: 0,
             ticks_without_imu: 0,
@@ -91,6 +99,21 @@ impl Input {
         result
     }
 
+    /// A rangefinder sample arrived: held until the IMU reaches its stamp (one the IMU has
+    /// passed goes straight in; when the queue is full its oldest goes in to make room).
+    pub fn push_range(&mut self, sample: &RangeSample) {
+        if sample.stamp_ns <= self.last_imu_ns && self.ranges.is_empty() {
+            self.estimator.push_range(sample);
+            return;
+        }
+        if self.ranges.len() == RANGE_QUEUE
+            && let Some(oldest) = self.ranges.pop_front()
+        {
+            self.estimator.push_range(&oldest);
+        }
+        self.ranges.push_back(*sample);
+    }
+
     /// An IMU sample arrived: every scan that ended by its stamp goes in first, then the
     /// sample. Returns the live pose when this sample made one (not for a repeated stamp).
     pub fn push_imu<S: EstimatorSink>(
@@ -129,6 +152,10 @@ impl Input {
             result = result.and(self.estimator.push_scan(&scan, sink));
             self.free.push(scan);
         }
+        while let Some(range) = self.ranges.front().filter(|r| r.stamp_ns <= stamp_ns).copied() {
+            self.ranges.pop_front();
+            self.estimator.push_range(&range);
+        }
         result
     }
 
@@ -138,18 +165,23 @@ impl Input {
             result = result.and(self.estimator.push_scan(&scan, sink));
             self.free.push(scan);
         }
+        while let Some(range) = self.ranges.pop_front() {
+            self.estimator.push_range(&range);
+        }
         result
     }
 }
 
-/// Feeds recorded samples and scans (each in stamp order) through `input` as they would
-/// have arrived live, a scan once the IMU reached its end, then finishes. `on_pose` sees
+/// Feeds recorded samples, scans and rangefinder samples (each in stamp order) through
+/// `input` as they would have arrived live, a scan once the IMU reached its end, a
+/// rangefinder sample at its stamp, then finishes. `on_pose` sees
 /// the live pose and the raw pose of every sample that made one; refused samples go to
 /// `on_refused` and are skipped. Returns the sink's first failure.
-pub fn replay<S, I, L>(
+pub fn replay<S, I, L, R>(
     input: &mut Input,
     imu: I,
     scans: L,
+    ranges: R,
     sink: &mut S,
     mut on_pose: impl FnMut(&Pose, &Pose),
     mut on_refused: impl FnMut(&super::EstimatorError),
@@ -159,8 +191,10 @@ where
     I: IntoIterator<Item = ImuSample>,
     L: IntoIterator,
     L::Item: AsRef<LidarScan>,
+    R: IntoIterator<Item = RangeSample>,
 {
     let mut scans = scans.into_iter().peekable();
+    let mut ranges = ranges.into_iter().peekable();
     let mut failed = None;
     let mut keep = |r: Result<(), S::Error>| {
         if let Err(e) = r {
@@ -171,6 +205,9 @@ where
         while let Some(scan) = scans.next_if(|s| end_ns(s.as_ref()) <= sample.stamp_ns) {
             keep(input.push_scan(scan.as_ref(), sink));
         }
+        while let Some(range) = ranges.next_if(|r| r.stamp_ns <= sample.stamp_ns) {
+            input.push_range(&range);
+        }
         match input.push_imu(&sample, sink) {
             Ok(Some(live)) => on_pose(&live, input.estimator().raw_pose()),
             Ok(None) => {}
@@ -180,6 +217,9 @@ where
     }
     for scan in scans {
         keep(input.push_scan(scan.as_ref(), sink));
+    }
+    for range in ranges {
+        input.push_range(&range);
     }
     keep(input.finish(sink));
     failed.map_or(Ok(()), Err)
@@ -250,6 +290,27 @@ mod tests {
         assert_eq!(i.estimator().stats().scans, 2, "the third made the first go in");
         i.finish(&mut sink).expect("ok");
         assert_eq!(i.estimator().stats().scans, 4);
+    }
+
+    #[test]
+    fn a_range_waits_for_the_imu_to_reach_its_stamp() {
+        let mut i = input(4);
+        let mut sink = Seen::default();
+        i.push_imu(&imu(0, 0), &mut sink).expect("ok");
+        let range = |seq, stamp_ns| RangeSample::new(stamp_ns, seq, 1.0, 0.1, 12.0);
+        i.push_range(&range(0, 15_000_000));
+        i.push_imu(&imu(1, 10_000_000), &mut sink).expect("ok");
+        assert_eq!(i.estimator().stats().ranges, 0, "stamped after the IMU's 10 ms");
+        i.push_imu(&imu(2, 20_000_000), &mut sink).expect("ok");
+        assert_eq!(i.estimator().stats().ranges, 1, "in before the sample at 20 ms");
+        i.push_range(&range(1, 5_000_000));
+        assert_eq!(i.estimator().stats().ranges, 2, "one the IMU has passed goes straight in");
+        for k in 0..RANGE_QUEUE as u64 + 1 {
+            i.push_range(&range(2 + k, 30_000_000 + k));
+        }
+        assert_eq!(i.estimator().stats().ranges, 3, "a full queue hands on its oldest");
+        i.finish(&mut sink).expect("ok");
+        assert_eq!(i.estimator().stats().ranges, RANGE_QUEUE as u64 + 3);
     }
 
     #[test]

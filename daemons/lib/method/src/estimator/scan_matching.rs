@@ -17,7 +17,7 @@
 //! another height, a step, a table top, is refused by the filter's gate while its height is
 //! known well). A horizontal scan plane sees no floor: z then stays the IMU's.
 
-use kestrel_types::{LIDAR_SCAN_CAPACITY, LidarScan};
+use kestrel_types::{LIDAR_SCAN_CAPACITY, LidarScan, RangeSample};
 use nalgebra::{Isometry2, Isometry3, Translation3, UnitQuaternion, Vector2, Vector3};
 
 use crate::eskf::{self, Eskf, EskfConfig, EskfState};
@@ -25,6 +25,7 @@ use crate::floor::{FloorConfig, FloorDetector};
 use crate::horizontal::HorizontalCuts;
 use crate::integrator::TrajectorySample;
 use crate::projection::{self, ProjectionConfig};
+use crate::rangefinder::{FloorFromRange, RangeConfig};
 use crate::scan_match::{Match, ScanMatchConfig, ScanMatcher};
 
 /// Filtered samples held for deskewing and placing scans: a few seconds at any IMU rate.
@@ -61,6 +62,13 @@ pub struct MatchStats {
     pub floors: u64,
     /// Revolutions whose floor the filter refused (another height than the floor's).
     pub floors_refused: u64,
+    /// Rangefinder distances fused as heights.
+    pub ranges: u64,
+    /// Rangefinder distances the filter refused (a table, a box: another height).
+    pub ranges_refused: u64,
+    /// Rangefinder distances not used: invalid, the beam too far from the vertical, no
+    /// filter yet, or the rangefinder off.
+    pub ranges_skipped: u64,
 }
 
 /// The state of the path. See the module documentation.
@@ -84,6 +92,9 @@ pub(super) struct ScanMatching {
     floor: Option<FloorDetector>,
     /// The floor's height in the world, once seen, m.
     floor_m: Option<f64>,
+    /// The rangefinder, unless `[estimator.range] enabled = false`.
+    range: Option<RangeConfig>,
+    range_floor: FloorFromRange,
     min_range_m: f64,
     max_range_m: f64,
     max_height_offset_m: f64,
@@ -108,6 +119,7 @@ impl ScanMatching {
         match_config: &ScanMatchConfig,
         projection: &ProjectionConfig,
         floor: &FloorConfig,
+        range: &RangeConfig,
         gravity_m_s2: f64,
         noise: Option<(f64, f64)>,
     ) -> Self {
@@ -126,6 +138,8 @@ impl ScanMatching {
             exclude_horizontal: match_config.exclude_horizontal,
             floor: floor.enabled.then(|| FloorDetector::new(floor.clone(), LIDAR_SCAN_CAPACITY)),
             floor_m: None,
+            range: range.enabled.then(|| range.clone()),
+            range_floor: FloorFromRange::default(),
             min_range_m: projection.min_range_m,
             max_range_m: projection.max_range_m,
             max_height_offset_m: match_config.max_height_offset_m,
@@ -253,6 +267,32 @@ impl ScanMatching {
         }
         self.eskf = Some(with_noise(self.noise, Eskf::resumed(self.eskf_config.clone(), self.gravity_m_s2, state)));
         true
+    }
+
+    /// One rangefinder distance, at the filter's latest state (the input stage hands it in
+    /// once the IMU has reached its stamp): a height measurement once the floor's height is
+    /// known, else one more sample towards it. Allocation-free.
+    pub(super) fn push_range(&mut self, sample: &RangeSample) {
+        let (Some(eskf), Some(config)) = (self.eskf.as_mut(), self.range.as_ref()) else {
+            self.stats.ranges_skipped += 1;
+            return;
+        };
+        let world_from_body = Isometry3::from_parts(Translation3::from(eskf.position_m()), eskf.world_from_body());
+        let height = sample.is_valid().then(|| config.hit_height_m(&world_from_body, f64::from(sample.distance_m)));
+        let Some(Some(height)) = height else {
+            self.stats.ranges_skipped += 1;
+            return;
+        };
+        let Some(floor_m) = self.floor_m else {
+            self.floor_m = self.range_floor.offer(height, config.floor_samples);
+            self.stats.ranges_skipped += 1;
+            return;
+        };
+        if eskf.floor(floor_m, height, config.sigma_m) {
+            self.stats.ranges += 1;
+        } else {
+            self.stats.ranges_refused += 1;
+        }
     }
 
     /// One revolution: deskewed and levelled with the held trajectory, matched, fused, and

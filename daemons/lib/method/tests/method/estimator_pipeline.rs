@@ -20,7 +20,8 @@ fn lidar_mode_corrects_between_real_standstills_and_places_every_scan() {
     let mut input = Input::new(estimator, DEFAULT_SCAN_QUEUE);
     let mut sink = Collect::default();
     let mut live = Vec::new();
-    let Ok(()) = replay(&mut input, imu, scans.iter(), &mut sink, |l, _| live.push(*l), |e| panic!("{e}"));
+    let Ok(()) =
+        replay(&mut input, imu, scans.iter(), std::iter::empty(), &mut sink, |l, _| live.push(*l), |e| panic!("{e}"));
 
     let kinds: Vec<_> = sink.events.iter().map(|e| (e.event_kind(), e.event_time_ns)).collect();
     assert_eq!(sink.events.len(), 3, "{kinds:?}");
@@ -67,7 +68,7 @@ fn both_mode_stops_only_where_the_lidar_agrees() {
     let estimator = Estimator::new(config, &Calibration::identity()).expect("valid");
     let mut input = Input::new(estimator, DEFAULT_SCAN_QUEUE);
     let mut sink = Collect::default();
-    let Ok(()) = replay(&mut input, imu, scans.iter(), &mut sink, |_, _| {}, |e| panic!("{e}"));
+    let Ok(()) = replay(&mut input, imu, scans.iter(), std::iter::empty(), &mut sink, |_, _| {}, |e| panic!("{e}"));
     let kinds: Vec<_> = sink.events.iter().filter_map(|e| e.event_kind()).collect();
     assert_eq!(
         kinds,

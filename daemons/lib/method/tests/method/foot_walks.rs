@@ -61,6 +61,7 @@ pub fn run(samples: Vec<ImuSample>, config: EstimatorConfig) -> Outcome {
         &mut input,
         samples,
         std::iter::empty::<Box<LidarScan>>(),
+        std::iter::empty(),
         &mut sink,
         |_, r| raw.push(*r),
         |e| panic!("{e}"),

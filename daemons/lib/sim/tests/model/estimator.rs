@@ -74,6 +74,7 @@ fn run(sim: &Simulation, calibration: &Calibration, config: EstimatorConfig) -> 
             SimEvent::Scan(s) => {
                 let Ok(()) = input.push_scan(s, &mut sink);
             }
+            SimEvent::Range(r) => input.push_range(r),
         }
         Ok(())
     })

@@ -41,7 +41,7 @@ pub fn run(
     let samples =
         csv.samples(args.bag.gyro_unit, args.bag.accel_unit).with_context(|| format!("{}", imu_csv.display()))?;
     let n = samples.len();
-    let outcome = estimate(estimator_config, calibration, samples, Vec::new())?;
+    let outcome = estimate(estimator_config, calibration, samples, Vec::new(), Vec::new())?;
 
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     write_trajectory(&args.out.join("trajectory.csv"), &outcome.corrected)?;

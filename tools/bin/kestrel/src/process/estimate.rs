@@ -8,7 +8,9 @@ use std::path::Path;
 use anyhow::{Context, Result, bail};
 use kestrel_method::estimator::{DEFAULT_SCAN_QUEUE, EstimatorStats, MatchStats, replay};
 use kestrel_method::{Calibration, Estimator, EstimatorConfig, EstimatorSink, Input};
-use kestrel_types::{ImuSample, LidarScan, MotionEvent, MotionEventKind, PointChunkHeader, Pose, WorldPoint};
+use kestrel_types::{
+    ImuSample, LidarScan, MotionEvent, MotionEventKind, PointChunkHeader, Pose, RangeSample, WorldPoint,
+};
 use nalgebra::Vector3;
 
 /// What a run produced.
@@ -56,6 +58,7 @@ pub fn estimate(
     calibration: &Calibration,
     imu: Vec<ImuSample>,
     scans: Vec<Box<LidarScan>>,
+    ranges: Vec<RangeSample>,
 ) -> Result<Outcome> {
     let n = imu.len();
     let mut input = Input::new(Estimator::new(config, calibration)?, DEFAULT_SCAN_QUEUE);
@@ -67,6 +70,7 @@ pub fn estimate(
         &mut input,
         imu,
         scans,
+        ranges,
         &mut outcome,
         |_, r| raw.push(*r),
         |e| {
@@ -154,10 +158,20 @@ pub fn standstills(events: &[MotionEvent], t0_ns: u64) -> Vec<(f64, Option<f64>)
 pub fn correction_line(matches: Option<&MatchStats>) -> String {
     match matches {
         None => "correction: standstill (velocity drift removed at each standstill)".to_string(),
-        Some(m) => format!(
-            "correction: scan-matching ({} scans fused, {} of them with a weak direction; {} refused by the filter, {} unmatched, {} submap restarts; {} points of horizontal surfaces left out; floor height fused from {} scans, refused in {})",
-            m.fused, m.degenerate, m.refused, m.failed, m.resets, m.horizontal, m.floors, m.floors_refused
-        ),
+        Some(m) => {
+            let ranges = if m.ranges + m.ranges_refused + m.ranges_skipped > 0 {
+                format!(
+                    "; rangefinder heights fused {}, refused {}, not used {}",
+                    m.ranges, m.ranges_refused, m.ranges_skipped
+                )
+            } else {
+                String::new()
+            };
+            format!(
+                "correction: scan-matching ({} scans fused, {} of them with a weak direction; {} refused by the filter, {} unmatched, {} submap restarts; {} points of horizontal surfaces left out; floor height fused from {} scans, refused in {}{ranges})",
+                m.fused, m.degenerate, m.refused, m.failed, m.resets, m.horizontal, m.floors, m.floors_refused
+            )
+        }
     }
 }
 

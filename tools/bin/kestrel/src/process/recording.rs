@@ -8,7 +8,7 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use kestrel_method::{Calibration, EstimatorConfig};
 use kestrel_recording::Sample;
-use kestrel_types::{ImuSample, LidarScan, MotionEventKind, WorldPoint};
+use kestrel_types::{ImuSample, LidarScan, MotionEventKind, RangeSample, WorldPoint};
 
 use super::Args;
 use super::estimate::{self, Outcome};
@@ -29,18 +29,31 @@ pub fn write_cloud(path: &Path, cloud: &[(WorldPoint, u64)]) -> Result<()> {
     .with_context(|| format!("writing {}", path.display()))
 }
 
-/// Reads the recording's IMU samples and scans, sorted by stamp (the estimator's order).
-fn read(path: &Path, allow_truncated: bool) -> Result<(Vec<ImuSample>, Vec<Box<LidarScan>>, u64)> {
+/// What the estimator reads of a recording, each sorted by stamp (the estimator's order).
+#[derive(Debug, Default)]
+pub struct Inputs {
+    /// `imu/raw`.
+    pub imu: Vec<ImuSample>,
+    /// `lidar/scan`.
+    pub scans: Vec<Box<LidarScan>>,
+    /// `range/down`.
+    pub ranges: Vec<RangeSample>,
+}
+
+/// Reads the recording's IMU samples, scans and rangefinder samples, and how many samples
+/// of other topics it holds.
+fn read(path: &Path, allow_truncated: bool) -> Result<(Inputs, u64)> {
     let rec = recording_cli::open(path)?;
     let bar = recording_cli::progress(recording_cli::lossless_messages(&rec), "reading");
-    let (mut imu, mut scans, mut other) = (Vec::new(), Vec::new(), 0u64);
+    let (mut inputs, mut other) = (Inputs::default(), 0u64);
     let mut end = None;
     for m in rec.messages()? {
         bar.inc(1);
         match m {
             Ok(m) => match m.sample {
-                Sample::ImuRaw(s) => imu.push(s),
-                Sample::LidarScan(s) => scans.push(s),
+                Sample::ImuRaw(s) => inputs.imu.push(s),
+                Sample::LidarScan(s) => inputs.scans.push(s),
+                Sample::RangeDown(s) => inputs.ranges.push(s),
                 _ => other += 1,
             },
             Err(e) => {
@@ -54,15 +67,16 @@ fn read(path: &Path, allow_truncated: bool) -> Result<(Vec<ImuSample>, Vec<Box<L
         recording_cli::stream_ended(e, allow_truncated)?;
     }
     // The recorder writes in receive order; the estimator wants stamp order.
-    imu.sort_by_key(|s| s.stamp_ns);
-    scans.sort_by_key(|s| s.stamp_ns);
-    Ok((imu, scans, other))
+    inputs.imu.sort_by_key(|s| s.stamp_ns);
+    inputs.scans.sort_by_key(|s| s.stamp_ns);
+    inputs.ranges.sort_by_key(|s| s.stamp_ns);
+    Ok((inputs, other))
 }
 
 /// Runs the estimator over `recording` and writes everything into `out`.
 pub fn run(args: &Args, recording: &Path, mut config: EstimatorConfig, calibration: &Calibration) -> Result<()> {
-    let (imu, scans, other) = read(recording, args.allow_truncated)?;
-    if imu.is_empty() {
+    let (inputs, other) = read(recording, args.allow_truncated)?;
+    if inputs.imu.is_empty() {
         anyhow::bail!("{} has no IMU samples on its lossless channel /kestrel/imu/raw", recording.display());
     }
     let mut header = vec![format!("recording: {}", recording.display())];
@@ -71,25 +85,24 @@ pub fn run(args: &Args, recording: &Path, mut config: EstimatorConfig, calibrati
     if let Some(line) = imported.map(|m| bag_cli::apply_imported_mounting(&m, &mut config)).transpose()?.flatten() {
         header.push(line);
     }
-    header.push(super::choose_standstill(args.standstill, scans.len(), &mut config));
-    process(&header.join("\n"), imu, scans, other, &args.out, config, calibration)
+    header.push(super::choose_standstill(args.standstill, inputs.scans.len(), &mut config));
+    process(&header.join("\n"), inputs, other, &args.out, config, calibration)
 }
 
 /// The estimator over samples and scans from any file, with everything written into `out`
 /// and `header` (what was read, which mounting and detector) at the top of the summary.
 pub fn process(
     header: &str,
-    imu: Vec<ImuSample>,
-    scans: Vec<Box<LidarScan>>,
+    inputs: Inputs,
     other: u64,
     out: &Path,
     config: EstimatorConfig,
     calibration: &Calibration,
 ) -> Result<()> {
-    let (n_imu, n_scans) = (imu.len(), scans.len());
+    let (n_imu, n_scans, n_ranges) = (inputs.imu.len(), inputs.scans.len(), inputs.ranges.len());
     let spinner = recording_cli::progress(None, "estimating");
     let started = std::time::Instant::now();
-    let outcome: Outcome = estimate::estimate(config, calibration, imu, scans)?;
+    let outcome: Outcome = estimate::estimate(config, calibration, inputs.imu, inputs.scans, inputs.ranges)?;
     let elapsed = started.elapsed();
     spinner.finish_and_clear();
 
@@ -107,7 +120,9 @@ pub fn process(
     };
     let mut summary = String::new();
     let _ = writeln!(summary, "{header}");
-    let _ = writeln!(summary, "input: {n_imu} IMU samples, {n_scans} scans, {other} other samples; {span_s:.3} s");
+    let ranges = if n_ranges > 0 { format!(", {n_ranges} rangefinder samples") } else { String::new() };
+    let _ =
+        writeln!(summary, "input: {n_imu} IMU samples, {n_scans} scans{ranges}, {other} other samples; {span_s:.3} s");
     let _ = writeln!(
         summary,
         "estimator: {:.3} s, {:.0}x real time",
