@@ -486,12 +486,16 @@ fn mavlink_in_kestrel_run_sends_the_simulated_pipelines_pose_with_a_reset_at_eac
     let port = free_udp_port();
     write_mavlink_config(&dir, &prefix, port, &[]);
     // A passive decoder: no autopilot answers, so time_usec is the companion's clock.
-    let decoder = oracle(&["udp", "--port", &port.to_string(), "--duration", "20", "--autopilot", "none"]);
+    let decoder = oracle(&["udp", "--port", &port.to_string(), "--duration", "30", "--autopilot", "none"]);
     let bus = Bus::new(&format!("kt-mavlink-run-{}", std::process::id()), &prefix).expect("bus");
     let motion = bus.subscriber(kestrel_types::MOTION).expect("motion subscriber");
     let supervisor = crate::pipeline::ready_pipeline(&config);
     let mut corrections = Vec::new();
-    let until = Instant::now() + Duration::from_secs(16);
+    // Long enough to hold a correction wherever in the looping walk the clock puts the run:
+    // across a repetition's boundary the walk is still for 10 s (its end and its start),
+    // walks 4 m to its first stop and the LiDAR decides it 1.4 s later, 16.5 s in all (with
+    // 16 s watched it failed when the run began there: "no standstill correction").
+    let until = Instant::now() + Duration::from_secs(26);
     while Instant::now() < until {
         while let Ok(Some(e)) = motion.receive() {
             if e.payload().event_kind() == Some(kestrel_types::MotionEventKind::StandstillBegan) {
