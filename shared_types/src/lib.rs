@@ -69,9 +69,9 @@ pub use stamped::Stamped;
 pub use topics::{
     BRIDGE_HEALTH, Chunk, ChunkRef, ChunkTopic, DEFAULT_PREFIX, ESTIMATOR_HEALTH, IMU_HEALTH, IMU_RAW, LIDAR_HEALTH,
     LIDAR_SCAN, MAP, MAPPER_HEALTH, MAVLINK_HEALTH, MOTION, POINTS, POSE_CORRECTED, POSE_LIVE, RANGE_DOWN,
-    RECORDER_HEALTH, REMOTE, Sample, SampleRef, SampleTopic, SampleVisitor, ServiceClass, Topic, TopicKind,
-    TopicVisitor, WAKE_SUFFIX, remote_prefix, remote_vehicle, resolve_name, service_name, valid_vehicle_name,
-    wake_service_name,
+    RANGE_HEALTH, RECORDER_HEALTH, REMOTE, Sample, SampleRef, SampleTopic, SampleVisitor, ServiceClass, Topic,
+    TopicKind, TopicVisitor, WAKE_SUFFIX, remote_prefix, remote_vehicle, resolve_name, service_name,
+    valid_vehicle_name, wake_service_name,
 };
 
 /// Compile-time layout check: the size and alignment that foreign mirrors must reproduce.

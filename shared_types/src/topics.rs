@@ -384,6 +384,8 @@ topics! {
     RecorderHealth RECORDER_HEALTH "recorder/health" Status (sample Health);
     /// `range/down`: a downward rangefinder's distances (a drone's height above the floor).
     RangeDown RANGE_DOWN "range/down" Fast (sample RangeSample);
+    /// `range/health`: status of the rangefinder source.
+    RangeHealth RANGE_HEALTH "range/health" Status (sample Health);
 }
 
 impl Topic {
@@ -561,6 +563,7 @@ mod tests {
                 ("mapper/health", "kestrel.Health.v1", None),
                 ("recorder/health", "kestrel.Health.v1", None),
                 ("range/down", "kestrel.RangeSample.v1", None),
+                ("range/health", "kestrel.Health.v1", None),
             ]
         );
         for (i, t) in Topic::ALL.iter().enumerate() {

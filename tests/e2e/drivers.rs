@@ -1,6 +1,6 @@
 //! The acquisition daemons through real pseudo-terminals: a test encoder writes a sensor's
 //! byte stream (with garbage, corrupt and cut frames mixed in) on the master side, the real
-//! `kestrel-lidar` / `kestrel-imu` binary reads the slave side as its serial port, and the
+//! `kestrel-lidar` / `kestrel-imu` / `kestrel-range` binary reads the slave side as its serial port, and the
 //! test checks what arrives in shared memory: counts, values, gap-free `seq`, and health
 //! counters that match the injected faults. Then the port vanishes and comes back.
 
@@ -401,6 +401,69 @@ fn ld06_revolutions_through_a_pty_end_at_the_angle_wrap() {
         assert_eq!(s.flags & LidarScan::FLAG_INCOMPLETE != 0, i == 0 || i == 4, "scan {i}");
         assert!((s.ranges[0] - 1.0).abs() < 0.002, "{}", s.ranges[0]);
     }
+}
+
+#[test]
+fn tfmini_distances_through_a_pty_arrive_in_metres_with_weak_returns_flagged_and_faults_counted() {
+    let dir = scratch_dir("tfmini_pty");
+    let prefix = unique_prefix("tfmini_pty");
+    let config = bus_config(&dir, &prefix, "[health]\nperiod_ms = 100\n");
+    let bus = Bus::new(&format!("test-tfmini-{}", std::process::id()), &prefix).expect("bus");
+    let ranges = bus.subscriber(kestrel_types::RANGE_DOWN).expect("range subscriber");
+    let health = bus.subscriber(kestrel_types::RANGE_HEALTH).expect("health subscriber");
+    let mut pty = openpty();
+    let range = daemon("kestrel-range", &config, "tfmini", &pty.path);
+    health_where(&health, &range, Duration::from_secs(20), "with the port open", |h| {
+        h.health_state() != Some(HealthState::Disconnected)
+    });
+
+    // 400 frames of a climb from 0.3 m, 1 cm a frame; every 50th weak (strength 40); garbage
+    // after the 100th, a corrupt frame after the 200th, a cut one after the 300th.
+    let n = 400u16;
+    let mut c = Corrupt::new();
+    for i in 0..n {
+        let strength = if i % 50 == 49 { 40 } else { 1500 };
+        c.frame(&encode::tfmini_frame(30 + i, strength, 2248));
+        match i {
+            100 => {
+                c.garbage(41, 5, &[0x59]);
+            }
+            200 => {
+                c.bad_checksum(&encode::tfmini_frame(999, 1500, 2248));
+            }
+            300 => {
+                c.truncated(&encode::tfmini_frame(999, 1500, 2248), 6);
+            }
+            _ => {}
+        }
+    }
+    pty.send(&c.bytes);
+    let h = health_where(&health, &range, Duration::from_secs(20), "with every frame", |h| h.frames_ok >= n as u64);
+    let mut got = Vec::new();
+    assert!(
+        wait_for(Duration::from_secs(5), || {
+            let _ = ranges.drain(|s| got.push(*s));
+            (got.len() >= n as usize).then_some(())
+        })
+        .is_some(),
+        "{} distances; stderr:\n{}",
+        got.len(),
+        range.stderr()
+    );
+    assert_eq!(h.frames_ok, n as u64, "{h:?}");
+    // The corrupt frame and the cut one (its checksum taken over the next frame's start,
+    // which is still found two bytes on).
+    assert_eq!(h.checksum_errors, 2, "{h:?}");
+    assert_eq!(got.len(), n as usize);
+    for (i, s) in got.iter().enumerate() {
+        assert_eq!(s.seq, i as u64);
+        assert!((f64::from(s.distance_m) - (0.30 + 0.01 * i as f64)).abs() < 1e-6, "{i}: {s:?}");
+        assert_eq!(s.is_valid(), i % 50 != 49, "{i}: {s:?}");
+        assert_eq!((s.min_range_m, s.max_range_m), (0.1, 12.0));
+        assert!(s.stamp_ns > 0);
+    }
+    assert!(got.windows(2).all(|w| w[1].stamp_ns >= w[0].stamp_ns));
+    assert_eq!(ranges.gap_stats().missed, 0);
 }
 
 #[test]

@@ -4,6 +4,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use std::time::Duration;
 
 use kestrel_tests::*;
 use serde_json::Value;
@@ -368,6 +369,96 @@ fn the_drones_rangefinder_holds_its_height_and_its_cloud_meets_the_goal() {
     assert!(!stdout.contains("rangefinder heights"), "{stdout}");
     let without = worst_z("norange");
     assert!(without > 0.5, "{without} m: the IMU's height alone drifts");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn the_drones_rangefinder_through_the_live_pipeline_gives_kestrel_process_s_trajectory() {
+    // The drone's recording replayed through shared memory (imu/raw, lidar/scan and
+    // range/down, as fast as it goes, blocking delivery) into a live kestrel-estimator with
+    // scan matching: its pose/corrected is the trajectory `kestrel process` computes offline,
+    // sample for sample, and it holds the height.
+    use crate::pipeline::{edit_run_file, pipeline_configs, ready_pipeline, recordings, stop_cleanly};
+    let dir = scratch_dir("rangefinder_live");
+    sim("drone", &dir.join("sim"), &["--truth-spacing", "0.2", "--lidar", "ld06", "--seed", "6"]);
+    let config = pipeline_configs(&dir, &unique_prefix("rangefinder_live"));
+    edit_run_file(
+        &config,
+        &[(
+            "daemons = [\"recorder\", \"mapper\", \"estimator\", \"lidar\", \"imu\"]",
+            "daemons = [\"recorder\", \"estimator\"]",
+        )],
+    );
+    let calibration = dir.join("sim/truth_calibration.toml");
+    let estimator = dir.join("estimator.toml");
+    let mut text = std::fs::read_to_string(&estimator).expect("estimator.toml");
+    for (from, to) in [
+        ("file = \"\"".to_string(), format!("file = \"{}\"", calibration.display())),
+        ("delivery = \"lossy\"".to_string(), "delivery = \"blocking\"".to_string()),
+        ("correction = \"standstill\"".to_string(), "correction = \"scan-matching\"".to_string()),
+        ("interval_ms = 20".to_string(), "interval_ms = 0".to_string()),
+    ] {
+        assert!(text.contains(&from), "{from}");
+        text = text.replacen(&from, &to, 1);
+    }
+    std::fs::write(&estimator, text).expect("estimator.toml");
+    let recorder = dir.join("recorder.toml");
+    let text: Vec<String> = std::fs::read_to_string(&recorder)
+        .expect("recorder.toml")
+        .lines()
+        .map(|l| match l {
+            l if l.starts_with("topics = ") => "topics = [\"pose/corrected\"]".to_string(),
+            l if l.starts_with("ros2 = ") => "ros2 = [\"pose/corrected\"]".to_string(),
+            l => l.to_string(),
+        })
+        .collect();
+    std::fs::write(&recorder, text.join("\n")).expect("recorder.toml");
+
+    let supervisor = ready_pipeline(&config);
+    let (status, _, err) = run(Command::new(bin("kestrel"))
+        .arg("--config")
+        .arg(&config)
+        .arg("replay")
+        .arg(dir.join("sim/recording.mcap"))
+        .args(["--max", "--topics", "imu/raw,lidar/scan,range/down"]));
+    assert!(status.success(), "{err}");
+    std::thread::sleep(Duration::from_millis(500));
+    stop_cleanly(supervisor);
+    let files = recordings(&dir);
+    assert_eq!(files.len(), 1, "{files:?}");
+    let script = repo_root().join("tests/python/check_recording.py");
+    let (status, stdout, stderr) = run(Command::new(python()).arg(&script).arg("decode").arg(&files[0]));
+    assert!(status.success(), "{stderr}");
+    let live: Vec<(u64, [f64; 3])> = stdout
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter(|v| v["channel"] == "/pose/corrected")
+        .map(|v| {
+            let m = &v["msg"];
+            let p = |i: usize| m["position"][i].as_f64().expect("position");
+            (m["stamp_ns"].as_u64().expect("stamp"), [p(0), p(1), p(2)])
+        })
+        .collect();
+
+    let (status, _, stderr) = run(Command::new(bin("kestrel"))
+        .arg("--config")
+        .arg(&estimator)
+        .arg("process")
+        .arg(dir.join("sim/recording.mcap"))
+        .args(["--standstill", "lidar", "--calibration"])
+        .arg(&calibration)
+        .arg("--out")
+        .arg(dir.join("offline")));
+    assert!(status.success(), "{stderr}");
+    let offline = read_csv(&dir.join("offline/trajectory.csv"));
+    assert_eq!(live.len(), offline.len());
+    for ((stamp, p), o) in live.iter().zip(&offline) {
+        assert!((*stamp as f64 * 1e-9 - o[0]).abs() < 1e-8, "{stamp} {o:?}");
+        assert!((0..3).all(|i| (p[i] - o[i + 1]).abs() < 2e-6), "{stamp}: live {p:?}, offline {o:?}");
+    }
+    let truth = read_csv(&dir.join("sim/truth_trajectory.csv"));
+    let worst = truth.iter().zip(&live).map(|(t, (_, p))| (t[3] - p[2]).abs()).fold(0.0, f64::max);
+    assert!(worst < 0.1, "{worst} m");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

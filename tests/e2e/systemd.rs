@@ -5,9 +5,9 @@ use std::process::Command;
 
 use kestrel_tests::*;
 
-/// The optional viewer and bridge are not in `kestrel.target`'s `Wants=`; the viewer needs
+/// The optional viewer, bridge and range are not in `kestrel.target`'s `Wants=`; the viewer needs
 /// no ordering.
-const DAEMONS: [&str; 8] = ["imu", "lidar", "estimator", "mavlink", "mapper", "recorder", "viewer", "bridge"];
+const DAEMONS: [&str; 9] = ["imu", "lidar", "range", "estimator", "mavlink", "mapper", "recorder", "viewer", "bridge"];
 
 #[test]
 fn units_pass_systemd_analyze_verify_and_are_hardened() {

@@ -30,7 +30,7 @@ POINT_FIELD_FORMATS = {1: "b", 2: "B", 3: "h", 4: "H", 5: "i", 6: "I", 7: "f", 8
 SEQ_OFFSET = {
     "imu/raw": 16, "lidar/scan": 16, "pose/live": 8, "motion": 8, "imu/health": 8,
     "lidar/health": 8, "mavlink/health": 8, "bridge/health": 8, "estimator/health": 8, "mapper/health": 8, "recorder/health": 8, "pose/corrected": 0, "points": 0, "map": 0,
-    "range/down": 8,
+    "range/down": 8, "range/health": 8,
 }
 
 

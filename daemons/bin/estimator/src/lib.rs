@@ -37,7 +37,7 @@ use outputs::Outputs;
 struct Feed<'a> {
     imu: &'a kestrel_runtime::Subscriber<ImuSample>,
     scans: &'a kestrel_runtime::Subscriber<LidarScan>,
-    /// Read on the IMU's wake-ups (a rangefinder's samples matter once the IMU reaches
+    /// Read on the IMU's wake-ups (a rangefinder's samples matter once the IMU passes
     /// them; the stage holds them until then).
     ranges: &'a kestrel_runtime::Subscriber<RangeSample>,
     rejected: u64,
@@ -58,7 +58,10 @@ impl Feed<'_> {
                 let Some(scan) = self.scans.receive()? else { break };
                 input.push_scan(scan.payload(), outputs)?;
             }
-            while let Some(range) = self.ranges.receive()? {
+            // The same for the rangefinder: a queue that is ahead (a replay's) waits in the
+            // subscriber, not in the stage, which would hand its oldest in early.
+            while input.has_range_room() {
+                let Some(range) = self.ranges.receive()? else { break };
                 input.push_range(range.payload());
             }
             let Some(sample) = self.imu.receive()? else { return Ok(false) };

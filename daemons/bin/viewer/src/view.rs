@@ -221,7 +221,7 @@ impl View {
             Topic::MapperHealth => self.consumers[1] = MAPPER_HEALTH.get(sample).copied(),
             Topic::RecorderHealth => self.consumers[2] = RECORDER_HEALTH.get(sample).copied(),
             // Counted for /health by its subscriber; nothing of it is drawn.
-            Topic::ImuRaw | Topic::RangeDown => {}
+            Topic::ImuRaw | Topic::RangeDown | Topic::RangeHealth => {}
         }
     }
 

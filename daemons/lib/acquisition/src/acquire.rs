@@ -5,7 +5,7 @@ use std::time::{Duration, Instant};
 use kestrel_drivers::link::{HealthEvent, HealthTracker};
 use kestrel_runtime::daemon::{BodyResult, Context, DaemonConfig};
 use kestrel_runtime::{Delivery, shutdown};
-use kestrel_types::{Health, ImuSample, LidarScan, SamplePayload, SampleTopic, Topic, clock};
+use kestrel_types::{Health, ImuSample, LidarScan, RangeSample, SamplePayload, SampleTopic, Topic, clock};
 
 use crate::Source;
 
@@ -39,6 +39,15 @@ impl Acquired for LidarScan {
     const UNIT: &'static str = "revolutions";
     const DATA: SampleTopic<Self> = kestrel_types::LIDAR_SCAN;
     const HEALTH: SampleTopic<Health> = kestrel_types::LIDAR_HEALTH;
+    fn set_seq(&mut self, seq: u64) {
+        self.seq = seq;
+    }
+}
+
+impl Acquired for RangeSample {
+    const UNIT: &'static str = "distances";
+    const DATA: SampleTopic<Self> = kestrel_types::RANGE_DOWN;
+    const HEALTH: SampleTopic<Health> = kestrel_types::RANGE_HEALTH;
     fn set_seq(&mut self, seq: u64) {
         self.seq = seq;
     }

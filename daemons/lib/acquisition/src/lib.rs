@@ -1,9 +1,10 @@
-//! What kestrel's acquisition daemons share, so that `kestrel-imu` and `kestrel-lidar` differ
-//! only in their sensors:
+//! What kestrel's acquisition daemons share, so that `kestrel-imu`, `kestrel-lidar` and
+//! `kestrel-range` differ only in their sensors:
 //! - [`Source`]: anything that yields samples of one kind (`ImuSample`, `LidarScan`), from a
 //!   serial or USB device, the live simulator, or a recording; it never fails, it reports;
 //! - [`acquire`]: the loop that publishes what a source yields on the topics its kind names
-//!   ([`Acquired`]: `ImuSample` on `imu/raw`, `LidarScan` on `lidar/scan`) with
+//!   ([`Acquired`]: `ImuSample` on `imu/raw`, `LidarScan` on `lidar/scan`, `RangeSample` on
+//!   `range/down`) with
 //!   per-publisher `seq` (lossy: a stuck consumer never stalls acquisition), a `Health`
 //!   about once a second, the systemd watchdog, until SIGINT/SIGTERM;
 //! - [`sim::SimSource`] and [`replay::ReplaySource`]: the two sources that are not devices;

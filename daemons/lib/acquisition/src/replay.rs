@@ -7,7 +7,7 @@ use kestrel_drivers::ParseStats;
 use kestrel_drivers::link::LinkState;
 pub use kestrel_recording::player::ReplayConfig;
 use kestrel_recording::{Next, Player};
-use kestrel_types::{IMU_RAW, ImuSample, LIDAR_SCAN, LidarScan, SamplePayload, SampleTopic};
+use kestrel_types::{IMU_RAW, ImuSample, LIDAR_SCAN, LidarScan, RANGE_DOWN, RangeSample, SamplePayload, SampleTopic};
 
 use crate::{Source, SourceStatus};
 
@@ -23,6 +23,10 @@ impl Replayed for ImuSample {
 
 impl Replayed for LidarScan {
     const TOPIC: SampleTopic<Self> = LIDAR_SCAN;
+}
+
+impl Replayed for RangeSample {
+    const TOPIC: SampleTopic<Self> = RANGE_DOWN;
 }
 
 /// A recording played at its recorded pace.

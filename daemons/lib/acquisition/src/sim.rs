@@ -7,8 +7,8 @@ use std::time::Duration;
 use kestrel_drivers::ParseStats;
 use kestrel_drivers::link::LinkState;
 pub use kestrel_sim::looping::LiveSimConfig;
-use kestrel_sim::looping::{LiveImu, LiveLidar, Looping};
-use kestrel_types::{ImuSample, LidarScan};
+use kestrel_sim::looping::{LiveImu, LiveLidar, LiveRange, Looping};
+use kestrel_types::{ImuSample, LidarScan, RangeSample};
 
 use crate::{Source, SourceStatus};
 
@@ -35,6 +35,15 @@ impl Live<LidarScan> for LiveLidar {
     }
     fn start(looping: Looping) -> Self {
         LiveLidar::new(looping)
+    }
+}
+
+impl Live<RangeSample> for LiveRange {
+    fn poll_live(&mut self, out: &mut dyn FnMut(&RangeSample)) -> u64 {
+        self.poll(out)
+    }
+    fn start(looping: Looping) -> Self {
+        LiveRange::new(looping)
     }
 }
 

@@ -1,10 +1,11 @@
 //! The one interface the acquisition loops drive every serial decoder through.
 
-use kestrel_types::{ImuSample, LidarScan};
+use kestrel_types::{ImuSample, LidarScan, RangeSample};
 
 use crate::ld06::Ld06Decoder;
 use crate::mavlink_imu::MavlinkImuDecoder;
 use crate::stats::ParseStats;
+use crate::tfmini::TfminiDecoder;
 use crate::tlog::TlogDecoder;
 use crate::witmotion::WitmotionDecoder;
 use crate::ydlidar::YdlidarDecoder;
@@ -104,5 +105,21 @@ impl StreamDecoder for TlogDecoder {
     }
     fn finish(&mut self, out: &mut dyn FnMut(&ImuSample)) {
         TlogDecoder::finish(self, out);
+    }
+}
+
+impl StreamDecoder for TfminiDecoder {
+    type Item = RangeSample;
+    fn push(&mut self, bytes: &[u8], t_ns: u64, out: &mut dyn FnMut(&RangeSample)) {
+        TfminiDecoder::push(self, bytes, t_ns, out);
+    }
+    fn stats(&self) -> ParseStats {
+        TfminiDecoder::stats(self)
+    }
+    fn link_lost(&mut self, _out: &mut dyn FnMut(&RangeSample)) {
+        TfminiDecoder::finish(self);
+    }
+    fn finish(&mut self, _out: &mut dyn FnMut(&RangeSample)) {
+        TfminiDecoder::finish(self);
     }
 }

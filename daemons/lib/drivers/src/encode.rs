@@ -3,7 +3,7 @@
 //! otherwise); [`Corrupt`] then mixes in what real links do: garbage, cut frames, flipped
 //! checksums. Not used on live data.
 
-use crate::{ld06, witmotion, ydlidar};
+use crate::{ld06, tfmini, witmotion, ydlidar};
 
 /// YDLIDAR angle field (check bit set) of `deg`.
 pub fn ydlidar_angle_field(deg: f64) -> u16 {
@@ -104,6 +104,18 @@ pub fn ld06_revolution(frames: usize, t0_ms: u64, range_mm: impl Fn(f64) -> f64)
         out.extend_from_slice(&ld06_frame(3600, start, &pts, end, t));
     }
     out
+}
+
+/// A TFmini-family frame: distance in cm, signal strength, raw temperature word.
+pub fn tfmini_frame(distance_cm: u16, strength: u16, temperature: u16) -> [u8; tfmini::FRAME_LEN] {
+    let mut f = [0u8; tfmini::FRAME_LEN];
+    f[0] = 0x59;
+    f[1] = 0x59;
+    f[2..4].copy_from_slice(&distance_cm.to_le_bytes());
+    f[4..6].copy_from_slice(&strength.to_le_bytes());
+    f[6..8].copy_from_slice(&temperature.to_le_bytes());
+    f[8] = tfmini::checksum(&f[..8]);
+    f
 }
 
 /// A WitMotion frame of `kind` with four words.

@@ -1,6 +1,6 @@
 //! kestrel's sensor drivers: streaming parsers for the LiDARs and IMUs kestrel users own,
 //! test encoders for their byte streams, and the device I/O (serial ports, USB) that feeds
-//! the parsers in `kestrel-imu` and `kestrel-lidar`.
+//! the parsers in `kestrel-imu`, `kestrel-lidar` and `kestrel-range`.
 //!
 //! The parsers are pure: bytes (and the host time they were read at) go in, revolutions
 //! ([`kestrel_types::LidarScan`]) or samples ([`kestrel_types::ImuSample`]) come out in SI
@@ -18,6 +18,7 @@
 //! | MAVLink HIGHRES_IMU, SCALED_IMU(2,3), RAW_IMU | [`mavlink_imu::MavlinkImuDecoder`] | serial 57600–921600, or UDP from a router |
 //! | Phidgets Spatial 1044 HID reports | [`phidgets::PhidgetsDecoder`] | USB |
 //! | MAVLink telemetry logs (`.tlog`) | [`tlog::TlogDecoder`] | file (ground station) |
+//! | Benewake TFmini / TFmini Plus / TFmini-S / TF-Luna rangefinders | [`tfmini::TfminiDecoder`] | serial 115200 |
 //!
 //! Device I/O ([`serial`], [`udp`], [`usb`], feature `devices`, on by default) opens, reads,
 //! reopens with backoff and tracks link health; it never decodes.
@@ -42,6 +43,7 @@ pub mod mavlink_imu;
 pub mod phidgets;
 pub mod revolution;
 mod stats;
+pub mod tfmini;
 pub mod tlog;
 pub mod witmotion;
 pub mod ydlidar;

@@ -121,6 +121,7 @@ mod tests {
             None,
             None,
             Some(Range),
+            None,
         ];
         assert_eq!(mirrors, expected);
     }

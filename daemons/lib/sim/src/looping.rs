@@ -5,9 +5,9 @@
 //! coordination between them. Scenarios that end where they began, at rest (`loop`,
 //! `static-poses`), repeat seamlessly.
 
-use kestrel_types::{ImuSample, LidarScan, clock};
+use kestrel_types::{ImuSample, LidarScan, RangeSample, clock};
 
-use crate::{ImuStream, LidarStream, Scenario, SimConfig, Simulation};
+use crate::{ImuStream, LidarStream, RangeStream, Scenario, SimConfig, Simulation};
 
 /// A scenario repeated for ever, aligned to its period.
 #[derive(Debug, Clone)]
@@ -44,6 +44,60 @@ impl Looping {
     /// The simulation of the repetition starting at `start_ns`.
     pub fn simulation(&self, start_ns: u64) -> Simulation {
         Simulation::new(self.scenario.clone(), SimConfig { base_stamp_ns: start_ns, ..self.config.clone() })
+    }
+
+    /// The rangefinder's samples of the repetition starting at `start_ns`, whatever the
+    /// scenario (a rangefinder daemon is the rangefinder: a walk's measures the carried
+    /// height).
+    pub fn rangefinder(&self, start_ns: u64) -> RangeStream {
+        RangeStream::new(
+            self.scenario.motion.clone(),
+            self.scenario.world.clone(),
+            self.config.rangefinder.clone(),
+            self.config.seed,
+            start_ns,
+        )
+    }
+}
+
+/// Live rangefinder samples of a [`Looping`] scenario: each once, at its stamp.
+pub struct LiveRange {
+    looping: Looping,
+    start_ns: u64,
+    stream: RangeStream,
+    not_before_ns: u64,
+}
+
+impl LiveRange {
+    /// Samples from now on.
+    pub fn new(looping: Looping) -> Self {
+        let now = clock::monotonic_ns();
+        let start_ns = looping.repetition_start_ns(now);
+        let stream = looping.rangefinder(start_ns);
+        Self { looping, start_ns, stream, not_before_ns: now }
+    }
+
+    /// Hands every sample stamped up to now to `out`; returns the stamp of the next one.
+    pub fn poll(&mut self, out: &mut dyn FnMut(&RangeSample)) -> u64 {
+        let now = clock::monotonic_ns();
+        loop {
+            let end_ns = self.start_ns + self.looping.period_ns;
+            let next = self.stream.next_stamp_ns();
+            if next > now && next < end_ns {
+                return next;
+            }
+            match self.stream.next() {
+                Some(sample) if sample.stamp_ns < end_ns => {
+                    if sample.stamp_ns >= self.not_before_ns {
+                        out(&sample);
+                    }
+                }
+                _ => {
+                    self.start_ns += self.looping.period_ns;
+                    self.stream = self.looping.rangefinder(self.start_ns);
+                }
+            }
+        }
     }
 }
 
@@ -195,6 +249,33 @@ mod tests {
             assert_eq!(same, s);
         }
         assert!(got.windows(2).all(|w| w[1].stamp_ns > w[0].stamp_ns));
+    }
+
+    #[test]
+    fn live_range_samples_are_the_offline_samples_of_the_repetition() {
+        let config: LiveSimConfig = toml::from_str("scenario = \"drone\"\n").expect("a [sim] section");
+        let looping = config.looping().expect("a scenario");
+        let mut live = LiveRange::new(looping.clone());
+        let mut got = Vec::new();
+        live.poll(&mut |s| got.push(*s));
+        let deadline = clock::monotonic_ns() + 100_000_000;
+        while clock::monotonic_ns() < deadline {
+            let next = live.poll(&mut |s| got.push(*s));
+            std::thread::sleep(std::time::Duration::from_nanos(
+                next.saturating_sub(clock::monotonic_ns()).min(5_000_000),
+            ));
+        }
+        assert!(got.len() >= 5, "{} samples in 100 ms at 100 Hz", got.len());
+        let start = looping.repetition_start_ns(got[0].stamp_ns);
+        let offline: Vec<RangeSample> = looping.rangefinder(start).collect();
+        for s in &got {
+            let same = offline.iter().find(|o| o.stamp_ns == s.stamp_ns).expect("the offline run has the sample");
+            assert_eq!(same, s);
+        }
+        assert!(got.windows(2).all(|w| w[1].stamp_ns > w[0].stamp_ns));
+        // A walk's repetition has one too: the daemon is the rangefinder.
+        let walk = Looping::new(Scenario::new(ScenarioName::Loop), SimConfig::default());
+        assert!(walk.rangefinder(0).take(10).all(|s| s.is_valid()), "the carried height is within range");
     }
 
     #[test]

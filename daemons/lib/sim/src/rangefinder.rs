@@ -103,6 +103,11 @@ impl RangeStream {
     pub fn next_time_s(&self) -> f64 {
         self.k as f64 / self.params.rate_hz
     }
+
+    /// Stamp of the next sample, ns.
+    pub fn next_stamp_ns(&self) -> u64 {
+        self.base_stamp_ns + clock::s_to_ns(self.next_time_s())
+    }
 }
 
 impl Iterator for RangeStream {

@@ -4,7 +4,7 @@ use std::fmt;
 use std::str::FromStr;
 
 use kestrel_acquisition::Acquired;
-use kestrel_types::{ImuSample, LidarScan, Topic};
+use kestrel_types::{ImuSample, LidarScan, RangeSample, Topic};
 
 /// A kestrel daemon: the binary `kestrel-<name>`, reading `<name>.toml`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -26,6 +26,9 @@ pub enum Daemon {
     Estimator,
     /// `kestrel-lidar`: LiDAR acquisition.
     Lidar,
+    /// `kestrel-range`: a downward rangefinder's acquisition (optional: started only when
+    /// the run file lists it, for a vehicle that carries one).
+    Range,
     /// `kestrel-imu`: IMU acquisition.
     Imu,
 }
@@ -33,7 +36,7 @@ pub enum Daemon {
 impl Daemon {
     /// Every daemon, in start order: consumers before producers, so that nothing published
     /// is missed. They stop in the reverse order.
-    pub const ALL: [Daemon; 8] = [
+    pub const ALL: [Daemon; 9] = [
         Daemon::Viewer,
         Daemon::Bridge,
         Daemon::Recorder,
@@ -41,6 +44,7 @@ impl Daemon {
         Daemon::Mavlink,
         Daemon::Estimator,
         Daemon::Lidar,
+        Daemon::Range,
         Daemon::Imu,
     ];
 
@@ -49,9 +53,10 @@ impl Daemon {
 
     /// Whether the run file's default leaves it out: it runs only when configured
     /// (kestrel-viewer; kestrel-bridge, which needs to know its peers and topics;
-    /// kestrel-mavlink, which needs the autopilot's address).
+    /// kestrel-mavlink, which needs the autopilot's address; kestrel-range, which needs a
+    /// rangefinder).
     pub const fn optional(self) -> bool {
-        matches!(self, Daemon::Viewer | Daemon::Bridge | Daemon::Mavlink)
+        matches!(self, Daemon::Viewer | Daemon::Bridge | Daemon::Mavlink | Daemon::Range)
     }
 
     /// Its name in the run file, in log lines and in `<name>.toml`.
@@ -64,6 +69,7 @@ impl Daemon {
             Daemon::Mavlink => "mavlink",
             Daemon::Estimator => "estimator",
             Daemon::Lidar => "lidar",
+            Daemon::Range => "range",
             Daemon::Imu => "imu",
         }
     }
@@ -78,6 +84,7 @@ impl Daemon {
             Daemon::Mavlink => "kestrel-mavlink",
             Daemon::Estimator => "kestrel-estimator",
             Daemon::Lidar => "kestrel-lidar",
+            Daemon::Range => "kestrel-range",
             Daemon::Imu => "kestrel-imu",
         }
     }
@@ -99,6 +106,7 @@ impl Daemon {
             Daemon::Bridge => kestrel_bridge::CLAIMS,
             Daemon::Estimator => kestrel_estimator::CLAIMS,
             Daemon::Lidar => <LidarScan as Acquired>::CLAIMS,
+            Daemon::Range => <RangeSample as Acquired>::CLAIMS,
             Daemon::Imu => <ImuSample as Acquired>::CLAIMS,
         }
     }
@@ -136,7 +144,7 @@ mod tests {
         let e = "gps".parse::<Daemon>().expect_err("unknown").to_string();
         assert_eq!(
             e,
-            "`gps` is not a kestrel daemon (viewer, bridge, recorder, mapper, mavlink, estimator, lidar, imu)"
+            "`gps` is not a kestrel daemon (viewer, bridge, recorder, mapper, mavlink, estimator, lidar, range, imu)"
         );
     }
 

@@ -236,6 +236,7 @@ TOPICS = {
     "mapper/health": (Health, None),
     "recorder/health": (Health, None),
     "range/down": (RangeSample, None),
+    "range/health": (Health, None),
 }
 
 

@@ -5,8 +5,10 @@
 //! pushes a file's samples through [`replay`]. Both drive this code, so live and offline
 //! agree by construction, not by comparison.
 //!
-//! Rangefinder samples wait the same way, for the IMU to reach their stamp, and go in
-//! before that IMU sample (after the scans that ended by then).
+//! Rangefinder samples wait the same way, for the IMU to pass their stamp, and go in before
+//! the first IMU sample stamped after them (after the scans that ended by then): one stamped
+//! like an IMU sample may arrive just before or just after it, and goes in after it either
+//! way, so that live and offline agree.
 //!
 //! Scans wait in boxes allocated at start-up (a scan is 57 KB); nothing is allocated per
 //! sample or scan.
@@ -74,6 +76,12 @@ impl Input {
         !self.free.is_empty()
     }
 
+    /// True while a rangefinder sample can be held without handing an older one to the
+    /// estimator early (a reader of a queue that is ahead, a replay's, takes no more).
+    pub fn has_range_room(&self) -> bool {
+        self.ranges.len() < RANGE_QUEUE
+    }
+
     /// Scans that arrived after the IMU had passed their end (they went in at once).
     pub fn late_scans(&self) -> u64 {
         self.late
@@ -99,10 +107,10 @@ impl Input {
         result
     }
 
-    /// A rangefinder sample arrived: held until the IMU reaches its stamp (one the IMU has
-    /// passed goes straight in; when the queue is full its oldest goes in to make room).
+    /// A rangefinder sample arrived: held until an IMU sample stamped after it (one the IMU
+    /// has passed goes straight in; when the queue is full its oldest goes in to make room).
     pub fn push_range(&mut self, sample: &RangeSample) {
-        if sample.stamp_ns <= self.last_imu_ns && self.ranges.is_empty() {
+        if sample.stamp_ns < self.last_imu_ns && self.ranges.is_empty() {
             self.estimator.push_range(sample);
             return;
         }
@@ -152,7 +160,7 @@ impl Input {
             result = result.and(self.estimator.push_scan(&scan, sink));
             self.free.push(scan);
         }
-        while let Some(range) = self.ranges.front().filter(|r| r.stamp_ns <= stamp_ns).copied() {
+        while let Some(range) = self.ranges.front().filter(|r| r.stamp_ns < stamp_ns).copied() {
             self.ranges.pop_front();
             self.estimator.push_range(&range);
         }
@@ -174,7 +182,7 @@ impl Input {
 
 /// Feeds recorded samples, scans and rangefinder samples (each in stamp order) through
 /// `input` as they would have arrived live, a scan once the IMU reached its end, a
-/// rangefinder sample at its stamp, then finishes. `on_pose` sees
+/// rangefinder sample before the first IMU sample stamped after it, then finishes. `on_pose` sees
 /// the live pose and the raw pose of every sample that made one; refused samples go to
 /// `on_refused` and are skipped. Returns the sink's first failure.
 pub fn replay<S, I, L, R>(
@@ -205,7 +213,7 @@ where
         while let Some(scan) = scans.next_if(|s| end_ns(s.as_ref()) <= sample.stamp_ns) {
             keep(input.push_scan(scan.as_ref(), sink));
         }
-        while let Some(range) = ranges.next_if(|r| r.stamp_ns <= sample.stamp_ns) {
+        while let Some(range) = ranges.next_if(|r| r.stamp_ns < sample.stamp_ns) {
             input.push_range(&range);
         }
         match input.push_imu(&sample, sink) {
@@ -305,12 +313,18 @@ mod tests {
         assert_eq!(i.estimator().stats().ranges, 1, "in before the sample at 20 ms");
         i.push_range(&range(1, 5_000_000));
         assert_eq!(i.estimator().stats().ranges, 2, "one the IMU has passed goes straight in");
+        // Stamped like the last IMU sample: it goes in after it, as it would have had it
+        // arrived first.
+        i.push_range(&range(2, 20_000_000));
+        assert_eq!(i.estimator().stats().ranges, 2);
+        i.push_imu(&imu(3, 30_000_000), &mut sink).expect("ok");
+        assert_eq!(i.estimator().stats().ranges, 3);
         for k in 0..RANGE_QUEUE as u64 + 1 {
-            i.push_range(&range(2 + k, 30_000_000 + k));
+            i.push_range(&range(3 + k, 40_000_000 + k));
         }
-        assert_eq!(i.estimator().stats().ranges, 3, "a full queue hands on its oldest");
+        assert_eq!(i.estimator().stats().ranges, 4, "a full queue hands on its oldest");
         i.finish(&mut sink).expect("ok");
-        assert_eq!(i.estimator().stats().ranges, RANGE_QUEUE as u64 + 3);
+        assert_eq!(i.estimator().stats().ranges, RANGE_QUEUE as u64 + 4);
     }
 
     #[test]
