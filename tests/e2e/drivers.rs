@@ -585,6 +585,26 @@ fn kestrel_decode_turns_a_garbled_capture_into_revolutions_and_counts() {
     assert_eq!((summary["bytes_skipped"].as_u64(), summary["revolutions"].as_u64()), (Some(10_000), Some(0)));
 }
 
+#[test]
+fn kestrel_decode_reads_a_tfmini_capture() {
+    let dir = scratch_dir("decode_tfmini");
+    let mut c = Corrupt::new();
+    c.frame(&encode::tfmini_frame(250, 800, 2248)).garbage(13, 2, &[0x59]).frame(&encode::tfmini_frame(251, 30, 2248));
+    let capture = dir.join("capture.bin");
+    std::fs::write(&capture, &c.bytes).expect("write capture");
+    let (status, stdout, stderr) =
+        run(Command::new(bin("kestrel")).args(["decode", "--format", "tfmini"]).arg(&capture));
+    assert!(status.success(), "{stderr}");
+    let lines: Vec<serde_json::Value> = stdout.lines().map(|l| serde_json::from_str(l).expect("JSON line")).collect();
+    let (summary, distances) = lines.split_last().expect("a summary line");
+    assert_eq!(
+        (summary["packets"].as_u64(), summary["resyncs"].as_u64(), summary["samples"].as_u64()),
+        (Some(2), Some(1), Some(2))
+    );
+    assert_eq!((distances[0]["distance_m"].as_f64(), distances[0]["valid"].as_bool()), (Some(2.5), Some(true)));
+    assert_eq!(distances[1]["valid"].as_bool(), Some(false), "strength 30 is below the sensor's 100");
+}
+
 /// Regression: a telemetry log decoded as `--format mavlink` reported 268 checksum errors
 /// and 287 611 skipped bytes (the records' 8-byte receive times taken for garbage);
 /// `--format tlog` reads every record and stamps the samples with those times.

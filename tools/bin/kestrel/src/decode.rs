@@ -1,6 +1,7 @@
 //! `kestrel decode --format NAME FILE`: decodes a raw byte capture of a sensor (what
 //! `cat /dev/ttyUSB0 > capture.bin` gives) with the live drivers' parsers and prints one
-//! JSON object per line — per revolution for LiDARs, per sample for IMUs — then a summary
+//! JSON object per line — per revolution for LiDARs, per sample for IMUs, per distance for
+//! rangefinders — then a summary
 //! line with the packet, checksum-error and resync counts. Garbage is counted, never fatal.
 
 use std::io::{BufWriter, Read, Write};
@@ -9,11 +10,12 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use kestrel_drivers::ld06::{Ld06Config, Ld06Decoder};
 use kestrel_drivers::mavlink_imu::{ImuMessage, MavlinkConfig, MavlinkImuDecoder};
+use kestrel_drivers::tfmini::{TfminiConfig, TfminiDecoder};
 use kestrel_drivers::tlog::TlogDecoder;
 use kestrel_drivers::witmotion::{WitmotionConfig, WitmotionDecoder};
 use kestrel_drivers::ydlidar::{SampleFormat, YdlidarConfig, YdlidarDecoder};
 use kestrel_drivers::{ArrivalClock, ParseStats, StreamDecoder};
-use kestrel_types::{ImuFlags, ImuSample, LidarScan};
+use kestrel_types::{ImuFlags, ImuSample, LidarScan, RangeSample};
 use serde::Serialize;
 
 /// The protocols `decode` reads.
@@ -30,6 +32,8 @@ pub enum Format {
     /// A MAVLink telemetry log (.tlog of QGroundControl, Mission Planner, MAVProxy): each
     /// frame after its 8-byte receive time, which stamps the samples.
     Tlog,
+    /// Benewake TFmini / TFmini Plus / TFmini-S / TF-Luna rangefinder frames.
+    Tfmini,
 }
 
 /// MAVLink message choice on the command line.
@@ -118,6 +122,20 @@ struct SampleLine {
     #[serde(skip_serializing_if = "Option::is_none")]
     temperature_c: Option<f64>,
     flags: u32,
+}
+
+/// One rangefinder distance's line.
+#[derive(Serialize)]
+struct RangeLine {
+    seq: u64,
+    distance_m: f32,
+    strength: f32,
+    valid: bool,
+}
+
+fn range_json(seq: u64, s: &RangeSample) -> String {
+    let line = RangeLine { seq, distance_m: s.distance_m, strength: s.strength, valid: s.is_valid() };
+    serde_json::to_string(&line).unwrap_or_default()
 }
 
 fn is_zero(v: &u64) -> bool {
@@ -234,6 +252,11 @@ pub fn run(args: Args) -> Result<()> {
             (s, n, b, "samples")
         }
         Format::Tlog => return decode_tlog(args.message, &mut input, &mut out),
+        Format::Tfmini => {
+            let (s, n, b) =
+                decode_all(&mut TfminiDecoder::new(TfminiConfig::default(), clock), &mut input, &mut out, range_json)?;
+            (s, n, b, "samples")
+        }
     };
     let summary = Summary {
         summary: true,
