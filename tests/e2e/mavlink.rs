@@ -525,19 +525,46 @@ fn mavlink_in_kestrel_run_sends_the_simulated_pipelines_pose_with_a_reset_at_eac
     // first after it, and nowhere else.
     let t = |o: &Value| u(o, "time_usec") * 1000;
     let (first, last) = (t(&odometry[0]), t(&odometry[odometry.len() - 1]));
-    let inside: Vec<u64> =
-        corrections.iter().copied().filter(|&c| c > first + 100_000_000 && c < last.min(watched_until)).collect();
-    assert!(!inside.is_empty(), "no standstill correction in the run:\n{log}");
-    let mut rises = 0;
-    for w in odometry.windows(2) {
-        let rise = u(&w[1], "reset_counter").wrapping_sub(u(&w[0], "reset_counter")) % 256;
-        let corrected = inside.iter().any(|&c| t(&w[0]) < c && c <= t(&w[1]));
-        if t(&w[0]) > first + 100_000_000 && t(&w[1]) < watched_until {
-            assert_eq!(rise, u64::from(corrected), "{}\n{}\ncorrections at {inside:?}", w[0], w[1]);
-            rises += rise;
+    // The watched messages: after the first 100 ms, before the corrections stopped being
+    // collected.
+    let lo = odometry.iter().position(|o| t(o) > first + 100_000_000).expect("messages");
+    let hi = odometry.iter().position(|o| t(o) >= last.min(watched_until)).unwrap_or(odometry.len());
+    // The first message at or after a correction carries it; one stamped exactly at it may
+    // have gone out just before (the scan that decided it arrived after that IMU sample's
+    // pose), and then the next one does (seen once in CI). So each correction may raise the
+    // counter at one of these.
+    let may_rise = |c: u64| -> Vec<usize> {
+        match odometry.iter().position(|o| t(o) >= c) {
+            Some(at) if t(&odometry[at]) == c => vec![at, at + 1],
+            Some(at) => vec![at],
+            None => vec![],
+        }
+    };
+    let mut rises = Vec::new();
+    for i in lo + 1..hi {
+        let rise = u(&odometry[i], "reset_counter").wrapping_sub(u(&odometry[i - 1], "reset_counter")) % 256;
+        assert!(rise <= 1, "{}\n{}", odometry[i - 1], odometry[i]);
+        if rise == 1 {
+            rises.push(i);
         }
     }
-    assert_eq!(rises, inside.len() as u64);
+    // Every rise has its correction, and every correction well inside has its rise.
+    for &i in &rises {
+        assert!(
+            corrections.iter().any(|&c| may_rise(c).contains(&i)),
+            "the counter rose at {} without a correction (corrections at {corrections:?})",
+            odometry[i]
+        );
+    }
+    let inside: Vec<u64> =
+        corrections.iter().copied().filter(|&c| may_rise(c).iter().all(|&i| i > lo && i + 1 < hi)).collect();
+    assert!(!inside.is_empty(), "no standstill correction in the run:\n{log}");
+    for &c in &inside {
+        assert!(
+            may_rise(c).iter().filter(|i| rises.contains(i)).count() == 1,
+            "correction at {c}: no rise of the counter at its message (rises at {rises:?})"
+        );
+    }
 }
 
 /// `t_s,x,y,z,qw,qx,qy,qz` rows of a trajectory CSV, by stamp in ns.
