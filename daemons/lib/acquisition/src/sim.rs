@@ -7,8 +7,8 @@ use std::time::Duration;
 use kestrel_drivers::ParseStats;
 use kestrel_drivers::link::LinkState;
 pub use kestrel_sim::looping::LiveSimConfig;
-use kestrel_sim::looping::{LiveImu, LiveLidar, LiveRange, Looping};
-use kestrel_types::{ImuSample, LidarScan, RangeSample};
+use kestrel_sim::looping::{LiveLidar, LiveStream, Looping, RepetitionStream};
+use kestrel_types::LidarScan;
 
 use crate::{Source, SourceStatus};
 
@@ -20,12 +20,12 @@ pub trait Live<T> {
     fn start(looping: Looping) -> Self;
 }
 
-impl Live<ImuSample> for LiveImu {
-    fn poll_live(&mut self, out: &mut dyn FnMut(&ImuSample)) -> u64 {
+impl<S: RepetitionStream> Live<S::Item> for LiveStream<S> {
+    fn poll_live(&mut self, out: &mut dyn FnMut(&S::Item)) -> u64 {
         self.poll(out)
     }
     fn start(looping: Looping) -> Self {
-        LiveImu::new(looping)
+        LiveStream::new(looping)
     }
 }
 
@@ -35,15 +35,6 @@ impl Live<LidarScan> for LiveLidar {
     }
     fn start(looping: Looping) -> Self {
         LiveLidar::new(looping)
-    }
-}
-
-impl Live<RangeSample> for LiveRange {
-    fn poll_live(&mut self, out: &mut dyn FnMut(&RangeSample)) -> u64 {
-        self.poll(out)
-    }
-    fn start(looping: Looping) -> Self {
-        LiveRange::new(looping)
     }
 }
 

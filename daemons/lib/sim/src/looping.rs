@@ -5,7 +5,7 @@
 //! coordination between them. Scenarios that end where they began, at rest (`loop`,
 //! `static-poses`), repeat seamlessly.
 
-use kestrel_types::{ImuSample, LidarScan, RangeSample, clock};
+use kestrel_types::{LidarScan, Stamped, clock};
 
 use crate::{ImuStream, LidarStream, RangeStream, Scenario, SimConfig, Simulation};
 
@@ -45,40 +45,61 @@ impl Looping {
     pub fn simulation(&self, start_ns: u64) -> Simulation {
         Simulation::new(self.scenario.clone(), SimConfig { base_stamp_ns: start_ns, ..self.config.clone() })
     }
+}
 
-    /// The rangefinder's samples of the repetition starting at `start_ns`, whatever the
-    /// scenario (a rangefinder daemon is the rangefinder: a walk's measures the carried
-    /// height).
-    pub fn rangefinder(&self, start_ns: u64) -> RangeStream {
-        RangeStream::new(
-            self.scenario.motion.clone(),
-            self.scenario.world.clone(),
-            self.config.rangefinder.clone(),
-            self.config.seed,
-            start_ns,
-        )
+/// A sensor's samples of one repetition, in stamp order: what [`LiveStream`] plays live.
+pub trait RepetitionStream: Iterator<Item: Stamped> {
+    /// The samples of `looping`'s repetition starting at `start_ns`.
+    fn open(looping: &Looping, start_ns: u64) -> Self;
+    /// Stamp of the next sample, ns.
+    fn next_stamp_ns(&self) -> u64;
+}
+
+impl RepetitionStream for ImuStream {
+    fn open(looping: &Looping, start_ns: u64) -> Self {
+        looping.simulation(start_ns).imu()
+    }
+    fn next_stamp_ns(&self) -> u64 {
+        ImuStream::next_stamp_ns(self)
     }
 }
 
-/// Live rangefinder samples of a [`Looping`] scenario: each once, at its stamp.
-pub struct LiveRange {
+/// The rangefinder's samples whatever the scenario: a rangefinder daemon is the rangefinder
+/// (a walk's measures the carried height).
+impl RepetitionStream for RangeStream {
+    fn open(looping: &Looping, start_ns: u64) -> Self {
+        looping.simulation(start_ns).rangefinder_stream()
+    }
+    fn next_stamp_ns(&self) -> u64 {
+        RangeStream::next_stamp_ns(self)
+    }
+}
+
+/// Live samples of a [`Looping`] scenario: each sample once, at its stamp.
+pub struct LiveStream<S> {
     looping: Looping,
     start_ns: u64,
-    stream: RangeStream,
+    stream: S,
     not_before_ns: u64,
 }
 
-impl LiveRange {
-    /// Samples from now on.
+/// Live IMU samples.
+pub type LiveImu = LiveStream<ImuStream>;
+/// Live rangefinder samples.
+pub type LiveRange = LiveStream<RangeStream>;
+
+impl<S: RepetitionStream> LiveStream<S> {
+    /// Samples from now on (earlier ones of the current repetition are skipped, as a sensor
+    /// switched on mid-run would).
     pub fn new(looping: Looping) -> Self {
         let now = clock::monotonic_ns();
         let start_ns = looping.repetition_start_ns(now);
-        let stream = looping.rangefinder(start_ns);
+        let stream = S::open(&looping, start_ns);
         Self { looping, start_ns, stream, not_before_ns: now }
     }
 
     /// Hands every sample stamped up to now to `out`; returns the stamp of the next one.
-    pub fn poll(&mut self, out: &mut dyn FnMut(&RangeSample)) -> u64 {
+    pub fn poll(&mut self, out: &mut dyn FnMut(&S::Item)) -> u64 {
         let now = clock::monotonic_ns();
         loop {
             let end_ns = self.start_ns + self.looping.period_ns;
@@ -87,56 +108,15 @@ impl LiveRange {
                 return next;
             }
             match self.stream.next() {
-                Some(sample) if sample.stamp_ns < end_ns => {
-                    if sample.stamp_ns >= self.not_before_ns {
-                        out(&sample);
-                    }
-                }
-                _ => {
-                    self.start_ns += self.looping.period_ns;
-                    self.stream = self.looping.rangefinder(self.start_ns);
-                }
-            }
-        }
-    }
-}
-
-/// Live IMU samples of a [`Looping`] scenario: each sample once, at its stamp.
-pub struct LiveImu {
-    looping: Looping,
-    start_ns: u64,
-    stream: ImuStream,
-    not_before_ns: u64,
-}
-
-impl LiveImu {
-    /// Samples from now on (earlier ones of the current repetition are skipped, as a sensor
-    /// switched on mid-run would).
-    pub fn new(looping: Looping) -> Self {
-        let now = clock::monotonic_ns();
-        let start_ns = looping.repetition_start_ns(now);
-        let stream = looping.simulation(start_ns).imu();
-        Self { looping, start_ns, stream, not_before_ns: now }
-    }
-
-    /// Hands every sample stamped up to now to `out`; returns the stamp of the next one.
-    pub fn poll(&mut self, out: &mut dyn FnMut(&ImuSample)) -> u64 {
-        let now = clock::monotonic_ns();
-        loop {
-            let next = self.stream.next_stamp_ns();
-            if next > now && next < self.start_ns + self.looping.period_ns {
-                return next;
-            }
-            match self.stream.next() {
-                Some(sample) if sample.stamp_ns < self.start_ns + self.looping.period_ns => {
-                    if sample.stamp_ns >= self.not_before_ns {
+                Some(sample) if sample.stamp_ns() < end_ns => {
+                    if sample.stamp_ns() >= self.not_before_ns {
                         out(&sample);
                     }
                 }
                 // The repetition is over: the next one starts at the next multiple.
                 _ => {
                     self.start_ns += self.looping.period_ns;
-                    self.stream = self.looping.simulation(self.start_ns).imu();
+                    self.stream = S::open(&self.looping, self.start_ns);
                 }
             }
         }
@@ -202,6 +182,8 @@ impl LiveLidar {
 
 #[cfg(test)]
 mod tests {
+    use kestrel_types::{ImuSample, RangeSample};
+
     use super::*;
     use crate::ScenarioName;
 
@@ -267,7 +249,7 @@ mod tests {
         }
         assert!(got.len() >= 5, "{} samples in 100 ms at 100 Hz", got.len());
         let start = looping.repetition_start_ns(got[0].stamp_ns);
-        let offline: Vec<RangeSample> = looping.rangefinder(start).collect();
+        let offline: Vec<RangeSample> = RangeStream::open(&looping, start).collect();
         for s in &got {
             let same = offline.iter().find(|o| o.stamp_ns == s.stamp_ns).expect("the offline run has the sample");
             assert_eq!(same, s);
@@ -275,7 +257,7 @@ mod tests {
         assert!(got.windows(2).all(|w| w[1].stamp_ns > w[0].stamp_ns));
         // A walk's repetition has one too: the daemon is the rangefinder.
         let walk = Looping::new(Scenario::new(ScenarioName::Loop), SimConfig::default());
-        assert!(walk.rangefinder(0).take(10).all(|s| s.is_valid()), "the carried height is within range");
+        assert!(RangeStream::open(&walk, 0).take(10).all(|s| s.is_valid()), "the carried height is within range");
     }
 
     #[test]

@@ -124,16 +124,19 @@ impl Simulation {
     /// The rangefinder's samples from the start, when the device carries one
     /// (`[sim.rangefinder] enabled`, unset: the drone does).
     pub fn rangefinder(&self) -> Option<RangeStream> {
-        let p = &self.config.rangefinder;
-        p.enabled.unwrap_or(self.scenario.name == ScenarioName::Drone).then(|| {
-            RangeStream::new(
-                self.scenario.motion.clone(),
-                self.scenario.world.clone(),
-                p.clone(),
-                self.config.seed,
-                self.config.base_stamp_ns,
-            )
-        })
+        let carried = self.config.rangefinder.enabled.unwrap_or(self.scenario.name == ScenarioName::Drone);
+        carried.then(|| self.rangefinder_stream())
+    }
+
+    /// The rangefinder's samples from the start, whether or not the device carries one.
+    pub fn rangefinder_stream(&self) -> RangeStream {
+        RangeStream::new(
+            self.scenario.motion.clone(),
+            self.scenario.world.clone(),
+            self.config.rangefinder.clone(),
+            self.config.seed,
+            self.config.base_stamp_ns,
+        )
     }
 
     /// The body's true state at every IMU sample time, with that sample's stamp.
