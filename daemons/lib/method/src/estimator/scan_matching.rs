@@ -83,7 +83,8 @@ pub(super) struct ScanMatching {
     /// `history[..emitted]` went to the sink.
     emitted: usize,
     levelled: Vec<Vector2<f64>>,
-    /// World positions of `levelled`'s points, and which lie on horizontal surfaces.
+    /// World positions of `levelled`'s points (kept only for `exclude_horizontal`), and
+    /// which lie on horizontal surfaces.
     window: Vec<Vector3<f64>>,
     horizontal: Vec<bool>,
     cuts: HorizontalCuts,
@@ -330,7 +331,9 @@ impl ScanMatching {
             }
             let l = level_from_world * (w - p_ref);
             self.levelled.push(Vector2::new(l.x, l.y));
-            self.window.push(w);
+            if self.exclude_horizontal {
+                self.window.push(w);
+            }
         }
         if self.exclude_horizontal {
             self.cuts.classify(scan.stamp_ns, lidar_z, &self.window, &mut self.horizontal);
