@@ -69,7 +69,7 @@ pub struct LidarConfig {
 impl LidarConfig {
     /// The baud rate in effect.
     pub fn baud(&self) -> u32 {
-        if self.serial.baud == 0 { self.source.default_baud() } else { self.serial.baud }
+        self.serial.baud_or(self.source.default_baud())
     }
 }
 

@@ -62,7 +62,7 @@ pub struct RangeConfig {
 impl RangeConfig {
     /// The baud rate in effect.
     pub fn baud(&self) -> u32 {
-        if self.serial.baud == 0 { self.source.default_baud() } else { self.serial.baud }
+        self.serial.baud_or(self.source.default_baud())
     }
 }
 

@@ -32,6 +32,13 @@ impl Default for SerialConfig {
     }
 }
 
+impl SerialConfig {
+    /// The baud rate in effect: the configured one, or `protocol_default` for 0.
+    pub fn baud_or(&self, protocol_default: u32) -> u32 {
+        if self.baud == 0 { protocol_default } else { self.baud }
+    }
+}
+
 /// A self-healing serial port.
 pub struct SerialLink {
     config: SerialConfig,
