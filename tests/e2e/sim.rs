@@ -305,7 +305,7 @@ fn the_drones_take_off_is_no_standstill_and_scan_matching_tracks_its_flight() {
 fn the_drones_rangefinder_holds_its_height_and_its_cloud_meets_the_goal() {
     // The drone carries a downward rangefinder (a TFmini Plus model) by default; seed 5 was
     // not looked at while its settings were chosen (they come from the sensor's data sheet;
-    // seeds 1–2 measured: worst |z| 2.5–4.7 cm, 2.0 m without).
+    // seeds 1–2 measured: worst |z| 2.4–4.5 cm, 2.0 m without).
     let dir = scratch_dir("sim_rangefinder");
     let summary = sim("drone", &dir.join("sim"), &["--truth-spacing", "0.05", "--lidar", "ld06", "--seed", "5"]);
     let samples = count_before(&summary, "rangefinder samples");
