@@ -70,7 +70,7 @@ fn lossless_payloads(file: &Path) -> BTreeMap<String, Vec<Vec<u8>>> {
     out
 }
 
-fn python_json_lines(args: &[&str], file: &Path) -> Vec<Value> {
+pub(crate) fn python_json_lines(args: &[&str], file: &Path) -> Vec<Value> {
     let script = repo_root().join("tests/python/check_recording.py");
     let (status, out, err) = run(Command::new(python()).arg(script).args(args).arg(file));
     assert!(status.success(), "check_recording.py {args:?} failed: {err}");

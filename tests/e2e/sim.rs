@@ -9,6 +9,8 @@ use std::time::Duration;
 use kestrel_tests::*;
 use serde_json::Value;
 
+use crate::recording::python_json_lines;
+
 fn kestrel() -> Command {
     Command::new(bin("kestrel"))
 }
@@ -91,14 +93,8 @@ fn sim_corridor_recording_opens_in_python_and_matches_its_truth_files() {
     assert!(seqs.iter().enumerate().all(|(i, &s)| s == i as u64), "IMU seqs count up from 0 without gaps");
 
     // ROS 2 IMU messages decode to a device at rest: |a| near g (through its own errors).
-    let (status, stdout, stderr) = run(Command::new(python())
-        .arg(&script)
-        .args(["decode", "--max-per-topic", "50"])
-        .arg(dir.join("recording.mcap")));
-    assert!(status.success(), "{stderr}");
-    let imu_msgs: Vec<Value> = stdout
-        .lines()
-        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+    let imu_msgs: Vec<Value> = python_json_lines(&["decode", "--max-per-topic", "50"], &dir.join("recording.mcap"))
+        .into_iter()
         .filter_map(|m| m.get("msg").filter(|msg| msg.get("accel").is_some()).cloned())
         .collect();
     assert!(!imu_msgs.is_empty());
@@ -313,15 +309,8 @@ fn the_drones_rangefinder_holds_its_height_and_its_cloud_meets_the_goal() {
     // An independent reader (mcap-ros2-support) decodes the ROS 2 mirror, sensor_msgs/Range:
     // on the floor the sensor is at its 0.1 m minimum (below it: −inf, REP 117), at 15 s the
     // drone is in level flight at 1.2 m, 1.3 m above the floor.
-    let script = repo_root().join("tests/python/check_recording.py");
-    let (status, stdout, stderr) = run(Command::new(python())
-        .arg(&script)
-        .args(["decode", "--max-per-topic", "1500"])
-        .arg(dir.join("sim/recording.mcap")));
-    assert!(status.success(), "{stderr}");
-    let ranges: Vec<Value> = stdout
-        .lines()
-        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+    let ranges: Vec<Value> = python_json_lines(&["decode", "--max-per-topic", "1500"], &dir.join("sim/recording.mcap"))
+        .into_iter()
         .filter(|v| v["channel"] == "/range/down")
         .map(|v| v["msg"].clone())
         .collect();
@@ -426,12 +415,8 @@ fn the_drones_rangefinder_through_the_live_pipeline_gives_kestrel_process_s_traj
     stop_cleanly(supervisor);
     let files = recordings(&dir);
     assert_eq!(files.len(), 1, "{files:?}");
-    let script = repo_root().join("tests/python/check_recording.py");
-    let (status, stdout, stderr) = run(Command::new(python()).arg(&script).arg("decode").arg(&files[0]));
-    assert!(status.success(), "{stderr}");
-    let live: Vec<(u64, [f64; 3])> = stdout
-        .lines()
-        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+    let live: Vec<(u64, [f64; 3])> = python_json_lines(&["decode"], &files[0])
+        .into_iter()
         .filter(|v| v["channel"] == "/pose/corrected")
         .map(|v| {
             let m = &v["msg"];
