@@ -13,7 +13,7 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use kestrel_method::horizontal::HorizontalCuts;
+use kestrel_method::horizontal::{HorizontalCuts, Sweep};
 use kestrel_method::scan_match::{ScanMatchConfig, ScanMatcher};
 use nalgebra::{Isometry2, Vector2, Vector3};
 
@@ -84,10 +84,13 @@ fn pitched_revolution(x: f64) -> Vec<Vector3<f64>> {
 fn horizontal_cuts(c: &mut Criterion) {
     // A second of revolutions at 40 Hz gives every query its full neighbourhood.
     let revolutions: Vec<Vec<Vector3<f64>>> = (0..400).map(|k| pitched_revolution(0.03 * k as f64)).collect();
+    // The walk's sweep (1.2 m/s along x under the 15° plane), so that both tests run.
+    let normal = Vector3::new(15f64.to_radians().sin(), 0.0, 15f64.to_radians().cos());
+    let sweep = Sweep::of_plane(&normal, Vector2::new(1.2, 0.0));
     let mut cuts = HorizontalCuts::default();
     let mut flags = Vec::with_capacity(2048);
     for (k, r) in revolutions.iter().take(40).enumerate() {
-        cuts.classify(k as u64 * 25_000_000, 0.0, r, &mut flags);
+        cuts.classify(k as u64 * 25_000_000, 0.0, &sweep, r, &mut flags);
     }
     let mut k = 40usize;
     let mut group = c.benchmark_group("scan_match");
@@ -95,7 +98,7 @@ fn horizontal_cuts(c: &mut Criterion) {
     group.bench_function("horizontal cuts of a 1079-beam pitched revolution (1 s of neighbours)", |b| {
         b.iter(|| {
             let r = &revolutions[k % revolutions.len()];
-            cuts.classify(k as u64 * 25_000_000, 0.0, r, &mut flags);
+            cuts.classify(k as u64 * 25_000_000, 0.0, &sweep, r, &mut flags);
             k += 1;
             black_box(flags.iter().filter(|&&h| h).count())
         })

@@ -13,6 +13,18 @@
 //! dimensional, and the point is kept. Only points more than [`MIN_OFFSET_M`] above or below
 //! the LiDAR are looked at: a level scan plane cuts no horizontal surface, and costs nothing.
 //!
+//! That test needs the trajectory the points were placed with to be right, and it is not
+//! while the cut holds the body back: the estimate then stands still, the cuts of the top
+//! pile up in one line in the world, and the patch is a line (the simulated corridor's shelf
+//! top 1.1 m ahead drew matches 0.7–1.2 m behind the truth, and a door recess's 12 cm
+//! lintel behind the body is too narrow a patch to be found at all). So a second test asks
+//! what does not depend on the trajectory, only on the motion ([`Sweep`]): a level cut
+//! across the direction of travel at the height of earlier revolutions' points at its place.
+//! A wall across the travel is cut ever higher or lower as the body moves (by the plane's
+//! slope times the travel between two stored revolutions), a horizontal top at the same
+//! height wherever the estimate puts it. The test is made only when that climb is more than
+//! twice the height band, so that a wall across cannot pass for a top.
+//!
 //! Pure and allocation-free per revolution: buffers are sized at construction.
 
 use std::collections::VecDeque;
@@ -44,6 +56,40 @@ const STORE_INTERVAL_S: f64 = 0.1;
 const STORE_SPACING_M: f64 = 0.03;
 /// Earlier points held at most.
 const RECENT_CAPACITY: usize = 16_384;
+/// A cut moves with the body when this many earlier points near it lie within
+/// [`MAX_FLATNESS_M`] of its height.
+const MIN_LEVEL_NEIGHBOURS: usize = MIN_NEIGHBOURS;
+/// ... and its line (through the points beside it in the beam order, each within this, m)
+/// is across the travel: its normal within 60° of the velocity.
+const MAX_LINE_GAP_M: f64 = 0.15;
+/// See [`MAX_LINE_GAP_M`]: the cosine of 60°.
+const MIN_NORMAL_ALONG_TRAVEL: f64 = 0.5;
+
+/// The body's motion in the horizontal plane, for the test that does not trust the
+/// trajectory (module documentation).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Sweep {
+    /// The body's horizontal velocity, m/s.
+    pub velocity_m_s: Vector2<f64>,
+    /// How fast the scan plane's cut of a wall across the travel climbs or sinks: the
+    /// plane's height gradient in the horizontal dotted with the velocity, m/s (0 for a
+    /// level plane or a body at rest).
+    pub climb_m_s: f64,
+}
+
+impl Sweep {
+    /// The sweep of a scan plane with unit normal `plane_normal` (world frame) moving at
+    /// `velocity_m_s`.
+    pub fn of_plane(plane_normal: &Vector3<f64>, velocity_m_s: Vector2<f64>) -> Self {
+        // The plane n·x = c has height z = (c − n_x x − n_y y) / n_z.
+        let climb_m_s = if plane_normal.z.abs() > 1e-6 {
+            (plane_normal.xy() / plane_normal.z).dot(&velocity_m_s).abs()
+        } else {
+            0.0
+        };
+        Self { velocity_m_s, climb_m_s }
+    }
+}
 
 /// Finds the points of a revolution that lie on horizontal surfaces; see the module
 /// documentation.
@@ -74,10 +120,18 @@ impl Default for HorizontalCuts {
 
 impl HorizontalCuts {
     /// Marks in `horizontal` (one flag per point, cleared first) which of the revolution's
-    /// world `points`, ending at `t_ns` with the LiDAR `lidar_z_m` high, lie on a horizontal
-    /// surface; then keeps the looked-at points as neighbours for the next revolutions.
-    /// `horizontal` must have room for `points` (no allocation then).
-    pub fn classify(&mut self, t_ns: u64, lidar_z_m: f64, points: &[Vector3<f64>], horizontal: &mut Vec<bool>) {
+    /// world `points` (in beam order), ending at `t_ns` with the LiDAR `lidar_z_m` high and
+    /// the body moving as `sweep` says, lie on a horizontal surface; then keeps the
+    /// looked-at points as neighbours for the next revolutions. `horizontal` must have room
+    /// for `points` (no allocation then).
+    pub fn classify(
+        &mut self,
+        t_ns: u64,
+        lidar_z_m: f64,
+        sweep: &Sweep,
+        points: &[Vector3<f64>],
+        horizontal: &mut Vec<bool>,
+    ) {
         let horizon = t_ns.saturating_sub((WINDOW_S * 1e9) as u64);
         while self.recent.front().is_some_and(|&(t, _)| t < horizon) {
             self.recent.pop_front();
@@ -94,15 +148,21 @@ impl HorizontalCuts {
             self.dirty = false;
         }
         horizontal.clear();
+        // A wall across the travel is cut this much higher or lower in each stored
+        // revolution than in the one before: only then can a cut at an earlier height be told
+        // from it.
+        let stored_gap_s = self.stored_ns.map_or(0.0, |s| t_ns.saturating_sub(s) as f64 * 1e-9).max(STORE_INTERVAL_S);
+        let sweeping = sweep.climb_m_s * stored_gap_s >= 2.0 * MAX_FLATNESS_M;
         // A point within STORE_SPACING_M of the last one looked at (the beams are in order)
         // takes its verdict.
         let mut last: Option<(Vector3<f64>, bool)> = None;
-        for p in points {
+        for (k, p) in points.iter().enumerate() {
             let verdict = match last {
                 _ if (p.z - lidar_z_m).abs() <= MIN_OFFSET_M => false,
                 Some((l, v)) if (p - l).norm() < STORE_SPACING_M => v,
                 _ => {
-                    let v = self.on_horizontal_patch(p);
+                    let v = self.on_horizontal_patch(p)
+                        || (sweeping && self.moves_with_body(points, k, &sweep.velocity_m_s));
                     last = Some((*p, v));
                     v
                 }
@@ -125,6 +185,28 @@ impl HorizontalCuts {
             }
             self.recent.push_back((t_ns, *p));
         }
+    }
+
+    /// The second test (module documentation): `points[k]` lies on a level line across the
+    /// travel, at the height of at least [`MIN_LEVEL_NEIGHBOURS`] earlier points near it.
+    fn moves_with_body(&self, points: &[Vector3<f64>], k: usize, velocity: &Vector2<f64>) -> bool {
+        let p = points[k];
+        // The line through the points beside it (one at a line's end).
+        let near = |i: Option<usize>| i.and_then(|i| points.get(i)).filter(|q| (*q - p).norm() <= MAX_LINE_GAP_M);
+        let (a, b) = (near(k.checked_sub(1)).unwrap_or(&p), near(Some(k + 1)).unwrap_or(&p));
+        let along = (b - a).xy();
+        if along.norm_squared() < 1e-12 {
+            return false;
+        }
+        let normal = Vector2::new(-along.y, along.x);
+        if normal.dot(velocity).abs() < MIN_NORMAL_ALONG_TRAVEL * normal.norm() * velocity.norm() {
+            return false;
+        }
+        let mut level = 0;
+        self.grid.for_each_within(&self.xy, &p.xy(), RADIUS_M, |i| {
+            level += usize::from((self.z[i] - p.z).abs() <= MAX_FLATNESS_M);
+        });
+        level >= MIN_LEVEL_NEIGHBOURS
     }
 
     fn on_horizontal_patch(&self, p: &Vector3<f64>) -> bool {
@@ -185,7 +267,7 @@ mod tests {
         for k in 0..30u32 {
             let x = 0.12 * f64::from(k);
             let points = revolution(x);
-            cuts.classify(u64::from(k) * 100_000_000, 0.0, &points, &mut flags);
+            cuts.classify(u64::from(k) * 100_000_000, 0.0, &Sweep::default(), &points, &mut flags);
             for (p, &h) in points.iter().zip(&flags) {
                 if (p.z + 0.4).abs() < 1e-9 && p.y < 0.0 {
                     tops += 1;
@@ -200,6 +282,74 @@ mod tests {
         assert!(tops >= 100 && top_flagged + 40 >= tops, "{top_flagged} of {tops}");
     }
 
+    /// The 15°-pitched plane's normal and a walk at 1.2 m/s along x.
+    fn walking() -> Sweep {
+        Sweep::of_plane(&walking_normal(), Vector2::new(1.2, 0.0))
+    }
+
+    #[test]
+    fn the_sweep_of_a_pitched_plane_is_its_slope_times_the_speed() {
+        assert!((walking().climb_m_s - 1.2 * SLOPE).abs() < 1e-12);
+        let level = Sweep::of_plane(&Vector3::z(), Vector2::new(1.2, 0.0));
+        assert_eq!(level.climb_m_s, 0.0);
+        // Walking along the pitch axis, a wall across is cut at one height.
+        let sideways = Sweep::of_plane(&walking_normal(), Vector2::new(0.0, 1.2));
+        assert!(sideways.climb_m_s.abs() < 1e-12);
+    }
+
+    fn walking_normal() -> Vector3<f64> {
+        let pitch = 15f64.to_radians();
+        Vector3::new(pitch.sin(), 0.0, pitch.cos())
+    }
+
+    /// One revolution as the estimate places it when it is held `lag` behind the truth:
+    /// the points keep their true heights and shift by `-lag` along x.
+    fn held_back(x: f64, lag: f64) -> Vec<Vector3<f64>> {
+        revolution(x).into_iter().map(|p| p - Vector3::new(lag, 0.0, 0.0)).collect()
+    }
+
+    /// Flags of the top, the wall across and the side wall over the walk of
+    /// [`a_top_that_holds_the_estimate_back_is_found_by_its_height_and_a_wall_across_is_not`]
+    /// under `sweep`: (top points, top flagged, across flagged, side flagged).
+    fn held_back_walk(sweep: &Sweep) -> (usize, usize, usize, usize) {
+        let mut cuts = HorizontalCuts::default();
+        let mut flags = Vec::with_capacity(1024);
+        let mut counts = (0, 0, 0, 0);
+        let first_on_top = 2.0 - 0.4 / SLOPE;
+        for k in 0..12u32 {
+            let x = 0.2 * f64::from(k);
+            let points = held_back(x, (x - first_on_top).max(0.0));
+            cuts.classify(u64::from(k) * 166_666_667, 0.0, sweep, &points, &mut flags);
+            for (p, &h) in points.iter().zip(&flags) {
+                if (p.z + 0.4).abs() < 1e-9 && p.y < 0.0 {
+                    counts.0 += 1;
+                    counts.1 += usize::from(h);
+                } else if (p.y - 1.0).abs() < 1e-9 {
+                    counts.3 += usize::from(h);
+                } else {
+                    counts.2 += usize::from(h);
+                }
+            }
+        }
+        counts
+    }
+
+    #[test]
+    fn a_top_that_holds_the_estimate_back_is_found_by_its_height_and_a_wall_across_is_not() {
+        // 6 revolutions a second at 1.2 m/s; from the first revolution on the top the
+        // estimate stands still (as matches on the top's cut would hold it).
+        let (tops, top_flagged, across, side) = held_back_walk(&walking());
+        let (_, top_by_patch, across_by_patch, side_by_patch) = held_back_walk(&Sweep::default());
+        // The first revolution on the top has no earlier cut at its height; every later one
+        // is flagged, though the estimate piles them in one line, which the patch test
+        // alone takes for a line.
+        assert!(tops >= 60 && top_flagged + 20 >= tops, "{top_flagged} of {tops}");
+        assert!(top_by_patch * 2 < tops, "{top_by_patch} of {tops} by the patch alone");
+        // The level-cut test adds nothing on the walls (the wall across, held back, sweeps a
+        // 15° slope in the estimate's world, which the patch test takes for a top).
+        assert_eq!((across, side, side_by_patch), (across_by_patch, 0, 0));
+    }
+
     #[test]
     fn a_level_plane_and_a_body_at_rest_flag_nothing() {
         let mut cuts = HorizontalCuts::default();
@@ -208,14 +358,14 @@ mod tests {
             // Level: a wall along y = 1 at the LiDAR's height, walked along.
             let x = 0.12 * f64::from(k);
             let level: Vec<_> = (0..100).map(|j| Vector3::new(x + 0.03 * f64::from(j), 1.0, 0.001)).collect();
-            cuts.classify(u64::from(k) * 100_000_000, 0.0, &level, &mut flags);
+            cuts.classify(u64::from(k) * 100_000_000, 0.0, &Sweep::default(), &level, &mut flags);
             assert!(flags.iter().all(|&h| !h));
         }
         let mut cuts = HorizontalCuts::default();
         for k in 0..20u32 {
             // At rest before the cabinet: the same line again and again.
             let points = revolution(1.5);
-            cuts.classify(u64::from(k) * 100_000_000, 0.0, &points, &mut flags);
+            cuts.classify(u64::from(k) * 100_000_000, 0.0, &Sweep::default(), &points, &mut flags);
             assert!(flags.iter().all(|&h| !h), "revolution {k}");
         }
     }

@@ -22,7 +22,7 @@ use nalgebra::{Isometry2, Isometry3, Translation3, UnitQuaternion, Vector2, Vect
 
 use crate::eskf::{self, Eskf, EskfConfig, EskfState};
 use crate::floor::{FloorConfig, FloorDetector};
-use crate::horizontal::HorizontalCuts;
+use crate::horizontal::{HorizontalCuts, Sweep};
 use crate::integrator::TrajectorySample;
 use crate::projection::{self, ProjectionConfig};
 use crate::rangefinder::{FloorFromRange, RangeConfig};
@@ -336,7 +336,9 @@ impl ScanMatching {
             }
         }
         if self.exclude_horizontal {
-            self.cuts.classify(scan.stamp_ns, lidar_z, &self.window, &mut self.horizontal);
+            let plane_normal = (latest * body_from_lidar).rotation * Vector3::z();
+            let sweep = Sweep::of_plane(&plane_normal, eskf.velocity_m_s().xy());
+            self.cuts.classify(scan.stamp_ns, lidar_z, &sweep, &self.window, &mut self.horizontal);
             let mut k = 0;
             let flags = &self.horizontal;
             self.levelled.retain(|_| {
