@@ -239,3 +239,76 @@ fn a_bag_with_two_imu_topics_names_them_and_the_flag_to_choose() {
     assert!(out.contains("IMU /imu_b (sensor_msgs/Imu, 1243 messages): 1243 read"), "{out}");
     assert!(out.contains("standstill: imu (the default: the input has no scans"), "{out}");
 }
+
+#[test]
+fn a_drones_rangefinder_in_a_ros2_or_ros1_bag_is_read_as_rosbags_reads_it_and_imports_whole() {
+    let dir = scratch_dir("bags_range");
+    // The simulated drone with its downward rangefinder, exported as a rosbag2 (Imu, Range;
+    // its scans go out as PointCloud2, which bags are not read for), and that bag converted
+    // to ROS 1 by rosbags.
+    let sim = dir.join("sim");
+    let (status, _, err) = run(Command::new(bin("kestrel"))
+        .args(["sim", "--scenario", "drone", "--lidar", "ld06"])
+        .args(["--seed", "5", "--out"])
+        .arg(&sim));
+    assert!(status.success(), "kestrel sim: {err}");
+    let ros2 = dir.join("ros2");
+    let (status, _, err) =
+        run(Command::new(bin("kestrel")).args(["export", "--rosbag2"]).arg(sim.join("recording.mcap")).arg(&ros2));
+    assert!(status.success(), "kestrel export: {err}");
+    let ros1 = dir.join("drone.bag");
+    let script = repo_root().join("tests/python/bag_oracle.py");
+    let (status, _, err) = run(Command::new(python()).arg(script).arg("ros1").arg(&ros2).arg(&ros1));
+    assert!(status.success(), "bag_oracle.py ros1: {err}");
+
+    let mut trajectories = Vec::new();
+    for bag in [&ros2, &ros1] {
+        let what = bag.display().to_string();
+        let ours = kestrel_bags::read(bag, &kestrel_bags::Options::default()).expect("reads");
+        let theirs = oracle(bag);
+        let range = theirs.as_object().expect("topics").values().find(|t| t.get("first_range").is_some());
+        let range = range.unwrap_or_else(|| panic!("{what}: rosbags sees no Range topic"));
+        assert_eq!(ours.range_topic.as_ref().map(|t| t.name.as_str()), Some("/range/down"), "{what}");
+        assert_eq!(ours.ranges.len() as u64, range["count"].as_u64().expect("count"), "{what}");
+        assert!(ours.ranges.len() > 6_000, "{what}: 100 Hz for a minute");
+        // The export writes every sample without a valid distance as ±inf (REP 117).
+        assert_eq!(ours.ranges_invalid, range["not_finite"].as_u64().expect("not finite"), "{what}");
+        assert!(ours.ranges_invalid > 0, "{what}: the landed drone's sensor is below its minimum");
+        for (s, key) in [(ours.ranges.first(), "first_range"), (ours.ranges.last(), "last_range")] {
+            let (s, r) = (s.expect("samples"), &range[key]);
+            assert_eq!(s.stamp_ns, r[0].as_u64().expect("stamp"), "{what} {key}");
+            let value = |i: usize| exact(&r[i]) as f32;
+            if s.is_valid() {
+                assert_eq!(s.distance_m, value(1), "{what} {key}");
+            }
+            assert_eq!(
+                (s.min_range_m, s.max_range_m, s.field_of_view_rad),
+                (value(2), value(3), value(4)),
+                "{what} {key}"
+            );
+        }
+        let out = dir.join(format!("process_{}", bag.file_name().expect("a name").to_string_lossy()));
+        let (summary, _) = process(bag, &out, &["--correction", "scan-matching"]);
+        assert!(summary.contains("rangefinder /range/down (sensor_msgs"), "{summary}");
+        let fused = summary
+            .split_once("rangefinder heights fused ")
+            .and_then(|(_, r)| r.split(',').next())
+            .and_then(|n| n.parse::<u64>().ok())
+            .unwrap_or_else(|| panic!("no fused heights in: {summary}"));
+        assert!(fused > 0, "{summary}");
+        trajectories.push(std::fs::read(out.join("trajectory.csv")).expect("written"));
+    }
+    assert!(trajectories[0] == trajectories[1], "the ROS 1 bag gives another trajectory than the rosbag2");
+
+    // Imported, the recording carries them on range/down and processes as the bag does.
+    let recording = dir.join("drone.mcap");
+    let (status, stdout, stderr) = run(Command::new(bin("kestrel")).arg("import").arg(&ros1).arg(&recording));
+    assert!(status.success(), "kestrel import: {stderr}");
+    let count = kestrel_bags::read(&ros1, &kestrel_bags::Options::default()).expect("reads").ranges.len();
+    assert!(stdout.contains(&format!("{count} rangefinder samples")), "{stdout}");
+    let info = pipeline::info(&recording);
+    assert_eq!(pipeline::channel(&info, "/kestrel/range/down")["messages"].as_u64(), Some(count as u64));
+    let out = dir.join("process_imported");
+    process(&recording, &out, &["--correction", "scan-matching"]);
+    assert!(std::fs::read(out.join("trajectory.csv")).expect("written") == trajectories[1], "imported ≠ bag");
+}

@@ -5,8 +5,13 @@
       Reads BAG (ROS 1 .bag, rosbag2 directory or MCAP file) with rosbags' AnyReader and
       prints one JSON object: per topic of sensor_msgs/Imu the count and the first and last
       message (header stamp in ns, angular velocity, linear acceleration); per scan topic
-      the count and scan 100 (stamp, angle_min, angle_increment, first-echo ranges). Floats
-      are strings of their exact repr().
+      the count and scan 100 (stamp, angle_min, angle_increment, first-echo ranges); per
+      topic of sensor_msgs/Range the count, how many ranges are not finite, and the first
+      and last message (stamp, range, min_range, max_range, field_of_view). Floats are
+      strings of their exact repr().
+  bag_oracle.py ros1 SRC DST.bag
+      Writes the Imu and Range topics of the rosbag2 SRC as a ROS 1 bag (rosbags' own CDR
+      to ROS 1 conversion), as a user converting a ROS 2 recording would.
   bag_oracle.py skew SRC.bag DST.bag
       Writes a ROS 1 bag with SRC's messages as a badly configured driver would give them:
       gyro in deg/s, accelerations in g, the scans' header stamps 0.5 s behind their
@@ -58,6 +63,16 @@ def read(path):
                     "first": [stamp(msgs[0].header), vec(msgs[0].angular_velocity), vec(msgs[0].linear_acceleration)],
                     "last": [stamp(msgs[-1].header), vec(msgs[-1].angular_velocity), vec(msgs[-1].linear_acceleration)],
                 }
+            elif conn.msgtype.endswith("/Range"):
+                def fields(m):
+                    return [stamp(m.header)] + [exact(x) for x in (m.range, m.min_range, m.max_range, m.field_of_view)]
+
+                out[conn.topic] = {
+                    "count": len(msgs),
+                    "not_finite": sum(not math.isfinite(m.range) for m in msgs),
+                    "first_range": fields(msgs[0]),
+                    "last_range": fields(msgs[-1]),
+                }
             elif conn.msgtype.endswith("LaserScan"):
                 m = msgs[100]
                 out[conn.topic] = {
@@ -94,10 +109,22 @@ def skew(src, dst):
             writer.write(conns[conn.id], t, store.serialize_ros1(m, conn.msgtype))
 
 
+def ros1(src, dst):
+    ros2_store, ros1_store = get_typestore(Stores.ROS2_HUMBLE), get_typestore(Stores.ROS1_NOETIC)
+    wanted = ("sensor_msgs/msg/Imu", "sensor_msgs/msg/Range")
+    with AnyReader([Path(src)], default_typestore=ros2_store) as reader, Writer1(Path(dst)) as writer:
+        picked = [c for c in reader.connections if c.msgtype in wanted]
+        conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=ros1_store) for c in picked}
+        for conn, t, raw in reader.messages(connections=picked):
+            writer.write(conns[conn.id], t, ros2_store.cdr_to_ros1(raw, conn.msgtype))
+
+
 if __name__ == "__main__":
     if sys.argv[1] == "read":
         read(sys.argv[2])
     elif sys.argv[1] == "skew":
         skew(sys.argv[2], sys.argv[3])
+    elif sys.argv[1] == "ros1":
+        ros1(sys.argv[2], sys.argv[3])
     else:
         sys.exit(f"unknown command {sys.argv[1]}")

@@ -23,6 +23,10 @@ pub struct BagArgs {
     /// The bag's scan topic (`LaserScan` or `MultiEchoLaserScan`), when it has several.
     #[arg(long = "scan-topic", value_name = "TOPIC")]
     pub scan_topic: Option<String>,
+    /// The bag's downward rangefinder topic (`sensor_msgs/Range`), when it has several; its
+    /// mounting is `[estimator.range]`'s.
+    #[arg(long = "range-topic", value_name = "TOPIC")]
+    pub range_topic: Option<String>,
     /// A URDF whose joints lead from the IMU's frame to the scan's: the LiDAR's mounting
     /// (without it: the bag's `/tf_static`, else the configured `body_from_lidar`).
     #[arg(long, value_name = "FILE")]
@@ -55,6 +59,7 @@ impl BagArgs {
         Ok(kestrel_bags::Options {
             imu_topic: self.imu_topic.clone(),
             scan_topic: self.scan_topic.clone(),
+            range_topic: self.range_topic.clone(),
             units: kestrel_bags::Units {
                 gyro_rad_s: self.gyro_unit.rad_s().unwrap_or(1.0),
                 accel_m_s2: self.accel_unit.m_s2().unwrap_or(1.0),
@@ -91,6 +96,14 @@ pub fn read(path: &Path, args: &BagArgs) -> Result<Bag> {
             t.name
         );
     }
+    if let (Some(first), Some(t)) = (&bag.ranges_refused.first, &bag.range_topic) {
+        eprintln!(
+            "kestrel: warning: {}: {} Range messages on {} refused (first: {first})",
+            path.display(),
+            bag.ranges_refused.count,
+            t.name
+        );
+    }
     for f in &bag.findings {
         eprintln!("kestrel: warning: {}: {}", path.display(), f.message);
     }
@@ -118,14 +131,23 @@ pub fn describe(bag: &Bag) -> String {
         }
         None => "no scan topic".to_string(),
     };
-    format!(
+    let mut out = format!(
         "bag: {} ({}), stamps from header.stamp\nIMU {}: {} read, {} refused\n{scans}",
         bag.path.display(),
         bag.format,
         bag.imu_topic,
         bag.imu.len(),
         bag.imu_refused.count
-    )
+    );
+    if let Some(t) = &bag.range_topic {
+        out.push_str(&format!(
+            "\nrangefinder {t}: {} read, {} without a valid distance (REP 117's ±inf, NaN, out of range), {} refused",
+            bag.ranges.len(),
+            bag.ranges_invalid,
+            bag.ranges_refused.count
+        ));
+    }
+    out
 }
 
 /// Puts the mounting into the estimator's configuration (a configured one stays).
@@ -149,6 +171,9 @@ pub fn import_metadata(bag: &Bag) -> BTreeMap<String, String> {
     m.insert("imu_topic".to_string(), bag.imu_topic.name.clone());
     if let Some(t) = &bag.scan_topic {
         m.insert("scan_topic".to_string(), t.name.clone());
+    }
+    if let Some(t) = &bag.range_topic {
+        m.insert("range_topic".to_string(), t.name.clone());
     }
     if let Some(mounting) = &bag.mounting {
         m.insert("mounting".to_string(), mounting.to_string());

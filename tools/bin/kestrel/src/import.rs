@@ -15,7 +15,7 @@ use anyhow::{Context, Result, bail};
 use kestrel_drivers::mavlink_imu::MavlinkConfig;
 use kestrel_drivers::tlog::TlogDecoder;
 use kestrel_recording::{RecordingWriter, WriterOptions};
-use kestrel_types::{IMU_RAW, ImuSample, LIDAR_SCAN};
+use kestrel_types::{IMU_RAW, ImuSample, LIDAR_SCAN, RANGE_DOWN};
 
 use crate::bag_cli::{self, BagArgs};
 
@@ -45,16 +45,23 @@ pub fn run(args: Args) -> Result<()> {
     let mut w = RecordingWriter::new(&args.out, options)?;
     w.write_metadata(bag_cli::IMPORT_METADATA, bag_cli::import_metadata(&bag))?;
     // Merged in stamp order, each logged at its stamp, as offline writers do; an IMU
-    // sample goes before a scan of the same stamp.
+    // sample goes before a scan or a rangefinder sample of the same stamp.
     let mut scans = bag.scans.iter().peekable();
+    let mut ranges = bag.ranges.iter().peekable();
     for s in &bag.imu {
         while let Some(scan) = scans.next_if(|scan| scan.stamp_ns < s.stamp_ns) {
             w.write_sample(LIDAR_SCAN, scan)?;
+        }
+        while let Some(r) = ranges.next_if(|r| r.stamp_ns < s.stamp_ns) {
+            w.write_sample(RANGE_DOWN, r)?;
         }
         w.write_sample(IMU_RAW, s)?;
     }
     for scan in scans {
         w.write_sample(LIDAR_SCAN, scan)?;
+    }
+    for r in ranges {
+        w.write_sample(RANGE_DOWN, r)?;
     }
     let stats = w.finish().with_context(|| format!("finishing {}", args.out.display()))?;
     println!("{}", bag_cli::describe(&bag));
@@ -62,10 +69,11 @@ pub fn run(args: Args) -> Result<()> {
         println!("{m}");
     }
     println!(
-        "wrote {}: {} IMU samples, {} scans, {} bytes",
+        "wrote {}: {} IMU samples, {} scans, {} rangefinder samples, {} bytes",
         args.out.display(),
         bag.imu.len(),
         bag.scans.len(),
+        bag.ranges.len(),
         stats.bytes
     );
     if let Some(lines) = bag.mounting.as_ref().and_then(bag_cli::config_lines) {

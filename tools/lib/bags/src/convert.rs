@@ -3,9 +3,9 @@
 //! values are scaled by the units the user names and never silently; an IMU message with a
 //! value that is not finite is refused and counted, as is a beam without a return.
 
-use kestrel_types::{ImuSample, LIDAR_SCAN_CAPACITY, LidarScan};
+use kestrel_types::{ImuSample, LIDAR_SCAN_CAPACITY, LidarScan, RangeFlags, RangeSample};
 
-use crate::msg::{ImuMsg, ScanMsg};
+use crate::msg::{ImuMsg, RangeMsg, ScanMsg};
 
 /// Scale factors from the bag's units to SI.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -83,6 +83,38 @@ pub fn imu_samples<'a>(
         }
     }
     (out, refused)
+}
+
+/// The sample of Range message `index`, or why it is refused (a stamp before 1970). A
+/// distance that is not finite (REP 117's ±inf, NaN) or outside `[min_range, max_range]`
+/// is kept as a sample that is not valid, as kestrel's rangefinder drivers publish it.
+pub fn range_sample(m: &RangeMsg, index: u64) -> Result<RangeSample, String> {
+    let Some(stamp) = m.header.stamp_ns else { return Err("header.stamp is before 1970".into()) };
+    let lo = if m.min_range.is_finite() { m.min_range.max(0.0) } else { 0.0 };
+    let hi = if m.max_range.is_finite() && m.max_range > lo { m.max_range } else { f32::INFINITY };
+    let mut s = RangeSample::new(stamp, index, if m.range.is_finite() { m.range } else { 0.0 }, lo, hi);
+    s.field_of_view_rad = if m.field_of_view.is_finite() { m.field_of_view } else { 0.0 };
+    if !(m.range.is_finite() && m.range > 0.0 && m.range >= lo && m.range <= hi) {
+        s.flags &= !RangeFlags::VALID;
+    }
+    Ok(s)
+}
+
+/// The rangefinder samples of a topic, with the refused messages counted and the samples
+/// that are not valid counted apart.
+pub fn range_samples<'a>(messages: impl Iterator<Item = &'a RangeMsg>) -> (Vec<RangeSample>, Refused, u64) {
+    let (mut refused, mut invalid, mut out) = (Refused::default(), 0, Vec::new());
+    for (index, m) in (0u64..).zip(messages) {
+        match range_sample(m, index) {
+            Ok(s) => {
+                invalid += u64::from(!s.is_valid());
+                out.push(s);
+            }
+            Err(why) => refused.note(index, || why),
+        }
+    }
+    out.sort_by_key(|s| s.stamp_ns);
+    (out, refused, invalid)
 }
 
 /// What converting the scans counted.
@@ -175,6 +207,33 @@ mod tests {
             linear_acceleration: [0.0, 0.0, 1.0],
             linear_acceleration_cov0: 0.0,
         }
+    }
+
+    fn range(range: f32) -> RangeMsg {
+        RangeMsg {
+            header: Header { stamp_ns: Some(7_000_000_000), frame_id: "range".into() },
+            radiation_type: 1,
+            field_of_view: 0.0611,
+            min_range: 0.1,
+            max_range: 12.0,
+            range,
+        }
+    }
+
+    #[test]
+    fn a_range_message_keeps_its_distance_and_rep_117_s_infinities_are_samples_that_are_not_valid() {
+        let msgs = [range(1.27), range(f32::NEG_INFINITY), range(f32::INFINITY), range(f32::NAN), range(12.5)];
+        let (samples, refused, invalid) = range_samples(msgs.iter());
+        assert_eq!((samples.len(), refused.count, invalid), (5, 0, 4));
+        let s = samples[0];
+        assert!(s.is_valid());
+        assert_eq!((s.stamp_ns, s.seq, s.distance_m), (7_000_000_000, 0, 1.27));
+        assert_eq!((s.min_range_m, s.max_range_m, s.field_of_view_rad), (0.1, 12.0, 0.0611));
+        assert!(samples[1..].iter().all(|s| !s.is_valid() && s.distance_m.is_finite()));
+        let mut early = range(1.0);
+        early.header.stamp_ns = None;
+        let (samples, refused, _) = range_samples([early].iter());
+        assert!(samples.is_empty() && refused.first.is_some_and(|f| f.contains("before 1970")));
     }
 
     #[test]

@@ -1,7 +1,8 @@
 //! ROS bags in: a user's ROS 1 bag (`.bag`) or rosbag2 (an MCAP file, or its directory)
 //! with `sensor_msgs/Imu` and `sensor_msgs/LaserScan` or `MultiEchoLaserScan` (first echo)
-//! read into kestrel's [`ImuSample`]s and [`LidarScan`]s, which `kestrel process` hands
-//! to the same input stage as a kestrel recording and `kestrel import` writes into one.
+//! read into kestrel's [`ImuSample`]s and [`LidarScan`]s, and a downward rangefinder's
+//! `sensor_msgs/Range` into [`RangeSample`]s, which `kestrel process` hands to the same
+//! input stage as a kestrel recording and `kestrel import` writes into one.
 //!
 //! - [`read`]: one pass over the bag ([`ros1`] with the `rosbag` crate, [`ros2`] with the
 //!   `mcap` crate), the topics chosen ([`source`]), the messages decoded ([`msg`]) and
@@ -14,7 +15,9 @@
 //!   line each with the flag that fixes it.
 //!
 //! Not for: writing bags, ROS 2's sqlite3 storage (`.db3`: convert it to MCAP), other
-//! message types, or deciding what the estimator does with the samples.
+//! message types, or deciding what the estimator does with the samples. The rangefinder's
+//! mounting is the configured `[estimator.range]` one (not looked up in a URDF or
+//! `/tf_static`).
 //!
 //! ## Adding a message type
 //! A [`msg::MsgType`] variant with its ROS 1 and ROS 2 names, its decoding in
@@ -32,7 +35,7 @@ pub mod source;
 
 use std::path::{Path, PathBuf};
 
-use kestrel_types::{ImuSample, LIDAR_SCAN_CAPACITY, LidarScan};
+use kestrel_types::{ImuSample, LIDAR_SCAN_CAPACITY, LidarScan, RangeSample};
 
 pub use checks::Finding;
 pub use convert::{Refused, ScanCounts, Units};
@@ -68,6 +71,8 @@ pub struct Options {
     pub imu_topic: Option<String>,
     /// The scan topic (needed when the bag has several).
     pub scan_topic: Option<String>,
+    /// The downward rangefinder's topic (needed when the bag has several `Range` topics).
+    pub range_topic: Option<String>,
     /// The bag's units, as the user names them (REP 103's SI by default).
     pub units: Units,
     /// The user named the gyro's unit (the checks then say so).
@@ -99,6 +104,14 @@ pub struct Bag {
     pub imu: Vec<ImuSample>,
     /// The scans, in stamp order.
     pub scans: Vec<Box<LidarScan>>,
+    /// The rangefinder topic read, if the bag has one.
+    pub range_topic: Option<TopicInfo>,
+    /// The rangefinder's samples, in stamp order (those that are not valid included).
+    pub ranges: Vec<RangeSample>,
+    /// Range messages refused (a stamp before 1970).
+    pub ranges_refused: Refused,
+    /// Range samples that hold no valid distance (REP 117's ±inf, NaN, out of range).
+    pub ranges_invalid: u64,
     /// IMU messages refused (a value not finite, no measurement, a stamp before 1970).
     pub imu_refused: Refused,
     /// What converting the scans counted.
@@ -143,7 +156,15 @@ pub fn read(path: &Path, options: &Options) -> Result<Bag, BagError> {
             })?;
     let scan_topic =
         source::choose(path, &topics, MsgType::is_scan, options.scan_topic.as_deref(), "scan", "--scan-topic")?;
-    for t in std::iter::once(imu_topic).chain(scan_topic) {
+    let range_topic = source::choose(
+        path,
+        &topics,
+        |t| t == MsgType::Range,
+        options.range_topic.as_deref(),
+        "rangefinder",
+        "--range-topic",
+    )?;
+    for t in std::iter::once(imu_topic).chain(scan_topic).chain(range_topic) {
         if let Some(e) = decode_error(path, t) {
             return Err(e);
         }
@@ -209,6 +230,12 @@ pub fn read(path: &Path, options: &Options) -> Result<Bag, BagError> {
         }
     };
 
+    let (ranges, ranges_refused, ranges_invalid) =
+        convert::range_samples(range_topic.iter().flat_map(|t| t.messages.iter()).filter_map(|(_, m)| match m {
+            Msg::Range(r) => Some(r),
+            _ => None,
+        }));
+
     let mut imu: Vec<ImuSample> = imu.into_iter().map(|(s, _)| s).collect();
     imu.sort_by_key(|s| s.stamp_ns);
     let mut scans: Vec<Box<LidarScan>> = scans.into_iter().map(|(s, _)| s).collect();
@@ -220,6 +247,10 @@ pub fn read(path: &Path, options: &Options) -> Result<Bag, BagError> {
         scan_topic: scan_topic.map(|t| t.info.clone()),
         imu,
         scans,
+        range_topic: range_topic.map(|t| t.info.clone()),
+        ranges,
+        ranges_refused,
+        ranges_invalid,
         imu_refused,
         scan_counts,
         mounting,

@@ -21,6 +21,8 @@ pub enum MsgType {
     MultiEchoLaserScan,
     /// `tf2_msgs/TFMessage` (read on `/tf_static` for the LiDAR's mounting).
     TfMessage,
+    /// `sensor_msgs/Range` (a downward rangefinder's distances: a drone's height).
+    Range,
 }
 
 impl MsgType {
@@ -31,6 +33,7 @@ impl MsgType {
             "sensor_msgs/LaserScan" => Some(Self::LaserScan),
             "sensor_msgs/MultiEchoLaserScan" => Some(Self::MultiEchoLaserScan),
             "tf2_msgs/TFMessage" => Some(Self::TfMessage),
+            "sensor_msgs/Range" => Some(Self::Range),
             _ => None,
         }
     }
@@ -101,6 +104,24 @@ pub struct TransformMsg {
     pub rotation_wxyz: [f64; 4],
 }
 
+/// `sensor_msgs/Range`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RangeMsg {
+    /// The header; its stamp is the measurement's time.
+    pub header: Header,
+    /// `radiation_type`: 0 ultrasound, 1 infrared (light).
+    pub radiation_type: u8,
+    /// The beam's full cone angle, rad.
+    pub field_of_view: f32,
+    /// Shortest distance measured, m.
+    pub min_range: f32,
+    /// Longest distance measured, m.
+    pub max_range: f32,
+    /// The distance, m; REP 117: −inf for an object nearer than `min_range`, +inf for none
+    /// within `max_range`.
+    pub range: f32,
+}
+
 /// A decoded message.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Msg {
@@ -110,6 +131,8 @@ pub enum Msg {
     Scan(ScanMsg),
     /// Transforms.
     Tf(Vec<TransformMsg>),
+    /// A rangefinder distance.
+    Range(RangeMsg),
 }
 
 /// A ROS 1 field reader over one message's bytes.
@@ -134,6 +157,10 @@ impl<'a> Ros1Reader<'a> {
         let bytes = &self.buf[self.pos..end];
         self.pos = end;
         Ok(bytes)
+    }
+
+    fn u8(&mut self) -> Result<u8, DecodeError> {
+        Ok(self.take(1)?[0])
     }
 
     fn u32(&mut self) -> Result<u32, DecodeError> {
@@ -259,6 +286,12 @@ pub fn decode_ros1(ty: MsgType, data: &[u8]) -> Result<Msg, DecodeError> {
             }
             r.done(Msg::Tf(transforms))
         }
+        MsgType::Range => {
+            let header = r.header()?;
+            let radiation_type = r.u8()?;
+            let (field_of_view, min_range, max_range, range) = (r.f32()?, r.f32()?, r.f32()?, r.f32()?);
+            r.done(Msg::Range(RangeMsg { header, radiation_type, field_of_view, min_range, max_range, range }))
+        }
     }
 }
 
@@ -340,6 +373,29 @@ mod cdr {
     pub struct TfMessage {
         pub transforms: Vec<TransformStamped>,
     }
+
+    /// `sensor_msgs/msg/Range` up to ROS 2 Jazzy.
+    #[derive(Deserialize)]
+    pub struct Range {
+        pub header: Header,
+        pub radiation_type: u8,
+        pub field_of_view: f32,
+        pub min_range: f32,
+        pub max_range: f32,
+        pub range: f32,
+    }
+
+    /// `sensor_msgs/msg/Range` of ROS 2 Rolling, with the `variance` field it added.
+    #[derive(Deserialize)]
+    pub struct RangeWithVariance {
+        pub header: Header,
+        pub radiation_type: u8,
+        pub field_of_view: f32,
+        pub min_range: f32,
+        pub max_range: f32,
+        pub range: f32,
+        pub _variance: f32,
+    }
 }
 
 impl From<cdr::Header> for Header {
@@ -397,6 +453,29 @@ pub fn decode_cdr(ty: MsgType, data: &[u8]) -> Result<Msg, DecodeError> {
         MsgType::MultiEchoLaserScan => Msg::Scan(scan(from_cdr::<cdr::LaserScan<cdr::LaserEcho>>(data)?, |e| {
             e.echoes.first().copied().unwrap_or(f32::NAN)
         })),
+        MsgType::Range => {
+            // The message with the variance is four bytes longer: the one that decodes to its
+            // end is the bag's (ROS 2 Rolling added the field).
+            let m = match from_cdr::<cdr::RangeWithVariance>(data) {
+                Ok(v) => cdr::Range {
+                    header: v.header,
+                    radiation_type: v.radiation_type,
+                    field_of_view: v.field_of_view,
+                    min_range: v.min_range,
+                    max_range: v.max_range,
+                    range: v.range,
+                },
+                Err(_) => from_cdr::<cdr::Range>(data)?,
+            };
+            Msg::Range(RangeMsg {
+                header: m.header.into(),
+                radiation_type: m.radiation_type,
+                field_of_view: m.field_of_view,
+                min_range: m.min_range,
+                max_range: m.max_range,
+                range: m.range,
+            })
+        }
         MsgType::TfMessage => {
             let m: cdr::TfMessage = from_cdr(data)?;
             Msg::Tf(
@@ -468,8 +547,50 @@ mod tests {
         assert!(decode_ros1(MsgType::TfMessage, &b).expect_err("long").contains("runs past"));
     }
 
+    /// A little-endian CDR `sensor_msgs/msg/Range` (`variance`: ROS 2 Rolling's field).
+    fn cdr_range(range: f32, variance: Option<f32>) -> Vec<u8> {
+        let mut b = vec![0, 1, 0, 0];
+        b.extend(12i32.to_le_bytes());
+        b.extend(5u32.to_le_bytes());
+        b.extend(6u32.to_le_bytes());
+        b.extend(b"range\0");
+        b.push(1); // INFRARED
+        b.push(0); // to the next 4-byte boundary of the body
+        for v in [0.0611f32, 0.1, 12.0, range].into_iter().chain(variance) {
+            b.extend(v.to_le_bytes());
+        }
+        b
+    }
+
+    #[test]
+    fn a_range_decodes_from_ros1_and_from_ros2_with_or_without_the_variance_of_rolling() {
+        let want = RangeMsg {
+            header: Header { stamp_ns: Some(12_000_000_005), frame_id: "range".into() },
+            radiation_type: 1,
+            field_of_view: 0.0611,
+            min_range: 0.1,
+            max_range: 12.0,
+            range: 1.27,
+        };
+        for data in [cdr_range(1.27, None), cdr_range(1.27, Some(0.0009))] {
+            assert_eq!(decode_cdr(MsgType::Range, &data), Ok(Msg::Range(want.clone())));
+        }
+        let mut b = Vec::new();
+        ros1_header(&mut b, 12, 5, "range");
+        b.push(1);
+        for v in [0.0611f32, 0.1, 12.0, 1.27] {
+            b.extend(v.to_le_bytes());
+        }
+        assert_eq!(decode_ros1(MsgType::Range, &b), Ok(Msg::Range(want)));
+        // REP 117's "nothing within range" is +inf, and stays so.
+        let Ok(Msg::Range(r)) = decode_cdr(MsgType::Range, &cdr_range(f32::INFINITY, None)) else { panic!("decodes") };
+        assert_eq!(r.range, f32::INFINITY);
+        assert!(decode_cdr(MsgType::Range, &cdr_range(1.0, None)[..30]).is_err(), "a cut message");
+    }
+
     #[test]
     fn types_are_known_by_their_ros1_and_ros2_names() {
+        assert_eq!(MsgType::from_name("sensor_msgs/msg/Range"), Some(MsgType::Range));
         assert_eq!(MsgType::from_name("sensor_msgs/msg/Imu"), Some(MsgType::Imu));
         assert_eq!(MsgType::from_name("sensor_msgs/MultiEchoLaserScan"), Some(MsgType::MultiEchoLaserScan));
         assert_eq!(MsgType::from_name("sensor_msgs/msg/PointCloud2"), None);

@@ -32,6 +32,6 @@ pub fn run(args: &Args, path: &Path, mut config: EstimatorConfig, calibration: &
         header.push(m.to_string());
     }
     header.push(super::choose_standstill(args.standstill, bag.scans.len(), &mut config));
-    let inputs = recording::Inputs { imu: bag.imu, scans: bag.scans, ranges: Vec::new() };
+    let inputs = recording::Inputs { imu: bag.imu, scans: bag.scans, ranges: bag.ranges };
     recording::process(&header.join("\n"), inputs, 0, &args.out, config, calibration)
 }

@@ -294,6 +294,7 @@ mod tests {
             bag: BagArgs {
                 imu_topic: None,
                 scan_topic: None,
+                range_topic: None,
                 urdf: None,
                 imu_frame: None,
                 scan_frame: None,
