@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use kestrel_tests::*;
 use serde_json::Value;
 
-const DAEMONS: [&str; 7] = ["imu", "lidar", "estimator", "mapper", "recorder", "viewer", "bridge"];
+const DAEMONS: [&str; 8] = ["imu", "lidar", "range", "estimator", "mapper", "recorder", "viewer", "bridge"];
 
 /// The shipped config/ files with the prefix, the recorder's directory and the mapper's
 /// exit file moved into `dir`.

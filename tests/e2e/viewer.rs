@@ -359,7 +359,7 @@ fn three_clients_one_stalled_the_pipeline_loses_nothing_and_the_stalled_client_s
     let config = viewer_pipeline(
         &dir,
         &prefix,
-        "daemons = [\"viewer\", \"recorder\", \"mapper\", \"estimator\", \"lidar\", \"imu\"]",
+        "daemons = [\"viewer\", \"recorder\", \"mapper\", \"estimator\", \"range\", \"lidar\", \"imu\"]",
         &[
             ("pose_hz = 50.0", "pose_hz = 0.0"),
             ("queue_messages = 1024", "queue_messages = 64"),
@@ -421,6 +421,12 @@ fn three_clients_one_stalled_the_pipeline_loses_nothing_and_the_stalled_client_s
     );
     assert!(reader_drops < stalled_drops / 10, "readers dropped {reader_drops}: {report}");
     assert_eq!(stalled["queued"].as_u64(), Some(64), "the stalled client's queue is full: {report}");
+    // Every acquisition source's own report is among the sources, the rangefinder's too.
+    let sources = &seen[0]["health"]["sources"];
+    for name in ["imu", "lidar", "range"] {
+        assert_eq!(sources[name]["source"].as_str(), Some("sim:loop"), "{name}: {sources}");
+        assert!(sources[name]["frames_ok"].as_u64().is_some_and(|n| n > 0), "{name}: {sources}");
+    }
 }
 
 #[test]

@@ -12,7 +12,7 @@ use foxglove::messages::{FrameTransforms, LaserScan, PointCloud, PoseInFrame, Po
 use foxglove::{ChannelId, Encode, PartialMetadata, RawChannel, SinkId};
 use kestrel_types::{
     BRIDGE_HEALTH, ChunkRef, ESTIMATOR_HEALTH, Health, HealthState, IMU_HEALTH, LIDAR_HEALTH, LIDAR_SCAN, LinkHealth,
-    MAP, MAPPER_HEALTH, MAVLINK_HEALTH, MOTION, POINTS, POSE_CORRECTED, POSE_LIVE, Pose, PoseChunkHeader,
+    MAP, MAPPER_HEALTH, MAVLINK_HEALTH, MOTION, POINTS, POSE_CORRECTED, POSE_LIVE, Pose, PoseChunkHeader, RANGE_HEALTH,
     RECORDER_HEALTH, SampleRef, Topic, WorldPoint, clock,
 };
 
@@ -75,7 +75,7 @@ pub struct View {
     /// The newest stamp seen on `pose/live` or `lidar/scan`: the log time of every message,
     /// so that Foxglove's clock follows the data (a replay's stamps are the recording's).
     data_now_ns: u64,
-    sources: [Option<Health>; 2],
+    sources: [Option<Health>; 3],
     /// kestrel-mavlink's newest report.
     autopilot: Option<LinkHealth>,
     /// kestrel-bridge's newest report.
@@ -126,7 +126,7 @@ impl View {
             tf_due_ns: 0,
             pose_due_ns: 0,
             data_now_ns: 0,
-            sources: [None, None],
+            sources: [None, None, None],
             autopilot: None,
             bridge: None,
             consumers: [None; 3],
@@ -215,13 +215,14 @@ impl View {
             }
             Topic::ImuHealth => self.sources[0] = IMU_HEALTH.get(sample).copied(),
             Topic::LidarHealth => self.sources[1] = LIDAR_HEALTH.get(sample).copied(),
+            Topic::RangeHealth => self.sources[2] = RANGE_HEALTH.get(sample).copied(),
             Topic::MavlinkHealth => self.autopilot = MAVLINK_HEALTH.get(sample).copied(),
             Topic::BridgeHealth => self.bridge = BRIDGE_HEALTH.get(sample).copied(),
             Topic::EstimatorHealth => self.consumers[0] = ESTIMATOR_HEALTH.get(sample).copied(),
             Topic::MapperHealth => self.consumers[1] = MAPPER_HEALTH.get(sample).copied(),
             Topic::RecorderHealth => self.consumers[2] = RECORDER_HEALTH.get(sample).copied(),
             // Counted for /health by its subscriber; nothing of it is drawn.
-            Topic::ImuRaw | Topic::RangeDown | Topic::RangeHealth => {}
+            Topic::ImuRaw | Topic::RangeDown => {}
         }
     }
 
@@ -378,7 +379,7 @@ impl View {
             );
         }
         let mut sources = serde_json::Map::new();
-        for (name, h) in ["imu", "lidar"].iter().zip(&self.sources) {
+        for (name, h) in ["imu", "lidar", "range"].iter().zip(&self.sources) {
             if let Some(h) = h {
                 sources.insert(
                     name.to_string(),
