@@ -462,10 +462,16 @@ fn the_floor_under_the_pitched_scan_holds_the_height_of_a_walk_without_stops() {
         let estimate = read_csv(&dir.join(format!("{name}/trajectory.csv")));
         assert_eq!(truth.len(), estimate.len());
         let worst = truth.iter().zip(&estimate).map(|(t, e)| (t[3] - e[3]).abs()).fold(0.0, f64::max);
-        (worst, stdout)
+        let (t, e) = (truth.last().expect("poses"), estimate.last().expect("poses"));
+        let end = (t[1] - e[1]).hypot(t[2] - e[2]);
+        (worst, end, stdout)
     };
-    let (with, summary) = worst_z("floor", "");
+    let (with, end, summary) = worst_z("floor", "");
     assert!(with < 0.15, "{with} m\n{summary}");
+    // With the floor's height known, the walls cut low far ahead are matched too (down to
+    // 0.15 m above the floor): issue 15's < 1 % of the 44.4 m walk (0.32 m measured; 0.87 m
+    // when points more than 1 m below the LiDAR were left out whatever the floor).
+    assert!(end < 0.444, "end {end} m off\n{summary}");
     let fused: u64 = summary
         .split("floor height fused from ")
         .nth(1)
@@ -476,7 +482,7 @@ fn the_floor_under_the_pitched_scan_holds_the_height_of_a_walk_without_stops() {
     // The tops of the corridor's cabinet, shelf and bin that the pitched plane cuts.
     let left_out = count_before(&summary, "points of horizontal surfaces left out");
     assert!(left_out > 100, "{summary}");
-    let (without, _) = worst_z("nofloor", "[estimator.floor]\nenabled = false\n");
+    let (without, _, _) = worst_z("nofloor", "[estimator.floor]\nenabled = false\n");
     assert!(without > 0.5, "{without} m: the IMU's height alone drifts");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -41,6 +41,8 @@ pub struct ScanMatchConfig {
     /// Points more than this above or below the LiDAR in the world are not matched, m: a
     /// tilted scan plane reaches the floor or the ceiling, whose cut moves with the body and
     /// would hold it back (a backpack's 17° forward pitch meets a floor 1.5 m down 5 m ahead).
+    /// Below, once the estimator knows the floor's height, the limit is 0.15 m above the
+    /// floor instead (the estimator's scan-matching path).
     pub max_height_offset_m: f64,
     /// A scan is thinned along the beam order to one point per this spacing, m.
     pub point_spacing_m: f64,

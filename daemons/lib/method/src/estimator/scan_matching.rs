@@ -42,6 +42,11 @@ const MAX_FAILURES: u32 = 20;
 const ZUPT_MAX_ACCEL_DEV_M_S2: f64 = 0.5;
 /// See [`ZUPT_MAX_ACCEL_DEV_M_S2`], rad/s.
 const ZUPT_MAX_RATE_RAD_S: f64 = 0.3;
+/// Once the floor's height is known, points down to this above it are matched, m, however
+/// far below the LiDAR (instead of `max_height_offset_m` below it): the walls a pitched
+/// plane cuts low, far ahead, are what holds a corridor's length. The floor's band in one
+/// revolution (6 cm) and a 1° tilt error at 5 m (9 cm) keep the floor itself out.
+const FLOOR_CLEARANCE_M: f64 = 0.15;
 
 /// Counters of the scan-matching path.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -326,7 +331,8 @@ impl ScanMatching {
             if let Some(floor) = self.floor.as_mut() {
                 floor.offer(&w, lidar_z);
             }
-            if (w.z - lidar_z).abs() > self.max_height_offset_m {
+            let lowest = self.floor_m.map_or(lidar_z - self.max_height_offset_m, |f| f + FLOOR_CLEARANCE_M);
+            if w.z - lidar_z > self.max_height_offset_m || w.z < lowest {
                 continue;
             }
             let l = level_from_world * (w - p_ref);
