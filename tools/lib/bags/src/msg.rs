@@ -385,15 +385,11 @@ mod cdr {
         pub range: f32,
     }
 
-    /// `sensor_msgs/msg/Range` of ROS 2 Rolling, with the `variance` field it added.
+    /// `sensor_msgs/msg/Range` of ROS 2 Rolling, with the `variance` field it added after
+    /// the others (CDR has no struct framing: the nesting is the flat layout).
     #[derive(Deserialize)]
     pub struct RangeWithVariance {
-        pub header: Header,
-        pub radiation_type: u8,
-        pub field_of_view: f32,
-        pub min_range: f32,
-        pub max_range: f32,
-        pub range: f32,
+        pub range: Range,
         pub _variance: f32,
     }
 }
@@ -457,14 +453,7 @@ pub fn decode_cdr(ty: MsgType, data: &[u8]) -> Result<Msg, DecodeError> {
             // The message with the variance is four bytes longer: the one that decodes to its
             // end is the bag's (ROS 2 Rolling added the field).
             let m = match from_cdr::<cdr::RangeWithVariance>(data) {
-                Ok(v) => cdr::Range {
-                    header: v.header,
-                    radiation_type: v.radiation_type,
-                    field_of_view: v.field_of_view,
-                    min_range: v.min_range,
-                    max_range: v.max_range,
-                    range: v.range,
-                },
+                Ok(v) => v.range,
                 Err(_) => from_cdr::<cdr::Range>(data)?,
             };
             Msg::Range(RangeMsg {
