@@ -161,8 +161,10 @@ impl HorizontalCuts {
                 _ if (p.z - lidar_z_m).abs() <= MIN_OFFSET_M => false,
                 Some((l, v)) if (p - l).norm() < STORE_SPACING_M => v,
                 _ => {
-                    let v = self.on_horizontal_patch(p)
-                        || (sweeping && self.moves_with_body(points, k, &sweep.velocity_m_s));
+                    // One search of the neighbourhood serves both tests.
+                    let (patch, level) = self.neighbourhood(p);
+                    let v = patch
+                        || (sweeping && level >= MIN_LEVEL_NEIGHBOURS && across_travel(points, k, &sweep.velocity_m_s));
                     last = Some((*p, v));
                     v
                 }
@@ -187,40 +189,24 @@ impl HorizontalCuts {
         }
     }
 
-    /// The second test (module documentation): `points[k]` lies on a level line across the
-    /// travel, at the height of at least [`MIN_LEVEL_NEIGHBOURS`] earlier points near it.
-    fn moves_with_body(&self, points: &[Vector3<f64>], k: usize, velocity: &Vector2<f64>) -> bool {
-        let p = points[k];
-        // The line through the points beside it (one at a line's end).
-        let near = |i: Option<usize>| i.and_then(|i| points.get(i)).filter(|q| (*q - p).norm() <= MAX_LINE_GAP_M);
-        let (a, b) = (near(k.checked_sub(1)).unwrap_or(&p), near(Some(k + 1)).unwrap_or(&p));
-        let along = (b - a).xy();
-        if along.norm_squared() < 1e-12 {
-            return false;
-        }
-        let normal = Vector2::new(-along.y, along.x);
-        if normal.dot(velocity).abs() < MIN_NORMAL_ALONG_TRAVEL * normal.norm() * velocity.norm() {
-            return false;
-        }
+    /// The earlier points within [`RADIUS_M`] of `p`: whether they and `p` lie on a flat
+    /// horizontal patch (the first test), and how many are within [`MAX_FLATNESS_M`] of its
+    /// height (for the second).
+    fn neighbourhood(&self, p: &Vector3<f64>) -> (bool, usize) {
+        let (mut n, mut sum, mut sum_sq) = (1usize, *p, p * p.transpose());
         let mut level = 0;
         self.grid.for_each_within(&self.xy, &p.xy(), RADIUS_M, |i| {
-            level += usize::from((self.z[i] - p.z).abs() <= MAX_FLATNESS_M);
-        });
-        level >= MIN_LEVEL_NEIGHBOURS
-    }
-
-    fn on_horizontal_patch(&self, p: &Vector3<f64>) -> bool {
-        let (mut n, mut sum, mut sum_sq) = (1usize, *p, p * p.transpose());
-        self.grid.for_each_within(&self.xy, &p.xy(), RADIUS_M, |i| {
-            if (self.z[i] - p.z).abs() <= RADIUS_M {
+            let dz = (self.z[i] - p.z).abs();
+            if dz <= RADIUS_M {
                 let w = Vector3::new(self.xy[i].x, self.xy[i].y, self.z[i]);
                 n += 1;
                 sum += w;
                 sum_sq += w * w.transpose();
+                level += usize::from(dz <= MAX_FLATNESS_M);
             }
         });
         if n < MIN_NEIGHBOURS + 1 {
-            return false;
+            return (false, level);
         }
         let mean = sum / n as f64;
         let cov: Matrix3<f64> = sum_sq / n as f64 - mean * mean.transpose();
@@ -229,10 +215,26 @@ impl HorizontalCuts {
         order.sort_unstable_by(|&a, &b| eigen.eigenvalues[a].total_cmp(&eigen.eigenvalues[b]));
         let (smallest, second) = (eigen.eigenvalues[order[0]], eigen.eigenvalues[order[1]]);
         let normal = eigen.eigenvectors.column(order[0]);
-        second >= MIN_SPREAD_M.powi(2)
+        let patch = second >= MIN_SPREAD_M.powi(2)
             && smallest <= MAX_FLATNESS_M.powi(2)
-            && normal.z.abs() >= MAX_NORMAL_TILT_RAD.cos()
+            && normal.z.abs() >= MAX_NORMAL_TILT_RAD.cos();
+        (patch, level)
     }
+}
+
+/// The second test's line (module documentation): `points[k]` and the points beside it in
+/// the beam order lie on a line across the travel.
+fn across_travel(points: &[Vector3<f64>], k: usize, velocity: &Vector2<f64>) -> bool {
+    let p = points[k];
+    // The line through the points beside it (one at a line's end).
+    let near = |i: Option<usize>| i.and_then(|i| points.get(i)).filter(|q| (*q - p).norm() <= MAX_LINE_GAP_M);
+    let (a, b) = (near(k.checked_sub(1)).unwrap_or(&p), near(Some(k + 1)).unwrap_or(&p));
+    let along = (b - a).xy();
+    if along.norm_squared() < 1e-12 {
+        return false;
+    }
+    let normal = Vector2::new(-along.y, along.x);
+    normal.dot(velocity).abs() >= MIN_NORMAL_ALONG_TRAVEL * normal.norm() * velocity.norm()
 }
 
 #[cfg(test)]

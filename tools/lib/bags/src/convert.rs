@@ -113,7 +113,6 @@ pub fn range_samples<'a>(messages: impl Iterator<Item = &'a RangeMsg>) -> (Vec<R
             Err(why) => refused.note(index, || why),
         }
     }
-    out.sort_by_key(|s| s.stamp_ns);
     (out, refused, invalid)
 }
 

@@ -230,7 +230,7 @@ pub fn read(path: &Path, options: &Options) -> Result<Bag, BagError> {
         }
     };
 
-    let (ranges, ranges_refused, ranges_invalid) =
+    let (mut ranges, ranges_refused, ranges_invalid) =
         convert::range_samples(range_topic.iter().flat_map(|t| t.messages.iter()).filter_map(|(_, m)| match m {
             Msg::Range(r) => Some(r),
             _ => None,
@@ -240,6 +240,7 @@ pub fn read(path: &Path, options: &Options) -> Result<Bag, BagError> {
     imu.sort_by_key(|s| s.stamp_ns);
     let mut scans: Vec<Box<LidarScan>> = scans.into_iter().map(|(s, _)| s).collect();
     scans.sort_by_key(|s| s.stamp_ns);
+    ranges.sort_by_key(|s| s.stamp_ns);
     Ok(Bag {
         path: path.to_path_buf(),
         format,

@@ -312,7 +312,9 @@ impl ScanMatching {
         let (p_ref, yaw_ref) = (eskf.position_m(), eskf::yaw(&eskf.world_from_body()));
         let latest = Isometry3::from_parts(Translation3::from(p_ref), eskf.world_from_body());
         let level_from_world = UnitQuaternion::from_euler_angles(0.0, 0.0, -yaw_ref);
-        let lidar_z = (latest * body_from_lidar).translation.vector.z;
+        let world_from_lidar = latest * body_from_lidar;
+        let lidar_z = world_from_lidar.translation.vector.z;
+        let lowest = self.floor_m.map_or(lidar_z - self.max_height_offset_m, |f| f + FLOOR_CLEARANCE_M);
         self.levelled.clear();
         self.window.clear();
         if let Some(floor) = self.floor.as_mut() {
@@ -331,7 +333,6 @@ impl ScanMatching {
             if let Some(floor) = self.floor.as_mut() {
                 floor.offer(&w, lidar_z);
             }
-            let lowest = self.floor_m.map_or(lidar_z - self.max_height_offset_m, |f| f + FLOOR_CLEARANCE_M);
             if w.z - lidar_z > self.max_height_offset_m || w.z < lowest {
                 continue;
             }
@@ -342,7 +343,7 @@ impl ScanMatching {
             }
         }
         if self.exclude_horizontal {
-            let plane_normal = (latest * body_from_lidar).rotation * Vector3::z();
+            let plane_normal = world_from_lidar.rotation * Vector3::z();
             let sweep = Sweep::of_plane(&plane_normal, eskf.velocity_m_s().xy());
             self.cuts.classify(scan.stamp_ns, lidar_z, &sweep, &self.window, &mut self.horizontal);
             let mut k = 0;
