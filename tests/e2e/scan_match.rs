@@ -115,12 +115,13 @@ fn scans_k_and_k_plus_20_of_the_backpack_register_as_open3d_registers_them() {
         .collect();
     let oracle = open3d(&pairs, "scan_match_oracle");
     let config = ScanMatchConfig::default();
-    let mut thinned = Vec::with_capacity(4096);
+    let (mut thinned, mut normals) = (Vec::with_capacity(4096), Vec::with_capacity(4096));
     let (mut worst_m, mut worst_deg, mut max_turn_deg) = (0.0f64, 0.0f64, 0.0f64);
     for (&(k, j, yaw), (theirs, _)) in pairs.iter().zip(&oracle) {
         let reference = Reference::of_scan(&points[k], &config);
         scan_match::thin(&points[j], &config, &mut thinned);
-        let m = scan_match::align(&reference, &thinned, &Isometry2::rotation(yaw), &config)
+        scan_match::line_normals(&thinned, &config, &mut normals);
+        let m = scan_match::align_oriented(&reference, &thinned, &normals, &Isometry2::rotation(yaw), &config)
             .unwrap_or_else(|| panic!("pair {k}–{j}: no match"));
         let ours = m.reference_from_scan;
         let d = theirs.inverse() * ours;

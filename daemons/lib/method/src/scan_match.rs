@@ -15,7 +15,8 @@
 //!
 //! - [`lines`]: each point's line from its neighbours along the scan.
 //! - [`grid`]: nearest neighbours from a hashed grid built by counting sort.
-//! - [`Reference`] + [`align`]: one registration of a scan against reference points.
+//! - [`Reference`] + [`align_oriented`]: one registration of a scan against reference
+//!   points, a point paired with its nearest reference point when their lines agree.
 //! - [`ScanMatcher`]: the submap of recent keyframes, and the per-scan entry point.
 //!
 //! Nothing allocates after [`ScanMatcher::new`] / [`Reference::new`].
@@ -219,7 +220,7 @@ impl Reference {
         let mut thinned = Vec::with_capacity(points.len());
         let mut normals = Vec::with_capacity(points.len());
         thin(points, config, &mut thinned);
-        lines::normals(&thinned, config.line_radius_m, LINE_HALF_WINDOW, &mut normals);
+        line_normals(&thinned, config, &mut normals);
         let mut r = Self::new(thinned.len(), config);
         for (p, n) in thinned.iter().zip(&normals) {
             if let Some(n) = n {
@@ -262,11 +263,43 @@ pub fn thin(scan: &[Vector2<f64>], config: &ScanMatchConfig, out: &mut Vec<Vecto
     }
 }
 
+/// The line normal of each of the thinned points `thinned` (beam order), as the matcher
+/// finds them for the submap and for [`align_oriented`]: `None` where no line is. `out` is
+/// cleared and filled; allocation-free within its capacity.
+pub fn line_normals(thinned: &[Vector2<f64>], config: &ScanMatchConfig, out: &mut Vec<Option<Vector2<f64>>>) {
+    lines::normals(thinned, config.line_radius_m, LINE_HALF_WINDOW, out);
+}
+
 /// Registers `scan` (points in the scan's frame) against `reference`, starting from
-/// `seed` (`reference_from_scan`). `None` when too few points pair up. Allocation-free.
+/// `seed` (`reference_from_scan`), each point paired with its nearest reference point
+/// ([`align_oriented`] also checks that their lines agree). `None` when too few points pair
+/// up. Allocation-free.
 pub fn align(
     reference: &Reference,
     scan: &[Vector2<f64>],
+    seed: &Isometry2<f64>,
+    config: &ScanMatchConfig,
+) -> Option<Match> {
+    align_oriented(reference, scan, &[], seed, config)
+}
+
+/// A scan point's pair is its nearest reference point only when their lines agree within
+/// this, in cosine (45°); otherwise the point is left out of that iteration. A tilted plane
+/// cuts other surfaces as the body moves: a shelf's side, or the wall beside it, is seen
+/// where its front was, and paired with the front's line in the submap it holds the body
+/// back (the simulated corridor's shelf: matches 0.2–0.7 m behind the truth). Lines of one
+/// surface agree within the normals' few degrees of noise. The point is not paired with the
+/// nearest agreeing point instead: that is often a parallel surface a door recess away, and
+/// the simulated LD06 drone drifted 0.26 m sideways (0.04 m without it).
+const MIN_NORMAL_AGREEMENT: f64 = std::f64::consts::FRAC_1_SQRT_2;
+
+/// [`align`] with the scan points' own line normals (`scan_normals[i]` for `scan[i]`, in the
+/// scan's frame; empty: none known), which pair only with reference lines that agree
+/// ([`MIN_NORMAL_AGREEMENT`]). Allocation-free.
+pub fn align_oriented(
+    reference: &Reference,
+    scan: &[Vector2<f64>],
+    scan_normals: &[Option<Vector2<f64>>],
     seed: &Isometry2<f64>,
     config: &ScanMatchConfig,
 ) -> Option<Match> {
@@ -276,7 +309,7 @@ pub fn align(
     let mut degenerate = 0;
     for _ in 0..config.max_iterations {
         iterations += 1;
-        let normal = normal_equations(reference, scan, &pose, radius, config.huber_m);
+        let normal = normal_equations(reference, scan, scan_normals, &pose, radius, config.huber_m);
         if (normal.matched as f64) < config.min_matched_fraction * scan.len() as f64 || normal.matched < 3 {
             return None;
         }
@@ -289,7 +322,7 @@ pub fn align(
             break;
         }
     }
-    let last = normal_equations(reference, scan, &pose, config.min_correspondence_m, config.huber_m);
+    let last = normal_equations(reference, scan, scan_normals, &pose, config.min_correspondence_m, config.huber_m);
     if (last.matched as f64) < config.min_matched_fraction * scan.len() as f64 || last.matched < 4 {
         return None;
     }
@@ -320,19 +353,24 @@ struct Normal {
 fn normal_equations(
     reference: &Reference,
     scan: &[Vector2<f64>],
+    scan_normals: &[Option<Vector2<f64>>],
     pose: &Vector3<f64>,
     radius: f64,
     huber: f64,
 ) -> Normal {
     let (s, c) = pose.z.sin_cos();
     let t = pose.xy();
+    let turn = |v: &Vector2<f64>| Vector2::new(c * v.x - s * v.y, s * v.x + c * v.y);
     let mut out =
         Normal { hessian: Matrix3::zeros(), gradient: Vector3::zeros(), matched: 0, cost: 0.0, weighted_cost: 0.0 };
-    for p in scan {
-        let rotated = Vector2::new(c * p.x - s * p.y, s * p.x + c * p.y);
+    for (i, p) in scan.iter().enumerate() {
+        let rotated = turn(p);
         let moved = rotated + t;
         let Some((j, _)) = reference.grid.nearest(&reference.points, &moved, radius) else { continue };
         let n = reference.normals[j];
+        if scan_normals.get(i).copied().flatten().is_some_and(|own| n.dot(&turn(&own)).abs() < MIN_NORMAL_AGREEMENT) {
+            continue;
+        }
         let r = n.dot(&(moved - reference.points[j]));
         // d(R p)/dyaw is R p turned by 90°.
         let jac = Vector3::new(n.x, n.y, n.y * rotated.x - n.x * rotated.y);
@@ -457,11 +495,11 @@ impl ScanMatcher {
     /// match fails. Call [`Self::insert`] with the fused pose afterwards. Allocation-free.
     pub fn match_scan(&mut self, scan: &[Vector2<f64>], predicted: &Isometry2<f64>) -> Option<Match> {
         thin(scan, &self.config, &mut self.thinned);
-        lines::normals(&self.thinned, self.config.line_radius_m, LINE_HALF_WINDOW, &mut self.normals);
+        line_normals(&self.thinned, &self.config, &mut self.normals);
         if self.reference.is_empty() {
             return None;
         }
-        align(&self.reference, &self.thinned, predicted, &self.config)
+        align_oriented(&self.reference, &self.thinned, &self.normals, predicted, &self.config)
     }
 
     /// Makes the scan last given to [`Self::match_scan`] a keyframe at `world_from_body`

@@ -84,6 +84,37 @@ fn a_corridor_fixes_the_cross_axis_and_yaw_and_says_the_along_axis_is_weak() {
     assert!(along_var > 100.0 * across_var, "along {along_var}, across {across_var}");
 }
 
+/// What a pitched plane does at a shelf: the submap saw the shelf's front across the left
+/// of the corridor at x = 2; the new scan passes over its top and sees the wall behind it
+/// instead, where the front was. Nothing else across the corridor is in view but a short
+/// step in the right wall, too little to fix x: the prediction's x must stay.
+#[test]
+fn a_wall_seen_where_a_front_was_does_not_pair_with_the_front() {
+    let config = ScanMatchConfig::default();
+    let v = Vector2::new;
+    let right = vec![(v(-6.0, -1.0), v(4.0, -1.0)), (v(4.0, -1.0), v(4.0, -0.7)), (v(4.0, -0.7), v(9.0, -0.7))];
+    let back = (v(-6.0, 1.2), v(-6.0, -1.3));
+    let mut before = vec![(v(-6.0, 1.2), v(2.0, 1.2)), (v(2.0, 1.2), v(2.0, 0.7)), back];
+    before.extend(&right);
+    let mut after = vec![(v(-6.0, 1.2), v(9.0, 1.2)), back];
+    after.extend(&right);
+    let a = Isometry2::new(Vector2::zeros(), 0.0);
+    let b = Isometry2::new(v(0.4, 0.0), 0.0);
+    let reference = Reference::of_scan(&scan(&before, &a, 0.005, 5), &config);
+    let (mut thinned, mut normals) = (Vec::with_capacity(4096), Vec::with_capacity(4096));
+    thin(&scan(&after, &b, 0.005, 6), &config, &mut thinned);
+    line_normals(&thinned, &config, &mut normals);
+    // The IMU's prediction is right.
+    let seed = b;
+    let oriented = align_oriented(&reference, &thinned, &normals, &seed, &config).expect("matches");
+    let plain = align(&reference, &thinned, &seed, &config).expect("matches");
+    let (dp, dyaw) = pose_error(&oriented.reference_from_scan, &b);
+    assert!(dp < 0.01 && dyaw < 0.2f64.to_radians(), "{dp} m, {} deg: {oriented:?}", dyaw.to_degrees());
+    // Nearest-point pairing takes the wall behind for the front and holds the scan back.
+    let held = (b.inverse() * plain.reference_from_scan).translation.x;
+    assert!(held < -0.03, "plain ICP held back only {held} m: the test would not show anything");
+}
+
 #[test]
 fn the_submap_follows_a_walk_through_the_hall() {
     let config = ScanMatchConfig::default();
