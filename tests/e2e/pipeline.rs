@@ -520,8 +520,9 @@ fn the_demo_runs_the_live_pipeline_identically_to_kestrel_process() {
     assert!(eval["ate_rmse"].as_f64().is_some_and(|v| v < 0.2), "{eval}");
     // Beyond the paper: the corridor without stops, both corrections evaluated, each figure
     // drawing the other. Regression bounds well above what scan matching reaches (seed 2:
-    // 70 / 90 % below 1.6 / 2.2 cm, end drift 0.47 m on 2026-12-24) and below the standstill
-    // correction's 23 cm, 3.4 m; 90 % < 10 cm is issue 15's cloud goal.
+    // 70 / 90 % below 1.7 / 2.3 cm, end drift 0.19 m on 2026-12-24, 0.47 m before the
+    // matcher checked its pairs' lines) and below the standstill correction's 23 cm, 3.4 m;
+    // 90 % < 10 cm and end drift < 1 % of the 44.4 m walk are issue 15's goals.
     let nonstop = |c: &str| -> Value {
         let text = std::fs::read_to_string(out.join(format!("nonstop/{c}/eval/eval.json"))).expect("eval.json");
         serde_json::from_str(&text).expect("JSON")
@@ -529,7 +530,7 @@ fn the_demo_runs_the_live_pipeline_identically_to_kestrel_process() {
     let (standstill, matching) = (nonstop("standstill"), nonstop("scan-matching"));
     assert!(matching["p70"].as_f64().is_some_and(|v| v < 0.05), "{matching}");
     assert!(matching["p90"].as_f64().is_some_and(|v| v < 0.10), "{matching}");
-    assert!(matching["end_drift"].as_f64().is_some_and(|v| v < 1.0), "{matching}");
+    assert!(matching["end_drift"].as_f64().is_some_and(|v| v < 0.444), "{matching}");
     assert_eq!(matching["compared"][0]["label"], "standstill", "{matching}");
     assert_eq!(matching["compared"][0]["end_drift"], standstill["end_drift"], "{matching} / {standstill}");
     assert!(out.join("nonstop/scan-matching/eval/trajectories.png").is_file());

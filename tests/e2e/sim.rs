@@ -469,8 +469,9 @@ fn the_floor_under_the_pitched_scan_holds_the_height_of_a_walk_without_stops() {
     let (with, end, summary) = worst_z("floor", "");
     assert!(with < 0.15, "{with} m\n{summary}");
     // With the floor's height known, the walls cut low far ahead are matched too (down to
-    // 0.15 m above the floor): issue 15's < 1 % of the 44.4 m walk (0.32 m measured; 0.87 m
-    // when points more than 1 m below the LiDAR were left out whatever the floor).
+    // 0.15 m above the floor): issue 15's < 1 % of the 44.4 m walk (0.25 m measured; 0.32 m
+    // before the matcher checked its pairs' lines, 0.87 m when points more than 1 m below the
+    // LiDAR were left out whatever the floor).
     assert!(end < 0.444, "end {end} m off\n{summary}");
     let fused: u64 = summary
         .split("floor height fused from ")
