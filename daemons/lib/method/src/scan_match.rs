@@ -287,10 +287,10 @@ pub fn align(
 /// this, in cosine (45°); otherwise the point is left out of that iteration. A tilted plane
 /// cuts other surfaces as the body moves: a shelf's side, or the wall beside it, is seen
 /// where its front was, and paired with the front's line in the submap it holds the body
-/// back (the simulated corridor's shelf: matches 0.2–0.7 m behind the truth). Lines of one
-/// surface agree within the normals' few degrees of noise. The point is not paired with the
-/// nearest agreeing point instead: that is often a parallel surface a door recess away, and
-/// the simulated LD06 drone drifted 0.26 m sideways (0.04 m without it).
+/// back (the simulated corridor's shelf: matches 0.2–0.7 m behind the IMU's prediction).
+/// Lines of one surface agree within the normals' few degrees of noise. The point is not
+/// paired with the nearest agreeing point instead: that is often a parallel surface a door
+/// recess away, and the simulated LD06 drone drifted 0.26 m sideways (0.035 m this way).
 const MIN_NORMAL_AGREEMENT: f64 = std::f64::consts::FRAC_1_SQRT_2;
 
 /// [`align`] with the scan points' own line normals (`scan_normals[i]` for `scan[i]`, in the
