@@ -164,3 +164,24 @@ fn list_and_hz_see_a_running_publisher() {
     assert_eq!(summary["missed"], 0, "{out}");
     assert!(summary["total"].as_u64().is_some_and(|n| n > 800), "{out}");
 }
+
+#[test]
+fn a_daemon_holds_the_configured_cpu_wake_up_latency_until_it_is_killed() {
+    use kestrel_runtime::latency;
+    if !std::path::Path::new(latency::PM_QOS_FILE).exists() {
+        eprintln!("{} does not exist on this kernel: nothing to test", latency::PM_QOS_FILE);
+        return;
+    }
+    let dir = scratch_dir("cpulatency");
+    let config = bus_config(&dir, &unique_prefix("cpulatency"), "cpu_dma_latency_us = 77\n");
+    let before = latency::current_us().expect("readable");
+    assert!(before > 77, "another process holds the latency at {before} µs: the test would show nothing");
+    let mut estimator =
+        Proc::spawn("kestrel-estimator", Command::new(bin("kestrel-estimator")).arg("--config").arg(&config));
+    let held = wait_for(Duration::from_secs(10), || (latency::current_us().ok()? == 77).then_some(()));
+    assert!(held.is_some(), "the limit is not in force: {}", estimator.stderr());
+    // The kernel drops the request with the process, however it ends.
+    estimator.signal(libc::SIGKILL);
+    assert!(estimator.wait_timeout(Duration::from_secs(5)).is_some());
+    assert_eq!(latency::current_us().expect("readable"), before);
+}

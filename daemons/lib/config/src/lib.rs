@@ -167,6 +167,11 @@ pub struct BusConfig {
     /// (`kestrel-runtime`'s `anticipate` module has the figures): measure it on yours with
     /// `kestrel bench --modes event --spin-budget 0.05` before turning it on.
     pub spin_budget: f64,
+    /// The CPU wake-up latency this process asks the kernel for while it runs, µs (Linux PM
+    /// QoS, `/dev/cpu_dma_latency`; unset, the default: none). 0 keeps idle cores polling
+    /// instead of sleeping: every wake-up is faster, at the price of power. Needs write
+    /// access to the file (root, or a udev rule); without it the process warns and goes on.
+    pub cpu_dma_latency_us: Option<u32>,
 }
 
 /// The default `[bus] spin_budget`: off.
@@ -179,6 +184,7 @@ impl Default for BusConfig {
             wait: WaitMode::Event,
             tick_ms: 100,
             spin_budget: DEFAULT_SPIN_BUDGET,
+            cpu_dma_latency_us: None,
         }
     }
 }
@@ -196,7 +202,11 @@ impl Validate for BusConfig {
             ));
         }
         check_range("bus.tick_ms", self.tick_ms, 1, 10_000)?;
-        check_range("bus.spin_budget", self.spin_budget, 0.0, 0.5)
+        check_range("bus.spin_budget", self.spin_budget, 0.0, 0.5)?;
+        match self.cpu_dma_latency_us {
+            Some(us) => check_range("bus.cpu_dma_latency_us", us, 0, i32::MAX as u32),
+            None => Ok(()),
+        }
     }
 }
 

@@ -88,6 +88,21 @@ pub fn main_with_args<C: DaemonConfig, A: clap::Args>(
             return ExitCode::from(2);
         }
     };
+    // Held until the daemon returns; the kernel drops it with the process.
+    let _latency = config.bus().cpu_dma_latency_us.and_then(|us| match crate::latency::hold(us) {
+        Ok(limit) => {
+            tracing::info!(daemon = name, "CPU wake-up latency held at {us} µs ({})", crate::latency::PM_QOS_FILE);
+            Some(limit)
+        }
+        Err(e) => {
+            tracing::warn!(
+                daemon = name,
+                "[bus] cpu_dma_latency_us = {us}: {}: {e}; going on without it",
+                crate::latency::PM_QOS_FILE
+            );
+            None
+        }
+    });
     let bus = match Bus::new(&format!("{name}-{}", std::process::id()), &config.bus().prefix)
         .map(|b| b.with_wait_mode(config.bus().wait).with_spin_budget(config.bus().spin_budget))
     {

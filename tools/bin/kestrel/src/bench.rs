@@ -51,6 +51,11 @@ pub struct Args {
     /// estimator a core of its own, as a pinned daemon on a companion computer has.
     #[arg(long, value_name = "CPU")]
     estimator_cpu: Option<usize>,
+    /// Holds the CPU wake-up latency at this many µs for the whole run (Linux PM QoS,
+    /// `/dev/cpu_dma_latency`, as `[bus] cpu_dma_latency_us` does for a daemon; the
+    /// estimator is given the same setting): 0 keeps idle CPUs polling. Needs root.
+    #[arg(long, value_name = "US")]
+    cpu_dma_latency: Option<u32>,
     /// ODOMETRY messages per second in the mavlink mode.
     #[arg(long, default_value_t = 30.0, value_name = "HZ")]
     mavlink_rate: f64,
@@ -205,8 +210,9 @@ fn iceoryx2_mode(args: &Args, mode: WaitMode, dir: &Path) -> Result<Figures> {
     std::fs::write(
         &config,
         format!(
-            "[bus]\nprefix = \"{prefix}\"\nwait = \"{name}\"\nspin_budget = {}\n\n[estimator.standstill]\nmode = \"imu\"\n",
-            args.spin_budget
+            "[bus]\nprefix = \"{prefix}\"\nwait = \"{name}\"\nspin_budget = {}\n{}\n[estimator.standstill]\nmode = \"imu\"\n",
+            args.spin_budget,
+            args.cpu_dma_latency.map_or(String::new(), |us| format!("cpu_dma_latency_us = {us}\n")),
         ),
     )?;
     let mut command = Command::new(sibling("kestrel-estimator")?);
@@ -473,6 +479,13 @@ pub fn run(args: Args) -> Result<()> {
     if !(args.rate > 0.0 && args.rate <= 20_000.0) || args.samples == 0 {
         bail!("--rate must be in (0, 20000] and --samples positive");
     }
+    let _latency = args
+        .cpu_dma_latency
+        .map(|us| {
+            kestrel_runtime::latency::hold(us)
+                .with_context(|| format!("--cpu-dma-latency {us}: {}", kestrel_runtime::latency::PM_QOS_FILE))
+        })
+        .transpose()?;
     let dir = std::env::temp_dir().join(format!("kestrel-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let wanted = |m: &str| args.modes.is_empty() || args.modes.iter().any(|x| x == m);
