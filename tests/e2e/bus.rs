@@ -180,6 +180,16 @@ fn a_daemon_holds_the_configured_cpu_wake_up_latency_until_it_is_killed() {
         Proc::spawn("kestrel-estimator", Command::new(bin("kestrel-estimator")).arg("--config").arg(&config));
     let held = wait_for(Duration::from_secs(10), || (latency::current_us().ok()? == 77).then_some(()));
     assert!(held.is_some(), "the limit is not in force: {}", estimator.stderr());
+    // Killed only once it runs: a process killed while it creates its services leaves one
+    // half made, and every later process's clean-up of dead nodes waits on it for ever.
+    let (status, _, err) = run(kestrel(&config).args(["echo", "estimator/health", "--json", "-n", "1"]));
+    assert!(
+        status.success(),
+        "{err}
+{}",
+        estimator.stderr()
+    );
+    assert_eq!(latency::current_us().expect("readable"), 77);
     // The kernel drops the request with the process, however it ends.
     estimator.signal(libc::SIGKILL);
     assert!(estimator.wait_timeout(Duration::from_secs(5)).is_some());
