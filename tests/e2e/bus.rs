@@ -183,12 +183,7 @@ fn a_daemon_holds_the_configured_cpu_wake_up_latency_until_it_is_killed() {
     // Killed only once it runs: a process killed while it creates its services leaves one
     // half made, and every later process's clean-up of dead nodes waits on it for ever.
     let (status, _, err) = run(kestrel(&config).args(["echo", "estimator/health", "--json", "-n", "1"]));
-    assert!(
-        status.success(),
-        "{err}
-{}",
-        estimator.stderr()
-    );
+    assert!(status.success(), "{err}\n{}", estimator.stderr());
     assert_eq!(latency::current_us().expect("readable"), 77);
     // The kernel drops the request with the process, however it ends.
     estimator.signal(libc::SIGKILL);

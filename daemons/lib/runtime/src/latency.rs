@@ -20,8 +20,6 @@ pub const PM_QOS_FILE: &str = "/dev/cpu_dma_latency";
 #[derive(Debug)]
 pub struct LatencyLimit {
     _file: File,
-    /// The limit asked for, µs.
-    pub us: u32,
 }
 
 /// Asks the kernel to keep every CPU's wake-up latency at or below `us` µs while the
@@ -37,7 +35,7 @@ fn hold_at(path: &Path, us: u32) -> std::io::Result<LatencyLimit> {
     let mut file = OpenOptions::new().write(true).open(path)?;
     // The binary form: a native-endian 32-bit integer (the file also takes hex text).
     file.write_all(&value.to_ne_bytes())?;
-    Ok(LatencyLimit { _file: file, us })
+    Ok(LatencyLimit { _file: file })
 }
 
 /// The limit in force now (the lowest of every holder's, or the kernel's default when none

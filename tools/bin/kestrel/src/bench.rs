@@ -52,8 +52,9 @@ pub struct Args {
     #[arg(long, value_name = "CPU")]
     estimator_cpu: Option<usize>,
     /// Holds the CPU wake-up latency at this many µs for the whole run (Linux PM QoS,
-    /// `/dev/cpu_dma_latency`, as `[bus] cpu_dma_latency_us` does for a daemon; the
-    /// estimator is given the same setting): 0 keeps idle CPUs polling. Needs root.
+    /// `/dev/cpu_dma_latency`, as `[bus] cpu_dma_latency_us` does for a daemon; the limit is
+    /// system-wide, so it serves the estimator and the socket relay alike): 0 keeps idle CPUs
+    /// polling. Needs root.
     #[arg(long, value_name = "US")]
     cpu_dma_latency: Option<u32>,
     /// ODOMETRY messages per second in the mavlink mode.
@@ -210,9 +211,8 @@ fn iceoryx2_mode(args: &Args, mode: WaitMode, dir: &Path) -> Result<Figures> {
     std::fs::write(
         &config,
         format!(
-            "[bus]\nprefix = \"{prefix}\"\nwait = \"{name}\"\nspin_budget = {}\n{}\n[estimator.standstill]\nmode = \"imu\"\n",
-            args.spin_budget,
-            args.cpu_dma_latency.map_or(String::new(), |us| format!("cpu_dma_latency_us = {us}\n")),
+            "[bus]\nprefix = \"{prefix}\"\nwait = \"{name}\"\nspin_budget = {}\n\n[estimator.standstill]\nmode = \"imu\"\n",
+            args.spin_budget
         ),
     )?;
     let mut command = Command::new(sibling("kestrel-estimator")?);
