@@ -190,3 +190,135 @@ fn a_daemon_holds_the_configured_cpu_wake_up_latency_until_it_is_killed() {
     assert!(estimator.wait_timeout(Duration::from_secs(5)).is_some());
     assert_eq!(latency::current_us().expect("readable"), before);
 }
+
+/// `kestrel-estimator` under strace, killed (SIGKILL) at the first `syscall` that `path`
+/// (when given) names; returns strace's log of the killed call.
+fn estimator_killed_at(
+    config: &std::path::Path,
+    syscall: &str,
+    path: Option<&std::path::Path>,
+    dir: &std::path::Path,
+) -> String {
+    let log = dir.join(format!("strace-{syscall}.log"));
+    let mut cmd = Command::new("strace");
+    cmd.args(["-f", "-qq", "-y", "-o"]).arg(&log);
+    if let Some(p) = path {
+        cmd.arg("-P").arg(p);
+    }
+    cmd.args(["-e", &format!("trace={syscall}"), "-e", &format!("inject={syscall}:signal=KILL:when=1")]);
+    cmd.arg(bin("kestrel-estimator")).arg("--config").arg(config);
+    let (status, _, err) = run(&mut cmd);
+    assert!(!status.success(), "the estimator was not killed: {err}");
+    std::fs::read_to_string(&log).unwrap_or_else(|e| panic!("strace (apt package strace) wrote no log: {e}; {err}"))
+}
+
+/// The estimator runs and publishes its health: `kestrel echo` gets one within 20 s.
+fn estimator_comes_up(config: &std::path::Path) {
+    let mut estimator =
+        Proc::spawn("kestrel-estimator", Command::new(bin("kestrel-estimator")).arg("--config").arg(config));
+    let mut echo = Proc::spawn("echo health", kestrel(config).args(["echo", "estimator/health", "--json", "-n", "1"]));
+    let ended = echo.wait_timeout(Duration::from_secs(20));
+    assert!(
+        ended.is_some_and(|s| s.success()),
+        "no health within 20 s: the estimator did not come up: {}",
+        estimator.stderr()
+    );
+    estimator.signal(libc::SIGTERM);
+    assert!(estimator.wait_timeout(Duration::from_secs(10)).is_some_and(|s| s.success()), "{}", estimator.stderr());
+}
+
+/// The file of the description of `<prefix>/imu/raw`: made by a first estimator, which
+/// removes it again when it stops (the name is a hash of the service's).
+fn imu_description(config: &std::path::Path, prefix: &str) -> std::path::PathBuf {
+    let mut first =
+        Proc::spawn("kestrel-estimator", Command::new(bin("kestrel-estimator")).arg("--config").arg(config));
+    let service = format!("{prefix}/imu/raw");
+    let names = |p: &std::path::Path| {
+        std::fs::read_to_string(p).is_ok_and(|t| t.contains(&format!("service_name = \"{service}\"")))
+    };
+    let description = wait_for(Duration::from_secs(10), || {
+        std::fs::read_dir("/tmp/iceoryx2/services").ok()?.flatten().map(|e| e.path()).find(|p| names(p))
+    })
+    .unwrap_or_else(|| panic!("no description of {service}: {}", first.stderr()));
+    first.signal(libc::SIGTERM);
+    assert!(first.wait_timeout(Duration::from_secs(10)).is_some());
+    assert!(!description.exists(), "the first run left {} behind", description.display());
+    description
+}
+
+/// The permission bits of `file`.
+fn mode(file: &std::path::Path) -> Option<u32> {
+    use std::os::unix::fs::PermissionsExt;
+    Some(std::fs::metadata(file).ok()?.permissions().mode() & 0o777)
+}
+
+/// A daemon killed between writing a service's description and finishing it (iceoryx2
+/// fsyncs it in between, a wide window; a kill 5–65 ms into the start hit it 4 times in
+/// 122 here) left a description that every later open waited on and gave up on: the next
+/// estimator failed to start, and so did every one after it. Now the next one removes it.
+#[test]
+fn a_daemon_starts_after_one_was_killed_while_it_wrote_a_service_description() {
+    let dir = scratch_dir("hungdescription");
+    let prefix = unique_prefix("hungdescription");
+    let config = bus_config(&dir, &prefix, "");
+    let description = imu_description(&config, &prefix);
+    let log = estimator_killed_at(&config, "fsync", Some(&description), &dir);
+    assert!(log.contains("fsync(") && log.contains("killed by SIGKILL"), "not killed at the fsync: {log}");
+    assert_eq!(mode(&description), Some(0o600), "the description is finished: nothing was left half made");
+    estimator_comes_up(&config);
+}
+
+/// The same unfinished description while its creator lives (stopped at that `fsync`):
+/// another process's start leaves it alone, and the creator finishes the service.
+#[test]
+fn a_service_description_being_written_is_not_taken_for_a_half_made_one() {
+    let dir = scratch_dir("slowdescription");
+    let prefix = unique_prefix("slowdescription");
+    let config = bus_config(&dir, &prefix, "");
+    let description = imu_description(&config, &prefix);
+    let log = dir.join("strace.log");
+    let mut creator = Proc::spawn(
+        "strace kestrel-estimator",
+        Command::new("strace")
+            .args(["-f", "-qq", "-o"])
+            .arg(&log)
+            .arg("-P")
+            .arg(&description)
+            .args(["-e", "trace=fsync", "-e", "inject=fsync:signal=STOP:when=1"])
+            .arg(bin("kestrel-estimator"))
+            .arg("--config")
+            .arg(&config),
+    );
+    let pid: i32 = wait_for(Duration::from_secs(10), || {
+        let text = std::fs::read_to_string(&log).ok()?;
+        let line = text.lines().find(|l| l.contains("stopped by SIGSTOP"))?;
+        line.split_whitespace().next()?.parse().ok()
+    })
+    .unwrap_or_else(|| panic!("the estimator did not stop at the fsync: {}", creator.stderr()));
+    assert_eq!(mode(&description), Some(0o600));
+    let (status, _, err) = run(kestrel(&config).arg("list"));
+    assert!(status.success(), "{err}");
+    assert_eq!(mode(&description), Some(0o600), "a live creator's description was removed: {err}");
+    // SAFETY: a plain kill(2) of the child's process.
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGCONT) }, 0);
+    let (status, _, err) = run(kestrel(&config).args(["echo", "estimator/health", "--json", "-n", "1"]));
+    assert!(status.success(), "{err}");
+    assert_eq!(mode(&description), Some(0o440), "the creator did not finish its service");
+    // SAFETY: as above.
+    unsafe { libc::kill(pid, libc::SIGTERM) };
+    assert!(creator.wait_timeout(Duration::from_secs(10)).is_some());
+}
+
+/// A daemon killed between creating a service's state in shared memory and sizing it left
+/// an empty, write-only segment; as root (CI, and daemons that run as root) the next
+/// process's clean-up of the dead node opened it, found nothing to map and tried again
+/// every millisecond for ever: every later kestrel process on the machine hung at its start.
+#[test]
+fn a_daemon_starts_after_one_was_killed_before_it_sized_a_service_state() {
+    let dir = scratch_dir("hungstate");
+    let config = bus_config(&dir, &unique_prefix("hungstate"), "");
+    // The first ftruncate of an estimator is its first service's dynamic state.
+    let log = estimator_killed_at(&config, "ftruncate", None, &dir);
+    assert!(log.contains(".dynamic>") && log.contains("killed by SIGKILL"), "not killed at a state's sizing: {log}");
+    estimator_comes_up(&config);
+}

@@ -80,7 +80,7 @@ pub enum BusError {
         source: Cause,
     },
     /// iceoryx2 refused an operation.
-    #[error("{what} on service {service} failed")]
+    #[error("{what} on service {service} failed: {source}")]
     Port {
         /// The operation.
         what: &'static str,
@@ -338,6 +338,20 @@ impl Bus {
         // Dead fast nodes first, with their own type: the `ipc::Service` node's creation
         // below would remove them too, but with unix-datagram events (leaving their
         // semaphores behind and telling nobody that their notifiers died).
+        // Services this prefix's processes left half made when killed while creating them:
+        // iceoryx2's clean-up cannot see them, and every open of them would fail.
+        let (hung, unremovable) = crate::hung::remove(config, prefix);
+        for h in hung {
+            tracing::warn!(
+                service = %h.service,
+                file = %h.file.display(),
+                "removed a service description left unfinished {:.1} s ago by a process killed while it created the service",
+                h.unfinished_for.as_secs_f64()
+            );
+        }
+        for (file, e) in unremovable {
+            tracing::warn!(file = %file.display(), "a service description left unfinished by a killed process cannot be removed: {e}");
+        }
         let (removed, failed) = fast::remove_dead_nodes(config);
         // kestrel handles signals itself (see `shutdown`), so that every wait in every
         // process ends the same way and the latch is never consumed twice.

@@ -26,6 +26,7 @@ pub mod daemon;
 pub mod fast;
 pub mod gaps;
 pub mod health;
+pub mod hung;
 pub mod latency;
 pub mod logging;
 pub mod pace;

@@ -1,0 +1,127 @@
+//! Services that a process killed while it created them left half made, which iceoryx2's
+//! own dead-node clean-up cannot see.
+//!
+//! iceoryx2 0.10 creates a service in this order: the node's tag for it, the service's
+//! description (a file in `<root>/services`, made owner read-write and made read-only once
+//! written: that is how others know it is finished), then the service's resources and its
+//! state in shared memory. A creator killed between writing the description and making it
+//! read-only (there is an `fsync` in between, so the window is wide: a kill 5–65 ms into
+//! `kestrel-estimator`'s start hit it 4 times in 122 tries here) leaves a description that
+//! is never finished. The dead-node clean-up reads it as "not a service" and removes only
+//! the tag; every later open of the service waits the creation timeout and fails with
+//! `HangsInCreation`, so the daemon could never start again until someone deleted the file.
+//!
+//! [`remove`] deletes such descriptions of this bus prefix's services when no node that
+//! is not dead holds a tag for the service. A creator makes its tag before the description,
+//! so a description being written right now always has its creator's live tag beside it;
+//! one without any has nothing behind it either, because the description is finished
+//! before anything else of the service is made.
+//!
+//! (The other half-made state, the service's shared-memory state created but not yet sized,
+//! made the clean-up itself wait for ever when run as root; the vendored iceoryx2-cal's
+//! patch bounds that wait, and the clean-up then removes the service as corrupted.)
+
+use std::os::unix::fs::PermissionsExt;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, SystemTime};
+
+use iceoryx2::config::Config;
+use iceoryx2::node::{Node, NodeState, NodeView};
+use iceoryx2::prelude::{CallbackProgression, ipc::Service as Ipc};
+
+/// The mode of a description while its creator writes it (iceoryx2-cal's
+/// `static_storage::file` `INIT_PERMISSIONS`); a finished one has no owner write bit.
+const UNFINISHED_MODE: u32 = 0o600;
+
+/// A description removed by [`remove`].
+#[derive(Debug)]
+pub struct Removed {
+    /// The service's name.
+    pub service: String,
+    /// The description's file.
+    pub file: PathBuf,
+    /// How long it had been unfinished (since it was last written).
+    pub unfinished_for: Duration,
+}
+
+/// Removes the unfinished service descriptions of `prefix`'s services (names `prefix/…`)
+/// for which no node that is not dead holds a tag. Returns what was removed and the files
+/// that could not be removed, with why.
+pub fn remove(config: &Config, prefix: &str) -> (Vec<Removed>, Vec<(PathBuf, std::io::Error)>) {
+    let candidates = unfinished(config, prefix);
+    let (mut removed, mut failed) = (Vec::new(), Vec::new());
+    if candidates.is_empty() {
+        return (removed, failed);
+    }
+    let holders = not_dead_nodes(config);
+    for (service, file, hash) in candidates {
+        let tag = format!("{}{hash}{}", config.global.prefix, config.global.node.service_tag_suffix);
+        if holders.iter().any(|node| node.join(&tag).exists()) {
+            continue;
+        }
+        let unfinished_for = std::fs::metadata(&file)
+            .and_then(|m| m.modified())
+            .ok()
+            .and_then(|t| SystemTime::now().duration_since(t).ok())
+            .unwrap_or_default();
+        match std::fs::remove_file(&file) {
+            Ok(()) => removed.push(Removed { service, file, unfinished_for }),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => failed.push((file, e)),
+        }
+    }
+    (removed, failed)
+}
+
+/// The directories of the nodes that are alive, or whose state cannot be told (another
+/// user's): every node but the dead ones.
+fn not_dead_nodes(config: &Config) -> Vec<PathBuf> {
+    let dir = PathBuf::from(config.global.node_dir().to_string());
+    let mut nodes = Vec::new();
+    let _ = Node::<Ipc>::list(config, |state| {
+        let id = match &state {
+            NodeState::Alive(view) => Some(*view.id()),
+            NodeState::Inaccessible(id) | NodeState::Undefined(id) => Some(*id),
+            NodeState::Dead(_) => None,
+        };
+        if let Some(id) = id {
+            nodes.push(dir.join(id.value().to_string()));
+        }
+        CallbackProgression::Continue
+    });
+    nodes
+}
+
+fn is_unfinished(m: &std::fs::Metadata) -> bool {
+    m.is_file() && m.permissions().mode() & 0o777 == UNFINISHED_MODE
+}
+
+/// The unfinished descriptions of `prefix`'s services now: (service name, file, hash).
+fn unfinished(config: &Config, prefix: &str) -> Vec<(String, PathBuf, String)> {
+    let dir = PathBuf::from(config.global.service_dir().to_string());
+    let file_prefix = config.global.prefix.to_string();
+    let suffix = config.global.service.static_config_storage_suffix.to_string();
+    let Ok(entries) = std::fs::read_dir(&dir) else { return Vec::new() };
+    let mine = format!("{prefix}/");
+    entries
+        .filter_map(|e| {
+            let e = e.ok()?;
+            let name = e.file_name().into_string().ok()?;
+            let hash = name.strip_prefix(&file_prefix)?.strip_suffix(&suffix)?.to_string();
+            if !is_unfinished(&e.metadata().ok()?) {
+                return None;
+            }
+            let file = e.path();
+            let service = service_name(&file)?;
+            service.starts_with(&mine).then_some((service, file, hash))
+        })
+        .collect()
+}
+
+/// The `service_name` a description names (iceoryx2 writes it as TOML); `None` when the
+/// file cannot be read or names none (then it is not ours to judge).
+fn service_name(file: &Path) -> Option<String> {
+    let text = std::fs::read_to_string(file).ok()?;
+    let table: toml::Table = text.parse().ok()?;
+    table.get("service_name")?.as_str().map(str::to_string)
+}
