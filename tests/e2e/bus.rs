@@ -262,10 +262,18 @@ fn a_daemon_starts_after_one_was_killed_while_it_wrote_a_service_description() {
     let prefix = unique_prefix("hungdescription");
     let config = bus_config(&dir, &prefix, "");
     let description = imu_description(&config, &prefix);
-    let log = estimator_killed_at(&config, "fsync", Some(&description), &dir);
-    assert!(log.contains("fsync(") && log.contains("killed by SIGKILL"), "not killed at the fsync: {log}");
-    assert_eq!(mode(&description), Some(0o600), "the description is finished: nothing was left half made");
-    estimator_comes_up(&config);
+    // Killed before it wrote (an empty file), then after it wrote and before it finished.
+    for (syscall, written) in [("write", false), ("fsync", true)] {
+        let log = estimator_killed_at(&config, syscall, Some(&description), &dir);
+        assert!(
+            log.contains(&format!("{syscall}(")) && log.contains("killed by SIGKILL"),
+            "not killed at the {syscall}: {log}"
+        );
+        assert_eq!(mode(&description), Some(0o600), "the description is finished: nothing was left half made");
+        let size = std::fs::metadata(&description).expect("the description").len();
+        assert_eq!(size > 0, written, "killed at the {syscall}, the description has {size} bytes");
+        estimator_comes_up(&config);
+    }
 }
 
 /// The same unfinished description while its creator lives (stopped at that `fsync`):

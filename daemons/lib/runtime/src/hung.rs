@@ -11,8 +11,11 @@
 //! the tag; every later open of the service waits the creation timeout and fails with
 //! `HangsInCreation`, so the daemon could never start again until someone deleted the file.
 //!
-//! [`remove`] deletes such descriptions of this bus prefix's services when no node that
-//! is not dead holds a tag for the service. A creator makes its tag before the description,
+//! A creator killed a moment earlier, between making the file and writing it, leaves an
+//! empty one: the same, and the clean-up fails on the dead node for ever as well.
+//!
+//! [`remove`] deletes such descriptions of this bus prefix's services (and the empty ones,
+//! whoever's they were) when no node that is not dead holds a tag for the service. A creator makes its tag before the description,
 //! so a description being written right now always has its creator's live tag beside it;
 //! one without any has nothing behind it either, because the description is finished
 //! before anything else of the service is made.
@@ -44,7 +47,8 @@ pub struct Removed {
     pub unfinished_for: Duration,
 }
 
-/// Removes the unfinished service descriptions of `prefix`'s services (names `prefix/…`)
+/// Removes the unfinished service descriptions of `prefix`'s services (names `prefix/…`),
+/// and the empty ones (killed before a word was written: whose they were cannot be told),
 /// for which no node that is not dead holds a tag. Returns what was removed and the files
 /// that could not be removed, with why.
 pub fn remove(config: &Config, prefix: &str) -> (Vec<Removed>, Vec<(PathBuf, std::io::Error)>) {
@@ -112,16 +116,31 @@ fn unfinished(config: &Config, prefix: &str) -> Vec<(String, PathBuf, String)> {
                 return None;
             }
             let file = e.path();
-            let service = service_name(&file)?;
-            service.starts_with(&mine).then_some((service, file, hash))
+            match service_name(&file)? {
+                // Killed before it wrote a word: whose it was cannot be told, and nobody can
+                // ever finish it (see `remove`).
+                Named::Empty => Some((format!("(unknown, an empty description {hash})"), file, hash)),
+                Named::Service(service) => service.starts_with(&mine).then_some((service, file, hash)),
+            }
         })
         .collect()
 }
 
+/// What an unfinished description says.
+enum Named {
+    /// Nothing: its creator was killed before it wrote.
+    Empty,
+    /// The service it describes.
+    Service(String),
+}
+
 /// The `service_name` a description names (iceoryx2 writes it as TOML); `None` when the
 /// file cannot be read or names none (then it is not ours to judge).
-fn service_name(file: &Path) -> Option<String> {
+fn service_name(file: &Path) -> Option<Named> {
     let text = std::fs::read_to_string(file).ok()?;
+    if text.is_empty() {
+        return Some(Named::Empty);
+    }
     let table: toml::Table = text.parse().ok()?;
-    table.get("service_name")?.as_str().map(str::to_string)
+    table.get("service_name")?.as_str().map(|s| Named::Service(s.to_string()))
 }
