@@ -330,3 +330,47 @@ fn a_daemon_starts_after_one_was_killed_before_it_sized_a_service_state() {
     assert!(log.contains(".dynamic>") && log.contains("killed by SIGKILL"), "not killed at a state's sizing: {log}");
     estimator_comes_up(&config);
 }
+
+/// The directories of the iceoryx2 nodes of process `pid`.
+fn node_dirs_of(pid: u32) -> Vec<std::path::PathBuf> {
+    let Ok(entries) = std::fs::read_dir("/tmp/iceoryx2/nodes") else { return Vec::new() };
+    entries
+        .flatten()
+        .map(|e| e.path())
+        .filter(|d| {
+            std::fs::read_to_string(d.join("iox2_node.details"))
+                .is_ok_and(|t| t.lines().any(|l| l.trim() == format!("process = {pid}")))
+        })
+        .collect()
+}
+
+/// A node killed at the `fsync` of one of its tags (made before the service or port it
+/// names) leaves that tag unfinished (owner read-write, as a live node's in the making);
+/// iceoryx2's clean-up does not list it, cannot remove the node's directory, and failed on
+/// that node at every later start, for ever. Here a running estimator's tag is put back
+/// into that state before it is killed; the next start must clean the node up completely.
+#[test]
+fn a_dead_node_with_an_unfinished_tag_is_cleaned_up() {
+    let dir = scratch_dir("unfinishedtag");
+    let config = bus_config(&dir, &unique_prefix("unfinishedtag"), "");
+    let health = || run(kestrel(&config).args(["echo", "estimator/health", "--json", "-n", "1"]));
+    let mut first =
+        Proc::spawn("kestrel-estimator", Command::new(bin("kestrel-estimator")).arg("--config").arg(&config));
+    assert!(health().0.success(), "{}", first.stderr());
+    let nodes = node_dirs_of(first.child.id());
+    let tag = nodes
+        .iter()
+        .flat_map(|d| std::fs::read_dir(d).into_iter().flatten().flatten().map(|e| e.path()))
+        .find(|p| p.to_string_lossy().ends_with(".service_tag"))
+        .unwrap_or_else(|| panic!("no service tag in the estimator's nodes {nodes:?}"));
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(&tag, std::fs::Permissions::from_mode(0o600)).expect("chmod");
+    first.kill9();
+    let mut second =
+        Proc::spawn("kestrel-estimator", Command::new(bin("kestrel-estimator")).arg("--config").arg(&config));
+    assert!(health().0.success(), "{}", second.stderr());
+    let left: Vec<_> = nodes.iter().filter(|d| d.exists()).collect();
+    assert!(left.is_empty(), "the dead estimator's nodes are still there: {left:?}\n{}", second.stderr());
+    second.signal(libc::SIGTERM);
+    assert!(second.wait_timeout(Duration::from_secs(10)).is_some());
+}

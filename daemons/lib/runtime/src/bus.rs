@@ -352,6 +352,17 @@ impl Bus {
         for (file, e) in unremovable {
             tracing::warn!(file = %file.display(), "a service description left unfinished by a killed process cannot be removed: {e}");
         }
+        // Tags dead nodes left unfinished, without which their clean-up fails for ever.
+        let (finished, unfinishable) = crate::hung::finish_dead_nodes_tags(config);
+        if finished > 0 {
+            tracing::info!(
+                finished,
+                "finished the tags dead iceoryx2 nodes left unfinished, so that they can be cleaned up"
+            );
+        }
+        for (file, e) in unfinishable {
+            tracing::warn!(file = %file.display(), "a tag a dead iceoryx2 node left unfinished cannot be finished: {e}");
+        }
         let (removed, failed) = fast::remove_dead_nodes(config);
         // kestrel handles signals itself (see `shutdown`), so that every wait in every
         // process ends the same way and the latch is never consumed twice.

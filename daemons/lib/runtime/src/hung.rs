@@ -36,6 +36,54 @@ use iceoryx2::prelude::{CallbackProgression, ipc::Service as Ipc};
 /// `static_storage::file` `INIT_PERMISSIONS`); a finished one has no owner write bit.
 const UNFINISHED_MODE: u32 = 0o600;
 
+/// The mode of a finished tag: the vendored iceoryx2-cal's static storages are made owner
+/// and group read-only once written (`static_storage::file` `FINAL_PERMISSIONS`).
+const FINISHED_MODE: u32 = 0o440;
+
+/// Finishes the service and port tags that dead nodes left unfinished, so that iceoryx2's
+/// clean-up of those nodes can run; returns how many were finished and the files that
+/// could not be.
+///
+/// A node makes a tag (an empty file, owner read-write until it is synced, then read-only)
+/// before it makes or opens the service or port the tag names. Killed at that `fsync`, it
+/// leaves the tag unfinished; iceoryx2's clean-up does not list unfinished files, so it
+/// cleans up everything else of the node, cannot remove the node's directory (not empty),
+/// and fails on that node at every later start, for ever, with the node's ports still
+/// counted in their services (29 such nodes after 150 kills of the estimator in its first
+/// 65 ms). A finished tag is cleaned up as any other: a service tag whose service was never
+/// made is simply removed, a port tag's port resources removed if there are any.
+pub fn finish_dead_nodes_tags(config: &Config) -> (usize, Vec<(PathBuf, std::io::Error)>) {
+    let dir = PathBuf::from(config.global.node_dir().to_string());
+    let file_prefix = config.global.prefix.to_string();
+    let suffixes = [config.global.node.service_tag_suffix.to_string(), config.global.node.port_tag_suffix.to_string()];
+    let mut dead = Vec::new();
+    let _ = Node::<Ipc>::list(config, |state| {
+        if let NodeState::Dead(view) = &state {
+            dead.push(dir.join(view.id().value().to_string()));
+        }
+        CallbackProgression::Continue
+    });
+    let (mut finished, mut failed) = (0, Vec::new());
+    for node in dead {
+        let Ok(entries) = std::fs::read_dir(&node) else { continue };
+        for e in entries.flatten() {
+            let Ok(name) = e.file_name().into_string() else { continue };
+            if !name.starts_with(&file_prefix) || !suffixes.iter().any(|s| name.ends_with(s.as_str())) {
+                continue;
+            }
+            if !e.metadata().is_ok_and(|m| is_unfinished(&m)) {
+                continue;
+            }
+            match std::fs::set_permissions(e.path(), std::fs::Permissions::from_mode(FINISHED_MODE)) {
+                Ok(()) => finished += 1,
+                Err(err) if err.kind() == std::io::ErrorKind::NotFound => {}
+                Err(err) => failed.push((e.path(), err)),
+            }
+        }
+    }
+    (finished, failed)
+}
+
 /// A description removed by [`remove`].
 #[derive(Debug)]
 pub struct Removed {
