@@ -1,5 +1,6 @@
-//! Services that a process killed while it created them left half made, which iceoryx2's
-//! own dead-node clean-up cannot see.
+//! Services and tags that a process killed while it created them left half made, which
+//! iceoryx2's own dead-node clean-up cannot see: [`remove`] for service descriptions,
+//! [`finish_dead_nodes_tags`] for a dead node's tags. Both run at every `Bus::new`.
 //!
 //! iceoryx2 0.10 creates a service in this order: the node's tag for it, the service's
 //! description (a file in `<root>/services`, made owner read-write and made read-only once
