@@ -38,3 +38,44 @@ fn the_python_example_receives_every_imu_sample_in_order() {
         .collect();
     assert_eq!(seqs, (0..300).collect::<Vec<u64>>(), "python stderr: {}", consumer.stderr());
 }
+
+/// A Python controller started before kestrel waits for it, says so, and attaches once the
+/// daemon is up; given `--open-timeout`, it gives up with iceoryx2's open error instead.
+#[test]
+fn the_python_example_waits_for_kestrel_and_gives_up_only_when_told_to() {
+    let dir = scratch_dir("python_wait");
+    let prefix = unique_prefix("python_wait");
+    let config = bus_config(&dir, &prefix, "");
+    let example = repo_root().join("tools/clients/python/examples/print_pose.py");
+
+    let mut impatient = Proc::spawn(
+        "print_pose.py --open-timeout",
+        Command::new(python()).arg(&example).args(["--prefix", &prefix, "--topic", "imu/raw", "--open-timeout", "0.3"]),
+    );
+    let status = impatient.wait_timeout(Duration::from_secs(20)).expect("it gives up");
+    assert!(!status.success(), "it did not give up: {}", impatient.stderr());
+    assert!(impatient.stderr().contains("OpenError"), "no open error: {}", impatient.stderr());
+
+    let consumer = Proc::spawn(
+        "print_pose.py",
+        Command::new(python()).arg(&example).args(["--prefix", &prefix, "--topic", "imu/raw", "--count", "5"]),
+    );
+    let said = wait_for(Duration::from_secs(20), || consumer.stderr().contains("kestrel: waiting for").then_some(()));
+    assert!(said.is_some(), "it does not say it waits: {}", consumer.stderr());
+    let mut publisher = Proc::spawn(
+        "pub",
+        Command::new(bin("kestrel")).arg("--config").arg(&config).args([
+            "pub",
+            "imu/raw",
+            "-n",
+            "5",
+            "--rate",
+            "50",
+            "--wait-subscribers",
+            "1",
+        ]),
+    );
+    let lines = consumer.lines_until_eof(Duration::from_secs(30));
+    assert!(publisher.wait_timeout(Duration::from_secs(10)).is_some_and(|s| s.success()), "{}", publisher.stderr());
+    assert_eq!(lines.len(), 5, "python stderr: {}", consumer.stderr());
+}

@@ -24,11 +24,13 @@ def main():
     ap.add_argument("--topic", default="pose/live", help="topic to print (default pose/live)")
     ap.add_argument("--count", type=int, default=0, help="exit after N samples (0: run until Ctrl-C)")
     ap.add_argument("--idle-timeout", type=float, default=None, help="exit after S seconds without samples")
+    ap.add_argument("--open-timeout", type=float, default=None,
+                    help="give up after S seconds when kestrel is not up (default: wait for it)")
     ap.add_argument("--csv", action="store_true", help="machine-readable lines: seq,imu_seq,stamp_ns,x,y,z,qw,qx,qy,qz,state")
     args = ap.parse_args()
 
     node = bus.node("kestrel-print-pose")
-    sub = bus.Subscription(node, args.prefix, args.topic)
+    sub = bus.Subscription(node, args.prefix, args.topic, open_timeout_s=args.open_timeout)
     n = 0
     for _, msg in bus.samples([sub], idle_timeout_s=args.idle_timeout):
         if args.topic == "pose/live" or isinstance(msg, types.Pose):

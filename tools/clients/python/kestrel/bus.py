@@ -7,6 +7,7 @@ of daemons/lib/runtime/src/settings.rs, and a consumer must not race them with o
 """
 
 import ctypes
+import sys
 import time
 
 import iceoryx2 as iox2
@@ -17,7 +18,11 @@ from .types import TOPICS, service_name
 class Subscription:
     """A subscriber to one kestrel topic plus the listener of its event service."""
 
-    def __init__(self, node, prefix, topic, open_timeout_s=10.0):
+    def __init__(self, node, prefix, topic, open_timeout_s=None):
+        """Opens `topic`'s services under `prefix`. The daemon that creates them may not be up
+        yet (a controller started before kestrel, or while a daemon restarts): this waits for
+        it, saying so on stderr after a second, for as long as it takes (`open_timeout_s`
+        None, the default) or that many seconds, then raises iceoryx2's open error."""
         if topic not in TOPICS:
             raise ValueError(f"{topic!r} is not a kestrel topic; known: {', '.join(TOPICS)}")
         payload, header = TOPICS[topic]
@@ -25,7 +30,8 @@ class Subscription:
         self.payload_type = payload
         self.is_chunk = header is not None
         name = iox2.ServiceName.new(service_name(prefix, topic))
-        deadline = time.monotonic() + open_timeout_s
+        started = time.monotonic()
+        said = False
         while True:
             try:
                 if self.is_chunk:
@@ -36,9 +42,13 @@ class Subscription:
                 self._event = node.service_builder(name).event().open()
                 break
             except (iox2.PublishSubscribeOpenError, iox2.EventOpenError):
-                # The daemon that creates the service may not be up yet.
-                if time.monotonic() > deadline:
+                waited = time.monotonic() - started
+                if open_timeout_s is not None and waited > open_timeout_s:
                     raise
+                if not said and waited > 1.0:
+                    print(f"kestrel: waiting for {service_name(prefix, topic)} "
+                          f"(is kestrel running with the prefix {prefix!r}?)", file=sys.stderr, flush=True)
+                    said = True
                 time.sleep(0.05)
         self.subscriber = self._service.subscriber_builder().create()
         self.listener = self._event.listener_builder().create()
