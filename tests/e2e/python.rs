@@ -56,6 +56,27 @@ fn the_python_example_waits_for_kestrel_and_gives_up_only_when_told_to() {
     assert!(!status.success(), "it did not give up: {}", impatient.stderr());
     assert!(impatient.stderr().contains("OpenError"), "no open error: {}", impatient.stderr());
 
+    // An error waiting cannot mend is raised at once: here a service of the topic's name with
+    // another payload type.
+    let squatter_code = format!(
+        "import ctypes, sys, time, iceoryx2 as iox2\n\
+         class Other(ctypes.Structure):\n    _fields_ = [('v', ctypes.c_uint8)]\n    \
+         @staticmethod\n    def type_name(): return 'Other'\n\
+         node = iox2.NodeBuilder.new().create(iox2.ServiceType.Ipc)\n\
+         s = node.service_builder(iox2.ServiceName.new('{prefix}/range/down')).publish_subscribe(Other).create()\n\
+         print('made', flush=True)\ntime.sleep(60)\n"
+    );
+    let squatter = Proc::spawn("squatter", Command::new(python()).args(["-c", &squatter_code]));
+    assert!(squatter.line(Duration::from_secs(20)).is_some_and(|l| l == "made"), "{}", squatter.stderr());
+    let mut mistyped = Proc::spawn(
+        "print_pose.py on a mistyped service",
+        Command::new(python()).arg(&example).args(["--prefix", &prefix, "--topic", "range/down"]),
+    );
+    let status = mistyped.wait_timeout(Duration::from_secs(20)).expect("it fails at once");
+    assert!(!status.success() && mistyped.stderr().contains("Incompatible"), "{}", mistyped.stderr());
+    assert!(!mistyped.stderr().contains("kestrel: waiting for"), "it waited: {}", mistyped.stderr());
+    drop(squatter);
+
     let consumer = Proc::spawn(
         "print_pose.py",
         Command::new(python()).arg(&example).args(["--prefix", &prefix, "--topic", "imu/raw", "--count", "5"]),

@@ -15,6 +15,11 @@ import iceoryx2 as iox2
 from .types import TOPICS, service_name
 
 
+# iceoryx2's open errors that say the daemon is not up yet, or is restarting or cleaning up
+# after a killed one: worth waiting for. Any other (types, permissions, versions) is raised.
+_NOT_UP_YET = {"DoesNotExist", "IsMarkedForDestruction", "HangsInCreation", "ServiceInCorruptedState"}
+
+
 class Subscription:
     """A subscriber to one kestrel topic plus the listener of its event service."""
 
@@ -22,7 +27,8 @@ class Subscription:
         """Opens `topic`'s services under `prefix`. The daemon that creates them may not be up
         yet (a controller started before kestrel, or while a daemon restarts): this waits for
         it, saying so on stderr after a second, for as long as it takes (`open_timeout_s`
-        None, the default) or that many seconds, then raises iceoryx2's open error."""
+        None, the default) or that many seconds, then raises iceoryx2's open error. An error
+        waiting cannot mend (incompatible types, no permission) is raised at once."""
         if topic not in TOPICS:
             raise ValueError(f"{topic!r} is not a kestrel topic; known: {', '.join(TOPICS)}")
         payload, header = TOPICS[topic]
@@ -41,8 +47,10 @@ class Subscription:
                 self._service = builder.open()
                 self._event = node.service_builder(name).event().open()
                 break
-            except (iox2.PublishSubscribeOpenError, iox2.EventOpenError):
+            except (iox2.PublishSubscribeOpenError, iox2.EventOpenError) as e:
                 waited = time.monotonic() - started
+                if e.args[:1] and e.args[0] not in _NOT_UP_YET:
+                    raise  # wrong types, permissions, versions: waiting would not help
                 if open_timeout_s is not None and waited > open_timeout_s:
                     raise
                 if not said and waited > 1.0:
