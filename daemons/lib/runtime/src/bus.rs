@@ -335,34 +335,12 @@ impl Bus {
                 None => node_err(source),
             }
         };
+        // Services and tags this prefix's processes left half made when killed while
+        // creating them: iceoryx2's clean-up cannot see them, and they wedge it or every open.
+        crate::hung::clean_up(config, prefix);
         // Dead fast nodes first, with their own type: the `ipc::Service` node's creation
         // below would remove them too, but with unix-datagram events (leaving their
         // semaphores behind and telling nobody that their notifiers died).
-        // Services this prefix's processes left half made when killed while creating them:
-        // iceoryx2's clean-up cannot see them, and every open of them would fail.
-        let (hung, unremovable) = crate::hung::remove(config, prefix);
-        for h in hung {
-            tracing::warn!(
-                service = %h.service,
-                file = %h.file.display(),
-                "removed a service description left unfinished {:.1} s ago by a process killed while it created the service",
-                h.unfinished_for.as_secs_f64()
-            );
-        }
-        for (file, e) in unremovable {
-            tracing::warn!(file = %file.display(), "a service description left unfinished by a killed process cannot be removed: {e}");
-        }
-        // Tags dead nodes left unfinished, without which their clean-up fails for ever.
-        let (finished, unfinishable) = crate::hung::finish_dead_nodes_tags(config);
-        if finished > 0 {
-            tracing::info!(
-                finished,
-                "finished the tags dead iceoryx2 nodes left unfinished, so that they can be cleaned up"
-            );
-        }
-        for (file, e) in unfinishable {
-            tracing::warn!(file = %file.display(), "a tag a dead iceoryx2 node left unfinished cannot be finished: {e}");
-        }
         let (removed, failed) = fast::remove_dead_nodes(config);
         // kestrel handles signals itself (see `shutdown`), so that every wait in every
         // process ends the same way and the latch is never consumed twice.

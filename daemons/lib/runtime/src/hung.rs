@@ -1,6 +1,7 @@
 //! Services and tags that a process killed while it created them left half made, which
-//! iceoryx2's own dead-node clean-up cannot see: [`remove`] for service descriptions,
-//! [`finish_dead_nodes_tags`] for a dead node's tags. Both run at every `Bus::new`.
+//! iceoryx2's own dead-node clean-up cannot see. [`clean_up`] runs at every `Bus::new`,
+//! before iceoryx2's clean-up: it removes such service descriptions (`remove`) and
+//! finishes a dead node's tags (`finish_dead_nodes_tags`).
 //!
 //! iceoryx2 0.10 creates a service in this order: the node's tag for it, the service's
 //! description (a file in `<root>/services`, made owner read-write and made read-only once
@@ -15,11 +16,11 @@
 //! A creator killed a moment earlier, between making the file and writing it, leaves an
 //! empty one: the same, and the clean-up fails on the dead node for ever as well.
 //!
-//! [`remove`] deletes such descriptions of this bus prefix's services (and the empty ones,
-//! whoever's they were) when no node that is not dead holds a tag for the service. A creator makes its tag before the description,
-//! so a description being written right now always has its creator's live tag beside it;
-//! one without any has nothing behind it either, because the description is finished
-//! before anything else of the service is made.
+//! `remove` deletes such descriptions of this bus prefix's services (and the empty ones,
+//! whoever's they were) when no node that is not dead holds a tag for the service. A
+//! creator makes its tag before the description, so a description being written right now
+//! always has its creator's live tag beside it; one without any has nothing behind it
+//! either, because the description is finished before anything else of the service is made.
 //!
 //! (The other half-made state, the service's shared-memory state created but not yet sized,
 //! made the clean-up itself wait for ever when run as root; the vendored iceoryx2-cal's
@@ -33,13 +34,67 @@ use iceoryx2::config::Config;
 use iceoryx2::node::{Node, NodeState, NodeView};
 use iceoryx2::prelude::{CallbackProgression, ipc::Service as Ipc};
 
-/// The mode of a description while its creator writes it (iceoryx2-cal's
-/// `static_storage::file` `INIT_PERMISSIONS`); a finished one has no owner write bit.
+/// The mode of a static storage (a description, a tag) while its creator writes it
+/// (iceoryx2-cal's `static_storage::file` `INIT_PERMISSIONS`); a finished one has no owner
+/// write bit.
 const UNFINISHED_MODE: u32 = 0o600;
 
 /// The mode of a finished tag: the vendored iceoryx2-cal's static storages are made owner
 /// and group read-only once written (`static_storage::file` `FINAL_PERMISSIONS`).
 const FINISHED_MODE: u32 = 0o440;
+
+/// The node directories, by whether the node is dead.
+struct NodeDirs {
+    /// Dead nodes (those being cleaned up too).
+    dead: Vec<PathBuf>,
+    /// Every other node: alive, or whose state cannot be told (another user's).
+    not_dead: Vec<PathBuf>,
+}
+
+impl NodeDirs {
+    fn list(config: &Config) -> Self {
+        let dir = PathBuf::from(config.global.node_dir().to_string());
+        let mut nodes = NodeDirs { dead: Vec::new(), not_dead: Vec::new() };
+        let _ = Node::<Ipc>::list(config, |state| {
+            let (id, list) = match &state {
+                NodeState::Dead(view) => (*view.id(), &mut nodes.dead),
+                NodeState::Alive(view) => (*view.id(), &mut nodes.not_dead),
+                NodeState::Inaccessible(id) | NodeState::Undefined(id) => (*id, &mut nodes.not_dead),
+            };
+            list.push(dir.join(id.value().to_string()));
+            CallbackProgression::Continue
+        });
+        nodes
+    }
+}
+
+/// Removes `prefix`'s half-made service descriptions (`remove`), then finishes the tags dead
+/// nodes left unfinished (`finish_dead_nodes_tags`), saying what was done in the log.
+pub fn clean_up(config: &Config, prefix: &str) {
+    let nodes = NodeDirs::list(config);
+    let (removed, unremovable) = remove(config, prefix, &nodes.not_dead);
+    for h in removed {
+        tracing::warn!(
+            service = %h.service,
+            file = %h.file.display(),
+            "removed a service description left unfinished {:.1} s ago by a process killed while it created the service",
+            h.unfinished_for.as_secs_f64()
+        );
+    }
+    for (file, e) in unremovable {
+        tracing::warn!(file = %file.display(), "a service description left unfinished by a killed process cannot be removed: {e}");
+    }
+    let (finished, unfinishable) = finish_dead_nodes_tags(config, &nodes.dead);
+    if finished > 0 {
+        tracing::info!(
+            finished,
+            "finished the tags dead iceoryx2 nodes left unfinished, so that they can be cleaned up"
+        );
+    }
+    for (file, e) in unfinishable {
+        tracing::warn!(file = %file.display(), "a tag a dead iceoryx2 node left unfinished cannot be finished: {e}");
+    }
+}
 
 /// Finishes the service and port tags that dead nodes left unfinished, so that iceoryx2's
 /// clean-up of those nodes can run; returns how many were finished and the files that
@@ -53,20 +108,12 @@ const FINISHED_MODE: u32 = 0o440;
 /// counted in their services (29 such nodes after 150 kills of the estimator in its first
 /// 65 ms). A finished tag is cleaned up as any other: a service tag whose service was never
 /// made is simply removed, a port tag's port resources removed if there are any.
-pub fn finish_dead_nodes_tags(config: &Config) -> (usize, Vec<(PathBuf, std::io::Error)>) {
-    let dir = PathBuf::from(config.global.node_dir().to_string());
+fn finish_dead_nodes_tags(config: &Config, dead: &[PathBuf]) -> (usize, Vec<(PathBuf, std::io::Error)>) {
     let file_prefix = config.global.prefix.to_string();
     let suffixes = [config.global.node.service_tag_suffix.to_string(), config.global.node.port_tag_suffix.to_string()];
-    let mut dead = Vec::new();
-    let _ = Node::<Ipc>::list(config, |state| {
-        if let NodeState::Dead(view) = &state {
-            dead.push(dir.join(view.id().value().to_string()));
-        }
-        CallbackProgression::Continue
-    });
     let (mut finished, mut failed) = (0, Vec::new());
     for node in dead {
-        let Ok(entries) = std::fs::read_dir(&node) else { continue };
+        let Ok(entries) = std::fs::read_dir(node) else { continue };
         for e in entries.flatten() {
             let Ok(name) = e.file_name().into_string() else { continue };
             if !name.starts_with(&file_prefix) || !suffixes.iter().any(|s| name.ends_with(s.as_str())) {
@@ -86,37 +133,27 @@ pub fn finish_dead_nodes_tags(config: &Config) -> (usize, Vec<(PathBuf, std::io:
 }
 
 /// A description removed by [`remove`].
-#[derive(Debug)]
-pub struct Removed {
+struct Removed {
     /// The service's name.
-    pub service: String,
+    service: String,
     /// The description's file.
-    pub file: PathBuf,
+    file: PathBuf,
     /// How long it had been unfinished (since it was last written).
-    pub unfinished_for: Duration,
+    unfinished_for: Duration,
 }
 
 /// Removes the unfinished service descriptions of `prefix`'s services (names `prefix/…`),
 /// and the empty ones (killed before a word was written: whose they were cannot be told),
-/// for which no node that is not dead holds a tag. Returns what was removed and the files
-/// that could not be removed, with why.
-pub fn remove(config: &Config, prefix: &str) -> (Vec<Removed>, Vec<(PathBuf, std::io::Error)>) {
-    let candidates = unfinished(config, prefix);
+/// for which none of the `holders` (the node directories of every node not dead) holds a
+/// tag. Returns what was removed and the files that could not be removed, with why.
+fn remove(config: &Config, prefix: &str, holders: &[PathBuf]) -> (Vec<Removed>, Vec<(PathBuf, std::io::Error)>) {
     let (mut removed, mut failed) = (Vec::new(), Vec::new());
-    if candidates.is_empty() {
-        return (removed, failed);
-    }
-    let holders = not_dead_nodes(config);
-    for (service, file, hash) in candidates {
+    for Unfinished { service, file, hash, modified } in unfinished(config, prefix) {
         let tag = format!("{}{hash}{}", config.global.prefix, config.global.node.service_tag_suffix);
         if holders.iter().any(|node| node.join(&tag).exists()) {
             continue;
         }
-        let unfinished_for = std::fs::metadata(&file)
-            .and_then(|m| m.modified())
-            .ok()
-            .and_then(|t| SystemTime::now().duration_since(t).ok())
-            .unwrap_or_default();
+        let unfinished_for = SystemTime::now().duration_since(modified).unwrap_or_default();
         match std::fs::remove_file(&file) {
             Ok(()) => removed.push(Removed { service, file, unfinished_for }),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
@@ -126,31 +163,24 @@ pub fn remove(config: &Config, prefix: &str) -> (Vec<Removed>, Vec<(PathBuf, std
     (removed, failed)
 }
 
-/// The directories of the nodes that are alive, or whose state cannot be told (another
-/// user's): every node but the dead ones.
-fn not_dead_nodes(config: &Config) -> Vec<PathBuf> {
-    let dir = PathBuf::from(config.global.node_dir().to_string());
-    let mut nodes = Vec::new();
-    let _ = Node::<Ipc>::list(config, |state| {
-        let id = match &state {
-            NodeState::Alive(view) => Some(*view.id()),
-            NodeState::Inaccessible(id) | NodeState::Undefined(id) => Some(*id),
-            NodeState::Dead(_) => None,
-        };
-        if let Some(id) = id {
-            nodes.push(dir.join(id.value().to_string()));
-        }
-        CallbackProgression::Continue
-    });
-    nodes
-}
-
 fn is_unfinished(m: &std::fs::Metadata) -> bool {
     m.is_file() && m.permissions().mode() & 0o777 == UNFINISHED_MODE
 }
 
-/// The unfinished descriptions of `prefix`'s services now: (service name, file, hash).
-fn unfinished(config: &Config, prefix: &str) -> Vec<(String, PathBuf, String)> {
+/// An unfinished description found by [`unfinished`].
+struct Unfinished {
+    /// The service it names (or says it names none).
+    service: String,
+    /// Its file.
+    file: PathBuf,
+    /// The service's hash, from the file name (its tags carry it too).
+    hash: String,
+    /// When it was last written.
+    modified: SystemTime,
+}
+
+/// The unfinished descriptions of `prefix`'s services now, and the empty ones.
+fn unfinished(config: &Config, prefix: &str) -> Vec<Unfinished> {
     let dir = PathBuf::from(config.global.service_dir().to_string());
     let file_prefix = config.global.prefix.to_string();
     let suffix = config.global.service.static_config_storage_suffix.to_string();
@@ -161,16 +191,18 @@ fn unfinished(config: &Config, prefix: &str) -> Vec<(String, PathBuf, String)> {
             let e = e.ok()?;
             let name = e.file_name().into_string().ok()?;
             let hash = name.strip_prefix(&file_prefix)?.strip_suffix(&suffix)?.to_string();
-            if !is_unfinished(&e.metadata().ok()?) {
+            let meta = e.metadata().ok()?;
+            if !is_unfinished(&meta) {
                 return None;
             }
             let file = e.path();
-            match service_name(&file)? {
+            let service = match service_name(&file)? {
                 // Killed before it wrote a word: whose it was cannot be told, and nobody can
                 // ever finish it (see `remove`).
-                Named::Empty => Some((format!("(unknown, an empty description {hash})"), file, hash)),
-                Named::Service(service) => service.starts_with(&mine).then_some((service, file, hash)),
-            }
+                Named::Empty => format!("(unknown, an empty description {hash})"),
+                Named::Service(service) => service.starts_with(&mine).then_some(service)?,
+            };
+            Some(Unfinished { service, file, hash, modified: meta.modified().ok()? })
         })
         .collect()
 }
