@@ -165,6 +165,16 @@ fn list_and_hz_see_a_running_publisher() {
     assert!(summary["total"].as_u64().is_some_and(|n| n > 800), "{out}");
 }
 
+/// `kestrel-estimator` with `config`, started.
+fn start_estimator(config: &std::path::Path) -> Proc {
+    Proc::spawn("kestrel-estimator", Command::new(bin("kestrel-estimator")).arg("--config").arg(config))
+}
+
+/// `kestrel echo estimator/health -n 1`: returns once the estimator has published its health.
+fn health(config: &std::path::Path) -> (std::process::ExitStatus, String, String) {
+    run(kestrel(config).args(["echo", "estimator/health", "--json", "-n", "1"]))
+}
+
 #[test]
 fn a_daemon_holds_the_configured_cpu_wake_up_latency_until_it_is_killed() {
     use kestrel_runtime::latency;
@@ -176,13 +186,12 @@ fn a_daemon_holds_the_configured_cpu_wake_up_latency_until_it_is_killed() {
     let config = bus_config(&dir, &unique_prefix("cpulatency"), "cpu_dma_latency_us = 77\n");
     let before = latency::current_us().expect("readable");
     assert!(before > 77, "another process holds the latency at {before} µs: the test would show nothing");
-    let mut estimator =
-        Proc::spawn("kestrel-estimator", Command::new(bin("kestrel-estimator")).arg("--config").arg(&config));
+    let mut estimator = start_estimator(&config);
     let held = wait_for(Duration::from_secs(10), || (latency::current_us().ok()? == 77).then_some(()));
     assert!(held.is_some(), "the limit is not in force: {}", estimator.stderr());
     // Killed only once it runs: a process killed while it creates its services leaves one
     // half made, and every later process's clean-up of dead nodes waits on it for ever.
-    let (status, _, err) = run(kestrel(&config).args(["echo", "estimator/health", "--json", "-n", "1"]));
+    let (status, _, err) = health(&config);
     assert!(status.success(), "{err}\n{}", estimator.stderr());
     assert_eq!(latency::current_us().expect("readable"), 77);
     // The kernel drops the request with the process, however it ends.
@@ -214,8 +223,7 @@ fn estimator_killed_at(
 
 /// The estimator runs and publishes its health: `kestrel echo` gets one within 20 s.
 fn estimator_comes_up(config: &std::path::Path) {
-    let mut estimator =
-        Proc::spawn("kestrel-estimator", Command::new(bin("kestrel-estimator")).arg("--config").arg(config));
+    let mut estimator = start_estimator(config);
     let mut echo = Proc::spawn("echo health", kestrel(config).args(["echo", "estimator/health", "--json", "-n", "1"]));
     let ended = echo.wait_timeout(Duration::from_secs(20));
     assert!(
@@ -230,8 +238,7 @@ fn estimator_comes_up(config: &std::path::Path) {
 /// The file of the description of `<prefix>/imu/raw`: made by a first estimator, which
 /// removes it again when it stops (the name is a hash of the service's).
 fn imu_description(config: &std::path::Path, prefix: &str) -> std::path::PathBuf {
-    let mut first =
-        Proc::spawn("kestrel-estimator", Command::new(bin("kestrel-estimator")).arg("--config").arg(config));
+    let mut first = start_estimator(config);
     let service = format!("{prefix}/imu/raw");
     let names = |p: &std::path::Path| {
         std::fs::read_to_string(p).is_ok_and(|t| t.contains(&format!("service_name = \"{service}\"")))
@@ -309,7 +316,7 @@ fn a_service_description_being_written_is_not_taken_for_a_half_made_one() {
     assert_eq!(mode(&description), Some(0o600), "a live creator's description was removed: {err}");
     // SAFETY: a plain kill(2) of the child's process.
     assert_eq!(unsafe { libc::kill(pid, libc::SIGCONT) }, 0);
-    let (status, _, err) = run(kestrel(&config).args(["echo", "estimator/health", "--json", "-n", "1"]));
+    let (status, _, err) = health(&config);
     assert!(status.success(), "{err}");
     assert_eq!(mode(&description), Some(0o440), "the creator did not finish its service");
     // SAFETY: as above.
@@ -353,10 +360,8 @@ fn node_dirs_of(pid: u32) -> Vec<std::path::PathBuf> {
 fn a_dead_node_with_an_unfinished_tag_is_cleaned_up() {
     let dir = scratch_dir("unfinishedtag");
     let config = bus_config(&dir, &unique_prefix("unfinishedtag"), "");
-    let health = || run(kestrel(&config).args(["echo", "estimator/health", "--json", "-n", "1"]));
-    let mut first =
-        Proc::spawn("kestrel-estimator", Command::new(bin("kestrel-estimator")).arg("--config").arg(&config));
-    assert!(health().0.success(), "{}", first.stderr());
+    let mut first = start_estimator(&config);
+    assert!(health(&config).0.success(), "{}", first.stderr());
     let nodes = node_dirs_of(first.child.id());
     let tag = nodes
         .iter()
@@ -366,9 +371,8 @@ fn a_dead_node_with_an_unfinished_tag_is_cleaned_up() {
     use std::os::unix::fs::PermissionsExt;
     std::fs::set_permissions(&tag, std::fs::Permissions::from_mode(0o600)).expect("chmod");
     first.kill9();
-    let mut second =
-        Proc::spawn("kestrel-estimator", Command::new(bin("kestrel-estimator")).arg("--config").arg(&config));
-    assert!(health().0.success(), "{}", second.stderr());
+    let mut second = start_estimator(&config);
+    assert!(health(&config).0.success(), "{}", second.stderr());
     let left: Vec<_> = nodes.iter().filter(|d| d.exists()).collect();
     assert!(left.is_empty(), "the dead estimator's nodes are still there: {left:?}\n{}", second.stderr());
     second.signal(libc::SIGTERM);

@@ -6,30 +6,40 @@ use std::time::Duration;
 
 use kestrel_tests::*;
 
+/// `print_pose.py` with `args` (its prefix first).
+fn print_pose(args: &[&str]) -> Command {
+    let mut cmd = Command::new(python());
+    cmd.arg(repo_root().join("tools/clients/python/examples/print_pose.py")).args(args);
+    cmd
+}
+
+/// `kestrel pub imu/raw`: `n` samples at `rate` Hz once a subscriber is there.
+fn publish_imu(config: &std::path::Path, n: u32, rate: u32) -> Proc {
+    let (n, rate) = (n.to_string(), rate.to_string());
+    Proc::spawn(
+        "pub",
+        Command::new(bin("kestrel")).arg("--config").arg(config).args([
+            "pub",
+            "imu/raw",
+            "-n",
+            &n,
+            "--rate",
+            &rate,
+            "--wait-subscribers",
+            "1",
+        ]),
+    )
+}
+
 #[test]
 fn the_python_example_receives_every_imu_sample_in_order() {
     let dir = scratch_dir("python_imu");
     let prefix = unique_prefix("python_imu");
     let config = bus_config(&dir, &prefix, "");
-    let example = repo_root().join("tools/clients/python/examples/print_pose.py");
-    let consumer = Proc::spawn(
-        "print_pose.py",
-        Command::new(python()).arg(&example).args(["--prefix", &prefix, "--topic", "imu/raw", "--count", "300"]),
-    );
+    let consumer =
+        Proc::spawn("print_pose.py", &mut print_pose(&["--prefix", &prefix, "--topic", "imu/raw", "--count", "300"]));
     // The consumer opens (never creates) services, so it waits for the publisher.
-    let mut publisher = Proc::spawn(
-        "pub",
-        Command::new(bin("kestrel")).arg("--config").arg(&config).args([
-            "pub",
-            "imu/raw",
-            "-n",
-            "300",
-            "--rate",
-            "300",
-            "--wait-subscribers",
-            "1",
-        ]),
-    );
+    let mut publisher = publish_imu(&config, 300, 300);
     let lines = consumer.lines_until_eof(Duration::from_secs(30));
     assert!(publisher.wait_timeout(Duration::from_secs(10)).is_some_and(|s| s.success()), "{}", publisher.stderr());
     let seqs: Vec<u64> = lines
@@ -46,11 +56,10 @@ fn the_python_example_waits_for_kestrel_and_gives_up_only_when_told_to() {
     let dir = scratch_dir("python_wait");
     let prefix = unique_prefix("python_wait");
     let config = bus_config(&dir, &prefix, "");
-    let example = repo_root().join("tools/clients/python/examples/print_pose.py");
 
     let mut impatient = Proc::spawn(
         "print_pose.py --open-timeout",
-        Command::new(python()).arg(&example).args(["--prefix", &prefix, "--topic", "imu/raw", "--open-timeout", "0.3"]),
+        &mut print_pose(&["--prefix", &prefix, "--topic", "imu/raw", "--open-timeout", "0.3"]),
     );
     let status = impatient.wait_timeout(Duration::from_secs(20)).expect("it gives up");
     assert!(!status.success(), "it did not give up: {}", impatient.stderr());
@@ -70,32 +79,18 @@ fn the_python_example_waits_for_kestrel_and_gives_up_only_when_told_to() {
     assert!(squatter.line(Duration::from_secs(20)).is_some_and(|l| l == "made"), "{}", squatter.stderr());
     let mut mistyped = Proc::spawn(
         "print_pose.py on a mistyped service",
-        Command::new(python()).arg(&example).args(["--prefix", &prefix, "--topic", "range/down"]),
+        &mut print_pose(&["--prefix", &prefix, "--topic", "range/down"]),
     );
     let status = mistyped.wait_timeout(Duration::from_secs(20)).expect("it fails at once");
     assert!(!status.success() && mistyped.stderr().contains("Incompatible"), "{}", mistyped.stderr());
     assert!(!mistyped.stderr().contains("kestrel: waiting for"), "it waited: {}", mistyped.stderr());
     drop(squatter);
 
-    let consumer = Proc::spawn(
-        "print_pose.py",
-        Command::new(python()).arg(&example).args(["--prefix", &prefix, "--topic", "imu/raw", "--count", "5"]),
-    );
+    let consumer =
+        Proc::spawn("print_pose.py", &mut print_pose(&["--prefix", &prefix, "--topic", "imu/raw", "--count", "5"]));
     let said = wait_for(Duration::from_secs(20), || consumer.stderr().contains("kestrel: waiting for").then_some(()));
     assert!(said.is_some(), "it does not say it waits: {}", consumer.stderr());
-    let mut publisher = Proc::spawn(
-        "pub",
-        Command::new(bin("kestrel")).arg("--config").arg(&config).args([
-            "pub",
-            "imu/raw",
-            "-n",
-            "5",
-            "--rate",
-            "50",
-            "--wait-subscribers",
-            "1",
-        ]),
-    );
+    let mut publisher = publish_imu(&config, 5, 50);
     let lines = consumer.lines_until_eof(Duration::from_secs(30));
     assert!(publisher.wait_timeout(Duration::from_secs(10)).is_some_and(|s| s.success()), "{}", publisher.stderr());
     assert_eq!(lines.len(), 5, "python stderr: {}", consumer.stderr());
