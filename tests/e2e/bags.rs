@@ -244,8 +244,8 @@ fn a_bag_with_two_imu_topics_names_them_and_the_flag_to_choose() {
 fn a_drones_rangefinder_in_a_ros2_or_ros1_bag_is_read_as_rosbags_reads_it_and_imports_whole() {
     let dir = scratch_dir("bags_range");
     // The simulated drone with its downward rangefinder, exported as a rosbag2 (Imu, Range;
-    // its scans go out as PointCloud2, which bags are not read for), and that bag converted
-    // to ROS 1 by rosbags.
+    // its uneven LD06 scans go out as PointCloud2), and that bag converted to ROS 1 by
+    // rosbags: the ROS 1 decoding of every type is checked against the CDR one.
     let sim = dir.join("sim");
     let (status, _, err) = run(Command::new(bin("kestrel"))
         .args(["sim", "--scenario", "drone", "--lidar", "ld06"])
@@ -290,6 +290,7 @@ fn a_drones_rangefinder_in_a_ros2_or_ros1_bag_is_read_as_rosbags_reads_it_and_im
         let out = dir.join(format!("process_{}", bag.file_name().expect("a name").to_string_lossy()));
         let (summary, _) = process(bag, &out, &["--correction", "scan-matching"]);
         assert!(summary.contains("rangefinder /range/down (sensor_msgs"), "{summary}");
+        assert!(summary.contains("scans /lidar/scan (sensor_msgs/") && summary.contains("673 read"), "{summary}");
         let fused = summary
             .split_once("rangefinder heights fused ")
             .and_then(|(_, r)| r.split(',').next())

@@ -1,6 +1,7 @@
 //! Recordings out: `kestrel export --rosbag2` of an imported ROS 1 bag (even scans, so
 //! `LaserScan`) and of a simulated run (the X2's uneven scans, so `PointCloud2`), read back
-//! with the Python `rosbags` package, against kestrel's own reading of the recording.
+//! with the Python `rosbags` package, against kestrel's own reading of the recording, and
+//! imported again with `kestrel import`.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -123,6 +124,34 @@ fn a_simulated_run_exports_its_uneven_scans_as_point_clouds() {
         Some(scan.len() as u64),
         "a point per measurement"
     );
+
+    // And back: `kestrel import` of the exported bag gives the recording's scans and IMU
+    // samples, every beam's angle, range, intensity and time as recorded.
+    let back = dir.join("back.mcap");
+    let (status, out, err) = run(Command::new(bin("kestrel")).arg("import").arg(&out_dir).arg(&back));
+    assert!(status.success(), "kestrel import of the export: {err}");
+    assert!(out.contains("/lidar/scan (sensor_msgs/msg/PointCloud2"), "{out}");
+    same_imu_and_scans(&ours, &samples(&back));
+}
+
+/// The IMU samples and scans of two recordings are the same, except their `seq`s and flags
+/// (an import numbers messages by their index on the topic).
+fn same_imu_and_scans(ours: &BTreeMap<String, Vec<Sample>>, back: &BTreeMap<String, Vec<Sample>>) {
+    assert_eq!(back["imu/raw"].len(), ours["imu/raw"].len(), "IMU samples");
+    for (a, b) in ours["imu/raw"].iter().zip(&back["imu/raw"]) {
+        let (Sample::ImuRaw(a), Sample::ImuRaw(b)) = (a, b) else { panic!("not IMU samples") };
+        assert_eq!((a.stamp_ns, a.gyro_rad_s, a.accel_m_s2), (b.stamp_ns, b.gyro_rad_s, b.accel_m_s2));
+    }
+    assert_eq!(back["lidar/scan"].len(), ours["lidar/scan"].len(), "scans");
+    for (a, b) in ours["lidar/scan"].iter().zip(&back["lidar/scan"]) {
+        let (Sample::LidarScan(a), Sample::LidarScan(b)) = (a, b) else { panic!("not scans") };
+        let n = a.len();
+        assert_eq!((b.stamp_ns, b.len(), b.duration_ns), (a.stamp_ns, n, a.duration_ns), "scan seq {}", a.seq);
+        assert_eq!(&b.angle_rad[..n], &a.angle_rad[..n], "scan seq {}: angles", a.seq);
+        assert_eq!(&b.range_m[..n], &a.range_m[..n], "scan seq {}: ranges", a.seq);
+        assert_eq!(&b.intensity[..n], &a.intensity[..n], "scan seq {}: intensities", a.seq);
+        assert_eq!(&b.time_offset_ns[..n], &a.time_offset_ns[..n], "scan seq {}: beam times", a.seq);
+    }
 }
 
 /// A recording of the whole live pipeline (the demo's): its poses and points as `rosbags`

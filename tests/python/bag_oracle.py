@@ -10,8 +10,8 @@
       and last message (stamp, range, min_range, max_range, field_of_view). Floats are
       strings of their exact repr().
   bag_oracle.py ros1 SRC DST.bag
-      Writes the Imu and Range topics of the rosbag2 SRC as a ROS 1 bag (rosbags' own CDR
-      to ROS 1 conversion), as a user converting a ROS 2 recording would.
+      Writes the Imu, Range and PointCloud2 topics of the rosbag2 SRC as a ROS 1 bag
+      (rosbags' own CDR to ROS 1 conversion), as a user converting a ROS 2 recording would.
   bag_oracle.py skew SRC.bag DST.bag
       Writes a ROS 1 bag with SRC's messages as a badly configured driver would give them:
       gyro in deg/s, accelerations in g, the scans' header stamps 0.5 s behind their
@@ -111,7 +111,7 @@ def skew(src, dst):
 
 def ros1(src, dst):
     ros2_store, ros1_store = get_typestore(Stores.ROS2_HUMBLE), get_typestore(Stores.ROS1_NOETIC)
-    wanted = ("sensor_msgs/msg/Imu", "sensor_msgs/msg/Range")
+    wanted = ("sensor_msgs/msg/Imu", "sensor_msgs/msg/Range", "sensor_msgs/msg/PointCloud2")
     with AnyReader([Path(src)], default_typestore=ros2_store) as reader, Writer1(Path(dst)) as writer:
         picked = [c for c in reader.connections if c.msgtype in wanted]
         conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=ros1_store) for c in picked}

@@ -158,7 +158,8 @@ pub fn lidar_scan(
     };
     let lo = if m.range_min.is_finite() { m.range_min.max(0.0) } else { 0.0 };
     let hi = if m.range_max.is_finite() && m.range_max > lo { m.range_max } else { f32::INFINITY };
-    let beam_time = m.time_increment.is_finite() && m.time_increment > 0.0;
+    let per_beam_time = m.offsets_ns.len() == n && n > 0;
+    let beam_time = per_beam_time || (m.time_increment.is_finite() && m.time_increment > 0.0);
     if !beam_time {
         counts.without_beam_time += 1;
     }
@@ -170,8 +171,17 @@ pub fn lidar_scan(
         scan.flags |= LidarScan::FLAG_INTENSITY_VALID;
     }
     for (i, &r) in m.ranges.iter().enumerate() {
-        let angle = f64::from(m.angle_min) + i as f64 * f64::from(m.angle_increment);
-        let offset = if beam_time { (i as f64 * f64::from(m.time_increment) * 1e9).round() as u32 } else { 0 };
+        let angle = match m.angles.get(i) {
+            Some(&a) => f64::from(a),
+            None => f64::from(m.angle_min) + i as f64 * f64::from(m.angle_increment),
+        };
+        let offset = if per_beam_time {
+            m.offsets_ns[i]
+        } else if beam_time {
+            (i as f64 * f64::from(m.time_increment) * 1e9).round() as u32
+        } else {
+            0
+        };
         let range = if r.is_finite() && r > 0.0 && r >= lo && r <= hi {
             r
         } else {
@@ -184,7 +194,7 @@ pub fn lidar_scan(
         };
         scan.push(offset, angle as f32, range, intensity);
     }
-    scan.duration_ns = n.checked_sub(1).map_or(0, |last| u64::from(scan.time_offset_ns[last]));
+    scan.duration_ns = scan.time_offset_ns[..n].iter().copied().max().map_or(0, u64::from);
     counts.beams += n as u64;
     counts.beams_min_max = Some(match counts.beams_min_max {
         None => (n, n),
@@ -260,6 +270,8 @@ mod tests {
             range_max: 10.0,
             ranges: vec![1.0, f32::INFINITY, f32::NAN, 0.05, 10.5, 2.0],
             intensities: vec![],
+            angles: vec![],
+            offsets_ns: vec![],
         };
         let mut counts = ScanCounts::default();
         let s = lidar_scan(&m, 4, 500, &mut counts).expect("fits").expect("stamped");

@@ -1,8 +1,9 @@
 //! ROS bags in: a user's ROS 1 bag (`.bag`) or rosbag2 (an MCAP file, or its directory)
-//! with `sensor_msgs/Imu` and `sensor_msgs/LaserScan` or `MultiEchoLaserScan` (first echo)
-//! read into kestrel's [`ImuSample`]s and [`LidarScan`]s, and a downward rangefinder's
-//! `sensor_msgs/Range` into [`RangeSample`]s, which `kestrel process` hands to the same
-//! input stage as a kestrel recording and `kestrel import` writes into one.
+//! with `sensor_msgs/Imu` and `sensor_msgs/LaserScan`, `MultiEchoLaserScan` (first echo) or
+//! a 2D scan as `PointCloud2` ([`cloud`]) read into kestrel's [`ImuSample`]s and
+//! [`LidarScan`]s, and a downward rangefinder's `sensor_msgs/Range` into [`RangeSample`]s,
+//! which `kestrel process` hands to the same input stage as a kestrel recording and
+//! `kestrel import` writes into one.
 //!
 //! - [`read`]: one pass over the bag ([`ros1`] with the `rosbag` crate, [`ros2`] with the
 //!   `mcap` crate), the topics chosen ([`source`]), the messages decoded ([`msg`]) and
@@ -25,6 +26,7 @@
 //! conversion in [`convert`]; [`read`] then picks topics of it like the others.
 
 pub mod checks;
+pub mod cloud;
 pub mod convert;
 mod error;
 pub mod mounting;

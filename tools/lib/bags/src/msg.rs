@@ -9,6 +9,8 @@
 
 use serde::Deserialize;
 
+use crate::cloud::{Cloud, Field};
+
 /// The types kestrel reads, by the names ROS 1 (`sensor_msgs/Imu`) and ROS 2
 /// (`sensor_msgs/msg/Imu`) give them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -23,6 +25,8 @@ pub enum MsgType {
     TfMessage,
     /// `sensor_msgs/Range` (a downward rangefinder's distances: a drone's height).
     Range,
+    /// `sensor_msgs/PointCloud2`, read as a 2D scan when it is one ([`crate::cloud`]).
+    PointCloud2,
 }
 
 impl MsgType {
@@ -34,13 +38,15 @@ impl MsgType {
             "sensor_msgs/MultiEchoLaserScan" => Some(Self::MultiEchoLaserScan),
             "tf2_msgs/TFMessage" => Some(Self::TfMessage),
             "sensor_msgs/Range" => Some(Self::Range),
+            "sensor_msgs/PointCloud2" => Some(Self::PointCloud2),
             _ => None,
         }
     }
 
-    /// True for the two scan types.
+    /// True for the types that can hold a scan: the two scan types, and a cloud (which is
+    /// one only when every message on its topic decodes as a 2D scan).
     pub fn is_scan(self) -> bool {
-        matches!(self, Self::LaserScan | Self::MultiEchoLaserScan)
+        matches!(self, Self::LaserScan | Self::MultiEchoLaserScan | Self::PointCloud2)
     }
 }
 
@@ -89,6 +95,12 @@ pub struct ScanMsg {
     pub ranges: Vec<f32>,
     /// One intensity per beam (or none), in the sensor's scale.
     pub intensities: Vec<f32>,
+    /// One angle per beam, rad, for a scan whose beams are not evenly spaced (a cloud);
+    /// empty for a `LaserScan`, whose beams follow `angle_min` and `angle_increment`.
+    pub angles: Vec<f32>,
+    /// One time per beam, ns after the stamp (a cloud with beam times); empty otherwise,
+    /// when `time_increment` gives them.
+    pub offsets_ns: Vec<u32>,
 }
 
 /// One `geometry_msgs/TransformStamped`: `parent_from_child`.
@@ -200,6 +212,11 @@ impl<'a> Ros1Reader<'a> {
         String::from_utf8(bytes.to_vec()).map_err(|e| format!("a string is not UTF-8: {e}"))
     }
 
+    fn bytes(&mut self) -> Result<&'a [u8], DecodeError> {
+        let n = self.len()?;
+        self.take(n)
+    }
+
     fn f32s(&mut self) -> Result<Vec<f32>, DecodeError> {
         let n = self.len()?;
         (0..n).map(|_| self.f32()).collect()
@@ -272,7 +289,26 @@ pub fn decode_ros1(ty: MsgType, data: &[u8]) -> Result<Msg, DecodeError> {
                 range_max,
                 ranges,
                 intensities,
+                angles: Vec::new(),
+                offsets_ns: Vec::new(),
             }))
+        }
+        MsgType::PointCloud2 => {
+            let header = r.header()?;
+            let (height, width) = (r.u32()?, r.u32()?);
+            let n = r.len()?;
+            let mut fields = Vec::with_capacity(n);
+            for _ in 0..n {
+                let name = r.string()?;
+                let (offset, datatype, count) = (r.u32()?, r.u8()?, r.u32()?);
+                fields.push(Field { name, offset, datatype, count });
+            }
+            let is_bigendian = r.u8()? != 0;
+            let (point_step, row_step) = (r.u32()?, r.u32()?);
+            let data = r.bytes()?;
+            let _is_dense = r.u8()?;
+            r.done(())?;
+            Ok(Msg::Scan(Cloud { header, height, width, fields, is_bigendian, point_step, row_step, data }.scan()?))
         }
         MsgType::TfMessage => {
             let n = r.len()?;
@@ -352,6 +388,28 @@ mod cdr {
     }
 
     #[derive(Deserialize)]
+    pub struct PointField {
+        pub name: String,
+        pub offset: u32,
+        pub datatype: u8,
+        pub count: u32,
+    }
+
+    #[derive(Deserialize)]
+    pub struct PointCloud2<'a> {
+        pub header: Header,
+        pub height: u32,
+        pub width: u32,
+        pub fields: Vec<PointField>,
+        pub is_bigendian: bool,
+        pub point_step: u32,
+        pub row_step: u32,
+        #[serde(borrow, with = "serde_bytes")]
+        pub data: &'a [u8],
+        pub _is_dense: bool,
+    }
+
+    #[derive(Deserialize)]
     pub struct LaserEcho {
         pub echoes: Vec<f32>,
     }
@@ -412,6 +470,8 @@ fn scan<R>(s: cdr::LaserScan<R>, value: impl Fn(&R) -> f32) -> ScanMsg {
         range_max: s.range_max,
         ranges: s.ranges.iter().map(&value).collect(),
         intensities: s.intensities.iter().map(&value).collect(),
+        angles: Vec::new(),
+        offsets_ns: Vec::new(),
     }
 }
 
@@ -464,6 +524,25 @@ pub fn decode_cdr(ty: MsgType, data: &[u8]) -> Result<Msg, DecodeError> {
                 max_range: m.max_range,
                 range: m.range,
             })
+        }
+        MsgType::PointCloud2 => {
+            let m: cdr::PointCloud2 = from_cdr(data)?;
+            let fields = m
+                .fields
+                .into_iter()
+                .map(|f| Field { name: f.name, offset: f.offset, datatype: f.datatype, count: f.count })
+                .collect();
+            let cloud = Cloud {
+                header: m.header.into(),
+                height: m.height,
+                width: m.width,
+                fields,
+                is_bigendian: m.is_bigendian,
+                point_step: m.point_step,
+                row_step: m.row_step,
+                data: m.data,
+            };
+            Msg::Scan(cloud.scan()?)
         }
         MsgType::TfMessage => {
             let m: cdr::TfMessage = from_cdr(data)?;
@@ -521,6 +600,78 @@ mod tests {
         assert!(s.ranges[1].is_nan());
         assert_eq!(s.ranges[2], 4.0);
         assert_eq!(s.intensities[2], 8.0);
+    }
+
+    #[test]
+    fn a_ros1_point_cloud_in_kestrel_s_layout_is_a_scan_with_every_beam_as_written() {
+        let mut b = Vec::new();
+        ros1_header(&mut b, 4, 0, "lidar");
+        b.extend(1u32.to_le_bytes()); // height
+        b.extend(2u32.to_le_bytes()); // width
+        let fields = [
+            ("x", 0, 7),
+            ("y", 4, 7),
+            ("z", 8, 7),
+            ("intensity", 12, 7),
+            ("range", 16, 7),
+            ("angle", 20, 7),
+            ("t", 24, 6),
+        ];
+        b.extend((fields.len() as u32).to_le_bytes());
+        for (name, offset, datatype) in fields {
+            b.extend((name.len() as u32).to_le_bytes());
+            b.extend(name.as_bytes());
+            b.extend((offset as u32).to_le_bytes());
+            b.push(datatype);
+            b.extend(1u32.to_le_bytes());
+        }
+        b.push(0); // little-endian
+        b.extend(28u32.to_le_bytes());
+        b.extend(56u32.to_le_bytes());
+        b.extend(56u32.to_le_bytes());
+        // A return at 0.3 rad, 2 m; then a beam without one at 0.4 rad, 100 µs later.
+        let (c, s) = (2.0 * 0.3f32.cos(), 2.0 * 0.3f32.sin());
+        for v in [c, s, 0.0, 9.0, 2.0, 0.3] {
+            b.extend(v.to_le_bytes());
+        }
+        b.extend(0u32.to_le_bytes());
+        for v in [f32::NAN, f32::NAN, f32::NAN, 0.0, 0.0, 0.4] {
+            b.extend(v.to_le_bytes());
+        }
+        b.extend(100_000u32.to_le_bytes());
+        b.push(0); // is_dense
+        let Msg::Scan(m) = decode_ros1(MsgType::PointCloud2, &b).expect("decodes") else { panic!("a scan") };
+        assert_eq!(m.header, Header { stamp_ns: Some(4_000_000_000), frame_id: "lidar".into() });
+        assert_eq!((m.angles.as_slice(), m.offsets_ns.as_slice()), (&[0.3, 0.4][..], &[0, 100_000][..]));
+        assert_eq!((m.ranges[0], m.intensities.as_slice()), (2.0, &[9.0, 0.0][..]));
+        assert!(m.ranges[1].is_nan(), "no return");
+        let mut counts = crate::convert::ScanCounts::default();
+        let scan = crate::convert::lidar_scan(&m, 0, 0, &mut counts).expect("fits").expect("stamped");
+        assert_eq!(
+            (&scan.angle_rad[..2], &scan.range_m[..2], scan.duration_ns),
+            (&[0.3, 0.4][..], &[2.0, 0.0][..], 100_000)
+        );
+        assert_eq!((counts.no_return, counts.without_beam_time), (1, 0));
+        // Damaged copies (bytes changed, counts made huge, cut short) are errors or scans,
+        // never a panic or an allocation the bytes do not back.
+        let mut rng = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            rng
+        };
+        for _ in 0..20_000 {
+            let mut d = b.clone();
+            for _ in 0..1 + next() % 4 {
+                let at = (next() % d.len() as u64) as usize;
+                d[at] = if next() % 2 == 0 { next() as u8 } else { 0xff };
+            }
+            d.truncate(d.len() - (next() % 3 == 0) as usize * (next() % d.len() as u64) as usize);
+            let _ = decode_ros1(MsgType::PointCloud2, &d);
+        }
+        b.truncate(b.len() - 10);
+        assert!(decode_ros1(MsgType::PointCloud2, &b).is_err(), "a cut cloud");
     }
 
     #[test]
@@ -582,6 +733,7 @@ mod tests {
         assert_eq!(MsgType::from_name("sensor_msgs/msg/Range"), Some(MsgType::Range));
         assert_eq!(MsgType::from_name("sensor_msgs/msg/Imu"), Some(MsgType::Imu));
         assert_eq!(MsgType::from_name("sensor_msgs/MultiEchoLaserScan"), Some(MsgType::MultiEchoLaserScan));
-        assert_eq!(MsgType::from_name("sensor_msgs/msg/PointCloud2"), None);
+        assert_eq!(MsgType::from_name("sensor_msgs/msg/PointCloud2"), Some(MsgType::PointCloud2));
+        assert_eq!(MsgType::from_name("sensor_msgs/msg/Image"), None);
     }
 }

@@ -100,7 +100,9 @@ pub fn same_topic(a: &str, b: &str) -> bool {
 }
 
 /// The one topic of `kind` (by `want`), or the one named `chosen`; an error lists the
-/// candidates and names `flag`.
+/// candidates and names `flag`. A cloud topic ([`MsgType::PointCloud2`]) is chosen without
+/// its name only when its messages are 2D scans (its decoding met no error); named, it is
+/// taken, and the caller reports why it is not a scan.
 pub fn choose<'t>(
     path: &Path,
     topics: &'t [Decoded],
@@ -110,23 +112,73 @@ pub fn choose<'t>(
     flag: &str,
 ) -> Result<Option<&'t Decoded>, BagError> {
     let candidates: Vec<&Decoded> = topics.iter().filter(|t| want(t.ty)).collect();
-    let list = || {
-        if candidates.is_empty() {
+    let usable: Vec<&Decoded> = candidates
+        .iter()
+        .copied()
+        .filter(|t| t.ty != MsgType::PointCloud2 || (t.error.is_none() && !t.messages.is_empty()))
+        .collect();
+    let list = |of: &[&Decoded]| {
+        if of.is_empty() {
             "none".to_string()
         } else {
-            candidates.iter().map(|t| t.info.to_string()).collect::<Vec<_>>().join(", ")
+            of.iter().map(|t| t.info.to_string()).collect::<Vec<_>>().join(", ")
         }
     };
     let err = |reason: String| BagError::Topics { path: path.to_path_buf(), reason };
     match chosen {
         Some(name) => match candidates.iter().find(|t| same_topic(&t.info.name, name)) {
             Some(t) => Ok(Some(t)),
-            None => Err(err(format!("{flag} {name}: no {kind} topic of that name; the {kind} topics are: {}", list()))),
+            None => Err(err(format!(
+                "{flag} {name}: no {kind} topic of that name; the {kind} topics are: {}",
+                list(&candidates)
+            ))),
         },
-        None => match candidates.as_slice() {
+        None => match usable.as_slice() {
             [] => Ok(None),
             [one] => Ok(Some(one)),
-            _ => Err(err(format!("several {kind} topics: {}; choose one with {flag} TOPIC", list()))),
+            _ => Err(err(format!("several {kind} topics: {}; choose one with {flag} TOPIC", list(&usable)))),
         },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cloud_topic(name: &str, error: Option<&str>) -> Decoded {
+        Decoded {
+            info: TopicInfo { name: name.into(), type_name: "sensor_msgs/msg/PointCloud2".into(), messages: 1 },
+            ty: MsgType::PointCloud2,
+            messages: Vec::new(),
+            error: error.map(|e| (0, e.to_string())),
+        }
+    }
+
+    #[test]
+    fn a_cloud_topic_that_is_not_a_scan_is_chosen_only_when_named() {
+        let mut scans = cloud_topic("/lidar/scan", None);
+        let header = msg::Header { stamp_ns: Some(1), frame_id: "lidar".into() };
+        let scan = msg::ScanMsg {
+            header,
+            angle_min: 0.0,
+            angle_increment: 0.0,
+            time_increment: 0.0,
+            scan_time: 0.0,
+            range_min: 0.0,
+            range_max: f32::INFINITY,
+            ranges: vec![1.0],
+            intensities: vec![],
+            angles: vec![0.5],
+            offsets_ns: vec![],
+        };
+        scans.messages.push((1, Msg::Scan(scan)));
+        let topics = [scans, cloud_topic("/points", Some("a cloud in the fixed frame world …"))];
+        let path = Path::new("bag");
+        let chosen = |name: Option<&str>| choose(path, &topics, MsgType::is_scan, name, "scan", "--scan-topic");
+        assert_eq!(chosen(None).expect("one scan topic").map(|t| t.info.name.as_str()), Some("/lidar/scan"));
+        let named = chosen(Some("points")).expect("named").expect("found");
+        assert!(named.error.is_some(), "taken, for the caller to say why it is not a scan");
+        let none = [cloud_topic("/velodyne_points", Some("3D"))];
+        assert!(choose(path, &none, MsgType::is_scan, None, "scan", "--scan-topic").expect("no error").is_none());
     }
 }
