@@ -1,7 +1,7 @@
 //! kestrel-viewer with real Foxglove WebSocket clients (`tests/python/foxglove_client.py`:
 //! the `websockets` library, subprotocol `foxglove.sdk.v1`, protobuf decoded with the
 //! descriptors the server advertises): every channel and schema, `/pose` against what
-//! `pose/live` carried, `/map` against `kestrel map save` for a client that was there from
+//! `pose/live` carried, `/imu` and `/range` against the replayed drone's samples, `/map` against `kestrel map save` for a client that was there from
 //! the start, one that connects once the map is built and one of a viewer started after the
 //! mapper (which asks the mapper for its map); and three clients, one that never
 //! reads, beside a pipeline that loses nothing while the stalled client's drops are counted.
@@ -20,7 +20,7 @@ use crate::pipeline::{
 };
 
 /// The channels and their schemas, as a Foxglove client sees them advertised.
-const CHANNELS: [(&str, &str, &str); 8] = [
+const CHANNELS: [(&str, &str, &str); 10] = [
     ("/tf", "protobuf", "foxglove.FrameTransforms"),
     ("/pose", "protobuf", "foxglove.PoseInFrame"),
     ("/path", "protobuf", "foxglove.PosesInFrame"),
@@ -29,6 +29,8 @@ const CHANNELS: [(&str, &str, &str); 8] = [
     ("/map", "protobuf", "foxglove.PointCloud"),
     ("/motion", "protobuf", "foxglove.Log"),
     ("/health", "json", "kestrel.ViewerHealth"),
+    ("/imu", "json", "kestrel.Imu"),
+    ("/range", "json", "kestrel.Range"),
 ];
 
 /// The port the viewer said it listens on (`ws://127.0.0.1:PORT` in its log, or in that of
@@ -259,9 +261,11 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
         assert!(c["schema_bytes"].as_u64().is_some_and(|n| n > 100), "no schema: {c}");
     }
     assert_eq!(early["errors"].as_array().map(Vec::len), Some(0), "decoding errors: {}", early["errors"]);
-    for (topic, _, _) in CHANNELS {
+    // The corridor walker carries no rangefinder: /range is the drone's test below.
+    for (topic, _, _) in CHANNELS.iter().filter(|c| c.0 != "/range") {
         assert!(early["counts"][topic].as_u64().is_some_and(|n| n > 0), "no {topic} message: {}", early["counts"]);
     }
+    assert_eq!(early["counts"].get("/range"), None, "a /range message without a rangefinder");
 
     // /pose: each one is a pose/live sample, exactly.
     let files = recordings(&dir);
@@ -286,6 +290,12 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
         }
         assert_eq!(p[8], "world");
     }
+
+    // /imu: each one is an imu/raw sample of the replayed recording, exactly.
+    let imu = raw_imu(&dir.join("sim/recording.mcap"));
+    let plotted = early["imu"].as_array().expect("imu");
+    assert!(plotted.len() >= 10, "{} /imu messages", plotted.len());
+    plotted.iter().for_each(|m| check_imu_json(m, &imu));
 
     // The other channels, decoded.
     let tf = early["tf"].as_array().expect("tf");
@@ -346,6 +356,94 @@ fn viewer_serves_every_channel_pose_as_pose_live_and_the_whole_map_to_early_and_
     let viewer = &health["viewer"];
     assert_eq!((viewer["map_voxel_m"].as_f64(), viewer["map_evicted"].as_u64()), (Some(0.1), Some(0)), "{health}");
     assert_eq!(viewer["map_voxels"].as_u64(), Some(truth.len() as u64), "{health}");
+}
+
+/// The `imu/raw` samples of a recording by stamp.
+fn raw_imu(recording: &Path) -> HashMap<u64, kestrel_types::ImuSample> {
+    let mut out = HashMap::new();
+    for m in Recording::open(recording).expect("recording").messages().expect("messages") {
+        if let Sample::ImuRaw(s) = m.expect("message").sample {
+            out.insert(s.stamp_ns, s);
+        }
+    }
+    out
+}
+
+/// A `/imu` message is the `imu/raw` sample of its stamp, every value exactly.
+fn check_imu_json(m: &Value, imu: &HashMap<u64, kestrel_types::ImuSample>) {
+    let stamp = m["stamp_ns"].as_u64().expect("stamp_ns");
+    let s = imu.get(&stamp).unwrap_or_else(|| panic!("/imu at {stamp} ns is no imu/raw sample: {m}"));
+    let v = |key: &str| -> Vec<f64> { m[key].as_array().expect(key).iter().map(|x| x.as_f64().expect(key)).collect() };
+    assert_eq!((v("gyro_rad_s"), v("accel_m_s2")), (s.gyro_rad_s.to_vec(), s.accel_m_s2.to_vec()), "{m}");
+    assert_eq!(m["seq"].as_u64(), Some(s.seq), "{m}");
+    assert_eq!(m["gyro_saturated"], false, "{m}");
+}
+
+#[test]
+fn the_viewer_plots_every_rangefinder_sample_and_the_imu_of_a_replayed_drone() {
+    let dir = scratch_dir("viewer_drone");
+    let prefix = unique_prefix("viewer_drone");
+    let (status, _, err) = run(Command::new(bin("kestrel"))
+        .args(["sim", "--scenario", "drone", "--lidar", "ld06", "--seed", "6", "--truth-spacing", "0.5", "--out"])
+        .arg(dir.join("sim")));
+    assert!(status.success(), "kestrel sim: {err}");
+    let recording = dir.join("sim/recording.mcap");
+    let config = viewer_pipeline(&dir, &prefix, "daemons = [\"viewer\"]", &[]);
+    let supervisor = ready_pipeline(&config);
+    let port = viewer_port(&supervisor);
+    let (out, ready, stop) = (dir.join("client.json"), dir.join("client.ready"), dir.join("stop"));
+    let c = client(
+        "plot client",
+        port,
+        &out,
+        &[
+            "--topics",
+            "/imu,/range",
+            "--until-file",
+            stop.to_str().expect("utf-8"),
+            "--ready-file",
+            ready.to_str().expect("utf-8"),
+        ],
+    );
+    until_subscribed(&c, &ready);
+    // Ten times the recorded pace: range/down at 1 kHz, imu/raw at 2.5 kHz into the viewer,
+    // which polls every 20 ms.
+    let (status, _, err) =
+        run(kestrel(&config).arg("replay").arg(&recording).args(["--rate", "10", "--topics", "imu/raw,range/down"]));
+    assert!(status.success(), "replay: {err}\n{}", supervisor.stderr());
+    std::thread::sleep(Duration::from_millis(500));
+    std::fs::write(&stop, "").expect("stop file");
+    let seen = finish(c, &out);
+    stop_cleanly(supervisor);
+
+    // /range: every range/down sample, in order, its distance exactly, null where not valid.
+    let mut ranges = Vec::new();
+    for m in Recording::open(&recording).expect("recording").messages().expect("messages") {
+        if let Sample::RangeDown(r) = m.expect("message").sample {
+            ranges.push(r);
+        }
+    }
+    let plotted = seen["range"].as_array().expect("range");
+    assert!(ranges.len() > 6_000, "{} range/down samples", ranges.len());
+    assert_eq!(plotted.len(), ranges.len(), "/range messages against range/down samples");
+    let mut invalid = 0;
+    for (m, r) in plotted.iter().zip(&ranges) {
+        assert_eq!((m["stamp_ns"].as_u64(), m["seq"].as_u64()), (Some(r.stamp_ns), Some(r.seq)), "{m}");
+        assert_eq!(m["valid"], r.is_valid(), "{m}");
+        if r.is_valid() {
+            assert_eq!(m["distance_m"].as_f64().map(|d| d as f32), Some(r.distance_m), "{m}");
+        } else {
+            assert!(m["distance_m"].is_null(), "{m}");
+            invalid += 1;
+        }
+        assert_eq!(m["min_range_m"].as_f64().map(|d| d as f32), Some(r.min_range_m), "{m}");
+    }
+    assert!(invalid > 0, "the landed drone's rangefinder is below its minimum at the start");
+    // /imu: at most imu_hz (100 Hz) of the 2.5 kHz, each an imu/raw sample exactly.
+    let imu = raw_imu(&recording);
+    let plotted = seen["imu"].as_array().expect("imu");
+    assert!((100..=1_000).contains(&plotted.len()), "{} /imu messages in ~7 s at 100 Hz", plotted.len());
+    plotted.iter().for_each(|m| check_imu_json(m, &imu));
 }
 
 #[test]

@@ -162,8 +162,11 @@ def main():
         elif msg.get("op") == "advertise":
             for c in msg["channels"]:
                 channels[c["id"]] = c
-    seen["channels"] = [{k: v for k, v in c.items() if k != "schema"} | {"schema_bytes": len(c.get("schema", ""))}
-                        for c in channels.values()]
+    def list_channels():
+        return [{k: v for k, v in c.items() if k != "schema"} | {"schema_bytes": len(c.get("schema", ""))}
+                for c in channels.values()]
+
+    seen["channels"] = list_channels()
     missing = sorted(set(wanted_named) - {c["topic"] for c in channels.values()})
     if missing:
         print(f"never advertised: {missing}; advertised: {sorted(c['topic'] for c in channels.values())}",
@@ -202,7 +205,8 @@ def main():
     # a remote vehicle's (/V/pose, /V/tf, ...).
     def fresh():
         return {"poses": [], "tf": None, "scans": [], "scan_count": 0, "motion": [], "health": None, "path": None,
-                "points_chunks": 0, "points_first": None, "map_messages": 0, "voxels": {}}
+                "points_chunks": 0, "points_first": None, "map_messages": 0, "voxels": {}, "imu": [],
+                "range": []}
 
     state = {}
     log_times = []
@@ -212,8 +216,13 @@ def main():
         except TimeoutError:
             continue
         if isinstance(raw, str):
-            op = json.loads(raw).get("op")
+            msg = json.loads(raw)
+            op = msg.get("op")
             seen["counts"]["op:" + str(op)] = seen["counts"].get("op:" + str(op), 0) + 1
+            if op == "advertise":
+                # Channels advertised after the subscription (a vehicle's last ones) are listed too.
+                for c in msg["channels"]:
+                    channels[c["id"]] = c
             continue
         opcode = raw[0]
         if opcode != 1:
@@ -231,6 +240,10 @@ def main():
         st = state.setdefault(vehicle, fresh())
         if kind == "/health":
             st["health"] = json.loads(payload)
+            continue
+        if kind in ("/imu", "/range"):
+            # JSON channels: every message kept as sent (floats parsed exactly from their repr).
+            st[kind[1:]].append(json.loads(payload))
             continue
         try:
             m = decoders[topic].FromString(payload)
@@ -275,6 +288,7 @@ def main():
             out["points_first"] = st["points_first"]
         return out
 
+    seen["channels"] = list_channels()
     seen.update(summary(state.get("", fresh())))
     seen["vehicles"] = {v[1:]: summary(st) for v, st in state.items() if v}
     seen["log_time_first_last"] = [log_times[0], log_times[-1]] if log_times else None

@@ -108,6 +108,9 @@ pub struct ChannelSection {
     pub tf_hz: f64,
     /// `/pose` at most this often, Hz; 0 sends every `pose/live` sample.
     pub pose_hz: f64,
+    /// `/imu` at most this often, Hz; 0 sends every `imu/raw` sample. (`/range` sends every
+    /// `range/down` sample.)
+    pub imu_hz: f64,
     /// `/scan`: a revolution's returns put into this many even angular bins over the full
     /// circle (Foxglove's `LaserScan` has evenly spaced beams; kestrel's scans need not).
     pub scan_bins: usize,
@@ -132,6 +135,7 @@ impl Default for ChannelSection {
             poll_ms: 20,
             tf_hz: 50.0,
             pose_hz: 50.0,
+            imu_hz: 100.0,
             scan_bins: 720,
             path_spacing_m: 0.02,
             path_max_poses: 20_000,
@@ -201,6 +205,7 @@ impl Validate for ChannelSection {
         check_range("poll_ms", self.poll_ms, 1, 500)?;
         check_range("tf_hz", self.tf_hz, 0.1, 1000.0)?;
         check_range("pose_hz", self.pose_hz, 0.0, 10_000.0)?;
+        check_range("imu_hz", self.imu_hz, 0.0, 100_000.0)?;
         check_range("scan_bins", self.scan_bins, 16, 65_536)?;
         check_range("path_spacing_m", self.path_spacing_m, 0.0, 100.0)?;
         check_range("path_max_poses", self.path_max_poses, 2, 10_000_000)?;

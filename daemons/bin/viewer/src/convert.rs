@@ -18,7 +18,9 @@ use foxglove::messages::{
     FrameTransform, LaserScan, Log, PackedElementField, PointCloud, Pose as FoxPose, PoseInFrame, Quaternion,
     Timestamp, Vector3, log,
 };
-use kestrel_types::{LidarScan, MotionEvent, MotionEventKind, Pose, StandstillSource, WorldPoint};
+use kestrel_types::{
+    ImuFlags, ImuSample, LidarScan, MotionEvent, MotionEventKind, Pose, RangeSample, StandstillSource, WorldPoint,
+};
 
 /// A `CLOCK_MONOTONIC` stamp as a Foxglove timestamp.
 pub fn timestamp(stamp_ns: u64) -> Timestamp {
@@ -193,6 +195,58 @@ pub fn motion_log(event: &MotionEvent) -> Log {
     }
 }
 
+/// `/imu`'s JSON (`kestrel.Imu`): a field the sample holds no measurement of is null.
+#[derive(Debug, serde::Serialize)]
+pub struct ImuJson {
+    stamp_ns: u64,
+    seq: u64,
+    gyro_rad_s: Option<[f64; 3]>,
+    accel_m_s2: Option<[f64; 3]>,
+    temperature_c: Option<f64>,
+    gyro_saturated: bool,
+    accel_saturated: bool,
+}
+
+/// An `imu/raw` sample as `/imu`'s JSON.
+pub fn imu_json(s: &ImuSample) -> ImuJson {
+    ImuJson {
+        stamp_ns: s.stamp_ns,
+        seq: s.seq,
+        gyro_rad_s: s.has(ImuFlags::GYRO_VALID).then_some(s.gyro_rad_s),
+        accel_m_s2: s.has(ImuFlags::ACCEL_VALID).then_some(s.accel_m_s2),
+        temperature_c: s.has(ImuFlags::TEMPERATURE_VALID).then_some(s.temperature_c),
+        gyro_saturated: s.has(ImuFlags::GYRO_SATURATED),
+        accel_saturated: s.has(ImuFlags::ACCEL_SATURATED),
+    }
+}
+
+/// `/range`'s JSON (`kestrel.Range`): the distance is null when the sample holds no valid
+/// one, so that a plot shows a gap, not a 0.
+#[derive(Debug, serde::Serialize)]
+pub struct RangeJson {
+    stamp_ns: u64,
+    seq: u64,
+    distance_m: Option<f32>,
+    valid: bool,
+    strength: f32,
+    min_range_m: f32,
+    /// Non-finite (a bag's "no maximum") is written as null by serde_json.
+    max_range_m: f32,
+}
+
+/// A `range/down` sample as `/range`'s JSON.
+pub fn range_json(r: &RangeSample) -> RangeJson {
+    RangeJson {
+        stamp_ns: r.stamp_ns,
+        seq: r.seq,
+        distance_m: r.is_valid().then_some(r.distance_m),
+        valid: r.is_valid(),
+        strength: r.strength,
+        min_range_m: r.min_range_m,
+        max_range_m: r.max_range_m,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use foxglove::Encode;
@@ -300,5 +354,27 @@ mod tests {
         assert!(log.message.contains("0.0500 m/s"), "{}", log.message);
         e.kind = 99;
         assert!(motion_log(&e).message.contains("unknown kind 99"));
+    }
+
+    #[test]
+    fn imu_and_range_json_say_null_where_the_sample_holds_no_value() {
+        let mut s = ImuSample::new(5, 7, [0.1, -0.2, 0.3], [0.0, 0.0, 9.81]);
+        s.flags &= !ImuFlags::GYRO_VALID;
+        s.flags |= ImuFlags::ACCEL_SATURATED;
+        let v = serde_json::to_value(imu_json(&s)).expect("JSON");
+        assert_eq!(
+            v,
+            serde_json::json!({"stamp_ns": 5, "seq": 7, "gyro_rad_s": null, "accel_m_s2": [0.0, 0.0, 9.81],
+                "temperature_c": null, "gyro_saturated": false, "accel_saturated": true})
+        );
+        let mut r = RangeSample::new(9, 1, 0.05, 0.1, f32::INFINITY);
+        let v = serde_json::to_value(range_json(&r)).expect("JSON");
+        assert_eq!(
+            (v["distance_m"].is_null(), &v["valid"], v["max_range_m"].is_null()),
+            (true, &serde_json::json!(false), true)
+        );
+        r.distance_m = 1.25;
+        let v = serde_json::to_value(range_json(&r)).expect("JSON");
+        assert_eq!((v["distance_m"].as_f64(), &v["valid"]), (Some(1.25), &serde_json::json!(true)));
     }
 }

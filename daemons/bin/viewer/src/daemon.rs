@@ -197,6 +197,8 @@ pub fn run(ctx: &mut Context<ViewerConfig>, args: ViewerArgs) -> BodyResult {
             path = sent.path,
             motion = sent.motion,
             health = sent.health,
+            imu = sent.imu,
+            range = sent.range,
             map_voxels = p.view.map_voxels(),
             client_drops = watch.dropped(),
             "viewer finished"

@@ -7,8 +7,9 @@
 //! configuration), `/pose`, `/path` (the corrected trajectory so far), `/scan` (each
 //! revolution in the LiDAR frame), `/points` (each corrected scan in the world), `/map` (the
 //! mapper's voxels: the whole map to a new subscriber, then the updates), `/motion`
-//! (standstills, as log lines) and `/health` (JSON: every topic's rate and gaps, the sources', the
-//! autopilot link's and the bridge's reports, each client's drops). A viewer that starts after the mapper asks it for the map
+//! (standstills, as log lines), `/health` (JSON: every topic's rate and gaps, the sources', the
+//! autopilot link's and the bridge's reports, each client's drops), and for plotting `/imu`
+//! (JSON: `imu/raw` at `imu_hz`) and `/range` (JSON: every `range/down` sample). A viewer that starts after the mapper asks it for the map
 //! it already has (`map/save`).
 //!
 //! Remote vehicles too (`[vehicles] remote`): a vehicle `V` whose topics kestrel-bridge

@@ -42,7 +42,8 @@ pub enum ServerError {
 
 /// The topics of the viewer's channels for this prefix's own pipeline; a remote vehicle
 /// `V`'s are the same under `/V` ([`channel_topic`]).
-pub const TOPICS: [&str; 8] = ["/tf", "/pose", "/path", "/scan", "/points", "/map", "/motion", "/health"];
+pub const TOPICS: [&str; 10] =
+    ["/tf", "/pose", "/path", "/scan", "/points", "/map", "/motion", "/health", "/imu", "/range"];
 
 /// The topic of channel `topic` (one of [`TOPICS`]) for `vehicle` (`None`: this prefix's
 /// own pipeline): `/tf`, or `/V/tf`.
@@ -72,6 +73,19 @@ pub struct Channels {
     pub motion: Arc<RawChannel>,
     /// `/health`: JSON, rates and gaps of every topic, the sources' reports, the clients' drops.
     pub health: Arc<RawChannel>,
+    /// `/imu`: JSON, `imu/raw`'s rates and accelerations, for plotting.
+    pub imu: Arc<RawChannel>,
+    /// `/range`: JSON, `range/down`'s distances (a drone's height), for plotting.
+    pub range: Arc<RawChannel>,
+}
+
+fn json(ctx: &Arc<Context>, topic: String, name: &str, schema: &'static str) -> Result<Arc<RawChannel>, ServerError> {
+    ChannelBuilder::new(&topic)
+        .context(ctx)
+        .message_encoding("json")
+        .schema(Schema::new(name, "jsonschema", schema.as_bytes()))
+        .build_raw()
+        .map_err(|source| ServerError::Channel { topic, source })
 }
 
 fn protobuf<T: Encode>(ctx: &Arc<Context>, topic: String) -> Result<Arc<RawChannel>, ServerError> {
@@ -100,6 +114,38 @@ const HEALTH_SCHEMA: &str = r#"{
   }
 }"#;
 
+/// The JSON Schema of `/imu`.
+const IMU_SCHEMA: &str = r#"{
+  "title": "kestrel.Imu",
+  "description": "An imu/raw sample as the acquisition daemon published it (body frame, before calibration): angular rate, specific force, the sensor's temperature; null where the sample holds no value",
+  "type": "object",
+  "properties": {
+    "stamp_ns": {"type": "integer", "description": "CLOCK_MONOTONIC, ns"},
+    "seq": {"type": "integer"},
+    "gyro_rad_s": {"type": "array", "items": {"type": ["number", "null"]}, "minItems": 3, "maxItems": 3},
+    "accel_m_s2": {"type": "array", "items": {"type": ["number", "null"]}, "minItems": 3, "maxItems": 3},
+    "temperature_c": {"type": ["number", "null"]},
+    "gyro_saturated": {"type": "boolean", "description": "an axis at the end of its range"},
+    "accel_saturated": {"type": "boolean", "description": "an axis at the end of its range"}
+  }
+}"#;
+
+/// The JSON Schema of `/range`.
+const RANGE_SCHEMA: &str = r#"{
+  "title": "kestrel.Range",
+  "description": "A range/down sample: the downward rangefinder's distance, null when it holds no valid one (below the minimum, no return, out of range)",
+  "type": "object",
+  "properties": {
+    "stamp_ns": {"type": "integer", "description": "CLOCK_MONOTONIC, ns"},
+    "seq": {"type": "integer"},
+    "distance_m": {"type": ["number", "null"]},
+    "valid": {"type": "boolean"},
+    "strength": {"type": ["number", "null"]},
+    "min_range_m": {"type": "number"},
+    "max_range_m": {"type": ["number", "null"]}
+  }
+}"#;
+
 impl Channels {
     fn new(ctx: &Arc<Context>, vehicle: Option<&str>) -> Result<Self, ServerError> {
         use foxglove::messages::{FrameTransforms, LaserScan, Log, PointCloud, PoseInFrame, PosesInFrame};
@@ -113,18 +159,26 @@ impl Channels {
             points: protobuf::<PointCloud>(ctx, t("/points"))?,
             map: protobuf::<PointCloud>(ctx, t("/map"))?,
             motion: protobuf::<Log>(ctx, t("/motion"))?,
-            health: ChannelBuilder::new(&health)
-                .context(ctx)
-                .message_encoding("json")
-                .schema(Schema::new("kestrel.ViewerHealth", "jsonschema", HEALTH_SCHEMA.as_bytes()))
-                .build_raw()
-                .map_err(|source| ServerError::Channel { topic: health, source })?,
+            health: json(ctx, health, "kestrel.ViewerHealth", HEALTH_SCHEMA)?,
+            imu: json(ctx, t("/imu"), "kestrel.Imu", IMU_SCHEMA)?,
+            range: json(ctx, t("/range"), "kestrel.Range", RANGE_SCHEMA)?,
         })
     }
 
     /// Every channel, in the order of [`TOPICS`].
-    pub fn all(&self) -> [&Arc<RawChannel>; 8] {
-        [&self.tf, &self.pose, &self.path, &self.scan, &self.points, &self.map, &self.motion, &self.health]
+    pub fn all(&self) -> [&Arc<RawChannel>; 10] {
+        [
+            &self.tf,
+            &self.pose,
+            &self.path,
+            &self.scan,
+            &self.points,
+            &self.map,
+            &self.motion,
+            &self.health,
+            &self.imu,
+            &self.range,
+        ]
     }
 
     /// Whether `id` is one of these channels'.
@@ -310,7 +364,9 @@ mod tests {
         assert_eq!(topics(&c), TOPICS);
         assert_eq!(topics(&v), TOPICS.map(|t| format!("/v1{t}")));
         assert!(c.owns(c.map.id()) && !c.owns(v.map.id()) && v.owns(v.health.id()));
-        assert!(serde_json::from_str::<serde_json::Value>(HEALTH_SCHEMA).is_ok(), "the health schema is JSON");
+        for schema in [HEALTH_SCHEMA, IMU_SCHEMA, RANGE_SCHEMA] {
+            assert!(serde_json::from_str::<serde_json::Value>(schema).is_ok(), "not JSON: {schema}");
+        }
     }
 
     #[test]

@@ -11,9 +11,9 @@
 use foxglove::messages::{FrameTransforms, LaserScan, PointCloud, PoseInFrame, PosesInFrame};
 use foxglove::{ChannelId, Encode, PartialMetadata, RawChannel, SinkId};
 use kestrel_types::{
-    BRIDGE_HEALTH, ChunkRef, ESTIMATOR_HEALTH, Health, HealthState, IMU_HEALTH, LIDAR_HEALTH, LIDAR_SCAN, LinkHealth,
-    MAP, MAPPER_HEALTH, MAVLINK_HEALTH, MOTION, POINTS, POSE_CORRECTED, POSE_LIVE, Pose, PoseChunkHeader, RANGE_HEALTH,
-    RECORDER_HEALTH, SampleRef, Topic, WorldPoint, clock,
+    BRIDGE_HEALTH, ChunkRef, ESTIMATOR_HEALTH, Health, HealthState, IMU_HEALTH, IMU_RAW, LIDAR_HEALTH, LIDAR_SCAN,
+    LinkHealth, MAP, MAPPER_HEALTH, MAVLINK_HEALTH, MOTION, POINTS, POSE_CORRECTED, POSE_LIVE, Pose, PoseChunkHeader,
+    RANGE_DOWN, RANGE_HEALTH, RECORDER_HEALTH, SampleRef, Topic, WorldPoint, clock,
 };
 
 use crate::config::ViewerConfig;
@@ -42,6 +42,10 @@ pub struct Sent {
     pub motion: u64,
     /// `/health` messages.
     pub health: u64,
+    /// `/imu` messages.
+    pub imu: u64,
+    /// `/range` messages.
+    pub range: u64,
 }
 
 /// The rate and totals of one topic between two health reports.
@@ -72,6 +76,7 @@ pub struct View {
     latest_pose: Option<Pose>,
     tf_due_ns: u64,
     pose_due_ns: u64,
+    imu_due_ns: u64,
     /// The newest stamp seen on `pose/live` or `lidar/scan`: the log time of every message,
     /// so that Foxglove's clock follows the data (a replay's stamps are the recording's).
     data_now_ns: u64,
@@ -85,6 +90,13 @@ pub struct View {
     rates: Vec<TopicRate>,
     /// What was sent.
     pub sent: Sent,
+}
+
+/// The JSON channels fed sample by sample.
+#[derive(Debug, Clone, Copy)]
+enum JsonChannel {
+    Imu,
+    Range,
 }
 
 fn period_ns(hz: f64) -> u64 {
@@ -125,6 +137,7 @@ impl View {
             latest_pose: None,
             tf_due_ns: 0,
             pose_due_ns: 0,
+            imu_due_ns: 0,
             data_now_ns: 0,
             sources: [None, None, None],
             autopilot: None,
@@ -138,6 +151,20 @@ impl View {
     fn meta(&self) -> PartialMetadata {
         let t = if self.data_now_ns > 0 { self.data_now_ns } else { clock::monotonic_ns() };
         PartialMetadata { log_time: Some(t) }
+    }
+
+    /// Writes `msg` as JSON into the buffer and logs it on `channel` to every subscriber.
+    fn send_json<T: serde::Serialize>(&mut self, channel: JsonChannel, msg: &T) {
+        self.buf.clear();
+        // Into a Vec: only a Serialize impl's own error could fail it, and these have none.
+        if serde_json::to_writer(&mut self.buf, msg).is_ok() {
+            let meta = self.meta();
+            let channel = match channel {
+                JsonChannel::Imu => &self.channels.imu,
+                JsonChannel::Range => &self.channels.range,
+            };
+            channel.log_with_meta(&self.buf, meta);
+        }
     }
 
     /// Encodes `msg` into the buffer and logs it on `channel` (to one sink, or all).
@@ -221,8 +248,26 @@ impl View {
             Topic::EstimatorHealth => self.consumers[0] = ESTIMATOR_HEALTH.get(sample).copied(),
             Topic::MapperHealth => self.consumers[1] = MAPPER_HEALTH.get(sample).copied(),
             Topic::RecorderHealth => self.consumers[2] = RECORDER_HEALTH.get(sample).copied(),
-            // Counted for /health by its subscriber; nothing of it is drawn.
-            Topic::ImuRaw | Topic::RangeDown => {}
+            Topic::ImuRaw => {
+                if let Some(s) = IMU_RAW.get(sample)
+                    && self.channels.imu.has_sinks()
+                {
+                    let now = clock::monotonic_ns();
+                    if now >= self.imu_due_ns {
+                        self.imu_due_ns = now + period_ns(self.config.channels.imu_hz);
+                        self.send_json(JsonChannel::Imu, &convert::imu_json(s));
+                        self.sent.imu += 1;
+                    }
+                }
+            }
+            Topic::RangeDown => {
+                if let Some(r) = RANGE_DOWN.get(sample)
+                    && self.channels.range.has_sinks()
+                {
+                    self.send_json(JsonChannel::Range, &convert::range_json(r));
+                    self.sent.range += 1;
+                }
+            }
         }
     }
 
