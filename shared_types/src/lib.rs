@@ -16,7 +16,7 @@
 //! - the world frame is z-up: gravity is `[0, 0, -g]` in it;
 //! - SI units, and the unit is in each field's name (`accel_m_s2`, `range_m`).
 //!
-//! The topics are one table ([`topics`](crate::topics)): each topic's path, payload type
+//! The topics are one table ([`topics`]): each topic's path, payload type
 //! and settings class, as typed constants ([`IMU_RAW`], [`POINTS`], …) that the bus opens
 //! ports with, so a wrong type on a topic does not compile.
 //!
@@ -27,7 +27,7 @@
 //! 1. Its payload type, if it is a new one: a `#[repr(C)]` struct with `ZeroCopySend`, its
 //!    fields declared once with `layout!` (offsets and C types, no padding, checked at
 //!    compile time), a `versioned_name` bumped whenever the layout changes.
-//! 2. One line in the `topics!` table ([`topics`](crate::topics)): variant, constant, path,
+//! 2. One line in the `topics!` table ([`topics`]): variant, constant, path,
 //!    settings class, `(sample T)` or `(chunk H, E)`.
 //! 3. The C struct in `include/kestrel_types.h` and the Python mirror's `TOPICS` in
 //!    `tools/clients/python/kestrel/types.py` for a new payload: `tests/foreign_layouts.rs`

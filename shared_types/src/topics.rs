@@ -1,5 +1,5 @@
 //! The one table of kestrel's topics: each topic's path, its payload type (or chunk header
-//! and element type) and its settings class, defined once in [`topics!`], from which
+//! and element type) and its settings class, defined once in `topics!`, from which
 //! come
 //! - [`Topic`], the runtime name of a topic (for configuration, command lines, recordings);
 //! - a typed constant per topic ([`IMU_RAW`]: [`SampleTopic<ImuSample>`], [`POINTS`]:

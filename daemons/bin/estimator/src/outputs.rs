@@ -7,7 +7,7 @@ use kestrel_runtime::{Bus, BusError, ChunkPublisher, Delivery, Publisher};
 use kestrel_types::{MotionEvent, PointChunkHeader, Pose, PoseChunkHeader, Topic, WorldPoint, clock};
 
 /// The topics the estimator is the one publisher of, claimed before it publishes, and by
-/// `kestrel run` before it starts anything: the four publishers of [`Outputs`] and its
+/// `kestrel run` before it starts anything: the four publishers of `Outputs` and its
 /// health report.
 pub const CLAIMS: &[Topic] =
     &[Topic::PoseLive, Topic::Motion, Topic::PoseCorrected, Topic::Points, Topic::EstimatorHealth];

@@ -1,7 +1,7 @@
 //! The link to the autopilot: one I/O thread per daemon that owns the socket or serial port.
 //!
 //! The daemon's loop never touches the link: it puts each message into its kind's slot of
-//! the [`Outbox`] (one slot per kind, the newest wins: a slow link loses old poses, counted,
+//! the `Outbox` (one slot per kind, the newest wins: a slow link loses old poses, counted,
 //! and never queues them) and wakes the thread through an eventfd. The thread `poll`s the
 //! port and the eventfd together, so a message goes out the moment it is put and a frame
 //! from the autopilot is stamped the moment it arrives. It also does everything the link

@@ -318,7 +318,7 @@ impl Eskf {
     }
 
     /// A standstill: the velocity is zero. Refused (false) when the IMU changed the
-    /// velocity over the last [`RECENT_DV_TIME_CONSTANT_S`] by more than the filter can
+    /// velocity over the last `RECENT_DV_TIME_CONSTANT_S` by more than the filter can
     /// explain (χ², 3 degrees of freedom, the match gate's quantile): the detectors decide a
     /// start late, and a gentle start (a drone's, a walker's first step) passes their tests
     /// while it already accelerates; holding it at zero would teach the filter that

@@ -295,7 +295,7 @@ const MIN_NORMAL_AGREEMENT: f64 = std::f64::consts::FRAC_1_SQRT_2;
 
 /// [`align`] with the scan points' own line normals (`scan_normals[i]` for `scan[i]`, in the
 /// scan's frame; empty: none known), which pair only with reference lines that agree
-/// ([`MIN_NORMAL_AGREEMENT`]). Allocation-free.
+/// (`MIN_NORMAL_AGREEMENT`). Allocation-free.
 pub fn align_oriented(
     reference: &Reference,
     scan: &[Vector2<f64>],

@@ -434,7 +434,7 @@ impl RosEncoder {
         sample.visit(Encode { encoder: self, index, out })
     }
 
-    /// `sensor_msgs/msg/Imu` of a raw sample: no orientation (covariance[0] = -1), an
+    /// `sensor_msgs/msg/Imu` of a raw sample: no orientation (`covariance[0]` = -1), an
     /// invalid gyro or accelerometer marked the same way, other covariances unknown (0).
     pub fn imu(&mut self, s: &ImuSample, out: &mut Vec<u8>) -> Result<(), EncodeError> {
         let unknown = [0.0; 9];

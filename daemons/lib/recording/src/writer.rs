@@ -171,7 +171,7 @@ pub struct RecordingWriter {
 
 impl RecordingWriter {
     /// Creates `path` (which must not exist), locks it for as long as the writer lives (see
-    /// [`crate::lock`]) and writes the MCAP header.
+    /// `crate::lock`) and writes the MCAP header.
     pub fn new(path: impl AsRef<Path>, options: WriterOptions) -> Result<Self, WriteError> {
         let path = path.as_ref().to_path_buf();
         let create_err = |source| WriteError::Create { path: path.clone(), source };

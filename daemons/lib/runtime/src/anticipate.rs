@@ -13,7 +13,7 @@
 //! The cost is bounded by the budget, a share of the source's period: the spin window, from
 //! the wake-up on, never exceeds it. The prediction is the lower envelope of the latest
 //! arrivals projected to the next slot (a sample is late by its publisher's own wake-up or
-//! read, never early), the period comes from the span of the last [`HISTORY`] arrivals, and
+//! read, never early), the period comes from the span of the last `HISTORY` (64) arrivals, and
 //! the lead is the 90th percentile of how late the timer woke the thread. A source that is
 //! not periodic enough (fewer than a quarter of a window of [`WINDOW`] predictions within
 //! their spin window) is left alone for [`PAUSE_NS`] and then learnt again.

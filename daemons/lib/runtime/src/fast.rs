@@ -17,7 +17,7 @@
 //!
 //! Both types keep their nodes in the same place, and a node cleans up a dead one with its
 //! own type's event mechanism. So a [`Fast`] node carries [`NODE_SUFFIX`] in its name and
-//! [`remove_dead_nodes`] removes dead ones of that name with this type, before the
+//! `remove_dead_nodes` removes dead ones of that name with this type, before the
 //! `ipc::Service` node's creation removes the rest with its own; kestrel's nodes do not
 //! clean up when dropped, the `Bus` does, in the same order. What is left: a cleaner of
 //! another type at the same moment (a Python client or `iox2` creating its node right after

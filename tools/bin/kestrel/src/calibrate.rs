@@ -60,7 +60,7 @@ pub struct Args {
     /// line) read off it, as the calibration's [noise] section; a value the curve does not
     /// reach is left out and the printout says why. With --out, an existing calibration
     /// keeps its other sections and gets the new [noise] (so calibrate first, then add the
-    /// noise); a missing file is created with an identity [accel] and [gyro]. Without
+    /// noise); a missing file is created with an identity `[accel]` and `[gyro]`. Without
     /// --out the [noise] section is printed. Input in rad/s and m/s² (--gyro-unit,
     /// --accel-unit for a CSV in deg/s or g).
     #[arg(long, conflicts_with_all = ["imu_tk", "optimise_gyro_bias", "init_static", "gyro_scale_guess"])]
