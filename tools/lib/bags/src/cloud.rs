@@ -178,19 +178,8 @@ impl Cloud<'_> {
             }
         }
         let (stamp_ns, offsets_ns) = beam_times(self.header.stamp_ns, &times_s)?;
-        Ok(ScanMsg {
-            header: Header { stamp_ns, frame_id: self.header.frame_id.clone() },
-            angle_min: 0.0,
-            angle_increment: 0.0,
-            time_increment: 0.0,
-            scan_time: 0.0,
-            range_min: 0.0,
-            range_max: f32::INFINITY,
-            ranges,
-            intensities,
-            angles,
-            offsets_ns,
-        })
+        let header = Header { stamp_ns, frame_id: self.header.frame_id.clone() };
+        Ok(ScanMsg::per_beam(header, ranges, intensities, angles, offsets_ns))
     }
 }
 

@@ -103,6 +103,32 @@ pub struct ScanMsg {
     pub offsets_ns: Vec<u32>,
 }
 
+impl ScanMsg {
+    /// A scan of beams at `angles` (not evenly spaced) at `offsets_ns` after the stamp (empty:
+    /// all at the stamp), as a cloud gives it: no range limits, no scan period.
+    pub fn per_beam(
+        header: Header,
+        ranges: Vec<f32>,
+        intensities: Vec<f32>,
+        angles: Vec<f32>,
+        offsets_ns: Vec<u32>,
+    ) -> Self {
+        Self {
+            header,
+            angle_min: 0.0,
+            angle_increment: 0.0,
+            time_increment: 0.0,
+            scan_time: 0.0,
+            range_min: 0.0,
+            range_max: f32::INFINITY,
+            ranges,
+            intensities,
+            angles,
+            offsets_ns,
+        }
+    }
+}
+
 /// One `geometry_msgs/TransformStamped`: `parent_from_child`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TransformMsg {

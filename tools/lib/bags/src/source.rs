@@ -158,19 +158,7 @@ mod tests {
     fn a_cloud_topic_that_is_not_a_scan_is_chosen_only_when_named() {
         let mut scans = cloud_topic("/lidar/scan", None);
         let header = msg::Header { stamp_ns: Some(1), frame_id: "lidar".into() };
-        let scan = msg::ScanMsg {
-            header,
-            angle_min: 0.0,
-            angle_increment: 0.0,
-            time_increment: 0.0,
-            scan_time: 0.0,
-            range_min: 0.0,
-            range_max: f32::INFINITY,
-            ranges: vec![1.0],
-            intensities: vec![],
-            angles: vec![0.5],
-            offsets_ns: vec![],
-        };
+        let scan = msg::ScanMsg::per_beam(header, vec![1.0], vec![], vec![0.5], vec![]);
         scans.messages.push((1, Msg::Scan(scan)));
         let topics = [scans, cloud_topic("/points", Some("a cloud in the fixed frame world …"))];
         let path = Path::new("bag");
