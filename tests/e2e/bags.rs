@@ -55,6 +55,21 @@ fn the_three_backpack_files_give_the_same_trajectory_with_every_message() {
     }
     assert!(trajectories[1] == trajectories[0], "the rosbag2 MultiEchoLaserScan file differs from the ROS 1 bag");
     assert!(trajectories[2] == trajectories[0], "the rosbag2 LaserScan file differs from the ROS 1 bag");
+
+    // The rosbag2 MCAP written by rosbags into the sqlite3 storage (.db3, ROS 2 Humble's
+    // default), read as its directory and as its .db3 file.
+    let db3 = dir.join("backpack_db3");
+    let script = repo_root().join("tests/python/bag_oracle.py");
+    let (status, _, err) = run(Command::new(python()).arg(script).arg("db3").arg(&the_three()[1]).arg(&db3));
+    assert!(status.success(), "bag_oracle.py db3: {err}");
+    for (i, bag) in [db3.clone(), db3.join("backpack_db3.db3")].iter().enumerate() {
+        let out = dir.join(format!("db3_{i}"));
+        let (stdout, _) = process(bag, &out, &["--urdf", &urdf()]);
+        assert!(stdout.contains("(rosbag2 sqlite3)"), "{stdout}");
+        let text = std::fs::read_to_string(out.join("trajectory.csv")).expect("trajectory written");
+        let cloud = std::fs::read(out.join("cloud.ply")).expect("cloud written");
+        assert!((text, cloud) == trajectories[0], "the .db3 bag {} differs from the ROS 1 bag", bag.display());
+    }
 }
 
 #[test]

@@ -31,6 +31,15 @@ pub enum BagError {
         #[source]
         source: rosbag::Error,
     },
+    /// The sqlite3 storage cannot be read (not a rosbag2 database, or damaged).
+    #[error("{path}: rosbag2 sqlite3: {source}")]
+    Sqlite {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: rusqlite::Error,
+    },
     /// The MCAP container is damaged.
     #[error("{path}: MCAP: {source}")]
     Mcap {

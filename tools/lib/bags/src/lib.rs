@@ -6,7 +6,7 @@
 //! `kestrel import` writes into one.
 //!
 //! - [`read`]: one pass over the bag ([`ros1`] with the `rosbag` crate, [`ros2`] with the
-//!   `mcap` crate), the topics chosen ([`source`]), the messages decoded ([`msg`]) and
+//!   `mcap` crate or, for `.db3`, `rusqlite`), the topics chosen ([`source`]), the messages decoded ([`msg`]) and
 //!   converted ([`convert`]: `header.stamp` is the stamp, `seq` the index on the topic,
 //!   beams without a return counted and set to range 0, non-finite IMU messages refused
 //!   and counted);
@@ -15,8 +15,7 @@
 //! - [`checks`]: what looks wrong in the data (units, stamps, two clocks, frames), one
 //!   line each with the flag that fixes it.
 //!
-//! Not for: writing bags, ROS 2's sqlite3 storage (`.db3`: convert it to MCAP), other
-//! message types, or deciding what the estimator does with the samples. The rangefinder's
+//! Not for: writing bags, other message types, or deciding what the estimator does with the samples. The rangefinder's
 //! mounting is the configured `[estimator.range]` one (not looked up in a URDF or
 //! `/tf_static`).
 //!
@@ -55,6 +54,8 @@ pub enum Format {
     Ros1,
     /// A rosbag2 MCAP file or directory.
     Rosbag2Mcap,
+    /// A rosbag2 sqlite3 (`.db3`) file or directory.
+    Rosbag2Sqlite3,
 }
 
 impl std::fmt::Display for Format {
@@ -62,6 +63,7 @@ impl std::fmt::Display for Format {
         f.write_str(match self {
             Self::Ros1 => "ROS 1 bag",
             Self::Rosbag2Mcap => "rosbag2 MCAP",
+            Self::Rosbag2Sqlite3 => "rosbag2 sqlite3",
         })
     }
 }
@@ -124,10 +126,23 @@ pub struct Bag {
     pub findings: Vec<Finding>,
 }
 
-/// The kind of bag at `path`: a ROS 1 bag by its magic, a directory as rosbag2, any other
-/// file as MCAP (the caller tells a kestrel recording apart first).
+/// The kind of bag at `path`: a ROS 1 bag or a sqlite3 file by its magic, a directory as
+/// rosbag2 (sqlite3 when it has `.db3` files and no `.mcap`), any other file as MCAP (the
+/// caller tells a kestrel recording apart first).
 pub fn format_of(path: &Path) -> Format {
-    if !path.is_dir() && ros1::is_ros1(path) { Format::Ros1 } else { Format::Rosbag2Mcap }
+    if path.is_dir() {
+        return match ros2::files(path) {
+            Ok(files) if files.first().is_some_and(|(_, s)| *s == ros2::Storage::Sqlite3) => Format::Rosbag2Sqlite3,
+            _ => Format::Rosbag2Mcap,
+        };
+    }
+    if ros1::is_ros1(path) {
+        Format::Ros1
+    } else if ros2::is_sqlite3(path) {
+        Format::Rosbag2Sqlite3
+    } else {
+        Format::Rosbag2Mcap
+    }
 }
 
 fn decode_error(path: &Path, t: &Decoded) -> Option<BagError> {
@@ -145,9 +160,9 @@ pub fn read(path: &Path, options: &Options) -> Result<Bag, BagError> {
     let format = format_of(path);
     let topics = match format {
         Format::Ros1 => source::collect(|f| ros1::visit(path, f))?,
-        Format::Rosbag2Mcap => {
+        Format::Rosbag2Mcap | Format::Rosbag2Sqlite3 => {
             let files = ros2::files(path)?;
-            source::collect(|f| files.iter().try_for_each(|file| ros2::visit(file, f)))?
+            source::collect(|f| files.iter().try_for_each(|(file, storage)| ros2::visit_file(file, *storage, f)))?
         }
     };
     let imu_topic =
