@@ -57,12 +57,20 @@ fn the_three_backpack_files_give_the_same_trajectory_with_every_message() {
     assert!(trajectories[2] == trajectories[0], "the rosbag2 LaserScan file differs from the ROS 1 bag");
 
     // The rosbag2 MCAP written by rosbags into the sqlite3 storage (.db3, ROS 2 Humble's
-    // default), read as its directory and as its .db3 file.
-    let db3 = dir.join("backpack_db3");
+    // default), read as its directory and as its .db3 file; and compressed with zstd as
+    // `ros2 bag record --compression-mode message` and `file` do.
     let script = repo_root().join("tests/python/bag_oracle.py");
-    let (status, _, err) = run(Command::new(python()).arg(script).arg("db3").arg(&the_three()[1]).arg(&db3));
-    assert!(status.success(), "bag_oracle.py db3: {err}");
-    for (i, bag) in [db3.clone(), db3.join("backpack_db3.db3")].iter().enumerate() {
+    let mut bags = Vec::new();
+    for mode in ["", "message", "file"] {
+        let db3 = dir.join(format!("backpack_db3{mode}"));
+        let (status, _, err) =
+            run(Command::new(python()).arg(&script).arg("db3").arg(&the_three()[1]).arg(&db3).arg(mode));
+        assert!(status.success(), "bag_oracle.py db3 {mode}: {err}");
+        let file = db3.join(format!("backpack_db3{mode}.db3{}", if mode == "file" { ".zstd" } else { "" }));
+        assert!(file.is_file(), "{} not written", file.display());
+        bags.extend([db3, file]);
+    }
+    for (i, bag) in bags.iter().enumerate() {
         let out = dir.join(format!("db3_{i}"));
         let (stdout, _) = process(bag, &out, &["--urdf", &urdf()]);
         assert!(stdout.contains("(rosbag2 sqlite3)"), "{stdout}");

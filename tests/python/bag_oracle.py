@@ -12,9 +12,10 @@
   bag_oracle.py ros1 SRC DST.bag
       Writes the Imu, Range and PointCloud2 topics of the rosbag2 SRC as a ROS 1 bag
       (rosbags' own CDR to ROS 1 conversion), as a user converting a ROS 2 recording would.
-  bag_oracle.py db3 SRC DST
+  bag_oracle.py db3 SRC DST [message|file]
       Writes every topic of the rosbag2 SRC into DST, a rosbag2 with the sqlite3 storage
-      (.db3, the default of ROS 2 up to Humble), the CDR bytes as they are.
+      (.db3, the default of ROS 2 up to Humble), the CDR bytes as they are; with `message`
+      or `file`, compressed with zstd as `ros2 bag record --compression-mode M` does.
   bag_oracle.py skew SRC.bag DST.bag
       Writes a ROS 1 bag with SRC's messages as a badly configured driver would give them:
       gyro in deg/s, accelerations in g, the scans' header stamps 0.5 s behind their
@@ -122,12 +123,14 @@ def ros1(src, dst):
             writer.write(conns[conn.id], t, ros2_store.cdr_to_ros1(raw, conn.msgtype))
 
 
-def db3(src, dst):
-    from rosbags.rosbag2 import StoragePlugin
+def db3(src, dst, compression=None):
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin
     from rosbags.rosbag2 import Writer as Writer2
     store = get_typestore(Stores.ROS2_HUMBLE)
-    with AnyReader([Path(src)], default_typestore=store) as reader, \
-            Writer2(Path(dst), version=8, storage_plugin=StoragePlugin.SQLITE3) as writer:
+    writer = Writer2(Path(dst), version=8, storage_plugin=StoragePlugin.SQLITE3)
+    if compression:
+        writer.set_compression(CompressionMode[compression.upper()], CompressionFormat.ZSTD)
+    with AnyReader([Path(src)], default_typestore=store) as reader, writer:
         conns = {c.id: writer.add_connection(c.topic, c.msgtype, typestore=store) for c in reader.connections}
         for conn, t, raw in reader.messages():
             writer.write(conns[conn.id], t, raw)
@@ -141,6 +144,6 @@ if __name__ == "__main__":
     elif sys.argv[1] == "ros1":
         ros1(sys.argv[2], sys.argv[3])
     elif sys.argv[1] == "db3":
-        db3(sys.argv[2], sys.argv[3])
+        db3(sys.argv[2], sys.argv[3], sys.argv[4] if len(sys.argv) > 4 and sys.argv[4] else None)
     else:
         sys.exit(f"unknown command {sys.argv[1]}")

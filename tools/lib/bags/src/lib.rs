@@ -132,13 +132,13 @@ pub struct Bag {
 pub fn format_of(path: &Path) -> Format {
     if path.is_dir() {
         return match ros2::files(path) {
-            Ok(files) if files.first().is_some_and(|(_, s)| *s == ros2::Storage::Sqlite3) => Format::Rosbag2Sqlite3,
+            Ok(files) if files.first().is_some_and(|f| f.storage == ros2::Storage::Sqlite3) => Format::Rosbag2Sqlite3,
             _ => Format::Rosbag2Mcap,
         };
     }
     if ros1::is_ros1(path) {
         Format::Ros1
-    } else if ros2::is_sqlite3(path) {
+    } else if ros2::files(path).is_ok_and(|f| f[0].storage == ros2::Storage::Sqlite3) {
         Format::Rosbag2Sqlite3
     } else {
         Format::Rosbag2Mcap
@@ -162,7 +162,7 @@ pub fn read(path: &Path, options: &Options) -> Result<Bag, BagError> {
         Format::Ros1 => source::collect(|f| ros1::visit(path, f))?,
         Format::Rosbag2Mcap | Format::Rosbag2Sqlite3 => {
             let files = ros2::files(path)?;
-            source::collect(|f| files.iter().try_for_each(|(file, storage)| ros2::visit_file(file, *storage, f)))?
+            source::collect(|f| files.iter().try_for_each(|file| ros2::visit_file(file, f)))?
         }
     };
     let imu_topic =

@@ -7,6 +7,12 @@
 //! A `.db3` is read from its two tables that every rosbag2 version has: `topics (id, name,
 //! type, serialization_format)` and `messages (topic_id, timestamp, data)`, in timestamp
 //! order (as `ros2 bag play` does); only `cdr` topics are read.
+//!
+//! `ros2 bag record --compression-format zstd`: with `--compression-mode message` each
+//! message is a zstd frame (told from CDR by the frame's magic, so `metadata.yaml` is not
+//! needed), decompressed on reading; with `--compression-mode file` each storage file is
+//! `NAME.db3.zstd` (or `.mcap.zstd`), decompressed into a temporary file that is removed
+//! after reading.
 
 use std::path::{Path, PathBuf};
 
@@ -22,6 +28,35 @@ pub enum Storage {
     Sqlite3,
 }
 
+/// The zstd frame magic, little-endian `0xFD2FB528`.
+const ZSTD_MAGIC: [u8; 4] = [0x28, 0xb5, 0x2f, 0xfd];
+
+/// A message's bytes: decompressed when rosbag2 compressed it (`--compression-mode message`).
+fn message_bytes<'a>(data: &'a [u8], scratch: &'a mut Vec<u8>, path: &Path) -> Result<&'a [u8], BagError> {
+    if !data.starts_with(&ZSTD_MAGIC) {
+        return Ok(data);
+    }
+    scratch.clear();
+    zstd::stream::copy_decode(data, &mut *scratch)
+        .map_err(|source| BagError::Io { path: path.to_path_buf(), source })?;
+    Ok(scratch)
+}
+
+/// The storage of a rosbag2 storage file name, and whether it is `.zstd`-compressed.
+fn storage_of(name: &str) -> Option<(Storage, bool)> {
+    let (base, compressed) = match name.strip_suffix(".zstd") {
+        Some(base) => (base, true),
+        None => (name, false),
+    };
+    if base.ends_with(".mcap") {
+        Some((Storage::Mcap, compressed))
+    } else if base.ends_with(".db3") {
+        Some((Storage::Sqlite3, compressed))
+    } else {
+        None
+    }
+}
+
 /// True when `path` is a file that starts with SQLite's magic.
 pub fn is_sqlite3(path: &Path) -> bool {
     use std::io::Read;
@@ -31,38 +66,76 @@ pub fn is_sqlite3(path: &Path) -> bool {
         && &magic == b"SQLite format 3\0"
 }
 
+/// One storage file of a rosbag2.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct StorageFile {
+    /// The file.
+    pub path: PathBuf,
+    /// Its storage.
+    pub storage: Storage,
+    /// Compressed whole with zstd (`--compression-mode file`: `NAME.db3.zstd`).
+    pub zstd: bool,
+}
+
 /// The storage files of a rosbag2 directory, in name order (its `.mcap` files, or its `.db3`
-/// files when it has no `.mcap`), or `path` itself.
-pub fn files(path: &Path) -> Result<Vec<(PathBuf, Storage)>, BagError> {
+/// files when it has no `.mcap`; either `.zstd`-compressed), or `path` itself.
+pub fn files(path: &Path) -> Result<Vec<StorageFile>, BagError> {
     if !path.is_dir() {
-        let storage = if is_sqlite3(path) { Storage::Sqlite3 } else { Storage::Mcap };
-        return Ok(vec![(path.to_path_buf(), storage)]);
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
+        let (storage, zstd) = match storage_of(name) {
+            Some((storage, true)) => (storage, true),
+            _ if is_sqlite3(path) => (Storage::Sqlite3, false),
+            _ => (Storage::Mcap, false),
+        };
+        return Ok(vec![StorageFile { path: path.to_path_buf(), storage, zstd }]);
     }
     let io = |source| BagError::Io { path: path.to_path_buf(), source };
     let (mut mcap, mut db3) = (Vec::new(), Vec::new());
     for entry in std::fs::read_dir(path).map_err(io)? {
         let p = entry.map_err(io)?.path();
-        match p.extension().and_then(|e| e.to_str()) {
-            Some("mcap") => mcap.push((p, Storage::Mcap)),
-            Some("db3") => db3.push((p, Storage::Sqlite3)),
-            _ => {}
-        }
+        let Some((storage, zstd)) = storage_of(p.file_name().and_then(|n| n.to_str()).unwrap_or("")) else {
+            continue;
+        };
+        let file = StorageFile { path: p, storage, zstd };
+        if storage == Storage::Mcap { mcap.push(file) } else { db3.push(file) }
     }
     let mut found = if mcap.is_empty() { db3 } else { mcap };
     if found.is_empty() {
         let what = "a directory without .mcap or .db3 files: not a rosbag2 bag".to_string();
         return Err(BagError::NotABag { path: path.to_path_buf(), what });
     }
-    found.sort_by(|a, b| a.0.cmp(&b.0));
+    found.sort_by(|a, b| a.path.cmp(&b.path));
     Ok(found)
 }
 
-/// Calls `f` with every message of the rosbag2 storage file `path`.
-pub fn visit_file(path: &Path, storage: Storage, f: &mut dyn FnMut(Raw<'_>)) -> Result<(), BagError> {
-    match storage {
+/// Calls `f` with every message of a rosbag2 storage file.
+pub fn visit_file(file: &StorageFile, f: &mut dyn FnMut(Raw<'_>)) -> Result<(), BagError> {
+    let io = |source| BagError::Io { path: file.path.clone(), source };
+    let decompressed = if file.zstd {
+        // A temporary file, not memory: SQLite opens files, and a bag can be gigabytes.
+        let stem = file.path.file_stem().and_then(|n| n.to_str()).unwrap_or("storage");
+        let tmp = std::env::temp_dir().join(format!("kestrel-bag-{}-{stem}", std::process::id()));
+        let mut out = std::fs::File::create(&tmp).map_err(io)?;
+        let input = std::fs::File::open(&file.path).map_err(io)?;
+        let result = zstd::stream::copy_decode(input, &mut out);
+        drop(out);
+        if let Err(e) = result {
+            std::fs::remove_file(&tmp).ok();
+            return Err(io(e));
+        }
+        Some(tmp)
+    } else {
+        None
+    };
+    let path = decompressed.as_deref().unwrap_or(&file.path);
+    let result = match file.storage {
         Storage::Mcap => visit(path, f),
         Storage::Sqlite3 => visit_db3(path, f),
+    };
+    if let Some(tmp) = &decompressed {
+        std::fs::remove_file(tmp).ok();
     }
+    result
 }
 
 /// Calls `f` with every message of the sqlite3 storage file `path`, in timestamp order.
@@ -82,12 +155,14 @@ pub fn visit_db3(path: &Path, f: &mut dyn FnMut(Raw<'_>)) -> Result<(), BagError
         }
     }
     let mut query = db.prepare("SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp, id").map_err(err)?;
+    let mut scratch = Vec::new();
     let mut rows = query.query([]).map_err(err)?;
     while let Some(row) = rows.next().map_err(err)? {
         let topic_id: i64 = row.get(0).map_err(err)?;
         let Some((topic, ty)) = topics.get(&topic_id) else { continue };
         let timestamp: i64 = row.get(1).map_err(err)?;
         let data = row.get_ref(2).map_err(err)?.as_blob().map_err(|e| err(e.into()))?;
+        let data = message_bytes(data, &mut scratch, path)?;
         let receive_ns = u64::try_from(timestamp).unwrap_or(0);
         f(Raw { topic, type_name: ty, receive_ns, data, encoding: Encoding::Cdr });
     }
@@ -98,6 +173,7 @@ pub fn visit_db3(path: &Path, f: &mut dyn FnMut(Raw<'_>)) -> Result<(), BagError
 pub fn visit(path: &Path, f: &mut dyn FnMut(Raw<'_>)) -> Result<(), BagError> {
     let bytes = std::fs::read(path).map_err(|source| BagError::Io { path: path.to_path_buf(), source })?;
     let mcap_err = |source| BagError::Mcap { path: path.to_path_buf(), source };
+    let mut scratch = Vec::new();
     for message in mcap::MessageStream::new(&bytes).map_err(mcap_err)? {
         let m = message.map_err(mcap_err)?;
         let encoding = match m.channel.message_encoding.as_str() {
@@ -106,7 +182,8 @@ pub fn visit(path: &Path, f: &mut dyn FnMut(Raw<'_>)) -> Result<(), BagError> {
             _ => continue,
         };
         let Some(schema) = m.channel.schema.as_ref() else { continue };
-        f(Raw { topic: &m.channel.topic, type_name: &schema.name, receive_ns: m.log_time, data: &m.data, encoding });
+        let data = message_bytes(&m.data, &mut scratch, path)?;
+        f(Raw { topic: &m.channel.topic, type_name: &schema.name, receive_ns: m.log_time, data, encoding });
     }
     Ok(())
 }

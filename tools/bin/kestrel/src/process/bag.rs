@@ -10,10 +10,11 @@ use super::{Args, recording};
 use crate::bag_cli;
 
 /// True when `path` is a ROS bag rather than a kestrel recording: a directory (rosbag2), a
-/// ROS 1 bag, a rosbag2 sqlite3 file, or a finished MCAP file without kestrel's lossless
-/// channels.
+/// ROS 1 bag, a rosbag2 sqlite3 file, a rosbag2 storage file compressed whole (`.zstd`), or
+/// a finished MCAP file without kestrel's lossless channels.
 pub fn is_bag(path: &Path) -> bool {
-    if path.is_dir() || kestrel_bags::ros1::is_ros1(path) || kestrel_bags::ros2::is_sqlite3(path) {
+    let zstd = path.extension().is_some_and(|e| e == "zstd");
+    if path.is_dir() || zstd || kestrel_bags::ros1::is_ros1(path) || kestrel_bags::ros2::is_sqlite3(path) {
         return true;
     }
     match kestrel_recording::Recording::open(path) {
