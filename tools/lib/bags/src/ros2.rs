@@ -31,7 +31,8 @@ pub enum Storage {
 /// The zstd frame magic, little-endian `0xFD2FB528`.
 const ZSTD_MAGIC: [u8; 4] = [0x28, 0xb5, 0x2f, 0xfd];
 
-/// A message's bytes: decompressed when rosbag2 compressed it (`--compression-mode message`).
+/// A CDR message's bytes: decompressed when rosbag2 compressed it (`--compression-mode
+/// message`); CDR begins with its encapsulation header (`00 00` or `00 01`), never this magic.
 fn message_bytes<'a>(data: &'a [u8], scratch: &'a mut Vec<u8>, path: &Path) -> Result<&'a [u8], BagError> {
     if !data.starts_with(&ZSTD_MAGIC) {
         return Ok(data);
@@ -182,7 +183,8 @@ pub fn visit(path: &Path, f: &mut dyn FnMut(Raw<'_>)) -> Result<(), BagError> {
             _ => continue,
         };
         let Some(schema) = m.channel.schema.as_ref() else { continue };
-        let data = message_bytes(&m.data, &mut scratch, path)?;
+        // A ROS 1 message could begin with the zstd magic (its header's seq); CDR never does.
+        let data = if encoding == Encoding::Cdr { message_bytes(&m.data, &mut scratch, path)? } else { &m.data };
         f(Raw { topic: &m.channel.topic, type_name: &schema.name, receive_ns: m.log_time, data, encoding });
     }
     Ok(())
