@@ -114,6 +114,9 @@ impl FrameTree {
         for name in [a, b] {
             if !self.contains(name) {
                 let known: Vec<&str> = self.frames().into_iter().collect();
+                if known.is_empty() {
+                    return Err(format!("no frame {name}: there are no joints, so no frames, to look it up in"));
+                }
                 return Err(format!("no frame {name} (the frames are: {})", known.join(", ")));
             }
         }

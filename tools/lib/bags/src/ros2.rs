@@ -105,8 +105,19 @@ pub fn files(path: &Path) -> Result<Vec<StorageFile>, BagError> {
         let what = "a directory without .mcap or .db3 files: not a rosbag2 bag".to_string();
         return Err(BagError::NotABag { path: path.to_path_buf(), what });
     }
-    found.sort_by(|a, b| a.path.cmp(&b.path));
+    found.sort_by_cached_key(|f| split_order(&f.path));
     Ok(found)
+}
+
+/// The order of a split bag's files: rosbag2 names them `NAME_0`, `NAME_1`, … `NAME_10`, so
+/// the number after the last `_` counts as a number (name order would put `_10` before `_2`).
+fn split_order(path: &Path) -> (String, u64, String) {
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("").to_string();
+    let stem = name.split('.').next().unwrap_or("");
+    match stem.rsplit_once('_').map(|(head, n)| (head, n.parse::<u64>())) {
+        Some((head, Ok(n))) => (head.to_string(), n, name),
+        _ => (stem.to_string(), 0, name),
+    }
 }
 
 /// Calls `f` with every message of a rosbag2 storage file.
@@ -188,4 +199,30 @@ pub fn visit(path: &Path, f: &mut dyn FnMut(Raw<'_>)) -> Result<(), BagError> {
         f(Raw { topic: &m.channel.topic, type_name: &schema.name, receive_ns: m.log_time, data, encoding });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_split_bag_s_files_are_read_in_their_numbers_order_of_one_storage() {
+        let dir = std::env::temp_dir().join(format!("kestrel-split-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        for n in [0, 1, 2, 10, 11] {
+            std::fs::write(dir.join(format!("run_{n}.db3")), b"").expect("write");
+        }
+        std::fs::write(dir.join("metadata.yaml"), b"").expect("write");
+        let names: Vec<String> = files(&dir)
+            .expect("files")
+            .iter()
+            .map(|f| f.path.file_name().and_then(|n| n.to_str()).unwrap_or("").to_string())
+            .collect();
+        assert_eq!(names, ["run_0.db3", "run_1.db3", "run_2.db3", "run_10.db3", "run_11.db3"]);
+        // An MCAP beside them is the bag (a converted one): the .db3 files are left alone.
+        std::fs::write(dir.join("run_0.mcap.zstd"), b"").expect("write");
+        let found = files(&dir).expect("files");
+        assert_eq!((found.len(), found[0].storage, found[0].zstd), (1, Storage::Mcap, true));
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }
