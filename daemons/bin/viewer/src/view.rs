@@ -92,13 +92,6 @@ pub struct View {
     pub sent: Sent,
 }
 
-/// The JSON channels fed sample by sample.
-#[derive(Debug, Clone, Copy)]
-enum JsonChannel {
-    Imu,
-    Range,
-}
-
 fn period_ns(hz: f64) -> u64 {
     if hz > 0.0 { (1e9 / hz) as u64 } else { 0 }
 }
@@ -153,18 +146,15 @@ impl View {
         PartialMetadata { log_time: Some(t) }
     }
 
-    /// Writes `msg` as JSON into the buffer and logs it on `channel` to every subscriber.
-    fn send_json<T: serde::Serialize>(&mut self, channel: JsonChannel, msg: &T) {
-        self.buf.clear();
-        // Into a Vec: only a Serialize impl's own error could fail it, and these have none.
-        if serde_json::to_writer(&mut self.buf, msg).is_ok() {
-            let meta = self.meta();
-            let channel = match channel {
-                JsonChannel::Imu => &self.channels.imu,
-                JsonChannel::Range => &self.channels.range,
-            };
-            channel.log_with_meta(&self.buf, meta);
+    /// Writes `msg` as JSON into the buffer and logs it on `channel` to every subscriber;
+    /// false when it could not be written (into a Vec: only a Serialize impl's own error).
+    fn send_json<T: serde::Serialize>(buf: &mut Vec<u8>, channel: &RawChannel, msg: &T, meta: PartialMetadata) -> bool {
+        buf.clear();
+        let written = serde_json::to_writer(&mut *buf, msg).is_ok();
+        if written {
+            channel.log_with_meta(buf, meta);
         }
+        written
     }
 
     /// Encodes `msg` into the buffer and logs it on `channel` (to one sink, or all).
@@ -255,7 +245,8 @@ impl View {
                     let now = clock::monotonic_ns();
                     if now >= self.imu_due_ns {
                         self.imu_due_ns = now + period_ns(self.config.channels.imu_hz);
-                        self.send_json(JsonChannel::Imu, &convert::imu_json(s));
+                        let meta = self.meta();
+                        Self::send_json(&mut self.buf, &self.channels.imu, &convert::imu_json(s), meta);
                         self.sent.imu += 1;
                     }
                 }
@@ -264,7 +255,8 @@ impl View {
                 if let Some(r) = RANGE_DOWN.get(sample)
                     && self.channels.range.has_sinks()
                 {
-                    self.send_json(JsonChannel::Range, &convert::range_json(r));
+                    let meta = self.meta();
+                    Self::send_json(&mut self.buf, &self.channels.range, &convert::range_json(r), meta);
                     self.sent.range += 1;
                 }
             }
@@ -522,8 +514,7 @@ impl View {
             },
         });
         let meta = self.meta();
-        if let Ok(bytes) = serde_json::to_vec(&report) {
-            self.channels.health.log_with_meta(&bytes, meta);
+        if Self::send_json(&mut self.buf, &self.channels.health, &report, meta) {
             self.sent.health += 1;
         }
     }

@@ -126,25 +126,6 @@ pub struct Bag {
     pub findings: Vec<Finding>,
 }
 
-/// The kind of bag at `path`: a ROS 1 bag or a sqlite3 file by its magic, a directory as
-/// rosbag2 (sqlite3 when it has `.db3` files and no `.mcap`), any other file as MCAP (the
-/// caller tells a kestrel recording apart first).
-pub fn format_of(path: &Path) -> Format {
-    if path.is_dir() {
-        return match ros2::files(path) {
-            Ok(files) if files.first().is_some_and(|f| f.storage == ros2::Storage::Sqlite3) => Format::Rosbag2Sqlite3,
-            _ => Format::Rosbag2Mcap,
-        };
-    }
-    if ros1::is_ros1(path) {
-        Format::Ros1
-    } else if ros2::files(path).is_ok_and(|f| f[0].storage == ros2::Storage::Sqlite3) {
-        Format::Rosbag2Sqlite3
-    } else {
-        Format::Rosbag2Mcap
-    }
-}
-
 fn decode_error(path: &Path, t: &Decoded) -> Option<BagError> {
     t.error.as_ref().map(|(index, reason)| BagError::Decode {
         path: path.to_path_buf(),
@@ -157,13 +138,17 @@ fn decode_error(path: &Path, t: &Decoded) -> Option<BagError> {
 
 /// Reads the IMU and scan topics of the bag at `path`.
 pub fn read(path: &Path, options: &Options) -> Result<Bag, BagError> {
-    let format = format_of(path);
-    let topics = match format {
-        Format::Ros1 => source::collect(|f| ros1::visit(path, f))?,
-        Format::Rosbag2Mcap | Format::Rosbag2Sqlite3 => {
-            let files = ros2::files(path)?;
-            source::collect(|f| files.iter().try_for_each(|file| ros2::visit_file(file, f)))?
-        }
+    // A ROS 1 bag by its magic, else a rosbag2 (a directory, or one storage file; any other
+    // file is taken for MCAP: the caller tells a kestrel recording apart first).
+    let (format, topics) = if !path.is_dir() && ros1::is_ros1(path) {
+        (Format::Ros1, source::collect(|f| ros1::visit(path, f))?)
+    } else {
+        let files = ros2::files(path)?;
+        let format = match files[0].storage {
+            ros2::Storage::Mcap => Format::Rosbag2Mcap,
+            ros2::Storage::Sqlite3 => Format::Rosbag2Sqlite3,
+        };
+        (format, source::collect(|f| files.iter().try_for_each(|file| ros2::visit_file(file, f)))?)
     };
     let imu_topic =
         source::choose(path, &topics, |t| t == MsgType::Imu, options.imu_topic.as_deref(), "IMU", "--imu-topic")?

@@ -188,7 +188,12 @@ impl<'a> Ros1Reader<'a> {
         Self { buf, pos: 0 }
     }
 
-    fn take(&mut self, n: usize) -> Result<&'a [u8], DecodeError> {
+    /// Where the next field starts, bytes from the start.
+    pub(crate) fn position(&self) -> usize {
+        self.pos
+    }
+
+    pub(crate) fn take(&mut self, n: usize) -> Result<&'a [u8], DecodeError> {
         let end = self.pos.checked_add(n).filter(|&e| e <= self.buf.len()).ok_or_else(|| {
             format!("the message ends at byte {} where {n} more bytes were expected at {}", self.buf.len(), self.pos)
         })?;
@@ -201,7 +206,7 @@ impl<'a> Ros1Reader<'a> {
         Ok(self.take(1)?[0])
     }
 
-    fn u32(&mut self) -> Result<u32, DecodeError> {
+    pub(crate) fn u32(&mut self) -> Result<u32, DecodeError> {
         let b = self.take(4)?;
         Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
     }
@@ -238,7 +243,8 @@ impl<'a> Ros1Reader<'a> {
         String::from_utf8(bytes.to_vec()).map_err(|e| format!("a string is not UTF-8: {e}"))
     }
 
-    fn bytes(&mut self) -> Result<&'a [u8], DecodeError> {
+    /// A `u32` length and that many bytes (a `uint8[]`, or a record header's field).
+    pub(crate) fn bytes(&mut self) -> Result<&'a [u8], DecodeError> {
         let n = self.len()?;
         self.take(n)
     }

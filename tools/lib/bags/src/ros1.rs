@@ -13,6 +13,7 @@ use std::path::Path;
 use rosbag::{ChunkRecord, IndexRecord, MessageRecord, RosBag};
 
 use crate::BagError;
+use crate::msg::Ros1Reader;
 use crate::source::{Encoding, Raw};
 
 /// True when `path` starts with the ROS 1 bag magic `#ROSBAG V2.0`.
@@ -31,27 +32,19 @@ pub const HEAD_BYTES: usize = 64 * 1024;
 /// (`u64`) is where the index section starts; the chunks lie between the record and it.
 /// `head` is the file's start (its first [`HEAD_BYTES`] or all of it), `file_len` its length.
 pub fn index_check(head: &[u8], file_len: u64) -> Result<(), String> {
-    let bytes = head;
-    let u32_at = |at: usize| -> Option<usize> {
-        let b = bytes.get(at..at.checked_add(4)?)?;
-        Some(u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize)
-    };
-    let short = || format!("the bag header is cut short (the file has {file_len} bytes)");
     const MAGIC_LEN: usize = 13;
-    let header_len = u32_at(MAGIC_LEN).ok_or_else(short)?;
-    let header_start = MAGIC_LEN + 4;
-    let header = bytes.get(header_start..header_start.saturating_add(header_len)).ok_or_else(short)?;
-    let data_len = u32_at(header_start + header_len).ok_or_else(short)?;
-    let start = header_start + header_len + 4 + data_len;
+    let short = |_| format!("the bag header is cut short (the file has {file_len} bytes)");
+    let mut r = Ros1Reader::new(head);
+    r.take(MAGIC_LEN).map_err(short)?;
+    let header = r.bytes().map_err(short)?;
+    let data_len = r.u32().map_err(short)? as usize;
+    let start = r.position() + data_len;
+    let mut fields = Ros1Reader::new(header);
     let mut index_pos = None;
-    let mut rest = header;
-    while let Some((len, tail)) = rest.split_first_chunk::<4>() {
-        let len = u32::from_le_bytes(*len) as usize;
-        let Some((field, tail)) = tail.split_at_checked(len) else { break };
+    while let Ok(field) = fields.bytes() {
         if let Some(v) = field.strip_prefix(b"index_pos=") {
             index_pos = <[u8; 8]>::try_from(v).ok().map(u64::from_le_bytes);
         }
-        rest = tail;
     }
     let index_pos = index_pos.ok_or("the bag header has no index_pos")?;
     let fix = "`rosbag reindex FILE` (ROS 1) rebuilds the index from the chunks";

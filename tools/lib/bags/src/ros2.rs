@@ -79,7 +79,7 @@ pub struct StorageFile {
 }
 
 /// The storage files of a rosbag2 directory, in name order (its `.mcap` files, or its `.db3`
-/// files when it has no `.mcap`; either `.zstd`-compressed), or `path` itself.
+/// files when it has no `.mcap`; either `.zstd`-compressed), or `path` itself; never empty.
 pub fn files(path: &Path) -> Result<Vec<StorageFile>, BagError> {
     if !path.is_dir() {
         let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
