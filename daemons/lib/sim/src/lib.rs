@@ -45,6 +45,7 @@ pub mod looping;
 pub mod motion;
 pub mod output;
 pub mod path;
+pub mod people;
 pub mod poses;
 pub mod rangefinder;
 mod rng;

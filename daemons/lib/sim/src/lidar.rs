@@ -366,9 +366,9 @@ impl LidarStream {
 
     /// The range the scanner measures along the unit `dir_world` from `origin`, 0 for no
     /// return, before noise.
-    fn true_range(&self, origin: &Point3<f64>, dir_world: &Vector3<f64>) -> f64 {
+    fn true_range(&self, origin: &Point3<f64>, dir_world: &Vector3<f64>, t_s: f64) -> f64 {
         let p = &self.params;
-        match self.world.cast(origin, dir_world, p.range_max_m) {
+        match self.world.cast_at(origin, dir_world, p.range_max_m, t_s) {
             Some(hit) if hit.material == Material::Opaque => {
                 let incidence = hit.normal.dot(dir_world).abs().clamp(0.0, 1.0).acos();
                 if hit.distance_m < p.range_min_m || incidence > p.max_incidence_rad { 0.0 } else { hit.distance_m }
@@ -396,7 +396,7 @@ impl LidarStream {
             let bearing = self.head_rad;
             let dir = world_from_lidar.rotation * Vector3::new(bearing.cos(), bearing.sin(), 0.0);
             let origin = Point3::from(world_from_lidar.translation.vector);
-            let range = self.true_range(&origin, &dir);
+            let range = self.true_range(&origin, &dir, t);
             let (range_m, angle) = self.measure(range, bearing);
             let offset_ns = clock::s_to_ns(t).saturating_sub(first_ns);
             scan.push(u32::try_from(offset_ns).unwrap_or(u32::MAX), angle as f32, range_m as f32, 0);

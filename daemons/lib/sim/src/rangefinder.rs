@@ -129,7 +129,7 @@ impl Iterator for RangeStream {
             RangeSample::new(self.base_stamp_ns + clock::s_to_ns(t), seq, 0.0, p.min_m as f32, p.max_m as f32);
         sample.field_of_view_rad = p.field_of_view_rad as f32;
         sample.flags = 0;
-        if let Some(hit) = self.world.cast(&origin, &dir, p.max_m) {
+        if let Some(hit) = self.world.cast_at(&origin, &dir, p.max_m, t) {
             let mut d = hit.distance_m + noise;
             if p.resolution_m > 0.0 {
                 d = (d / p.resolution_m).round() * p.resolution_m;

@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 use crate::drone::{DroneMotion, DroneParams};
 use crate::motion::Motion;
 use crate::path::Path;
+use crate::people::People;
 use crate::poses::{HeldPose, PosesMotion, spread_orientations};
 use crate::walk::{Stop, WalkMotion, WalkParams};
 use crate::world::World;
@@ -83,6 +84,11 @@ pub struct ScenarioOptions {
     /// Stops of `corridor`, evenly spread along it (the paper's walk has 4; 0 walks it
     /// without stopping, for the scan-matching correction).
     pub corridor_stops: usize,
+    /// People walking the route of `corridor`, `loop` or `drone` back and forth beside its
+    /// line (`kestrel_sim::people`); none by default.
+    pub people: usize,
+    /// Their pace, m/s.
+    pub people_speed_m_s: f64,
     /// Still time at the start of `static-poses`, s: at least `kestrel calibrate
     /// --init-static` (30 s by default).
     pub calibration_init_s: f64,
@@ -103,6 +109,8 @@ impl Default for ScenarioOptions {
             initial_still_s: 5.0,
             stop_s: 4.0,
             corridor_stops: 4,
+            people: 0,
+            people_speed_m_s: 1.3,
             calibration_init_s: 40.0,
             calibration_poses: 24,
             calibration_hold_s: 4.0,
@@ -120,6 +128,8 @@ impl ScenarioOptions {
         check_range("sim.scenario.initial_still_s", self.initial_still_s, 0.0, 600.0)?;
         check_range("sim.scenario.stop_s", self.stop_s, 0.0, 600.0)?;
         check_range("sim.scenario.corridor_stops", self.corridor_stops, 0, 100)?;
+        check_range("sim.scenario.people", self.people, 0, 100)?;
+        check_range("sim.scenario.people_speed_m_s", self.people_speed_m_s, 0.1, 3.0)?;
         check_range("sim.scenario.calibration_init_s", self.calibration_init_s, 0.0, 3600.0)?;
         check_range("sim.scenario.calibration_poses", self.calibration_poses, 1, 1000)?;
         check_range("sim.scenario.calibration_hold_s", self.calibration_hold_s, 0.1, 600.0)?;
@@ -146,10 +156,12 @@ impl Scenario {
 
     /// A scenario shaped by `options`.
     pub fn with_options(name: ScenarioName, o: &ScenarioOptions) -> Self {
+        let people = |route: &Path, floor_z: f64| People::new(o.people, route, o.people_speed_m_s, floor_z);
         let (world, motion) = match name {
             ScenarioName::Corridor => {
-                let (world, waypoints) = worlds::corridor(o.carry_height_m);
+                let (mut world, waypoints) = worlds::corridor(o.carry_height_m);
                 let path = Path::rounded_polyline(&waypoints, 1.0);
+                world.set_people(people(&path, -o.carry_height_m));
                 let n = o.corridor_stops;
                 let stops: Vec<Stop> = (1..=n)
                     .map(|k| Stop { at_m: path.length() * k as f64 / (n + 1) as f64, duration_s: o.stop_s })
@@ -158,8 +170,9 @@ impl Scenario {
                 (world, Motion::Walk(walk))
             }
             ScenarioName::Loop => {
-                let (world, waypoints) = worlds::ring(o.carry_height_m);
+                let (mut world, waypoints) = worlds::ring(o.carry_height_m);
                 let path = Path::rounded_polyline(&waypoints, 1.0);
+                world.set_people(people(&path, -o.carry_height_m));
                 let spacing = 4.0;
                 let count = ((path.length() - 2.0) / spacing).floor() as usize;
                 let stops: Vec<Stop> =
@@ -168,7 +181,8 @@ impl Scenario {
                 (world, Motion::Walk(walk))
             }
             ScenarioName::Drone => {
-                let (world, waypoints) = worlds::corridor(o.drone.ground_clearance_m);
+                let (mut world, waypoints) = worlds::corridor(o.drone.ground_clearance_m);
+                world.set_people(people(&Path::rounded_polyline(&waypoints, 1.0), -o.drone.ground_clearance_m));
                 let flight = DroneMotion::new(&waypoints, o.drone.clone(), o.initial_still_s, o.initial_still_s);
                 (world, Motion::Flight(flight))
             }

@@ -5,13 +5,15 @@
 use nalgebra::{Point3, Vector2, Vector3};
 
 use crate::geometry::{Hit, Material, Quad, Solid};
+use crate::people::People;
 use crate::rng::{Rand, Stream};
 
-/// A static 3D world.
+/// A 3D world: the building, and the people walking through it.
 #[derive(Debug, Clone, Default)]
 pub struct World {
     quads: Vec<Quad>,
     solids: Vec<Solid>,
+    people: People,
 }
 
 /// A hole in a wall, in the wall's own coordinates.
@@ -148,7 +150,25 @@ impl World {
         }
     }
 
-    /// The first surface along the unit ray from `origin` within `max_m`.
+    /// Puts `people` in the building.
+    pub fn set_people(&mut self, people: People) {
+        self.people = people;
+    }
+
+    /// The people walking through it.
+    pub fn people(&self) -> &People {
+        &self.people
+    }
+
+    /// The first surface along the unit ray from `origin` within `max_m` at scenario time
+    /// `t_s`: the building's, or a person's.
+    pub fn cast_at(&self, origin: &Point3<f64>, dir: &Vector3<f64>, max_m: f64, t_s: f64) -> Option<Hit> {
+        let building = self.cast(origin, dir, max_m);
+        let person = self.people.cast(origin, dir, building.map_or(max_m, |h| h.distance_m), t_s);
+        person.or(building)
+    }
+
+    /// The first surface of the building along the unit ray from `origin` within `max_m`.
     pub fn cast(&self, origin: &Point3<f64>, dir: &Vector3<f64>, max_m: f64) -> Option<Hit> {
         let mut best: Option<(f64, &Quad)> = None;
         for q in &self.quads {

@@ -34,6 +34,11 @@ pub struct Args {
     /// Stops along `corridor` (default 4, the paper's; 0: walked without stopping).
     #[arg(long, value_name = "N")]
     stops: Option<usize>,
+    /// People walking the route back and forth beside its line, alternately with and
+    /// against the walk (`corridor`, `loop`, `drone`; `[sim.scenario] people`, default 0):
+    /// what scan matching must not take for the building.
+    #[arg(long, value_name = "N")]
+    people: Option<usize>,
     /// The LiDAR model: `x2` (YDLIDAR X2, the default) or `ld06` (LDROBOT LD06); keys of
     /// `[sim.lidar]` in `--config` change its figures.
     #[arg(long, value_name = "MODEL", value_parser = |s: &str| s.parse::<LidarModel>())]
@@ -127,6 +132,13 @@ pub fn run(args: Args, config: Option<&Path>) -> Result<()> {
         }
         options.corridor_stops = n;
         options.validate().map_err(|i| anyhow::anyhow!("--stops: {}", i.message))?;
+    }
+    if let Some(n) = args.people {
+        if args.scenario == ScenarioName::StaticPoses {
+            bail!("--people is for --scenario corridor, loop or drone");
+        }
+        options.people = n;
+        options.validate().map_err(|i| anyhow::anyhow!("--people: {}", i.message))?;
     }
     let scenario = Scenario::with_options(args.scenario, &options);
     let sim = Simulation::new(
