@@ -211,6 +211,7 @@ impl Scenario {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::{Point3, Vector3};
 
     #[test]
     fn names_round_trip() {
@@ -231,6 +232,36 @@ mod tests {
         assert!((yaw(&end.world_from_body) - yaw(&start.world_from_body) - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
         assert!(start.position_m.norm() < 1e-12);
         assert!(s.duration_s() > 50.0 && s.duration_s() < 90.0, "{}", s.duration_s());
+    }
+
+    #[test]
+    fn people_walk_inside_the_building_and_rays_meet_them() {
+        let o = ScenarioOptions { people: 4, ..ScenarioOptions::default() };
+        for name in [ScenarioName::Corridor, ScenarioName::Loop, ScenarioName::Drone] {
+            let s = Scenario::with_options(name, &o);
+            assert_eq!(s.world.people().len(), 4, "{name}");
+            for t in [0.0, 10.0, 30.0] {
+                for p in s.world.people().positions(t) {
+                    // Between the walls: a ray from the person's axis meets a wall farther
+                    // than the person's own radius, in every direction.
+                    let floor_z =
+                        if name == ScenarioName::Drone { -o.drone.ground_clearance_m } else { -o.carry_height_m };
+                    let axis = Point3::new(p.x, p.y, floor_z + crate::people::HEIGHT_M - 0.5);
+                    let dirs = [Vector3::x(), -Vector3::x(), Vector3::y(), -Vector3::y()];
+                    let walls: Vec<f64> = dirs
+                        .iter()
+                        .map(|d| s.world.cast(&axis, d, 50.0).expect("inside the building").distance_m)
+                        .collect();
+                    assert!(walls.iter().all(|&w| w > crate::people::RADIUS_M), "{name} at {t} s: {p:?}");
+                    // Seen from 1 m away on the side with room, the person is there.
+                    let k = (0..4).max_by(|&a, &b| walls[a].total_cmp(&walls[b])).expect("four");
+                    let from = axis + dirs[k];
+                    let hit = s.world.cast_at(&from, &-dirs[k], 5.0, t).expect("the person");
+                    assert!((hit.distance_m - (1.0 - crate::people::RADIUS_M)).abs() < 1e-6, "{name} at {t} s");
+                }
+            }
+        }
+        assert!(Scenario::new(ScenarioName::Corridor).world.people().is_empty());
     }
 
     #[test]
