@@ -17,7 +17,12 @@
 //! - [`grid`]: nearest neighbours from a hashed grid built by counting sort.
 //! - [`Reference`] + [`align_oriented`]: one registration of a scan against reference
 //!   points, a point paired with its nearest reference point when their lines agree.
-//! - [`ScanMatcher`]: the submap of recent keyframes, and the per-scan entry point.
+//! - [`ScanMatcher`]: the submap of recent keyframes, and the per-scan entry point. What
+//!   stands where at least three keyframes saw through (each keeps its nearest return per
+//!   degree of bearing) has moved in since, a person walking by, and is not matched: with
+//!   six people walking the simulated corridor one run in ten diverged (62 m) and the end
+//!   drift was 6.5 m on average; with the test 0.28 m, and 0.29 m without people as before.
+//!   A standing surface seen for the first time is not in anything's free space.
 //!
 //! Nothing allocates after [`ScanMatcher::new`] / [`Reference::new`].
 
@@ -74,6 +79,10 @@ pub struct ScanMatchConfig {
     /// moves with the body; [`crate::horizontal`]). Used by the estimator's scan-matching
     /// path, which knows the points' heights.
     pub exclude_horizontal: bool,
+    /// A scan point is left out of the match when at least this many keyframes of the
+    /// submap saw through its place (something there now moved in: a person walking by;
+    /// [`FREE_MARGIN_M`]); 0 turns the test off.
+    pub moved_in_keyframes: usize,
 }
 
 impl Default for ScanMatchConfig {
@@ -99,6 +108,7 @@ impl Default for ScanMatchConfig {
             // median is 2 mm, so the rms is the slips'. 1 cm and 0.002 rad before.
             floor_sigma: [0.02, 0.02, 0.003],
             exclude_horizontal: true,
+            moved_in_keyframes: 3,
         }
     }
 }
@@ -428,11 +438,45 @@ fn covariance(hessian: &Matrix3<f64>, variance: f64) -> Matrix3<f64> {
     s * c * s
 }
 
-/// One keyframe of the submap: its thinned points and normals in the world plane.
+/// One keyframe of the submap: its thinned points and normals in the world plane, and
+/// what it saw through: its origin and, per [`FREE_BINS`]th of a turn, the nearest of its
+/// points in that direction (0: none, nothing known there).
 #[derive(Debug, Clone)]
 struct Keyframe {
     points: Vec<Vector2<f64>>,
     normals: Vec<Vector2<f64>>,
+    origin: Vector2<f64>,
+    free_m: Vec<f32>,
+}
+
+/// Directions of a keyframe's free-space image: a degree each (an X2 revolution has a
+/// beam every 0.72°, an LD06's every 0.8°).
+const FREE_BINS: usize = 360;
+
+/// A point lies where a keyframe saw through when that keyframe's nearest return in its
+/// direction, and in the two degrees on either side, was this much farther, m: more than the
+/// range noise and the levelled plane's spread at a few metres, less than a person's stride.
+/// (With one degree on either side, the simulated corridor's pillar and cabinet corners
+/// passed for moved in: 1–5 points a run, where keyframes placed a few centimetres apart
+/// had rays grazing past them.)
+pub const FREE_MARGIN_M: f64 = 0.3;
+
+fn free_bin(d: &Vector2<f64>) -> usize {
+    let turn = d.y.atan2(d.x).rem_euclid(std::f64::consts::TAU) / std::f64::consts::TAU;
+    ((turn * FREE_BINS as f64) as usize).min(FREE_BINS - 1)
+}
+
+impl Keyframe {
+    /// True when this keyframe saw through world point `w`.
+    fn saw_through(&self, w: &Vector2<f64>) -> bool {
+        let d = w - self.origin;
+        let range = d.norm();
+        let b = free_bin(&d);
+        [FREE_BINS - 2, FREE_BINS - 1, 0, 1, 2].iter().all(|&o| {
+            let free = f64::from(self.free_m[(b + o) % FREE_BINS]);
+            free > 0.0 && free > range + FREE_MARGIN_M
+        })
+    }
 }
 
 /// The local submap and the per-scan matching. See the module documentation.
@@ -448,6 +492,8 @@ pub struct ScanMatcher {
     cells: CellSet,
     thinned: Vec<Vector2<f64>>,
     normals: Vec<Option<Vector2<f64>>>,
+    moved_in: u64,
+    free_m: Vec<f32>,
 }
 
 impl ScanMatcher {
@@ -457,6 +503,8 @@ impl ScanMatcher {
         let keyframe = || Keyframe {
             points: Vec::with_capacity(LIDAR_SCAN_CAPACITY),
             normals: Vec::with_capacity(LIDAR_SCAN_CAPACITY),
+            origin: Vector2::zeros(),
+            free_m: vec![0.0; FREE_BINS],
         };
         Self {
             keyframes: (0..n).map(|_| keyframe()).collect(),
@@ -467,6 +515,8 @@ impl ScanMatcher {
             cells: CellSet::new(n * LIDAR_SCAN_CAPACITY, config.submap_cell_m),
             thinned: Vec::with_capacity(LIDAR_SCAN_CAPACITY),
             normals: Vec::with_capacity(LIDAR_SCAN_CAPACITY),
+            moved_in: 0,
+            free_m: vec![0.0; FREE_BINS],
             config,
         }
     }
@@ -496,10 +546,58 @@ impl ScanMatcher {
     pub fn match_scan(&mut self, scan: &[Vector2<f64>], predicted: &Isometry2<f64>) -> Option<Match> {
         thin(scan, &self.config, &mut self.thinned);
         line_normals(&self.thinned, &self.config, &mut self.normals);
+        // What this scan sees through, from every point (those left out below too: a
+        // person hides what is behind them), for the keyframe it may become.
+        self.free_m.fill(0.0);
+        for p in scan {
+            let d = predicted.rotation * p;
+            let (b, r) = (free_bin(&d), d.norm() as f32);
+            let free = &mut self.free_m[b];
+            if *free == 0.0 || r < *free {
+                *free = r;
+            }
+        }
         if self.reference.is_empty() {
             return None;
         }
+        self.leave_out_moved_in(predicted);
         align_oriented(&self.reference, &self.thinned, &self.normals, predicted, &self.config)
+    }
+
+    /// Points moved in since the last scans: what stands where at least
+    /// `moved_in_keyframes` keyframes saw through (a person walking by, a door swung in) is
+    /// not matched, nor kept in a keyframe. A standing surface seen for the first time is
+    /// never in free space; nor is anything a keyframe did not see past. Counted in
+    /// [`Self::moved_in`]. Allocation-free.
+    fn leave_out_moved_in(&mut self, predicted: &Isometry2<f64>) {
+        self.moved_in = 0;
+        let need = self.config.moved_in_keyframes;
+        if need == 0 || self.filled < need {
+            return;
+        }
+        let k = self.keyframes.len();
+        let (keyframes, newest, filled) = (&self.keyframes, self.newest, self.filled);
+        let mut i = 0;
+        let mut kept = 0;
+        while i < self.thinned.len() {
+            let w = (predicted * nalgebra::Point2::from(self.thinned[i])).coords;
+            let seen_through =
+                (0..filled).filter(|age| keyframes[(newest + k - age) % k].saw_through(&w)).take(need).count();
+            if seen_through < need {
+                self.thinned[kept] = self.thinned[i];
+                self.normals[kept] = self.normals[i];
+                kept += 1;
+            }
+            i += 1;
+        }
+        self.moved_in = (self.thinned.len() - kept) as u64;
+        self.thinned.truncate(kept);
+        self.normals.truncate(kept);
+    }
+
+    /// Points of the last scan left out as moved in ([`Self::match_scan`]).
+    pub fn moved_in(&self) -> u64 {
+        self.moved_in
     }
 
     /// Makes the scan last given to [`Self::match_scan`] a keyframe at `world_from_body`
@@ -518,6 +616,8 @@ impl ScanMatcher {
         let kf = &mut self.keyframes[slot];
         kf.points.clear();
         kf.normals.clear();
+        kf.origin = world_from_body.translation.vector;
+        kf.free_m.copy_from_slice(&self.free_m);
         for (p, n) in self.thinned.iter().zip(&self.normals) {
             if let Some(n) = n {
                 kf.points.push((world_from_body * nalgebra::Point2::from(*p)).coords);

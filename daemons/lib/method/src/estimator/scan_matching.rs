@@ -63,6 +63,9 @@ pub struct MatchStats {
     pub resets: u64,
     /// Points left out of matching as cuts of horizontal surfaces.
     pub horizontal: u64,
+    /// Points left out of matching because they stood where the submap's keyframes had
+    /// seen through (people walking by; `ScanMatcher::moved_in`).
+    pub moved_in: u64,
     /// Revolutions whose floor height was fused.
     pub floors: u64,
     /// Revolutions whose floor the filter refused (another height than the floor's).
@@ -356,6 +359,7 @@ impl ScanMatching {
         }
         let predicted = Isometry2::new(p_ref.xy(), yaw_ref);
         let matched = self.matcher.match_scan(&self.levelled, &predicted);
+        self.stats.moved_in += self.matcher.moved_in();
         self.last_match = matched;
         let fused = match matched {
             Some(m) => {

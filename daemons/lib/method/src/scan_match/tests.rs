@@ -163,3 +163,63 @@ fn bad_settings_are_named() {
     let c = ScanMatchConfig { submap_keyframes: 0, ..ScanMatchConfig::default() };
     assert_eq!(c.validate().map_err(|e| e.key), Err("submap_keyframes".to_string()));
 }
+
+/// A 0.4 m square on `c`: a person seen from above.
+fn person(c: Vector2<f64>) -> Vec<Segment> {
+    let (v, h) = (Vector2::new, 0.2);
+    vec![
+        (c + v(-h, -h), c + v(h, -h)),
+        (c + v(h, -h), c + v(h, h)),
+        (c + v(h, h), c + v(-h, h)),
+        (c + v(-h, h), c + v(-h, -h)),
+    ]
+}
+
+/// A walk along the hall at 0.5 m/s, 40 Hz, with a person walking towards the body at 1.3
+/// m/s 0.6 m beside its line when `with_person`: (points the matcher left out as moved in,
+/// points the person gave in scans after the submap had three keyframes, worst position
+/// error of the matches).
+fn walk_past_a_person(config: ScanMatchConfig, with_person: bool) -> (u64, usize, f64) {
+    let mut matcher = ScanMatcher::new(config);
+    let (mut moved_in, mut on_person, mut worst, mut keyframes) = (0, 0, 0.0f64, 0);
+    for k in 0..120 {
+        let t = k as f64 / 40.0;
+        let body = Isometry2::new(Vector2::new(-3.0 + 0.5 * t, 0.0), 0.0);
+        let at = Vector2::new(6.0 - 1.3 * t, 0.6);
+        let mut walls = hall();
+        if with_person {
+            walls.extend(person(at));
+        }
+        let points = scan(&walls, &body, 0.005, 500 + k as u64);
+        let estimate = match matcher.match_scan(&points, &body) {
+            Some(m) => m.reference_from_scan,
+            None => body,
+        };
+        moved_in += matcher.moved_in();
+        if keyframes >= 3 && with_person {
+            on_person +=
+                points.iter().filter(|p| ((body * nalgebra::Point2::from(**p)).coords - at).norm() < 0.3).count();
+        }
+        worst = worst.max((estimate.translation.vector - body.translation.vector).norm());
+        keyframes += usize::from(matcher.insert(&estimate));
+    }
+    (moved_in, on_person, worst)
+}
+
+#[test]
+fn a_person_walking_towards_the_body_is_left_out_and_the_walls_are_not() {
+    let (moved_in, on_person, worst) = walk_past_a_person(ScanMatchConfig::default(), true);
+    // The matcher thins the scan to 5 cm (a third of the person's raw points at these
+    // ranges) and sees the person's first steps before three keyframes saw through them:
+    // measured 244 left out of 1 337 raw points.
+    assert!(on_person > 1000, "{on_person} points on the person");
+    assert!(moved_in * 8 > on_person as u64, "{moved_in} of {on_person} left out");
+    assert!(worst < 0.05, "{worst} m");
+    // Without the person nothing is left out: a wall is never where a keyframe saw through.
+    let (static_moved_in, _, static_worst) = walk_past_a_person(ScanMatchConfig::default(), false);
+    assert_eq!(static_moved_in, 0);
+    assert!(static_worst < 0.05, "{static_worst} m");
+    // Turned off, nothing is.
+    let off = ScanMatchConfig { moved_in_keyframes: 0, ..ScanMatchConfig::default() };
+    assert_eq!(walk_past_a_person(off, true).0, 0);
+}

@@ -168,8 +168,16 @@ pub fn correction_line(matches: Option<&MatchStats>) -> String {
                 String::new()
             };
             format!(
-                "correction: scan-matching ({} scans fused, {} of them with a weak direction; {} refused by the filter, {} unmatched, {} submap restarts; {} points of horizontal surfaces left out; floor height fused from {} scans, refused in {}{ranges})",
-                m.fused, m.degenerate, m.refused, m.failed, m.resets, m.horizontal, m.floors, m.floors_refused
+                "correction: scan-matching ({} scans fused, {} of them with a weak direction; {} refused by the filter, {} unmatched, {} submap restarts; {} points of horizontal surfaces left out; {} points where the submap saw through left out (people walking by); floor height fused from {} scans, refused in {}{ranges})",
+                m.fused,
+                m.degenerate,
+                m.refused,
+                m.failed,
+                m.resets,
+                m.horizontal,
+                m.moved_in,
+                m.floors,
+                m.floors_refused
             )
         }
     }
