@@ -21,7 +21,8 @@
 //!   stands where at least three keyframes saw through (each keeps its nearest return per
 //!   degree of bearing) has moved in since, a person walking by, and is not matched: with
 //!   six people walking the simulated corridor one run in ten diverged (62 m) and the end
-//!   drift was 6.5 m on average; with the test 0.28 m, and 0.29 m without people as before.
+//!   drift was 6.5 m on average (seeds 1–10); with the test 0.27 m, and without people
+//!   0.28 m on seeds 1–20 (0.29 m before). README: "Where scan matching fails".
 //!   A standing surface seen for the first time is not in anything's free space.
 //!
 //! Nothing allocates after [`ScanMatcher::new`] / [`Reference::new`].
