@@ -473,10 +473,10 @@ impl Keyframe {
         let d = w - self.origin;
         let range = d.norm();
         let b = free_bin(&d);
-        [FREE_BINS - 2, FREE_BINS - 1, 0, 1, 2].iter().all(|&o| {
-            let free = f64::from(self.free_m[(b + o) % FREE_BINS]);
-            free > 0.0 && free > range + FREE_MARGIN_M
-        })
+        // An unknown direction holds 0, never farther than the point.
+        [FREE_BINS - 2, FREE_BINS - 1, 0, 1, 2]
+            .iter()
+            .all(|&o| f64::from(self.free_m[(b + o) % FREE_BINS]) > range + FREE_MARGIN_M)
     }
 }
 
@@ -547,15 +547,18 @@ impl ScanMatcher {
     pub fn match_scan(&mut self, scan: &[Vector2<f64>], predicted: &Isometry2<f64>) -> Option<Match> {
         thin(scan, &self.config, &mut self.thinned);
         line_normals(&self.thinned, &self.config, &mut self.normals);
-        // What this scan sees through, from every point (those left out below too: a
-        // person hides what is behind them), for the keyframe it may become.
-        self.free_m.fill(0.0);
-        for p in scan {
-            let d = predicted.rotation * p;
-            let (b, r) = (free_bin(&d), d.norm() as f32);
-            let free = &mut self.free_m[b];
-            if *free == 0.0 || r < *free {
-                *free = r;
+        self.moved_in = 0;
+        if self.config.moved_in_keyframes > 0 {
+            // What this scan sees through, from every point (those left out below too: a
+            // person hides what is behind them), for the keyframe it may become.
+            self.free_m.fill(0.0);
+            for p in scan {
+                let d = predicted.rotation * p;
+                let (b, r) = (free_bin(&d), d.norm() as f32);
+                let free = &mut self.free_m[b];
+                if *free == 0.0 || r < *free {
+                    *free = r;
+                }
             }
         }
         if self.reference.is_empty() {
@@ -571,16 +574,14 @@ impl ScanMatcher {
     /// never in free space; nor is anything a keyframe did not see past. Counted in
     /// [`Self::moved_in`]. Allocation-free.
     fn leave_out_moved_in(&mut self, predicted: &Isometry2<f64>) {
-        self.moved_in = 0;
         let need = self.config.moved_in_keyframes;
         if need == 0 || self.filled < need {
             return;
         }
         let k = self.keyframes.len();
         let (keyframes, newest, filled) = (&self.keyframes, self.newest, self.filled);
-        let mut i = 0;
         let mut kept = 0;
-        while i < self.thinned.len() {
+        for i in 0..self.thinned.len() {
             let w = (predicted * nalgebra::Point2::from(self.thinned[i])).coords;
             let seen_through =
                 (0..filled).filter(|age| keyframes[(newest + k - age) % k].saw_through(&w)).take(need).count();
@@ -589,7 +590,6 @@ impl ScanMatcher {
                 self.normals[kept] = self.normals[i];
                 kept += 1;
             }
-            i += 1;
         }
         self.moved_in = (self.thinned.len() - kept) as u64;
         self.thinned.truncate(kept);
