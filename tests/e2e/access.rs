@@ -145,7 +145,7 @@ fn a_member_of_the_kestrel_group_subscribes_and_anybody_else_is_told_which_group
         cmd.arg("--config").arg(&config).args(args);
         cmd
     };
-    let c_example = crate::pipeline::build_c_example("print_pose");
+    let (_c_dir, c_example) = crate::pipeline::build_c_example("print_pose");
 
     let mut estimator =
         Proc::spawn("estimator", as_user(&users.daemon, &dir, &bin("kestrel-estimator")).arg("--config").arg(&config));

@@ -89,6 +89,8 @@ struct Hosts {
     bus_b: PathBuf,
     /// The prefix of host B (the far side).
     far_prefix: String,
+    /// Where the configs are, removed with the hosts.
+    _dir: ScratchDir,
 }
 
 /// Where the two bridges run: on this machine's loopback, or each in a network namespace
@@ -139,7 +141,7 @@ fn hosts_on(test: &str, entries: &[(&str, &str)], net: &Net<'_>) -> (Hosts, Proc
     let far = bridge_in("far bridge", &far_config, net.far_netns);
     until_logged(&far, "link up", 1, Duration::from_secs(20));
     until_logged(&near, "link up", 1, Duration::from_secs(20));
-    (Hosts { near_config, bus_a, bus_b, far_prefix: b }, near, far)
+    (Hosts { near_config, bus_a, bus_b, far_prefix: b, _dir: dir }, near, far)
 }
 
 /// `kestrel pub SERVICE` on prefix A, once the near bridge subscribes.
@@ -369,7 +371,8 @@ fn bridge_across_a_veth_pair_rides_out_the_link_down_for_5_s_and_a_lossy_link() 
              add rule inet kestrel_loss out oifname \"{dev}\" counter\n\
              add rule inet kestrel_loss out oifname \"{dev}\" numgen random mod 10 == 0 counter drop\n"
         );
-        let rules_file = scratch_dir("bridge_loss").join("loss.nft");
+        let rules_dir = scratch_dir("bridge_loss");
+        let rules_file = rules_dir.join("loss.nft");
         std::fs::write(&rules_file, rules).expect("write the rules");
         let (status, _, err) = run(Command::new("ip").args(["netns", "exec", &ns.a, "nft", "-f"]).arg(&rules_file));
         assert!(status.success(), "nft (package nftables): {err}");

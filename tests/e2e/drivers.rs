@@ -620,7 +620,8 @@ fn decode_reads_a_real_telemetry_log_record_by_record() {
     assert_eq!(summary["samples"], 528);
     assert_eq!(lines[0]["stamp_ns"], 1_683_220_541_055_000_000u64);
     // And as a recording, stamped with the same times.
-    let out = scratch_dir("tlog").join("rov.mcap");
+    let dir = scratch_dir("tlog");
+    let out = dir.join("rov.mcap");
     let (status, stdout, stderr) = run(Command::new(bin("kestrel")).arg("import").arg(&log).arg(&out));
     assert!(status.success(), "{stderr}");
     assert!(stdout.contains("35912 records") && stdout.contains("528 IMU samples"), "{stdout}");

@@ -566,7 +566,7 @@ fn the_rust_example_consumer_receives_the_live_pose_of_every_imu_sample() {
 
 #[test]
 fn the_c_example_consumer_receives_the_live_pose_of_every_imu_sample() {
-    let built = build_c_example("print_pose");
+    let (_c_dir, built) = build_c_example("print_pose");
     live_pose_consumer("c_pose", "print_pose (C)", |prefix| {
         let mut c = Command::new(&built[0]);
         c.args(["--prefix", prefix, "--csv", "--count", "400"]);
@@ -590,8 +590,9 @@ fn the_c_example_consumer_receives_the_live_pose_of_every_imu_sample() {
 }
 
 /// tools/clients/c-client/examples/`name`.c against libkestrel_client.so and the two headers,
-/// compiled as C and as C++ (warnings are errors) the way a user's program would be.
-pub(crate) fn build_c_example(name: &str) -> Vec<PathBuf> {
+/// compiled as C and as C++ (warnings are errors) the way a user's program would be: the
+/// directory they are in (keep it while they run) and the two executables.
+pub(crate) fn build_c_example(name: &str) -> (ScratchDir, Vec<PathBuf>) {
     let lib = bin("libkestrel_client.so");
     let lib_dir = lib.parent().expect("target dir").to_path_buf();
     let dir = scratch_dir(&format!("c_build_{name}"));
@@ -615,12 +616,12 @@ pub(crate) fn build_c_example(name: &str) -> Vec<PathBuf> {
         assert!(status.success(), "{compiler} {name}.c: {out}{err}");
         built.push(exe);
     }
-    built
+    (dir, built)
 }
 
 #[test]
 fn the_c_chunk_example_reads_points_and_the_live_mappers_map() {
-    let built = build_c_example("print_points");
+    let (_c_dir, built) = build_c_example("print_points");
     let dir = scratch_dir("c_points");
     let prefix = unique_prefix("c_points");
     let config = bus_config(&dir, &prefix, "[mapper]\nupdate_interval_ms = 100\n");

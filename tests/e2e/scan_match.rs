@@ -19,7 +19,8 @@ fn bag_path() -> std::path::PathBuf {
 /// Open3D's registration of scan `j` onto scan `k` for each `(k, j, seed yaw)`, as
 /// `reference_from_scan` of the LiDAR frames, with the oracle's own fitness.
 fn open3d(pairs: &[(usize, usize, f64)], scratch: &str) -> Vec<(Isometry2<f64>, f64)> {
-    let pairs_file = scratch_dir(scratch).join("pairs.json");
+    let dir = scratch_dir(scratch);
+    let pairs_file = dir.join("pairs.json");
     let spec: Vec<Value> = pairs.iter().map(|&(k, j, yaw)| json!({"k": k, "j": j, "seed": [0.0, 0.0, yaw]})).collect();
     std::fs::write(&pairs_file, serde_json::to_string(&spec).expect("json")).expect("writes");
     let script = repo_root().join("tests/python/icp_oracle.py");

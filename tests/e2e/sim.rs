@@ -2,7 +2,7 @@
 //! reader opens, with truth files that match it; runs are reproducible; `kestrel eval`
 //! reproduces the reference figures on real 3D scans and measures known errors.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
@@ -138,7 +138,7 @@ fn sim_is_reproducible_and_does_not_overwrite_by_accident() {
     for f in ["truth_trajectory.csv", "truth_cloud.ply", "truth_calibration.toml"] {
         assert!(std::fs::read(a.join(f)).expect("a") == std::fs::read(b.join(f)).expect("b"), "{f} differs");
     }
-    let size = |d: &PathBuf| std::fs::metadata(d.join("recording.mcap")).map(|m| m.len()).unwrap_or(0);
+    let size = |d: &Path| std::fs::metadata(d.join("recording.mcap")).map(|m| m.len()).unwrap_or(0);
     assert_eq!(size(&a), size(&b));
     // Another device: another calibration; the same dir again: refused without --force.
     let (status, _, stderr) =

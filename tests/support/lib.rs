@@ -47,11 +47,51 @@ pub fn unique_prefix(test: &str) -> String {
     format!("kt_{test}_{}_{nanos}", std::process::id())
 }
 
-/// A fresh, empty directory under the target directory for a test's files.
-pub fn scratch_dir(test: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("kestrel-test-{}", unique_prefix(test)));
-    std::fs::create_dir_all(&dir).expect("create scratch dir");
-    dir
+/// A fresh, empty directory under the system's temporary directory for a test's files.
+/// It is removed when the test ends well; a failing test leaves it (its path is printed)
+/// so the recording, logs and configs can be looked at. Declare it before the processes
+/// that write into it: locals drop in reverse order, so they are killed first.
+pub fn scratch_dir(test: &str) -> ScratchDir {
+    let path = std::env::temp_dir().join(format!("kestrel-test-{}", unique_prefix(test)));
+    std::fs::create_dir_all(&path).expect("create scratch dir");
+    ScratchDir { path }
+}
+
+/// A test's scratch directory: see [`scratch_dir`].
+#[derive(Debug)]
+pub struct ScratchDir {
+    path: PathBuf,
+}
+
+impl std::ops::Deref for ScratchDir {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl AsRef<Path> for ScratchDir {
+    fn as_ref(&self) -> &Path {
+        &self.path
+    }
+}
+
+impl AsRef<std::ffi::OsStr> for ScratchDir {
+    fn as_ref(&self) -> &std::ffi::OsStr {
+        self.path.as_os_str()
+    }
+}
+
+impl Drop for ScratchDir {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("test files kept in {}", self.path.display());
+        } else if let Err(e) = std::fs::remove_dir_all(&self.path)
+            && e.kind() != std::io::ErrorKind::NotFound
+        {
+            eprintln!("cannot remove {}: {e}", self.path.display());
+        }
+    }
 }
 
 /// A config file with a `[bus]` section for `prefix` plus `extra` TOML, in `dir`.
