@@ -69,10 +69,9 @@ fn c_header_matches_rust_layout() {
     }
     program.push_str("    return 0;\n}\n");
 
-    let dir = std::env::temp_dir().join(format!("kestrel-c-header-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("temp dir");
-    let src = dir.join("layout.c");
-    let exe = dir.join("layout");
+    let dir = tempfile::tempdir().expect("temp dir");
+    let src = dir.path().join("layout.c");
+    let exe = dir.path().join("layout");
     std::fs::write(&src, program).expect("write C program");
     let include = Path::new(env!("CARGO_MANIFEST_DIR")).join("include");
     let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());

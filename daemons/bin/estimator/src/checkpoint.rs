@@ -192,9 +192,8 @@ mod tests {
 
     #[test]
     fn only_a_recent_whole_checkpoint_of_this_boot_is_resumed() {
-        let dir = std::env::temp_dir().join(format!("kestrel-checkpoint-test-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("dir");
-        let path = dir.join("c.checkpoint");
+        let dir = tempfile::tempdir().expect("dir");
+        let path = dir.path().join("c.checkpoint");
         assert!(refuse(&path, 3.0).expect_err("missing").contains("none written"));
         std::fs::write(&path, b"{\"boot_id\": \"x\", \"checkpo").expect("write");
         assert!(refuse(&path, 3.0).expect_err("torn").contains("not a checkpoint"));
@@ -215,6 +214,5 @@ mod tests {
         write_loop(&path, &rx);
         assert_eq!(refuse(&path, 3.0).expect("recent").correction_epoch, 3);
         assert!(!path.with_extension("checkpoint.tmp").exists());
-        std::fs::remove_dir_all(&dir).expect("clean up");
     }
 }

@@ -423,11 +423,10 @@ mod tests {
     fn a_name_taken_in_the_same_second_is_skipped_not_an_error() {
         // Regression: two recorders started in the same second into one directory, or a
         // restart within a second, failed with `File exists (os error 17)`.
-        let dir = std::env::temp_dir().join(format!("kestrel-segments-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).expect("dir");
+        let scratch = tempfile::tempdir().expect("dir");
+        let dir = scratch.path();
         let mut config = RecorderConfig::default();
-        config.output.dir = dir.clone();
+        config.output.dir = dir.to_path_buf();
         // The names of this second and the next are taken already.
         let now = chrono::Utc::now();
         for t in [now, now + chrono::Duration::seconds(1)] {
@@ -443,6 +442,5 @@ mod tests {
         }
         a.finish();
         b.finish();
-        let _ = std::fs::remove_dir_all(dir);
     }
 }

@@ -256,9 +256,8 @@ mod tests {
 
     #[test]
     fn the_mapper_s_ply_reads_back_and_fills_only_empty_cells() {
-        let dir = std::env::temp_dir().join(format!("kestrel-viewer-ply-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("dir");
-        let path = dir.join("map.ply");
+        let dir = tempfile::tempdir().expect("dir");
+        let path = dir.path().join("map.ply");
         let xyz = [[0.01f32, 0.02, 0.03], [1.0, -2.0, 3.5]];
         kestrel_cloud::write_ply(
             &path,
@@ -268,7 +267,6 @@ mod tests {
         )
         .expect("write");
         let points = read_mapper_ply(&std::fs::read(&path).expect("read")).expect("parses");
-        std::fs::remove_dir_all(&dir).ok();
         assert_eq!(points.len(), 2);
         assert_eq!((points[1].position_m, points[1].intensity), ([1.0, -2.0, 3.5], 6.0));
         let mut map = MapCopy::new(0.05, 100);

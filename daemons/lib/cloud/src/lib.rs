@@ -304,16 +304,14 @@ pub fn write_ply(path: &Path, comment: &str, xyz: &[[f32; 3]], columns: &[Column
 mod tests {
     use super::*;
 
-    fn scratch(name: &str) -> PathBuf {
-        let dir = std::env::temp_dir().join(format!("kestrel-cloud-{}-{name}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("scratch dir");
-        dir
+    fn scratch() -> tempfile::TempDir {
+        tempfile::tempdir().expect("scratch dir")
     }
 
     #[test]
     fn a_non_finite_point_or_value_is_refused_and_named() {
-        let dir = scratch("nan");
-        let path = dir.join("n.ply");
+        let dir = scratch();
+        let path = dir.path().join("n.ply");
         let e = write_ply(&path, "", &[[0.0; 3], [f32::NAN, 0.0, 0.0]], &[]).expect_err("nan point");
         assert!(e.to_string().contains("point 1"), "{e}");
         let e =
@@ -324,8 +322,8 @@ mod tests {
 
     #[test]
     fn ply_round_trips_with_colours() {
-        let dir = scratch("ply");
-        let path = dir.join("a.ply");
+        let dir = scratch();
+        let path = dir.path().join("a.ply");
         let points = vec![[1.0, 2.0, 3.0], [-0.5, 0.25, 1e3]];
         let rgb = [[255, 0, 0], [0, 10, 20]];
         let xyz: Vec<[f32; 3]> = points.iter().map(|p: &[f64; 3]| p.map(|c| c as f32)).collect();
@@ -349,8 +347,8 @@ mod tests {
 
     #[test]
     fn columns_of_every_kind_are_written_in_order_and_checked() {
-        let dir = scratch("columns");
-        let path = dir.join("c.ply");
+        let dir = scratch();
+        let path = dir.path().join("c.ply");
         write_ply(
             &path,
             "two\nlines",
@@ -365,15 +363,15 @@ mod tests {
         assert_eq!(body.len(), 20);
         assert_eq!(f32::from_le_bytes(body[12..16].try_into().expect("4")), 7.5);
         assert_eq!(u32::from_le_bytes(body[16..20].try_into().expect("4")), 9);
-        assert!(!dir.join("c.ply.partial").exists());
+        assert!(!dir.path().join("c.ply.partial").exists());
         let err = write_ply(&path, "", &[[0.0; 3]; 2], &[Column::UInt("count", &[1])]).expect_err("length").to_string();
         assert!(err.contains("`count` has 1 values for 2 points"), "{err}");
     }
 
     #[test]
     fn ascii_ply_with_double_and_faces_reads() {
-        let dir = scratch("ascii");
-        let path = dir.join("b.ply");
+        let dir = scratch();
+        let path = dir.path().join("b.ply");
         std::fs::write(
             &path,
             "ply\nformat ascii 1.0\nelement vertex 2\nproperty double x\nproperty float y\nproperty int z\nproperty uchar red\nelement face 0\nproperty list uchar int vertex_indices\nend_header\n1.5 2 3 9\n4 5 6 9\n",
@@ -384,20 +382,20 @@ mod tests {
 
     #[test]
     fn bad_files_are_errors_not_panics() {
-        let dir = scratch("bad");
-        let path = dir.join("c.ply");
+        let dir = scratch();
+        let path = dir.path().join("c.ply");
         std::fs::write(
             &path,
             "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\nend_header\n1 2\n",
         )
         .expect("write");
         assert!(read_ply(&path).is_err());
-        let vtk = dir.join("d.vtk");
+        let vtk = dir.path().join("d.vtk");
         std::fs::write(&vtk, "# vtk DataFile Version 3.0\nx\nASCII\nDATASET POLYDATA\nPOINTS 3 float\n1 2 3 4 5\n")
             .expect("write");
         let err = read_vtk(&vtk).expect_err("short").to_string();
         assert!(err.contains("point 1 of 3"), "{err}");
-        assert!(read_cloud(&dir.join("e.xyz")).is_err());
+        assert!(read_cloud(&dir.path().join("e.xyz")).is_err());
     }
 
     #[test]

@@ -30,17 +30,17 @@ mod tests {
 
     #[test]
     fn a_second_open_of_a_locked_file_cannot_lock_it_until_the_first_is_closed() {
-        let path = std::env::temp_dir().join(format!("kestrel-lock-{}", std::process::id()));
-        let first = File::create(&path).expect("create");
+        let file = tempfile::NamedTempFile::new().expect("temp file");
+        let path = file.path();
+        let first = File::create(path).expect("create");
         assert!(try_lock_exclusive(&first).expect("lock"));
         // A clone shares the lock; a new open does not.
         let clone = first.try_clone().expect("clone");
-        let second = File::open(&path).expect("open");
+        let second = File::open(path).expect("open");
         assert!(!try_lock_exclusive(&second).expect("try"));
         drop(first);
         assert!(!try_lock_exclusive(&second).expect("the clone still holds it"));
         drop(clone);
         assert!(try_lock_exclusive(&second).expect("free now"));
-        let _ = std::fs::remove_file(path);
     }
 }

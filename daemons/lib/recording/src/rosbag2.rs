@@ -242,19 +242,18 @@ mod tests {
 
     #[test]
     fn a_bag_is_never_written_over_an_existing_directory() {
-        let dir = std::env::temp_dir().join(format!("kestrel-rosbag2-exists-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("scratch dir");
-        match Rosbag2Writer::create(&dir) {
+        let dir = tempfile::tempdir().expect("scratch dir");
+        match Rosbag2Writer::create(dir.path()) {
             Err(Rosbag2Error::Exists { .. }) => {}
             Err(e) => panic!("wrong error: {e}"),
             Ok(_) => panic!("wrote over an existing directory"),
         }
-        std::fs::remove_dir_all(&dir).expect("clean up");
     }
 
     #[test]
     fn metadata_names_the_file_topics_and_counts() {
-        let dir = std::env::temp_dir().join(format!("kestrel-rosbag2-meta-{}", std::process::id())).join("run");
+        let scratch = tempfile::tempdir().expect("scratch dir");
+        let dir = scratch.path().join("run");
         let mut bag = Rosbag2Writer::create(&dir).expect("creates");
         let imu = bag.add_topic("/imu/raw", RosType::Imu).expect("topic");
         bag.write(imu, 0, 2_000, 2_000, &[0, 1, 0, 0]).expect("writes");
@@ -268,6 +267,5 @@ mod tests {
         assert!(yaml.contains("      message_count: 2\n  compression_format"), "{yaml}");
         assert!(yaml.contains("  relative_file_paths:\n    - \"run_0.mcap\"\n"), "{yaml}");
         assert_eq!(summary.messages(), 2);
-        std::fs::remove_dir_all(dir.parent().expect("parent")).expect("clean up");
     }
 }

@@ -8,11 +8,11 @@ use kestrel_recording::{
 };
 use kestrel_types::*;
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("kestrel-recorder-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch dir");
-    dir.join("rec.mcap")
+/// A recording's path in a fresh directory, removed with the directory.
+fn scratch() -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().expect("scratch dir");
+    let path = dir.path().join("rec.mcap");
+    (dir, path)
 }
 
 fn imu(i: u64) -> ImuSample {
@@ -115,7 +115,7 @@ fn unsafe_zero_pose() -> Pose {
 #[test]
 fn every_topic_round_trips_in_log_time_order() {
     for compression in [Compression::Zstd, Compression::Lz4, Compression::None] {
-        let path = scratch(&format!("roundtrip-{compression:?}"));
+        let (_dir, path) = scratch();
         let options = WriterOptions { compression, chunk_bytes: 64 * 1024, ..Default::default() };
         let mut written = write_all(&path, options);
         let rec = Recording::open(&path).expect("open");
@@ -143,7 +143,7 @@ fn every_topic_round_trips_in_log_time_order() {
 
 #[test]
 fn messages_written_out_of_order_come_back_in_log_time_order() {
-    let path = scratch("order");
+    let (_dir, path) = scratch();
     let mut w = RecordingWriter::new(&path, WriterOptions { chunk_bytes: 4096, ..Default::default() }).expect("create");
     for i in (0..500u64).rev() {
         w.write_sample(kestrel_types::IMU_RAW, &imu(i)).expect("imu");
@@ -156,7 +156,7 @@ fn messages_written_out_of_order_come_back_in_log_time_order() {
 
 #[test]
 fn a_crashed_writer_leaves_every_flushed_sample_readable() {
-    let path = scratch("crash");
+    let (_dir, path) = scratch();
     let options = WriterOptions { channels: ChannelSelection::lossless_only(), ..Default::default() };
     let mut w = RecordingWriter::new(&path, options).expect("create");
     for i in 0..1500 {
@@ -186,7 +186,7 @@ fn a_crashed_writer_leaves_every_flushed_sample_readable() {
 
 #[test]
 fn cut_and_damaged_files_give_errors_not_panics() {
-    let path = scratch("damage");
+    let (_dir, path) = scratch();
     write_all(&path, WriterOptions { chunk_bytes: 32 * 1024, ..Default::default() });
     let bytes = std::fs::read(&path).expect("read");
     let total = Recording::open(&path).expect("open").messages().expect("m").count();
@@ -224,7 +224,7 @@ fn cut_and_damaged_files_give_errors_not_panics() {
 
 #[test]
 fn the_writer_never_overwrites_a_recording() {
-    let path = scratch("mismatch");
+    let (_dir, path) = scratch();
     let mut w = RecordingWriter::new(&path, WriterOptions::default()).expect("create");
     w.write_sample(kestrel_types::IMU_RAW, &imu(0)).expect("imu");
     w.finish().expect("finish");
@@ -235,7 +235,7 @@ fn the_writer_never_overwrites_a_recording() {
 fn a_file_smaller_than_its_uncompressed_chunk_reads() {
     // Regression: the record-length limit was the file size, which a well-compressed chunk
     // exceeds once decompressed.
-    let path = scratch("small");
+    let (_dir, path) = scratch();
     let mut w = RecordingWriter::new(&path, WriterOptions::default()).expect("create");
     for i in 0..3000 {
         w.write_sample(kestrel_types::IMU_RAW, &imu(i)).expect("imu");
@@ -247,7 +247,7 @@ fn a_file_smaller_than_its_uncompressed_chunk_reads() {
 
 #[test]
 fn a_crashed_file_is_recovered_with_its_summary_and_every_complete_message() {
-    let path = scratch("recover");
+    let (_dir, path) = scratch();
     let mut w = RecordingWriter::new(&path, WriterOptions::default()).expect("create");
     for i in 0..1200 {
         w.write_sample(kestrel_types::IMU_RAW, &imu(i)).expect("imu");
@@ -280,7 +280,7 @@ fn a_crashed_file_is_recovered_with_its_summary_and_every_complete_message() {
 fn a_recording_being_written_is_never_recovered_under_its_writer() {
     // Regression: a second recorder starting in the same directory "recovered" the first
     // one's open file, which then went on writing into a deleted inode.
-    let path = scratch("inuse");
+    let (_dir, path) = scratch();
     let mut w = RecordingWriter::new(&path, WriterOptions::default()).expect("create");
     for i in 0..500 {
         w.write_sample(kestrel_types::IMU_RAW, &imu(i)).expect("imu");
@@ -305,7 +305,7 @@ fn a_recording_being_written_is_never_recovered_under_its_writer() {
 
 #[test]
 fn a_metadata_record_is_found_by_its_name() {
-    let path = scratch("metadata");
+    let (_dir, path) = scratch();
     let mut w = RecordingWriter::new(&path, WriterOptions::default()).expect("create");
     w.write_sample(kestrel_types::IMU_RAW, &imu(0)).expect("imu");
     let meta: std::collections::BTreeMap<String, String> = [("a".to_string(), "1".to_string())].into();

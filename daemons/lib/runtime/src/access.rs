@@ -117,11 +117,9 @@ mod tests {
 
     #[test]
     fn an_accessible_root_or_one_yet_to_be_made_is_no_refusal() {
-        let dir = std::env::temp_dir().join(format!("kestrel-access-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("dir");
-        assert_eq!(refusal(&dir), None);
-        assert_eq!(refusal(&dir.join("iceoryx2/")), None);
-        std::fs::remove_dir_all(&dir).expect("remove");
+        let dir = tempfile::tempdir().expect("dir");
+        assert_eq!(refusal(dir.path()), None);
+        assert_eq!(refusal(&dir.path().join("iceoryx2/")), None);
     }
 
     #[test]

@@ -211,8 +211,11 @@ fn iceoryx2_mode(args: &Args, mode: WaitMode, dir: &Path) -> Result<Figures> {
     std::fs::write(
         &config,
         format!(
-            "[bus]\nprefix = \"{prefix}\"\nwait = \"{name}\"\nspin_budget = {}\n\n[estimator.standstill]\nmode = \"imu\"\n",
-            args.spin_budget
+            "[bus]\nprefix = \"{prefix}\"\nwait = \"{name}\"\nspin_budget = {}\n\n[estimator.standstill]\nmode = \"imu\"\n\n\
+             [checkpoint]\ndir = {}\n",
+            args.spin_budget,
+            // The checkpoint is written as deployed, beside the configs, removed with them.
+            toml::Value::String(dir.display().to_string())
         ),
     )?;
     let mut command = Command::new(sibling("kestrel-estimator")?);

@@ -216,8 +216,8 @@ mod tests {
 
     #[test]
     fn a_recording_without_enough_orientations_is_refused_with_advice() {
-        let dir = std::env::temp_dir().join(format!("kestrel-calibrate-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("temp dir");
+        let scratch = tempfile::tempdir().expect("temp dir");
+        let dir = scratch.path();
         let csv = dir.join("still.csv");
         // 40 s lying still, with a little noise: one orientation only.
         let rows: String = (0..4000)
@@ -246,6 +246,5 @@ mod tests {
         let err = format!("{:#}", run(args, None).expect_err("one orientation"));
         assert!(err.contains("only 1 distinct static orientations"), "{err}");
         assert!(!dir.join("cal.toml").exists());
-        let _ = std::fs::remove_dir_all(dir);
     }
 }

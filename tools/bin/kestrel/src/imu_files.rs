@@ -218,29 +218,29 @@ pub fn read_imu_tk(path: &Path) -> Result<ImuTkFile> {
 mod tests {
     use super::*;
 
-    fn temp(name: &str, text: &str) -> std::path::PathBuf {
-        let dir = std::env::temp_dir().join(format!("kestrel-imu-files-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("temp dir");
-        let p = dir.join(name);
+    /// `text` in a file called `name` in a fresh directory, removed with the directory.
+    fn temp(name: &str, text: &str) -> (tempfile::TempDir, std::path::PathBuf) {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let p = dir.path().join(name);
         std::fs::write(&p, text).expect("write");
-        p
+        (dir, p)
     }
 
     #[test]
     fn reads_si_csv_with_and_without_header() {
-        let p = temp("a.csv", "t_s,gx,gy,gz,ax,ay,az\n0,0.1,0,0,0,0,9.8\n0.01,0.2,0,0,0,0,9.8\n");
+        let (_dir, p) = temp("a.csv", "t_s,gx,gy,gz,ax,ay,az\n0,0.1,0,0,0,0,9.8\n0.01,0.2,0,0,0,0,9.8\n");
         let csv = read_imu_csv(&p).expect("reads");
         assert_eq!(csv.rows.len(), 2);
         let s = csv.samples(GyroUnit::Auto, AccelUnit::Auto).expect("converts");
         assert_eq!(s[1].stamp_ns, 10_000_000);
         assert_eq!(s[1].gyro_rad_s[0], 0.2);
-        let p = temp("b.csv", "0 0.1 0 0 0 0 9.8\n");
+        let (_dir, p) = temp("b.csv", "0 0.1 0 0 0 0 9.8\n");
         assert_eq!(read_imu_csv(&p).expect("reads").rows.len(), 1);
     }
 
     #[test]
     fn converts_degrees_and_g_named_in_the_header() {
-        let p = temp(
+        let (_dir, p) = temp(
             "c.csv",
             "Time (s),Gyroscope X (deg/s),Gyroscope Y (deg/s),Gyroscope Z (deg/s),Accelerometer X (g),Accelerometer Y (g),Accelerometer Z (g)\n0,180,0,0,0,0,1\n",
         );
@@ -251,14 +251,14 @@ mod tests {
 
     #[test]
     fn a_bad_row_names_its_line() {
-        let p = temp("d.csv", "0,1,2,3,4,5,6\n0.1,1,2,x,4,5,6\n");
+        let (_dir, p) = temp("d.csv", "0,1,2,3,4,5,6\n0.1,1,2,x,4,5,6\n");
         let err = read_imu_csv(&p).expect_err("bad").to_string();
         assert!(err.contains(":2:"), "{err}");
     }
 
     #[test]
     fn reads_imu_tk_files() {
-        let p = temp("acc.mat", "0.00 100 -20 16384\n0.01 101 -21 16380\n");
+        let (_dir, p) = temp("acc.mat", "0.00 100 -20 16384\n0.01 101 -21 16380\n");
         let f = read_imu_tk(&p).expect("reads");
         assert_eq!(f.t_s, vec![0.0, 0.01]);
         assert_eq!(f.values[1], [101.0, -21.0, 16380.0]);
@@ -267,17 +267,17 @@ mod tests {
     #[test]
     fn rows_with_nan_or_inf_are_skipped_counted_and_named() {
         // Regression: `NaN` parses as a number, and one made the calibration's bias NaN.
-        let p = temp(
+        let (_dir, p) = temp(
             "nan.csv",
             "t_s,gx,gy,gz,ax,ay,az\n0,0,0,0,0,0,9.8\n0.01,NaN,0,0,0,0,9.8\n0.02,0,0,0,inf,0,9.8\n0.03,0,0,0,0,0,9.8\n",
         );
         let csv = read_imu_csv(&p).expect("reads");
         assert_eq!(csv.rows.len(), 2);
         assert_eq!(csv.non_finite, NonFinite { rows: 2, first_line: Some(3) });
-        let p = temp("nan.mat", "0.00 100 -20 16384\n0.01 nan -21 16380\n");
+        let (_dir, p) = temp("nan.mat", "0.00 100 -20 16384\n0.01 nan -21 16380\n");
         let f = read_imu_tk(&p).expect("reads");
         assert_eq!((f.t_s.len(), f.non_finite.rows, f.non_finite.first_line), (1, 1, Some(2)));
-        let p = temp("allnan.csv", "0,nan,0,0,0,0,9.8\n");
+        let (_dir, p) = temp("allnan.csv", "0,nan,0,0,0,0,9.8\n");
         assert!(read_imu_csv(&p).expect_err("nothing left").to_string().contains("1 skipped"));
     }
 }

@@ -124,30 +124,22 @@ fn split_order(path: &Path) -> (String, u64, String) {
 pub fn visit_file(file: &StorageFile, f: &mut dyn FnMut(Raw<'_>)) -> Result<(), BagError> {
     let io = |source| BagError::Io { path: file.path.clone(), source };
     let decompressed = if file.zstd {
-        // A temporary file, not memory: SQLite opens files, and a bag can be gigabytes.
+        // A temporary file, not memory: SQLite opens files, and a bag can be gigabytes. It
+        // keeps the storage's name at its end and is removed when dropped, whatever happens.
         let stem = file.path.file_stem().and_then(|n| n.to_str()).unwrap_or("storage");
-        let tmp = std::env::temp_dir().join(format!("kestrel-bag-{}-{stem}", std::process::id()));
-        let mut out = std::fs::File::create(&tmp).map_err(io)?;
+        let mut tmp =
+            tempfile::Builder::new().prefix("kestrel-bag-").suffix(&format!("-{stem}")).tempfile().map_err(io)?;
         let input = std::fs::File::open(&file.path).map_err(io)?;
-        let result = zstd::stream::copy_decode(input, &mut out);
-        drop(out);
-        if let Err(e) = result {
-            std::fs::remove_file(&tmp).ok();
-            return Err(io(e));
-        }
+        zstd::stream::copy_decode(input, tmp.as_file_mut()).map_err(io)?;
         Some(tmp)
     } else {
         None
     };
-    let path = decompressed.as_deref().unwrap_or(&file.path);
-    let result = match file.storage {
+    let path = decompressed.as_ref().map_or(file.path.as_path(), |t| t.path());
+    match file.storage {
         Storage::Mcap => visit(path, f),
         Storage::Sqlite3 => visit_db3(path, f),
-    };
-    if let Some(tmp) = &decompressed {
-        std::fs::remove_file(tmp).ok();
     }
-    result
 }
 
 /// Calls `f` with every message of the sqlite3 storage file `path`, in timestamp order.
@@ -207,13 +199,13 @@ mod tests {
 
     #[test]
     fn a_split_bag_s_files_are_read_in_their_numbers_order_of_one_storage() {
-        let dir = std::env::temp_dir().join(format!("kestrel-split-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("dir");
+        let scratch = tempfile::tempdir().expect("dir");
+        let dir = scratch.path();
         for n in [0, 1, 2, 10, 11] {
             std::fs::write(dir.join(format!("run_{n}.db3")), b"").expect("write");
         }
         std::fs::write(dir.join("metadata.yaml"), b"").expect("write");
-        let names: Vec<String> = files(&dir)
+        let names: Vec<String> = files(dir)
             .expect("files")
             .iter()
             .map(|f| f.path.file_name().and_then(|n| n.to_str()).unwrap_or("").to_string())
@@ -221,8 +213,7 @@ mod tests {
         assert_eq!(names, ["run_0.db3", "run_1.db3", "run_2.db3", "run_10.db3", "run_11.db3"]);
         // An MCAP beside them is the bag (a converted one): the .db3 files are left alone.
         std::fs::write(dir.join("run_0.mcap.zstd"), b"").expect("write");
-        let found = files(&dir).expect("files");
+        let found = files(dir).expect("files");
         assert_eq!((found.len(), found[0].storage, found[0].zstd), (1, Storage::Mcap, true));
-        std::fs::remove_dir_all(&dir).ok();
     }
 }

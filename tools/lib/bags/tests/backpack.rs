@@ -83,22 +83,20 @@ fn a_bag_cut_short_or_never_closed_is_an_error_that_names_the_repair() {
     // The rosbag crate panics on both (it slices its map at the header's index_pos).
     let whole = std::fs::read(data("b0-2014-07-21-12-42-53-tiny.bag")).expect("the backpack bag");
     assert_eq!(kestrel_bags::ros1::index_check(&whole[..4096], whole.len() as u64), Ok(()));
-    let dir = std::env::temp_dir().join(format!("kestrel-ros1-cut-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("dir");
+    let dir = tempfile::tempdir().expect("dir");
     // Cut at a third (the index lies past the end), and index_pos 0 (a .bag.active's).
-    let cut = dir.join("cut.bag");
+    let cut = dir.path().join("cut.bag");
     std::fs::write(&cut, &whole[..whole.len() / 3]).expect("write");
     let e = kestrel_bags::read(&cut, &Options::default()).expect_err("cut short").to_string();
     assert!(e.contains("the bag is cut short: its index starts at byte") && e.contains("rosbag reindex"), "{e}");
     let pos = whole.windows(10).position(|w| w == b"index_pos=").expect("index_pos") + 10;
     let mut active = whole.clone();
     active[pos..pos + 8].copy_from_slice(&0u64.to_le_bytes());
-    let open = dir.join("open.bag");
+    let open = dir.path().join("open.bag");
     std::fs::write(&open, &active).expect("write");
     let e = kestrel_bags::read(&open, &Options::default()).expect_err("never closed").to_string();
     assert!(e.contains("the bag was never closed"), "{e}");
     for n in [0, 13, 20, 40] {
         assert!(kestrel_bags::ros1::index_check(&whole[..n], n as u64).is_err(), "a header cut at {n} bytes");
     }
-    std::fs::remove_dir_all(&dir).ok();
 }

@@ -277,14 +277,13 @@ mod tests {
 
     #[test]
     fn csv_with_and_without_header() {
-        let dir = std::env::temp_dir().join(format!("kestrel-eval-traj-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("dir");
-        let a = dir.join("a.csv");
+        let dir = tempfile::tempdir().expect("dir");
+        let a = dir.path().join("a.csv");
         std::fs::write(&a, "t_s,x,y,z,qw,qx,qy,qz\n0,0,0,0,1,0,0,0\n1,1,0,0,1,0,0,0\n").expect("write");
         let t = read_trajectory(&a).expect("read");
         assert_eq!(t.position_at(0.5), Some(Vector3::new(0.5, 0.0, 0.0)));
         assert_eq!(t.position_at(1.5), None);
-        let b = dir.join("b.csv");
+        let b = dir.path().join("b.csv");
         std::fs::write(&b, "0,0,0,0,1,0,0,0\n1,1,0,0,1,0,0,0\n0.5,1,0,0,1,0,0,0\n").expect("write");
         assert!(read_trajectory(&b).expect_err("backwards").to_string().contains(":3:"));
         std::fs::write(&b, "0,0,0,0,1,0,0\n").expect("write");

@@ -1,15 +1,12 @@
 //! Same scenario, seed and device: the same bytes.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use kestrel_sim::output;
 use kestrel_sim::{Scenario, ScenarioName, SimConfig, Simulation};
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("kestrel-sim-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).expect("scratch dir");
-    dir
+fn scratch() -> tempfile::TempDir {
+    tempfile::tempdir().expect("scratch dir")
 }
 
 fn run(dir: &Path, seed: u64) {
@@ -22,10 +19,11 @@ fn run(dir: &Path, seed: u64) {
 
 #[test]
 fn the_same_seed_gives_the_same_bytes() {
-    let (a, b, c) = (scratch("a"), scratch("b"), scratch("c"));
-    run(&a, 7);
-    run(&b, 7);
-    run(&c, 8);
+    let (a, b, c) = (scratch(), scratch(), scratch());
+    let (a, b, c) = (a.path(), b.path(), c.path());
+    run(a, 7);
+    run(b, 7);
+    run(c, 8);
     for f in ["truth_trajectory.csv", "truth_cloud.ply", "truth_calibration.toml"] {
         assert_eq!(std::fs::read(a.join(f)).expect("a"), std::fs::read(b.join(f)).expect("b"), "{f}");
         assert_eq!(
@@ -42,7 +40,4 @@ fn the_same_seed_gives_the_same_bytes() {
     assert!(ra.len() > 1_000_000);
     assert_ne!(rc.len(), 0);
     assert!(rc != rb, "another seed, other noise");
-    for d in [a, b, c] {
-        let _ = std::fs::remove_dir_all(d);
-    }
 }

@@ -270,7 +270,8 @@ mod tests {
 
     #[test]
     fn a_trajectory_with_a_non_finite_pose_is_not_written() {
-        let path = std::env::temp_dir().join(format!("kestrel-nan-trajectory-{}.csv", std::process::id()));
+        let dir = tempfile::tempdir().expect("dir");
+        let path = dir.path().join("trajectory.csv");
         let pose = Pose::INITIAL;
         let mut poses = vec![pose; 3];
         poses[2].position_m[1] = f64::NAN;
@@ -282,7 +283,8 @@ mod tests {
 
     #[test]
     fn processes_the_foot_mounted_walk_into_two_trajectories() {
-        let out = std::env::temp_dir().join(format!("kestrel-process-{}", std::process::id()));
+        let dir = tempfile::tempdir().expect("dir");
+        let out = dir.path().join("out");
         let args = Args {
             recording: None,
             imu_csv: Some(shared("xio_gait_short/short_walk.csv")),
@@ -334,6 +336,5 @@ mod tests {
                 assert!(end > 5.0, "raw end {end}");
             }
         }
-        let _ = std::fs::remove_dir_all(out);
     }
 }
