@@ -92,7 +92,12 @@ fn daemon_pid(dir: &Path, daemon: &str) -> Option<i32> {
 
 /// `kestrel run` on the run file `config`, once it says all its daemons were started.
 pub(crate) fn ready_pipeline(config: &Path) -> Proc {
-    let supervisor = Proc::spawn("kestrel run", kestrel(config).arg("run"));
+    ready_pipeline_with(config, &[])
+}
+
+/// [`ready_pipeline`] with `env` added to its environment.
+fn ready_pipeline_with(config: &Path, env: &[(&str, &std::ffi::OsStr)]) -> Proc {
+    let supervisor = Proc::spawn("kestrel run", kestrel(config).arg("run").envs(env.iter().copied()));
     let ready = wait_for(Duration::from_secs(30), || supervisor.stderr().contains("daemons ready").then_some(()));
     assert!(ready.is_some(), "kestrel run not ready:\n{}", supervisor.stderr());
     supervisor
@@ -473,7 +478,11 @@ fn a_second_pipeline_on_the_same_prefix_is_refused_and_the_first_runs_on() {
 fn daemons_stop_when_their_supervisor_is_killed() {
     let dir = scratch_dir("pipeline_orphans");
     let config = pipeline_configs(&dir, &unique_prefix("pipeline_orphans"));
-    let mut supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run"));
+    // Where kestrel run keeps its daemons' notify sockets (as systemd's RuntimeDirectory=).
+    let runtime = dir.join("runtime");
+    std::fs::create_dir(&runtime).expect("runtime dir");
+    let mut supervisor = Proc::spawn("kestrel run", kestrel(&config).arg("run").env("RUNTIME_DIRECTORY", &runtime));
+    let sockets = runtime.join(format!("kestrel-run-{}", supervisor.child.id()));
     let daemons = || -> usize {
         let (_, out, _) =
             run(Command::new("pgrep").arg("-f").arg(format!("kestrel-[a-z]+ --config {}/", dir.display())));
@@ -484,6 +493,19 @@ fn daemons_stop_when_their_supervisor_is_killed() {
     // The kernel tells every daemon (PR_SET_PDEATHSIG); each stops as on SIGTERM.
     let gone = wait_for(Duration::from_secs(15), || (daemons() == 0).then_some(()));
     assert!(gone.is_some(), "{} daemons outlived their supervisor", daemons());
+
+    // SIGKILL left the socket directory behind; the next kestrel run removes it, and says so.
+    assert!(sockets.is_dir(), "no {} after kill -9", sockets.display());
+    let next = ready_pipeline_with(&config, &[("RUNTIME_DIRECTORY", runtime.as_os_str())]);
+    assert!(!sockets.exists(), "{} outlived the next kestrel run's start", sockets.display());
+    assert!(
+        next.stderr().contains("removed 1 socket directories of earlier runs that were killed"),
+        "{}",
+        next.stderr()
+    );
+    stop_cleanly(next);
+    let left: Vec<_> = std::fs::read_dir(&runtime).expect("runtime").collect();
+    assert!(left.is_empty(), "a clean stop left {left:?}");
 }
 
 #[test]

@@ -63,13 +63,23 @@ impl Drop for NotifySocket {
 /// The private directory of the notify sockets, removed at exit.
 pub(crate) struct SocketDir(PathBuf);
 
+/// Name of the socket directory of the `kestrel run` with process id `pid`.
+const DIR_PREFIX: &str = "kestrel-run-";
+
 impl SocketDir {
     pub fn create() -> Result<Self, Error> {
         use std::os::unix::fs::DirBuilderExt;
-        let dir = std::env::var_os("RUNTIME_DIRECTORY")
+        let parent = std::env::var_os("RUNTIME_DIRECTORY")
             .or_else(|| std::env::var_os("XDG_RUNTIME_DIR"))
-            .map_or_else(std::env::temp_dir, PathBuf::from)
-            .join(format!("kestrel-run-{}", std::process::id()));
+            .map_or_else(std::env::temp_dir, PathBuf::from);
+        let stale = remove_stale(&parent);
+        if stale > 0 {
+            eprintln!(
+                "kestrel run: removed {stale} socket directories of earlier runs that were killed ({}/{DIR_PREFIX}PID)",
+                parent.display()
+            );
+        }
+        let dir = parent.join(format!("{DIR_PREFIX}{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         match std::fs::DirBuilder::new().mode(0o700).create(&dir) {
             Ok(()) => Ok(Self(dir)),
@@ -83,6 +93,27 @@ impl SocketDir {
     }
 }
 
+/// Removes the socket directories in `parent` that `kestrel run`s left when they were
+/// killed (SIGKILL skips [`SocketDir`]'s drop): those named for a process that no longer
+/// runs. A directory of a live process (another `kestrel run`, or a process that reused a
+/// dead one's id) is kept, as is one this user may not remove. How many were removed.
+fn remove_stale(parent: &Path) -> usize {
+    let Ok(entries) = std::fs::read_dir(parent) else { return 0 };
+    let mut removed = 0;
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let Some(pid) = name.to_str().and_then(|n| n.strip_prefix(DIR_PREFIX)).and_then(|p| p.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        let dead = !Path::new("/proc").join(pid.to_string()).exists();
+        if dead && entry.file_type().is_ok_and(|t| t.is_dir()) && std::fs::remove_dir_all(entry.path()).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
+}
+
 impl Drop for SocketDir {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.0);
@@ -92,6 +123,34 @@ impl Drop for SocketDir {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn socket_directories_of_killed_runs_are_removed_and_those_of_live_ones_kept() {
+        let parent = tempfile::tempdir().expect("tempdir");
+        // A process id that no longer runs: a child that has been waited for.
+        let mut child = std::process::Command::new("true").spawn().expect("spawn true");
+        let dead = child.id();
+        child.wait().expect("wait");
+        let live = std::process::id();
+        for name in [format!("{DIR_PREFIX}{dead}"), format!("{DIR_PREFIX}{live}"), format!("{DIR_PREFIX}x1")] {
+            std::fs::create_dir(parent.path().join(&name)).expect("mkdir");
+            std::fs::write(parent.path().join(name).join("estimator.sock"), b"").expect("file");
+        }
+        // A file of that name is not ours to remove.
+        std::fs::write(parent.path().join(format!("{DIR_PREFIX}{}", dead + 1_000_000)), b"").expect("file");
+        assert_eq!(remove_stale(parent.path()), 1);
+        let mut left: Vec<String> = std::fs::read_dir(parent.path())
+            .expect("read")
+            .map(|e| e.expect("entry").file_name().into_string().expect("utf-8"))
+            .collect();
+        left.sort();
+        let mut want =
+            vec![format!("{DIR_PREFIX}{}", dead + 1_000_000), format!("{DIR_PREFIX}{live}"), format!("{DIR_PREFIX}x1")];
+        want.sort();
+        assert_eq!(left, want);
+        assert_eq!(remove_stale(parent.path()), 0);
+        assert_eq!(remove_stale(&parent.path().join("missing")), 0);
+    }
 
     #[test]
     fn notify_messages_are_folded_together() {
