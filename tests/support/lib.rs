@@ -52,44 +52,39 @@ pub fn unique_prefix(test: &str) -> String {
 /// so the recording, logs and configs can be looked at. Declare it before the processes
 /// that write into it: locals drop in reverse order, so they are killed first.
 pub fn scratch_dir(test: &str) -> ScratchDir {
-    let path = std::env::temp_dir().join(format!("kestrel-test-{}", unique_prefix(test)));
-    std::fs::create_dir_all(&path).expect("create scratch dir");
-    ScratchDir { path }
+    let dir = tempfile::Builder::new().prefix(&format!("kestrel-test-{test}-")).tempdir().expect("create scratch dir");
+    ScratchDir(dir)
 }
 
-/// A test's scratch directory: see [`scratch_dir`].
+/// A test's scratch directory: see [`scratch_dir`]. A `tempfile::TempDir` that is kept when
+/// the test panics.
 #[derive(Debug)]
-pub struct ScratchDir {
-    path: PathBuf,
-}
+pub struct ScratchDir(tempfile::TempDir);
 
 impl std::ops::Deref for ScratchDir {
     type Target = Path;
     fn deref(&self) -> &Path {
-        &self.path
+        self.0.path()
     }
 }
 
 impl AsRef<Path> for ScratchDir {
     fn as_ref(&self) -> &Path {
-        &self.path
+        self.0.path()
     }
 }
 
 impl AsRef<std::ffi::OsStr> for ScratchDir {
     fn as_ref(&self) -> &std::ffi::OsStr {
-        self.path.as_os_str()
+        self.0.path().as_os_str()
     }
 }
 
 impl Drop for ScratchDir {
     fn drop(&mut self) {
         if std::thread::panicking() {
-            eprintln!("test files kept in {}", self.path.display());
-        } else if let Err(e) = std::fs::remove_dir_all(&self.path)
-            && e.kind() != std::io::ErrorKind::NotFound
-        {
-            eprintln!("cannot remove {}: {e}", self.path.display());
+            self.0.disable_cleanup(true);
+            eprintln!("test files kept in {}", self.0.path().display());
         }
     }
 }
@@ -243,4 +238,29 @@ pub fn listed_subscribers(list_json: &str, service: &str) -> u64 {
         .find(|v| v["service"] == service)
         .and_then(|v| v["subscribers"].as_u64())
         .unwrap_or(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_scratch_dir_is_removed_when_its_test_passes_and_kept_when_it_panics() {
+        let passed = scratch_dir("passes");
+        let path = passed.to_path_buf();
+        std::fs::write(passed.join("f"), b"x").expect("write");
+        drop(passed);
+        assert!(!path.exists(), "{} left after a passing test", path.display());
+
+        let kept = std::thread::spawn(|| {
+            let dir = scratch_dir("panics");
+            std::fs::write(dir.join("f"), b"x").expect("write");
+            std::panic::panic_any(dir.to_path_buf());
+        })
+        .join()
+        .expect_err("the thread panicked");
+        let kept = kept.downcast::<PathBuf>().expect("the path");
+        assert!(kept.join("f").is_file(), "{} removed although its test failed", kept.display());
+        std::fs::remove_dir_all(*kept).expect("clean up");
+    }
 }
