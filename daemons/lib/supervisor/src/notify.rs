@@ -63,7 +63,7 @@ impl Drop for NotifySocket {
 /// The private directory of the notify sockets, removed at exit.
 pub(crate) struct SocketDir(PathBuf);
 
-/// Name of the socket directory of the `kestrel run` with process id `pid`.
+/// The socket directory of the `kestrel run` with process id PID is named this + PID.
 const DIR_PREFIX: &str = "kestrel-run-";
 
 impl SocketDir {
@@ -137,15 +137,15 @@ mod tests {
             std::fs::write(parent.path().join(name).join("estimator.sock"), b"").expect("file");
         }
         // A file of that name is not ours to remove.
-        std::fs::write(parent.path().join(format!("{DIR_PREFIX}{}", dead + 1_000_000)), b"").expect("file");
+        let file = format!("{DIR_PREFIX}{}", dead + 1_000_000);
+        std::fs::write(parent.path().join(&file), b"").expect("file");
         assert_eq!(remove_stale(parent.path()), 1);
         let mut left: Vec<String> = std::fs::read_dir(parent.path())
             .expect("read")
             .map(|e| e.expect("entry").file_name().into_string().expect("utf-8"))
             .collect();
         left.sort();
-        let mut want =
-            vec![format!("{DIR_PREFIX}{}", dead + 1_000_000), format!("{DIR_PREFIX}{live}"), format!("{DIR_PREFIX}x1")];
+        let mut want = vec![file, format!("{DIR_PREFIX}{live}"), format!("{DIR_PREFIX}x1")];
         want.sort();
         assert_eq!(left, want);
         assert_eq!(remove_stale(parent.path()), 0);
