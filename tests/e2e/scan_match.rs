@@ -95,6 +95,52 @@ fn the_scan_matching_trajectory_moves_between_scans_k_and_k_plus_20_as_open3d_re
         worst_deg = worst_deg.max(ddeg);
     }
     eprintln!("trajectory over {} pairs: worst {worst_m:.4} m, {worst_deg:.3}° from Open3D", pairs.len());
+
+    // Beside it, the trajectory without scan matching: the standstill correction of the same
+    // bag, as `--correction standstill` gives it, in the CSV and in the figure.
+    let standstill = scratch_dir("scan_match_trajectory_standstill");
+    let (status, standstill_stdout, stderr) = run(Command::new(bin("kestrel"))
+        .arg("process")
+        .arg(bag_path())
+        .arg("--urdf")
+        .arg(&urdf)
+        .args(["--correction", "standstill", "--out"])
+        .arg(&standstill));
+    assert!(status.success(), "{stderr}");
+    let beside = std::fs::read_to_string(out.join("trajectory_standstill.csv")).expect("written beside");
+    assert_eq!(beside, std::fs::read_to_string(standstill.join("trajectory.csv")).expect("written"));
+    let (line, standstill_line) = (
+        stdout.lines().find(|l| l.starts_with("without scan matching")).expect("summary line"),
+        standstill_stdout.lines().find(|l| l.starts_with("corrected:")).expect("summary line"),
+    );
+    assert!(line.ends_with(standstill_line.split_once("poses, ").expect("figures").1), "{line} / {standstill_line}");
+    let colours = plotted_colours(&out.join("trajectories.png"));
+    assert_eq!(colours.size, (1400, 700), "two panels");
+    for (name, rgb) in [("scan matching", [30, 90, 220]), ("standstill", [20, 160, 60]), ("raw", [220, 40, 40])] {
+        assert!(colours.count(rgb) > 500, "{name} drawn: {} pixels", colours.count(rgb));
+    }
+}
+
+/// The pixels of a figure, to count those of one series' colour.
+struct Figure {
+    size: (u32, u32),
+    rgb: Vec<[u8; 3]>,
+}
+
+impl Figure {
+    fn count(&self, colour: [u8; 3]) -> usize {
+        self.rgb.iter().filter(|&&p| p == colour).count()
+    }
+}
+
+fn plotted_colours(path: &std::path::Path) -> Figure {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).expect("figure written")));
+    let mut reader = decoder.read_info().expect("a PNG");
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).expect("a frame");
+    assert_eq!(info.color_type, png::ColorType::Rgb, "{path:?}");
+    let rgb = buf[..info.buffer_size()].chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect();
+    Figure { size: (info.width, info.height), rgb }
 }
 
 #[test]

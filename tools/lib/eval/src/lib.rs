@@ -205,7 +205,7 @@ pub fn evaluate(inputs: &EvalInputs, out_dir: &Path) -> Result<EvalReport, EvalE
         let others: Vec<(&str, &trajectory::Trajectory)> = others.iter().map(|(l, t)| (*l, t)).collect();
         plot::trajectories(
             &out_dir.join("trajectories.png"),
-            &truth_trajectory,
+            Some(&truth_trajectory),
             (&inputs.label, &corrected.start_aligned),
             &others,
             raw.as_ref().map(|r| &r.start_aligned),

@@ -153,10 +153,11 @@ fn xy(t: &Trajectory) -> Vec<(f64, f64)> {
 
 /// Fig. 4/5: the trajectories seen from above, each placed at the true start pose: left
 /// the truth and the estimate with drift removal, right the same with the estimate without
-/// drift removal added (on its own, usually much larger, scale).
+/// drift removal added (on its own, usually much larger, scale). Without a truth (real data,
+/// `kestrel process`) the estimates are drawn as they are, from their common start.
 pub fn trajectories(
     path: &Path,
-    truth: &Trajectory,
+    truth: Option<&Trajectory>,
     estimate: (&str, &Trajectory),
     others: &[(&str, &Trajectory)],
     raw: Option<&Trajectory>,
@@ -168,7 +169,7 @@ pub fn trajectories(
 
 fn draw_trajectories(
     path: &Path,
-    truth: &Trajectory,
+    truth: Option<&Trajectory>,
     (label, corrected): (&str, &Trajectory),
     others: &[(&str, &Trajectory)],
     raw: Option<&Trajectory>,
@@ -182,11 +183,15 @@ fn draw_trajectories(
     root.fill(&WHITE).map_err(|e| e.to_string())?;
     let root = root.titled(title, ("sans-serif", 22)).map_err(|e| e.to_string())?;
     let areas = root.split_evenly((1, panels as usize));
-    let (t, c) = (xy(truth), xy(corrected));
+    let (t, c) = (truth.map(xy), xy(corrected));
     let r = raw.map(xy);
     let o: Vec<(&str, Vec<(f64, f64)>)> = others.iter().map(|(name, t)| (*name, xy(t))).collect();
     for (k, area) in areas.iter().enumerate() {
-        let mut series: Vec<Series<'_>> = vec![("truth", &t, BLACK), (label, &c, RGBColor(30, 90, 220))];
+        let mut series: Vec<Series<'_>> = Vec::with_capacity(3 + o.len());
+        if let Some(t) = &t {
+            series.push(("truth", t, BLACK));
+        }
+        series.push((label, &c, RGBColor(30, 90, 220)));
         // The other estimates beside it on the first panel.
         if k == 0 {
             for (i, (name, points)) in o.iter().enumerate() {

@@ -35,5 +35,5 @@ pub fn run(args: &Args, path: &Path, mut config: EstimatorConfig, calibration: &
     }
     header.push(super::choose_standstill(args.standstill, bag.scans.len(), &mut config));
     let inputs = recording::Inputs { imu: bag.imu, scans: bag.scans, ranges: bag.ranges };
-    recording::process(&header.join("\n"), inputs, 0, &args.out, config, calibration)
+    recording::process(path, &header.join("\n"), inputs, 0, &args.out, config, calibration)
 }

@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail};
 use kestrel_method::{Calibration, EstimatorConfig};
 use kestrel_types::MotionEventKind;
 
-use super::estimate::{estimate, path_and_end, write_trajectory};
+use super::estimate::{estimate, path_and_end, plot_trajectories, write_trajectory};
 use super::{Args, Standstill};
 use crate::imu_files;
 
@@ -41,11 +41,14 @@ pub fn run(
     let samples =
         csv.samples(args.bag.gyro_unit, args.bag.accel_unit).with_context(|| format!("{}", imu_csv.display()))?;
     let n = samples.len();
-    let outcome = estimate(estimator_config, calibration, samples, Vec::new(), Vec::new())?;
+    let outcome = estimate(estimator_config, calibration, &samples, &[], &[])?;
 
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     write_trajectory(&args.out.join("trajectory.csv"), &outcome.corrected)?;
     write_trajectory(&args.out.join("trajectory_raw.csv"), &outcome.raw)?;
+    let plot = args.out.join(super::recording::PLOT);
+    let title = super::estimate::plot_title(imu_csv);
+    plot_trajectories(&plot, &title, ("standstill correction", &outcome.corrected), None, &outcome.raw)?;
 
     let (path, end) = path_and_end(&outcome.corrected);
     let (raw_path, raw_end) = path_and_end(&outcome.raw);
@@ -64,9 +67,10 @@ pub fn run(
     println!("corrected: path length {path:.3} m, end {end:.3} m from start");
     println!("raw:       path length {raw_path:.3} m, end {raw_end:.3} m from start");
     println!(
-        "wrote {} and {}",
+        "wrote {}, {} and {}",
         args.out.join("trajectory.csv").display(),
-        args.out.join("trajectory_raw.csv").display()
+        args.out.join("trajectory_raw.csv").display(),
+        plot.display()
     );
     Ok(())
 }

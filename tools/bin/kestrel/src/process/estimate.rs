@@ -6,12 +6,13 @@ use std::io::Write;
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
+use kestrel_eval::trajectory::Trajectory;
 use kestrel_method::estimator::{DEFAULT_SCAN_QUEUE, EstimatorStats, MatchStats, replay};
 use kestrel_method::{Calibration, Estimator, EstimatorConfig, EstimatorSink, Input};
 use kestrel_types::{
     ImuSample, LidarScan, MotionEvent, MotionEventKind, PointChunkHeader, Pose, RangeSample, WorldPoint,
 };
-use nalgebra::Vector3;
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 /// What a run produced.
 #[derive(Debug, Default)]
@@ -52,13 +53,14 @@ impl EstimatorSink for Outcome {
 }
 
 /// Drives one estimator over samples and scans in time order (the loop every offline input
-/// shares).
+/// shares). The input is borrowed, so that the same samples can be run again with other
+/// settings (the standstill correction beside scan matching).
 pub fn estimate(
     config: EstimatorConfig,
     calibration: &Calibration,
-    imu: Vec<ImuSample>,
-    scans: Vec<Box<LidarScan>>,
-    ranges: Vec<RangeSample>,
+    imu: &[ImuSample],
+    scans: &[Box<LidarScan>],
+    ranges: &[RangeSample],
 ) -> Result<Outcome> {
     let n = imu.len();
     let mut input = Input::new(Estimator::new(config, calibration)?, DEFAULT_SCAN_QUEUE);
@@ -68,9 +70,9 @@ pub fn estimate(
     let mut rejected = (0u64, None);
     let Ok(()) = replay(
         &mut input,
-        imu,
+        imu.iter().copied(),
         scans,
-        ranges,
+        ranges.iter().copied(),
         &mut outcome,
         |_, r| raw.push(*r),
         |e| {
@@ -121,6 +123,50 @@ pub fn write_trajectory(path: &Path, poses: &[Pose]) -> Result<()> {
         writeln!(w, "{:.9},{x:.6},{y:.6},{z:.6},{qw:.9},{qx:.9},{qy:.9},{qz:.9}", p.stamp_ns as f64 * 1e-9)?;
     }
     w.flush().with_context(|| format!("writing {}", path.display()))
+}
+
+/// The poses as a trajectory of the evaluation (times in s).
+fn trajectory(poses: &[Pose]) -> Trajectory {
+    Trajectory {
+        t_s: poses.iter().map(|p| p.stamp_ns as f64 * 1e-9).collect(),
+        position: poses.iter().map(|p| Vector3::from(p.position_m)).collect(),
+        orientation: poses
+            .iter()
+            .map(|p| {
+                let [w, x, y, z] = p.world_from_body;
+                UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z))
+            })
+            .collect(),
+    }
+}
+
+/// The figure's title for the input file `input`.
+pub fn plot_title(input: &Path) -> String {
+    let name = input.file_name().map_or_else(|| input.display().to_string(), |n| n.to_string_lossy().into_owned());
+    format!("kestrel process {name}: top view, from the first pose")
+}
+
+/// Writes `trajectories.png`: the corrected trajectory from above with `other` (another
+/// estimate of the same input) beside it, and on a second panel, on its own scale, the IMU
+/// alone without drift removal (`raw`). There is no truth to draw on recorded data.
+pub fn plot_trajectories(
+    path: &Path,
+    title: &str,
+    (label, corrected): (&str, &[Pose]),
+    other: Option<(&str, &[Pose])>,
+    raw: &[Pose],
+) -> Result<()> {
+    let other = other.map(|(name, poses)| (name, trajectory(poses)));
+    let others: Vec<(&str, &Trajectory)> = other.iter().map(|(name, t)| (*name, t)).collect();
+    kestrel_eval::plot::trajectories(
+        path,
+        None,
+        (label, &trajectory(corrected)),
+        &others,
+        Some(&trajectory(raw)),
+        title,
+    )
+    .with_context(|| format!("drawing {}", path.display()))
 }
 
 /// Path length and end-point distance from the start, m.

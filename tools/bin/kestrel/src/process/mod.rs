@@ -1,7 +1,9 @@
 //! `kestrel process`: the estimator run offline over recorded data, with the very code the
 //! live estimator daemon runs. Writes `trajectory.csv` (corrected) and `trajectory_raw.csv`
-//! (no drift removal), `t_s,x,y,z,qw,qx,qy,qz`, and prints path length and end-point
-//! distance from the start.
+//! (no drift removal), `t_s,x,y,z,qw,qx,qy,qz`, the figure `trajectories.png` (both from
+//! above), and prints path length and end-point distance from the start. With scan matching
+//! the standstill correction of the same input is run too and set beside it
+//! (`trajectory_standstill.csv`, the figure, the summary).
 //!
 //! Input is a kestrel recording (`kestrel process FILE.mcap`: IMU samples and scans, see
 //! [`recording`], which also writes `cloud.ply` and `summary.txt`), a ROS bag
@@ -320,6 +322,8 @@ mod tests {
             refilter: None,
         };
         run(args, None).expect("processes");
+        let figure = std::fs::read(out.join("trajectories.png")).expect("the figure");
+        assert!(figure.starts_with(b"\x89PNG\r\n\x1a\n") && figure.len() > 10_000, "{} bytes", figure.len());
         for name in ["trajectory.csv", "trajectory_raw.csv"] {
             let text = std::fs::read_to_string(out.join(name)).expect("written");
             let mut lines = text.lines();

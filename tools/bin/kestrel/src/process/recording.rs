@@ -6,6 +6,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::{Context, Result};
+use kestrel_method::estimator::Correction;
 use kestrel_method::{Calibration, EstimatorConfig};
 use kestrel_recording::Sample;
 use kestrel_types::{ImuSample, LidarScan, MotionEventKind, RangeSample, WorldPoint};
@@ -13,6 +14,11 @@ use kestrel_types::{ImuSample, LidarScan, MotionEventKind, RangeSample, WorldPoi
 use super::Args;
 use super::estimate::{self, Outcome};
 use crate::{bag_cli, recording_cli};
+
+/// The standstill correction's trajectory, written beside scan matching's.
+pub const STANDSTILL_CSV: &str = "trajectory_standstill.csv";
+/// The trajectories from above.
+pub const PLOT: &str = "trajectories.png";
 
 /// Binary little-endian PLY: float32 `x y z intensity` and uint32 `scan` (the `seq` of the
 /// scan the point came from, so one revolution can be picked out).
@@ -86,12 +92,14 @@ pub fn run(args: &Args, recording: &Path, mut config: EstimatorConfig, calibrati
         header.push(line);
     }
     header.push(super::choose_standstill(args.standstill, inputs.scans.len(), &mut config));
-    process(&header.join("\n"), inputs, other, &args.out, config, calibration)
+    process(recording, &header.join("\n"), inputs, other, &args.out, config, calibration)
 }
 
-/// The estimator over samples and scans from any file, with everything written into `out`
-/// and `header` (what was read, which mounting and detector) at the top of the summary.
+/// The estimator over samples and scans from any file (`input`), with everything written
+/// into `out` and `header` (what was read, which mounting and detector) at the top of the
+/// summary.
 pub fn process(
+    input: &Path,
     header: &str,
     inputs: Inputs,
     other: u64,
@@ -102,14 +110,44 @@ pub fn process(
     let (n_imu, n_scans, n_ranges) = (inputs.imu.len(), inputs.scans.len(), inputs.ranges.len());
     let spinner = recording_cli::progress(None, "estimating");
     let started = std::time::Instant::now();
-    let outcome: Outcome = estimate::estimate(config, calibration, inputs.imu, inputs.scans, inputs.ranges)?;
+    let mut standstill_config = config.clone();
+    let outcome: Outcome = estimate::estimate(config, calibration, &inputs.imu, &inputs.scans, &inputs.ranges)?;
     let elapsed = started.elapsed();
+    // Scan matching is set beside the paper's correction of the same input, so that what the
+    // LiDAR changed can be seen (and its figures compared) without a second command.
+    let standstill = match outcome.matches {
+        Some(_) => {
+            standstill_config.correction = Correction::Standstill;
+            Some(estimate::estimate(standstill_config, calibration, &inputs.imu, &inputs.scans, &inputs.ranges)?)
+        }
+        None => None,
+    };
     spinner.finish_and_clear();
 
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     estimate::write_trajectory(&out.join("trajectory.csv"), &outcome.corrected)?;
     estimate::write_trajectory(&out.join("trajectory_raw.csv"), &outcome.raw)?;
+    if let Some(s) = &standstill {
+        estimate::write_trajectory(&out.join(STANDSTILL_CSV), &s.corrected)?;
+    }
     write_cloud(&out.join("cloud.ply"), &outcome.cloud)?;
+    let title = estimate::plot_title(input);
+    match &standstill {
+        Some(s) => estimate::plot_trajectories(
+            &out.join(PLOT),
+            &title,
+            ("scan-matching", &outcome.corrected),
+            Some(("standstill correction (the paper's)", &s.corrected)),
+            &s.raw,
+        )?,
+        None => estimate::plot_trajectories(
+            &out.join(PLOT),
+            &title,
+            ("standstill correction", &outcome.corrected),
+            None,
+            &outcome.raw,
+        )?,
+    }
 
     let (path, end) = estimate::path_and_end(&outcome.corrected);
     let (raw_path, raw_end) = estimate::path_and_end(&outcome.raw);
@@ -154,8 +192,17 @@ pub fn process(
         "raw:       {} poses, path length {raw_path:.3} m, end {raw_end:.3} m from start",
         outcome.raw.len()
     );
+    let mut written = String::from("trajectory.csv, trajectory_raw.csv");
+    if let Some(s) = &standstill {
+        let (path, end) = estimate::path_and_end(&s.corrected);
+        let _ = writeln!(
+            summary,
+            "without scan matching (the standstill correction of the same input): path length {path:.3} m, end {end:.3} m from start"
+        );
+        written += &format!(", {STANDSTILL_CSV}");
+    }
     let _ = writeln!(summary, "cloud: {} points", outcome.cloud.len());
-    let _ = writeln!(summary, "wrote trajectory.csv, trajectory_raw.csv, cloud.ply, summary.txt in {}", out.display());
+    let _ = writeln!(summary, "wrote {written}, {PLOT}, cloud.ply, summary.txt in {}", out.display());
     std::fs::write(out.join("summary.txt"), &summary)
         .with_context(|| format!("writing {}", out.join("summary.txt").display()))?;
     print!("{summary}");
