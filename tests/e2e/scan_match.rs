@@ -48,19 +48,26 @@ fn gyro_yaw(imu: &[kestrel_types::ImuSample], t0: u64, t1: u64) -> f64 {
         .sum()
 }
 
-#[test]
-fn the_scan_matching_trajectory_moves_between_scans_k_and_k_plus_20_as_open3d_registers_them() {
-    let bag = kestrel_bags::read(&bag_path(), &kestrel_bags::Options::default()).expect("reads");
-    let out = scratch_dir("scan_match_trajectory");
+/// `kestrel process` of the bag with its URDF and `--correction CORRECTION` into `out`; its
+/// summary.
+fn process_bag(correction: &str, out: &std::path::Path) -> String {
     let urdf = data_dir().join("cartographer_backpack_2d/backpack_2d.urdf");
     let (status, stdout, stderr) = run(Command::new(bin("kestrel"))
         .arg("process")
         .arg(bag_path())
         .arg("--urdf")
         .arg(&urdf)
-        .args(["--correction", "scan-matching", "--out"])
-        .arg(&out));
+        .args(["--correction", correction, "--out"])
+        .arg(out));
     assert!(status.success(), "{stderr}");
+    stdout
+}
+
+#[test]
+fn the_scan_matching_trajectory_moves_between_scans_k_and_k_plus_20_as_open3d_registers_them() {
+    let bag = kestrel_bags::read(&bag_path(), &kestrel_bags::Options::default()).expect("reads");
+    let out = scratch_dir("scan_match_trajectory");
+    let stdout = process_bag("scan-matching", &out);
     assert!(stdout.contains("correction: scan-matching ("), "{stdout}");
     let rows: Vec<Vec<f64>> = std::fs::read_to_string(out.join("trajectory.csv"))
         .expect("written")
@@ -99,14 +106,7 @@ fn the_scan_matching_trajectory_moves_between_scans_k_and_k_plus_20_as_open3d_re
     // Beside it, the trajectory without scan matching: the standstill correction of the same
     // bag, as `--correction standstill` gives it, in the CSV and in the figure.
     let standstill = scratch_dir("scan_match_trajectory_standstill");
-    let (status, standstill_stdout, stderr) = run(Command::new(bin("kestrel"))
-        .arg("process")
-        .arg(bag_path())
-        .arg("--urdf")
-        .arg(&urdf)
-        .args(["--correction", "standstill", "--out"])
-        .arg(&standstill));
-    assert!(status.success(), "{stderr}");
+    let standstill_stdout = process_bag("standstill", &standstill);
     let beside = std::fs::read_to_string(out.join("trajectory_standstill.csv")).expect("written beside");
     assert_eq!(beside, std::fs::read_to_string(standstill.join("trajectory.csv")).expect("written"));
     let (line, standstill_line) = (
