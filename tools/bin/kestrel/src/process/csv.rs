@@ -48,7 +48,10 @@ pub fn run(
     write_trajectory(&args.out.join("trajectory_raw.csv"), &outcome.raw)?;
     let plot = args.out.join(super::recording::PLOT);
     let title = super::estimate::plot_title(imu_csv);
-    plot_trajectories(&plot, &title, ("standstill correction", &outcome.corrected), None, &outcome.raw)?;
+    // The figure is no reason to lose the trajectories: a failure to draw it is a warning.
+    let plotted = plot_trajectories(&plot, &title, ("standstill correction", &outcome.corrected), None, &outcome.raw)
+        .map_err(|e| eprintln!("kestrel: warning: {} not written: {e:#}", plot.display()))
+        .is_ok();
 
     let (path, end) = path_and_end(&outcome.corrected);
     let (raw_path, raw_end) = path_and_end(&outcome.raw);
@@ -66,11 +69,11 @@ pub fn run(
     println!("standstills: {stops}");
     println!("corrected: path length {path:.3} m, end {end:.3} m from start");
     println!("raw:       path length {raw_path:.3} m, end {raw_end:.3} m from start");
+    let figure = if plotted { format!(" and {}", plot.display()) } else { String::new() };
     println!(
-        "wrote {}, {} and {}",
+        "wrote {}, {}{figure}",
         args.out.join("trajectory.csv").display(),
         args.out.join("trajectory_raw.csv").display(),
-        plot.display()
     );
     Ok(())
 }

@@ -158,15 +158,15 @@ pub fn plot_trajectories(
 ) -> Result<()> {
     let other = other.map(|(name, poses)| (name, trajectory(poses)));
     let others: Vec<(&str, &Trajectory)> = other.iter().map(|(name, t)| (*name, t)).collect();
-    kestrel_eval::plot::trajectories(
+    // The figure's error names its file.
+    Ok(kestrel_eval::plot::trajectories(
         path,
         None,
         (label, &trajectory(corrected)),
         &others,
         Some(&trajectory(raw)),
         title,
-    )
-    .with_context(|| format!("drawing {}", path.display()))
+    )?)
 }
 
 /// Path length and end-point distance from the start, m.

@@ -283,17 +283,15 @@ mod tests {
         assert!(!path.exists());
     }
 
-    #[test]
-    fn processes_the_foot_mounted_walk_into_two_trajectories() {
-        let dir = tempfile::tempdir().expect("dir");
-        let out = dir.path().join("out");
-        let args = Args {
+    /// `kestrel process --imu-csv` of the x-io walk into `out`, with the IMU detector.
+    fn foot_walk_args(out: PathBuf) -> Args {
+        Args {
             recording: None,
             imu_csv: Some(shared("xio_gait_short/short_walk.csv")),
             allow_truncated: false,
             standstill: Some(Standstill::Imu),
             correction: None,
-            out: out.clone(),
+            out,
             calibration: None,
             bag: BagArgs {
                 imu_topic: None,
@@ -320,7 +318,14 @@ mod tests {
             lidar_revolutions: None,
             refine_timing: None,
             refilter: None,
-        };
+        }
+    }
+
+    #[test]
+    fn processes_the_foot_mounted_walk_into_two_trajectories() {
+        let dir = tempfile::tempdir().expect("dir");
+        let out = dir.path().join("out");
+        let args = foot_walk_args(out.clone());
         run(args, None).expect("processes");
         let figure = std::fs::read(out.join("trajectories.png")).expect("the figure");
         assert!(figure.starts_with(b"\x89PNG\r\n\x1a\n") && figure.len() > 10_000, "{} bytes", figure.len());
@@ -340,5 +345,18 @@ mod tests {
                 assert!(end > 5.0, "raw end {end}");
             }
         }
+    }
+
+    #[test]
+    fn a_figure_that_cannot_be_drawn_does_not_cost_the_trajectories() {
+        let dir = tempfile::tempdir().expect("dir");
+        let out = dir.path().join("out");
+        // A directory where the figure would go: the PNG cannot be written.
+        std::fs::create_dir_all(out.join("trajectories.png")).expect("dir");
+        run(foot_walk_args(out.clone()), None).expect("processes all the same");
+        for name in ["trajectory.csv", "trajectory_raw.csv"] {
+            assert!(std::fs::metadata(out.join(name)).expect(name).len() > 100_000, "{name}");
+        }
+        assert!(out.join("trajectories.png").is_dir());
     }
 }

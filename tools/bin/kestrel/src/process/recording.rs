@@ -115,10 +115,19 @@ pub fn process(
     let elapsed = started.elapsed();
     // Scan matching is set beside the paper's correction of the same input, so that what the
     // LiDAR changed can be seen (and its figures compared) without a second command.
+    // Neither the second run nor the figure may cost the user the main result: each failure is
+    // a line of the summary.
+    let mut failed = Vec::new();
     let standstill = match outcome.matches {
         Some(_) => {
             standstill_config.correction = Correction::Standstill;
-            Some(estimate::estimate(standstill_config, calibration, &inputs.imu, &inputs.scans, &inputs.ranges)?)
+            match estimate::estimate(standstill_config, calibration, &inputs.imu, &inputs.scans, &inputs.ranges) {
+                Ok(s) => Some(s),
+                Err(e) => {
+                    failed.push(format!("without scan matching: the standstill correction failed ({e:#})"));
+                    None
+                }
+            }
         }
         None => None,
     };
@@ -132,22 +141,14 @@ pub fn process(
     }
     write_cloud(&out.join("cloud.ply"), &outcome.cloud)?;
     let title = estimate::plot_title(input);
-    match &standstill {
-        Some(s) => estimate::plot_trajectories(
-            &out.join(PLOT),
-            &title,
-            ("scan-matching", &outcome.corrected),
-            Some(("standstill correction (the paper's)", &s.corrected)),
-            &s.raw,
-        )?,
-        None => estimate::plot_trajectories(
-            &out.join(PLOT),
-            &title,
-            ("standstill correction", &outcome.corrected),
-            None,
-            &outcome.raw,
-        )?,
-    }
+    let (label, beside, raw) = match (&standstill, outcome.matches) {
+        (Some(s), _) => ("scan-matching", Some(("standstill correction (the paper's)", &s.corrected[..])), &s.raw),
+        (None, Some(_)) => ("scan-matching", None, &outcome.raw),
+        (None, None) => ("standstill correction", None, &outcome.raw),
+    };
+    let plotted = estimate::plot_trajectories(&out.join(PLOT), &title, (label, &outcome.corrected), beside, raw)
+        .map_err(|e| failed.push(format!("{PLOT} not written: {e:#}")))
+        .is_ok();
 
     let (path, end) = estimate::path_and_end(&outcome.corrected);
     let (raw_path, raw_end) = estimate::path_and_end(&outcome.raw);
@@ -201,8 +202,14 @@ pub fn process(
         );
         written += &format!(", {STANDSTILL_CSV}");
     }
+    if plotted {
+        written += &format!(", {PLOT}");
+    }
     let _ = writeln!(summary, "cloud: {} points", outcome.cloud.len());
-    let _ = writeln!(summary, "wrote {written}, {PLOT}, cloud.ply, summary.txt in {}", out.display());
+    for line in &failed {
+        let _ = writeln!(summary, "{line}");
+    }
+    let _ = writeln!(summary, "wrote {written}, cloud.ply, summary.txt in {}", out.display());
     std::fs::write(out.join("summary.txt"), &summary)
         .with_context(|| format!("writing {}", out.join("summary.txt").display()))?;
     print!("{summary}");
