@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail};
 use kestrel_method::{Calibration, EstimatorConfig};
 use kestrel_types::MotionEventKind;
 
-use super::estimate::{estimate, path_and_end, plot_trajectories, write_trajectory};
+use super::estimate::{PLOT, estimate, path_and_end, plot_title, plot_trajectories, write_trajectory};
 use super::{Args, Standstill};
 use crate::imu_files;
 
@@ -46,12 +46,13 @@ pub fn run(
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     write_trajectory(&args.out.join("trajectory.csv"), &outcome.corrected)?;
     write_trajectory(&args.out.join("trajectory_raw.csv"), &outcome.raw)?;
-    let plot = args.out.join(super::recording::PLOT);
-    let title = super::estimate::plot_title(imu_csv);
+    let plot = args.out.join(PLOT);
+    let title = plot_title(imu_csv);
     // The figure is no reason to lose the trajectories: a failure to draw it is a warning.
-    let plotted = plot_trajectories(&plot, &title, ("standstill correction", &outcome.corrected), None, &outcome.raw)
-        .map_err(|e| eprintln!("kestrel: warning: {} not written: {e:#}", plot.display()))
-        .is_ok();
+    let plotted =
+        plot_trajectories(&plot, &title, ("standstill correction", &outcome.corrected), None, Some(&outcome.raw))
+            .map_err(|e| eprintln!("kestrel: warning: {} not written: {e:#}", plot.display()))
+            .is_ok();
 
     let (path, end) = path_and_end(&outcome.corrected);
     let (raw_path, raw_end) = path_and_end(&outcome.raw);

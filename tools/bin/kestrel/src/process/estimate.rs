@@ -146,15 +146,19 @@ pub fn plot_title(input: &Path) -> String {
     format!("kestrel process {name}: top view, from the first pose")
 }
 
-/// Writes `trajectories.png`: the corrected trajectory from above with `other` (another
-/// estimate of the same input) beside it, and on a second panel, on its own scale, the IMU
-/// alone without drift removal (`raw`). There is no truth to draw on recorded data.
+/// The file of the trajectories from above.
+pub const PLOT: &str = "trajectories.png";
+
+/// Writes the figure [`PLOT`] at `path`: the corrected trajectory from above with `other`
+/// (another estimate of the same input) beside it, and on a second panel, on its own scale,
+/// the IMU alone without drift removal (`raw`, when there is one). There is no truth to draw
+/// on recorded data.
 pub fn plot_trajectories(
     path: &Path,
     title: &str,
     (label, corrected): (&str, &[Pose]),
     other: Option<(&str, &[Pose])>,
-    raw: &[Pose],
+    raw: Option<&[Pose]>,
 ) -> Result<()> {
     let other = other.map(|(name, poses)| (name, trajectory(poses)));
     let others: Vec<(&str, &Trajectory)> = other.iter().map(|(name, t)| (*name, t)).collect();
@@ -164,7 +168,7 @@ pub fn plot_trajectories(
         None,
         (label, &trajectory(corrected)),
         &others,
-        Some(&trajectory(raw)),
+        raw.map(trajectory).as_ref(),
         title,
     )?)
 }

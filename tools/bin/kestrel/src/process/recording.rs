@@ -12,13 +12,11 @@ use kestrel_recording::Sample;
 use kestrel_types::{ImuSample, LidarScan, MotionEventKind, RangeSample, WorldPoint};
 
 use super::Args;
-use super::estimate::{self, Outcome};
+use super::estimate::{self, Outcome, PLOT};
 use crate::{bag_cli, recording_cli};
 
 /// The standstill correction's trajectory, written beside scan matching's.
 pub const STANDSTILL_CSV: &str = "trajectory_standstill.csv";
-/// The trajectories from above.
-pub const PLOT: &str = "trajectories.png";
 
 /// Binary little-endian PLY: float32 `x y z intensity` and uint32 `scan` (the `seq` of the
 /// scan the point came from, so one revolution can be picked out).
@@ -141,10 +139,13 @@ pub fn process(
     }
     write_cloud(&out.join("cloud.ply"), &outcome.cloud)?;
     let title = estimate::plot_title(input);
+    // Scan matching's own raw trajectory is its filter's: the IMU alone is the standstill run's.
     let (label, beside, raw) = match (&standstill, outcome.matches) {
-        (Some(s), _) => ("scan-matching", Some(("standstill correction (the paper's)", &s.corrected[..])), &s.raw),
-        (None, Some(_)) => ("scan-matching", None, &outcome.raw),
-        (None, None) => ("standstill correction", None, &outcome.raw),
+        (Some(s), _) => {
+            ("scan-matching", Some(("standstill correction (the paper's)", &s.corrected[..])), Some(&s.raw[..]))
+        }
+        (None, Some(_)) => ("scan-matching", None, None),
+        (None, None) => ("standstill correction", None, Some(&outcome.raw[..])),
     };
     let plotted = estimate::plot_trajectories(&out.join(PLOT), &title, (label, &outcome.corrected), beside, raw)
         .map_err(|e| failed.push(format!("{PLOT} not written: {e:#}")))
