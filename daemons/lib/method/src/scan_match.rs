@@ -81,9 +81,14 @@ pub struct ScanMatchConfig {
     /// path, which knows the points' heights.
     pub exclude_horizontal: bool,
     /// A scan point is left out of the match when at least this many keyframes of the
-    /// submap saw through its place (something there now moved in: a person walking by;
-    /// [`FREE_MARGIN_M`]); 0 turns the test off.
+    /// submap saw through its place (something there now moved in: a person walking by);
+    /// 0 turns the test off.
     pub moved_in_keyframes: usize,
+    /// ... saw through it by more than this, m, in its direction and the two degrees on
+    /// either side: above the range noise of the nearest of those returns, below the depth
+    /// of a door's recess, whose step to the flush wall above its lintel a pitched plane
+    /// cuts a fixed distance behind the body (see the default's comment).
+    pub moved_in_margin_m: f64,
 }
 
 impl Default for ScanMatchConfig {
@@ -110,6 +115,16 @@ impl Default for ScanMatchConfig {
             floor_sigma: [0.02, 0.02, 0.003],
             exclude_horizontal: true,
             moved_in_keyframes: 3,
+            // More than 3σ of the X2's range noise out to 6 m (4 mm + 0.8 mm/m² r²) and of
+            // the LD06's (15 mm); less than a door recess's usual 10–15 cm. A plane pitched
+            // down ahead climbs behind the body, and crosses a recessed door's lintel a fixed
+            // distance back (2.2 m for the simulated walker's 15° and 0.6 m above the LiDAR):
+            // there its cut of the side wall steps from the recess to the flush wall above,
+            // which stands nearer than where the keyframes, whose plane was lower there, saw
+            // the recess. That step moves with the body and held the estimate back, as a cut
+            // of a horizontal surface does. 0.3 m (a person's stride) before: corridor without
+            // stops 44 → 50 of 50 runs under 1 % (seeds 1–50), 43 → 49 (51–100).
+            moved_in_margin_m: 0.1,
         }
     }
 }
@@ -127,6 +142,7 @@ impl Validate for ScanMatchConfig {
             ("keyframe_distance_m", self.keyframe_distance_m),
             ("keyframe_yaw_rad", self.keyframe_yaw_rad),
             ("submap_cell_m", self.submap_cell_m),
+            ("moved_in_margin_m", self.moved_in_margin_m),
         ])?;
         if !(self.min_range_m >= 0.0 && self.min_range_m < self.max_range_m) {
             return Err(Invalid::new("min_range_m", "must be non-negative and below max_range_m"));
@@ -454,29 +470,25 @@ struct Keyframe {
 /// beam every 0.72°, an LD06's every 0.8°).
 const FREE_BINS: usize = 360;
 
-/// A point lies where a keyframe saw through when that keyframe's nearest return in its
-/// direction, and in the two degrees on either side, was this much farther, m: more than the
-/// range noise and the levelled plane's spread at a few metres, less than a person's stride.
-/// (With one degree on either side, the simulated corridor's pillar and cabinet corners
-/// passed for moved in: 1–5 points a run, where keyframes placed a few centimetres apart
-/// had rays grazing past them.)
-pub const FREE_MARGIN_M: f64 = 0.3;
-
 fn free_bin(d: &Vector2<f64>) -> usize {
     let turn = d.y.atan2(d.x).rem_euclid(std::f64::consts::TAU) / std::f64::consts::TAU;
     ((turn * FREE_BINS as f64) as usize).min(FREE_BINS - 1)
 }
 
 impl Keyframe {
-    /// True when this keyframe saw through world point `w`.
-    fn saw_through(&self, w: &Vector2<f64>) -> bool {
+    /// True when this keyframe saw through world point `w`: its nearest return in that
+    /// direction, and in the two degrees on either side, was `margin_m` farther. (With one
+    /// degree on either side, the simulated corridor's pillar and cabinet corners passed for
+    /// moved in: 1–5 points a run, where keyframes placed a few centimetres apart had rays
+    /// grazing past them.)
+    fn saw_through(&self, w: &Vector2<f64>, margin_m: f64) -> bool {
         let d = w - self.origin;
         let range = d.norm();
         let b = free_bin(&d);
         // An unknown direction holds 0, never farther than the point.
         [FREE_BINS - 2, FREE_BINS - 1, 0, 1, 2]
             .iter()
-            .all(|&o| f64::from(self.free_m[(b + o) % FREE_BINS]) > range + FREE_MARGIN_M)
+            .all(|&o| f64::from(self.free_m[(b + o) % FREE_BINS]) > range + margin_m)
     }
 }
 
@@ -580,11 +592,12 @@ impl ScanMatcher {
         }
         let k = self.keyframes.len();
         let (keyframes, newest, filled) = (&self.keyframes, self.newest, self.filled);
+        let margin = self.config.moved_in_margin_m;
         let mut kept = 0;
         for i in 0..self.thinned.len() {
             let w = (predicted * nalgebra::Point2::from(self.thinned[i])).coords;
             let seen_through =
-                (0..filled).filter(|age| keyframes[(newest + k - age) % k].saw_through(&w)).take(need).count();
+                (0..filled).filter(|age| keyframes[(newest + k - age) % k].saw_through(&w, margin)).take(need).count();
             if seen_through < need {
                 self.thinned[kept] = self.thinned[i];
                 self.normals[kept] = self.normals[i];

@@ -223,3 +223,66 @@ fn a_person_walking_towards_the_body_is_left_out_and_the_walls_are_not() {
     let off = ScanMatchConfig { moved_in_keyframes: 0, ..ScanMatchConfig::default() };
     assert_eq!(walk_past_a_person(off, true).0, 0);
 }
+
+/// A closed corridor 2.4 m wide from x = −3 to 12 m with a door recess 12 cm deep in its
+/// right wall (x 4–6 m), whose lintel a plane pitched up ahead cuts `lead_m` ahead of the
+/// body: the flush wall above the lintel up to there, the lintel's underside cut across, the
+/// recess beyond. (The walker's plane, pitched down ahead, climbs behind the body and cuts
+/// its lintels there, where the Hokuyo's 270° of these scans do not reach; 0.7 m ahead and
+/// 1.2 m aside, so that the recess is not seen at grazing incidence, where the two degrees
+/// either side of a keyframe's free space span more range than the recess is deep.)
+fn corridor_with_a_recess_cut_at(x_body: f64, lead_m: f64) -> Vec<Segment> {
+    let v = Vector2::new;
+    let (half, depth) = (1.2, 0.12);
+    let step = (x_body + lead_m).clamp(4.0, 6.0);
+    let mut walls = vec![
+        (v(-3.0, half), v(12.0, half)),
+        (v(12.0, half), v(12.0, -half)),
+        (v(-3.0, -half), v(-3.0, half)),
+        (v(-3.0, -half), v(4.0, -half)),
+        (v(6.0, -half), v(12.0, -half)),
+        (v(6.0, -half), v(6.0, -half - depth)),
+    ];
+    if step > 4.0 {
+        walls.push((v(4.0, -half), v(step, -half)));
+        walls.push((v(step, -half), v(step, -half - depth)));
+    } else {
+        walls.push((v(4.0, -half), v(4.0, -half - depth)));
+    }
+    walls.push((v(step, -half - depth), v(6.0, -half - depth)));
+    walls
+}
+
+/// The walk along that corridor at 0.5 m/s, 40 Hz, matches seeded with the truth: (points
+/// left out as moved in while the lintel's cut crossed the recess, worst along-axis error
+/// of the matches then, m).
+fn walk_past_a_recess(config: ScanMatchConfig) -> (u64, f64) {
+    let lead = 0.7;
+    let mut matcher = ScanMatcher::new(config);
+    let (mut moved_in, mut worst) = (0, 0.0f64);
+    for k in 0..400 {
+        let x = 0.5 * k as f64 / 40.0;
+        let body = Isometry2::new(Vector2::new(x, 0.0), 0.0);
+        let points = scan(&corridor_with_a_recess_cut_at(x, lead), &body, 0.005, 900 + k as u64);
+        let estimate = matcher.match_scan(&points, &body).map_or(body, |m| m.reference_from_scan);
+        if (4.0..6.0).contains(&(x + lead)) {
+            moved_in += matcher.moved_in();
+            worst = worst.max((estimate.translation.x - x).abs());
+        }
+        matcher.insert(&estimate);
+    }
+    (moved_in, worst)
+}
+
+#[test]
+fn the_flush_wall_a_lintel_s_cut_uncovers_over_a_recess_is_left_out() {
+    let (moved_in, worst) = walk_past_a_recess(ScanMatchConfig::default());
+    let (coarse_moved_in, coarse_worst) =
+        walk_past_a_recess(ScanMatchConfig { moved_in_margin_m: 0.3, ..ScanMatchConfig::default() });
+    // The 12 cm step is found at the default 0.1 m (measured: 97 points over the 4 s the
+    // cut crosses the recess), and was not at 0.3 m; the walls around it are kept, so the
+    // matches stay on the truth either way.
+    assert!(moved_in > 50, "{moved_in} points left out");
+    assert_eq!(coarse_moved_in, 0);
+    assert!(worst < 0.01 && coarse_worst < 0.01, "{worst} m, {coarse_worst} m");
+}
