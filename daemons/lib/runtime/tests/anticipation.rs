@@ -70,9 +70,12 @@ fn an_anticipating_loop_receives_every_sample_in_order_and_still_ticks() {
     assert_eq!(seqs, (0..SAMPLES).collect::<Vec<_>>());
     // 0.9 s of samples: the 50 ms tick kept coming.
     assert!(ticks >= 10, "{ticks} ticks");
-    // It learnt the period and waited for samples by the timer: some were predicted.
+    // It learnt the period and waited for samples by the timer: some were predicted, or a
+    // window of 32 predictions came mostly outside the spin window and it paused (a loaded
+    // machine's late timers: CI at 4c581cd, 0 caught and 1 pause), which needs predictions
+    // made too. Only a learner that never predicted fails.
     let predicted = stats.caught + stats.early + stats.missed;
-    assert!(predicted > 0, "{stats:?}");
+    assert!(predicted > 0 || stats.pauses > 0, "{stats:?}");
     // Never more spinning than the budget allows: 0.2 of each 1 ms period.
     assert!(stats.spin_ns <= SAMPLES * 200_000, "{stats:?}");
 }
