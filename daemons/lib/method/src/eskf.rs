@@ -61,6 +61,12 @@ pub struct EskfConfig {
     /// refused (χ² with 3 degrees of freedom: 16.3 is the 99.9 % quantile), and so is a
     /// zero-velocity update whose recent velocity change exceeds it.
     pub match_gate: f64,
+    /// How much the horizontal states' variance grows per second while the filter keeps
+    /// refusing matches (from the second scan in a row that was not fused; 1: never). A run
+    /// of refusals means the filter and the LiDAR disagree beyond what both claim, and the
+    /// side that is wrong is as often the filter (taught a wrong velocity, tilt or gyro bias
+    /// by matches people dragged) as the matches; widened, it lets the matches decide again.
+    pub refusal_inflation_per_s: f64,
 }
 
 impl Default for EskfConfig {
@@ -78,6 +84,7 @@ impl Default for EskfConfig {
             tilt_interval_s: 0.1,
             zupt_sigma_m_s: 0.01,
             match_gate: 16.3,
+            refusal_inflation_per_s: 10.0,
         }
     }
 }
@@ -96,7 +103,11 @@ impl Validate for EskfConfig {
             ("tilt_interval_s", self.tilt_interval_s),
             ("zupt_sigma_m_s", self.zupt_sigma_m_s),
             ("match_gate", self.match_gate),
-        ])
+        ])?;
+        if !(self.refusal_inflation_per_s.is_finite() && self.refusal_inflation_per_s >= 1.0) {
+            return Err(Invalid::new("refusal_inflation_per_s", "must be a number of at least 1 (1: off)"));
+        }
+        Ok(())
     }
 }
 
@@ -379,6 +390,21 @@ impl Eskf {
         self.update_only(&SVector::<f64, 1>::new(floor_m - mean_height_m), &h, &r, FLOOR_GATE, &vertical)
     }
 
+    /// Widens the horizontal states after `seconds` of refused matches: the variance of the
+    /// horizontal position and velocity, the attitude and the horizontal gyro bias grows by
+    /// `refusal_inflation_per_s ^ seconds` (their rows and columns of the covariance scaled
+    /// by its square root, so it stays positive and keeps its correlations). These are the
+    /// states a planar match observes, directly or through the velocity.
+    pub fn widen_horizontal(&mut self, seconds: f64) {
+        let factor = self.config.refusal_inflation_per_s.powf(seconds.max(0.0)).sqrt();
+        let mut d = SVector::<f64, N>::repeat(1.0);
+        for i in [P, P + 1, V, V + 1, TH, TH + 1, TH + 2, BG, BG + 1] {
+            d[i] = factor;
+        }
+        let d = Cov::from_diagonal(&d);
+        self.cov = d * self.cov * d;
+    }
+
     /// A scan match: the body at `(x, y)` m with yaw `yaw` rad in the world plane, with
     /// covariance `covariance` (x, y, yaw). False when gated out.
     pub fn planar_pose(&mut self, x: f64, y: f64, yaw_rad: f64, covariance: &Matrix3<f64>) -> bool {
@@ -407,6 +433,70 @@ mod tests {
             eskf.predict(&Vector3::new(a + bias, 0.0, G), &Vector3::zeros(), dt);
             each(eskf, k);
         }
+    }
+
+    #[test]
+    fn a_filter_taught_a_wrong_velocity_takes_true_matches_again_once_widened() {
+        // At rest, but the filter was told (by matches a person dragged, say) that it moves
+        // back at 1 m/s, and is sure of it. The true matches at 6 Hz say it stands at the
+        // origin. Without widening the gate refuses every one of them while the prediction
+        // runs away; widened by 10 per second from the second refusal on (as the estimator
+        // does) it takes them again within two seconds and comes back.
+        let cov = Matrix3::from_diagonal(&Vector3::new(4e-4, 4e-4, 9e-6));
+        let (mut end, mut worst) = ([0.0; 2], [0.0; 2]);
+        for (k, rate) in [1.0, 10.0].into_iter().enumerate() {
+            let config = EskfConfig { refusal_inflation_per_s: rate, ..EskfConfig::default() };
+            let mut e = Eskf::new(config, G, UnitQuaternion::identity());
+            run(&mut e, 0.0, 0.0, 5.0, |e, k| {
+                assert!(e.zero_velocity());
+                if k % 33 == 0 {
+                    assert!(e.planar_pose(0.0, 0.0, 0.0, &cov));
+                }
+            });
+            e.velocity_m_s = Vector3::new(-1.0, 0.0, 0.0);
+            let (mut refused_in_a_row, mut first_accepted, mut e_worst) = (0, None, 0.0_f64);
+            for scan in 0..60 {
+                run(&mut e, 0.0, 0.0, 1.0 / 6.0, |_, _| {});
+                e_worst = e_worst.max(e.position_m().x.abs());
+                if e.planar_pose(0.0, 0.0, 0.0, &cov) {
+                    refused_in_a_row = 0;
+                    first_accepted.get_or_insert(scan);
+                } else {
+                    refused_in_a_row += 1;
+                    if refused_in_a_row > 1 {
+                        e.widen_horizontal(1.0 / 6.0);
+                    }
+                }
+            }
+            end[k] = e.position_m().x;
+            if rate == 1.0 {
+                // Its covariance grows by the IMU's noise alone: seconds.
+                assert!(first_accepted.is_none_or(|s| s > 30), "first taken at scan {first_accepted:?}");
+            } else {
+                assert!(first_accepted.is_some_and(|s| s < 12), "first taken at scan {first_accepted:?}");
+            }
+            worst[k] = e_worst;
+        }
+        // 8.9 / 3.5 m at the farthest, 1.8 / 0.006 m at the end, when written.
+        assert!(worst[0] > 8.0 && worst[1] < 4.0, "farthest from the truth: {worst:?} m (end {end:?})");
+        assert!(end[0].abs() > 1.0 && end[1].abs() < 0.05, "end {end:?} m");
+    }
+
+    #[test]
+    fn widening_scales_the_horizontal_states_and_keeps_their_correlations() {
+        let mut e = Eskf::new(EskfConfig::default(), G, UnitQuaternion::identity());
+        run(&mut e, 0.5, 0.0, 2.0, |_, _| {});
+        let before = *e.covariance();
+        e.widen_horizontal(2.0);
+        let after = e.covariance();
+        // 10 per second for 2 s: the variances ×100; a correlation coefficient stays.
+        assert!((after[(P, P)] / before[(P, P)] - 100.0).abs() < 1e-9);
+        assert!((after[(V + 1, V + 1)] / before[(V + 1, V + 1)] - 100.0).abs() < 1e-9);
+        assert!((after[(P, V)] / before[(P, V)] - 100.0).abs() < 1e-9);
+        assert_eq!(after[(P + 2, P + 2)], before[(P + 2, P + 2)], "z is the floor's, not the matches'");
+        assert_eq!(after[(BA, BA)], before[(BA, BA)]);
+        assert!((after[(P, BA)] / before[(P, BA)] - 10.0).abs() < 1e-9);
+        assert!(after.symmetric_eigenvalues().min() > 0.0);
     }
 
     #[test]

@@ -55,6 +55,9 @@ pub struct MatchStats {
     pub fused: u64,
     /// Matches the filter refused (too far from its prediction).
     pub refused: u64,
+    /// Of those, refusals that followed another scan that was not fused either, after
+    /// which the filter widened its horizontal states (`refusal_inflation_per_s`).
+    pub widened: u64,
     /// Scans that did not match (too few pairs).
     pub failed: u64,
     /// Fused matches with a direction the scan could not fix (a corridor).
@@ -108,6 +111,8 @@ pub(super) struct ScanMatching {
     max_range_m: f64,
     max_height_offset_m: f64,
     last_tilt_ns: Option<u64>,
+    /// The previous revolution's stamp, ns.
+    last_scan_ns: Option<u64>,
     failures: u32,
     stats: MatchStats,
     last_match: Option<Match>,
@@ -153,6 +158,7 @@ impl ScanMatching {
             max_range_m: projection.max_range_m,
             max_height_offset_m: match_config.max_height_offset_m,
             last_tilt_ns: None,
+            last_scan_ns: None,
             failures: 0,
             stats: MatchStats::default(),
             last_match: None,
@@ -370,6 +376,18 @@ impl ScanMatching {
                     self.stats.degenerate += u64::from(m.degenerate_directions > 0);
                 } else {
                     self.stats.refused += 1;
+                    // Refused again: the filter and the LiDAR disagree beyond what both
+                    // claim, and the filter may be the one that is wrong (a velocity, tilt
+                    // or gyro bias that matches people dragged taught it, which then refuses
+                    // every true match while it runs away on the IMU). It widens, by the
+                    // time since the last revolution, until the matches decide again. A
+                    // single refused slip does not widen it.
+                    if self.failures > 0
+                        && let Some(last) = self.last_scan_ns
+                    {
+                        eskf.widen_horizontal(scan.stamp_ns.saturating_sub(last) as f64 * 1e-9);
+                        self.stats.widened += 1;
+                    }
                 }
                 ok
             }
@@ -388,6 +406,7 @@ impl ScanMatching {
                 self.stats.floors_refused += 1;
             }
         }
+        self.last_scan_ns = Some(scan.stamp_ns);
         let pose = Isometry2::new(eskf.position_m().xy(), eskf::yaw(&eskf.world_from_body()));
         if fused || self.matcher.submap_len() == 0 {
             self.failures = 0;

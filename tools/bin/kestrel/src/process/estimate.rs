@@ -218,10 +218,11 @@ pub fn correction_line(matches: Option<&MatchStats>) -> String {
                 String::new()
             };
             format!(
-                "correction: scan-matching ({} scans fused, {} of them with a weak direction; {} refused by the filter, {} unmatched, {} submap restarts; {} points of horizontal surfaces left out; {} points where the submap saw through left out (people walking by); floor height fused from {} scans, refused in {}{ranges})",
+                "correction: scan-matching ({} scans fused, {} of them with a weak direction; {} refused by the filter ({} of them in a run of refusals, which widened it), {} unmatched, {} submap restarts; {} points of horizontal surfaces left out; {} points where the submap saw through left out (people walking by); floor height fused from {} scans, refused in {}{ranges})",
                 m.fused,
                 m.degenerate,
                 m.refused,
+                m.widened,
                 m.failed,
                 m.resets,
                 m.horizontal,
