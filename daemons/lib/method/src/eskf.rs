@@ -117,6 +117,11 @@ impl Validate for EskfConfig {
 /// walk's first step shows within it.
 const RECENT_DV_TIME_CONSTANT_S: f64 = 0.2;
 
+/// Where widening stops, m² of horizontal position variance ((100 m)²): far beyond any
+/// match's distance from the prediction, so the gate is open long before, and finite
+/// however long the refusals last (a LiDAR that cannot be fused at all).
+const MAX_WIDENED_VARIANCE_M2: f64 = 1e4;
+
 fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
 }
@@ -395,8 +400,11 @@ impl Eskf {
     /// `refusal_inflation_per_s ^ seconds` (their rows and columns of the covariance scaled
     /// by its square root, so it stays positive and keeps its correlations). These are the
     /// states a planar match observes, directly or through the velocity.
+    /// The position's variance stops growing at [`MAX_WIDENED_VARIANCE_M2`].
     pub fn widen_horizontal(&mut self, seconds: f64) {
-        let factor = self.config.refusal_inflation_per_s.powf(seconds.max(0.0)).sqrt();
+        let largest = self.cov[(P, P)].max(self.cov[(P + 1, P + 1)]);
+        let room = (MAX_WIDENED_VARIANCE_M2 / largest).max(1.0);
+        let factor = self.config.refusal_inflation_per_s.powf(seconds.max(0.0)).min(room).sqrt();
         let mut d = SVector::<f64, N>::repeat(1.0);
         for i in [P, P + 1, V, V + 1, TH, TH + 1, TH + 2, BG, BG + 1] {
             d[i] = factor;
@@ -497,6 +505,12 @@ mod tests {
         assert_eq!(after[(BA, BA)], before[(BA, BA)]);
         assert!((after[(P, BA)] / before[(P, BA)] - 10.0).abs() < 1e-9);
         assert!(after.symmetric_eigenvalues().min() > 0.0);
+        // Refused for ever: it stops at (100 m)² and stays finite.
+        for _ in 0..1000 {
+            e.widen_horizontal(1.0);
+        }
+        let c = e.covariance();
+        assert!(c[(P, P)] <= 1.0001e4 && c.iter().all(|v| v.is_finite()), "{}", c[(P, P)]);
     }
 
     #[test]
